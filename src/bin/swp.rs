@@ -1,0 +1,285 @@
+//! `swp`: run scenes and benchmarks from the command line.
+//!
+//! Exit status: 0 on success, 2 for bad input (scene, arguments, a refused time step),
+//! 1 for anything else (I/O, a diverged simulation).
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use swp::bench::{dam_break_scene, time_steps};
+use swp::field::RasterSpec;
+use swp::output::{check_out_dir, write_outputs, Meta};
+use swp::scene::{preset, Integrator, Scene, SceneError, SolverSettings, PRESETS};
+use swp::solver::{CpuSolver, Solver, StepError};
+use swp::sph::KernelChoice;
+
+#[derive(Parser)]
+#[command(name = "swp", version, about = "Shallow Water Particles: simulate scenes, list presets, run benchmarks")]
+struct Cli {
+    /// Worker threads (default: one per core). Results do not depend on it.
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Backend {
+    /// A hardware GPU when there is one, else the CPU.
+    Auto,
+    /// The reference CPU backend.
+    Cpu,
+    /// The wgpu backend.
+    Gpu,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scene until a time and write heights.npy, particles.npy and meta.json.
+    Simulate {
+        /// Scene file (TOML). Give this or --preset.
+        scene: Option<PathBuf>,
+        /// Built-in scene instead of a file (see `swp presets`).
+        #[arg(long, conflicts_with = "scene")]
+        preset: Option<String>,
+        /// Simulated time to stop at, s (default for presets: the preset's own).
+        #[arg(long)]
+        until: Option<f64>,
+        /// Output folder; nothing is written to it unless the run succeeds.
+        #[arg(long)]
+        out: PathBuf,
+        /// Backend.
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: Backend,
+        /// Override `solver.max_particles`.
+        #[arg(long)]
+        max_particles: Option<u64>,
+    },
+    /// List the built-in scenes.
+    Presets,
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        what: BenchCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Particle-steps per second of a dam-break-like scene.
+    Step {
+        /// Approximate number of water particles.
+        #[arg(long, default_value_t = 65_536)]
+        particles: usize,
+        /// Timed steps (after 5 untimed ones).
+        #[arg(long, default_value_t = 50)]
+        steps: u64,
+        /// Backend.
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: Backend,
+        /// Smoothing ratio H/spacing (default: the scene default).
+        #[arg(long)]
+        smoothing_ratio: Option<f64>,
+        /// Kernel set (default: the scene default).
+        #[arg(long, value_parser = ["paper", "consistent"])]
+        kernel: Option<String>,
+        /// Integrator (default: the scene default).
+        #[arg(long, value_parser = ["symplectic-euler", "leapfrog"])]
+        integrator: Option<String>,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// An error with the exit status it should give.
+struct Failure {
+    status: u8,
+    error: anyhow::Error,
+}
+
+impl<E: Into<anyhow::Error>> From<E> for Failure {
+    fn from(e: E) -> Self {
+        let error = e.into();
+        let input = error.downcast_ref::<SceneError>().is_some()
+            || matches!(error.downcast_ref::<StepError>(), Some(StepError::Unstable { .. }))
+            || error.downcast_ref::<BadInput>().is_some();
+        Failure { status: if input { 2 } else { 1 }, error }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct BadInput(String);
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("error: {:#}", f.error);
+            ExitCode::from(f.status)
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), Failure> {
+    if let Some(n) = cli.threads {
+        if n == 0 {
+            return Err(BadInput("--threads must be at least 1".into()).into());
+        }
+        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("starting worker threads")?;
+    }
+    match cli.command {
+        Command::Presets => {
+            for p in PRESETS {
+                println!("{:<20} {} (default --until {} s)", p.name, p.summary, p.until);
+            }
+            Ok(())
+        }
+        Command::Simulate { scene, preset: name, until, out, backend, max_particles } => {
+            let (mut scene, until) = load_scene(scene, name, until)?;
+            if let Some(limit) = max_particles {
+                scene.solver.max_particles = limit;
+            }
+            check_out_dir(&out)?;
+            choose_backend(backend)?;
+            simulate(&scene, until, &out)
+        }
+        Command::Bench {
+            what: BenchCommand::Step { particles, steps, backend, smoothing_ratio, kernel, integrator, json },
+        } => {
+            choose_backend(backend)?;
+            let mut settings = SolverSettings::default();
+            if let Some(r) = smoothing_ratio {
+                settings.smoothing_ratio = r;
+            }
+            if let Some(k) = kernel {
+                settings.kernel = if k == "paper" { KernelChoice::Paper } else { KernelChoice::Consistent };
+            }
+            if let Some(i) = integrator {
+                settings.integrator = if i == "leapfrog" { Integrator::Leapfrog } else { Integrator::SymplecticEuler };
+            }
+            settings.max_particles = settings.max_particles.max(particles as u64 * 2);
+            let scene = dam_break_scene(particles, settings.clone());
+            let mut solver = CpuSolver::new(&scene)?;
+            let result = time_steps(&mut solver, 5, steps)?;
+            if json {
+                println!("{}", serde_json::to_string(&result).context("encoding JSON")?);
+            } else {
+                println!(
+                    "{} ({}), {} particles, kernel {}, smoothing ratio {}: {} steps in {:.3} s = {:.2} M particle-steps/s",
+                    result.backend,
+                    result.adapter,
+                    result.particles,
+                    settings.kernel.name(),
+                    settings.smoothing_ratio,
+                    result.steps,
+                    result.seconds,
+                    result.particle_steps_per_s / 1e6
+                );
+                for p in &result.passes {
+                    println!("  {:<14} {:>9.3} ms/step", p.name, 1e3 * p.seconds / p.runs as f64);
+                }
+            }
+            Ok(())
+        }
+    }
+}
+
+fn load_scene(file: Option<PathBuf>, name: Option<String>, until: Option<f64>) -> Result<(Scene, f64), Failure> {
+    let (scene, default_until) = match (file, name) {
+        (Some(path), None) => {
+            let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+            let scene = Scene::from_toml(&text).with_context(|| format!("in {}", path.display()))?;
+            (scene, None)
+        }
+        (None, Some(name)) => {
+            let p = preset(&name).ok_or_else(|| {
+                let names: Vec<_> = PRESETS.iter().map(|p| p.name).collect();
+                BadInput(format!("no preset `{name}`; presets are: {}", names.join(", ")))
+            })?;
+            (p.scene()?, Some(p.until))
+        }
+        _ => return Err(BadInput("give a scene file or --preset NAME".into()).into()),
+    };
+    let until = until.or(default_until).ok_or_else(|| BadInput("--until is required for scene files".into()))?;
+    if !(until.is_finite() && until >= 0.0) {
+        return Err(BadInput(format!("--until must be a finite time of at least 0, got {until}")).into());
+    }
+    Ok((scene, until))
+}
+
+fn choose_backend(backend: Backend) -> Result<(), Failure> {
+    match backend {
+        Backend::Auto | Backend::Cpu => Ok(()),
+        Backend::Gpu => {
+            Err(BadInput("the GPU backend is not available in this build; use --backend cpu".into()).into())
+        }
+    }
+}
+
+fn simulate(scene: &Scene, until: f64, out: &std::path::Path) -> Result<(), Failure> {
+    let started = Instant::now();
+    let mut solver = CpuSolver::new(scene)?;
+    tracing::info!(particles = solver.diagnostics().particles, until, "simulating");
+    let bar = if std::io::stderr().is_terminal() && until > 0.0 {
+        let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
+        bar.set_style(
+            ProgressStyle::with_template("{bar:40} {percent:>3}% t={msg} eta {eta}").expect("valid template"),
+        );
+        bar
+    } else {
+        ProgressBar::hidden()
+    };
+    solver.advance_to(until, &mut |t| {
+        bar.set_position((1000.0 * t / until) as u64);
+        bar.set_message(format!("{t:.3} s"));
+    })?;
+    bar.finish_and_clear();
+    let spec = RasterSpec::of_scene(scene);
+    let heights = solver.raster(&spec);
+    let particles = solver.particles();
+    let d = solver.diagnostics();
+    let stats = solver.stats();
+    let info = solver.backend();
+    let meta = Meta {
+        origin: heights.origin,
+        cell: heights.cell,
+        nx: heights.nx,
+        ny: heights.ny,
+        time: solver.time(),
+        steps: stats.steps,
+        particles: d.particles,
+        total_volume: d.volume,
+        outflow_volume: d.outflow_volume,
+        wall_seconds: started.elapsed().as_secs_f64(),
+        passes: stats.passes(),
+        backend: info.backend,
+        adapter: info.adapter,
+        dt_min: stats.dt_min,
+        dt_max: stats.dt_max,
+        particle_columns: ["x", "y", "h", "u", "v"],
+        diagnostics: d,
+    };
+    write_outputs(out, &heights, &particles, &meta)?;
+    println!(
+        "simulated {:.4} s in {} steps ({:.2} s wall), {} particles; wrote {}",
+        meta.time,
+        meta.steps,
+        meta.wall_seconds,
+        meta.particles,
+        out.display()
+    );
+    Ok(())
+}

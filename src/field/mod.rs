@@ -1,0 +1,76 @@
+//! Height fields: the regular grid renderers and outputs read, rastered from particles by a
+//! gather over the neighbour grid.
+
+mod npy;
+pub mod raster;
+
+pub use npy::{write_npy_f32, NpyError};
+
+use glam::DVec2;
+use serde::Serialize;
+
+use crate::scene::{RasterMode, Scene};
+
+/// Which cells to raster and how.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RasterSpec {
+    /// World position of the lower-left corner of cell (0, 0), m.
+    pub origin: DVec2,
+    /// Cell size, m.
+    pub cell: f64,
+    /// Columns.
+    pub nx: usize,
+    /// Rows.
+    pub ny: usize,
+    /// Plain sum or Shepard-normalised.
+    pub mode: RasterMode,
+}
+
+impl RasterSpec {
+    /// Cells of `cell` covering `[min, max]` (the last row and column may overhang by less
+    /// than half a cell).
+    pub fn covering(min: DVec2, max: DVec2, cell: f64, mode: RasterMode) -> RasterSpec {
+        let n = |len: f64| ((len / cell).round() as usize).max(1);
+        RasterSpec { origin: min, cell, nx: n(max.x - min.x), ny: n(max.y - min.y), mode }
+    }
+
+    /// The `[output]` raster of a validated scene.
+    pub fn of_scene(scene: &Scene) -> RasterSpec {
+        let (lo, hi) = scene.output_region();
+        RasterSpec::covering(lo.into(), hi.into(), scene.output_cell(), scene.output.raster)
+    }
+
+    /// World position of the centre of cell `(i, j)`: `origin + (i + ½, j + ½) · cell`.
+    pub fn centre(&self, i: usize, j: usize) -> DVec2 {
+        self.origin + (DVec2::new(i as f64, j as f64) + 0.5) * self.cell
+    }
+}
+
+/// A rastered height field, row-major: `data[j * nx + i]` is the height at the centre of
+/// column `i`, row `j`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HeightField {
+    /// World position of the lower-left corner, m.
+    pub origin: [f64; 2],
+    /// Cell size, m.
+    pub cell: f64,
+    /// Columns.
+    pub nx: usize,
+    /// Rows.
+    pub ny: usize,
+    /// Heights, m.
+    #[serde(skip)]
+    pub data: Vec<f32>,
+}
+
+impl HeightField {
+    /// Height at column `i`, row `j`.
+    pub fn at(&self, i: usize, j: usize) -> f32 {
+        self.data[j * self.nx + i]
+    }
+
+    /// Mean over each column (what a channel problem's 1D profile is).
+    pub fn column_means(&self) -> Vec<f64> {
+        (0..self.nx).map(|i| (0..self.ny).map(|j| self.at(i, j) as f64).sum::<f64>() / self.ny as f64).collect()
+    }
+}

@@ -1,0 +1,76 @@
+//! The CPU raster: `H(x) = Σ_j V_j W(x − x_j)` at each cell centre, gathered over the
+//! neighbour grid (the deterministic form of the paper's kernel-sprite splatting, sect. 4.5).
+
+use glam::{DVec2, Vec2};
+use rayon::prelude::*;
+
+use super::{HeightField, RasterSpec};
+use crate::scene::RasterMode;
+use crate::sph::{AxisWrap, KernelSet, Neighbourhood, Walls};
+
+/// Rasters `spec` from water particles in cell order. Wall images count, so still water reads
+/// its depth up to the wall; points outside the domain read 0 (periodic axes wrap).
+pub fn raster(
+    n: &Neighbourhood,
+    vol: &[f32],
+    h: &[f32],
+    k: &KernelSet,
+    walls: &Walls,
+    origin: DVec2,
+    spec: &RasterSpec,
+) -> HeightField {
+    let mut data = vec![0.0f32; spec.nx * spec.ny];
+    if spec.nx > 0 {
+        data.par_chunks_mut(spec.nx).enumerate().for_each(|(j, row)| {
+            for (i, out) in row.iter_mut().enumerate() {
+                let mut p = (spec.centre(i, j) - origin).as_vec2();
+                for axis in 0..2 {
+                    if n.geo.wrap[axis] == AxisWrap::Periodic {
+                        p[axis] = p[axis].rem_euclid(n.geo.size[axis]);
+                    }
+                }
+                *out = cell_height(n, vol, h, k, walls, p, spec.mode);
+            }
+        });
+    }
+    HeightField { origin: spec.origin.to_array(), cell: spec.cell, nx: spec.nx, ny: spec.ny, data }
+}
+
+#[inline]
+fn cell_height(
+    n: &Neighbourhood,
+    vol: &[f32],
+    h: &[f32],
+    k: &KernelSet,
+    walls: &Walls,
+    p: Vec2,
+    mode: RasterMode,
+) -> f32 {
+    let (mut sum, mut weight) = (0.0f32, 0.0f32);
+    let mut gather = |q: Vec2| {
+        n.for_each(q, k.h2, |j, _, r2| {
+            let w = vol[j] * k.w(r2);
+            sum += w;
+            if mode == RasterMode::Normalized {
+                weight += w / h[j];
+            }
+        })
+    };
+    gather(p);
+    if walls.near(p) {
+        walls.for_each_image(p, |m, _| gather(m));
+    }
+    match mode {
+        RasterMode::Sum => sum,
+        RasterMode::Normalized => {
+            // Blend from the plain sum (dry edge, weight ≤ ¼) to the Shepard ratio (weight ≥ ¾).
+            let t = ((weight - 0.25) * 2.0).clamp(0.0, 1.0);
+            let t = t * t * (3.0 - 2.0 * t);
+            if t > 0.0 {
+                t * sum / weight + (1.0 - t) * sum
+            } else {
+                sum
+            }
+        }
+    }
+}

@@ -1,0 +1,28 @@
+//! # swp — Shallow Water Particles
+//!
+//! The shallow water equations solved with 2D SPH particles of constant volume whose
+//! "density" is the water height (Lee & Han, *The Visual Computer* 2010), as a library with a
+//! reference CPU backend behind the [`solver::Solver`] trait.
+//!
+//! # Layout
+//!
+//! - [`scene`]: the scene file format, validation with errors that name the key, seeding,
+//!   built-in presets.
+//! - [`sph`]: kernels (eqs. 26–27 and Wendland C2), the seeding lattice and volume
+//!   calibration, the neighbour grid with its counting sort, particle storage, wall images.
+//! - [`solver`]: the `Solver` trait, the effects a step is assembled from, step statistics,
+//!   kinematic objects; [`solver::cpu`] is the reference backend.
+//! - [`field`]: height-field raster by gather, and `.npy` output.
+//! - [`analytic`]: exact solutions the validation compares against (Ritter, Stoker, seiche).
+//! - [`bench`]: the scenes and runners behind `swp bench`.
+//! - [`output`]: what `swp simulate` writes, written all-or-nothing.
+//!
+//! The physics core (scene, sph, solver, field) imports no network or IPC crate.
+
+pub mod analytic;
+pub mod bench;
+pub mod field;
+pub mod output;
+pub mod scene;
+pub mod solver;
+pub mod sph;

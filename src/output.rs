@@ -1,0 +1,141 @@
+//! What `swp simulate` writes: `heights.npy`, `particles.npy` and `meta.json`, all or nothing.
+//!
+//! Files are written into a fresh sibling folder and moved into place only when all of them
+//! are complete, so a failed or interrupted run never leaves a half-written output behind.
+
+use std::fs;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::field::{write_npy_f32, HeightField, NpyError};
+use crate::solver::{Diagnostics, ParticleRecord, PassStat};
+
+/// Output could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// The output path exists and is not a folder.
+    #[error("output path {0} exists and is not a directory")]
+    NotADirectory(PathBuf),
+    /// A file system operation failed.
+    #[error("writing {path}: {source}")]
+    Io {
+        /// What was being written.
+        path: PathBuf,
+        /// Why it failed.
+        source: std::io::Error,
+    },
+    /// An array did not encode.
+    #[error(transparent)]
+    Npy(#[from] NpyError),
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
+    move |source| OutputError::Io { path: path.to_path_buf(), source }
+}
+
+/// `meta.json`: how to read the arrays and what the run did.
+#[derive(Debug, Clone, Serialize)]
+pub struct Meta {
+    /// World position of the height field's lower-left corner, m.
+    pub origin: [f64; 2],
+    /// Height-field cell size, m; cell centres at `origin + (i + ½)·cell`.
+    pub cell: f64,
+    /// Columns of `heights.npy`.
+    pub nx: usize,
+    /// Rows of `heights.npy`.
+    pub ny: usize,
+    /// Simulated time, s.
+    pub time: f64,
+    /// Steps taken.
+    pub steps: u64,
+    /// Water particles (rows of `particles.npy`).
+    pub particles: usize,
+    /// `Σ V_j` of the water still in the domain, m³.
+    pub total_volume: f64,
+    /// Volume that left through open boundaries, m³.
+    pub outflow_volume: f64,
+    /// Wall time of the simulation, s.
+    pub wall_seconds: f64,
+    /// Per-pass run counts and times.
+    pub passes: Vec<PassStat>,
+    /// `"cpu"` or `"gpu"`.
+    pub backend: &'static str,
+    /// Device.
+    pub adapter: String,
+    /// Smallest step taken, s.
+    pub dt_min: f64,
+    /// Largest step taken, s.
+    pub dt_max: f64,
+    /// Columns of `particles.npy`.
+    pub particle_columns: [&'static str; 5],
+    /// Conservation totals at the end.
+    pub diagnostics: Diagnostics,
+}
+
+/// Fails early (before any simulation) if `dir` cannot become the output folder.
+pub fn check_out_dir(dir: &Path) -> Result<(), OutputError> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(OutputError::NotADirectory(dir.to_path_buf()));
+    }
+    Ok(())
+}
+
+/// Writes the three outputs into `dir` (created if missing) all at once.
+pub fn write_outputs(
+    dir: &Path,
+    heights: &HeightField,
+    particles: &[ParticleRecord],
+    meta: &Meta,
+) -> Result<(), OutputError> {
+    check_out_dir(dir)?;
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    fs::create_dir_all(&parent).map_err(io(&parent))?;
+    let name = dir.file_name().map_or("out".into(), |n| n.to_string_lossy().into_owned());
+    let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
+    let result = write_into(&staging, heights, particles, meta).and_then(|()| move_into_place(&staging, dir));
+    if staging.exists() {
+        let _ = fs::remove_dir_all(&staging);
+    }
+    result
+}
+
+fn write_into(
+    staging: &Path,
+    heights: &HeightField,
+    particles: &[ParticleRecord],
+    meta: &Meta,
+) -> Result<(), OutputError> {
+    fs::create_dir_all(staging).map_err(io(staging))?;
+    let file = |name: &str| -> Result<(PathBuf, BufWriter<fs::File>), OutputError> {
+        let path = staging.join(name);
+        let f = fs::File::create(&path).map_err(io(&path))?;
+        Ok((path, BufWriter::new(f)))
+    };
+    let (path, mut w) = file("heights.npy")?;
+    write_npy_f32(&mut w, &[heights.ny, heights.nx], &heights.data)?;
+    w.flush().map_err(io(&path))?;
+    let (path, mut w) = file("particles.npy")?;
+    let flat: Vec<f32> = particles.iter().flatten().copied().collect();
+    write_npy_f32(&mut w, &[particles.len(), 5], &flat)?;
+    w.flush().map_err(io(&path))?;
+    let (path, mut w) = file("meta.json")?;
+    serde_json::to_writer_pretty(&mut w, meta).map_err(|e| OutputError::Io { path: path.clone(), source: e.into() })?;
+    writeln!(w).and_then(|()| w.flush()).map_err(io(&path))?;
+    Ok(())
+}
+
+fn move_into_place(staging: &Path, dir: &Path) -> Result<(), OutputError> {
+    if !dir.exists() {
+        return fs::rename(staging, dir).map_err(io(dir));
+    }
+    for name in ["heights.npy", "particles.npy", "meta.json"] {
+        let to = dir.join(name);
+        fs::rename(staging.join(name), &to).map_err(io(&to))?;
+    }
+    Ok(())
+}

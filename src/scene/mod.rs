@@ -1,0 +1,558 @@
+//! Scene description: the TOML format (a contract other tools script against), validation
+//! with errors that name the key, seeding of water bodies and objects, and built-in presets.
+//!
+//! ```toml
+//! [domain]
+//! min = [0.0, 0.0]
+//! max = [10.0, 0.5]
+//! boundary_x = "wall"      # "wall" | "periodic" | "open"
+//! boundary_y = "periodic"
+//! [solver]
+//! spacing = 0.02
+//! [[water]]
+//! rect = { min = [0.0, 0.0], max = [5.0, 0.5] }
+//! depth = 1.0
+//! ```
+//!
+//! Every key and its default is documented on the struct that holds it and in the README.
+
+mod presets;
+mod seed;
+mod shape;
+
+pub use presets::{preset, Preset, PRESETS};
+pub use seed::{ObjectSeed, Seeding};
+pub use shape::{BoxKeys, CircleKeys, RectKeys, Shape};
+
+use serde::{Deserialize, Serialize};
+
+use crate::sph::KernelChoice;
+
+/// Largest number of water particles a scene may seed unless it says otherwise.
+pub const DEFAULT_MAX_PARTICLES: u64 = 4_000_000;
+
+/// An error in a scene: where it is and what is wrong.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SceneError {
+    /// The TOML did not parse, or a key is unknown or of the wrong type.
+    #[error("scene line {line}, column {column}: {message}")]
+    Parse {
+        /// 1-based line of the offending text.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// The parser's description, which names the key.
+        message: String,
+    },
+    /// A value parsed but is not acceptable.
+    #[error("scene key `{key}`: {reason}")]
+    Invalid {
+        /// Dotted path of the key, e.g. `water[1].depth`.
+        key: String,
+        /// What is wrong and what was given.
+        reason: String,
+    },
+    /// The scene would seed more particles than allowed.
+    #[error("scene seeds {count} water particles, more than `solver.max_particles` = {limit}")]
+    TooManyParticles {
+        /// Particles the scene asks for (an estimate when far over the limit).
+        count: u64,
+        /// The limit in force.
+        limit: u64,
+    },
+}
+
+fn invalid(key: impl Into<String>, reason: impl Into<String>) -> SceneError {
+    SceneError::Invalid { key: key.into(), reason: reason.into() }
+}
+
+/// Boundary condition of one domain axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Boundary {
+    /// Reflective wall with mirror-image particles, so water next to it reads its full depth.
+    Wall,
+    /// Particles leaving one end re-enter at the other; forces act across the seam.
+    Periodic,
+    /// Particles that leave are removed and their volume counted as outflow.
+    Open,
+}
+
+/// Integration scheme.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Integrator {
+    /// First order, the paper's step order (sect. 4.4): velocity from the last forces, then
+    /// position, then height, then forces.
+    SymplecticEuler,
+    /// Second order kick-drift-kick leapfrog (velocity Verlet): half kick, drift, height,
+    /// forces, half kick.
+    #[serde(alias = "velocity-verlet")]
+    Leapfrog,
+}
+
+impl Integrator {
+    /// The name used in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::SymplecticEuler => "symplectic-euler",
+            Integrator::Leapfrog => "leapfrog",
+        }
+    }
+}
+
+/// How the height field is rastered from particles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RasterMode {
+    /// `H(x) = Σ V_j W(x − x_j)`, eq. (13) evaluated at the cell centre.
+    #[default]
+    Sum,
+    /// The sum divided by the Shepard weight `w = Σ (V_j/h_j) W(x − x_j)` where `w ≥ ¾`,
+    /// the plain sum where `w ≤ ¼`, blended smoothly between: removes the ripple where the
+    /// particle lattice stretches, while dry edges keep the plain sum's fall-off instead of
+    /// painting isolated drops as full columns.
+    Normalized,
+}
+
+/// `[domain]`: the rectangle the water lives in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Domain {
+    /// Lower-left corner, m.
+    pub min: [f64; 2],
+    /// Upper-right corner, m.
+    pub max: [f64; 2],
+    /// Boundary at x = min and x = max. Default `wall`.
+    #[serde(default = "wall")]
+    pub boundary_x: Boundary,
+    /// Boundary at y = min and y = max. Default `wall`.
+    #[serde(default = "wall")]
+    pub boundary_y: Boundary,
+}
+
+fn wall() -> Boundary {
+    Boundary::Wall
+}
+
+/// `[solver]`: the method's knobs. Every key has a default chosen by the validation study
+/// (see the README).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverSettings {
+    /// Initial particle spacing, m. Default 0.02.
+    pub spacing: f64,
+    /// Smoothing length `H` over the spacing; must exceed 1. Default 2.0 (the paper's).
+    pub smoothing_ratio: f64,
+    /// Gravitational acceleration, m/s². Default 9.81.
+    pub gravity: f64,
+    /// Kinematic viscosity `ν` of eq. (24), m²/s; 0 disables the viscous pass. Default 0.
+    pub viscosity: f64,
+    /// Monaghan's artificial viscosity coefficient α, applied to approaching pairs inside the
+    /// pressure pass: the stabiliser that damps lattice noise and shocks. 0 disables it.
+    pub artificial_viscosity: f64,
+    /// `"paper"` or `"consistent"`. Default `"consistent"`.
+    pub kernel: KernelChoice,
+    /// `"symplectic-euler"` or `"leapfrog"`. Default `"symplectic-euler"`.
+    pub integrator: Integrator,
+    /// Adaptive time step: `dt = cfl · min(H / max(|u| + √(g h)), √(H / max |a|))`.
+    /// Default 0.25 unless `dt` is given.
+    pub cfl: Option<f64>,
+    /// Fixed time step, s, instead of `cfl`.
+    pub dt: Option<f64>,
+    /// Largest adaptive step, s. Default 0.01.
+    pub max_dt: f64,
+    /// A step whose stability number (the `cfl` it amounts to) exceeds this is refused with
+    /// an error instead of being taken. Default 0.5.
+    pub max_cfl: f64,
+    /// Most water particles a scene may seed. Default 4,000,000.
+    pub max_particles: u64,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        SolverSettings {
+            spacing: 0.02,
+            smoothing_ratio: 2.0,
+            gravity: 9.81,
+            viscosity: 0.0,
+            artificial_viscosity: 0.1,
+            kernel: KernelChoice::Consistent,
+            integrator: Integrator::SymplecticEuler,
+            cfl: None,
+            dt: None,
+            max_dt: 0.01,
+            max_cfl: 0.5,
+            max_particles: DEFAULT_MAX_PARTICLES,
+        }
+    }
+}
+
+/// The time-step rule a scene asks for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TimeStep {
+    /// Adaptive with this CFL number.
+    Adaptive(f64),
+    /// Fixed, seconds.
+    Fixed(f64),
+}
+
+/// Default CFL number when neither `cfl` nor `dt` is given.
+pub const DEFAULT_CFL: f64 = 0.25;
+
+impl SolverSettings {
+    /// Smoothing length `H = smoothing_ratio · spacing`, m.
+    pub fn smoothing_length(&self) -> f64 {
+        self.smoothing_ratio * self.spacing
+    }
+
+    /// The time-step rule.
+    pub fn time_step(&self) -> TimeStep {
+        match (self.dt, self.cfl) {
+            (Some(dt), _) => TimeStep::Fixed(dt),
+            (None, c) => TimeStep::Adaptive(c.unwrap_or(DEFAULT_CFL)),
+        }
+    }
+}
+
+/// One `[[water]]` body: a shape filled to `depth`, moving at `velocity`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WaterBody {
+    /// Axis-aligned rectangle.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rect: Option<RectKeys>,
+    /// Rotated rectangle.
+    #[serde(rename = "box", skip_serializing_if = "Option::is_none")]
+    pub rotated: Option<BoxKeys>,
+    /// Disc.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub circle: Option<CircleKeys>,
+    /// Simple polygon, vertices `[[x, y], …]`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub polygon: Option<Vec<[f64; 2]>>,
+    /// Still-water depth, m; positive.
+    pub depth: f64,
+    /// Initial velocity, m/s. Default `[0, 0]`.
+    #[serde(default)]
+    pub velocity: [f64; 2],
+}
+
+/// One `[[object]]`: a kinematic solid made of virtual particles (sect. 4.5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectSpec {
+    /// Axis-aligned rectangle.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rect: Option<RectKeys>,
+    /// Rotated rectangle.
+    #[serde(rename = "box", skip_serializing_if = "Option::is_none")]
+    pub rotated: Option<BoxKeys>,
+    /// Disc.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub circle: Option<CircleKeys>,
+    /// Convex polygon.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub polygon: Option<Vec<[f64; 2]>>,
+    /// Velocity of the centroid, m/s: the object moves kinematically. Default `[0, 0]`.
+    #[serde(default)]
+    pub velocity: [f64; 2],
+    /// Angular velocity about the centroid, rad/s. Default 0.
+    #[serde(default)]
+    pub angular_velocity: f64,
+    /// The water depth its virtual particles stand for: the height water sees where the
+    /// object is. Default twice the deepest water body (1 m in a scene without water).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<f64>,
+}
+
+/// `[output]`: the height field `swp simulate` writes.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSettings {
+    /// Cell size, m. Default: the particle spacing.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cell: Option<f64>,
+    /// Lower-left corner of the rastered region. Default: the domain's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min: Option<[f64; 2]>,
+    /// Upper-right corner of the rastered region. Default: the domain's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max: Option<[f64; 2]>,
+    /// `"sum"` or `"normalized"`. Default `"sum"`.
+    pub raster: RasterMode,
+}
+
+/// A whole scene file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// `[domain]`.
+    pub domain: Domain,
+    /// `[solver]`.
+    #[serde(default)]
+    pub solver: SolverSettings,
+    /// `[[water]]` bodies.
+    #[serde(default)]
+    pub water: Vec<WaterBody>,
+    /// `[[object]]` solids.
+    #[serde(default)]
+    pub object: Vec<ObjectSpec>,
+    /// `[output]`.
+    #[serde(default)]
+    pub output: OutputSettings,
+}
+
+impl Scene {
+    /// Parses and validates a scene from TOML text.
+    pub fn from_toml(text: &str) -> Result<Scene, SceneError> {
+        let scene: Scene = toml::from_str(text).map_err(|e| {
+            let (line, column) = e.span().map(|s| line_col(text, s.start)).unwrap_or((0, 0));
+            SceneError::Parse { line, column, message: e.message().trim().to_string() }
+        })?;
+        scene.validate()?;
+        Ok(scene)
+    }
+
+    /// The scene as TOML text that [`Scene::from_toml`] reads back to the same scene.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a scene always serialises")
+    }
+
+    /// Checks every value; the error names the first offending key.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        let d = &self.domain;
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if !finite(&d.min) || !finite(&d.max) {
+            return Err(invalid("domain", "min and max must be finite"));
+        }
+        if d.max[0] <= d.min[0] || d.max[1] <= d.min[1] {
+            return Err(invalid("domain.max", format!("{:?} must exceed domain.min {:?} on both axes", d.max, d.min)));
+        }
+        let s = &self.solver;
+        positive("solver.spacing", s.spacing)?;
+        if !(s.smoothing_ratio.is_finite() && s.smoothing_ratio > 1.0) {
+            return Err(invalid(
+                "solver.smoothing_ratio",
+                format!("must be greater than 1, got {}", s.smoothing_ratio),
+            ));
+        }
+        if s.smoothing_ratio > 8.0 {
+            return Err(invalid("solver.smoothing_ratio", format!("must be at most 8, got {}", s.smoothing_ratio)));
+        }
+        positive("solver.gravity", s.gravity)?;
+        non_negative("solver.viscosity", s.viscosity)?;
+        non_negative("solver.artificial_viscosity", s.artificial_viscosity)?;
+        positive("solver.max_dt", s.max_dt)?;
+        positive("solver.max_cfl", s.max_cfl)?;
+        match (s.cfl, s.dt) {
+            (Some(_), Some(_)) => {
+                return Err(invalid("solver.dt", "give either `cfl` (adaptive) or `dt` (fixed), not both"))
+            }
+            (Some(c), None) => positive("solver.cfl", c)?,
+            (None, Some(dt)) => positive("solver.dt", dt)?,
+            (None, None) => {}
+        }
+        if let Some(c) = s.cfl {
+            if c > s.max_cfl {
+                return Err(invalid("solver.cfl", format!("{c} exceeds solver.max_cfl = {}", s.max_cfl)));
+            }
+        }
+        let h = s.smoothing_length();
+        for (axis, b, lo, hi) in [("x", d.boundary_x, d.min[0], d.max[0]), ("y", d.boundary_y, d.min[1], d.max[1])] {
+            if b == Boundary::Periodic && hi - lo < 3.0 * h {
+                return Err(invalid(
+                    format!("domain.boundary_{axis}"),
+                    format!("a periodic axis must be at least 3 smoothing lengths ({}) long, got {}", 3.0 * h, hi - lo),
+                ));
+            }
+            if hi - lo < s.spacing {
+                return Err(invalid("solver.spacing", format!("{} is larger than the domain along {axis}", s.spacing)));
+            }
+        }
+        for (i, w) in self.water.iter().enumerate() {
+            let key = format!("water[{i}]");
+            let shape = shape_of(&key, w.rect.as_ref(), w.rotated.as_ref(), w.circle.as_ref(), w.polygon.as_ref())?;
+            self.inside_domain(&key, &shape)?;
+            positive(&format!("{key}.depth"), w.depth)?;
+            if !finite(&w.velocity) {
+                return Err(invalid(format!("{key}.velocity"), "must be finite"));
+            }
+        }
+        for (i, o) in self.object.iter().enumerate() {
+            let key = format!("object[{i}]");
+            let shape = shape_of(&key, o.rect.as_ref(), o.rotated.as_ref(), o.circle.as_ref(), o.polygon.as_ref())?;
+            if !shape.is_convex() {
+                return Err(invalid(format!("{key}.polygon"), "must be convex"));
+            }
+            self.inside_domain(&key, &shape)?;
+            if !finite(&o.velocity) || !o.angular_velocity.is_finite() {
+                return Err(invalid(format!("{key}.velocity"), "velocity and angular_velocity must be finite"));
+            }
+            if let Some(depth) = o.depth {
+                positive(&format!("{key}.depth"), depth)?;
+            }
+        }
+        if let Some(cell) = self.output.cell {
+            positive("output.cell", cell)?;
+        }
+        let (lo, hi) = self.output_region();
+        if !finite(&lo) || !finite(&hi) || hi[0] <= lo[0] || hi[1] <= lo[1] {
+            return Err(invalid("output.max", format!("{hi:?} must exceed output.min {lo:?} on both axes")));
+        }
+        let (cells_x, cells_y) = ((hi[0] - lo[0]) / self.output_cell(), (hi[1] - lo[1]) / self.output_cell());
+        if cells_x * cells_y > 1.0e8 {
+            return Err(invalid("output.cell", format!("gives {:.0} cells, more than 10^8", cells_x * cells_y)));
+        }
+        Ok(())
+    }
+
+    /// The output cell size in force.
+    pub fn output_cell(&self) -> f64 {
+        self.output.cell.unwrap_or(self.solver.spacing)
+    }
+
+    /// The rastered region in force, `(min, max)`.
+    pub fn output_region(&self) -> ([f64; 2], [f64; 2]) {
+        (self.output.min.unwrap_or(self.domain.min), self.output.max.unwrap_or(self.domain.max))
+    }
+
+    fn inside_domain(&self, key: &str, shape: &Shape) -> Result<(), SceneError> {
+        let (lo, hi) = shape.bbox();
+        let (dmin, dmax) = (self.domain.min, self.domain.max);
+        let slack = 1e-9 * (dmax[0] - dmin[0]).max(dmax[1] - dmin[1]);
+        if lo.x < dmin[0] - slack || lo.y < dmin[1] - slack || hi.x > dmax[0] + slack || hi.y > dmax[1] + slack {
+            return Err(invalid(
+                key,
+                format!(
+                    "extends outside the domain: its box [{:?}, {:?}] is not inside [{dmin:?}, {dmax:?}]",
+                    lo.to_array(),
+                    hi.to_array()
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn shape_of(
+    key: &str,
+    rect: Option<&RectKeys>,
+    rotated: Option<&BoxKeys>,
+    circle: Option<&CircleKeys>,
+    polygon: Option<&Vec<[f64; 2]>>,
+) -> Result<Shape, SceneError> {
+    Shape::from_keys(rect, rotated, circle, polygon).map_err(|(sub, reason)| {
+        let key = if sub.is_empty() { key.to_string() } else { format!("{key}.{sub}") };
+        invalid(key, reason)
+    })
+}
+
+fn positive(key: &str, v: f64) -> Result<(), SceneError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, format!("must be positive and finite, got {v}")))
+    }
+}
+
+fn non_negative(key: &str, v: f64) -> Result<(), SceneError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, format!("must be zero or positive and finite, got {v}")))
+    }
+}
+
+/// 1-based line and column of a byte offset.
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MINIMAL: &str = "[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n";
+
+    fn err(text: &str) -> SceneError {
+        Scene::from_toml(text).unwrap_err()
+    }
+
+    #[test]
+    fn the_issue_example_parses() {
+        let text = r#"
+[domain]
+min = [0.0, 0.0]
+max = [10.0, 0.5]
+boundary_x = "wall"
+boundary_y = "periodic"
+[solver]
+spacing = 0.02
+smoothing_ratio = 2.0
+gravity = 9.81
+viscosity = 0.0
+kernel = "paper"
+integrator = "symplectic-euler"
+cfl = 0.25
+[[water]]
+rect = { min = [0.0, 0.0], max = [5.0, 0.5] }
+depth = 1.0
+velocity = [0.0, 0.0]
+[[object]]
+circle = { center = [7.0, 0.25], radius = 0.1 }
+velocity = [1.0, 0.0]
+[output]
+cell = 0.02
+"#;
+        let s = Scene::from_toml(text).unwrap();
+        assert_eq!(s.solver.kernel, KernelChoice::Paper);
+        assert_eq!(s.domain.boundary_y, Boundary::Periodic);
+        assert_eq!(s.object.len(), 1);
+        assert_eq!(Scene::from_toml(&s.to_toml()).unwrap(), s);
+    }
+
+    #[test]
+    fn unknown_keys_are_named_with_their_line() {
+        match err(&format!("{MINIMAL}[solver]\nspacin = 0.1\n")) {
+            SceneError::Parse { line, message, .. } => {
+                assert_eq!(line, 5);
+                assert!(message.contains("spacin"), "{message}");
+            }
+            e => panic!("{e}"),
+        }
+    }
+
+    #[test]
+    fn bad_values_name_their_key() {
+        let cases = [
+            ("[solver]\nspacing = -0.1\n", "solver.spacing"),
+            ("[solver]\nspacing = nan\n", "solver.spacing"),
+            ("[solver]\nsmoothing_ratio = 1.0\n", "solver.smoothing_ratio"),
+            ("[solver]\ncfl = 0.2\ndt = 0.001\n", "solver.dt"),
+            ("[[water]]\nrect = { min = [0.0, 0.0], max = [0.5, 0.5] }\ndepth = -1.0\n", "water[0].depth"),
+            ("[[water]]\nrect = { min = [0.0, 0.0], max = [0.5, 0.5] }\ndepth = nan\n", "water[0].depth"),
+            ("[[water]]\nrect = { min = [0.5, 0.0], max = [1.5, 0.5] }\ndepth = 1.0\n", "water[0]"),
+            ("[[water]]\ndepth = 1.0\n", "water[0]"),
+            ("[[object]]\ncircle = { center = [0.95, 0.5], radius = 0.1 }\n", "object[0]"),
+            ("[[object]]\npolygon = [[0,0],[0.5,0],[0.5,0.5],[0.25,0.1],[0,0.5]]\n", "object[0].polygon"),
+            ("[output]\ncell = 0.0\n", "output.cell"),
+        ];
+        for (tail, key) in cases {
+            match err(&format!("{MINIMAL}{tail}")) {
+                SceneError::Invalid { key: k, .. } => assert_eq!(k, key, "{tail}"),
+                e => panic!("{tail}: {e}"),
+            }
+        }
+    }
+
+    #[test]
+    fn short_periodic_axes_are_refused() {
+        let text =
+            "[domain]\nmin = [0.0, 0.0]\nmax = [0.1, 1.0]\nboundary_x = \"periodic\"\n[solver]\nspacing = 0.02\n";
+        assert!(matches!(err(text), SceneError::Invalid { key, .. } if key == "domain.boundary_x"));
+    }
+}

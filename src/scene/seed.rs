@@ -1,0 +1,188 @@
+//! Seeding: water bodies become particles on the domain lattice with calibrated volumes,
+//! objects become sets of virtual particles.
+
+use glam::{DVec2, Vec2};
+
+use super::{invalid, Scene, SceneError, Shape};
+use crate::sph::{kernel_sum, KernelSet, Lattice, Particles};
+
+/// A scene's initial particles.
+#[derive(Debug, Clone)]
+pub struct Seeding {
+    /// Water particles, positions relative to the domain minimum, in body order.
+    pub particles: Particles,
+    /// The lattice they were seeded on.
+    pub lattice: Lattice,
+    /// Objects with their virtual particles.
+    pub objects: Vec<ObjectSeed>,
+}
+
+/// An object ready for the solver: virtual particles in its own frame plus its initial motion.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectSeed {
+    /// World position of the centroid, m.
+    pub position: DVec2,
+    /// Orientation, radians (the shape as given has angle 0).
+    pub angle: f64,
+    /// Velocity of the centroid, m/s.
+    pub velocity: DVec2,
+    /// Angular velocity, rad/s.
+    pub angular_velocity: f64,
+    /// Virtual particle positions relative to the centroid at angle 0, m.
+    pub points: Vec<Vec2>,
+    /// Volume of each virtual particle, m³: a lattice of them reads `depth`.
+    pub volume: f32,
+    /// The water depth the object stands for, m.
+    pub depth: f32,
+    /// The shape, in world coordinates at angle 0.
+    pub shape: Shape,
+}
+
+impl Scene {
+    /// The kernels this scene's solver uses.
+    pub fn kernels(&self) -> KernelSet {
+        KernelSet::new(self.solver.kernel, self.solver.smoothing_length() as f32)
+    }
+
+    /// The seeding lattice over the domain.
+    pub fn lattice(&self) -> Lattice {
+        Lattice::for_domain(self.extent(), self.solver.spacing)
+    }
+
+    /// Domain extent, m.
+    pub fn extent(&self) -> DVec2 {
+        DVec2::from(self.domain.max) - DVec2::from(self.domain.min)
+    }
+
+    /// Volume a particle of a still body of `depth` gets on `lattice` (see [`kernel_sum`]).
+    pub fn particle_volume(&self, depth: f64, lattice: &Lattice) -> f32 {
+        (depth / kernel_sum(&self.kernels(), lattice.step)) as f32
+    }
+
+    /// Seeds water and objects. Validates first; refuses scenes over `solver.max_particles`
+    /// before allocating anything for them.
+    pub fn seed(&self) -> Result<Seeding, SceneError> {
+        self.validate()?;
+        let lattice = self.lattice();
+        let origin = DVec2::from(self.domain.min);
+        let limit = self.solver.max_particles;
+        let shapes: Vec<Shape> = self.water.iter().map(|w| water_shape(w).expect("validated")).collect();
+
+        // Upper bound from the bounding boxes: refuses absurd scenes without walking them.
+        let cell_area = lattice.step.x * lattice.step.y;
+        let bound: f64 = shapes
+            .iter()
+            .map(|s| {
+                let (lo, hi) = s.bbox();
+                (hi - lo + lattice.step).element_product() / cell_area
+            })
+            .sum();
+        if bound > 4.0 * limit as f64 {
+            return Err(SceneError::TooManyParticles { count: bound as u64, limit });
+        }
+
+        let mut particles = Particles::default();
+        for (k, (body, shape)) in self.water.iter().zip(&shapes).enumerate() {
+            let vol = self.particle_volume(body.depth, &lattice);
+            let vel = DVec2::from(body.velocity).as_vec2();
+            let (lo, hi) = shape.bbox();
+            let [rx, ry] = lattice.index_box(lo - origin, hi - origin);
+            for j in ry {
+                for i in rx.clone() {
+                    let local = lattice.site(i, j);
+                    let world = local + origin;
+                    // A site inside several bodies belongs to the first that lists it.
+                    if !shape.contains(world) || shapes[..k].iter().any(|s| s.contains(world)) {
+                        continue;
+                    }
+                    if particles.len() as u64 >= limit {
+                        return Err(SceneError::TooManyParticles {
+                            count: bound.max(limit as f64 + 1.0) as u64,
+                            limit,
+                        });
+                    }
+                    let id = particles.len() as u32;
+                    particles.push(local.as_vec2(), vel, vol, id);
+                }
+            }
+        }
+
+        let deepest = self.water.iter().map(|w| w.depth).fold(0.0, f64::max);
+        let objects = self
+            .object
+            .iter()
+            .enumerate()
+            .map(|(i, o)| {
+                let shape =
+                    Shape::from_keys(o.rect.as_ref(), o.rotated.as_ref(), o.circle.as_ref(), o.polygon.as_ref())
+                        .expect("validated");
+                let depth = o.depth.unwrap_or(if deepest > 0.0 { 2.0 * deepest } else { 1.0 });
+                let seed = object_seed(self, shape, depth, o.velocity.into(), o.angular_velocity);
+                if seed.points.is_empty() {
+                    return Err(invalid(
+                        format!("object[{i}]"),
+                        "is smaller than the particle spacing: it holds no virtual particle",
+                    ));
+                }
+                Ok(seed)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Seeding { particles, lattice, objects })
+    }
+}
+
+fn water_shape(w: &super::WaterBody) -> Result<Shape, (&'static str, String)> {
+    Shape::from_keys(w.rect.as_ref(), w.rotated.as_ref(), w.circle.as_ref(), w.polygon.as_ref())
+}
+
+/// Virtual particles on a square lattice of the scene's spacing, centred on the centroid.
+pub fn object_seed(scene: &Scene, shape: Shape, depth: f64, velocity: DVec2, angular_velocity: f64) -> ObjectSeed {
+    let s = scene.solver.spacing;
+    let c = shape.centroid();
+    let (lo, hi) = shape.bbox();
+    let (i0, i1) = (((lo.x - c.x) / s).floor() as i64, ((hi.x - c.x) / s).ceil() as i64);
+    let (j0, j1) = (((lo.y - c.y) / s).floor() as i64, ((hi.y - c.y) / s).ceil() as i64);
+    let mut points = Vec::new();
+    for j in j0..=j1 {
+        for i in i0..=i1 {
+            let d = DVec2::new(i as f64 * s, j as f64 * s);
+            if shape.contains(c + d) {
+                points.push(d.as_vec2());
+            }
+        }
+    }
+    let volume = (depth / kernel_sum(&scene.kernels(), DVec2::splat(s))) as f32;
+    ObjectSeed { position: c, angle: 0.0, velocity, angular_velocity, points, volume, depth: depth as f32, shape }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overlapping_bodies_seed_each_site_once_and_limits_hold() {
+        let text = r#"
+[domain]
+min = [0.0, 0.0]
+max = [1.0, 1.0]
+[solver]
+spacing = 0.1
+[[water]]
+rect = { min = [0.0, 0.0], max = [1.0, 1.0] }
+depth = 0.5
+[[water]]
+circle = { center = [0.5, 0.5], radius = 0.3 }
+depth = 2.0
+"#;
+        let s = Scene::from_toml(text).unwrap();
+        let seed = s.seed().unwrap();
+        assert_eq!(seed.particles.len(), 100);
+        let mut tight = s.clone();
+        tight.solver.max_particles = 99;
+        assert!(matches!(tight.seed(), Err(SceneError::TooManyParticles { limit: 99, .. })));
+        let mut huge = s;
+        huge.solver.spacing = 1e-5;
+        huge.output.cell = Some(0.1);
+        assert!(matches!(huge.seed(), Err(SceneError::TooManyParticles { .. })));
+    }
+}

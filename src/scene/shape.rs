@@ -1,0 +1,234 @@
+//! Shapes of water bodies and objects: what the scene keys `rect`, `box`, `circle` and
+//! `polygon` describe, in world coordinates.
+
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+
+/// `rect = { min = [x, y], max = [x, y] }`: an axis-aligned rectangle.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RectKeys {
+    /// Lower-left corner, m.
+    pub min: [f64; 2],
+    /// Upper-right corner, m.
+    pub max: [f64; 2],
+}
+
+/// `box = { center = [x, y], size = [w, h], angle = 0.3 }`: a rectangle rotated by `angle`
+/// radians (counter-clockwise) about its centre.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxKeys {
+    /// Centre, m.
+    pub center: [f64; 2],
+    /// Full width and height before rotation, m.
+    pub size: [f64; 2],
+    /// Rotation, radians counter-clockwise.
+    #[serde(default)]
+    pub angle: f64,
+}
+
+/// `circle = { center = [x, y], radius = r }`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CircleKeys {
+    /// Centre, m.
+    pub center: [f64; 2],
+    /// Radius, m.
+    pub radius: f64,
+}
+
+/// A validated shape.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Shape {
+    /// Axis-aligned rectangle `[min, max]`.
+    Rect {
+        /// Lower-left corner.
+        min: DVec2,
+        /// Upper-right corner.
+        max: DVec2,
+    },
+    /// Disc.
+    Circle {
+        /// Centre.
+        center: DVec2,
+        /// Radius.
+        radius: f64,
+    },
+    /// Simple polygon (convex where an object needs it), counter-clockwise.
+    Polygon(Vec<DVec2>),
+}
+
+/// Why a shape is not acceptable; the caller adds the key.
+pub type ShapeProblem = String;
+
+impl Shape {
+    /// Builds the one shape given among the four optional keys.
+    pub fn from_keys(
+        rect: Option<&RectKeys>,
+        rotated: Option<&BoxKeys>,
+        circle: Option<&CircleKeys>,
+        polygon: Option<&Vec<[f64; 2]>>,
+    ) -> Result<Shape, (&'static str, ShapeProblem)> {
+        let given = rect.is_some() as u8 + rotated.is_some() as u8 + circle.is_some() as u8 + polygon.is_some() as u8;
+        if given != 1 {
+            return Err(("", format!("give exactly one of `rect`, `box`, `circle`, `polygon` (got {given})")));
+        }
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if let Some(r) = rect {
+            if !finite(&r.min) || !finite(&r.max) {
+                return Err(("rect", "coordinates must be finite".into()));
+            }
+            if r.max[0] <= r.min[0] || r.max[1] <= r.min[1] {
+                return Err(("rect", format!("max {:?} must exceed min {:?} on both axes", r.max, r.min)));
+            }
+            return Ok(Shape::Rect { min: r.min.into(), max: r.max.into() });
+        }
+        if let Some(b) = rotated {
+            if !finite(&b.center) || !finite(&b.size) || !b.angle.is_finite() {
+                return Err(("box", "center, size and angle must be finite".into()));
+            }
+            if b.size[0] <= 0.0 || b.size[1] <= 0.0 {
+                return Err(("box.size", format!("must be positive, got {:?}", b.size)));
+            }
+            let c = DVec2::from(b.center);
+            let half = DVec2::from(b.size) * 0.5;
+            let rot = DVec2::from_angle(b.angle);
+            let corners = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+                .map(|(sx, sy)| c + rot.rotate(DVec2::new(sx * half.x, sy * half.y)));
+            return Ok(Shape::Polygon(corners.to_vec()));
+        }
+        if let Some(c) = circle {
+            if !finite(&c.center) || !c.radius.is_finite() || c.radius <= 0.0 {
+                return Err(("circle", format!("needs a finite centre and a positive radius, got {c:?}")));
+            }
+            return Ok(Shape::Circle { center: c.center.into(), radius: c.radius });
+        }
+        let pts = polygon.expect("one shape key is present");
+        if pts.len() < 3 {
+            return Err(("polygon", format!("needs at least 3 vertices, got {}", pts.len())));
+        }
+        if !pts.iter().all(|p| finite(p)) {
+            return Err(("polygon", "vertices must be finite".into()));
+        }
+        let mut v: Vec<DVec2> = pts.iter().map(|&p| p.into()).collect();
+        let area = signed_area(&v);
+        if area.abs() <= f64::EPSILON * bbox_of(&v).1.length_squared().max(1e-300) {
+            return Err(("polygon", "has zero area".into()));
+        }
+        if area < 0.0 {
+            v.reverse();
+        }
+        Ok(Shape::Polygon(v))
+    }
+
+    /// Whether `p` is inside (boundary included for rectangles and discs).
+    pub fn contains(&self, p: DVec2) -> bool {
+        match self {
+            Shape::Rect { min, max } => p.x >= min.x && p.x <= max.x && p.y >= min.y && p.y <= max.y,
+            Shape::Circle { center, radius } => (p - *center).length_squared() <= radius * radius,
+            Shape::Polygon(v) => polygon_contains(v, p),
+        }
+    }
+
+    /// Bounding box `(min, max)`.
+    pub fn bbox(&self) -> (DVec2, DVec2) {
+        match self {
+            Shape::Rect { min, max } => (*min, *max),
+            Shape::Circle { center, radius } => (*center - *radius, *center + *radius),
+            Shape::Polygon(v) => bbox_of(v),
+        }
+    }
+
+    /// Area centroid: the reference point an object's pose moves.
+    pub fn centroid(&self) -> DVec2 {
+        match self {
+            Shape::Rect { min, max } => (*min + *max) * 0.5,
+            Shape::Circle { center, .. } => *center,
+            Shape::Polygon(v) => {
+                let a = signed_area(v);
+                let mut c = DVec2::ZERO;
+                for (p, q) in v.iter().zip(v.iter().cycle().skip(1)) {
+                    c += (*p + *q) * p.perp_dot(*q);
+                }
+                c / (6.0 * a)
+            }
+        }
+    }
+
+    /// Whether the shape is convex (rectangles, discs and rotated boxes always are).
+    pub fn is_convex(&self) -> bool {
+        match self {
+            Shape::Polygon(v) => {
+                let n = v.len();
+                (0..n).all(|i| {
+                    let (a, b, c) = (v[i], v[(i + 1) % n], v[(i + 2) % n]);
+                    (b - a).perp_dot(c - b) >= 0.0
+                })
+            }
+            _ => true,
+        }
+    }
+}
+
+fn signed_area(v: &[DVec2]) -> f64 {
+    v.iter().zip(v.iter().cycle().skip(1)).map(|(p, q)| p.perp_dot(*q)).sum::<f64>() * 0.5
+}
+
+fn bbox_of(v: &[DVec2]) -> (DVec2, DVec2) {
+    v.iter()
+        .fold((DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)), |(lo, hi), p| (lo.min(*p), hi.max(*p)))
+}
+
+/// Even-odd rule by ray casting: works for any simple polygon.
+fn polygon_contains(v: &[DVec2], p: DVec2) -> bool {
+    let mut inside = false;
+    for (a, b) in v.iter().zip(v.iter().cycle().skip(1)) {
+        if (a.y > p.y) != (b.y > p.y) {
+            let x = a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x);
+            if p.x < x {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rotated_box_contains_its_centre_and_not_its_unrotated_corner() {
+        let b = BoxKeys { center: [1.0, 1.0], size: [2.0, 0.2], angle: std::f64::consts::FRAC_PI_2 };
+        let s = Shape::from_keys(None, Some(&b), None, None).unwrap();
+        assert!(s.contains(DVec2::new(1.0, 1.0)));
+        assert!(s.contains(DVec2::new(1.0, 1.9)));
+        assert!(!s.contains(DVec2::new(1.9, 1.0)));
+        assert!(s.is_convex());
+        assert!((s.centroid() - DVec2::new(1.0, 1.0)).length() < 1e-12);
+    }
+
+    #[test]
+    fn clockwise_polygons_are_reoriented_and_concave_ones_detected() {
+        let cw = vec![[0.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, 0.0]];
+        let s = Shape::from_keys(None, None, None, Some(&cw)).unwrap();
+        assert!(s.is_convex());
+        let l = vec![[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 1.0], [1.0, 2.0], [0.0, 2.0]];
+        let s = Shape::from_keys(None, None, None, Some(&l)).unwrap();
+        assert!(!s.is_convex());
+        assert!(s.contains(DVec2::new(0.5, 1.5)) && !s.contains(DVec2::new(1.5, 1.5)));
+    }
+
+    #[test]
+    fn shape_keys_are_exclusive_and_checked() {
+        let r = RectKeys { min: [0.0, 0.0], max: [1.0, 1.0] };
+        let c = CircleKeys { center: [0.0, 0.0], radius: 1.0 };
+        assert!(Shape::from_keys(Some(&r), None, Some(&c), None).is_err());
+        assert!(Shape::from_keys(None, None, None, None).is_err());
+        let bad = RectKeys { min: [0.0, 0.0], max: [f64::NAN, 1.0] };
+        assert_eq!(Shape::from_keys(Some(&bad), None, None, None).unwrap_err().0, "rect");
+        let line = vec![[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]];
+        assert!(Shape::from_keys(None, None, None, Some(&line)).is_err());
+    }
+}

@@ -1,0 +1,397 @@
+//! The reference CPU backend: every pass a parallel gather (rayon) over particles in cell
+//! order, bit-identical at any thread count.
+
+mod forces;
+mod height;
+mod integrate;
+
+use std::time::Instant;
+
+use glam::{DVec2, Vec2};
+
+use self::forces::{PressureParams, Sources};
+use self::integrate::Signal;
+use super::objects::Object;
+use super::{
+    BackendInfo, Diagnostics, Effects, ObjectMotion, Params, ParticleRecord, Pass, Solver, SolverError, StepError,
+    StepStats,
+};
+use crate::field::{raster, HeightField, RasterSpec};
+use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding, TimeStep};
+use crate::sph::grid::permute;
+use crate::sph::{CellSort, GridGeometry, Neighbourhood, ParticleScratch, Particles, Walls};
+
+/// Virtual particles of all objects, sorted by cell like the water.
+#[derive(Debug, Default, Clone)]
+struct Virtual {
+    pos: Vec<Vec2>,
+    vel: Vec<Vec2>,
+    vol: Vec<f32>,
+    depth: Vec<f32>,
+    sort: CellSort,
+    scratch_vec2: Vec<Vec2>,
+    scratch_f32: Vec<f32>,
+}
+
+impl Virtual {
+    /// The counting sort of the water, applied to virtual particles; those outside the domain
+    /// go to the dead cell and are dropped.
+    fn sort_by_cell(&mut self, geo: &GridGeometry) {
+        let dead = geo.cell_count() as u32;
+        self.sort.cell_of.clear();
+        self.sort.cell_of.extend(self.pos.iter().map(|&x| {
+            if (0.0..=geo.size.x).contains(&x.x) && (0.0..=geo.size.y).contains(&x.y) {
+                geo.cell_of(x)
+            } else {
+                dead
+            }
+        }));
+        self.sort.count(geo.cell_count());
+        self.sort.scan();
+        self.sort.scatter();
+        let (perm, live) = (&self.sort.perm, self.sort.live());
+        permute(&mut self.pos, &mut self.scratch_vec2, perm);
+        permute(&mut self.vel, &mut self.scratch_vec2, perm);
+        permute(&mut self.vol, &mut self.scratch_f32, perm);
+        permute(&mut self.depth, &mut self.scratch_f32, perm);
+        self.pos.truncate(live);
+        self.vel.truncate(live);
+        self.vol.truncate(live);
+        self.depth.truncate(live);
+    }
+}
+
+/// Shallow Water Particles on the CPU.
+#[derive(Debug, Clone)]
+pub struct CpuSolver {
+    params: Params,
+    effects: Effects,
+    plan: Vec<Pass>,
+    geo: GridGeometry,
+    walls: Walls,
+    sort: CellSort,
+    p: Particles,
+    scratch: ParticleScratch,
+    objects: Vec<Object>,
+    virt: Virtual,
+    stats: StepStats,
+    time: f64,
+    outflow: f64,
+    signal: Signal,
+}
+
+impl CpuSolver {
+    /// Validates and seeds `scene`, then computes heights and forces for the first step.
+    pub fn new(scene: &Scene) -> Result<CpuSolver, SceneError> {
+        let seeding = scene.seed()?;
+        Ok(CpuSolver::from_seeding(scene, seeding))
+    }
+
+    /// A solver for `scene` starting from `seeding` (which callers may have edited, e.g. to
+    /// give particles a velocity field).
+    pub fn from_seeding(scene: &Scene, seeding: Seeding) -> CpuSolver {
+        let params = Params::of(scene);
+        let effects = Effects::of(scene);
+        let h = params.kernels.h;
+        let geo = GridGeometry::new(params.size, h, params.wrap());
+        let walls = Walls {
+            x: params.boundary[0] == Boundary::Wall,
+            y: params.boundary[1] == Boundary::Wall,
+            size: params.size,
+            reach: h,
+        };
+        let mut s = CpuSolver {
+            plan: effects.plan(params.integrator),
+            params,
+            effects,
+            geo,
+            walls,
+            sort: CellSort::default(),
+            p: seeding.particles,
+            scratch: ParticleScratch::default(),
+            objects: seeding.objects.into_iter().map(Object::new).collect(),
+            virt: Virtual::default(),
+            stats: StepStats::default(),
+            time: 0.0,
+            outflow: 0.0,
+            signal: Signal::default(),
+        };
+        // Heights, forces and the signal speed of the initial state, so the first step has
+        // the forces symplectic Euler integrates with.
+        for pass in s.plan.clone() {
+            if !matches!(pass, Pass::Integrate | Pass::Kick) {
+                s.run(pass, 0.0);
+            }
+        }
+        s
+    }
+
+    /// The step's passes, in order.
+    pub fn plan(&self) -> &[Pass] {
+        &self.plan
+    }
+
+    /// Raw particle state in cell order (positions relative to the domain minimum).
+    pub fn state(&self) -> &Particles {
+        &self.p
+    }
+
+    /// `max(dt·(|u| + √(gh))/H, dt·√(|a|/H))`: the CFL number a step of `dt` amounts to.
+    fn stability_number(&self, dt: f64) -> f64 {
+        let h = self.params.kernels.h as f64;
+        let speed = (self.signal.speed as f64).max(self.object_speed());
+        (dt * speed / h).max(dt * (self.signal.accel as f64 / h).sqrt())
+    }
+
+    fn object_speed(&self) -> f64 {
+        self.objects.iter().map(Object::max_point_speed).fold(0.0, f64::max)
+    }
+
+    /// The step to take now, at most `max_dt`.
+    fn choose_dt(&self, max_dt: f64) -> Result<f64, StepError> {
+        match self.params.time_step {
+            TimeStep::Adaptive(cfl) => {
+                let unit = self.stability_number(1.0);
+                let dt = if unit > 0.0 { cfl / unit } else { f64::INFINITY };
+                Ok(dt.min(self.params.max_dt).min(max_dt))
+            }
+            TimeStep::Fixed(fixed) => {
+                let dt = fixed.min(max_dt);
+                let number = self.stability_number(dt);
+                if number > self.params.max_cfl {
+                    return Err(StepError::Unstable { time: self.time, dt, number, max_cfl: self.params.max_cfl });
+                }
+                Ok(dt)
+            }
+        }
+    }
+
+    /// Runs one pass and records its time.
+    fn run(&mut self, pass: Pass, dt: f64) {
+        let started = Instant::now();
+        let prm = self.params;
+        let k = prm.kernels;
+        let pressure = PressureParams { k, g: prm.gravity, alpha: prm.alpha };
+        let av = self.effects.artificial_viscosity;
+        match pass {
+            Pass::Integrate => {
+                let kick = if prm.integrator == Integrator::Leapfrog { 0.5 * dt } else { dt };
+                integrate::integrate(
+                    &mut self.p.pos,
+                    &mut self.p.vel,
+                    &self.p.acc,
+                    kick as f32,
+                    dt as f32,
+                    prm.size,
+                    prm.boundary,
+                );
+            }
+            Pass::ObjectMove => self.place_objects(dt),
+            Pass::GridCount => {
+                let geo = &self.geo;
+                let dead = geo.cell_count() as u32;
+                let open = prm.boundary.map(|b| b == Boundary::Open);
+                self.sort.cell_of.clear();
+                self.sort.cell_of.extend(self.p.pos.iter().map(|&x| {
+                    let outside = |a: usize| open[a] && !(0.0..geo.size[a]).contains(&x[a]);
+                    if outside(0) || outside(1) {
+                        dead
+                    } else {
+                        geo.cell_of(x)
+                    }
+                }));
+                self.sort.count(geo.cell_count());
+            }
+            Pass::GridScan => self.sort.scan(),
+            Pass::GridScatter => {
+                self.sort.scatter();
+                let live = self.sort.live();
+                self.outflow += self.sort.perm[live..].iter().map(|&i| self.p.vol[i as usize] as f64).sum::<f64>();
+                self.p.permute(&self.sort.perm, live, &mut self.scratch);
+            }
+            Pass::Height => {
+                let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
+                height::height(&n, &self.p.vol, &k, &mut self.p.h);
+            }
+            Pass::WallHeight => {
+                let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
+                height::wall_height(&n, &self.p.vol, &k, &self.walls, &mut self.p.h);
+            }
+            Pass::Pressure => {
+                let (w, acc) = self.water();
+                if av {
+                    forces::pressure::<true>(&w, &pressure, acc);
+                } else {
+                    forces::pressure::<false>(&w, &pressure, acc);
+                }
+            }
+            Pass::WallPressure => {
+                let walls = self.walls;
+                let (w, acc) = self.water();
+                if av {
+                    forces::wall_pressure::<true>(&w, &walls, &pressure, acc);
+                } else {
+                    forces::wall_pressure::<false>(&w, &walls, &pressure, acc);
+                }
+            }
+            Pass::Viscosity => {
+                let (w, acc) = self.water();
+                forces::viscosity(&w, &k, prm.viscosity, acc);
+            }
+            Pass::ObjectGrid => self.virt.sort_by_cell(&self.geo),
+            Pass::ObjectForce => {
+                let v = &self.virt;
+                let virt = Sources {
+                    n: Neighbourhood { geo: &self.geo, start: &v.sort.start, pos: &v.pos },
+                    vel: &v.vel,
+                    h: &v.depth,
+                    vol: &v.vol,
+                };
+                let water = Sources {
+                    n: Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos },
+                    vel: &self.p.vel,
+                    h: &self.p.h,
+                    vol: &self.p.vol,
+                };
+                if av {
+                    forces::object_force::<true>(&water, &virt, &pressure, &mut self.p.acc);
+                } else {
+                    forces::object_force::<false>(&water, &virt, &pressure, &mut self.p.acc);
+                }
+            }
+            Pass::Kick => integrate::kick(&mut self.p.vel, &self.p.acc, (0.5 * dt) as f32),
+            Pass::TimeStep => self.signal = integrate::signal(&self.p.vel, &self.p.acc, &self.p.h, prm.gravity),
+            Pass::Raster => unreachable!("the raster is not a step pass"),
+        }
+        self.stats.record(pass, started.elapsed());
+    }
+
+    /// The water as a force source, and its accelerations to write.
+    fn water(&mut self) -> (Sources<'_>, &mut [Vec2]) {
+        let p = &mut self.p;
+        let w = Sources {
+            n: Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &p.pos },
+            vel: &p.vel,
+            h: &p.h,
+            vol: &p.vol,
+        };
+        (w, &mut p.acc)
+    }
+
+    /// Advances kinematic objects by `dt` and lays out their virtual particles (unsorted).
+    fn place_objects(&mut self, dt: f64) {
+        let origin = self.params.origin;
+        let v = &mut self.virt;
+        v.pos.clear();
+        v.vel.clear();
+        v.vol.clear();
+        v.depth.clear();
+        for o in &mut self.objects {
+            o.advance(dt);
+            o.for_each_point(origin, |x, u| {
+                v.pos.push(x);
+                v.vel.push(u);
+                v.vol.push(o.seed.volume);
+                v.depth.push(o.seed.depth);
+            });
+        }
+    }
+}
+
+impl Solver for CpuSolver {
+    fn backend(&self) -> BackendInfo {
+        BackendInfo { backend: "cpu", adapter: format!("{} threads", rayon::current_num_threads()) }
+    }
+
+    fn time(&self) -> f64 {
+        self.time
+    }
+
+    fn step(&mut self, max_dt: f64) -> Result<f64, StepError> {
+        let dt = self.choose_dt(max_dt)?;
+        if dt.is_nan() || dt <= 0.0 {
+            return Ok(0.0);
+        }
+        for i in 0..self.plan.len() {
+            self.run(self.plan[i], dt);
+        }
+        self.time += dt;
+        self.stats.record_step(dt);
+        if !self.signal.finite {
+            return Err(StepError::NonFinite { quantity: "velocity, acceleration or height", step: self.stats.steps });
+        }
+        Ok(dt)
+    }
+
+    fn particles(&self) -> Vec<ParticleRecord> {
+        let o = self.params.origin;
+        let mut out: Vec<(u32, ParticleRecord)> = (0..self.p.len())
+            .map(|i| {
+                let (x, u) = (self.p.pos[i], self.p.vel[i]);
+                let world = o + x.as_dvec2();
+                (self.p.id[i], [world.x as f32, world.y as f32, self.p.h[i], u.x, u.y])
+            })
+            .collect();
+        out.sort_unstable_by_key(|r| r.0);
+        out.into_iter().map(|r| r.1).collect()
+    }
+
+    fn raster(&mut self, spec: &RasterSpec) -> HeightField {
+        let started = Instant::now();
+        let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
+        let field =
+            raster::raster(&n, &self.p.vol, &self.p.h, &self.params.kernels, &self.walls, self.params.origin, spec);
+        self.stats.record(Pass::Raster, started.elapsed());
+        field
+    }
+
+    fn diagnostics(&self) -> Diagnostics {
+        let g = self.params.gravity as f64;
+        let (mut volume, mut momentum, mut kinetic, mut potential, mut max_speed) =
+            (0.0, DVec2::ZERO, 0.0, 0.0, 0.0f64);
+        for i in 0..self.p.len() {
+            let (v, u, h) = (self.p.vol[i] as f64, self.p.vel[i].as_dvec2(), self.p.h[i] as f64);
+            volume += v;
+            momentum += v * u;
+            kinetic += 0.5 * v * u.length_squared();
+            potential += 0.5 * g * v * h;
+            max_speed = max_speed.max(u.length());
+        }
+        Diagnostics {
+            particles: self.p.len(),
+            volume,
+            outflow_volume: self.outflow,
+            momentum: momentum.to_array(),
+            kinetic_energy: kinetic,
+            potential_energy: potential,
+            max_speed,
+        }
+    }
+
+    fn stats(&self) -> &StepStats {
+        &self.stats
+    }
+
+    fn effects(&self) -> Effects {
+        self.effects
+    }
+
+    fn object_count(&self) -> usize {
+        self.objects.len()
+    }
+
+    fn object_motion(&self, index: usize) -> Result<ObjectMotion, SolverError> {
+        let count = self.objects.len();
+        self.objects.get(index).map(|o| o.motion).ok_or(SolverError::UnknownObject { index, count })
+    }
+
+    fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError> {
+        if !motion.is_finite() {
+            return Err(SolverError::BadMotion(motion));
+        }
+        let count = self.objects.len();
+        let o = self.objects.get_mut(index).ok_or(SolverError::UnknownObject { index, count })?;
+        o.motion = motion;
+        Ok(())
+    }
+}

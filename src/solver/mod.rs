@@ -1,0 +1,265 @@
+//! The [`Solver`] trait every backend implements, the effects that assemble a step, and the
+//! types solvers report with.
+
+pub mod cpu;
+pub mod objects;
+mod stats;
+
+pub use cpu::CpuSolver;
+pub use stats::{Pass, PassStat, StepStats};
+
+use glam::{DVec2, Vec2};
+use serde::Serialize;
+
+use crate::field::{HeightField, RasterSpec};
+use crate::scene::{Boundary, Integrator, Scene, SceneError, TimeStep};
+use crate::sph::{AxisWrap, KernelSet};
+
+/// Why a step was not taken or went wrong.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StepError {
+    /// The fixed time step is too large for the current state; the state is unchanged.
+    #[error(
+        "step refused at t = {time:.4} s: dt = {dt:.3e} s amounts to a stability number of {number:.3}, \
+         above solver.max_cfl = {max_cfl}; use a smaller solver.dt or an adaptive solver.cfl"
+    )]
+    Unstable {
+        /// Simulated time, s.
+        time: f64,
+        /// The step that was refused, s.
+        dt: f64,
+        /// `max(dt·(|u| + √(gh))/H, dt·√(|a|/H))`.
+        number: f64,
+        /// The limit in force.
+        max_cfl: f64,
+    },
+    /// A value became NaN or infinite.
+    #[error("non-finite {quantity} at step {step}: the simulation diverged")]
+    NonFinite {
+        /// What was not finite.
+        quantity: &'static str,
+        /// Step count when it was found.
+        step: u64,
+    },
+}
+
+/// Errors of calls that change a solver between steps.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolverError {
+    /// The scene is not acceptable.
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    /// No object with this index.
+    #[error("no object {index}: the scene has {count}")]
+    UnknownObject {
+        /// Index asked for.
+        index: usize,
+        /// Objects the solver has.
+        count: usize,
+    },
+    /// A pose or velocity that is not finite.
+    #[error("object motion must be finite, got {0:?}")]
+    BadMotion(ObjectMotion),
+}
+
+/// Pose and velocity of a kinematic object: set by the caller between steps, advanced by the
+/// solver during them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ObjectMotion {
+    /// World position of the centroid, m.
+    pub position: DVec2,
+    /// Orientation, radians counter-clockwise from the shape as given.
+    pub angle: f64,
+    /// Velocity of the centroid, m/s.
+    pub velocity: DVec2,
+    /// Angular velocity, rad/s.
+    pub angular_velocity: f64,
+}
+
+impl ObjectMotion {
+    fn is_finite(&self) -> bool {
+        self.position.is_finite()
+            && self.angle.is_finite()
+            && self.velocity.is_finite()
+            && self.angular_velocity.is_finite()
+    }
+}
+
+/// Totals over the water, for conservation checks. Sums are in f64.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Diagnostics {
+    /// Water particles.
+    pub particles: usize,
+    /// `Σ V_j`, m³.
+    pub volume: f64,
+    /// Volume removed through open boundaries so far, m³.
+    pub outflow_volume: f64,
+    /// `Σ V_j u_j`, m⁴/s (momentum over water density).
+    pub momentum: [f64; 2],
+    /// `Σ ½ V_j |u_j|²`, m⁵/s².
+    pub kinetic_energy: f64,
+    /// `Σ ½ g V_j h_j`, m⁵/s²: the energy the consistent scheme conserves with the kinetic.
+    pub potential_energy: f64,
+    /// Largest particle speed, m/s.
+    pub max_speed: f64,
+}
+
+/// What a backend is and where it runs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BackendInfo {
+    /// `"cpu"` or `"gpu"`.
+    pub backend: &'static str,
+    /// Device: the CPU's worker threads, or the GPU adapter's name.
+    pub adapter: String,
+}
+
+/// The effects a scene calls for; each turns on the passes it needs and nothing else.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Effects {
+    /// Some axis has walls: mirror-image height and pressure passes.
+    pub walls: bool,
+    /// Some axis is open: particles are removed (in the integrate pass, no pass of its own).
+    pub open: bool,
+    /// `solver.viscosity > 0`: the viscous pass.
+    pub viscosity: bool,
+    /// `solver.artificial_viscosity > 0`: fused into the pressure passes.
+    pub artificial_viscosity: bool,
+    /// The scene has objects: virtual-particle passes.
+    pub objects: bool,
+}
+
+impl Effects {
+    /// The effects of `scene`, as seeded.
+    pub fn of(scene: &Scene) -> Effects {
+        let s = &scene.solver;
+        let axes = [scene.domain.boundary_x, scene.domain.boundary_y];
+        Effects {
+            walls: axes.contains(&Boundary::Wall),
+            open: axes.contains(&Boundary::Open),
+            viscosity: s.viscosity > 0.0,
+            artificial_viscosity: s.artificial_viscosity > 0.0,
+            objects: !scene.object.is_empty(),
+        }
+    }
+
+    /// The passes of one step, in order, for these effects and `integrator`.
+    pub fn plan(&self, integrator: Integrator) -> Vec<Pass> {
+        let mut plan = vec![Pass::Integrate];
+        if self.objects {
+            plan.push(Pass::ObjectMove);
+        }
+        plan.extend([Pass::GridCount, Pass::GridScan, Pass::GridScatter, Pass::Height]);
+        if self.walls {
+            plan.push(Pass::WallHeight);
+        }
+        plan.push(Pass::Pressure);
+        if self.walls {
+            plan.push(Pass::WallPressure);
+        }
+        if self.viscosity {
+            plan.push(Pass::Viscosity);
+        }
+        if self.objects {
+            plan.extend([Pass::ObjectGrid, Pass::ObjectForce]);
+        }
+        if integrator == Integrator::Leapfrog {
+            plan.push(Pass::Kick);
+        }
+        plan.push(Pass::TimeStep);
+        plan
+    }
+}
+
+/// The scene's solver settings in the form the passes use (f32, relative coordinates).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Params {
+    /// Kernels and smoothing length.
+    pub kernels: KernelSet,
+    /// Gravity, m/s².
+    pub gravity: f32,
+    /// Kinematic viscosity, m²/s.
+    pub viscosity: f32,
+    /// Artificial viscosity α.
+    pub alpha: f32,
+    /// Integration scheme.
+    pub integrator: Integrator,
+    /// Fixed or adaptive time step.
+    pub time_step: TimeStep,
+    /// Largest adaptive step, s.
+    pub max_dt: f64,
+    /// Largest stability number a step may have.
+    pub max_cfl: f64,
+    /// World position of the domain minimum (particle positions are relative to it).
+    pub origin: DVec2,
+    /// Domain extent, m.
+    pub size: Vec2,
+    /// Boundary per axis.
+    pub boundary: [Boundary; 2],
+}
+
+impl Params {
+    /// Parameters of a validated scene.
+    pub fn of(scene: &Scene) -> Params {
+        let s = &scene.solver;
+        Params {
+            kernels: scene.kernels(),
+            gravity: s.gravity as f32,
+            viscosity: s.viscosity as f32,
+            alpha: s.artificial_viscosity as f32,
+            integrator: s.integrator,
+            time_step: s.time_step(),
+            max_dt: s.max_dt,
+            max_cfl: s.max_cfl,
+            origin: DVec2::from(scene.domain.min),
+            size: scene.extent().as_vec2(),
+            boundary: [scene.domain.boundary_x, scene.domain.boundary_y],
+        }
+    }
+
+    /// How the neighbour grid wraps each axis.
+    pub fn wrap(&self) -> [AxisWrap; 2] {
+        self.boundary.map(|b| if b == Boundary::Periodic { AxisWrap::Periodic } else { AxisWrap::Clamp })
+    }
+}
+
+/// One water particle as outputs report it: `[x, y, h, u, v]` in world coordinates.
+pub type ParticleRecord = [f32; 5];
+
+/// A Shallow Water Particles solver. The CPU backend is the reference; the GPU backend
+/// implements the same trait and is tested against it.
+pub trait Solver: Send {
+    /// Which backend and device.
+    fn backend(&self) -> BackendInfo;
+    /// Simulated time, s.
+    fn time(&self) -> f64;
+    /// Takes one step of at most `max_dt` seconds and returns the step taken. On error the
+    /// state is unchanged when the step was refused ([`StepError::Unstable`]).
+    fn step(&mut self, max_dt: f64) -> Result<f64, StepError>;
+    /// Water particles ordered by their stable id.
+    fn particles(&self) -> Vec<ParticleRecord>;
+    /// Height field over a region by gathering over the neighbour grid.
+    fn raster(&mut self, spec: &RasterSpec) -> HeightField;
+    /// Conservation totals.
+    fn diagnostics(&self) -> Diagnostics;
+    /// Pass and step counters.
+    fn stats(&self) -> &StepStats;
+    /// The effects the step is assembled from.
+    fn effects(&self) -> Effects;
+    /// Number of objects.
+    fn object_count(&self) -> usize;
+    /// Current motion of object `index`.
+    fn object_motion(&self, index: usize) -> Result<ObjectMotion, SolverError>;
+    /// Moves object `index` (between steps): the caller's pose replaces the solver's.
+    fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError>;
+
+    /// Steps until simulated time reaches `until` exactly (the last step is shortened),
+    /// calling `progress(time)` after each step.
+    fn advance_to(&mut self, until: f64, progress: &mut dyn FnMut(f64)) -> Result<(), StepError> {
+        // Half a nanosecond of slack so rounding does not leave a vanishing last step.
+        while self.time() < until - 5e-10 {
+            self.step(until - self.time())?;
+            progress(self.time());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,56 @@
+//! Kinematic objects: the pose and velocity of a solid and where its virtual particles are.
+//! Backend-neutral: both backends place virtual particles from this.
+
+use glam::{DVec2, Vec2};
+
+use super::ObjectMotion;
+use crate::scene::ObjectSeed;
+
+/// One object: its virtual particles in its own frame and its motion.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Object {
+    /// Virtual particles, volume, depth and shape.
+    pub seed: ObjectSeed,
+    /// Current pose and velocity.
+    pub motion: ObjectMotion,
+    /// Largest distance of a virtual particle from the centroid, m.
+    radius: f64,
+}
+
+impl Object {
+    /// An object at its seeded pose.
+    pub fn new(seed: ObjectSeed) -> Object {
+        let motion = ObjectMotion {
+            position: seed.position,
+            angle: seed.angle,
+            velocity: seed.velocity,
+            angular_velocity: seed.angular_velocity,
+        };
+        let radius = seed.points.iter().map(|p| p.length() as f64).fold(0.0, f64::max);
+        Object { seed, motion, radius }
+    }
+
+    /// Moves the pose on by `dt` at the current velocity (kinematic: no force acts on it).
+    pub fn advance(&mut self, dt: f64) {
+        self.motion.position += self.motion.velocity * dt;
+        self.motion.angle += self.motion.angular_velocity * dt;
+    }
+
+    /// Calls `f(position, velocity)` for each virtual particle, positions relative to `origin`.
+    pub fn for_each_point(&self, origin: DVec2, mut f: impl FnMut(Vec2, Vec2)) {
+        let m = &self.motion;
+        let rot = DVec2::from_angle(m.angle);
+        let centre = m.position - origin;
+        for &p in &self.seed.points {
+            let r = rot.rotate(p.as_dvec2());
+            let v = m.velocity + m.angular_velocity * r.perp();
+            f((centre + r).as_vec2(), v.as_vec2());
+        }
+    }
+
+    /// Fastest speed of any virtual particle, m/s: it bounds the time step like the water's
+    /// wave speed does, so a fast object cannot jump over water in one step.
+    pub fn max_point_speed(&self) -> f64 {
+        self.motion.velocity.length() + self.motion.angular_velocity.abs() * self.radius
+    }
+}

@@ -1,0 +1,266 @@
+//! Uniform neighbour grid and the counting sort that orders particles by cell.
+//!
+//! This is the CPU twin of the GPU sort, so its three phases stay separate and visible:
+//! [`CellSort::count`] (a histogram of cell indices), [`CellSort::scan`] (an exclusive prefix
+//! sum giving each cell's first slot) and [`CellSort::scatter`] (a stable scatter that yields
+//! the permutation into cell order). The caller then gathers every particle array through the
+//! permutation, so that the neighbour loops read memory in order.
+//!
+//! Cells are at least `H` wide, so every neighbour of a point lies in the 3×3 block of cells
+//! around it. Cell `(cx, cy)` has index `cy·nx + cx`; one extra *dead* cell after the last holds
+//! particles marked for removal (open boundaries), which the sort moves to the end of the
+//! arrays, where they are cut off.
+
+use glam::Vec2;
+
+/// How the grid treats one axis at its ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AxisWrap {
+    /// Cells beyond the ends do not exist.
+    Clamp,
+    /// The axis is periodic: cell `-1` is cell `n - 1`, seen shifted by the domain length.
+    Periodic,
+}
+
+/// The geometry of a uniform grid over `[0, size)` (positions are stored relative to the
+/// domain's minimum corner).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GridGeometry {
+    /// Domain extent, m.
+    pub size: Vec2,
+    /// Cell counts along x and y.
+    pub dims: [i32; 2],
+    /// Cell extent (`size / dims`), each component at least the support radius.
+    pub cell: Vec2,
+    inv_cell: Vec2,
+    /// Wrapping per axis.
+    pub wrap: [AxisWrap; 2],
+}
+
+impl GridGeometry {
+    /// A grid over `[0, size)` with cells no smaller than `support`.
+    ///
+    /// A periodic axis needs at least three cells, or the 3×3 block would visit one cell
+    /// twice; scene validation refuses such domains before they get here.
+    pub fn new(size: Vec2, support: f32, wrap: [AxisWrap; 2]) -> Self {
+        let n = |len: f32| ((len / support).floor() as i32).max(1);
+        let dims = [n(size.x), n(size.y)];
+        let cell = Vec2::new(size.x / dims[0] as f32, size.y / dims[1] as f32);
+        GridGeometry { size, dims, cell, inv_cell: cell.recip(), wrap }
+    }
+
+    /// Number of live cells (the dead cell has this index).
+    pub fn cell_count(&self) -> usize {
+        (self.dims[0] * self.dims[1]) as usize
+    }
+
+    /// Unclamped integer cell coordinates of a point (may lie outside the grid).
+    #[inline]
+    pub fn coords(&self, p: Vec2) -> [i32; 2] {
+        let c = p * self.inv_cell;
+        [c.x.floor() as i32, c.y.floor() as i32]
+    }
+
+    /// Cell index of a point inside the domain, clamped into the grid so that a point exactly
+    /// on the upper edge lands in the last cell.
+    #[inline]
+    pub fn cell_of(&self, p: Vec2) -> u32 {
+        let [cx, cy] = self.coords(p);
+        let cx = cx.clamp(0, self.dims[0] - 1);
+        let cy = cy.clamp(0, self.dims[1] - 1);
+        (cy * self.dims[0] + cx) as u32
+    }
+
+    /// Calls `f(first..last, shift)` for each run of cells in the 3×3 block around `p`, where
+    /// particles `first..last` (in cell order, indices into `start`) are candidates and `shift`
+    /// is what to add to `p − x_j` to get the minimum-image displacement on periodic axes.
+    ///
+    /// Rows of three cells that need no wrap are one contiguous run, so most calls make three
+    /// loops of consecutive memory.
+    #[inline]
+    pub fn for_each_neighbor_run(&self, p: Vec2, start: &[u32], mut f: impl FnMut(usize, usize, Vec2)) {
+        let [cx, cy] = self.coords(p);
+        let [nx, ny] = self.dims;
+        for dy in -1..=1 {
+            let Some((row, shift_y)) = wrap_index(cy + dy, ny, self.wrap[1], self.size.y) else {
+                continue;
+            };
+            let base = row * nx;
+            if cx >= 1 && cx + 1 < nx {
+                let first = start[(base + cx - 1) as usize] as usize;
+                let last = start[(base + cx + 2) as usize] as usize;
+                f(first, last, Vec2::new(0.0, shift_y));
+                continue;
+            }
+            for dx in -1..=1 {
+                let Some((col, shift_x)) = wrap_index(cx + dx, nx, self.wrap[0], self.size.x) else {
+                    continue;
+                };
+                let c = (base + col) as usize;
+                f(start[c] as usize, start[c + 1] as usize, Vec2::new(shift_x, shift_y));
+            }
+        }
+    }
+}
+
+/// Maps a possibly out-of-range cell coordinate onto the grid: `None` where the axis is
+/// clamped, otherwise the wrapped coordinate and the displacement shift it implies.
+#[inline]
+fn wrap_index(c: i32, n: i32, wrap: AxisWrap, len: f32) -> Option<(i32, f32)> {
+    if (0..n).contains(&c) {
+        return Some((c, 0.0));
+    }
+    match wrap {
+        AxisWrap::Clamp => None,
+        // A neighbour cell at -1 is cell n-1, whose particles sit at x_j ≈ len; the true image
+        // is x_j - len, so p - image = p - x_j + len.
+        AxisWrap::Periodic if c < 0 => Some((c + n, len)),
+        AxisWrap::Periodic => Some((c - n, -len)),
+    }
+}
+
+/// Scratch state of the counting sort, reused from step to step.
+#[derive(Debug, Default, Clone)]
+pub struct CellSort {
+    /// Cell index of each particle in its current order (`cell_count` marks a dead particle).
+    pub cell_of: Vec<u32>,
+    /// Particles per cell, then (after [`scan`](Self::scan)) the running offsets of the scatter.
+    counts: Vec<u32>,
+    /// Exclusive prefix sum of the counts: cell `c` holds sorted slots `start[c]..start[c+1]`;
+    /// `start[cell_count]` is the number of live particles.
+    pub start: Vec<u32>,
+    /// `perm[k]` is the old index of the particle that goes to sorted slot `k`.
+    pub perm: Vec<u32>,
+}
+
+impl CellSort {
+    /// Phase 1: histogram of the cell indices in `cell_of` over `cells` live cells plus the
+    /// dead cell.
+    pub fn count(&mut self, cells: usize) {
+        self.counts.clear();
+        self.counts.resize(cells + 1, 0);
+        for &c in &self.cell_of {
+            self.counts[c as usize] += 1;
+        }
+    }
+
+    /// Phase 2: exclusive prefix sum of the counts into `start` (length `cells + 2`).
+    pub fn scan(&mut self) {
+        self.start.clear();
+        self.start.reserve(self.counts.len() + 1);
+        let mut sum = 0u32;
+        for &n in &self.counts {
+            self.start.push(sum);
+            sum += n;
+        }
+        self.start.push(sum);
+    }
+
+    /// Phase 3: stable scatter. Particle order within a cell is the order before the sort, so
+    /// the result depends only on the input, never on timing or thread count.
+    pub fn scatter(&mut self) {
+        let n = self.cell_of.len();
+        self.perm.clear();
+        self.perm.resize(n, 0);
+        // Reuse `counts` as the running write offset of each cell.
+        let cells = self.counts.len();
+        self.counts.copy_from_slice(&self.start[..cells]);
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            let slot = &mut self.counts[c as usize];
+            self.perm[*slot as usize] = i as u32;
+            *slot += 1;
+        }
+    }
+
+    /// Number of live (not dead) particles after the scan.
+    pub fn live(&self) -> usize {
+        self.start[self.start.len() - 2] as usize
+    }
+}
+
+/// Gathers `data` through `perm` into `scratch` and swaps, keeping both allocations.
+pub fn permute<T: Copy + Send + Sync>(data: &mut Vec<T>, scratch: &mut Vec<T>, perm: &[u32]) {
+    use rayon::prelude::*;
+    scratch.clear();
+    scratch.reserve(perm.len());
+    perm.par_iter().map(|&k| data[k as usize]).collect_into_vec(scratch);
+    std::mem::swap(data, scratch);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sorted(cells: &[u32], n_cells: usize) -> CellSort {
+        let mut s = CellSort { cell_of: cells.to_vec(), ..Default::default() };
+        s.count(n_cells);
+        s.scan();
+        s.scatter();
+        s
+    }
+
+    #[test]
+    fn counting_sort_is_stable_and_groups_cells() {
+        let cells = [3u32, 1, 3, 0, 4, 1, 3];
+        let s = sorted(&cells, 4); // cell 4 is the dead cell
+        assert_eq!(s.start, vec![0, 1, 3, 3, 6, 7]);
+        assert_eq!(s.perm, vec![3, 1, 5, 0, 2, 6, 4]);
+        assert_eq!(s.live(), 6);
+    }
+
+    #[test]
+    fn counting_sort_handles_empty_single_and_one_full_cell() {
+        let s = sorted(&[], 5);
+        assert_eq!(s.start, vec![0; 7]);
+        assert!(s.perm.is_empty());
+        let s = sorted(&[2], 5);
+        assert_eq!(s.start, vec![0, 0, 0, 1, 1, 1, 1]);
+        let all = vec![1u32; 1001];
+        let s = sorted(&all, 3);
+        assert_eq!(s.start, vec![0, 0, 1001, 1001, 1001]);
+        assert_eq!(s.perm, (0..1001).collect::<Vec<u32>>());
+    }
+
+    #[test]
+    fn neighbour_runs_cover_every_point_within_support_once() {
+        // Brute force against the grid on a periodic x, clamped y domain.
+        let size = Vec2::new(1.0, 0.7);
+        let support = 0.15;
+        let geo = GridGeometry::new(size, support, [AxisWrap::Periodic, AxisWrap::Clamp]);
+        assert!(geo.cell.x >= support && geo.cell.y >= support);
+        let mut pts = Vec::new();
+        let mut state = 12345u32;
+        let mut rnd = || {
+            state = state.wrapping_mul(1664525).wrapping_add(1013904223);
+            (state >> 8) as f32 / (1u32 << 24) as f32
+        };
+        for _ in 0..400 {
+            pts.push(Vec2::new(rnd() * size.x, rnd() * size.y));
+        }
+        let mut s = CellSort { cell_of: pts.iter().map(|&p| geo.cell_of(p)).collect(), ..Default::default() };
+        s.count(geo.cell_count());
+        s.scan();
+        s.scatter();
+        let sorted: Vec<Vec2> = s.perm.iter().map(|&k| pts[k as usize]).collect();
+        for &p in &sorted {
+            let mut found = Vec::new();
+            geo.for_each_neighbor_run(p, &s.start, |a, b, shift| {
+                for (j, &q) in sorted.iter().enumerate().take(b).skip(a) {
+                    if (p - q + shift).length_squared() < support * support {
+                        found.push(j);
+                    }
+                }
+            });
+            let mut brute = Vec::new();
+            for (j, &q) in sorted.iter().enumerate() {
+                let mut d = p - q;
+                d.x -= size.x * (d.x / size.x).round();
+                if d.length_squared() < support * support {
+                    brute.push(j);
+                }
+            }
+            found.sort();
+            assert_eq!(found, brute);
+        }
+    }
+}

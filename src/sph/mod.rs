@@ -1,0 +1,13 @@
+//! SPH building blocks: kernels, the seeding lattice, the neighbour grid and particle storage.
+
+pub mod grid;
+pub mod kernel;
+pub mod lattice;
+pub mod neighbours;
+pub mod particles;
+
+pub use grid::{AxisWrap, CellSort, GridGeometry};
+pub use kernel::{KernelChoice, KernelSet};
+pub use lattice::{kernel_sum, Lattice};
+pub use neighbours::{Neighbourhood, Walls};
+pub use particles::{ParticleScratch, Particles};

@@ -1,0 +1,77 @@
+//! Particle storage, structure of arrays, kept in cell order by the neighbour sort.
+
+use glam::Vec2;
+
+use super::grid::permute;
+
+/// The state of every water particle, one array per quantity.
+///
+/// Positions are relative to the domain's minimum corner, so that f32 keeps its resolution in
+/// domains far from the world origin. `id` is stable across sorts and removals: it is what
+/// outputs are ordered by.
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct Particles {
+    /// Position relative to the domain minimum, m.
+    pub pos: Vec<Vec2>,
+    /// Velocity, m/s.
+    pub vel: Vec<Vec2>,
+    /// Acceleration from the last force evaluation, m/s².
+    pub acc: Vec<Vec2>,
+    /// Water height at the particle (eq. 13), m.
+    pub h: Vec<f32>,
+    /// Constant particle volume `V_j`, m³.
+    pub vol: Vec<f32>,
+    /// Stable identity.
+    pub id: Vec<u32>,
+}
+
+/// Scratch arrays for [`Particles::permute`], kept to avoid reallocating every step.
+#[derive(Debug, Default, Clone)]
+pub struct ParticleScratch {
+    vec2: Vec<Vec2>,
+    f32s: Vec<f32>,
+    u32s: Vec<u32>,
+}
+
+impl Particles {
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.pos.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty()
+    }
+
+    /// Appends one particle at rest height zero and no acceleration.
+    pub fn push(&mut self, pos: Vec2, vel: Vec2, vol: f32, id: u32) {
+        self.pos.push(pos);
+        self.vel.push(vel);
+        self.acc.push(Vec2::ZERO);
+        self.h.push(0.0);
+        self.vol.push(vol);
+        self.id.push(id);
+    }
+
+    /// Reorders every array so that slot `k` holds old particle `perm[k]`, then keeps the
+    /// first `keep` (the sort puts removed particles last).
+    pub fn permute(&mut self, perm: &[u32], keep: usize, s: &mut ParticleScratch) {
+        permute(&mut self.pos, &mut s.vec2, perm);
+        permute(&mut self.vel, &mut s.vec2, perm);
+        permute(&mut self.acc, &mut s.vec2, perm);
+        permute(&mut self.h, &mut s.f32s, perm);
+        permute(&mut self.vol, &mut s.f32s, perm);
+        permute(&mut self.id, &mut s.u32s, perm);
+        self.truncate(keep);
+    }
+
+    fn truncate(&mut self, n: usize) {
+        self.pos.truncate(n);
+        self.vel.truncate(n);
+        self.acc.truncate(n);
+        self.h.truncate(n);
+        self.vol.truncate(n);
+        self.id.truncate(n);
+    }
+}
