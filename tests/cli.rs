@@ -1,0 +1,147 @@
+//! The `swp` command line as other tools script it: outputs, exit statuses, JSON fields.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn swp(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_swp")).args(args).output().expect("swp runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// numpy must read the outputs as they are. CI sets SWP_REQUIRE_NUMPY=1; elsewhere the check
+/// is skipped, with a line saying so, when python3 has no numpy.
+fn check_with_numpy(dir: &Path, nx: u64, ny: u64, particles: u64) {
+    let have = Command::new("python3").args(["-c", "import numpy"]).status().map(|s| s.success()).unwrap_or(false);
+    if !have {
+        assert!(
+            std::env::var_os("SWP_REQUIRE_NUMPY").is_none(),
+            "SWP_REQUIRE_NUMPY is set but python3 cannot import numpy"
+        );
+        eprintln!("skipping the numpy check: python3 with numpy not found");
+        return;
+    }
+    let script = format!(
+        "import numpy as np, sys\n\
+         h = np.load(sys.argv[1] + '/heights.npy'); p = np.load(sys.argv[1] + '/particles.npy')\n\
+         assert h.dtype == np.float32 and h.shape == ({ny}, {nx}), (h.dtype, h.shape)\n\
+         assert p.dtype == np.float32 and p.shape == ({particles}, 5), (p.dtype, p.shape)\n\
+         assert np.isfinite(h).all() and np.isfinite(p).all()\n\
+         assert abs(h[:, :5].mean() - 1.0) < 0.05, h[:, :5].mean()\n"
+    );
+    let out = Command::new("python3").args(["-c", &script, dir.to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "numpy could not read the outputs: {}", stderr(&out));
+}
+
+#[test]
+fn simulate_a_preset_writes_numpy_arrays_and_meta() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let o = swp(&["simulate", "--preset", "dam-break-dry", "--until", "0.1", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta.json")).unwrap()).unwrap();
+    for key in [
+        "origin",
+        "cell",
+        "nx",
+        "ny",
+        "time",
+        "steps",
+        "particles",
+        "total_volume",
+        "outflow_volume",
+        "wall_seconds",
+        "passes",
+    ] {
+        assert!(meta.get(key).is_some(), "meta.json lacks {key}");
+    }
+    assert!((meta["time"].as_f64().unwrap() - 0.1).abs() < 1e-9);
+    assert_eq!(meta["nx"], 500);
+    assert_eq!(meta["ny"], 10);
+    assert!(meta["passes"].as_array().unwrap().iter().any(|p| p["name"] == "height"));
+    assert!(!meta["passes"].as_array().unwrap().iter().any(|p| p["name"] == "viscosity"));
+    let n = meta["particles"].as_u64().unwrap();
+    check_with_numpy(&out, 500, 10, n);
+    // A second run into the same folder replaces the files.
+    let o = swp(&["simulate", "--preset", "dam-break-dry", "--until", "0.05", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let leftovers: Vec<_> = std::fs::read_dir(tmp.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(leftovers.len(), 1, "staging folders left behind: {leftovers:?}");
+}
+
+#[test]
+fn presets_are_listed() {
+    let o = swp(&["presets"]);
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    for name in ["dam-break-dry", "dam-break-wet", "pond-boat"] {
+        assert!(text.contains(name), "{text}");
+    }
+}
+
+const DOMAIN: &str = "[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n[solver]\nspacing = 0.05\n";
+
+#[test]
+fn bad_input_exits_2_names_the_key_and_writes_nothing() {
+    let cases: &[(&str, &[&str], &str)] = &[
+        ("[solver]\nspacing = 0.05\nspacin = 0.1\n", &[], "spacin"),
+        ("[[water]]\nrect = { min = [0.0, 0.0], max = [0.5, 0.5] }\ndepth = -1.0\n", &[], "water[0].depth"),
+        ("[[water]]\nrect = { min = [0.0, 0.0], max = [0.5, 0.5] }\ndepth = nan\n", &[], "water[0].depth"),
+        ("[[water]]\ncircle = { center = [0.9, 0.5], radius = 0.3 }\ndepth = 1.0\n", &[], "water[0]"),
+        ("[[object]]\ncircle = { center = [1.2, 0.5], radius = 0.1 }\n", &[], "object[0]"),
+        ("[solver]\nsmoothing_ratio = 1.0\n", &[], "solver.smoothing_ratio"),
+        (
+            "[[water]]\nrect = { min = [0.0, 0.0], max = [1.0, 1.0] }\ndepth = 1.0\n",
+            &["--max-particles", "10"],
+            "max_particles",
+        ),
+        (
+            "[solver]\ndt = 0.05\n[[water]]\nrect = { min = [0.0, 0.0], max = [1.0, 1.0] }\ndepth = 1.0\n",
+            &[],
+            "solver.dt",
+        ),
+    ];
+    for (i, (tail, extra, key)) in cases.iter().enumerate() {
+        let tmp = tempfile::tempdir().unwrap();
+        let file = tmp.path().join("scene.toml");
+        // The first case repeats `[solver]`; give it the domain alone.
+        let text = if tail.starts_with("[solver]") {
+            format!("[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n{tail}")
+        } else {
+            format!("{DOMAIN}{tail}")
+        };
+        std::fs::write(&file, text).unwrap();
+        let out = tmp.path().join("out");
+        let mut args = vec!["simulate", file.to_str().unwrap(), "--until", "0.1", "--out", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let o = swp(&args);
+        assert_eq!(o.status.code(), Some(2), "case {i}: {}", stderr(&o));
+        assert!(stderr(&o).contains(key), "case {i}: error does not name `{key}`: {}", stderr(&o));
+        assert!(!out.exists(), "case {i}: output written despite the error");
+        assert!(!stderr(&o).contains("panicked"), "case {i}: {}", stderr(&o));
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("scene.toml");
+    std::fs::write(&file, format!("{DOMAIN}[solver]\n")).unwrap();
+    let o =
+        swp(&["simulate", file.to_str().unwrap(), "--until", "0.1", "--out", tmp.path().join("o").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("line 6"), "a parse error gives its line: {}", stderr(&o));
+}
+
+#[test]
+fn bench_step_json_has_the_contract_fields() {
+    let o = swp(&["bench", "step", "--particles", "2000", "--steps", "5", "--backend", "cpu", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["backend"], "cpu");
+    assert_eq!(v["steps"], 5);
+    assert!(v["particles"].as_u64().unwrap() >= 2000);
+    assert!(v["seconds"].as_f64().unwrap() > 0.0);
+    let rate = v["particle_steps_per_s"].as_f64().unwrap();
+    let expect = v["particles"].as_f64().unwrap() * 5.0 / v["seconds"].as_f64().unwrap();
+    assert!((rate - expect).abs() < 1e-6 * expect);
+}

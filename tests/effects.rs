@@ -1,0 +1,91 @@
+//! The step is assembled from the passes a scene's effects call for, and nothing else runs.
+
+mod common;
+
+use common::*;
+use swp::scene::{preset, Boundary, Integrator};
+use swp::solver::{Pass, Solver};
+use swp::sph::KernelChoice;
+
+#[test]
+fn a_bare_scene_runs_no_optional_pass() {
+    for b in backends() {
+        let mut scene = channel(
+            settings(0.04, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
+            vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)],
+        );
+        scene.domain.boundary_x = Boundary::Periodic;
+        let mut solver = b.solver(&scene);
+        for _ in 0..10 {
+            solver.step(f64::INFINITY).unwrap();
+        }
+        let s = solver.stats();
+        for pass in [
+            Pass::WallHeight,
+            Pass::WallPressure,
+            Pass::Viscosity,
+            Pass::ObjectMove,
+            Pass::ObjectGrid,
+            Pass::ObjectForce,
+            Pass::Kick,
+            Pass::Raster,
+        ] {
+            assert_eq!(s.runs(pass), 0, "{} ran in a scene without its effect", pass.name());
+        }
+        for pass in [Pass::Integrate, Pass::Height, Pass::Pressure, Pass::TimeStep] {
+            assert!(s.runs(pass) >= 10, "{} did not run", pass.name());
+        }
+    }
+}
+
+#[test]
+fn each_effect_adds_its_passes() {
+    for b in backends() {
+        let mut scene = preset("pond-boat").unwrap().scene().unwrap();
+        scene.solver.viscosity = 1e-3;
+        scene.solver.integrator = Integrator::Leapfrog;
+        let mut solver = b.solver(&scene);
+        for _ in 0..5 {
+            solver.step(f64::INFINITY).unwrap();
+        }
+        let s = solver.stats();
+        for pass in [
+            Pass::WallHeight,
+            Pass::WallPressure,
+            Pass::Viscosity,
+            Pass::ObjectMove,
+            Pass::ObjectGrid,
+            Pass::ObjectForce,
+            Pass::Kick,
+        ] {
+            assert!(s.runs(pass) >= 5, "{} did not run", pass.name());
+        }
+        assert_eq!(s.runs(Pass::Raster), 0, "nobody asked for a height field");
+        let names: Vec<&str> = s.passes().iter().map(|p| p.name).collect();
+        assert!(names.contains(&"viscosity") && names.contains(&"object-force"));
+    }
+}
+
+#[test]
+fn a_moving_object_pushes_water_up_ahead_and_down_behind() {
+    for b in backends() {
+        let scene = preset("pond-boat").unwrap().scene().unwrap();
+        let mut solver = b.solver(&scene);
+        solver.advance_to(0.6, &mut |_| {}).unwrap();
+        let boat = solver.object_motion(0).unwrap().position;
+        assert!((boat.x - 1.4).abs() < 1e-6, "boat at {boat}");
+        let depth = 0.3;
+        let mean_h = |x0: f64, x1: f64| {
+            let ps: Vec<_> = solver
+                .particles()
+                .into_iter()
+                .filter(|p| (p[0] as f64) > x0 && (p[0] as f64) < x1 && (p[1] as f64 - 2.0).abs() < 0.08)
+                .collect();
+            ps.iter().map(|p| p[2] as f64).sum::<f64>() / ps.len() as f64
+        };
+        let ahead = mean_h(boat.x + 0.3, boat.x + 0.45);
+        let behind = mean_h(boat.x - 0.45, boat.x - 0.3);
+        assert!(ahead > depth * 1.01, "ahead of the boat: {ahead}");
+        assert!(behind < depth * 0.99, "behind the boat: {behind}");
+    }
+}

@@ -1,0 +1,219 @@
+//! Hard cases that must stay numerically stable: no NaN, no blow-up, no lost water. Written
+//! once over every backend.
+
+mod common;
+
+use common::*;
+use proptest::prelude::*;
+use swp::scene::{preset, Boundary, CircleKeys, Domain, Integrator, ObjectSpec, OutputSettings, Scene, WaterBody};
+use swp::solver::{Solver, StepError};
+use swp::sph::KernelChoice;
+
+/// Runs `until` and checks the water is finite, inside, and of constant volume.
+fn run_sane(b: &Backend, scene: &Scene, until: f64, what: &str) -> Box<dyn Solver> {
+    let mut solver = b.solver(scene);
+    let v0 = solver.diagnostics().volume;
+    solver.advance_to(until, &mut |_| {}).unwrap_or_else(|e| panic!("{what}: {e}"));
+    let d = solver.diagnostics();
+    assert!(((d.volume + d.outflow_volume) - v0).abs() <= 1e-9 * v0, "{what}: volume {v0} -> {}", d.volume);
+    assert_sane(solver.as_ref(), scene, what);
+    solver
+}
+
+#[test]
+fn dry_front_thins_out_and_reflects_without_blowing_up() {
+    for b in backends() {
+        for kernel in KERNELS {
+            let scene = channel(
+                settings(0.04, 2.0, kernel, Integrator::SymplecticEuler),
+                vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)],
+            );
+            // Past the front reaching the far wall at ~0.8 s and reflecting.
+            let solver = run_sane(&b, &scene, 2.0, &format!("{kernel:?} dry front"));
+            assert!(solver.diagnostics().max_speed < 20.0, "{kernel:?}: max speed {}", solver.diagnostics().max_speed);
+        }
+    }
+}
+
+/// Two particles at one point feel no force from each other (the pair direction is undefined
+/// at r = 0, so both kernels give zero), so they move as one particle of twice the volume.
+/// What must hold is that the doubled particle does not blow up its neighbourhood.
+#[test]
+fn two_particles_at_one_point_stay_stable() {
+    for b in backends() {
+        for kernel in KERNELS {
+            let scene = basin([0.5, 0.5], 0.3, settings(0.025, 2.0, kernel, Integrator::SymplecticEuler));
+            let mut seeding = scene.seed().unwrap();
+            let p = &mut seeding.particles;
+            let (x, v, vol) = (p.pos[50], p.vel[50], p.vol[50]);
+            let id = p.len() as u32;
+            p.push(x, v, vol, id);
+            let mut solver = (b.build)(&scene, seeding);
+            let v0 = solver.diagnostics().volume;
+            solver.advance_to(1.0, &mut |_| {}).unwrap();
+            assert_sane(solver.as_ref(), &scene, "coincident");
+            let d = solver.diagnostics();
+            assert_eq!(d.volume, v0);
+            let c = (9.81f64 * 0.3).sqrt();
+            assert!(d.max_speed < 0.5 * c, "{kernel:?}: the doubled particle stirred the basin to {}", d.max_speed);
+        }
+    }
+}
+
+#[test]
+fn depth_ratio_of_a_thousand_to_one() {
+    for b in backends() {
+        for kernel in KERNELS {
+            let scene = channel(
+                settings(0.02, 2.0, kernel, Integrator::SymplecticEuler),
+                vec![rect([0.0, 0.0], [5.0, 1.0], 1.0), rect([5.0, 0.0], [10.0, 1.0], 0.001)],
+            );
+            run_sane(&b, &scene, 0.5, &format!("{kernel:?} 1000:1"));
+        }
+    }
+}
+
+#[test]
+fn object_faster_than_the_waves() {
+    for b in backends() {
+        for kernel in KERNELS {
+            let mut scene = preset("pond-boat").unwrap().scene().unwrap();
+            scene.solver.kernel = kernel;
+            // sqrt(g h) is 1.7 m/s at 0.3 m: the boat runs at three times that.
+            scene.object[0].velocity = [5.0, 0.0];
+            scene.object[0].angular_velocity = 2.0;
+            let solver = run_sane(&b, &scene, 0.5, &format!("{kernel:?} fast object"));
+            assert!(solver.diagnostics().max_speed < 50.0);
+        }
+    }
+}
+
+#[test]
+fn fixed_step_at_cfl_one_is_refused_without_touching_the_state() {
+    for b in backends() {
+        let mut scene =
+            basin([1.0, 1.0], 0.5, settings(0.025, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
+        let h = scene.solver.smoothing_length();
+        let c = (9.81f64 * 0.5).sqrt();
+        scene.solver.dt = Some(h / c);
+        let mut solver = b.solver(&scene);
+        let before = solver.particles();
+        match solver.step(f64::INFINITY) {
+            Err(StepError::Unstable { number, .. }) => assert!(number >= 0.99, "{number}"),
+            other => panic!("CFL 1 was not refused: {other:?}"),
+        }
+        assert_eq!(solver.time(), 0.0);
+        assert_eq!(solver.particles(), before, "a refused step changed the state");
+        // Under the limit the same scene runs.
+        scene.solver.dt = Some(0.2 * h / c);
+        run_sane(&b, &scene, 0.2, "fixed dt at CFL 0.2");
+    }
+}
+
+#[test]
+fn hundred_thousand_steps_at_rest_keep_energy_bounded() {
+    for b in backends() {
+        for kernel in KERNELS {
+            let scene = basin([0.5, 0.5], 0.3, settings(0.05, 2.0, kernel, Integrator::SymplecticEuler));
+            let mut solver = b.solver(&scene);
+            let energy = |s: &dyn Solver| {
+                let d = s.diagnostics();
+                d.kinetic_energy + d.potential_energy
+            };
+            let e0 = energy(solver.as_ref());
+            let mut e_max = e0;
+            for i in 0..100_000 {
+                solver.step(f64::INFINITY).unwrap();
+                if i % 100 == 0 {
+                    e_max = e_max.max(energy(solver.as_ref()));
+                }
+            }
+            println!("{} {kernel:?}: 10^5 steps, energy {e0:.6} -> max {e_max:.6}", b.name);
+            assert!(e_max <= e0 * (1.0 + 1e-4), "{kernel:?}: energy grew from {e0} to {e_max}");
+            assert_sane(solver.as_ref(), &scene, "10^5 steps");
+        }
+    }
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let mut scene = channel(
+        settings(0.04, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
+        vec![rect([0.0, 0.0], [5.0, 1.0], 1.0), rect([5.0, 0.0], [10.0, 1.0], 0.1)],
+    );
+    scene.solver.viscosity = 1e-3;
+    scene.object.push(ObjectSpec {
+        rect: None,
+        rotated: None,
+        circle: Some(CircleKeys { center: [3.0, 0.3], radius: 0.1 }),
+        polygon: None,
+        velocity: [1.0, 0.0],
+        angular_velocity: 0.0,
+        depth: None,
+    });
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut solver = backends()[0].solver(&scene);
+            solver.advance_to(0.3, &mut |_| {}).unwrap();
+            (solver.particles(), solver.time())
+        })
+    };
+    let one = run(1);
+    assert_eq!(run(2), one);
+    assert_eq!(run(3), one);
+}
+
+fn arb_boundary() -> impl Strategy<Value = Boundary> {
+    prop_oneof![Just(Boundary::Wall), Just(Boundary::Periodic), Just(Boundary::Open)]
+}
+
+fn arb_body(w: f64, h: f64) -> impl Strategy<Value = WaterBody> {
+    (0.0..0.7f64, 0.0..0.7f64, 0.1..0.3f64, 0.02..1.0f64, -1.0..1.0f64, -1.0..1.0f64, any::<bool>()).prop_map(
+        move |(fx, fy, fr, depth, u, v, round)| {
+            let (x, y, r) = (fx * w, fy * h, fr * w.min(h));
+            let mut body = rect([x, y], [(x + 2.0 * r).min(w), (y + 2.0 * r).min(h)], depth);
+            if round {
+                body.rect = None;
+                body.circle =
+                    Some(CircleKeys { center: [x + r, y + r], radius: r.min(w - x - r).min(h - y - r).max(0.05) });
+            }
+            body.velocity = [u, v];
+            body
+        },
+    )
+}
+
+fn arb_scene() -> impl Strategy<Value = Scene> {
+    (1.0..2.0f64, 1.0..2.0f64, arb_boundary(), arb_boundary(), 0.06..0.1f64, any::<bool>(), any::<bool>())
+        .prop_flat_map(|(w, h, bx, by, spacing, paper, leapfrog)| {
+            let kernel = if paper { KernelChoice::Paper } else { KernelChoice::Consistent };
+            let integrator = if leapfrog { Integrator::Leapfrog } else { Integrator::SymplecticEuler };
+            proptest::collection::vec(arb_body(w, h), 1..4).prop_map(move |water| Scene {
+                domain: Domain { min: [0.0, 0.0], max: [w, h], boundary_x: bx, boundary_y: by },
+                solver: settings(spacing, 2.0, kernel, integrator),
+                water,
+                object: vec![],
+                output: OutputSettings::default(),
+            })
+        })
+        .prop_filter("valid scene", |s| s.validate().is_ok())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    #[test]
+    fn random_small_scenes_stay_finite_inside_and_conserve_volume(scene in arb_scene()) {
+        for b in backends() {
+            let mut solver = b.solver(&scene);
+            let v0 = solver.diagnostics().volume;
+            for _ in 0..150 {
+                solver.step(f64::INFINITY).unwrap();
+            }
+            let d = solver.diagnostics();
+            prop_assert!(((d.volume + d.outflow_volume) - v0).abs() <= 1e-9 * v0.max(1e-12));
+            assert_sane(solver.as_ref(), &scene, "random scene");
+        }
+    }
+}

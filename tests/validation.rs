@@ -1,0 +1,272 @@
+//! Validation against analytic solutions, written once and run for every backend. The bounds
+//! are measured values with a margin; the README records the figures.
+
+mod common;
+
+use common::*;
+use glam::DVec2;
+use swp::analytic::{relative_l1, Ritter, Seiche, Stoker};
+use swp::field::RasterSpec;
+use swp::scene::{Boundary, Integrator, RasterMode, Scene};
+use swp::solver::Solver;
+use swp::sph::KernelChoice;
+
+const G: f64 = 9.81;
+
+/// Relative L1 error of the y-averaged raster profile against `exact(x)`.
+fn profile_error(solver: &mut dyn Solver, scene: &Scene, exact: impl Fn(f64) -> f64) -> f64 {
+    let s = scene.solver.spacing;
+    let spec = RasterSpec::covering(DVec2::ZERO, DVec2::from(scene.domain.max), s, RasterMode::Sum);
+    let profile = solver.raster(&spec).column_means();
+    let reference: Vec<f64> = (0..spec.nx).map(|i| exact(spec.centre(i, 0).x)).collect();
+    relative_l1(&profile, &reference)
+}
+
+fn ritter_run(backend: &Backend, spacing: f64, kernel: KernelChoice, integrator: Integrator) -> (f64, f64) {
+    let scene = channel(settings(spacing, 2.0, kernel, integrator), vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)]);
+    let mut solver = backend.solver(&scene);
+    let t = 0.4;
+    solver.advance_to(t, &mut |_| {}).unwrap();
+    let exact = Ritter { h0: 1.0, x0: 5.0, g: G };
+    let l1 = profile_error(solver.as_mut(), &scene, |x| exact.height(x, t));
+    let front = solver.particles().iter().map(|p| p[0] as f64).fold(0.0, f64::max);
+    (l1, exact.front(t) - front)
+}
+
+#[test]
+fn dry_dam_break_matches_ritter() {
+    for b in backends() {
+        for kernel in KERNELS {
+            for integrator in INTEGRATORS {
+                let (coarse, _) = ritter_run(&b, 0.04, kernel, integrator);
+                let (fine, lag) = ritter_run(&b, 0.02, kernel, integrator);
+                println!(
+                    "{} {kernel:?} {integrator:?}: L1 {coarse:.4} (s=0.04) {fine:.4} (s=0.02), front lag {lag:.3} m",
+                    b.name
+                );
+                assert!(fine < 0.06, "{kernel:?} {integrator:?}: L1 {fine}");
+                assert!(fine < coarse * 1.02, "{kernel:?} {integrator:?}: refining does not help: {coarse} -> {fine}");
+                // SPH fronts lag: the leading particles become isolated and coast.
+                assert!(lag > 0.0 && lag < 1.5, "{kernel:?} {integrator:?}: front lag {lag}");
+            }
+        }
+    }
+}
+
+#[test]
+fn wet_dam_break_matches_stoker() {
+    for b in backends() {
+        for kernel in KERNELS {
+            let scene = channel(
+                settings(0.02, 2.0, kernel, Integrator::SymplecticEuler),
+                vec![rect([0.0, 0.0], [5.0, 1.0], 1.0), rect([5.0, 0.0], [10.0, 1.0], 0.1)],
+            );
+            let mut solver = b.solver(&scene);
+            let t = 0.4;
+            solver.advance_to(t, &mut |_| {}).unwrap();
+            let exact = Stoker::new(1.0, 0.1, 5.0, G);
+            let l1 = profile_error(solver.as_mut(), &scene, |x| exact.height(x, t));
+            println!(
+                "{} {kernel:?}: Stoker L1 {l1:.4} (h_m = {:.4}, bore at {:.3} m/s)",
+                b.name, exact.hm, exact.shock_speed
+            );
+            assert!(l1 < 0.05, "{kernel:?}: Stoker L1 {l1}");
+        }
+    }
+}
+
+#[test]
+fn seiche_keeps_its_period_and_amplitude() {
+    let length = 2.0;
+    let depth = 0.5;
+    for b in backends() {
+        let mut results = Vec::new();
+        for kernel in KERNELS {
+            let mut scene = channel(
+                settings(0.02, 2.0, kernel, Integrator::Leapfrog),
+                vec![rect([0.0, 0.0], [length, 1.0], depth)],
+            );
+            scene.domain.max[0] = length;
+            scene.solver.artificial_viscosity = 0.0;
+            let wave = Seiche { length, depth, amplitude: 0.01, g: G };
+            let mut seeding = scene.seed().unwrap();
+            for (x, u) in seeding.particles.pos.iter().zip(seeding.particles.vel.iter_mut()) {
+                u.x = wave.velocity(x.x as f64) as f32;
+            }
+            let mut solver = (b.build)(&scene, seeding);
+            // Mode amplitude: projection of the surface on cos(πx/L).
+            let amplitude = |s: &dyn Solver| {
+                let p = s.particles();
+                let k = std::f64::consts::PI / length;
+                2.0 * p.iter().map(|r| (r[2] as f64 - depth) * (k * r[0] as f64).cos()).sum::<f64>() / p.len() as f64
+            };
+            let period = wave.period();
+            let (mut samples, mut t) = (Vec::new(), 0.0);
+            while t < 1.3 * period {
+                solver.step(f64::INFINITY).unwrap();
+                t = solver.time();
+                samples.push((t, amplitude(solver.as_ref())));
+            }
+            // The mode goes η ∝ sin(ωt): the second zero crossing (upward) is one period.
+            let crossing = samples
+                .windows(2)
+                .filter(|w| w[0].1 < 0.0 && w[1].1 >= 0.0)
+                .map(|w| w[0].0 + (w[1].0 - w[0].0) * (-w[0].1) / (w[1].1 - w[0].1))
+                .next()
+                .expect("an upward crossing");
+            let peak = |from: f64, to: f64| {
+                samples.iter().filter(|s| s.0 >= from && s.0 <= to).map(|s| s.1).fold(f64::MIN, f64::max)
+            };
+            let first = peak(0.0, 0.5 * period);
+            let second = peak(period, 1.3 * period);
+            let period_error = (crossing - period) / period;
+            println!(
+                "{} {kernel:?}: period {crossing:.4} s vs {period:.4} s ({:+.2}%), amplitude {first:.5} -> {second:.5} ({:.1}% kept)",
+                b.name,
+                100.0 * period_error,
+                100.0 * second / first
+            );
+            results.push((kernel, period_error, second / first));
+        }
+        for (kernel, period_error, kept) in results {
+            match kernel {
+                KernelChoice::Consistent => {
+                    assert!(period_error.abs() < 0.03, "consistent: period off by {period_error}");
+                    assert!(kept > 0.95 && kept < 1.05, "consistent: amplitude kept {kept}");
+                }
+                // The published pair measures its pressure gradient with a kernel (spiky)
+                // whose lattice sum differs from the height kernel's (poly6), so waves run
+                // slow: a known bias, recorded here so that a fix shows up.
+                KernelChoice::Paper => {
+                    assert!(period_error > 0.04 && period_error < 0.12, "paper: period off by {period_error}");
+                    assert!(kept > 0.8 && kept < 1.05, "paper: amplitude kept {kept}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn lake_at_rest_stays_at_rest_next_to_walls() {
+    let depth = 0.4;
+    for b in backends() {
+        let scene =
+            basin([1.0, 1.0], depth, settings(0.025, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
+        let mut solver = b.solver(&scene);
+        let initial = max_height_error(solver.as_ref(), depth);
+        assert!(initial < 1e-3, "a still body must read its own depth to 0.1%, walls included: {initial}");
+        let mut max_speed: f64 = 0.0;
+        for _ in 0..10_000 {
+            solver.step(f64::INFINITY).unwrap();
+            max_speed = max_speed.max(solver.diagnostics().max_speed);
+        }
+        let after = max_height_error(solver.as_ref(), depth);
+        let c = (G * depth).sqrt();
+        println!("{}: 10^4 steps ({:.1} s): height error {initial:.2e} -> {after:.2e}, max speed {max_speed:.2e} m/s ({:.1e} c)", b.name, solver.time(), max_speed / c);
+        assert!(after < 1e-3, "height error after 10^4 steps: {after}");
+        assert!(max_speed < 1e-3 * c, "velocity noise {max_speed}");
+    }
+}
+
+/// The published kernel pair is not lattice-stable: the rest state decays into noise that
+/// saturates. This records that (so a fix would show) and bounds it.
+#[test]
+fn paper_kernels_at_rest_saturate_but_stay_bounded() {
+    let depth = 0.4;
+    for b in backends() {
+        let scene = basin([1.0, 1.0], depth, settings(0.025, 2.0, KernelChoice::Paper, Integrator::SymplecticEuler));
+        let mut solver = b.solver(&scene);
+        let mut max_speed: f64 = 0.0;
+        for _ in 0..10_000 {
+            solver.step(f64::INFINITY).unwrap();
+            max_speed = max_speed.max(solver.diagnostics().max_speed);
+        }
+        let c = (G * depth).sqrt();
+        println!(
+            "{}: paper kernels, 10^4 steps: max speed {max_speed:.3} m/s = {:.3} c, height error {:.2e}",
+            b.name,
+            max_speed / c,
+            max_height_error(solver.as_ref(), depth)
+        );
+        assert!(max_speed > 1e-3 * c, "the paper pair became lattice-stable: update the README");
+        assert!(max_speed < 0.2 * c, "noise {max_speed} beyond saturation");
+    }
+}
+
+#[test]
+fn seam_between_bodies_reads_both_depths() {
+    for b in backends() {
+        let s = 0.02;
+        let scene = channel(
+            settings(s, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
+            vec![rect([0.0, 0.0], [5.0, 1.0], 1.0), rect([5.0, 0.0], [10.0, 1.0], 0.25)],
+        );
+        let solver = b.solver(&scene);
+        let h = scene.solver.smoothing_length();
+        let mut previous = f64::INFINITY;
+        let mut by_x: Vec<[f32; 5]> = solver.particles();
+        by_x.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        for p in by_x {
+            let (x, hp) = (p[0] as f64, p[2] as f64);
+            let expect = if x < 5.0 { 1.0 } else { 0.25 };
+            if (x - 5.0).abs() > h {
+                assert!((hp - expect).abs() / expect < 1e-3, "x = {x}: h = {hp}, expected {expect}");
+            } else {
+                assert!(
+                    hp <= previous + 1e-5 && (0.25 - 1e-5..=1.0 + 1e-5).contains(&hp),
+                    "seam not monotone at x = {x}: {hp} after {previous}"
+                );
+            }
+            previous = hp;
+        }
+    }
+}
+
+#[test]
+fn volume_count_and_momentum_are_conserved_when_periodic() {
+    for b in backends() {
+        for kernel in KERNELS {
+            let mut scene = channel(
+                settings(0.04, 2.0, kernel, Integrator::SymplecticEuler),
+                vec![rect([0.0, 0.0], [4.0, 1.0], 1.0)],
+            );
+            scene.domain.boundary_x = Boundary::Periodic;
+            scene.water[0].velocity = [0.5, 0.2];
+            scene.solver.viscosity = 1e-3;
+            let mut solver = b.solver(&scene);
+            let d0 = solver.diagnostics();
+            solver.advance_to(1.0, &mut |_| {}).unwrap();
+            let d1 = solver.diagnostics();
+            assert_eq!(d1.particles, d0.particles);
+            assert_eq!(d1.volume, d0.volume, "volume is a sum of constant particle volumes");
+            let scale = d0.volume * 0.5;
+            for a in 0..2 {
+                let drift = (d1.momentum[a] - d0.momentum[a]).abs() / scale;
+                println!(
+                    "{} {kernel:?}: momentum[{a}] {} -> {} (drift {drift:.2e})",
+                    b.name, d0.momentum[a], d1.momentum[a]
+                );
+                assert!(drift < 1e-5, "{kernel:?}: momentum[{a}] drifted by {drift}");
+            }
+        }
+    }
+}
+
+#[test]
+fn open_boundaries_count_outflow() {
+    for b in backends() {
+        let mut scene = channel(
+            settings(0.04, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
+            vec![rect([5.0, 0.0], [10.0, 1.0], 0.5)],
+        );
+        scene.domain.boundary_x = Boundary::Open;
+        let mut solver = b.solver(&scene);
+        let d0 = solver.diagnostics();
+        solver.advance_to(1.0, &mut |_| {}).unwrap();
+        let d1 = solver.diagnostics();
+        assert!(d1.particles < d0.particles, "water should have left through x = 10");
+        let total = d1.volume + d1.outflow_volume;
+        assert!((total - d0.volume).abs() < 1e-9 * d0.volume, "{} + {} != {}", d1.volume, d1.outflow_volume, d0.volume);
+        assert_sane(solver.as_ref(), &scene, "open channel");
+    }
+}
