@@ -4,7 +4,7 @@ mod common;
 
 use common::*;
 use swp::scene::{preset, Boundary, Integrator};
-use swp::solver::{Pass, Solver};
+use swp::solver::Pass;
 use swp::sph::KernelChoice;
 
 #[test]
