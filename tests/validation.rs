@@ -270,3 +270,71 @@ fn open_boundaries_count_outflow() {
         assert_sane(solver.as_ref(), &scene, "open channel");
     }
 }
+
+/// What picked the default smoothing ratio: the square seeding lattice at rest is stable
+/// under Wendland C2 at H/s = 2 and 4 but not at 3, while larger ratios cut the dam-break
+/// error (the lattice sum approaches the continuum integral, so calibrated volumes are closer
+/// to `depth·s²`).
+#[test]
+fn smoothing_ratio_study() {
+    let depth = 0.4;
+    let c = (G * depth).sqrt();
+    for b in backends() {
+        let mut noise = Vec::new();
+        for ratio in [2.0, 3.0, 4.0] {
+            let scene =
+                basin([1.0, 1.0], depth, settings(0.025, ratio, KernelChoice::Consistent, Integrator::SymplecticEuler));
+            let mut solver = b.solver(&scene);
+            let mut max_speed: f64 = 0.0;
+            for _ in 0..1000 {
+                solver.step(f64::INFINITY).unwrap();
+                max_speed = max_speed.max(solver.diagnostics().max_speed);
+            }
+            let dam = channel(
+                settings(0.04, ratio, KernelChoice::Consistent, Integrator::SymplecticEuler),
+                vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)],
+            );
+            let mut s = b.solver(&dam);
+            s.advance_to(0.4, &mut |_| {}).unwrap();
+            let exact = Ritter { h0: 1.0, x0: 5.0, g: G };
+            let l1 = profile_error(s.as_mut(), &dam, |x| exact.height(x, 0.4));
+            println!(
+                "{} consistent H/s = {ratio}: lake noise {:.1e} c after 1000 steps; Ritter L1 {l1:.4} at s = 0.04",
+                b.name,
+                max_speed / c
+            );
+            noise.push((ratio, max_speed / c, l1));
+        }
+        assert!(noise[0].1 < 1e-3 && noise[2].1 < 1e-3, "ratios 2 and 4 should be lattice-stable: {noise:?}");
+        assert!(noise[1].1 > 1e-3, "ratio 3 became lattice-stable: revisit the default: {noise:?}");
+        assert!(noise[2].2 < noise[0].2, "ratio 4 should beat ratio 2 on the dam break: {noise:?}");
+    }
+}
+
+/// Stabilisers for the paper's pair at rest: they damp the lattice mode but do not stop the
+/// lattice rearranging; the figures go in the README.
+#[test]
+fn paper_kernel_stabilisers() {
+    let depth = 0.4;
+    let c = (G * depth).sqrt();
+    for b in backends() {
+        let mut results = Vec::new();
+        for (alpha, nu) in [(0.0, 0.0), (0.1, 0.0), (1.0, 0.0), (0.0, 0.02)] {
+            let mut scene =
+                basin([1.0, 1.0], depth, settings(0.025, 2.0, KernelChoice::Paper, Integrator::SymplecticEuler));
+            scene.solver.artificial_viscosity = alpha;
+            scene.solver.viscosity = nu;
+            let mut solver = b.solver(&scene);
+            let mut max_speed: f64 = 0.0;
+            for _ in 0..2000 {
+                solver.step(f64::INFINITY).unwrap();
+                max_speed = max_speed.max(solver.diagnostics().max_speed);
+            }
+            let herr = max_height_error(solver.as_ref(), depth);
+            println!("{} paper, α = {alpha}, ν = {nu}: max speed {max_speed:.3} m/s ({:.3} c), height error {herr:.2e} after 2000 steps", b.name, max_speed / c);
+            results.push(max_speed);
+        }
+        assert!(results.iter().all(|&v| v < 0.2 * c), "{results:?}");
+        assert!(results[3] < results[0], "viscosity should damp the lattice mode: {results:?}");
+    }
+}
