@@ -338,3 +338,25 @@ fn paper_kernel_stabilisers() {
         assert!(results[3] < results[0], "viscosity should damp the lattice mode: {results:?}");
     }
 }
+
+#[test]
+fn raster_reads_still_water_up_to_the_walls_and_covers_sub_rectangles() {
+    let depth = 0.4;
+    for b in backends() {
+        let scene =
+            basin([1.0, 0.6], depth, settings(0.025, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
+        let mut solver = b.solver(&scene);
+        for mode in [RasterMode::Sum, RasterMode::Normalized] {
+            // Cell centres on the particle lattice (cell = spacing, same origin).
+            let spec = RasterSpec::covering(DVec2::ZERO, DVec2::new(1.0, 0.6), 0.025, mode);
+            let f = solver.raster(&spec);
+            assert_eq!((f.nx, f.ny), (40, 24));
+            let worst = f.data.iter().map(|&h| (h as f64 - depth).abs() / depth).fold(0.0, f64::max);
+            assert!(worst < 1e-3, "{mode:?}: raster off by {worst} somewhere");
+        }
+        let spec = RasterSpec::covering(DVec2::new(0.2, 0.1), DVec2::new(0.5, 0.3), 0.05, RasterMode::Sum);
+        let f = solver.raster(&spec);
+        assert_eq!((f.nx, f.ny, f.origin), (6, 4, [0.2, 0.1]));
+        assert!(f.data.iter().all(|&h| h > 0.35 && h < 0.45), "{:?}", f.data);
+    }
+}

@@ -239,6 +239,9 @@ pub struct WaterBody {
 }
 
 /// One `[[object]]`: a kinematic solid made of virtual particles (sect. 4.5).
+///
+/// The four shape keys repeat [`WaterBody`]'s on purpose: serde's `flatten` would switch off
+/// `deny_unknown_fields`, and unknown keys must be errors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObjectSpec {
