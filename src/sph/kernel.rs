@@ -160,6 +160,9 @@ pub fn wendland_laplacian(r2: f32, h: f32) -> f32 {
 }
 
 /// The kernels of one scene, with the smoothing length fixed: what the solver's loops call.
+///
+/// The normalisation constants and `1/H` are computed once here, so the per-pair functions
+/// below make no division; they equal the free functions above up to float rounding (tested).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KernelSet {
     /// Which pair.
@@ -168,29 +171,63 @@ pub struct KernelSet {
     pub h: f32,
     /// `H²`, the squared support radius the neighbour loops compare against.
     pub h2: f32,
+    inv_h: f32,
+    /// Height-kernel constant: `4/(πH⁸)` (poly6) or `7/(πH²)` (Wendland).
+    c_w: f32,
+    /// Gradient constant: `−30/(πH⁵)` (spiky) or `−140/(πH⁴)` (Wendland).
+    c_g: f32,
 }
 
 impl KernelSet {
     /// The kernel set for `choice` with support radius `h`.
     pub fn new(choice: KernelChoice, h: f32) -> Self {
-        KernelSet { choice, h, h2: h * h }
+        let h2 = h * h;
+        let (c_w, c_g) = match choice {
+            KernelChoice::Paper => (4.0 / (PI * h2 * h2 * h2 * h2), -30.0 / (PI * h2 * h2 * h)),
+            KernelChoice::Consistent => (7.0 / (PI * h2), -140.0 / (PI * h2 * h2)),
+        };
+        KernelSet { choice, h, h2, inv_h: 1.0 / h, c_w, c_g }
     }
 
     /// Height kernel `W(r)` of eq. (13).
     #[inline]
     pub fn w(&self, r2: f32) -> f32 {
+        if r2 >= self.h2 {
+            return 0.0;
+        }
         match self.choice {
-            KernelChoice::Paper => poly6(r2, self.h),
-            KernelChoice::Consistent => wendland(r2, self.h),
+            KernelChoice::Paper => {
+                let d = self.h2 - r2;
+                self.c_w * d * d * d
+            }
+            KernelChoice::Consistent => {
+                let q = r2.sqrt() * self.inv_h;
+                let a = 1.0 - q;
+                let a2 = a * a;
+                self.c_w * a2 * a2 * (1.0 + 4.0 * q)
+            }
         }
     }
 
     /// `F(r)/r` of the pressure-gradient kernel of eq. (20).
     #[inline]
     pub fn grad_over_r(&self, r2: f32) -> f32 {
+        if r2 >= self.h2 {
+            return 0.0;
+        }
+        let r = r2.sqrt();
         match self.choice {
-            KernelChoice::Paper => spiky_grad_over_r(r2, self.h),
-            KernelChoice::Consistent => wendland_grad_over_r(r2, self.h),
+            KernelChoice::Paper => {
+                if r <= f32::EPSILON * self.h {
+                    return 0.0;
+                }
+                let d = self.h - r;
+                self.c_g * d * d / r
+            }
+            KernelChoice::Consistent => {
+                let a = 1.0 - r * self.inv_h;
+                self.c_g * a * a * a
+            }
         }
     }
 
@@ -206,7 +243,7 @@ impl KernelSet {
     pub fn viscosity_weight(&self, r2: f32) -> f32 {
         match self.choice {
             KernelChoice::Paper => spiky_viscosity_weight(r2, self.h),
-            KernelChoice::Consistent => -2.0 * wendland_grad_over_r(r2, self.h),
+            KernelChoice::Consistent => -2.0 * self.grad_over_r(r2),
         }
     }
 }
@@ -242,6 +279,29 @@ mod tests {
                 ("wendland", radial_integral(|r2| wendland(r2, h), h, 2000)),
             ] {
                 assert!((integral - 1.0).abs() < 1e-4, "{name} at H={h}: ∫W = {integral}");
+            }
+        }
+    }
+
+    #[test]
+    fn kernel_sets_match_the_free_functions() {
+        for h in [0.04f32, 1.0] {
+            let paper = KernelSet::new(KernelChoice::Paper, h);
+            let consistent = KernelSet::new(KernelChoice::Consistent, h);
+            for k in 0..=110 {
+                let r = k as f32 * 0.01 * h;
+                let r2 = r * r;
+                // `1 − r/H` cancels near the support edge, so allow 10⁻⁴ of the value there.
+                let close = |a: f32, b: f32| (a - b).abs() <= 1e-4 * b.abs().max(1e-3 / (h * h * h));
+                assert!(close(paper.w(r2), poly6(r2, h)), "w r={r}: {} vs {}", paper.w(r2), poly6(r2, h));
+                assert!(
+                    close(paper.grad_over_r(r2), spiky_grad_over_r(r2, h)),
+                    "g r={r}: {} vs {}",
+                    paper.grad_over_r(r2),
+                    spiky_grad_over_r(r2, h)
+                );
+                assert!(close(consistent.w(r2), wendland(r2, h)));
+                assert!(close(consistent.grad_over_r(r2), wendland_grad_over_r(r2, h)), "r={r}");
             }
         }
     }
