@@ -7,6 +7,17 @@ use swp::scene::{preset, Boundary, Integrator};
 use swp::solver::Pass;
 use swp::sph::KernelChoice;
 
+/// The step passes that only an effect turns on (walls, viscosity, objects, leapfrog).
+const OPTIONAL_PASSES: [Pass; 7] = [
+    Pass::WallHeight,
+    Pass::WallPressure,
+    Pass::Viscosity,
+    Pass::ObjectMove,
+    Pass::ObjectGrid,
+    Pass::ObjectForce,
+    Pass::Kick,
+];
+
 #[test]
 fn a_bare_scene_runs_no_optional_pass() {
     for b in backends() {
@@ -20,16 +31,7 @@ fn a_bare_scene_runs_no_optional_pass() {
             solver.step(f64::INFINITY).unwrap();
         }
         let s = solver.stats();
-        for pass in [
-            Pass::WallHeight,
-            Pass::WallPressure,
-            Pass::Viscosity,
-            Pass::ObjectMove,
-            Pass::ObjectGrid,
-            Pass::ObjectForce,
-            Pass::Kick,
-            Pass::Raster,
-        ] {
+        for pass in OPTIONAL_PASSES.into_iter().chain([Pass::Raster]) {
             assert_eq!(s.runs(pass), 0, "{} ran in a scene without its effect", pass.name());
         }
         for pass in [Pass::Integrate, Pass::Height, Pass::Pressure, Pass::TimeStep] {
@@ -49,15 +51,7 @@ fn each_effect_adds_its_passes() {
             solver.step(f64::INFINITY).unwrap();
         }
         let s = solver.stats();
-        for pass in [
-            Pass::WallHeight,
-            Pass::WallPressure,
-            Pass::Viscosity,
-            Pass::ObjectMove,
-            Pass::ObjectGrid,
-            Pass::ObjectForce,
-            Pass::Kick,
-        ] {
+        for pass in OPTIONAL_PASSES {
             assert!(s.runs(pass) >= 5, "{} did not run", pass.name());
         }
         assert_eq!(s.runs(Pass::Raster), 0, "nobody asked for a height field");

@@ -134,6 +134,14 @@ pub struct CellSort {
 }
 
 impl CellSort {
+    /// Fills `cell_of` for `pos`: the cell of each point that `keep` accepts, the dead cell
+    /// (`geo.cell_count()`) for the rest, which the sort then moves to the end.
+    pub fn assign(&mut self, geo: &GridGeometry, pos: &[Vec2], keep: impl Fn(Vec2) -> bool) {
+        let dead = geo.cell_count() as u32;
+        self.cell_of.clear();
+        self.cell_of.extend(pos.iter().map(|&x| if keep(x) { geo.cell_of(x) } else { dead }));
+    }
+
     /// Phase 1: histogram of the cell indices in `cell_of` over `cells` live cells plus the
     /// dead cell.
     pub fn count(&mut self, cells: usize) {

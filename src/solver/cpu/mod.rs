@@ -37,15 +37,7 @@ impl Virtual {
     /// The counting sort of the water, applied to virtual particles; those outside the domain
     /// go to the dead cell and are dropped.
     fn sort_by_cell(&mut self, geo: &GridGeometry) {
-        let dead = geo.cell_count() as u32;
-        self.sort.cell_of.clear();
-        self.sort.cell_of.extend(self.pos.iter().map(|&x| {
-            if (0.0..=geo.size.x).contains(&x.x) && (0.0..=geo.size.y).contains(&x.y) {
-                geo.cell_of(x)
-            } else {
-                dead
-            }
-        }));
+        self.sort.assign(geo, &self.pos, |x| (0.0..=geo.size.x).contains(&x.x) && (0.0..=geo.size.y).contains(&x.y));
         self.sort.count(geo.cell_count());
         self.sort.scan();
         self.sort.scatter();
@@ -189,17 +181,9 @@ impl CpuSolver {
             Pass::ObjectMove => self.place_objects(dt),
             Pass::GridCount => {
                 let geo = &self.geo;
-                let dead = geo.cell_count() as u32;
                 let open = prm.boundary.map(|b| b == Boundary::Open);
-                self.sort.cell_of.clear();
-                self.sort.cell_of.extend(self.p.pos.iter().map(|&x| {
-                    let outside = |a: usize| open[a] && !(0.0..geo.size[a]).contains(&x[a]);
-                    if outside(0) || outside(1) {
-                        dead
-                    } else {
-                        geo.cell_of(x)
-                    }
-                }));
+                // Particles past an open boundary go to the dead cell: removed, counted as outflow.
+                self.sort.assign(geo, &self.p.pos, |x| (0..2).all(|a| !open[a] || (0.0..geo.size[a]).contains(&x[a])));
                 self.sort.count(geo.cell_count());
             }
             Pass::GridScan => self.sort.scan(),
