@@ -92,6 +92,9 @@ enum BenchCommand {
         /// Integrator (default: the scene default).
         #[arg(long, value_parser = ["symplectic-euler", "leapfrog"])]
         integrator: Option<String>,
+        /// Artificial viscosity α (default: the scene default).
+        #[arg(long)]
+        artificial_viscosity: Option<f64>,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
@@ -157,7 +160,17 @@ fn run(cli: Cli) -> Result<(), Failure> {
             simulate(&scene, until, &out)
         }
         Command::Bench {
-            what: BenchCommand::Step { particles, steps, backend, smoothing_ratio, kernel, integrator, json },
+            what:
+                BenchCommand::Step {
+                    particles,
+                    steps,
+                    backend,
+                    smoothing_ratio,
+                    kernel,
+                    integrator,
+                    artificial_viscosity,
+                    json,
+                },
         } => {
             choose_backend(backend)?;
             let mut settings = SolverSettings::default();
@@ -169,6 +182,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
             }
             if let Some(i) = integrator {
                 settings.integrator = if i == "leapfrog" { Integrator::Leapfrog } else { Integrator::SymplecticEuler };
+            }
+            if let Some(alpha) = artificial_viscosity {
+                settings.artificial_viscosity = alpha;
             }
             settings.max_particles = settings.max_particles.max(particles as u64 * 2);
             let scene = dam_break_scene(particles, settings.clone());

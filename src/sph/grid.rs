@@ -6,12 +6,17 @@
 //! the permutation into cell order). The caller then gathers every particle array through the
 //! permutation, so that the neighbour loops read memory in order.
 //!
-//! Cells are at least `H` wide, so every neighbour of a point lies in the 3×3 block of cells
-//! around it. Cell `(cx, cy)` has index `cy·nx + cx`; one extra *dead* cell after the last holds
+//! Cells are at least `H/REACH` wide, so every neighbour of a point lies in the
+//! `(2·REACH+1)²` block of cells around it. With `REACH = 2` the block covers 25 cells of
+//! `H/2`, i.e. 6.25 H² of candidates instead of 9 H² for a 3×3 block of `H` cells: about 30 %
+//! fewer distance tests per particle (measured by `swp bench step`). Cell `(cx, cy)` has index `cy·nx + cx`; one extra *dead* cell after the last holds
 //! particles marked for removal (open boundaries), which the sort moves to the end of the
 //! arrays, where they are cut off.
 
 use glam::Vec2;
+
+/// Cells of the neighbour block on each side of a point's own cell.
+pub const REACH: i32 = 2;
 
 /// How the grid treats one axis at its ends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -30,7 +35,7 @@ pub struct GridGeometry {
     pub size: Vec2,
     /// Cell counts along x and y.
     pub dims: [i32; 2],
-    /// Cell extent (`size / dims`), each component at least the support radius.
+    /// Cell extent (`size / dims`), each component at least `support / REACH`.
     pub cell: Vec2,
     inv_cell: Vec2,
     /// Wrapping per axis.
@@ -38,12 +43,12 @@ pub struct GridGeometry {
 }
 
 impl GridGeometry {
-    /// A grid over `[0, size)` with cells no smaller than `support`.
+    /// A grid over `[0, size)` with cells no smaller than `support / REACH`.
     ///
-    /// A periodic axis needs at least three cells, or the 3×3 block would visit one cell
-    /// twice; scene validation refuses such domains before they get here.
+    /// A periodic axis needs at least `2·REACH + 1` cells, or the block would visit one cell
+    /// twice; scene validation (periodic axes at least 3 H long) guarantees 6.
     pub fn new(size: Vec2, support: f32, wrap: [AxisWrap; 2]) -> Self {
-        let n = |len: f32| ((len / support).floor() as i32).max(1);
+        let n = |len: f32| ((len * REACH as f32 / support).floor() as i32).max(1);
         let dims = [n(size.x), n(size.y)];
         let cell = Vec2::new(size.x / dims[0] as f32, size.y / dims[1] as f32);
         GridGeometry { size, dims, cell, inv_cell: cell.recip(), wrap }
@@ -71,28 +76,28 @@ impl GridGeometry {
         (cy * self.dims[0] + cx) as u32
     }
 
-    /// Calls `f(first..last, shift)` for each run of cells in the 3×3 block around `p`, where
+    /// Calls `f(first, last, shift)` for each run of cells in the block around `p`, where
     /// particles `first..last` (in cell order, indices into `start`) are candidates and `shift`
     /// is what to add to `p − x_j` to get the minimum-image displacement on periodic axes.
     ///
-    /// Rows of three cells that need no wrap are one contiguous run, so most calls make three
+    /// A row of the block that needs no wrap is one contiguous run, so most calls make one
     /// loops of consecutive memory.
     #[inline]
     pub fn for_each_neighbor_run(&self, p: Vec2, start: &[u32], mut f: impl FnMut(usize, usize, Vec2)) {
         let [cx, cy] = self.coords(p);
         let [nx, ny] = self.dims;
-        for dy in -1..=1 {
+        for dy in -REACH..=REACH {
             let Some((row, shift_y)) = wrap_index(cy + dy, ny, self.wrap[1], self.size.y) else {
                 continue;
             };
             let base = row * nx;
-            if cx >= 1 && cx + 1 < nx {
-                let first = start[(base + cx - 1) as usize] as usize;
-                let last = start[(base + cx + 2) as usize] as usize;
+            if cx >= REACH && cx + REACH < nx {
+                let first = start[(base + cx - REACH) as usize] as usize;
+                let last = start[(base + cx + REACH + 1) as usize] as usize;
                 f(first, last, Vec2::new(0.0, shift_y));
                 continue;
             }
-            for dx in -1..=1 {
+            for dx in -REACH..=REACH {
                 let Some((col, shift_x)) = wrap_index(cx + dx, nx, self.wrap[0], self.size.x) else {
                     continue;
                 };
@@ -235,7 +240,7 @@ mod tests {
         let size = Vec2::new(1.0, 0.7);
         let support = 0.15;
         let geo = GridGeometry::new(size, support, [AxisWrap::Periodic, AxisWrap::Clamp]);
-        assert!(geo.cell.x >= support && geo.cell.y >= support);
+        assert!(geo.cell.x * REACH as f32 >= support && geo.cell.y * REACH as f32 >= support);
         let mut pts = Vec::new();
         let mut state = 12345u32;
         let mut rnd = || {

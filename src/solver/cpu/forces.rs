@@ -21,19 +21,24 @@ pub struct Sources<'a> {
     pub h: &'a [f32],
     /// Volumes.
     pub vol: &'a [f32],
+    /// Wave speeds `√(g h)`, computed once per step for the artificial viscosity (empty
+    /// without it).
+    pub c: &'a [f32],
 }
 
-/// The receiving particle's wave speed `√(g h_i)` and height, computed once per particle.
-#[derive(Debug, Clone, Copy)]
-struct Receiver {
-    c: f32,
-    h: f32,
-}
-
-impl Receiver {
-    fn new(g: f32, h: f32) -> Receiver {
-        Receiver { c: (g * h).sqrt(), h }
+impl Sources<'_> {
+    /// Height and wave speed of particle `j` (wave speed 0 when the pass does not use it).
+    #[inline]
+    fn peer<const AV: bool>(&self, j: usize) -> Peer {
+        Peer { h: self.h[j], c: if AV { self.c[j] } else { 0.0 } }
     }
+}
+
+/// A particle's height and wave speed `√(g h)`, as the pair terms read them.
+#[derive(Debug, Clone, Copy)]
+struct Peer {
+    h: f32,
+    c: f32,
 }
 
 /// Constants of the pressure passes.
@@ -56,18 +61,19 @@ impl PressureParams {
     /// (`u_ij·d_ij < 0`) and 0 otherwise, `c̄` and `h̄` the pair's mean wave speed and height.
     /// It is antisymmetric like the pressure term, so momentum is still conserved, and it
     /// only removes energy: it damps the lattice mode and the oscillations behind bores.
+    ///
+    /// Written without a branch (`min(u_ij·d_ij, 0)`) and with the two divisions merged into
+    /// one, `Π = −α (c_i + c_j) H min(u_ij·d_ij, 0) / ((r² + 0.01H²)(h_i + h_j))`: the
+    /// approaching test is a coin flip in a moving flow and mispredicted branches cost more than
+    /// the arithmetic (`swp bench step --artificial-viscosity 0` shows the term's cost).
     #[inline]
-    fn pair<const AV: bool>(&self, d: Vec2, r2: f32, vol_j: f32, du: Vec2, me: Receiver, hj: f32) -> f32 {
+    fn pair<const AV: bool>(&self, d: Vec2, r2: f32, vol_j: f32, du: Vec2, me: Peer, peer: Peer) -> f32 {
         let f = self.k.grad_over_r(r2);
         let mut p = self.g;
         if AV {
-            let vr = du.dot(d);
-            if vr < 0.0 {
-                let hl = self.k.h;
-                let mu = hl * vr / (r2 + 0.01 * hl * hl);
-                let cj = (self.g * hj).sqrt();
-                p -= self.alpha * 0.5 * (me.c + cj) * mu / (0.5 * (me.h + hj));
-            }
+            let vr = du.dot(d).min(0.0);
+            let hl = self.k.h;
+            p -= self.alpha * (me.c + peer.c) * hl * vr / ((r2 + 0.01 * hl * hl) * (me.h + peer.h));
         }
         -vol_j * p * f
     }
@@ -76,11 +82,10 @@ impl PressureParams {
 /// `a_i = −g Σ_j V_j ∇W_ij` (+ artificial viscosity): overwrites `acc`.
 pub fn pressure<const AV: bool>(w: &Sources, c: &PressureParams, acc: &mut [Vec2]) {
     acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).for_each(|(i, ai)| {
-        let (p, u, hi) = (w.n.pos[i], w.vel[i], w.h[i]);
-        let me = Receiver::new(c.g, hi);
+        let (p, u, me) = (w.n.pos[i], w.vel[i], w.peer::<AV>(i));
         let mut a = Vec2::ZERO;
         w.n.for_each(p, c.k.h2, |j, d, r2| {
-            a += d * c.pair::<AV>(d, r2, w.vol[j], u - w.vel[j], me, w.h[j]);
+            a += d * c.pair::<AV>(d, r2, w.vol[j], u - w.vel[j], me, w.peer::<AV>(j));
         });
         *ai = a;
     });
@@ -93,13 +98,12 @@ pub fn wall_pressure<const AV: bool>(w: &Sources, walls: &Walls, c: &PressurePar
         if !walls.near(p) {
             return;
         }
-        let (u, hi) = (w.vel[i], w.h[i]);
-        let me = Receiver::new(c.g, hi);
+        let (u, me) = (w.vel[i], w.peer::<AV>(i));
         let mut a = Vec2::ZERO;
         walls.for_each_image(p, |m, flip| {
             w.n.for_each(m, c.k.h2, |j, dm, r2| {
                 let d = dm * flip;
-                a += d * c.pair::<AV>(d, r2, w.vol[j], u - w.vel[j] * flip, me, w.h[j]);
+                a += d * c.pair::<AV>(d, r2, w.vol[j], u - w.vel[j] * flip, me, w.peer::<AV>(j));
             });
         });
         *ai += a;
@@ -113,11 +117,10 @@ pub fn object_force<const AV: bool>(water: &Sources, virt: &Sources, c: &Pressur
         return;
     }
     acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).for_each(|(i, ai)| {
-        let (p, u, hi) = (water.n.pos[i], water.vel[i], water.h[i]);
-        let me = Receiver::new(c.g, hi);
+        let (p, u, me) = (water.n.pos[i], water.vel[i], water.peer::<AV>(i));
         let mut a = Vec2::ZERO;
         virt.n.for_each(p, c.k.h2, |k, d, r2| {
-            a += d * c.pair::<AV>(d, r2, virt.vol[k], u - virt.vel[k], me, virt.h[k]);
+            a += d * c.pair::<AV>(d, r2, virt.vol[k], u - virt.vel[k], me, virt.peer::<AV>(k));
         });
         *ai += a;
     });

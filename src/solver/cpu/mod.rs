@@ -7,6 +7,8 @@ mod integrate;
 
 use std::time::Instant;
 
+use rayon::prelude::*;
+
 use glam::{DVec2, Vec2};
 
 use self::forces::{PressureParams, Sources};
@@ -28,6 +30,8 @@ struct Virtual {
     vel: Vec<Vec2>,
     vol: Vec<f32>,
     depth: Vec<f32>,
+    /// `√(g · depth)`, for the artificial viscosity.
+    wave: Vec<f32>,
     sort: CellSort,
     scratch_vec2: Vec<Vec2>,
     scratch_f32: Vec<f32>,
@@ -46,10 +50,12 @@ impl Virtual {
         permute(&mut self.vel, &mut self.scratch_vec2, perm);
         permute(&mut self.vol, &mut self.scratch_f32, perm);
         permute(&mut self.depth, &mut self.scratch_f32, perm);
+        permute(&mut self.wave, &mut self.scratch_f32, perm);
         self.pos.truncate(live);
         self.vel.truncate(live);
         self.vol.truncate(live);
         self.depth.truncate(live);
+        self.wave.truncate(live);
     }
 }
 
@@ -66,6 +72,8 @@ pub struct CpuSolver {
     scratch: ParticleScratch,
     objects: Vec<Object>,
     virt: Virtual,
+    /// `√(g h)` of the water, refreshed by the pressure pass when the artificial viscosity is on.
+    wave: Vec<f32>,
     stats: StepStats,
     time: f64,
     outflow: f64,
@@ -103,6 +111,7 @@ impl CpuSolver {
             scratch: ParticleScratch::default(),
             objects: seeding.objects.into_iter().map(Object::new).collect(),
             virt: Virtual::default(),
+            wave: Vec::new(),
             stats: StepStats::default(),
             time: 0.0,
             outflow: 0.0,
@@ -202,6 +211,10 @@ impl CpuSolver {
                 height::wall_height(&n, &self.p.vol, &k, &self.walls, &mut self.p.h);
             }
             Pass::Pressure => {
+                if av {
+                    let g = prm.gravity;
+                    self.p.h.par_iter().map(|&h| (g * h).sqrt()).collect_into_vec(&mut self.wave);
+                }
                 let (w, acc) = self.water();
                 if av {
                     forces::pressure::<true>(&w, &pressure, acc);
@@ -230,12 +243,14 @@ impl CpuSolver {
                     vel: &v.vel,
                     h: &v.depth,
                     vol: &v.vol,
+                    c: &v.wave,
                 };
                 let water = Sources {
                     n: Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos },
                     vel: &self.p.vel,
                     h: &self.p.h,
                     vol: &self.p.vol,
+                    c: &self.wave,
                 };
                 if av {
                     forces::object_force::<true>(&water, &virt, &pressure, &mut self.p.acc);
@@ -258,6 +273,7 @@ impl CpuSolver {
             vel: &p.vel,
             h: &p.h,
             vol: &p.vol,
+            c: &self.wave,
         };
         (w, &mut p.acc)
     }
@@ -270,6 +286,8 @@ impl CpuSolver {
         v.vel.clear();
         v.vol.clear();
         v.depth.clear();
+        v.wave.clear();
+        let g = self.params.gravity;
         for o in &mut self.objects {
             o.advance(dt);
             o.for_each_point(origin, |x, u| {
@@ -277,6 +295,7 @@ impl CpuSolver {
                 v.vel.push(u);
                 v.vol.push(o.seed.volume);
                 v.depth.push(o.seed.depth);
+                v.wave.push((g * o.seed.depth).sqrt());
             });
         }
     }
