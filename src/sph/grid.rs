@@ -7,16 +7,15 @@
 //! permutation, so that the neighbour loops read memory in order.
 //!
 //! Cells are at least `H/REACH` wide, so every neighbour of a point lies in the
-//! `(2·REACH+1)²` block of cells around it. With `REACH = 2` the block covers 25 cells of
-//! `H/2`, i.e. 6.25 H² of candidates instead of 9 H² for a 3×3 block of `H` cells: about 30 %
-//! fewer distance tests per particle (measured by `swp bench step`). Cell `(cx, cy)` has index `cy·nx + cx`; one extra *dead* cell after the last holds
-//! particles marked for removal (open boundaries), which the sort moves to the end of the
-//! arrays, where they are cut off.
+//! `(2·REACH+1)²` block of cells around it. `REACH = 1` (3×3 cells of `H`): a cell then holds
+//! about four particles at `H/s = 2`, which is what the lane groups of the hot passes fill
+//! (see `solver::cpu::groups`). `REACH = 2` tests ~30 % fewer candidates but leaves about one
+//! particle per cell, and measured slower once the passes ran in lanes.
 
 use glam::Vec2;
 
 /// Cells of the neighbour block on each side of a point's own cell.
-pub const REACH: i32 = 2;
+pub const REACH: i32 = 1;
 
 /// How the grid treats one axis at its ends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -141,10 +140,13 @@ pub struct CellSort {
 impl CellSort {
     /// Fills `cell_of` for `pos`: the cell of each point that `keep` accepts, the dead cell
     /// (`geo.cell_count()`) for the rest, which the sort then moves to the end.
-    pub fn assign(&mut self, geo: &GridGeometry, pos: &[Vec2], keep: impl Fn(Vec2) -> bool) {
+    pub fn assign(&mut self, geo: &GridGeometry, pos: &[Vec2], keep: impl Fn(Vec2) -> bool + Sync) {
+        use rayon::prelude::*;
         let dead = geo.cell_count() as u32;
-        self.cell_of.clear();
-        self.cell_of.extend(pos.iter().map(|&x| if keep(x) { geo.cell_of(x) } else { dead }));
+        pos.par_iter()
+            .with_min_len(4096)
+            .map(|&x| if keep(x) { geo.cell_of(x) } else { dead })
+            .collect_into_vec(&mut self.cell_of);
     }
 
     /// Phase 1: histogram of the cell indices in `cell_of` over `cells` live cells plus the

@@ -19,6 +19,8 @@
 
 use std::f32::consts::PI;
 
+use super::real::Real;
+
 /// Which pair of kernels computes height, pressure gradient and viscous Laplacian.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -159,10 +161,72 @@ pub fn wendland_laplacian(r2: f32, h: f32) -> f32 {
     -140.0 / (PI * h2 * h2) * a * a * (2.0 - 5.0 * q)
 }
 
-/// The kernels of one scene, with the smoothing length fixed: what the solver's loops call.
-///
-/// The normalisation constants and `1/H` are computed once here, so the per-pair functions
-/// below make no division; they equal the free functions above up to float rounding (tested).
+/// One kernel pair with its constants precomputed, written branch-free (zero beyond the
+/// support by clamping, not by testing) and generic over [`Real`], so the same formula runs on
+/// one pair or on four lanes. The two implementations are the two [`KernelChoice`]s; passes
+/// are generic over this trait and dispatched once per pass, not once per pair.
+pub trait PairKernel: Copy + Send + Sync {
+    /// Height kernel `W(r)` of eq. (13); exactly 0 for `r ≥ H`.
+    fn w<R: Real>(&self, r2: R) -> R;
+    /// `F(r)/r` of the pressure-gradient kernel of eq. (20); exactly 0 for `r ≥ H`.
+    fn grad_over_r<R: Real>(&self, r2: R) -> R;
+}
+
+/// The published pair: poly6 height, spiky gradient.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PaperKernels {
+    h: f32,
+    h2: f32,
+    /// `4/(πH⁸)`.
+    c_w: f32,
+    /// `−30/(πH⁵)`.
+    c_g: f32,
+}
+
+impl PairKernel for PaperKernels {
+    #[inline(always)]
+    fn w<R: Real>(&self, r2: R) -> R {
+        let d = (R::splat(self.h2) - r2).at_least(0.0);
+        R::splat(self.c_w) * d * d * d
+    }
+
+    /// Zero at `r ≤ ε·H`, where the direction is undefined (see [`spiky_grad_over_r`]).
+    #[inline(always)]
+    fn grad_over_r<R: Real>(&self, r2: R) -> R {
+        let r = r2.sqrt();
+        let d = (R::splat(self.h) - r).at_least(0.0);
+        let tiny = f32::EPSILON * self.h;
+        r.above(tiny) * R::splat(self.c_g) * d * d / r.at_least(tiny)
+    }
+}
+
+/// Wendland C2 for height and gradient.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WendlandKernels {
+    inv_h: f32,
+    /// `7/(πH²)`.
+    c_w: f32,
+    /// `−140/(πH⁴)`.
+    c_g: f32,
+}
+
+impl PairKernel for WendlandKernels {
+    #[inline(always)]
+    fn w<R: Real>(&self, r2: R) -> R {
+        let q = r2.sqrt() * R::splat(self.inv_h);
+        let a = (R::splat(1.0) - q).at_least(0.0);
+        let a2 = a * a;
+        R::splat(self.c_w) * a2 * a2 * (R::splat(1.0) + R::splat(4.0) * q)
+    }
+
+    #[inline(always)]
+    fn grad_over_r<R: Real>(&self, r2: R) -> R {
+        let a = (R::splat(1.0) - r2.sqrt() * R::splat(self.inv_h)).at_least(0.0);
+        R::splat(self.c_g) * a * a * a
+    }
+}
+
+/// The kernels of one scene, with the smoothing length fixed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KernelSet {
     /// Which pair.
@@ -171,64 +235,52 @@ pub struct KernelSet {
     pub h: f32,
     /// `H²`, the squared support radius the neighbour loops compare against.
     pub h2: f32,
-    inv_h: f32,
-    /// Height-kernel constant: `4/(πH⁸)` (poly6) or `7/(πH²)` (Wendland).
-    c_w: f32,
-    /// Gradient constant: `−30/(πH⁵)` (spiky) or `−140/(πH⁴)` (Wendland).
-    c_g: f32,
+}
+
+/// Runs `$body` with `$k` bound to the monomorphic kernels of `$set`: one dispatch per pass.
+#[macro_export]
+macro_rules! with_kernels {
+    ($set:expr, $k:ident => $body:expr) => {
+        match $set.choice {
+            $crate::sph::KernelChoice::Paper => {
+                let $k = $set.paper();
+                $body
+            }
+            $crate::sph::KernelChoice::Consistent => {
+                let $k = $set.wendland();
+                $body
+            }
+        }
+    };
 }
 
 impl KernelSet {
     /// The kernel set for `choice` with support radius `h`.
     pub fn new(choice: KernelChoice, h: f32) -> Self {
-        let h2 = h * h;
-        let (c_w, c_g) = match choice {
-            KernelChoice::Paper => (4.0 / (PI * h2 * h2 * h2 * h2), -30.0 / (PI * h2 * h2 * h)),
-            KernelChoice::Consistent => (7.0 / (PI * h2), -140.0 / (PI * h2 * h2)),
-        };
-        KernelSet { choice, h, h2, inv_h: 1.0 / h, c_w, c_g }
+        KernelSet { choice, h, h2: h * h }
+    }
+
+    /// The paper's pair with this smoothing length.
+    pub fn paper(&self) -> PaperKernels {
+        let h2 = self.h2;
+        PaperKernels { h: self.h, h2, c_w: 4.0 / (PI * h2 * h2 * h2 * h2), c_g: -30.0 / (PI * h2 * h2 * self.h) }
+    }
+
+    /// Wendland C2 with this smoothing length.
+    pub fn wendland(&self) -> WendlandKernels {
+        WendlandKernels { inv_h: 1.0 / self.h, c_w: 7.0 / (PI * self.h2), c_g: -140.0 / (PI * self.h2 * self.h2) }
     }
 
     /// Height kernel `W(r)` of eq. (13).
     #[inline]
     pub fn w(&self, r2: f32) -> f32 {
-        if r2 >= self.h2 {
-            return 0.0;
-        }
-        match self.choice {
-            KernelChoice::Paper => {
-                let d = self.h2 - r2;
-                self.c_w * d * d * d
-            }
-            KernelChoice::Consistent => {
-                let q = r2.sqrt() * self.inv_h;
-                let a = 1.0 - q;
-                let a2 = a * a;
-                self.c_w * a2 * a2 * (1.0 + 4.0 * q)
-            }
-        }
+        with_kernels!(self, k => k.w(r2))
     }
 
     /// `F(r)/r` of the pressure-gradient kernel of eq. (20).
     #[inline]
     pub fn grad_over_r(&self, r2: f32) -> f32 {
-        if r2 >= self.h2 {
-            return 0.0;
-        }
-        let r = r2.sqrt();
-        match self.choice {
-            KernelChoice::Paper => {
-                if r <= f32::EPSILON * self.h {
-                    return 0.0;
-                }
-                let d = self.h - r;
-                self.c_g * d * d / r
-            }
-            KernelChoice::Consistent => {
-                let a = 1.0 - r * self.inv_h;
-                self.c_g * a * a * a
-            }
-        }
+        with_kernels!(self, k => k.grad_over_r(r2))
     }
 
     /// Non-negative Laplacian weight `L(r)` for the viscous term of eq. (24),
@@ -243,7 +295,7 @@ impl KernelSet {
     pub fn viscosity_weight(&self, r2: f32) -> f32 {
         match self.choice {
             KernelChoice::Paper => spiky_viscosity_weight(r2, self.h),
-            KernelChoice::Consistent => -2.0 * self.grad_over_r(r2),
+            KernelChoice::Consistent => -2.0 * self.wendland().grad_over_r(r2),
         }
     }
 }

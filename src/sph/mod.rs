@@ -5,9 +5,11 @@ pub mod kernel;
 pub mod lattice;
 pub mod neighbours;
 pub mod particles;
+pub mod real;
 
 pub use grid::{AxisWrap, CellSort, GridGeometry};
-pub use kernel::{KernelChoice, KernelSet};
+pub use kernel::{KernelChoice, KernelSet, PairKernel, PaperKernels, WendlandKernels};
 pub use lattice::{kernel_sum, Lattice};
 pub use neighbours::{Neighbourhood, Walls};
 pub use particles::{ParticleScratch, Particles};
+pub use real::{F32x4, Real};

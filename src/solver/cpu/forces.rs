@@ -2,13 +2,16 @@
 //! images, viscosity (eq. 24) and the virtual particles of objects (sect. 4.5).
 //!
 //! Every pass is a gather: particle `i` sums over its neighbours in a fixed order and writes
-//! only its own acceleration, so results do not depend on the thread count.
+//! only its own acceleration, so results do not depend on the thread count. The pressure
+//! pass, the hottest, runs in lane groups; the image, object and viscous passes one particle
+//! at a time through the same pair formula.
 
 use glam::Vec2;
 use rayon::prelude::*;
 
+use super::groups::{for_each_group, lanes, shifted, CHUNK};
 use super::height::MIN_CHUNK;
-use crate::sph::{KernelSet, Neighbourhood, Walls};
+use crate::sph::{F32x4, KernelSet, Neighbourhood, PairKernel, Real, Walls};
 
 /// What the pressure-type passes read about a set of particles.
 #[derive(Debug, Clone, Copy)]
@@ -28,24 +31,38 @@ pub struct Sources<'a> {
 
 impl Sources<'_> {
     /// Height and wave speed of particle `j` (wave speed 0 when the pass does not use it).
-    #[inline]
-    fn peer<const AV: bool>(&self, j: usize) -> Peer {
+    #[inline(always)]
+    fn peer<const AV: bool>(&self, j: usize) -> Peer<f32> {
         Peer { h: self.h[j], c: if AV { self.c[j] } else { 0.0 } }
     }
 }
 
 /// A particle's height and wave speed `√(g h)`, as the pair terms read them.
 #[derive(Debug, Clone, Copy)]
-struct Peer {
-    h: f32,
-    c: f32,
+struct Peer<R> {
+    h: R,
+    c: R,
+}
+
+/// Displacement `d_ij = x_i − x_j` of a pair and its squared length.
+#[derive(Debug, Clone, Copy)]
+struct Offset<R> {
+    dx: R,
+    dy: R,
+    r2: R,
+}
+
+impl Offset<f32> {
+    fn of(d: Vec2, r2: f32) -> Self {
+        Offset { dx: d.x, dy: d.y, r2 }
+    }
 }
 
 /// Constants of the pressure passes.
 #[derive(Debug, Clone, Copy)]
 pub struct PressureParams {
-    /// Kernels.
-    pub k: KernelSet,
+    /// Smoothing length `H`.
+    pub h: f32,
     /// Gravity.
     pub g: f32,
     /// Artificial viscosity α.
@@ -63,36 +80,89 @@ impl PressureParams {
     /// only removes energy: it damps the lattice mode and the oscillations behind bores.
     ///
     /// Written without a branch (`min(u_ij·d_ij, 0)`) and with the two divisions merged into
-    /// one, `Π = −α (c_i + c_j) H min(u_ij·d_ij, 0) / ((r² + 0.01H²)(h_i + h_j))`: the
-    /// approaching test is a coin flip in a moving flow and mispredicted branches cost more than
-    /// the arithmetic (`swp bench step --artificial-viscosity 0` shows the term's cost).
-    #[inline]
-    fn pair<const AV: bool>(&self, d: Vec2, r2: f32, vol_j: f32, du: Vec2, me: Peer, peer: Peer) -> f32 {
-        let f = self.k.grad_over_r(r2);
-        let mut p = self.g;
+    /// one, `Π = −α (c_i + c_j) H min(u_ij·d_ij, 0) / ((r² + 0.01H²)(h_i + h_j))`, so that it
+    /// runs in SIMD lanes (`swp bench step --artificial-viscosity 0` shows the term's cost).
+    /// Beyond the support `F = 0`, so the weight is an exact zero.
+    #[inline(always)]
+    fn pair<R: Real, K: PairKernel, const AV: bool>(
+        &self,
+        k: &K,
+        o: Offset<R>,
+        vol_j: R,
+        du: (R, R),
+        me: Peer<R>,
+        peer: Peer<R>,
+    ) -> R {
+        let f = k.grad_over_r(o.r2);
+        let mut p = R::splat(self.g);
         if AV {
-            let vr = du.dot(d).min(0.0);
-            let hl = self.k.h;
-            p -= self.alpha * (me.c + peer.c) * hl * vr / ((r2 + 0.01 * hl * hl) * (me.h + peer.h));
+            let vr = (du.0 * o.dx + du.1 * o.dy).negative_part();
+            let hl = self.h;
+            p = p - R::splat(self.alpha) * (me.c + peer.c) * R::splat(hl) * vr
+                / ((o.r2 + R::splat(0.01 * hl * hl)) * (me.h + peer.h));
         }
-        -vol_j * p * f
+        R::splat(0.0) - vol_j * p * f
+    }
+
+    /// One scalar pair: what the image and object passes use.
+    #[inline(always)]
+    fn pair1<K: PairKernel, const AV: bool>(
+        &self,
+        k: &K,
+        o: Offset<f32>,
+        vol_j: f32,
+        du: Vec2,
+        me: Peer<f32>,
+        peer: Peer<f32>,
+    ) -> f32 {
+        self.pair::<f32, K, AV>(k, o, vol_j, (du.x, du.y), me, peer)
     }
 }
 
-/// `a_i = −g Σ_j V_j ∇W_ij` (+ artificial viscosity): overwrites `acc`.
-pub fn pressure<const AV: bool>(w: &Sources, c: &PressureParams, acc: &mut [Vec2]) {
-    acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).for_each(|(i, ai)| {
-        let (p, u, me) = (w.n.pos[i], w.vel[i], w.peer::<AV>(i));
-        let mut a = Vec2::ZERO;
-        w.n.for_each(p, c.k.h2, |j, d, r2| {
-            a += d * c.pair::<AV>(d, r2, w.vol[j], u - w.vel[j], me, w.peer::<AV>(j));
+/// `a_i = −g Σ_j V_j ∇W_ij` (+ artificial viscosity): overwrites `acc`. In lane groups (see
+/// [`super::groups`]): each candidate is loaded once per group and evaluated on four lanes.
+pub fn pressure<K: PairKernel, const AV: bool>(w: &Sources, c: &PressureParams, k: &K, acc: &mut [Vec2]) {
+    acc.par_chunks_mut(CHUNK).enumerate().for_each(|(chunk, out)| {
+        let lo = chunk * CHUNK;
+        for_each_group(&w.n, lo, lo + out.len(), |first, len| {
+            let p = lanes(w.n.pos, first, len);
+            let u = lanes(w.vel, first, len);
+            let (ux, uy) = (F32x4::new(u.map(|u| u.x)), F32x4::new(u.map(|u| u.y)));
+            let me = Peer {
+                h: F32x4::new(lanes(w.h, first, len)),
+                c: if AV { F32x4::new(lanes(w.c, first, len)) } else { F32x4::splat(0.0) },
+            };
+            let (mut ax, mut ay) = (F32x4::splat(0.0), F32x4::splat(0.0));
+            w.n.geo.for_each_neighbor_run(p[0], w.n.start, |a, b, shift| {
+                let (px, py) = shifted(&p, shift);
+                for j in a..b {
+                    let (x, v) = (w.n.pos[j], w.vel[j]);
+                    let (dx, dy) = (px - F32x4::splat(x.x), py - F32x4::splat(x.y));
+                    let o = Offset { dx, dy, r2: dx * dx + dy * dy };
+                    let peer = w.peer::<AV>(j);
+                    let peer = Peer { h: F32x4::splat(peer.h), c: F32x4::splat(peer.c) };
+                    let du = (ux - F32x4::splat(v.x), uy - F32x4::splat(v.y));
+                    let wt = c.pair::<F32x4, K, AV>(k, o, F32x4::splat(w.vol[j]), du, me, peer);
+                    ax += dx * wt;
+                    ay += dy * wt;
+                }
+            });
+            let (ax, ay) = (ax.to_array(), ay.to_array());
+            for l in 0..len {
+                out[first - lo + l] = Vec2::new(ax[l], ay[l]);
+            }
         });
-        *ai = a;
     });
 }
 
 /// Adds the pressure (and artificial viscosity) of the walls' mirror images.
-pub fn wall_pressure<const AV: bool>(w: &Sources, walls: &Walls, c: &PressureParams, acc: &mut [Vec2]) {
+pub fn wall_pressure<K: PairKernel, const AV: bool>(
+    w: &Sources,
+    walls: &Walls,
+    c: &PressureParams,
+    k: &K,
+    acc: &mut [Vec2],
+) {
     acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).for_each(|(i, ai)| {
         let p = w.n.pos[i];
         if !walls.near(p) {
@@ -101,9 +171,9 @@ pub fn wall_pressure<const AV: bool>(w: &Sources, walls: &Walls, c: &PressurePar
         let (u, me) = (w.vel[i], w.peer::<AV>(i));
         let mut a = Vec2::ZERO;
         walls.for_each_image(p, |m, flip| {
-            w.n.for_each(m, c.k.h2, |j, dm, r2| {
+            w.n.for_each(m, c.h * c.h, |j, dm, r2| {
                 let d = dm * flip;
-                a += d * c.pair::<AV>(d, r2, w.vol[j], u - w.vel[j] * flip, me, w.peer::<AV>(j));
+                a += d * c.pair1::<K, AV>(k, Offset::of(d, r2), w.vol[j], u - w.vel[j] * flip, me, w.peer::<AV>(j));
             });
         });
         *ai += a;
@@ -112,15 +182,21 @@ pub fn wall_pressure<const AV: bool>(w: &Sources, walls: &Walls, c: &PressurePar
 
 /// Adds the pressure (and artificial viscosity) of objects' virtual particles on water: the
 /// same pair force as between water particles (one-way: nothing acts back on the object).
-pub fn object_force<const AV: bool>(water: &Sources, virt: &Sources, c: &PressureParams, acc: &mut [Vec2]) {
+pub fn object_force<K: PairKernel, const AV: bool>(
+    water: &Sources,
+    virt: &Sources,
+    c: &PressureParams,
+    k: &K,
+    acc: &mut [Vec2],
+) {
     if virt.n.pos.is_empty() {
         return;
     }
     acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).for_each(|(i, ai)| {
         let (p, u, me) = (water.n.pos[i], water.vel[i], water.peer::<AV>(i));
         let mut a = Vec2::ZERO;
-        virt.n.for_each(p, c.k.h2, |k, d, r2| {
-            a += d * c.pair::<AV>(d, r2, virt.vol[k], u - virt.vel[k], me, virt.peer::<AV>(k));
+        virt.n.for_each(p, c.h * c.h, |j, d, r2| {
+            a += d * c.pair1::<K, AV>(k, Offset::of(d, r2), virt.vol[j], u - virt.vel[j], me, virt.peer::<AV>(j));
         });
         *ai += a;
     });
@@ -144,4 +220,41 @@ pub fn viscosity(w: &Sources, k: &KernelSet, nu: f32, acc: &mut [Vec2]) {
         });
         *ai += nu * a;
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::groups::cloud;
+    use super::*;
+    use crate::sph::KernelChoice;
+
+    #[test]
+    fn grouped_pressure_equals_the_one_particle_gather() {
+        for choice in [KernelChoice::Paper, KernelChoice::Consistent] {
+            let set = KernelSet::new(choice, 0.1);
+            let (geo, sort, pos, vol) = cloud(1500, set.h);
+            let h: Vec<f32> = vol.iter().map(|v| 0.2 + 0.3 * v).collect();
+            let c: Vec<f32> = h.iter().map(|h| (9.81 * h).sqrt()).collect();
+            let vel: Vec<Vec2> = pos.iter().map(|p| Vec2::new((7.0 * p.y).sin(), (5.0 * p.x).cos())).collect();
+            let w = Sources {
+                n: Neighbourhood { geo: &geo, start: &sort.start, pos: &pos },
+                vel: &vel,
+                h: &h,
+                vol: &vol,
+                c: &c,
+            };
+            let prm = PressureParams { h: set.h, g: 9.81, alpha: 0.3 };
+            let mut grouped = vec![Vec2::ZERO; pos.len()];
+            crate::with_kernels!(set, k => {
+                pressure::<_, true>(&w, &prm, &k, &mut grouped);
+                for (i, g) in grouped.iter().enumerate() {
+                    let mut a = Vec2::ZERO;
+                    w.n.for_each(pos[i], set.h2, |j, d, r2| {
+                        a += d * prm.pair1::<_, true>(&k, Offset::of(d, r2), vol[j], vel[i] - vel[j], w.peer::<true>(i), w.peer::<true>(j));
+                    });
+                    assert!(*g == a, "{choice:?} particle {i}: {g} vs {a}");
+                }
+            });
+        }
+    }
 }

@@ -2,6 +2,7 @@
 //! order, bit-identical at any thread count.
 
 mod forces;
+mod groups;
 mod height;
 mod integrate;
 
@@ -172,7 +173,7 @@ impl CpuSolver {
         let started = Instant::now();
         let prm = self.params;
         let k = prm.kernels;
-        let pressure = PressureParams { k, g: prm.gravity, alpha: prm.alpha };
+        let pressure = PressureParams { h: k.h, g: prm.gravity, alpha: prm.alpha };
         let av = self.effects.artificial_viscosity;
         match pass {
             Pass::Integrate => {
@@ -204,7 +205,7 @@ impl CpuSolver {
             }
             Pass::Height => {
                 let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
-                height::height(&n, &self.p.vol, &k, &mut self.p.h);
+                crate::with_kernels!(k, kk => height::height(&n, &self.p.vol, &kk, &mut self.p.h));
             }
             Pass::WallHeight => {
                 let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
@@ -216,20 +217,20 @@ impl CpuSolver {
                     self.p.h.par_iter().map(|&h| (g * h).sqrt()).collect_into_vec(&mut self.wave);
                 }
                 let (w, acc) = self.water();
-                if av {
-                    forces::pressure::<true>(&w, &pressure, acc);
+                crate::with_kernels!(k, kk => if av {
+                    forces::pressure::<_, true>(&w, &pressure, &kk, acc)
                 } else {
-                    forces::pressure::<false>(&w, &pressure, acc);
-                }
+                    forces::pressure::<_, false>(&w, &pressure, &kk, acc)
+                });
             }
             Pass::WallPressure => {
                 let walls = self.walls;
                 let (w, acc) = self.water();
-                if av {
-                    forces::wall_pressure::<true>(&w, &walls, &pressure, acc);
+                crate::with_kernels!(k, kk => if av {
+                    forces::wall_pressure::<_, true>(&w, &walls, &pressure, &kk, acc)
                 } else {
-                    forces::wall_pressure::<false>(&w, &walls, &pressure, acc);
-                }
+                    forces::wall_pressure::<_, false>(&w, &walls, &pressure, &kk, acc)
+                });
             }
             Pass::Viscosity => {
                 let (w, acc) = self.water();
@@ -252,11 +253,12 @@ impl CpuSolver {
                     vol: &self.p.vol,
                     c: &self.wave,
                 };
-                if av {
-                    forces::object_force::<true>(&water, &virt, &pressure, &mut self.p.acc);
+                let acc = &mut self.p.acc;
+                crate::with_kernels!(k, kk => if av {
+                    forces::object_force::<_, true>(&water, &virt, &pressure, &kk, acc)
                 } else {
-                    forces::object_force::<false>(&water, &virt, &pressure, &mut self.p.acc);
-                }
+                    forces::object_force::<_, false>(&water, &virt, &pressure, &kk, acc)
+                });
             }
             Pass::Kick => integrate::kick(&mut self.p.vel, &self.p.acc, (0.5 * dt) as f32),
             Pass::TimeStep => self.signal = integrate::signal(&self.p.vel, &self.p.acc, &self.p.h, prm.gravity),
