@@ -121,6 +121,15 @@ impl<E: Into<anyhow::Error>> From<E> for Failure {
 #[error("{0}")]
 struct BadInput(String);
 
+/// `println!` that returns an error instead of panicking when stdout is gone (a closed pipe
+/// ends the program quietly; see `main`).
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($t)*).map_err(Failure::from)?;
+    }};
+}
+
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
@@ -146,7 +155,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
         Command::Presets => {
             for p in PRESETS {
-                println!("{:<20} {} (default --until {} s)", p.name, p.summary, p.until);
+                say!("{:<20} {} (default --until {} s)", p.name, p.summary, p.until);
             }
             Ok(())
         }
@@ -191,9 +200,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let mut solver = CpuSolver::new(&scene)?;
             let result = time_steps(&mut solver, 5, steps)?;
             if json {
-                println!("{}", serde_json::to_string(&result).context("encoding JSON")?);
+                say!("{}", serde_json::to_string(&result).context("encoding JSON")?);
             } else {
-                println!(
+                say!(
                     "{} ({}), {} particles, kernel {}, smoothing ratio {}: {} steps in {:.3} s = {:.2} M particle-steps/s",
                     result.backend,
                     result.adapter,
@@ -205,7 +214,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     result.particle_steps_per_s / 1e6
                 );
                 for p in &result.passes {
-                    println!("  {:<14} {:>9.3} ms/step", p.name, 1e3 * p.seconds / p.runs as f64);
+                    say!("  {:<14} {:>9.3} ms/step", p.name, 1e3 * p.seconds / p.runs as f64);
                 }
             }
             Ok(())
@@ -289,7 +298,7 @@ fn simulate(scene: &Scene, until: f64, out: &std::path::Path) -> Result<(), Fail
         diagnostics: d,
     };
     write_outputs(out, &heights, &particles, &meta)?;
-    println!(
+    say!(
         "simulated {:.4} s in {} steps ({:.2} s wall), {} particles; wrote {}",
         meta.time,
         meta.steps,
