@@ -54,14 +54,10 @@ pub struct StepBench {
 
 /// Times `steps` steps after `warmup` untimed ones.
 pub fn time_steps(solver: &mut dyn Solver, warmup: u64, steps: u64) -> Result<StepBench, StepError> {
-    for _ in 0..warmup {
-        solver.step(f64::INFINITY)?;
-    }
+    solver.run_steps(warmup)?;
     let before = solver.stats().passes();
     let (t0, sim0) = (Instant::now(), solver.time());
-    for _ in 0..steps {
-        solver.step(f64::INFINITY)?;
-    }
+    solver.run_steps(steps)?;
     let seconds = t0.elapsed().as_secs_f64();
     let passes = solver
         .stats()

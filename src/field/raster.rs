@@ -21,12 +21,15 @@ pub fn raster(
 ) -> HeightField {
     let mut data = vec![0.0f32; spec.nx * spec.ny];
     if spec.nx > 0 {
+        // Cell centres in f32, relative to the domain, exactly as shaders/raster.wgsl forms them.
+        let (o, cell) = ((spec.origin - origin).as_vec2(), spec.cell as f32);
         data.par_chunks_mut(spec.nx).enumerate().for_each(|(j, row)| {
             for (i, out) in row.iter_mut().enumerate() {
-                let mut p = (spec.centre(i, j) - origin).as_vec2();
+                let mut p = o + (Vec2::new(i as f32, j as f32) + 0.5) * cell;
                 for axis in 0..2 {
                     if n.geo.wrap[axis] == AxisWrap::Periodic {
-                        p[axis] = p[axis].rem_euclid(n.geo.size[axis]);
+                        let len = n.geo.size[axis];
+                        p[axis] -= len * (p[axis] / len).floor();
                     }
                 }
                 *out = cell_height(n, vol, h, k, walls, p, spec.mode);

@@ -2,10 +2,12 @@
 //! types solvers report with.
 
 pub mod cpu;
+pub mod gpu;
 pub mod objects;
 mod stats;
 
 pub use cpu::CpuSolver;
+pub use gpu::{GpuContext, GpuSolver};
 pub use stats::{Pass, PassStat, StepStats};
 
 use glam::{DVec2, Vec2};
@@ -222,6 +224,45 @@ impl Params {
     }
 }
 
+/// The time step both backends take, in f32 exactly as `shaders/time_step.wgsl` computes it,
+/// so the two agree to the bit on the step sizes: adaptive
+/// `dt = cfl · min(H / speed, √(H / accel))` capped by `max_dt`; a fixed `dt` whose stability
+/// number `max(dt·speed/H, dt·√(accel/H))` exceeds `max_cfl` is refused (`Err((dt, number))`).
+/// `speed` is `max |u| + √(g h)` (and the objects' fastest point), `accel` is `max |a|`; `left`
+/// is the time still allowed, rounded down to f32 so a step never overshoots it.
+pub fn choose_dt(p: &Params, speed: f32, accel: f32, left: f64) -> Result<f32, (f32, f32)> {
+    let h = p.kernels.h;
+    let left = round_down_f32(left.max(0.0));
+    match p.time_step {
+        TimeStep::Adaptive(cfl) => {
+            let unit = (speed / h).max((accel / h).sqrt());
+            let mut dt = p.max_dt as f32;
+            if unit > 0.0 {
+                dt = (cfl as f32 / unit).min(p.max_dt as f32);
+            }
+            Ok(dt.min(left))
+        }
+        TimeStep::Fixed(fixed) => {
+            let dt = (fixed as f32).min(left);
+            let number = (dt * speed / h).max(dt * (accel / h).sqrt());
+            if number > p.max_cfl as f32 {
+                return Err((dt, number));
+            }
+            Ok(dt)
+        }
+    }
+}
+
+/// The largest f32 not above `x` (`x ≥ 0`).
+pub fn round_down_f32(x: f64) -> f32 {
+    let f = x as f32;
+    if f as f64 > x && f > 0.0 {
+        f32::from_bits(f.to_bits() - 1)
+    } else {
+        f
+    }
+}
+
 /// One water particle as outputs report it: `[x, y, h, u, v]` in world coordinates.
 pub type ParticleRecord = [f32; 5];
 
@@ -251,6 +292,14 @@ pub trait Solver: Send {
     fn object_motion(&self, index: usize) -> Result<ObjectMotion, SolverError>;
     /// Moves object `index` (between steps): the caller's pose replaces the solver's.
     fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError>;
+
+    /// Takes `n` steps, each as long as the time-step rule allows (backends batch them).
+    fn run_steps(&mut self, n: u64) -> Result<(), StepError> {
+        for _ in 0..n {
+            self.step(f64::INFINITY)?;
+        }
+        Ok(())
+    }
 
     /// Steps until simulated time reaches `until` exactly (the last step is shortened),
     /// calling `progress(time)` after each step.

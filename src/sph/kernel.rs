@@ -271,6 +271,21 @@ impl KernelSet {
         WendlandKernels { inv_h: 1.0 / self.h, c_w: 7.0 / (PI * self.h2), c_g: -140.0 / (PI * self.h2 * self.h2) }
     }
 
+    /// The normalisation constants `(c_w, c_g)` of the height and gradient kernels, as the
+    /// GPU shaders take them (`shaders/common.wgsl`).
+    pub fn constants(&self) -> (f32, f32) {
+        match self.choice {
+            KernelChoice::Paper => {
+                let k = self.paper();
+                (k.c_w, k.c_g)
+            }
+            KernelChoice::Consistent => {
+                let k = self.wendland();
+                (k.c_w, k.c_g)
+            }
+        }
+    }
+
     /// Height kernel `W(r)` of eq. (13).
     #[inline]
     pub fn w(&self, r2: f32) -> f32 {

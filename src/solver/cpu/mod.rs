@@ -20,7 +20,7 @@ use super::{
     StepStats,
 };
 use crate::field::{raster, HeightField, RasterSpec};
-use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding, TimeStep};
+use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding};
 use crate::sph::grid::permute;
 use crate::sph::{CellSort, GridGeometry, Neighbourhood, ParticleScratch, Particles, Walls};
 
@@ -138,34 +138,16 @@ impl CpuSolver {
         &self.p
     }
 
-    /// `max(dt·(|u| + √(gh))/H, dt·√(|a|/H))`: the CFL number a step of `dt` amounts to.
-    fn stability_number(&self, dt: f64) -> f64 {
-        let h = self.params.kernels.h as f64;
-        let speed = (self.signal.speed as f64).max(self.object_speed());
-        (dt * speed / h).max(dt * (self.signal.accel as f64 / h).sqrt())
-    }
-
     fn object_speed(&self) -> f64 {
         self.objects.iter().map(Object::max_point_speed).fold(0.0, f64::max)
     }
 
-    /// The step to take now, at most `max_dt`.
+    /// The step to take now, at most `max_dt` (see [`super::choose_dt`]).
     fn choose_dt(&self, max_dt: f64) -> Result<f64, StepError> {
-        match self.params.time_step {
-            TimeStep::Adaptive(cfl) => {
-                let unit = self.stability_number(1.0);
-                let dt = if unit > 0.0 { cfl / unit } else { f64::INFINITY };
-                Ok(dt.min(self.params.max_dt).min(max_dt))
-            }
-            TimeStep::Fixed(fixed) => {
-                let dt = fixed.min(max_dt);
-                let number = self.stability_number(dt);
-                if number > self.params.max_cfl {
-                    return Err(StepError::Unstable { time: self.time, dt, number, max_cfl: self.params.max_cfl });
-                }
-                Ok(dt)
-            }
-        }
+        let speed = self.signal.speed.max(self.object_speed() as f32);
+        super::choose_dt(&self.params, speed, self.signal.accel, max_dt).map(f64::from).map_err(|(dt, number)| {
+            StepError::Unstable { time: self.time, dt: dt as f64, number: number as f64, max_cfl: self.params.max_cfl }
+        })
     }
 
     /// Runs one pass and records its time.

@@ -1,0 +1,145 @@
+// Shared by every pass: the parameter block (mirrors `GpuParams` in src/solver/gpu/params.rs
+// field by field), the kernels of src/sph/kernel.rs and the grid's cell arithmetic.
+
+struct Params {
+    capacity: u32,      // particles allocated; the live count is start[n_cells]
+    n_cells: u32,
+    dims_x: u32,
+    dims_y: u32,
+    size_x: f32,
+    size_y: f32,
+    inv_cell_x: f32,
+    inv_cell_y: f32,
+    boundary_x: u32,    // 0 wall, 1 periodic, 2 open
+    boundary_y: u32,
+    kernel: u32,        // 0 paper (poly6 / spiky), 1 consistent (Wendland C2)
+    support: f32,       // H
+    support2: f32,
+    inv_h: f32,
+    c_w: f32,
+    c_g: f32,
+    gravity: f32,
+    alpha: f32,
+    viscosity: f32,
+    integrator: u32,    // 0 symplectic Euler, 1 leapfrog
+    adaptive: u32,      // 1: dt from cfl; 0: fixed_dt
+    cfl: f32,
+    fixed_dt: f32,
+    max_dt: f32,
+    max_cfl: f32,
+    object_speed: f32,
+    n_virtual: u32,
+    raster_nx: u32,
+    raster_ny: u32,
+    raster_origin_x: f32,  // relative to the domain minimum
+    raster_origin_y: f32,
+    raster_cell: f32,
+    raster_mode: u32,   // 0 sum, 1 normalized
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+const WALL: u32 = 0u;
+const PERIODIC: u32 = 1u;
+const OPEN: u32 = 2u;
+const DEAD: u32 = 0xffffffffu;
+
+@group(0) @binding(0) var<uniform> params: Params;
+
+// Height kernel W(r) of eq. (13), branch-free: exactly 0 for r >= H.
+fn kernel_w(r2: f32) -> f32 {
+    if (params.kernel == 0u) {
+        let d = max(params.support2 - r2, 0.0);
+        return params.c_w * d * d * d;
+    }
+    let q = sqrt(r2) * params.inv_h;
+    let a = max(1.0 - q, 0.0);
+    let a2 = a * a;
+    return params.c_w * a2 * a2 * (1.0 + 4.0 * q);
+}
+
+// F(r)/r of the pressure-gradient kernel of eq. (20): grad W = F/r * d.
+fn kernel_grad_over_r(r2: f32) -> f32 {
+    let r = sqrt(r2);
+    if (params.kernel == 0u) {
+        let d = max(params.support - r, 0.0);
+        let tiny = 1.1920929e-7 * params.support;
+        return select(0.0, params.c_g * d * d / max(r, tiny), r > tiny);
+    }
+    let a = max(1.0 - r * params.inv_h, 0.0);
+    return params.c_g * a * a * a;
+}
+
+// Unclamped cell coordinates of a point (relative to the domain minimum).
+fn cell_coords(p: vec2<f32>) -> vec2<i32> {
+    return vec2<i32>(floor(vec2<f32>(p.x * params.inv_cell_x, p.y * params.inv_cell_y)));
+}
+
+// Cell index of a point inside the domain, clamped into the grid.
+fn cell_of(p: vec2<f32>) -> u32 {
+    let c = cell_coords(p);
+    let cx = clamp(c.x, 0, i32(params.dims_x) - 1);
+    let cy = clamp(c.y, 0, i32(params.dims_y) - 1);
+    return u32(cy) * params.dims_x + u32(cx);
+}
+
+// A neighbour cell coordinate on one axis mapped onto the grid: x = wrapped coordinate or -1
+// when it does not exist; y = the shift to add to p - x_j for the minimum image.
+fn wrap_axis(c: i32, n: i32, periodic: bool, len: f32) -> vec2<f32> {
+    if (c >= 0 && c < n) { return vec2<f32>(f32(c), 0.0); }
+    if (!periodic) { return vec2<f32>(-1.0, 0.0); }
+    if (c < 0) { return vec2<f32>(f32(c + n), len); }
+    return vec2<f32>(f32(c - n), -len);
+}
+
+// Run k (0..9) of the 3×3 neighbour block around p: particles start[first]..start[last]
+// (cell order), and the shift that makes p + shift - x_j the minimum-image displacement.
+// The cells come row by row, left to right, the order the CPU gather sums in.
+struct Run {
+    first: u32,
+    last: u32,
+    shift: vec2<f32>,
+}
+
+fn neighbour_run(c: vec2<i32>, k: i32) -> Run {
+    var run: Run;
+    run.first = 0u;
+    run.last = 0u;
+    run.shift = vec2<f32>(0.0, 0.0);
+    let wy = wrap_axis(c.y + k / 3 - 1, i32(params.dims_y), params.boundary_y == PERIODIC, params.size_y);
+    let wx = wrap_axis(c.x + k % 3 - 1, i32(params.dims_x), params.boundary_x == PERIODIC, params.size_x);
+    if (wy.x < 0.0 || wx.x < 0.0) { return run; }
+    let cell = u32(wy.x) * params.dims_x + u32(wx.x);
+    run.first = cell;
+    run.last = cell + 1u;
+    run.shift = vec2<f32>(wx.y, wy.y);
+    return run;
+}
+
+// Mirror image m of p across walls: image `k` (1..3) of x, y and both; `flip` is -1 on each
+// mirrored axis. Returns flip = (0, 0) when that image does not exist (not within H of a wall).
+struct Image {
+    point: vec2<f32>,
+    flip: vec2<f32>,
+}
+
+fn mirror_axis(c: f32, len: f32, wall: bool) -> vec2<f32> {
+    // x: the mirrored coordinate, y: 1 if it exists.
+    if (!wall) { return vec2<f32>(c, 0.0); }
+    if (c < params.support) { return vec2<f32>(-c, 1.0); }
+    if (len - c < params.support) { return vec2<f32>(2.0 * len - c, 1.0); }
+    return vec2<f32>(c, 0.0);
+}
+
+fn wall_image(p: vec2<f32>, k: u32) -> Image {
+    let mx = mirror_axis(p.x, params.size_x, params.boundary_x == WALL);
+    let my = mirror_axis(p.y, params.size_y, params.boundary_y == WALL);
+    var img: Image;
+    img.point = p;
+    img.flip = vec2<f32>(0.0, 0.0);
+    if (k == 1u && mx.y > 0.0) { img.point = vec2<f32>(mx.x, p.y); img.flip = vec2<f32>(-1.0, 1.0); }
+    if (k == 2u && my.y > 0.0) { img.point = vec2<f32>(p.x, my.x); img.flip = vec2<f32>(1.0, -1.0); }
+    if (k == 3u && mx.y > 0.0 && my.y > 0.0) { img.point = vec2<f32>(mx.x, my.x); img.flip = vec2<f32>(-1.0, -1.0); }
+    return img;
+}

@@ -1,0 +1,22 @@
+// Counting sort, phase 1 (CPU twin: CellSort::assign + count): the cell of every particle and
+// a histogram by atomics. Particles already dead (slot >= the live count of the last sort) and
+// particles past an open boundary go to the dead cell n_cells.
+@group(0) @binding(1) var<storage, read> pos: array<vec2<f32>>;
+@group(0) @binding(2) var<storage, read> start: array<u32>;
+@group(0) @binding(3) var<storage, read_write> cell: array<u32>;
+@group(0) @binding(4) var<storage, read_write> counts: array<atomic<u32>>;
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= params.capacity) { return; }
+    var c = params.n_cells;
+    if (i < start[params.n_cells]) {
+        let p = pos[i];
+        let out_x = params.boundary_x == OPEN && !(p.x >= 0.0 && p.x < params.size_x);
+        let out_y = params.boundary_y == OPEN && !(p.y >= 0.0 && p.y < params.size_y);
+        if (!(out_x || out_y)) { c = cell_of(p); }
+    }
+    cell[i] = c;
+    atomicAdd(&counts[c], 1u);
+}

@@ -1,0 +1,14 @@
+// Counting sort, phase 3a: each particle takes a slot in its cell with an atomic cursor. The
+// order within a cell is then arbitrary; cell_order.wgsl restores the CPU's stable order.
+@group(0) @binding(1) var<storage, read> cell: array<u32>;
+@group(0) @binding(2) var<storage, read> start: array<u32>;
+@group(0) @binding(3) var<storage, read_write> cursor: array<atomic<u32>>;
+@group(0) @binding(4) var<storage, read_write> perm: array<u32>;
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= params.capacity) { return; }
+    let c = cell[i];
+    perm[start[c] + atomicAdd(&cursor[c], 1u)] = i;
+}

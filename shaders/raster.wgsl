@@ -1,0 +1,45 @@
+// Height-field raster by gather (CPU twin: field/raster.rs), plain or normalised: each cell centre
+// sums V_j W over the neighbour grid, wall images included; periodic axes wrap.
+@group(0) @binding(1) var<storage, read> pos: array<vec2<f32>>;
+@group(0) @binding(2) var<storage, read> vol: array<f32>;
+@group(0) @binding(3) var<storage, read> start: array<u32>;
+@group(0) @binding(4) var<storage, read> h: array<f32>;
+@group(0) @binding(5) var<storage, read_write> field: array<f32>;
+
+// x: sum of V_j W, y: Shepard weight sum of V_j W / h_j.
+fn gather(p: vec2<f32>) -> vec2<f32> {
+    let c = cell_coords(p);
+    var sum = vec2<f32>(0.0, 0.0);
+    for (var k = 0; k < 9; k = k + 1) {
+        let run = neighbour_run(c, k);
+        let q = p + run.shift;
+        for (var j = start[run.first]; j < start[run.last]; j = j + 1u) {
+            let d = q - pos[j];
+            let w = vol[j] * kernel_w(dot(d, d));
+            sum = sum + vec2<f32>(w, w / h[j]);
+        }
+    }
+    return sum;
+}
+
+@compute @workgroup_size(8, 8)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (gid.x >= params.raster_nx || gid.y >= params.raster_ny) { return; }
+    var p = vec2<f32>(params.raster_origin_x, params.raster_origin_y)
+        + (vec2<f32>(f32(gid.x), f32(gid.y)) + 0.5) * params.raster_cell;
+    if (params.boundary_x == PERIODIC) { p.x = p.x - params.size_x * floor(p.x / params.size_x); }
+    if (params.boundary_y == PERIODIC) { p.y = p.y - params.size_y * floor(p.y / params.size_y); }
+    var sum = gather(p);
+    for (var m = 1u; m <= 3u; m = m + 1u) {
+        let img = wall_image(p, m);
+        if (img.flip.x != 0.0) { sum = sum + gather(img.point); }
+    }
+    var out = sum.x;
+    if (params.raster_mode == 1u) {
+        // Normalised: blend from the plain sum (weight <= 1/4) to the Shepard ratio (>= 3/4).
+        let t0 = clamp((sum.y - 0.25) * 2.0, 0.0, 1.0);
+        let t = t0 * t0 * (3.0 - 2.0 * t0);
+        if (t > 0.0) { out = t * sum.x / sum.y + (1.0 - t) * sum.x; }
+    }
+    field[gid.y * params.raster_nx + gid.x] = out;
+}

@@ -1,0 +1,147 @@
+//! The device and the compute pipelines, created once per process and shared by every scene
+//! (per-scene buffers live in [`super::GpuSolver`]).
+
+use std::borrow::Cow;
+use std::sync::Arc;
+
+/// Why no GPU solver could be made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GpuError {
+    /// No adapter of the kind asked for.
+    #[error("no GPU adapter found ({0})")]
+    NoAdapter(String),
+    /// The adapter refused a device.
+    #[error("GPU device request failed: {0}")]
+    Device(String),
+    /// The scene needs something the GPU backend does not do yet.
+    #[error("the GPU backend does not support {0} yet; use --backend cpu")]
+    Unsupported(String),
+    /// The scene is not acceptable.
+    #[error(transparent)]
+    Scene(#[from] crate::scene::SceneError),
+    /// Mapping a result back failed.
+    #[error("reading back from the GPU failed: {0}")]
+    Readback(String),
+}
+
+/// Which adapters may be used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AdapterChoice {
+    /// A hardware GPU if there is one, else a software one (lavapipe).
+    Any,
+    /// Only a hardware GPU.
+    Hardware,
+}
+
+macro_rules! shader {
+    ($file:literal) => {
+        concat!(
+            include_str!("../../../shaders/common.wgsl"),
+            include_str!("../../../shaders/control.wgsl"),
+            include_str!("../../../shaders/pair.wgsl"),
+            include_str!(concat!("../../../shaders/", $file))
+        )
+    };
+}
+
+/// Every compute pipeline, one per shader file.
+#[derive(Debug)]
+pub struct Pipelines {
+    pub time_step: wgpu::ComputePipeline,
+    pub integrate: wgpu::ComputePipeline,
+    pub kick: wgpu::ComputePipeline,
+    pub grid_count: wgpu::ComputePipeline,
+    pub scan_block: wgpu::ComputePipeline,
+    pub scan_add: wgpu::ComputePipeline,
+    pub grid_scatter: wgpu::ComputePipeline,
+    pub cell_order: wgpu::ComputePipeline,
+    pub reorder_vec2: wgpu::ComputePipeline,
+    pub reorder_scalar: wgpu::ComputePipeline,
+    pub height: wgpu::ComputePipeline,
+    pub wall_height: wgpu::ComputePipeline,
+    pub pressure: wgpu::ComputePipeline,
+    pub wall_pressure: wgpu::ComputePipeline,
+    pub viscosity: wgpu::ComputePipeline,
+    pub signal: wgpu::ComputePipeline,
+    pub raster: wgpu::ComputePipeline,
+}
+
+/// A device with its queue and compiled pipelines.
+#[derive(Debug)]
+pub struct GpuContext {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub info: wgpu::AdapterInfo,
+    pub pipelines: Pipelines,
+}
+
+impl GpuContext {
+    /// Opens an adapter of the kind asked for and compiles every pipeline.
+    pub fn new(choice: AdapterChoice) -> Result<Arc<GpuContext>, GpuError> {
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+        let is_hardware = |a: &wgpu::Adapter| a.get_info().device_type != wgpu::DeviceType::Cpu;
+        let names: Vec<String> =
+            adapters.iter().map(|a| format!("{} ({:?})", a.get_info().name, a.get_info().device_type)).collect();
+        let adapter = match adapters.iter().position(is_hardware) {
+            Some(i) => adapters.into_iter().nth(i),
+            None if choice == AdapterChoice::Any => adapters.into_iter().next(),
+            None => None,
+        }
+        .ok_or_else(|| {
+            let seen = if names.is_empty() { "none at all".to_string() } else { names.join(", ") };
+            GpuError::NoAdapter(format!("wanted {choice:?}; adapters: {seen}"))
+        })?;
+        let info = adapter.get_info();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("swp"),
+            required_limits: adapter.limits(),
+            ..Default::default()
+        }))
+        .map_err(|e| GpuError::Device(e.to_string()))?;
+        let make = |label: &str, source: &'static str| {
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(label),
+                source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(source)),
+            });
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(label),
+                layout: None,
+                module: &module,
+                entry_point: Some("main"),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        let scan = |label: &str, source: &'static str| make(label, source);
+        let pipelines = Pipelines {
+            time_step: make("time-step", shader!("time_step.wgsl")),
+            integrate: make("integrate", shader!("integrate.wgsl")),
+            kick: make("kick", shader!("kick.wgsl")),
+            grid_count: make("grid-count", shader!("grid_count.wgsl")),
+            scan_block: scan("scan-block", include_str!("../../../shaders/scan_block.wgsl")),
+            scan_add: scan("scan-add", include_str!("../../../shaders/scan_add.wgsl")),
+            grid_scatter: make("grid-scatter", shader!("grid_scatter.wgsl")),
+            cell_order: make("cell-order", shader!("cell_order.wgsl")),
+            reorder_vec2: make("reorder-vec2", shader!("reorder_vec2.wgsl")),
+            reorder_scalar: make("reorder-scalar", shader!("reorder_scalar.wgsl")),
+            height: make("height", shader!("height.wgsl")),
+            wall_height: make("wall-height", shader!("wall_height.wgsl")),
+            pressure: make("pressure", shader!("pressure.wgsl")),
+            wall_pressure: make("wall-pressure", shader!("wall_pressure.wgsl")),
+            viscosity: make("viscosity", shader!("viscosity.wgsl")),
+            signal: make("signal", shader!("signal.wgsl")),
+            raster: make("raster", shader!("raster.wgsl")),
+        };
+        tracing::info!(adapter = %info.name, backend = ?info.backend, device_type = ?info.device_type, "GPU ready");
+        if info.device_type == wgpu::DeviceType::Cpu {
+            tracing::warn!(adapter = %info.name, "software GPU adapter: slower than the CPU backend");
+        }
+        Ok(Arc::new(GpuContext { device, queue, info, pipelines }))
+    }
+
+    /// Whether the adapter is a hardware GPU.
+    pub fn is_hardware(&self) -> bool {
+        self.info.device_type != wgpu::DeviceType::Cpu
+    }
+}

@@ -1,0 +1,183 @@
+//! The GPU backend against its CPU twin: every pass agrees (sort exactly, floats within a
+//! stated tolerance), on sizes that are not powers of two, 0 and 1 particles, and a cell
+//! holding every particle.
+//!
+//! Without an adapter these tests are skipped with a line saying so, unless SWP_REQUIRE_GPU=1
+//! (CI sets it, with Mesa's lavapipe installed), in which case a missing adapter fails them.
+
+mod common;
+
+use std::sync::Arc;
+
+use common::*;
+use swp::scene::{Boundary, Integrator, Scene};
+use swp::solver::gpu::AdapterChoice;
+use swp::solver::{CpuSolver, GpuContext, GpuSolver, Solver};
+use swp::sph::KernelChoice;
+
+fn gpu() -> Option<Arc<GpuContext>> {
+    match GpuContext::new(AdapterChoice::Any) {
+        Ok(ctx) => Some(ctx),
+        Err(e) if std::env::var("SWP_REQUIRE_GPU").is_ok_and(|v| v == "1") => panic!("SWP_REQUIRE_GPU=1 but {e}"),
+        Err(e) => {
+            eprintln!("skipping GPU test: {e}");
+            None
+        }
+    }
+}
+
+fn pair(ctx: &Arc<GpuContext>, scene: &Scene) -> (CpuSolver, GpuSolver) {
+    let seeding = scene.seed().unwrap();
+    let gpu = GpuSolver::from_seeding(ctx.clone(), scene, seeding.clone()).unwrap();
+    (CpuSolver::from_seeding(scene, seeding), gpu)
+}
+
+/// Largest |a − b| / scale over two arrays.
+fn worst(a: &[f32], b: &[f32], scale: f32) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| (x - y).abs() / scale).fold(0.0, f32::max)
+}
+
+#[test]
+fn sort_height_and_forces_agree_after_priming() {
+    let Some(ctx) = gpu() else { return };
+    for kernel in KERNELS {
+        let mut scene = channel(
+            settings(0.05, 2.0, kernel, Integrator::SymplecticEuler),
+            vec![rect([0.0, 0.0], [5.0, 1.0], 1.0), rect([5.0, 0.0], [10.0, 1.0], 0.2)],
+        );
+        scene.domain.max[0] = 9.73;
+        scene.water[1].rect.as_mut().unwrap().max[0] = 9.73;
+        let (cpu, gpu) = pair(&ctx, &scene);
+        let (c, g) = (cpu.state(), gpu.state().unwrap());
+        assert_eq!(c.id, g.id, "{kernel:?}: the GPU sort differs from the CPU's");
+        let eh = worst(&c.h, &g.h, 1.0);
+        let acc = |p: &swp::sph::Particles| p.acc.iter().flat_map(|a| [a.x, a.y]).collect::<Vec<f32>>();
+        let ea = worst(&acc(c), &acc(&g), 9.81);
+        println!("{kernel:?}: {} particles, height error {eh:.2e} m, acceleration error {ea:.2e} g", c.id.len());
+        assert!(eh < 1e-5, "{kernel:?}: height differs by {eh}");
+        assert!(ea < 1e-4, "{kernel:?}: acceleration differs by {ea} g");
+    }
+}
+
+#[test]
+fn a_thousand_dam_break_steps_agree() {
+    let Some(ctx) = gpu() else { return };
+    for integrator in INTEGRATORS {
+        let mut scene = channel(
+            settings(0.05, 2.0, KernelChoice::Consistent, integrator),
+            vec![rect([0.0, 0.0], [5.0, 1.0], 1.0), rect([5.0, 0.0], [10.0, 1.0], 0.1)],
+        );
+        scene.solver.viscosity = 1e-3;
+        let (mut cpu, mut gpu) = pair(&ctx, &scene);
+        cpu.run_steps(1000).unwrap();
+        gpu.run_steps(1000).unwrap();
+        let (c, g) = (cpu.particles(), gpu.particles());
+        let col = |p: &[[f32; 5]], k: usize| p.iter().map(|r| r[k]).collect::<Vec<f32>>();
+        let ex = worst(&col(&c, 0), &col(&g, 0), 1.0);
+        let eh = worst(&col(&c, 2), &col(&g, 2), 1.0);
+        println!(
+            "{integrator:?}: {} vs {} steps to t = {:.4} s; position error {ex:.2e} m, height error {eh:.2e} m",
+            cpu.stats().steps,
+            gpu.stats().steps,
+            cpu.time()
+        );
+        assert_eq!(gpu.time(), cpu.time(), "the step sizes differ");
+        assert!(ex < 1e-3 && eh < 1e-3, "{integrator:?}: positions off by {ex}, heights by {eh}");
+    }
+}
+
+/// One step on both backends with the given water, then exact sort and equal state.
+fn agree_after_a_step(ctx: &Arc<GpuContext>, scene: &Scene, what: &str) {
+    let seeding = scene.seed().unwrap();
+    let (mut cpu, mut gpu) = (
+        CpuSolver::from_seeding(scene, seeding.clone()),
+        GpuSolver::from_seeding(ctx.clone(), scene, seeding).unwrap(),
+    );
+    cpu.run_steps(3).unwrap();
+    gpu.run_steps(3).unwrap();
+    let (c, g) = (cpu.state(), gpu.state().unwrap());
+    assert_eq!(c.id, g.id, "{what}: sort differs");
+    assert_eq!(c.pos, g.pos, "{what}: positions differ");
+    assert_eq!(c.h, g.h, "{what}: heights differ");
+    assert_eq!(gpu.time(), cpu.time(), "{what}: step sizes differ");
+}
+
+#[test]
+fn edge_sizes_agree_zero_one_and_a_full_cell() {
+    let Some(ctx) = gpu() else { return };
+    let base = basin([1.0, 1.0], 0.3, settings(0.05, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
+    let mut empty = base.clone();
+    empty.water.clear();
+    agree_after_a_step(&ctx, &empty, "no particles");
+    let mut one = base.clone();
+    one.water = vec![rect([0.5, 0.5], [0.55, 0.55], 0.3)];
+    agree_after_a_step(&ctx, &one, "one particle");
+    // Every particle in one cell: a 0.1 m block at spacing 0.01 with H = 0.2.
+    let mut full = basin([2.0, 2.0], 0.3, settings(0.01, 20.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
+    full.solver.smoothing_ratio = 8.0;
+    full.water = vec![rect([1.0, 1.0], [1.07, 1.07], 0.3)];
+    agree_after_a_step(&ctx, &full, "one full cell");
+}
+
+#[test]
+fn open_periodic_and_a_three_level_scan_agree() {
+    let Some(ctx) = gpu() else { return };
+    // 160 x 160 m at H = 0.2 m: 640,000 cells + 2, a prefix sum over three levels.
+    let mut wide = basin([160.0, 160.0], 0.3, settings(0.1, 2.0, KernelChoice::Paper, Integrator::Leapfrog));
+    wide.water = vec![rect([10.0, 10.0], [12.3, 11.1], 0.5)];
+    wide.domain.boundary_x = Boundary::Open;
+    wide.domain.boundary_y = Boundary::Periodic;
+    wide.output.cell = Some(1.0);
+    agree_after_a_step(&ctx, &wide, "three-level scan");
+    let mut open = channel(
+        settings(0.05, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
+        vec![rect([8.0, 0.0], [10.0, 1.0], 0.5)],
+    );
+    open.domain.boundary_x = Boundary::Open;
+    open.water[0].velocity = [3.0, 0.0];
+    let seeding = open.seed().unwrap();
+    let (mut cpu, mut gpu) = (
+        CpuSolver::from_seeding(&open, seeding.clone()),
+        GpuSolver::from_seeding(ctx.clone(), &open, seeding).unwrap(),
+    );
+    cpu.run_steps(100).unwrap();
+    gpu.run_steps(100).unwrap();
+    let (dc, dg) = (cpu.diagnostics(), gpu.diagnostics());
+    assert!(dc.particles < 640, "water should have left: {}", dc.particles);
+    assert_eq!(dc.particles, dg.particles);
+    assert!((dc.outflow_volume - dg.outflow_volume).abs() < 1e-9, "{} vs {}", dc.outflow_volume, dg.outflow_volume);
+    assert_eq!(cpu.particles(), gpu.particles());
+}
+
+#[test]
+fn rasters_agree_in_both_modes() {
+    let Some(ctx) = gpu() else { return };
+    let scene = channel(
+        settings(0.05, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
+        vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)],
+    );
+    let (mut cpu, mut gpu) = pair(&ctx, &scene);
+    cpu.run_steps(50).unwrap();
+    gpu.run_steps(50).unwrap();
+    for mode in [swp::scene::RasterMode::Sum, swp::scene::RasterMode::Normalized] {
+        let spec =
+            swp::field::RasterSpec::covering(glam::DVec2::new(-0.3, 0.1), glam::DVec2::new(7.7, 0.75), 0.037, mode);
+        let (c, g) = (cpu.raster(&spec), gpu.raster(&spec));
+        let e = worst(&c.data, &g.data, 1.0);
+        println!("{mode:?}: {} x {} cells, largest difference {e:.2e} m", c.nx, c.ny);
+        assert!(e < 1e-5, "{mode:?}: rasters differ by {e}");
+    }
+}
+
+#[test]
+fn a_refused_fixed_step_leaves_the_gpu_state_untouched() {
+    let Some(ctx) = gpu() else { return };
+    let mut scene = basin([1.0, 1.0], 0.5, settings(0.05, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
+    scene.solver.dt = Some(scene.solver.smoothing_length() / (9.81f64 * 0.5).sqrt());
+    let mut gpu = GpuSolver::new(ctx, &scene).unwrap();
+    let before = gpu.particles();
+    assert!(matches!(gpu.step(f64::INFINITY), Err(swp::solver::StepError::Unstable { .. })));
+    assert_eq!(gpu.time(), 0.0);
+    assert_eq!(gpu.particles(), before);
+}
