@@ -42,7 +42,7 @@ fn a_bare_scene_runs_no_optional_pass() {
 
 #[test]
 fn each_effect_adds_its_passes() {
-    for b in backends() {
+    for b in backends_with_objects() {
         let mut scene = preset("pond-boat").unwrap().scene().unwrap();
         scene.solver.viscosity = 1e-3;
         scene.solver.integrator = Integrator::Leapfrog;
@@ -62,7 +62,7 @@ fn each_effect_adds_its_passes() {
 
 #[test]
 fn a_moving_object_pushes_water_up_ahead_and_down_behind() {
-    for b in backends() {
+    for b in backends_with_objects() {
         let scene = preset("pond-boat").unwrap().scene().unwrap();
         let mut solver = b.solver(&scene);
         solver.advance_to(0.6, &mut |_| {}).unwrap();

@@ -11,19 +11,11 @@ use std::sync::Arc;
 
 use common::*;
 use swp::scene::{Boundary, Integrator, Scene};
-use swp::solver::gpu::AdapterChoice;
 use swp::solver::{CpuSolver, GpuContext, GpuSolver, Solver};
 use swp::sph::KernelChoice;
 
 fn gpu() -> Option<Arc<GpuContext>> {
-    match GpuContext::new(AdapterChoice::Any) {
-        Ok(ctx) => Some(ctx),
-        Err(e) if std::env::var("SWP_REQUIRE_GPU").is_ok_and(|v| v == "1") => panic!("SWP_REQUIRE_GPU=1 but {e}"),
-        Err(e) => {
-            eprintln!("skipping GPU test: {e}");
-            None
-        }
-    }
+    gpu_context()
 }
 
 fn pair(ctx: &Arc<GpuContext>, scene: &Scene) -> (CpuSolver, GpuSolver) {

@@ -93,7 +93,7 @@ fn seiche_keeps_its_period_and_amplitude() {
             for (x, u) in seeding.particles.pos.iter().zip(seeding.particles.vel.iter_mut()) {
                 u.x = wave.velocity(x.x as f64) as f32;
             }
-            let mut solver = (b.build)(&scene, seeding);
+            let mut solver = b.seeded(&scene, seeding);
             // Mode amplitude: projection of the surface on cos(πx/L).
             let amplitude = |s: &dyn Solver| {
                 let p = s.particles();
@@ -155,11 +155,7 @@ fn lake_at_rest_stays_at_rest_next_to_walls() {
         let mut solver = b.solver(&scene);
         let initial = max_height_error(solver.as_ref(), depth);
         assert!(initial < 1e-3, "a still body must read its own depth to 0.1%, walls included: {initial}");
-        let mut max_speed: f64 = 0.0;
-        for _ in 0..10_000 {
-            solver.step(f64::INFINITY).unwrap();
-            max_speed = max_speed.max(solver.diagnostics().max_speed);
-        }
+        let max_speed = max_speed_over(solver.as_mut(), 10_000, 10);
         let after = max_height_error(solver.as_ref(), depth);
         let c = (G * depth).sqrt();
         println!("{}: 10^4 steps ({:.1} s): height error {initial:.2e} -> {after:.2e}, max speed {max_speed:.2e} m/s ({:.1e} c)", b.name, solver.time(), max_speed / c);
@@ -176,11 +172,7 @@ fn paper_kernels_at_rest_saturate_but_stay_bounded() {
     for b in backends() {
         let scene = basin([1.0, 1.0], depth, settings(0.025, 2.0, KernelChoice::Paper, Integrator::SymplecticEuler));
         let mut solver = b.solver(&scene);
-        let mut max_speed: f64 = 0.0;
-        for _ in 0..10_000 {
-            solver.step(f64::INFINITY).unwrap();
-            max_speed = max_speed.max(solver.diagnostics().max_speed);
-        }
+        let max_speed = max_speed_over(solver.as_mut(), 10_000, 10);
         let c = (G * depth).sqrt();
         println!(
             "{}: paper kernels, 10^4 steps: max speed {max_speed:.3} m/s = {:.3} c, height error {:.2e}",
@@ -285,11 +277,7 @@ fn smoothing_ratio_study() {
             let scene =
                 basin([1.0, 1.0], depth, settings(0.025, ratio, KernelChoice::Consistent, Integrator::SymplecticEuler));
             let mut solver = b.solver(&scene);
-            let mut max_speed: f64 = 0.0;
-            for _ in 0..1000 {
-                solver.step(f64::INFINITY).unwrap();
-                max_speed = max_speed.max(solver.diagnostics().max_speed);
-            }
+            let max_speed = max_speed_over(solver.as_mut(), 1000, 10);
             let dam = channel(
                 settings(0.04, ratio, KernelChoice::Consistent, Integrator::SymplecticEuler),
                 vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)],
@@ -325,11 +313,7 @@ fn paper_kernel_stabilisers() {
             scene.solver.artificial_viscosity = alpha;
             scene.solver.viscosity = nu;
             let mut solver = b.solver(&scene);
-            let mut max_speed: f64 = 0.0;
-            for _ in 0..2000 {
-                solver.step(f64::INFINITY).unwrap();
-                max_speed = max_speed.max(solver.diagnostics().max_speed);
-            }
+            let max_speed = max_speed_over(solver.as_mut(), 2000, 10);
             let herr = max_height_error(solver.as_ref(), depth);
             println!("{} paper, α = {alpha}, ν = {nu}: max speed {max_speed:.3} m/s ({:.3} c), height error {herr:.2e} after 2000 steps", b.name, max_speed / c);
             results.push(max_speed);

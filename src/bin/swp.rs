@@ -16,7 +16,8 @@ use swp::bench::{dam_break_scene, time_steps};
 use swp::field::RasterSpec;
 use swp::output::{check_out_dir, write_outputs, Meta};
 use swp::scene::{preset, Integrator, Scene, SceneError, SolverSettings, PRESETS};
-use swp::solver::{CpuSolver, Solver, StepError};
+use swp::solver::gpu::GpuError;
+use swp::solver::{make_solver, BackendChoice, BackendError, StepError};
 use swp::sph::KernelChoice;
 
 #[derive(Parser)]
@@ -35,7 +36,7 @@ enum Backend {
     Auto,
     /// The reference CPU backend.
     Cpu,
-    /// The wgpu backend.
+    /// The wgpu backend on any adapter (a software one such as lavapipe included).
     Gpu,
 }
 
@@ -111,6 +112,10 @@ impl<E: Into<anyhow::Error>> From<E> for Failure {
     fn from(e: E) -> Self {
         let error = e.into();
         let input = error.downcast_ref::<SceneError>().is_some()
+            || matches!(
+                error.downcast_ref::<BackendError>(),
+                Some(BackendError::Scene(_)) | Some(BackendError::Gpu(GpuError::Unsupported(_)))
+            )
             || matches!(error.downcast_ref::<StepError>(), Some(StepError::Unstable { .. }))
             || error.downcast_ref::<BadInput>().is_some();
         Failure { status: if input { 2 } else { 1 }, error }
@@ -165,8 +170,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 scene.solver.max_particles = limit;
             }
             check_out_dir(&out)?;
-            choose_backend(backend)?;
-            simulate(&scene, until, &out)
+            simulate(&scene, until, &out, backend.into())
         }
         Command::Bench {
             what:
@@ -181,7 +185,6 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     json,
                 },
         } => {
-            choose_backend(backend)?;
             let mut settings = SolverSettings::default();
             if let Some(r) = smoothing_ratio {
                 settings.smoothing_ratio = r;
@@ -197,8 +200,8 @@ fn run(cli: Cli) -> Result<(), Failure> {
             }
             settings.max_particles = settings.max_particles.max(particles as u64 * 2);
             let scene = dam_break_scene(particles, settings.clone());
-            let mut solver = CpuSolver::new(&scene)?;
-            let result = time_steps(&mut solver, 5, steps)?;
+            let mut solver = make_solver(backend.into(), &scene)?;
+            let result = time_steps(solver.as_mut(), 5, steps)?;
             if json {
                 say!("{}", serde_json::to_string(&result).context("encoding JSON")?);
             } else {
@@ -245,18 +248,19 @@ fn load_scene(file: Option<PathBuf>, name: Option<String>, until: Option<f64>) -
     Ok((scene, until))
 }
 
-fn choose_backend(backend: Backend) -> Result<(), Failure> {
-    match backend {
-        Backend::Auto | Backend::Cpu => Ok(()),
-        Backend::Gpu => {
-            Err(BadInput("the GPU backend is not available in this build; use --backend cpu".into()).into())
+impl From<Backend> for BackendChoice {
+    fn from(b: Backend) -> Self {
+        match b {
+            Backend::Auto => BackendChoice::Auto,
+            Backend::Cpu => BackendChoice::Cpu,
+            Backend::Gpu => BackendChoice::Gpu,
         }
     }
 }
 
-fn simulate(scene: &Scene, until: f64, out: &std::path::Path) -> Result<(), Failure> {
+fn simulate(scene: &Scene, until: f64, out: &std::path::Path, backend: BackendChoice) -> Result<(), Failure> {
     let started = Instant::now();
-    let mut solver = CpuSolver::new(scene)?;
+    let mut solver = make_solver(backend, scene)?;
     tracing::info!(particles = solver.diagnostics().particles, until, "simulating");
     let bar = if std::io::stderr().is_terminal() && until > 0.0 {
         let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());

@@ -1,11 +1,13 @@
 //! The [`Solver`] trait every backend implements, the effects that assemble a step, and the
 //! types solvers report with.
 
+mod backend;
 pub mod cpu;
 pub mod gpu;
 pub mod objects;
 mod stats;
 
+pub use backend::{make_solver, BackendChoice, BackendError};
 pub use cpu::CpuSolver;
 pub use gpu::{GpuContext, GpuSolver};
 pub use stats::{Pass, PassStat, StepStats};

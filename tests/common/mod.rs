@@ -1,24 +1,74 @@
 //! Shared by the conformance suites: the backends every suite runs for and scene builders.
 #![allow(dead_code)]
 
+use std::sync::{Arc, OnceLock};
 use swp::scene::{Boundary, Domain, Integrator, OutputSettings, RectKeys, Scene, Seeding, SolverSettings, WaterBody};
-use swp::solver::{CpuSolver, Solver};
+
+use swp::solver::gpu::AdapterChoice;
+use swp::solver::{CpuSolver, GpuContext, GpuSolver, Solver};
 use swp::sph::KernelChoice;
+
+/// Builds a solver from a scene and its (possibly edited) seeding.
+type Build = dyn Fn(&Scene, Seeding) -> Box<dyn Solver>;
 
 /// A backend under test: its name and how to build a solver from a (possibly edited) seeding.
 pub struct Backend {
     pub name: &'static str,
-    pub build: fn(&Scene, Seeding) -> Box<dyn Solver>,
+    /// Whether it runs scenes with objects (the GPU backend does not yet).
+    pub objects: bool,
+    /// Whether it is a software device (lavapipe), where long runs cost CI minutes.
+    pub software: bool,
+    build: Box<Build>,
 }
 
-/// Every backend the suites run for. The GPU backend joins this list when it exists.
+/// The shared GPU context, if an adapter exists. Without one the GPU is left out of the suites
+/// with a line saying so, unless SWP_REQUIRE_GPU=1 (CI), where a missing adapter fails.
+pub fn gpu_context() -> Option<Arc<GpuContext>> {
+    static CTX: OnceLock<Option<Arc<GpuContext>>> = OnceLock::new();
+    CTX.get_or_init(|| match GpuContext::new(AdapterChoice::Any) {
+        Ok(ctx) => Some(ctx),
+        Err(e) if std::env::var("SWP_REQUIRE_GPU").is_ok_and(|v| v == "1") => panic!("SWP_REQUIRE_GPU=1 but {e}"),
+        Err(e) => {
+            eprintln!("GPU backend not tested: {e}");
+            None
+        }
+    })
+    .clone()
+}
+
+/// Every backend the suites run for: the CPU, and the GPU when there is an adapter.
 pub fn backends() -> Vec<Backend> {
-    vec![Backend { name: "cpu", build: |scene, seeding| Box::new(CpuSolver::from_seeding(scene, seeding)) }]
+    let mut out = vec![Backend {
+        name: "cpu",
+        objects: true,
+        software: false,
+        build: Box::new(|scene, seeding| Box::new(CpuSolver::from_seeding(scene, seeding))),
+    }];
+    if let Some(ctx) = gpu_context() {
+        out.push(Backend {
+            name: "gpu",
+            objects: false,
+            software: !ctx.is_hardware(),
+            build: Box::new(move |scene, seeding| {
+                Box::new(GpuSolver::from_seeding(ctx.clone(), scene, seeding).expect("GPU solver"))
+            }),
+        });
+    }
+    out
+}
+
+/// The backends that run scenes with objects.
+pub fn backends_with_objects() -> Vec<Backend> {
+    backends().into_iter().filter(|b| b.objects).collect()
 }
 
 impl Backend {
     pub fn solver(&self, scene: &Scene) -> Box<dyn Solver> {
         (self.build)(scene, scene.seed().expect("test scene seeds"))
+    }
+
+    pub fn seeded(&self, scene: &Scene, seeding: Seeding) -> Box<dyn Solver> {
+        (self.build)(scene, seeding)
     }
 }
 
@@ -96,4 +146,15 @@ pub fn assert_sane(solver: &dyn Solver, scene: &Scene, what: &str) {
             "{what}: particle outside the domain {p:?}"
         );
     }
+}
+
+/// Runs `steps` steps and returns the largest particle speed seen, sampled every `every`
+/// steps (backends batch the steps in between).
+pub fn max_speed_over(solver: &mut dyn Solver, steps: u64, every: u64) -> f64 {
+    let mut max_speed: f64 = 0.0;
+    for _ in 0..steps / every {
+        solver.run_steps(every).unwrap();
+        max_speed = max_speed.max(solver.diagnostics().max_speed);
+    }
+    max_speed
 }
