@@ -432,13 +432,15 @@ impl GpuSolver {
         let log: Vec<f32> = self
             .read(&self.buf.dt_log, steps as usize)
             .map_err(|_| StepError::NonFinite { quantity: "GPU read-back", step: self.stats.steps })?;
-        let elapsed = started.elapsed();
         let c = control[0];
+        // Runs are counted per pass; their GPU time would need timestamp queries, so the
+        // batch's wall time is booked to the whole step (`StepStats::batch_seconds`).
         for &pass in &self.plan {
             for _ in 0..steps {
-                self.stats.record(pass, elapsed / (steps * self.plan.len() as u32));
+                self.stats.record(pass, std::time::Duration::ZERO);
             }
         }
+        self.stats.batch_seconds += started.elapsed().as_secs_f64();
         let taken: Vec<f64> = log.iter().map(|&dt| dt as f64).filter(|&dt| dt > 0.0).collect();
         for &dt in &taken {
             self.time += dt;
