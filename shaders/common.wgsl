@@ -35,9 +35,21 @@ struct Params {
     raster_origin_y: f32,
     raster_cell: f32,
     raster_mode: u32,   // 0 sum, 1 normalized
+    drop_outside: u32,  // 1: points outside [0, size] go to the dead cell (virtual particles)
+    n_objects: u32,
     _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
+}
+
+// Pose of a kinematic object, position relative to the domain minimum (mirrors `GpuPose`).
+struct Pose {
+    x: f32,
+    y: f32,
+    angle: f32,
+    vx: f32,
+    vy: f32,
+    omega: f32,
+    _pad0: f32,
+    _pad1: f32,
 }
 
 const WALL: u32 = 0u;

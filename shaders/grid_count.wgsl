@@ -1,6 +1,7 @@
 // Counting sort, phase 1 (CPU twin: CellSort::assign + count): the cell of every particle and
 // a histogram by atomics. Particles already dead (slot >= the live count of the last sort) and
-// particles past an open boundary go to the dead cell n_cells.
+// particles past an open boundary go to the dead cell n_cells (and, for virtual particles,
+// every point outside the domain).
 @group(0) @binding(1) var<storage, read> pos: array<vec2<f32>>;
 @group(0) @binding(2) var<storage, read> start: array<u32>;
 @group(0) @binding(3) var<storage, read_write> cell: array<u32>;
@@ -15,7 +16,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let p = pos[i];
         let out_x = params.boundary_x == OPEN && !(p.x >= 0.0 && p.x < params.size_x);
         let out_y = params.boundary_y == OPEN && !(p.y >= 0.0 && p.y < params.size_y);
-        if (!(out_x || out_y)) { c = cell_of(p); }
+        let out = params.drop_outside == 1u && !(p.x >= 0.0 && p.x <= params.size_x && p.y >= 0.0 && p.y <= params.size_y);
+        if (!(out_x || out_y || out)) { c = cell_of(p); }
     }
     cell[i] = c;
     atomicAdd(&counts[c], 1u);

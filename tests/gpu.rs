@@ -173,3 +173,40 @@ fn a_refused_fixed_step_leaves_the_gpu_state_untouched() {
     assert_eq!(gpu.time(), 0.0);
     assert_eq!(gpu.particles(), before);
 }
+
+#[test]
+fn objects_agree() {
+    let Some(ctx) = gpu() else { return };
+    let mut scene = swp::scene::preset("pond-boat").unwrap().scene().unwrap();
+    scene.object[0].angular_velocity = 1.5;
+    // A fixed step: with an adaptive one, dt follows max |a| next to the boat, which is
+    // sensitive to the last bit of each virtual particle's position (the GPU places them in
+    // f32 with its own cos/sin, the CPU in f64), and the two runs drift apart in time.
+    scene.solver.dt = Some(0.002);
+    let (mut cpu, mut gpu) = pair(&ctx, &scene);
+    cpu.run_steps(100).unwrap();
+    gpu.run_steps(100).unwrap();
+    assert_eq!(cpu.time(), gpu.time());
+    let (c, g) = (cpu.particles(), gpu.particles());
+    let col = |p: &[[f32; 5]], k: usize| p.iter().map(|r| r[k]).collect::<Vec<f32>>();
+    let ex = worst(&col(&c, 0), &col(&g, 0), 1.0).max(worst(&col(&c, 1), &col(&g, 1), 1.0));
+    let eh = worst(&col(&c, 2), &col(&g, 2), 1.0);
+    let (mc, mg) = (cpu.object_motion(0).unwrap(), gpu.object_motion(0).unwrap());
+    println!(
+        "objects, 100 steps: position error {ex:.2e} m, height error {eh:.2e} m, boat {:.6} vs {:.6}",
+        mc.position, mg.position
+    );
+    assert!((mc.position - mg.position).length() < 1e-5 && (mc.angle - mg.angle).abs() < 1e-5, "{mc:?} vs {mg:?}");
+    // Virtual particles are placed in f32 with the GPU's cos/sin (one ulp from the CPU's f64
+    // placement), and the boat's strong pressure carries that into the water: measured on
+    // lavapipe 2.4e-5 m in position and 1.2e-4 m (0.04 % of the depth) in height.
+    assert!(ex < 1e-4 && eh < 5e-4, "positions off by {ex}, heights by {eh}");
+    // Moving an object between steps reaches the GPU.
+    let mut m = gpu.object_motion(0).unwrap();
+    m.position.y += 0.5;
+    m.velocity = glam::DVec2::ZERO;
+    m.angular_velocity = 0.0;
+    gpu.set_object_motion(0, m).unwrap();
+    gpu.run_steps(3).unwrap();
+    assert_eq!(gpu.object_motion(0).unwrap().position, m.position);
+}

@@ -14,7 +14,7 @@ type Build = dyn Fn(&Scene, Seeding) -> Box<dyn Solver>;
 /// A backend under test: its name and how to build a solver from a (possibly edited) seeding.
 pub struct Backend {
     pub name: &'static str,
-    /// Whether it runs scenes with objects (the GPU backend does not yet).
+    /// Whether it runs scenes with objects.
     pub objects: bool,
     /// Whether it is a software device (lavapipe), where long runs cost CI minutes.
     pub software: bool,
@@ -47,7 +47,7 @@ pub fn backends() -> Vec<Backend> {
     if let Some(ctx) = gpu_context() {
         out.push(Backend {
             name: "gpu",
-            objects: false,
+            objects: true,
             software: !ctx.is_hardware(),
             build: Box::new(move |scene, seeding| {
                 Box::new(GpuSolver::from_seeding(ctx.clone(), scene, seeding).expect("GPU solver"))

@@ -64,6 +64,8 @@ pub struct Pipelines {
     pub viscosity: wgpu::ComputePipeline,
     pub signal: wgpu::ComputePipeline,
     pub raster: wgpu::ComputePipeline,
+    pub object_place: wgpu::ComputePipeline,
+    pub object_force: wgpu::ComputePipeline,
 }
 
 /// A device with its queue and compiled pipelines.
@@ -137,6 +139,8 @@ impl GpuContext {
             viscosity: make("viscosity", shader!("viscosity.wgsl")),
             signal: make("signal", shader!("signal.wgsl")),
             raster: make("raster", shader!("raster.wgsl")),
+            object_place: make("object-place", shader!("object_place.wgsl")),
+            object_force: make("object-force", shader!("object_force.wgsl")),
         };
         tracing::info!(adapter = %info.name, backend = ?info.backend, device_type = ?info.device_type, "GPU ready");
         if info.device_type == wgpu::DeviceType::Cpu {

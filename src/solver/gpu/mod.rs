@@ -10,6 +10,7 @@
 
 mod context;
 mod params;
+mod set;
 
 pub use context::{AdapterChoice, GpuContext, GpuError};
 
@@ -17,10 +18,12 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use bytemuck::Pod;
-use glam::DVec2;
+use glam::{DVec2, Vec2};
 use wgpu::util::DeviceExt;
 
-use self::params::{Control, GpuParams, FLAG_NON_FINITE, FLAG_UNSTABLE};
+use self::params::{Control, GpuParams, GpuPose, FLAG_NON_FINITE, FLAG_UNSTABLE};
+use self::set::SortedSet;
+use super::objects::Object;
 use super::{
     BackendInfo, Diagnostics, Effects, ObjectMotion, Params, ParticleRecord, Pass, Solver, SolverError, StepError,
     StepStats,
@@ -31,56 +34,34 @@ use crate::sph::{GridGeometry, Particles};
 
 /// Workgroup size of the per-particle passes (`@workgroup_size(64)` in the shaders).
 const WG: u32 = 64;
-/// Elements per workgroup of the prefix sum (`scan_block.wgsl`).
-const SCAN_BLOCK: u32 = 512;
 /// Most steps recorded into one submission (the length of the step-size log).
 const MAX_BATCH: u32 = 256;
 
-/// One level of the multi-level prefix sum: its length and block-sum buffer.
+/// Solver-wide buffers and the bind groups of the physics passes over the water set.
 #[derive(Debug)]
-struct ScanLevel {
-    len: u32,
-    block: wgpu::BindGroup,
-    add: wgpu::BindGroup,
-}
-
-/// Per-scene buffers and the bind groups that tie them to the shared pipelines.
-#[derive(Debug)]
-struct Buffers {
-    params: wgpu::Buffer,
+struct Physics {
     control: wgpu::Buffer,
     dt_log: wgpu::Buffer,
-    pos: wgpu::Buffer,
-    vel: wgpu::Buffer,
-    acc: wgpu::Buffer,
-    h: wgpu::Buffer,
-    vol: wgpu::Buffer,
-    id: wgpu::Buffer,
-    scratch: [wgpu::Buffer; 6],
-    cell: wgpu::Buffer,
-    counts: wgpu::Buffer,
-    start: wgpu::Buffer,
-    cursor: wgpu::Buffer,
-    perm: wgpu::Buffer,
-}
-
-#[derive(Debug)]
-struct BindGroups {
     time_step: wgpu::BindGroup,
     integrate: wgpu::BindGroup,
     kick: wgpu::BindGroup,
-    grid_count: wgpu::BindGroup,
-    scan: Vec<ScanLevel>,
-    grid_scatter: wgpu::BindGroup,
-    cell_order: wgpu::BindGroup,
-    reorder_vec2: wgpu::BindGroup,
-    reorder_scalar: wgpu::BindGroup,
     height: wgpu::BindGroup,
     wall_height: wgpu::BindGroup,
     pressure: wgpu::BindGroup,
     wall_pressure: wgpu::BindGroup,
     viscosity: wgpu::BindGroup,
     signal: wgpu::BindGroup,
+}
+
+/// The objects on the GPU: poses, the virtual particles' layout and their sorted set.
+#[derive(Debug)]
+struct GpuObjects {
+    /// Host copy of each object (seed and motion), synchronised after every batch.
+    objects: Vec<Object>,
+    poses: wgpu::Buffer,
+    set: SortedSet,
+    place_group: wgpu::BindGroup,
+    force_group: wgpu::BindGroup,
 }
 
 /// Shallow Water Particles on a GPU.
@@ -91,10 +72,9 @@ pub struct GpuSolver {
     gpu_params: GpuParams,
     effects: Effects,
     plan: Vec<Pass>,
-    capacity: u32,
-    n_cells: u32,
-    buf: Buffers,
-    bind: BindGroups,
+    water: SortedSet,
+    physics: Physics,
+    objects: Option<GpuObjects>,
     stats: StepStats,
     time: f64,
     initial_volume: f64,
@@ -150,15 +130,6 @@ fn bind(
     })
 }
 
-/// Pads an array so no binding is empty (wgpu refuses zero-sized bindings).
-fn at_least_one<T: Pod + Default>(v: &[T]) -> Vec<T> {
-    if v.is_empty() {
-        vec![T::default()]
-    } else {
-        v.to_vec()
-    }
-}
-
 impl GpuSolver {
     /// Validates and seeds `scene` on the GPU of `ctx`.
     pub fn new(ctx: Arc<GpuContext>, scene: &Scene) -> Result<GpuSolver, GpuError> {
@@ -168,9 +139,6 @@ impl GpuSolver {
 
     /// A solver for `scene` starting from `seeding`.
     pub fn from_seeding(ctx: Arc<GpuContext>, scene: &Scene, seeding: Seeding) -> Result<GpuSolver, GpuError> {
-        if !seeding.objects.is_empty() {
-            return Err(GpuError::Unsupported("objects (virtual particles)".into()));
-        }
         let params = Params::of(scene);
         let effects = Effects::of(scene);
         let h = params.kernels.h;
@@ -184,16 +152,26 @@ impl GpuSolver {
         let geo = GridGeometry::new(params.size, h, params.wrap());
         let n_cells = geo.cell_count() as u32;
         let p = &seeding.particles;
-        let capacity = p.len() as u32;
-        let groups = |n: u32| n.div_ceil(WG);
-        if groups(capacity.max(n_cells + 1)) > 65_535 {
+        let n_virtual: usize = seeding.objects.iter().map(|o| o.points.len()).sum();
+        let widest = (p.len().max(n_virtual) as u32).max(n_cells + 1);
+        if widest.div_ceil(WG) > 65_535 {
             return Err(GpuError::Unsupported("more than 4,194,240 particles or grid cells in one dispatch".into()));
         }
-        let gpu_params = GpuParams::new(&params, &geo, capacity);
-        let d = &ctx.device;
-        let buf = Self::buffers(d, &gpu_params, p, n_cells);
-        let bind = Self::bind_groups(&ctx, &buf, n_cells);
-        let s = GpuSolver {
+        let mut gpu_params = GpuParams::new(&params, &geo, p.len() as u32);
+        gpu_params.n_objects = seeding.objects.len() as u32;
+        let water = SortedSet::new(&ctx, "water", &gpu_params, p);
+        let physics = Self::physics(&ctx, &water);
+        let objects = (!seeding.objects.is_empty()).then(|| {
+            Self::gpu_objects(
+                &ctx,
+                &gpu_params,
+                &water,
+                &physics.control,
+                seeding.objects.into_iter().map(Object::new).collect(),
+                params.origin,
+            )
+        });
+        let mut s = GpuSolver {
             plan: effects.plan(params.integrator),
             initial_volume: p.vol.iter().map(|&v| v as f64).sum(),
             last_dt: params.max_dt,
@@ -201,13 +179,13 @@ impl GpuSolver {
             params,
             gpu_params,
             effects,
-            capacity,
-            n_cells,
-            buf,
-            bind,
+            water,
+            physics,
+            objects,
             stats: StepStats::default(),
             time: 0.0,
         };
+        s.upload_motion();
         // Heights, forces and the signal of the initial state, as the CPU backend primes.
         let mut enc = s.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("prime") });
         for pass in s.plan.clone() {
@@ -219,157 +197,161 @@ impl GpuSolver {
         Ok(s)
     }
 
-    fn buffers(d: &wgpu::Device, gp: &GpuParams, p: &Particles, n_cells: u32) -> Buffers {
-        let cap = p.len().max(1) as u64;
-        let cells = n_cells as u64;
-        let mut start = vec![0u32; n_cells as usize + 2];
-        start[n_cells as usize] = p.len() as u32;
-        start[n_cells as usize + 1] = p.len() as u32;
-        let scratch = |label: &str, bytes: u64| zeroed(d, label, cap * bytes);
-        Buffers {
-            params: d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("params"),
-                contents: bytemuck::bytes_of(gp),
-                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            }),
-            control: storage(d, "control", bytemuck::bytes_of(&Control::default())),
-            dt_log: zeroed(d, "dt-log", MAX_BATCH as u64 * 4),
-            pos: storage(d, "pos", bytemuck::cast_slice(&at_least_one(&p.pos))),
-            vel: storage(d, "vel", bytemuck::cast_slice(&at_least_one(&p.vel))),
-            acc: storage(d, "acc", bytemuck::cast_slice(&at_least_one(&p.acc))),
-            h: storage(d, "h", bytemuck::cast_slice(&at_least_one(&p.h))),
-            vol: storage(d, "vol", bytemuck::cast_slice(&at_least_one(&p.vol))),
-            id: storage(d, "id", bytemuck::cast_slice(&at_least_one(&p.id))),
-            scratch: [
-                scratch("pos-scratch", 8),
-                scratch("vel-scratch", 8),
-                scratch("acc-scratch", 8),
-                scratch("h-scratch", 4),
-                scratch("vol-scratch", 4),
-                scratch("id-scratch", 4),
-            ],
-            cell: zeroed(d, "cell", cap * 4),
-            counts: zeroed(d, "counts", (cells + 2) * 4),
-            start: storage(d, "start", bytemuck::cast_slice(&start)),
-            cursor: zeroed(d, "cursor", (cells + 1) * 4),
-            perm: zeroed(d, "perm", cap * 4),
-        }
-    }
-
-    fn bind_groups(ctx: &GpuContext, b: &Buffers, n_cells: u32) -> BindGroups {
+    fn physics(ctx: &GpuContext, w: &SortedSet) -> Physics {
         let d = &ctx.device;
         let pl = &ctx.pipelines;
+        let control = storage(d, "control", bytemuck::bytes_of(&Control::default()));
+        let dt_log = zeroed(d, "dt-log", MAX_BATCH as u64 * 4);
         let forces = |p: &wgpu::ComputePipeline, label: &str| {
-            bind(d, p, label, &[&b.params, &b.pos, &b.vel, &b.h, &b.vol, &b.start, &b.acc])
+            bind(d, p, label, &[&w.params, &w.pos, &w.vel, &w.h, &w.vol, &w.start, &w.acc])
         };
         let heights =
-            |p: &wgpu::ComputePipeline, label: &str| bind(d, p, label, &[&b.params, &b.pos, &b.vol, &b.start, &b.h]);
-        // Multi-level scan: level 0 scans `start` in place, level k+1 scans level k's block sums.
-        let mut scan = Vec::new();
-        let mut data = b.start.clone();
-        let mut len = n_cells + 2;
-        loop {
-            let blocks = len.div_ceil(SCAN_BLOCK);
-            let sums = zeroed(d, "scan-sums", blocks as u64 * 4);
-            let len_buf = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("scan-len"),
-                contents: bytemuck::cast_slice(&[len, 0, 0, 0]),
-                usage: wgpu::BufferUsages::UNIFORM,
-            });
-            scan.push(ScanLevel {
-                len,
-                block: bind(d, &pl.scan_block, "scan-block", &[&len_buf, &data, &sums]),
-                add: bind(d, &pl.scan_add, "scan-add", &[&len_buf, &data, &sums]),
-            });
-            if blocks == 1 {
-                break;
-            }
-            data = sums;
-            len = blocks;
-        }
-        let [ps, vs, as_, hs, ms, is] = &b.scratch;
-        BindGroups {
-            time_step: bind(d, &pl.time_step, "time-step", &[&b.params, &b.control, &b.dt_log]),
-            integrate: bind(d, &pl.integrate, "integrate", &[&b.params, &b.pos, &b.vel, &b.acc, &b.start, &b.control]),
-            kick: bind(d, &pl.kick, "kick", &[&b.params, &b.vel, &b.acc, &b.start, &b.control]),
-            grid_count: bind(d, &pl.grid_count, "grid-count", &[&b.params, &b.pos, &b.start, &b.cell, &b.counts]),
-            scan,
-            grid_scatter: bind(
-                d,
-                &pl.grid_scatter,
-                "grid-scatter",
-                &[&b.params, &b.cell, &b.start, &b.cursor, &b.perm],
-            ),
-            cell_order: bind(d, &pl.cell_order, "cell-order", &[&b.params, &b.start, &b.perm]),
-            reorder_vec2: bind(
-                d,
-                &pl.reorder_vec2,
-                "reorder-vec2",
-                &[&b.params, &b.perm, &b.pos, &b.vel, &b.acc, ps, vs, as_],
-            ),
-            reorder_scalar: bind(
-                d,
-                &pl.reorder_scalar,
-                "reorder-scalar",
-                &[&b.params, &b.perm, &b.h, &b.vol, &b.id, hs, ms, is],
-            ),
+            |p: &wgpu::ComputePipeline, label: &str| bind(d, p, label, &[&w.params, &w.pos, &w.vol, &w.start, &w.h]);
+        Physics {
+            time_step: bind(d, &pl.time_step, "time-step", &[&w.params, &control, &dt_log]),
+            integrate: bind(d, &pl.integrate, "integrate", &[&w.params, &w.pos, &w.vel, &w.acc, &w.start, &control]),
+            kick: bind(d, &pl.kick, "kick", &[&w.params, &w.vel, &w.acc, &w.start, &control]),
             height: heights(&pl.height, "height"),
             wall_height: heights(&pl.wall_height, "wall-height"),
             pressure: forces(&pl.pressure, "pressure"),
             wall_pressure: forces(&pl.wall_pressure, "wall-pressure"),
             viscosity: forces(&pl.viscosity, "viscosity"),
-            signal: bind(d, &pl.signal, "signal", &[&b.params, &b.vel, &b.acc, &b.h, &b.start, &b.control]),
+            signal: bind(d, &pl.signal, "signal", &[&w.params, &w.vel, &w.acc, &w.h, &w.start, &control]),
+            control,
+            dt_log,
         }
+    }
+
+    fn gpu_objects(
+        ctx: &GpuContext,
+        water_params: &GpuParams,
+        w: &SortedSet,
+        control: &wgpu::Buffer,
+        objects: Vec<Object>,
+        origin: DVec2,
+    ) -> GpuObjects {
+        let d = &ctx.device;
+        let pl = &ctx.pipelines;
+        let (mut local, mut owner, mut props) = (Vec::new(), Vec::new(), Vec::new());
+        for (o, obj) in objects.iter().enumerate() {
+            for &p in &obj.seed.points {
+                local.push(p);
+                owner.push(o as u32);
+                props.push(Vec2::new(obj.seed.volume, obj.seed.depth));
+            }
+        }
+        let mut vp = *water_params;
+        vp.capacity = local.len() as u32;
+        vp.drop_outside = 1;
+        let mut seed = Particles::default();
+        for (k, &p) in local.iter().enumerate() {
+            seed.push(p, Vec2::ZERO, props[k].x, k as u32);
+        }
+        let set = SortedSet::new(ctx, "virtual", &vp, &seed);
+        let poses = storage(
+            d,
+            "poses",
+            bytemuck::cast_slice(&objects.iter().map(|o| pose_of(&o.motion, origin)).collect::<Vec<_>>()),
+        );
+        let local = storage(d, "virtual-local", bytemuck::cast_slice(&local));
+        let owner = storage(d, "virtual-owner", bytemuck::cast_slice(&owner));
+        let props = storage(d, "virtual-props", bytemuck::cast_slice(&props));
+        GpuObjects {
+            place_group: bind(
+                d,
+                &pl.object_place,
+                "object-place",
+                &[
+                    &set.params,
+                    &poses,
+                    &local,
+                    &owner,
+                    &props,
+                    &set.pos,
+                    &set.vel,
+                    &set.h,
+                    &set.vol,
+                    &set.start,
+                    control,
+                ],
+            ),
+            force_group: bind(
+                d,
+                &pl.object_force,
+                "object-force",
+                &[&w.params, &w.pos, &w.vel, &w.h, &w.start, &set.start, &set.pos, &set.vel, &set.h, &set.vol, &w.acc],
+            ),
+            objects,
+            poses,
+            set,
+        }
+    }
+}
+
+/// An object's motion as the GPU pose block.
+fn pose_of(m: &ObjectMotion, origin: DVec2) -> GpuPose {
+    let rel = m.position - origin;
+    GpuPose {
+        x: rel.x as f32,
+        y: rel.y as f32,
+        angle: m.angle as f32,
+        vx: m.velocity.x as f32,
+        vy: m.velocity.y as f32,
+        omega: m.angular_velocity as f32,
+        _pad: [0.0; 2],
     }
 }
 
 impl GpuSolver {
     /// Records one pass of the plan (and its part of the step) into `enc`.
     fn record(&self, enc: &mut wgpu::CommandEncoder, pass: Pass) {
-        let pl = &self.ctx.pipelines;
-        let b = &self.bind;
-        let per_particle = self.capacity.max(1).div_ceil(WG);
+        let ctx = &*self.ctx;
+        let pl = &ctx.pipelines;
+        let b = &self.physics;
+        let w = &self.water;
+        let n = w.groups();
         match pass {
             Pass::Integrate => {
                 // The step size is chosen first, on the GPU, from the last step's signal.
                 dispatch(enc, "time-step", &pl.time_step, &b.time_step, 1);
-                dispatch(enc, "integrate", &pl.integrate, &b.integrate, per_particle);
+                dispatch(enc, "integrate", &pl.integrate, &b.integrate, n);
             }
-            Pass::GridCount => {
-                enc.clear_buffer(&self.buf.counts, 0, None);
-                dispatch(enc, "grid-count", &pl.grid_count, &b.grid_count, per_particle);
+            Pass::ObjectMove => {
+                let o = self.objects.as_ref().expect("the plan has objects");
+                dispatch(enc, "object-place", &pl.object_place, &o.place_group, o.set.groups());
             }
-            Pass::GridScan => {
-                enc.copy_buffer_to_buffer(&self.buf.counts, 0, &self.buf.start, 0, None);
-                for level in &b.scan {
-                    dispatch(enc, "scan-block", &pl.scan_block, &level.block, level.len.div_ceil(SCAN_BLOCK));
-                }
-                for level in b.scan.iter().rev().skip(1) {
-                    dispatch(enc, "scan-add", &pl.scan_add, &level.add, level.len.div_ceil(256));
-                }
+            Pass::GridCount => w.record_count(ctx, enc),
+            Pass::GridScan => w.record_scan(ctx, enc),
+            Pass::GridScatter => w.record_scatter(ctx, enc),
+            Pass::Height => dispatch(enc, "height", &pl.height, &b.height, n),
+            Pass::WallHeight => dispatch(enc, "wall-height", &pl.wall_height, &b.wall_height, n),
+            Pass::Pressure => dispatch(enc, "pressure", &pl.pressure, &b.pressure, n),
+            Pass::WallPressure => dispatch(enc, "wall-pressure", &pl.wall_pressure, &b.wall_pressure, n),
+            Pass::Viscosity => dispatch(enc, "viscosity", &pl.viscosity, &b.viscosity, n),
+            Pass::ObjectGrid => {
+                let o = self.objects.as_ref().expect("the plan has objects");
+                o.set.record_count(ctx, enc);
+                o.set.record_scan(ctx, enc);
+                o.set.record_scatter(ctx, enc);
             }
-            Pass::GridScatter => {
-                enc.clear_buffer(&self.buf.cursor, 0, None);
-                dispatch(enc, "grid-scatter", &pl.grid_scatter, &b.grid_scatter, per_particle);
-                dispatch(enc, "cell-order", &pl.cell_order, &b.cell_order, (self.n_cells + 1).div_ceil(WG));
-                dispatch(enc, "reorder-vec2", &pl.reorder_vec2, &b.reorder_vec2, per_particle);
-                dispatch(enc, "reorder-scalar", &pl.reorder_scalar, &b.reorder_scalar, per_particle);
-                let targets = [&self.buf.pos, &self.buf.vel, &self.buf.acc, &self.buf.h, &self.buf.vol, &self.buf.id];
-                for (from, to) in self.buf.scratch.iter().zip(targets) {
-                    enc.copy_buffer_to_buffer(from, 0, to, 0, None);
-                }
+            Pass::ObjectForce => {
+                let o = self.objects.as_ref().expect("the plan has objects");
+                dispatch(enc, "object-force", &pl.object_force, &o.force_group, n);
             }
-            Pass::Height => dispatch(enc, "height", &pl.height, &b.height, per_particle),
-            Pass::WallHeight => dispatch(enc, "wall-height", &pl.wall_height, &b.wall_height, per_particle),
-            Pass::Pressure => dispatch(enc, "pressure", &pl.pressure, &b.pressure, per_particle),
-            Pass::WallPressure => dispatch(enc, "wall-pressure", &pl.wall_pressure, &b.wall_pressure, per_particle),
-            Pass::Viscosity => dispatch(enc, "viscosity", &pl.viscosity, &b.viscosity, per_particle),
-            Pass::Kick => dispatch(enc, "kick", &pl.kick, &b.kick, per_particle),
-            Pass::TimeStep => dispatch(enc, "signal", &pl.signal, &b.signal, per_particle),
-            Pass::ObjectMove | Pass::ObjectGrid | Pass::ObjectForce | Pass::Raster => {
-                unreachable!("{} is not recorded by the GPU step", pass.name())
-            }
+            Pass::Kick => dispatch(enc, "kick", &pl.kick, &b.kick, n),
+            Pass::TimeStep => dispatch(enc, "signal", &pl.signal, &b.signal, n),
+            Pass::Raster => unreachable!("the raster is not a step pass"),
         }
+    }
+
+    /// Uploads the host's object poses (the GPU moves them on by each batch's elapsed time) and
+    /// the objects' fastest point speed, which bounds dt.
+    fn upload_motion(&mut self) {
+        let Some(o) = &self.objects else { return };
+        let poses: Vec<GpuPose> = o.objects.iter().map(|obj| pose_of(&obj.motion, self.params.origin)).collect();
+        self.ctx.queue.write_buffer(&o.poses, 0, bytemuck::cast_slice(&poses));
+        self.gpu_params.object_speed = o.objects.iter().map(Object::max_point_speed).fold(0.0, f64::max) as f32;
+        self.ctx.queue.write_buffer(&self.water.params, 0, bytemuck::bytes_of(&self.gpu_params));
     }
 
     /// Copies `count` elements of `buffer` back to the host and waits for them.
@@ -402,10 +384,11 @@ impl GpuSolver {
         Ok(data)
     }
 
-    /// Live particles (the scan's total).
+    /// Live water particles (the scan's total).
     fn live(&self) -> Result<usize, GpuError> {
-        let start: Vec<u32> = self.read(&self.buf.start, self.n_cells as usize + 1)?;
-        Ok(start[self.n_cells as usize] as usize)
+        let n_cells = self.gpu_params.n_cells as usize;
+        let start: Vec<u32> = self.read(&self.water.start, n_cells + 1)?;
+        Ok(start[n_cells] as usize)
     }
 
     /// Runs up to `steps` steps that together advance at most `remaining` seconds, in one
@@ -414,10 +397,11 @@ impl GpuSolver {
         let steps = steps.clamp(1, MAX_BATCH);
         // Rounded down so the GPU never overshoots the host's target time.
         let left = super::round_down_f32(remaining.max(0.0));
+        self.upload_motion();
         let q = &self.ctx.queue;
-        q.write_buffer(&self.buf.control, 0, bytemuck::cast_slice(&[0.0f32, 0.0, left]));
-        q.write_buffer(&self.buf.control, 12, bytemuck::cast_slice(&[0u32]));
-        q.write_buffer(&self.buf.control, 24, bytemuck::cast_slice(&[0u32, 0]));
+        q.write_buffer(&self.physics.control, 0, bytemuck::cast_slice(&[0.0f32, 0.0, left]));
+        q.write_buffer(&self.physics.control, 12, bytemuck::cast_slice(&[0u32]));
+        q.write_buffer(&self.physics.control, 24, bytemuck::cast_slice(&[0u32, 0]));
         let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
         let started = Instant::now();
         for _ in 0..steps {
@@ -427,10 +411,10 @@ impl GpuSolver {
         }
         self.ctx.queue.submit([enc.finish()]);
         let control: Vec<Control> = self
-            .read(&self.buf.control, 1)
+            .read(&self.physics.control, 1)
             .map_err(|_| StepError::NonFinite { quantity: "GPU read-back", step: self.stats.steps })?;
         let log: Vec<f32> = self
-            .read(&self.buf.dt_log, steps as usize)
+            .read(&self.physics.dt_log, steps as usize)
             .map_err(|_| StepError::NonFinite { quantity: "GPU read-back", step: self.stats.steps })?;
         let c = control[0];
         // Runs are counted per pass; their GPU time would need timestamp queries, so the
@@ -445,6 +429,10 @@ impl GpuSolver {
         for &dt in &taken {
             self.time += dt;
             self.stats.record_step(dt);
+            // The host's objects take the same f64 steps as the CPU backend's.
+            for o in self.objects.iter_mut().flat_map(|o| o.objects.iter_mut()) {
+                o.advance(dt);
+            }
         }
         if let Some(&dt) = taken.last() {
             self.last_dt = dt;
@@ -472,12 +460,12 @@ impl GpuSolver {
     fn read_state(&self, with_acc: bool) -> Result<Particles, GpuError> {
         let n = self.live()?;
         Ok(Particles {
-            pos: self.read(&self.buf.pos, n)?,
-            vel: self.read(&self.buf.vel, n)?,
-            acc: if with_acc { self.read(&self.buf.acc, n)? } else { Vec::new() },
-            h: self.read(&self.buf.h, n)?,
-            vol: self.read(&self.buf.vol, n)?,
-            id: self.read(&self.buf.id, n)?,
+            pos: self.read(&self.water.pos, n)?,
+            vel: self.read(&self.water.vel, n)?,
+            acc: if with_acc { self.read(&self.water.acc, n)? } else { Vec::new() },
+            h: self.read(&self.water.h, n)?,
+            vol: self.read(&self.water.vol, n)?,
+            id: self.read(&self.water.id, n)?,
         })
     }
 
@@ -556,8 +544,8 @@ impl Solver for GpuSolver {
             contents: bytemuck::bytes_of(&gp),
             usage: wgpu::BufferUsages::UNIFORM,
         });
-        let b = &self.buf;
-        let group = bind(d, &self.ctx.pipelines.raster, "raster", &[&params, &b.pos, &b.vol, &b.start, &b.h, &field]);
+        let w = &self.water;
+        let group = bind(d, &self.ctx.pipelines.raster, "raster", &[&params, &w.pos, &w.vol, &w.start, &w.h, &field]);
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("raster") });
         {
             let mut cp =
@@ -608,14 +596,30 @@ impl Solver for GpuSolver {
     }
 
     fn object_count(&self) -> usize {
-        0
+        self.objects.as_ref().map_or(0, |o| o.objects.len())
     }
 
     fn object_motion(&self, index: usize) -> Result<ObjectMotion, SolverError> {
-        Err(SolverError::UnknownObject { index, count: 0 })
+        let count = self.object_count();
+        self.objects
+            .as_ref()
+            .and_then(|o| o.objects.get(index))
+            .map(|o| o.motion)
+            .ok_or(SolverError::UnknownObject { index, count })
     }
 
-    fn set_object_motion(&mut self, index: usize, _motion: ObjectMotion) -> Result<(), SolverError> {
-        Err(SolverError::UnknownObject { index, count: 0 })
+    /// Takes effect from the next step: the pose is uploaded when the next batch starts.
+    fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError> {
+        if !motion.is_finite() {
+            return Err(SolverError::BadMotion(motion));
+        }
+        let count = self.object_count();
+        let o = self
+            .objects
+            .as_mut()
+            .and_then(|o| o.objects.get_mut(index))
+            .ok_or(SolverError::UnknownObject { index, count })?;
+        o.motion = motion;
+        Ok(())
     }
 }

@@ -46,7 +46,9 @@ pub struct GpuParams {
     pub raster_origin_y: f32,
     pub raster_cell: f32,
     pub raster_mode: u32,
-    pub _pad: [u32; 3],
+    pub drop_outside: u32,
+    pub n_objects: u32,
+    pub _pad: u32,
 }
 
 fn boundary_code(b: Boundary) -> u32 {
@@ -100,7 +102,9 @@ impl GpuParams {
             raster_origin_y: 0.0,
             raster_cell: 0.0,
             raster_mode: 0,
-            _pad: [0; 3],
+            drop_outside: 0,
+            n_objects: 0,
+            _pad: 0,
         }
     }
 
@@ -115,6 +119,20 @@ impl GpuParams {
         self.raster_mode = (spec.mode == RasterMode::Normalized) as u32;
         self
     }
+}
+
+/// A kinematic object's pose (`Pose` in `shaders/common.wgsl`), position relative to the
+/// domain minimum.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+pub struct GpuPose {
+    pub x: f32,
+    pub y: f32,
+    pub angle: f32,
+    pub vx: f32,
+    pub vy: f32,
+    pub omega: f32,
+    pub _pad: [f32; 2],
 }
 
 /// The step control block (`shaders/control.wgsl`).
