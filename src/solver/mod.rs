@@ -108,6 +108,33 @@ pub struct Diagnostics {
     pub max_speed: f64,
 }
 
+impl Diagnostics {
+    /// Totals over particle arrays (same order on every backend, so the same f64 sums), with
+    /// the outflow the backend counted.
+    pub fn of(vel: &[Vec2], h: &[f32], vol: &[f32], gravity: f32, outflow_volume: f64) -> Diagnostics {
+        let g = gravity as f64;
+        let (mut volume, mut momentum, mut kinetic, mut potential, mut max_speed) =
+            (0.0, DVec2::ZERO, 0.0, 0.0, 0.0f64);
+        for ((u, &h), &v) in vel.iter().zip(h).zip(vol) {
+            let (v, u, h) = (v as f64, u.as_dvec2(), h as f64);
+            volume += v;
+            momentum += v * u;
+            kinetic += 0.5 * v * u.length_squared();
+            potential += 0.5 * g * v * h;
+            max_speed = max_speed.max(u.length());
+        }
+        Diagnostics {
+            particles: vel.len(),
+            volume,
+            outflow_volume,
+            momentum: momentum.to_array(),
+            kinetic_energy: kinetic,
+            potential_energy: potential,
+            max_speed,
+        }
+    }
+}
+
 /// What a backend is and where it runs.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BackendInfo {

@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use glam::{DVec2, Vec2};
+use glam::Vec2;
 
 use self::forces::{PressureParams, Sources};
 use self::integrate::Signal;
@@ -333,26 +333,7 @@ impl Solver for CpuSolver {
     }
 
     fn diagnostics(&self) -> Diagnostics {
-        let g = self.params.gravity as f64;
-        let (mut volume, mut momentum, mut kinetic, mut potential, mut max_speed) =
-            (0.0, DVec2::ZERO, 0.0, 0.0, 0.0f64);
-        for i in 0..self.p.len() {
-            let (v, u, h) = (self.p.vol[i] as f64, self.p.vel[i].as_dvec2(), self.p.h[i] as f64);
-            volume += v;
-            momentum += v * u;
-            kinetic += 0.5 * v * u.length_squared();
-            potential += 0.5 * g * v * h;
-            max_speed = max_speed.max(u.length());
-        }
-        Diagnostics {
-            particles: self.p.len(),
-            volume,
-            outflow_volume: self.outflow,
-            momentum: momentum.to_array(),
-            kinetic_energy: kinetic,
-            potential_energy: potential,
-            max_speed,
-        }
+        Diagnostics::of(&self.p.vel, &self.p.h, &self.p.vol, self.params.gravity, self.outflow)
     }
 
     fn stats(&self) -> &StepStats {

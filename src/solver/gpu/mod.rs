@@ -565,26 +565,8 @@ impl Solver for GpuSolver {
 
     fn diagnostics(&self) -> Diagnostics {
         let Particles { vel, h, vol, .. } = self.read_state(false).unwrap_or_default();
-        let g = self.params.gravity as f64;
-        let (mut volume, mut momentum, mut kinetic, mut potential, mut max_speed) =
-            (0.0, DVec2::ZERO, 0.0, 0.0, 0.0f64);
-        for i in 0..vel.len() {
-            let (v, u, hh) = (vol[i] as f64, vel[i].as_dvec2(), h[i] as f64);
-            volume += v;
-            momentum += v * u;
-            kinetic += 0.5 * v * u.length_squared();
-            potential += 0.5 * g * v * hh;
-            max_speed = max_speed.max(u.length());
-        }
-        Diagnostics {
-            particles: vel.len(),
-            volume,
-            outflow_volume: self.initial_volume - volume,
-            momentum: momentum.to_array(),
-            kinetic_energy: kinetic,
-            potential_energy: potential,
-            max_speed,
-        }
+        let live: f64 = vol.iter().map(|&v| v as f64).sum();
+        Diagnostics::of(&vel, &h, &vol, self.params.gravity, self.initial_volume - live)
     }
 
     fn stats(&self) -> &StepStats {
