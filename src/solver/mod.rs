@@ -37,6 +37,9 @@ pub enum StepError {
         /// The limit in force.
         max_cfl: f64,
     },
+    /// The device failed (a GPU read-back did not complete); the state is unknown.
+    #[error("the GPU failed: {0}")]
+    Device(String),
     /// A value became NaN or infinite.
     #[error("non-finite {quantity} at step {step}: the simulation diverged")]
     NonFinite {

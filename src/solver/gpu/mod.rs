@@ -410,12 +410,10 @@ impl GpuSolver {
             }
         }
         self.ctx.queue.submit([enc.finish()]);
-        let control: Vec<Control> = self
-            .read(&self.physics.control, 1)
-            .map_err(|_| StepError::NonFinite { quantity: "GPU read-back", step: self.stats.steps })?;
-        let log: Vec<f32> = self
-            .read(&self.physics.dt_log, steps as usize)
-            .map_err(|_| StepError::NonFinite { quantity: "GPU read-back", step: self.stats.steps })?;
+        let control: Vec<Control> =
+            self.read(&self.physics.control, 1).map_err(|e| StepError::Device(e.to_string()))?;
+        let log: Vec<f32> =
+            self.read(&self.physics.dt_log, steps as usize).map_err(|e| StepError::Device(e.to_string()))?;
         let c = control[0];
         // Runs are counted per pass; their GPU time would need timestamp queries, so the
         // batch's wall time is booked to the whole step (`StepStats::batch_seconds`).
