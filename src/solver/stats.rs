@@ -109,8 +109,8 @@ pub struct StepStats {
     pub dt_min: f64,
     /// Largest step taken, seconds.
     pub dt_max: f64,
-    /// GPU backend: wall time of the submitted step batches, seconds (its passes count runs
-    /// but not time, which would need GPU timestamp queries). 0 on the CPU.
+    /// GPU backend: wall time of the submitted step batches, seconds (per-pass times come from
+    /// GPU timestamps where the adapter has them). 0 on the CPU.
     pub batch_seconds: f64,
 }
 

@@ -75,6 +75,9 @@ pub struct GpuContext {
     pub queue: wgpu::Queue,
     pub info: wgpu::AdapterInfo,
     pub pipelines: Pipelines,
+    /// Whether passes can be timed with timestamps written between them (then per-pass GPU
+    /// times are in the step statistics).
+    pub timestamps: bool,
 }
 
 impl GpuContext {
@@ -100,8 +103,11 @@ impl GpuContext {
             GpuError::NoAdapter(format!("wanted {choice:?}; adapters: {seen}"))
         })?;
         let info = adapter.get_info();
+        let timing = wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS;
+        let timestamps = adapter.features().contains(timing);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("swp"),
+            required_features: if timestamps { timing } else { wgpu::Features::empty() },
             required_limits: adapter.limits(),
             ..Default::default()
         }))
@@ -146,7 +152,7 @@ impl GpuContext {
         if info.device_type == wgpu::DeviceType::Cpu {
             tracing::warn!(adapter = %info.name, "software GPU adapter: slower than the CPU backend");
         }
-        Ok(Arc::new(GpuContext { device, queue, info, pipelines }))
+        Ok(Arc::new(GpuContext { device, queue, info, pipelines, timestamps }))
     }
 
     /// Whether the adapter is a hardware GPU.

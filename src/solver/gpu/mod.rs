@@ -64,6 +64,27 @@ struct GpuObjects {
     force_group: wgpu::BindGroup,
 }
 
+/// Timestamps written before and after each pass of a batch, when the device has them.
+#[derive(Debug)]
+struct Timer {
+    queries: wgpu::QuerySet,
+    resolved: wgpu::Buffer,
+    /// Nanoseconds per timestamp tick.
+    period: f64,
+}
+
+/// What one submitted batch did.
+#[derive(Debug)]
+struct Batch {
+    /// Steps recorded (some may have taken dt = 0 at the end of the time budget).
+    recorded: u32,
+    /// The sizes of the steps that advanced time.
+    taken: Vec<f64>,
+}
+
+/// Most timestamps one batch writes (wgpu's limit on a query set).
+const MAX_QUERIES: u32 = wgpu::QUERY_SET_MAX_QUERIES;
+
 /// Shallow Water Particles on a GPU.
 #[derive(Debug)]
 pub struct GpuSolver {
@@ -75,6 +96,7 @@ pub struct GpuSolver {
     water: SortedSet,
     physics: Physics,
     objects: Option<GpuObjects>,
+    timer: Option<Timer>,
     stats: StepStats,
     time: f64,
     initial_volume: f64,
@@ -182,9 +204,27 @@ impl GpuSolver {
             water,
             physics,
             objects,
+            timer: None,
             stats: StepStats::default(),
             time: 0.0,
         };
+        if s.ctx.timestamps {
+            let d = &s.ctx.device;
+            s.timer = Some(Timer {
+                queries: d.create_query_set(&wgpu::QuerySetDescriptor {
+                    label: Some("pass-times"),
+                    ty: wgpu::QueryType::Timestamp,
+                    count: MAX_QUERIES,
+                }),
+                resolved: d.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("pass-times"),
+                    size: MAX_QUERIES as u64 * 8,
+                    usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                    mapped_at_creation: false,
+                }),
+                period: s.ctx.queue.get_timestamp_period() as f64,
+            });
+        }
         s.upload_motion();
         // Heights, forces and the signal of the initial state, as the CPU backend primes.
         let mut enc = s.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("prime") });
@@ -393,7 +433,7 @@ impl GpuSolver {
 
     /// Runs up to `steps` steps that together advance at most `remaining` seconds, in one
     /// submission, and returns the steps taken.
-    fn batch(&mut self, remaining: f64, steps: u32) -> Result<Vec<f64>, StepError> {
+    fn batch(&mut self, remaining: f64, steps: u32) -> Result<Batch, StepError> {
         let steps = steps.clamp(1, MAX_BATCH);
         // Rounded down so the GPU never overshoots the host's target time.
         let left = super::round_down_f32(remaining.max(0.0));
@@ -402,12 +442,28 @@ impl GpuSolver {
         q.write_buffer(&self.physics.control, 0, bytemuck::cast_slice(&[0.0f32, 0.0, left]));
         q.write_buffer(&self.physics.control, 12, bytemuck::cast_slice(&[0u32]));
         q.write_buffer(&self.physics.control, 24, bytemuck::cast_slice(&[0u32, 0]));
+        // With timestamps, a batch is as long as its queries allow (two per pass and step).
+        let steps = match &self.timer {
+            Some(_) => steps.min(MAX_QUERIES / (2 * self.plan.len() as u32)).max(1),
+            None => steps,
+        };
         let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
         let started = Instant::now();
+        let mut query = 0;
         for _ in 0..steps {
             for &pass in &self.plan {
+                if let Some(t) = &self.timer {
+                    enc.write_timestamp(&t.queries, query);
+                }
                 self.record(&mut enc, pass);
+                if let Some(t) = &self.timer {
+                    enc.write_timestamp(&t.queries, query + 1);
+                    query += 2;
+                }
             }
+        }
+        if let Some(t) = &self.timer {
+            enc.resolve_query_set(&t.queries, 0..query, &t.resolved, 0);
         }
         self.ctx.queue.submit([enc.finish()]);
         let control: Vec<Control> =
@@ -415,11 +471,22 @@ impl GpuSolver {
         let log: Vec<f32> =
             self.read(&self.physics.dt_log, steps as usize).map_err(|e| StepError::Device(e.to_string()))?;
         let c = control[0];
-        // Runs are counted per pass; their GPU time would need timestamp queries, so the
-        // batch's wall time is booked to the whole step (`StepStats::batch_seconds`).
-        for &pass in &self.plan {
-            for _ in 0..steps {
-                self.stats.record(pass, std::time::Duration::ZERO);
+        // Each pass's GPU time from its two timestamps; without timestamps runs are counted
+        // with zero time and only the batches' wall time is known (`StepStats::batch_seconds`).
+        let ticks: Vec<u64> = match &self.timer {
+            Some(t) => self.read(&t.resolved, query as usize).map_err(|e| StepError::Device(e.to_string()))?,
+            None => Vec::new(),
+        };
+        let period = self.timer.as_ref().map_or(0.0, |t| t.period);
+        let mut k = 0;
+        for _ in 0..steps {
+            for &pass in &self.plan {
+                let ns = match (ticks.get(k), ticks.get(k + 1)) {
+                    (Some(&a), Some(&b)) => b.saturating_sub(a) as f64 * period,
+                    _ => 0.0,
+                };
+                self.stats.record(pass, std::time::Duration::from_nanos(ns as u64));
+                k += 2;
             }
         }
         self.stats.batch_seconds += started.elapsed().as_secs_f64();
@@ -450,7 +517,7 @@ impl GpuSolver {
                 max_cfl: self.params.max_cfl,
             });
         }
-        Ok(taken)
+        Ok(Batch { recorded: steps, taken })
     }
 
     /// Raw particle state in cell order, as [`super::CpuSolver::state`] gives it: what the
@@ -486,7 +553,7 @@ impl Solver for GpuSolver {
     }
 
     fn step(&mut self, max_dt: f64) -> Result<f64, StepError> {
-        Ok(self.batch(max_dt, 1)?.first().copied().unwrap_or(0.0))
+        Ok(self.batch(max_dt, 1)?.taken.first().copied().unwrap_or(0.0))
     }
 
     /// Records up to 256 steps per submission and reads back only their sizes.
@@ -494,8 +561,7 @@ impl Solver for GpuSolver {
         let mut left = n;
         while left > 0 {
             let k = left.min(MAX_BATCH as u64) as u32;
-            self.batch(f64::INFINITY, k)?;
-            left -= k as u64;
+            left -= self.batch(f64::INFINITY, k)?.recorded as u64;
         }
         Ok(())
     }
@@ -505,7 +571,7 @@ impl Solver for GpuSolver {
         while self.time < until - 5e-10 {
             let remaining = until - self.time;
             let estimate = (remaining / self.last_dt.max(1e-9)).ceil().min(MAX_BATCH as f64) as u32;
-            let taken = self.batch(remaining, estimate.max(1))?;
+            let taken = self.batch(remaining, estimate.max(1))?.taken;
             progress(self.time);
             if taken.is_empty() && self.time < until - 5e-10 {
                 // Nothing advanced although time is left: the remaining budget rounds to zero.
