@@ -1,6 +1,7 @@
 //! Height fields: the regular grid renderers and outputs read, rastered from particles by a
 //! gather over the neighbour grid.
 
+pub mod codec;
 mod npy;
 pub mod raster;
 

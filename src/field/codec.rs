@@ -1,0 +1,327 @@
+//! SWPZ: the error-bounded height-field codec frames are streamed in.
+//!
+//! Every decoded value is within the requested bound `e` of the value encoded. Three stages:
+//!
+//! 1. **Quantise by the bound**: `q = round(v / 2e)`, so `v ≈ 2e·q` to within `e` in exact
+//!    arithmetic. Float rounding can break that by an ulp, so the encoder decodes each value
+//!    exactly as the decoder will (`(q as f64 · 2e) as f32`) and checks `|decoded − v| ≤ e`
+//!    in f64; a value that fails, is not finite, or whose `q` does not fit an `i32` is
+//!    *escaped*: stored as its raw f32 bits (and decodes bit-exactly). The bound therefore
+//!    holds for every value, not just in exact arithmetic.
+//! 2. **Predict** each `q` from its decoded neighbours with the 2D Lorenzo predictor
+//!    `q[j][i-1] + q[j-1][i] − q[j-1][i-1]` (zero outside the frame; an escaped cell counts as
+//!    `q = 0`). On a smooth field the residuals are mostly 0 and ±1.
+//! 3. **Entropy-code**: residuals are zig-zagged into one byte each (`0..=0xFD`); larger
+//!    residuals are `0xFE` then an i64, escaped cells `0xFF` then the f32 bits; the byte stream
+//!    is compressed with zstd.
+//!
+//! Each frame decodes on its own: no state is kept between frames, so late joiners and dropped
+//! frames need no resync.
+//!
+//! # Layout (little-endian)
+//!
+//! | bytes | field |
+//! |---|---|
+//! | 4 | magic `SWPZ` |
+//! | 1 | version, 1 |
+//! | 3 | reserved, 0 |
+//! | 4 | `nx` (u32) |
+//! | 4 | `ny` (u32) |
+//! | 8 | bound `e` (f64): the quantisation step is `2e` |
+//! | … | zstd frame of the residual byte stream, row-major `j * nx + i` |
+
+use rayon::prelude::*;
+
+/// Magic bytes that start every SWPZ frame.
+pub const MAGIC: &[u8; 4] = b"SWPZ";
+const VERSION: u8 = 1;
+const HEADER: usize = 24;
+/// Residual byte codes at and above this are markers.
+const LONG: u8 = 0xFE;
+const ESCAPE: u8 = 0xFF;
+/// zstd level: the fastest levels already take most of the gain on quantised residuals.
+const LEVEL: i32 = 1;
+/// Largest frame a decoder accepts, in cells: guards against hostile headers.
+pub const MAX_CELLS: usize = 1 << 26;
+
+/// Why a frame could not be encoded or decoded.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CodecError {
+    /// The bound must be a positive finite number.
+    #[error("max_error must be positive and finite, got {0}")]
+    BadBound(f64),
+    /// `data.len()` is not `nx · ny`.
+    #[error("{len} values do not fill a {nx} × {ny} frame")]
+    Shape {
+        /// Columns.
+        nx: usize,
+        /// Rows.
+        ny: usize,
+        /// Values given.
+        len: usize,
+    },
+    /// The bytes are not an SWPZ frame of this version, or are cut short.
+    #[error("not a valid SWPZ frame: {0}")]
+    Corrupt(&'static str),
+    /// zstd failed.
+    #[error("zstd: {0}")]
+    Zstd(String),
+}
+
+/// Encodes `data` (`ny` rows of `nx`) so that each value decodes within `max_error`.
+pub fn encode(data: &[f32], nx: usize, ny: usize, max_error: f64) -> Result<Vec<u8>, CodecError> {
+    if !(max_error.is_finite() && max_error > 0.0) {
+        return Err(CodecError::BadBound(max_error));
+    }
+    if nx.checked_mul(ny) != Some(data.len()) || nx > u32::MAX as usize || ny > u32::MAX as usize {
+        return Err(CodecError::Shape { nx, ny, len: data.len() });
+    }
+    let step = 2.0 * max_error;
+    // Stage 1 for every cell in parallel: `None` marks an escaped cell.
+    let q: Vec<Option<i32>> = data.par_iter().map(|&v| quantise(v, step, max_error)).collect();
+    // Stage 2 per row in parallel: a row's residuals need only its own and the previous row's q.
+    let rows: Vec<Vec<u8>> = (0..ny)
+        .into_par_iter()
+        .map(|j| {
+            let mut out = Vec::with_capacity(nx + 16);
+            let row = &q[j * nx..(j + 1) * nx];
+            let above = (j > 0).then(|| &q[(j - 1) * nx..j * nx]);
+            for i in 0..nx {
+                match row[i] {
+                    None => {
+                        out.push(ESCAPE);
+                        out.extend_from_slice(&data[j * nx + i].to_bits().to_le_bytes());
+                    }
+                    Some(v) => push_residual(&mut out, v as i64 - predict(row, above, i)),
+                }
+            }
+            out
+        })
+        .collect();
+    let stream: Vec<u8> = rows.concat();
+    let packed = zstd::bulk::compress(&stream, LEVEL).map_err(|e| CodecError::Zstd(e.to_string()))?;
+    let mut frame = Vec::with_capacity(HEADER + packed.len());
+    frame.extend_from_slice(MAGIC);
+    frame.extend_from_slice(&[VERSION, 0, 0, 0]);
+    frame.extend_from_slice(&(nx as u32).to_le_bytes());
+    frame.extend_from_slice(&(ny as u32).to_le_bytes());
+    frame.extend_from_slice(&max_error.to_le_bytes());
+    frame.extend_from_slice(&packed);
+    Ok(frame)
+}
+
+/// A decoded frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decoded {
+    /// Columns.
+    pub nx: usize,
+    /// Rows.
+    pub ny: usize,
+    /// The bound the values keep.
+    pub max_error: f64,
+    /// Values, row-major.
+    pub data: Vec<f32>,
+}
+
+/// Decodes one SWPZ frame.
+pub fn decode(frame: &[u8]) -> Result<Decoded, CodecError> {
+    if frame.len() < HEADER || &frame[..4] != MAGIC {
+        return Err(CodecError::Corrupt("missing SWPZ header"));
+    }
+    if frame[4] != VERSION {
+        return Err(CodecError::Corrupt("unknown version"));
+    }
+    let u32_at = |k: usize| u32::from_le_bytes(frame[k..k + 4].try_into().expect("4 bytes")) as usize;
+    let (nx, ny) = (u32_at(8), u32_at(12));
+    let max_error = f64::from_le_bytes(frame[16..24].try_into().expect("8 bytes"));
+    let cells = nx.checked_mul(ny).filter(|&c| c <= MAX_CELLS).ok_or(CodecError::Corrupt("frame too large"))?;
+    if !(max_error.is_finite() && max_error > 0.0) {
+        return Err(CodecError::Corrupt("bad bound"));
+    }
+    let stream =
+        zstd::bulk::decompress(&frame[HEADER..], cells * 9).map_err(|e| CodecError::Zstd(e.to_string()))?;
+    let step = 2.0 * max_error;
+    let mut q = vec![0i32; cells];
+    let mut data = vec![0f32; cells];
+    let mut bytes = stream.iter().copied();
+    for j in 0..ny {
+        let (done, rest) = q.split_at_mut(j * nx);
+        let above = (j > 0).then(|| &done[(j - 1) * nx..]);
+        let row = &mut rest[..nx];
+        for i in 0..nx {
+            let code = bytes.next().ok_or(CodecError::Corrupt("stream cut short"))?;
+            let residual = match code {
+                ESCAPE => {
+                    data[j * nx + i] = f32::from_bits(u32::from_le_bytes(take(&mut bytes)?));
+                    row[i] = 0;
+                    continue;
+                }
+                LONG => i64::from_le_bytes(take(&mut bytes)?),
+                z => unzigzag(z),
+            };
+            let value = i32::try_from(predict_mut(row, above, i) + residual)
+                .map_err(|_| CodecError::Corrupt("quantised value out of range"))?;
+            row[i] = value;
+            data[j * nx + i] = dequantise(value, step);
+        }
+    }
+    if bytes.next().is_some() {
+        return Err(CodecError::Corrupt("trailing bytes"));
+    }
+    Ok(Decoded { nx, ny, max_error, data })
+}
+
+/// The next `N` bytes of the residual stream.
+fn take<const N: usize>(bytes: &mut impl Iterator<Item = u8>) -> Result<[u8; N], CodecError> {
+    let mut b = [0u8; N];
+    for x in &mut b {
+        *x = bytes.next().ok_or(CodecError::Corrupt("stream cut short"))?;
+    }
+    Ok(b)
+}
+
+/// `q = round(v / step)` where `dequantise(q)` is within `bound` of `v`, else `None`.
+#[inline]
+fn quantise(v: f32, step: f64, bound: f64) -> Option<i32> {
+    let q = (v as f64 / step).round();
+    if !(q.abs() <= i32::MAX as f64) {
+        return None; // not finite, or too large for the residual arithmetic
+    }
+    let q = q as i32;
+    ((dequantise(q, step) as f64 - v as f64).abs() <= bound).then_some(q)
+}
+
+#[inline]
+fn dequantise(q: i32, step: f64) -> f32 {
+    (q as f64 * step) as f32
+}
+
+/// 2D Lorenzo prediction of cell `i` of a row from escaped-as-zero neighbours.
+#[inline]
+fn predict(row: &[Option<i32>], above: Option<&[Option<i32>]>, i: usize) -> i64 {
+    let at = |r: &[Option<i32>], k: usize| r[k].unwrap_or(0) as i64;
+    let left = if i > 0 { at(row, i - 1) } else { 0 };
+    match above {
+        Some(a) => left + at(a, i) - if i > 0 { at(a, i - 1) } else { 0 },
+        None => left,
+    }
+}
+
+#[inline]
+fn predict_mut(row: &[i32], above: Option<&[i32]>, i: usize) -> i64 {
+    let left = if i > 0 { row[i - 1] as i64 } else { 0 };
+    match above {
+        Some(a) => left + a[i] as i64 - if i > 0 { a[i - 1] as i64 } else { 0 },
+        None => left,
+    }
+}
+
+#[inline]
+fn push_residual(out: &mut Vec<u8>, r: i64) {
+    let z = (r << 1) ^ (r >> 63);
+    if (0..LONG as i64).contains(&z) {
+        out.push(z as u8);
+    } else {
+        out.push(LONG);
+        out.extend_from_slice(&r.to_le_bytes());
+    }
+}
+
+#[inline]
+fn unzigzag(z: u8) -> i64 {
+    let z = z as i64;
+    (z >> 1) ^ -(z & 1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn round_trip(data: &[f32], nx: usize, ny: usize, e: f64) -> Vec<f32> {
+        let frame = encode(data, nx, ny, e).unwrap();
+        let d = decode(&frame).unwrap();
+        assert_eq!((d.nx, d.ny), (nx, ny));
+        for (k, (&a, &b)) in data.iter().zip(&d.data).enumerate() {
+            if a.is_finite() {
+                assert!((a as f64 - b as f64).abs() <= e, "cell {k}: {a} decoded as {b}, bound {e}");
+            } else {
+                assert_eq!(a.to_bits(), b.to_bits(), "cell {k}: non-finite values are kept exactly");
+            }
+        }
+        d.data
+    }
+
+    #[test]
+    fn smooth_field_compresses_and_keeps_the_bound() {
+        let (nx, ny) = (256, 256);
+        let data: Vec<f32> = (0..nx * ny)
+            .map(|k| {
+                let (i, j) = ((k % nx) as f32, (k / nx) as f32);
+                0.5 + 0.1 * (i * 0.05).sin() * (j * 0.03).cos()
+            })
+            .collect();
+        round_trip(&data, nx, ny, 1e-3);
+        let frame = encode(&data, nx, ny, 1e-3).unwrap();
+        let ratio = (data.len() * 4) as f64 / frame.len() as f64;
+        assert!(ratio > 10.0, "a smooth field compresses more than 10×, got {ratio:.1}×");
+    }
+
+    #[test]
+    fn adversarial_values_round_trip() {
+        let e = 1e-4;
+        let data = [0.0, -0.0, f32::MAX, f32::MIN, f32::MIN_POSITIVE, 1e30, -1e30, f32::NAN, f32::INFINITY, 1e-30];
+        round_trip(&data, data.len(), 1, e);
+        // A tiny bound near large values: the quantum 2e is below the f32 ulp of 1000.
+        round_trip(&[1000.0, 1000.0001, 999.9999, 1000.5], 2, 2, 1e-7);
+        // Residuals that overflow i32 between neighbours.
+        round_trip(&[2.0e5, -2.0e5, 2.0e5, -2.0e5], 4, 1, 1e-4);
+    }
+
+    #[test]
+    fn empty_and_single_frames() {
+        round_trip(&[], 0, 0, 1e-3);
+        round_trip(&[], 7, 0, 1e-3);
+        round_trip(&[0.25], 1, 1, 1e-3);
+    }
+
+    #[test]
+    fn bad_input_is_named() {
+        assert_eq!(encode(&[0.0], 1, 1, 0.0), Err(CodecError::BadBound(0.0)));
+        assert!(matches!(encode(&[0.0], 1, 1, f64::NAN), Err(CodecError::BadBound(_))));
+        assert_eq!(encode(&[0.0; 3], 2, 2, 1e-3), Err(CodecError::Shape { nx: 2, ny: 2, len: 3 }));
+        assert!(matches!(decode(b"nope"), Err(CodecError::Corrupt(_))));
+        let mut frame = encode(&[1.0; 16], 4, 4, 1e-3).unwrap();
+        frame.truncate(frame.len() - 2);
+        assert!(decode(&frame).is_err(), "a truncated frame is an error, not garbage");
+        let mut huge = encode(&[1.0], 1, 1, 1e-3).unwrap();
+        huge[8..16].copy_from_slice(&[0xff; 8]);
+        assert_eq!(decode(&huge), Err(CodecError::Corrupt("frame too large")));
+    }
+
+    fn field() -> impl Strategy<Value = (usize, usize, Vec<f32>)> {
+        (1usize..24, 1usize..24).prop_flat_map(|(nx, ny)| {
+            let value = prop_oneof![
+                4 => -10.0f32..10.0,
+                1 => any::<f32>(),
+                1 => Just(0.0f32),
+                1 => prop::sample::select(vec![1e6f32, -1e6, 3.0e9, f32::NAN, f32::INFINITY]),
+            ];
+            (Just(nx), Just(ny), prop::collection::vec(value, nx * ny))
+        })
+    }
+
+    proptest! {
+        #[test]
+        fn random_fields_round_trip_within_the_bound((nx, ny, data) in field(), e in prop::sample::select(vec![1e-7, 1e-4, 1e-3, 0.5])) {
+            round_trip(&data, nx, ny, e);
+        }
+
+        #[test]
+        fn steps_and_spikes_round_trip(nx in 1usize..40, ny in 1usize..40, level in -100.0f32..100.0, spike in -1e7f32..1e7) {
+            let mut data: Vec<f32> = (0..nx * ny).map(|k| if k % nx < nx / 2 { level } else { -level }).collect();
+            data[(nx * ny) / 2] = spike;
+            round_trip(&data, nx, ny, 1e-3);
+        }
+    }
+}
