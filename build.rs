@@ -11,6 +11,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let fds = protox::compile(["swp/v1/swp.proto"], ["proto"])?;
     let out = PathBuf::from(std::env::var("OUT_DIR")?);
     std::fs::write(out.join("swp_descriptor.bin"), fds.encode_to_vec())?;
-    tonic_prost_build::configure().build_client(true).build_server(true).compile_fds(fds)?;
+    // Frame data as `bytes::Bytes`: one encoded frame is shared by every stream without a copy.
+    tonic_prost_build::configure().bytes(".swp.v1.HeightFrame.data").compile_fds(fds)?;
     Ok(())
 }

@@ -16,13 +16,18 @@
 //! - [`analytic`]: exact solutions the validation compares against (Ritter, Stoker, seiche).
 //! - [`bench`]: the scenes and runners behind `swp bench`.
 //! - [`output`]: what `swp simulate` writes, written all-or-nothing.
+//! - [`world`]: a scene edited while it runs (bodies and objects added and removed by id).
+//! - [`service`]: the gRPC daemon `swpd`: scene registry, scene workers, frame streams.
 //!
-//! The physics core (scene, sph, solver, field) imports no network or IPC crate.
+//! The physics core (scene, sph, solver, field, world) imports no network or IPC crate: only
+//! [`service`] does.
 
 pub mod analytic;
 pub mod bench;
 pub mod field;
 pub mod output;
 pub mod scene;
+pub mod service;
 pub mod solver;
 pub mod sph;
+pub mod world;

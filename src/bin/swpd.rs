@@ -1,1 +1,133 @@
-fn main() {}
+//! `swpd`: the water daemon game servers drive over gRPC. Thin: parse the configuration, set
+//! up logging, create the demo scene, call `swp::service::serve` until SIGINT or SIGTERM.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use anyhow::Context;
+use clap::Parser;
+use swp::service::{BackendSetting, Config, Registry};
+
+/// Shallow Water Particles daemon: serves `swp.v1.Simulation` over gRPC.
+#[derive(Debug, Parser)]
+#[command(version)]
+struct Args {
+    /// Configuration file (TOML: listen, token, backend, demo, [limits]).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Address to listen on (overrides the file); port 0 picks a free one.
+    #[arg(long)]
+    listen: Option<SocketAddr>,
+    /// Access token clients must send as `authorization: Bearer TOKEN`.
+    #[arg(long, env = "SWPD_TOKEN", hide_env_values = true)]
+    token: Option<String>,
+    /// Backend of new scenes: auto, cpu or gpu.
+    #[arg(long, value_parser = ["auto", "cpu", "gpu"])]
+    backend: Option<String>,
+    /// Preset to create at start and run in real time; "" for none.
+    #[arg(long)]
+    demo: Option<String>,
+}
+
+fn config(args: Args) -> anyhow::Result<Config> {
+    let mut c = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            Config::from_toml(&text).with_context(|| format!("in {}", path.display()))?
+        }
+        None => Config::default(),
+    };
+    if let Some(l) = args.listen {
+        c.listen = l;
+    }
+    if args.token.is_some() {
+        c.token = args.token;
+    }
+    if let Some(b) = args.backend.as_deref() {
+        c.backend = match b {
+            "cpu" => BackendSetting::Cpu,
+            "gpu" => BackendSetting::Gpu,
+            _ => BackendSetting::Auto,
+        };
+    }
+    if let Some(d) = args.demo {
+        c.demo = d;
+    }
+    c.check()?;
+    Ok(c)
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+    tracing::info!("shutting down");
+}
+
+async fn run(config: Config) -> anyhow::Result<()> {
+    let listener = tokio::net::TcpListener::bind(config.listen).await.with_context(|| format!("binding {}", config.listen))?;
+    let addr = listener.local_addr()?;
+    let demo = config.demo.clone();
+    let registry = Arc::new(Registry::new(config)?);
+    let service = tokio::spawn(swp::service::serve(listener, registry.clone(), shutdown_signal()));
+    if !demo.is_empty() {
+        let preset = swp::scene::preset(&demo).context("demo preset")?;
+        let (id, particles, backend) =
+            registry.create(preset.scene()?, demo.clone(), "", swp::service::Mode::RealTime).await.map_err(|s| {
+                anyhow::anyhow!("creating the demo scene: {}", s.message())
+            })?;
+        println!("swpd: demo scene {id} ({demo}, {particles} particles, {backend}) running in real time");
+    }
+    println!("swpd: serving swp.v1.Simulation on {addr} (backend auto → {})", registry.auto_backend());
+    println!("  list the API:   grpcurl -plaintext {addr} list swp.v1.Simulation");
+    println!("  list scenes:    grpcurl -plaintext {addr} swp.v1.Simulation/ListScenes");
+    println!("  Python client:  python clients/python/game_server.py --address {addr}");
+    println!("  stop with Ctrl-C");
+    service.await.context("the server task failed")??;
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    let config = match config(Args::parse()) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            return ExitCode::from(2);
+        }
+    };
+    let runtime = match tokio::runtime::Runtime::new() {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: starting the runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(run(config)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

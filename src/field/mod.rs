@@ -6,6 +6,7 @@ mod npy;
 pub mod raster;
 
 pub use npy::{write_npy_f32, NpyError};
+pub use raster::PointSample;
 
 use glam::DVec2;
 use serde::Serialize;

@@ -25,18 +25,62 @@ pub fn raster(
         let (o, cell) = ((spec.origin - origin).as_vec2(), spec.cell as f32);
         data.par_chunks_mut(spec.nx).enumerate().for_each(|(j, row)| {
             for (i, out) in row.iter_mut().enumerate() {
-                let mut p = o + (Vec2::new(i as f32, j as f32) + 0.5) * cell;
-                for axis in 0..2 {
-                    if n.geo.wrap[axis] == AxisWrap::Periodic {
-                        let len = n.geo.size[axis];
-                        p[axis] -= len * (p[axis] / len).floor();
-                    }
-                }
+                let p = wrap(n, o + (Vec2::new(i as f32, j as f32) + 0.5) * cell);
                 *out = cell_height(n, vol, h, k, walls, p, spec.mode);
             }
         });
     }
     HeightField { origin: spec.origin.to_array(), cell: spec.cell, nx: spec.nx, ny: spec.ny, data }
+}
+
+/// Water height and velocity at one point, what gameplay code asks the water for.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct PointSample {
+    /// `Σ V_j W(x − x_j)` with wall images, exactly as the raster's plain sum reads it, m.
+    pub height: f32,
+    /// Kernel-weighted mean velocity `Σ V_j u_j W / Σ V_j W` (0 where dry), m/s.
+    pub velocity: Vec2,
+}
+
+/// Samples world points from water particles in cell order.
+#[allow(clippy::too_many_arguments)] // the raster's inputs plus velocities and the points
+pub fn sample(
+    n: &Neighbourhood,
+    vol: &[f32],
+    h: &[f32],
+    vel: &[Vec2],
+    k: &KernelSet,
+    walls: &Walls,
+    origin: DVec2,
+    points: &[DVec2],
+) -> Vec<PointSample> {
+    points
+        .par_iter()
+        .map(|&x| {
+            let p = wrap(n, (x - origin).as_vec2());
+            let height = cell_height(n, vol, h, k, walls, p, RasterMode::Sum);
+            let (mut weight, mut momentum) = (0.0f32, Vec2::ZERO);
+            n.for_each(p, k.h2, |j, _, r2| {
+                let w = vol[j] * k.w(r2);
+                weight += w;
+                momentum += w * vel[j];
+            });
+            let velocity = if weight > 0.0 { momentum / weight } else { Vec2::ZERO };
+            PointSample { height, velocity }
+        })
+        .collect()
+}
+
+/// `p` moved into the domain along periodic axes.
+#[inline]
+fn wrap(n: &Neighbourhood, mut p: Vec2) -> Vec2 {
+    for axis in 0..2 {
+        if n.geo.wrap[axis] == AxisWrap::Periodic {
+            let len = n.geo.size[axis];
+            p[axis] -= len * (p[axis] / len).floor();
+        }
+    }
+    p
 }
 
 #[inline]

@@ -1,20 +1,25 @@
 //! Seeding: water bodies become particles on the domain lattice with calibrated volumes,
 //! objects become sets of virtual particles.
 
+use std::ops::Range;
+
 use glam::{DVec2, Vec2};
 
 use super::{invalid, Scene, SceneError, Shape};
 use crate::sph::{kernel_sum, KernelSet, Lattice, Particles};
 
-/// A scene's initial particles.
+/// The state a solver starts from: a scene's initial particles, or a running solver's
+/// [`snapshot`](crate::solver::Solver::snapshot) to resume from after the scene was edited.
 #[derive(Debug, Clone)]
 pub struct Seeding {
     /// Water particles, positions relative to the domain minimum, in body order.
     pub particles: Particles,
-    /// The lattice they were seeded on.
-    pub lattice: Lattice,
     /// Objects with their virtual particles.
     pub objects: Vec<ObjectSeed>,
+    /// Simulated time of this state, s (0 for a fresh scene).
+    pub time: f64,
+    /// Volume already lost through open boundaries, m³.
+    pub outflow_volume: f64,
 }
 
 /// An object ready for the solver: virtual particles in its own frame plus its initial motion.
@@ -63,6 +68,14 @@ impl Scene {
     /// before allocating anything for them.
     pub fn seed(&self) -> Result<Seeding, SceneError> {
         self.validate()?;
+        let (particles, _) = self.seed_water(0, 0)?;
+        Ok(Seeding { particles, objects: self.seed_objects()?, time: 0.0, outflow_volume: 0.0 })
+    }
+
+    /// Particles of every water body of a validated scene, with ids from `first_id` on, and
+    /// the id range each body got (in body order). `present` particles already exist, and
+    /// count against `solver.max_particles`.
+    pub fn seed_water(&self, first_id: u32, present: usize) -> Result<(Particles, Vec<Range<u32>>), SceneError> {
         let lattice = self.lattice();
         let origin = DVec2::from(self.domain.min);
         let limit = self.solver.max_particles;
@@ -70,23 +83,26 @@ impl Scene {
 
         // Upper bound from the bounding boxes: refuses absurd scenes without walking them.
         let cell_area = lattice.step.x * lattice.step.y;
-        let bound: f64 = shapes
-            .iter()
-            .map(|s| {
-                let (lo, hi) = s.bbox();
-                (hi - lo + lattice.step).element_product() / cell_area
-            })
-            .sum();
+        let bound: f64 = present as f64
+            + shapes
+                .iter()
+                .map(|s| {
+                    let (lo, hi) = s.bbox();
+                    (hi - lo + lattice.step).element_product() / cell_area
+                })
+                .sum::<f64>();
         if bound > 4.0 * limit as f64 {
             return Err(SceneError::TooManyParticles { count: bound as u64, limit });
         }
 
         let mut particles = Particles::default();
+        let mut ranges = Vec::with_capacity(shapes.len());
         for (k, (body, shape)) in self.water.iter().zip(&shapes).enumerate() {
             let vol = self.particle_volume(body.depth, &lattice);
             let vel = DVec2::from(body.velocity).as_vec2();
             let (lo, hi) = shape.bbox();
             let [rx, ry] = lattice.index_box(lo - origin, hi - origin);
+            let first = first_id + particles.len() as u32;
             for j in ry {
                 for i in rx.clone() {
                     let local = lattice.site(i, j);
@@ -95,21 +111,25 @@ impl Scene {
                     if !shape.contains(world) || shapes[..k].iter().any(|s| s.contains(world)) {
                         continue;
                     }
-                    if particles.len() as u64 >= limit {
+                    if (present + particles.len()) as u64 >= limit {
                         return Err(SceneError::TooManyParticles {
                             count: bound.max(limit as f64 + 1.0) as u64,
                             limit,
                         });
                     }
-                    let id = particles.len() as u32;
+                    let id = first_id + particles.len() as u32;
                     particles.push(local.as_vec2(), vel, vol, id);
                 }
             }
+            ranges.push(first..first_id + particles.len() as u32);
         }
+        Ok((particles, ranges))
+    }
 
+    /// Virtual particles of every object of a validated scene.
+    pub fn seed_objects(&self) -> Result<Vec<ObjectSeed>, SceneError> {
         let deepest = self.water.iter().map(|w| w.depth).fold(0.0, f64::max);
-        let objects = self
-            .object
+        self.object
             .iter()
             .enumerate()
             .map(|(i, o)| {
@@ -126,8 +146,7 @@ impl Scene {
                 }
                 Ok(seed)
             })
-            .collect::<Result<Vec<_>, _>>()?;
-        Ok(Seeding { particles, lattice, objects })
+            .collect()
     }
 }
 

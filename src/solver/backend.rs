@@ -2,9 +2,11 @@
 //! (a software Vulkan device such as lavapipe is slower than the CPU backend, so `auto` never
 //! picks one); `gpu` takes any adapter, software included, and says so in the logs.
 
+use std::sync::Arc;
+
 use super::gpu::{AdapterChoice, GpuContext, GpuError};
 use super::{CpuSolver, GpuSolver, Solver};
-use crate::scene::{Scene, SceneError};
+use crate::scene::{Scene, SceneError, Seeding};
 
 /// Which backend to run a scene on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -28,30 +30,58 @@ pub enum BackendError {
     Gpu(#[from] GpuError),
 }
 
-/// A solver for `scene` on the chosen backend.
-pub fn make_solver(choice: BackendChoice, scene: &Scene) -> Result<Box<dyn Solver>, BackendError> {
-    match choice {
-        BackendChoice::Cpu => Ok(Box::new(CpuSolver::new(scene)?)),
-        BackendChoice::Gpu => {
-            let ctx = GpuContext::new(AdapterChoice::Any)?;
-            Ok(Box::new(GpuSolver::new(ctx, scene).map_err(|e| match e {
-                GpuError::Scene(s) => BackendError::Scene(s),
-                e => BackendError::Gpu(e),
-            })?))
-        }
-        BackendChoice::Auto => match GpuContext::new(AdapterChoice::Hardware) {
-            Ok(ctx) => match GpuSolver::new(ctx, scene) {
-                Ok(gpu) => Ok(Box::new(gpu)),
-                Err(GpuError::Scene(e)) => Err(e.into()),
+/// Where solvers run: the CPU, or one GPU whose compiled pipelines every scene on it shares.
+#[derive(Debug, Clone)]
+pub enum Device {
+    /// The reference CPU backend.
+    Cpu,
+    /// A wgpu adapter.
+    Gpu(Arc<GpuContext>),
+}
+
+impl Device {
+    /// The device `choice` names: `auto` takes a hardware GPU when there is one and the CPU
+    /// otherwise; `gpu` takes any adapter, a software one included (with a warning).
+    pub fn choose(choice: BackendChoice) -> Result<Device, BackendError> {
+        match choice {
+            BackendChoice::Cpu => Ok(Device::Cpu),
+            BackendChoice::Gpu => Ok(Device::Gpu(GpuContext::new(AdapterChoice::Any)?)),
+            BackendChoice::Auto => match GpuContext::new(AdapterChoice::Hardware) {
+                Ok(ctx) => Ok(Device::Gpu(ctx)),
                 Err(e) => {
-                    tracing::info!(%e, "the GPU cannot run this scene; using the CPU backend");
-                    Ok(Box::new(CpuSolver::new(scene)?))
+                    tracing::info!(%e, "no hardware GPU; using the CPU backend");
+                    Ok(Device::Cpu)
                 }
             },
-            Err(e) => {
-                tracing::info!(%e, "no hardware GPU; using the CPU backend");
-                Ok(Box::new(CpuSolver::new(scene)?))
-            }
-        },
+        }
     }
+
+    /// A solver for `scene` starting from `seeding`. With `fallback`, a GPU that cannot run
+    /// the scene (too large for one dispatch, an unsupported boundary) hands it to the CPU.
+    pub fn solver(&self, scene: &Scene, seeding: Seeding, fallback: bool) -> Result<Box<dyn Solver>, BackendError> {
+        match self {
+            Device::Cpu => Ok(Box::new(CpuSolver::from_seeding(scene, seeding))),
+            Device::Gpu(ctx) => {
+                let spare = fallback.then(|| seeding.clone());
+                match GpuSolver::from_seeding(ctx.clone(), scene, seeding) {
+                    Ok(gpu) => Ok(Box::new(gpu)),
+                    Err(GpuError::Scene(e)) => Err(e.into()),
+                    Err(e) => match spare {
+                        Some(seeding) => {
+                            tracing::info!(%e, "the GPU cannot run this scene; using the CPU backend");
+                            Ok(Box::new(CpuSolver::from_seeding(scene, seeding)))
+                        }
+                        None => Err(e.into()),
+                    },
+                }
+            }
+        }
+    }
+}
+
+/// A solver for `scene` on the chosen backend (`auto` falls back to the CPU when the GPU
+/// cannot run the scene).
+pub fn make_solver(choice: BackendChoice, scene: &Scene) -> Result<Box<dyn Solver>, BackendError> {
+    let seeding = scene.seed()?;
+    Device::choose(choice)?.solver(scene, seeding, choice == BackendChoice::Auto)
 }

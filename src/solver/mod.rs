@@ -7,7 +7,7 @@ pub mod gpu;
 pub mod objects;
 mod stats;
 
-pub use backend::{make_solver, BackendChoice, BackendError};
+pub use backend::{make_solver, BackendChoice, BackendError, Device};
 pub use cpu::CpuSolver;
 pub use gpu::{GpuContext, GpuSolver};
 pub use stats::{Pass, PassStat, StepStats};
@@ -15,9 +15,9 @@ pub use stats::{Pass, PassStat, StepStats};
 use glam::{DVec2, Vec2};
 use serde::Serialize;
 
-use crate::field::{HeightField, RasterSpec};
-use crate::scene::{Boundary, Integrator, Scene, SceneError, TimeStep};
-use crate::sph::{AxisWrap, KernelSet};
+use crate::field::{HeightField, PointSample, RasterSpec};
+use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding, TimeStep};
+use crate::sph::{AxisWrap, GridGeometry, KernelSet, Walls};
 
 /// Why a step was not taken or went wrong.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -254,6 +254,21 @@ impl Params {
     pub fn wrap(&self) -> [AxisWrap; 2] {
         self.boundary.map(|b| if b == Boundary::Periodic { AxisWrap::Periodic } else { AxisWrap::Clamp })
     }
+
+    /// The neighbour grid over the domain.
+    pub fn grid(&self) -> GridGeometry {
+        GridGeometry::new(self.size, self.kernels.h, self.wrap())
+    }
+
+    /// The walls whose mirror images the passes gather.
+    pub fn walls(&self) -> Walls {
+        Walls {
+            x: self.boundary[0] == Boundary::Wall,
+            y: self.boundary[1] == Boundary::Wall,
+            size: self.size,
+            reach: self.kernels.h,
+        }
+    }
 }
 
 /// The time step both backends take, in f32 exactly as `shaders/time_step.wgsl` computes it,
@@ -312,6 +327,13 @@ pub trait Solver: Send {
     fn particles(&self) -> Vec<ParticleRecord>;
     /// Height field over a region by gathering over the neighbour grid.
     fn raster(&mut self, spec: &RasterSpec) -> HeightField;
+    /// Heights and velocities at world points, gathered like the raster.
+    fn sample(&mut self, points: &[DVec2]) -> Result<Vec<PointSample>, StepError>;
+    /// The whole state (particles, object poses, time, outflow) as a seeding that a solver of
+    /// the same scene resumes from: heights and forces are recomputed from the same positions,
+    /// so the next step is the one this solver would have taken. Editing a running scene
+    /// (adding water or objects) goes through it.
+    fn snapshot(&self) -> Result<Seeding, StepError>;
     /// Conservation totals.
     fn diagnostics(&self) -> Diagnostics;
     /// Pass and step counters.

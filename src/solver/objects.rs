@@ -30,6 +30,18 @@ impl Object {
         Object { seed, motion, radius }
     }
 
+    /// The object as a seed at its current pose and velocity.
+    pub fn current_seed(&self) -> ObjectSeed {
+        let m = &self.motion;
+        ObjectSeed {
+            position: m.position,
+            angle: m.angle,
+            velocity: m.velocity,
+            angular_velocity: m.angular_velocity,
+            ..self.seed.clone()
+        }
+    }
+
     /// Moves the pose on by `dt` at the current velocity (kinematic: no force acts on it).
     pub fn advance(&mut self, dt: f64) {
         self.motion.position += self.motion.velocity * dt;

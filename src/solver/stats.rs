@@ -129,6 +129,20 @@ impl StepStats {
         self.steps += 1;
     }
 
+    /// Adds the counters of `other` (a solver this one replaced) to these.
+    pub fn absorb(&mut self, other: &StepStats) {
+        for i in 0..Pass::ALL.len() {
+            self.runs[i] += other.runs[i];
+            self.time[i] += other.time[i];
+        }
+        if other.steps > 0 {
+            self.dt_min = if self.steps == 0 { other.dt_min } else { self.dt_min.min(other.dt_min) };
+            self.dt_max = self.dt_max.max(other.dt_max);
+        }
+        self.steps += other.steps;
+        self.batch_seconds += other.batch_seconds;
+    }
+
     /// How many times `pass` ran.
     pub fn runs(&self, pass: Pass) -> u64 {
         self.runs[pass.index()]

@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use glam::Vec2;
+use glam::{DVec2, Vec2};
 
 use self::forces::{PressureParams, Sources};
 use self::integrate::Signal;
@@ -19,7 +19,7 @@ use super::{
     BackendInfo, Diagnostics, Effects, ObjectMotion, Params, ParticleRecord, Pass, Solver, SolverError, StepError,
     StepStats,
 };
-use crate::field::{raster, HeightField, RasterSpec};
+use crate::field::{raster, HeightField, PointSample, RasterSpec};
 use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding};
 use crate::sph::grid::permute;
 use crate::sph::{CellSort, GridGeometry, Neighbourhood, ParticleScratch, Particles, Walls};
@@ -93,14 +93,7 @@ impl CpuSolver {
     pub fn from_seeding(scene: &Scene, seeding: Seeding) -> CpuSolver {
         let params = Params::of(scene);
         let effects = Effects::of(scene);
-        let h = params.kernels.h;
-        let geo = GridGeometry::new(params.size, h, params.wrap());
-        let walls = Walls {
-            x: params.boundary[0] == Boundary::Wall,
-            y: params.boundary[1] == Boundary::Wall,
-            size: params.size,
-            reach: h,
-        };
+        let (geo, walls) = (params.grid(), params.walls());
         let mut s = CpuSolver {
             plan: effects.plan(params.integrator),
             params,
@@ -114,8 +107,8 @@ impl CpuSolver {
             virt: Virtual::default(),
             wave: Vec::new(),
             stats: StepStats::default(),
-            time: 0.0,
-            outflow: 0.0,
+            time: seeding.time,
+            outflow: seeding.outflow_volume,
             signal: Signal::default(),
         };
         // Heights, forces and the signal speed of the initial state, so the first step has
@@ -330,6 +323,21 @@ impl Solver for CpuSolver {
             raster::raster(&n, &self.p.vol, &self.p.h, &self.params.kernels, &self.walls, self.params.origin, spec);
         self.stats.record(Pass::Raster, started.elapsed());
         field
+    }
+
+    fn sample(&mut self, points: &[DVec2]) -> Result<Vec<PointSample>, StepError> {
+        let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
+        let p = &self.p;
+        Ok(raster::sample(&n, &p.vol, &p.h, &p.vel, &self.params.kernels, &self.walls, self.params.origin, points))
+    }
+
+    fn snapshot(&self) -> Result<Seeding, StepError> {
+        Ok(Seeding {
+            particles: self.p.clone(),
+            objects: self.objects.iter().map(Object::current_seed).collect(),
+            time: self.time,
+            outflow_volume: self.outflow,
+        })
     }
 
     fn diagnostics(&self) -> Diagnostics {

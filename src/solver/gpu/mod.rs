@@ -28,9 +28,9 @@ use super::{
     BackendInfo, Diagnostics, Effects, ObjectMotion, Params, ParticleRecord, Pass, Solver, SolverError, StepError,
     StepStats,
 };
-use crate::field::{HeightField, RasterSpec};
+use crate::field::{raster, HeightField, PointSample, RasterSpec};
 use crate::scene::{Boundary, Scene, Seeding};
-use crate::sph::{GridGeometry, Particles};
+use crate::sph::{GridGeometry, Neighbourhood, Particles};
 
 /// Workgroup size of the per-particle passes (`@workgroup_size(64)` in the shaders).
 const WG: u32 = 64;
@@ -195,7 +195,7 @@ impl GpuSolver {
         });
         let mut s = GpuSolver {
             plan: effects.plan(params.integrator),
-            initial_volume: p.vol.iter().map(|&v| v as f64).sum(),
+            initial_volume: p.vol.iter().map(|&v| v as f64).sum::<f64>() + seeding.outflow_volume,
             last_dt: params.max_dt,
             ctx,
             params,
@@ -206,7 +206,7 @@ impl GpuSolver {
             objects,
             timer: None,
             stats: StepStats::default(),
-            time: 0.0,
+            time: seeding.time,
         };
         if s.ctx.timestamps {
             let d = &s.ctx.device;
@@ -625,6 +625,25 @@ impl Solver for GpuSolver {
         });
         self.stats.record(Pass::Raster, started.elapsed());
         HeightField { origin: spec.origin.to_array(), cell: spec.cell, nx: spec.nx, ny: spec.ny, data }
+    }
+
+    /// Reads the particles and cell starts back and gathers on the host: a sample is a few
+    /// points, not worth a pass of its own.
+    fn sample(&mut self, points: &[DVec2]) -> Result<Vec<PointSample>, StepError> {
+        let device = |e: GpuError| StepError::Device(e.to_string());
+        let p = self.read_state(false).map_err(device)?;
+        let start: Vec<u32> = self.read(&self.water.start, self.gpu_params.n_cells as usize + 1).map_err(device)?;
+        let geo = self.params.grid();
+        let n = Neighbourhood { geo: &geo, start: &start, pos: &p.pos };
+        let (k, walls, origin) = (&self.params.kernels, &self.params.walls(), self.params.origin);
+        Ok(raster::sample(&n, &p.vol, &p.h, &p.vel, k, walls, origin, points))
+    }
+
+    fn snapshot(&self) -> Result<Seeding, StepError> {
+        let particles = self.read_state(true).map_err(|e| StepError::Device(e.to_string()))?;
+        let objects = self.objects.as_ref().map_or(Vec::new(), |o| o.objects.iter().map(Object::current_seed).collect());
+        let live: f64 = particles.vol.iter().map(|&v| v as f64).sum();
+        Ok(Seeding { particles, objects, time: self.time, outflow_volume: self.initial_volume - live })
     }
 
     fn diagnostics(&self) -> Diagnostics {

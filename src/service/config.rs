@@ -1,0 +1,152 @@
+//! Daemon configuration: a TOML file, overridden by flags in the binary.
+
+use std::net::SocketAddr;
+
+use serde::Deserialize;
+
+use crate::solver::BackendChoice;
+
+/// Limits on what clients may ask for; requests over them get RESOURCE_EXHAUSTED.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Limits {
+    /// Scenes at once.
+    pub max_scenes: usize,
+    /// Water particles in one scene (caps the scene's own `solver.max_particles`).
+    pub max_particles_per_scene: u64,
+    /// Water particles over all scenes.
+    pub max_particles: u64,
+    /// Height-field streams at once, over all scenes.
+    pub max_streams: usize,
+    /// Cells in one height-field frame.
+    pub max_frame_cells: usize,
+    /// Points in one `SampleHeights` request.
+    pub max_sample_points: usize,
+    /// Commands queued for one scene before further ones are refused.
+    pub command_queue: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Limits {
+        Limits {
+            max_scenes: 16,
+            max_particles_per_scene: 4_000_000,
+            max_particles: 16_000_000,
+            max_streams: 256,
+            max_frame_cells: 4096 * 4096,
+            max_sample_points: 65_536,
+            command_queue: 4096,
+        }
+    }
+}
+
+/// Which backend new scenes run on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum BackendSetting {
+    /// A hardware GPU if there is one, else the CPU.
+    #[default]
+    Auto,
+    /// The CPU backend.
+    Cpu,
+    /// Any GPU adapter (a software one included).
+    Gpu,
+}
+
+impl From<BackendSetting> for BackendChoice {
+    fn from(b: BackendSetting) -> BackendChoice {
+        match b {
+            BackendSetting::Auto => BackendChoice::Auto,
+            BackendSetting::Cpu => BackendChoice::Cpu,
+            BackendSetting::Gpu => BackendChoice::Gpu,
+        }
+    }
+}
+
+/// `swpd.toml`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Address to listen on. Default `127.0.0.1:50051`.
+    pub listen: SocketAddr,
+    /// Access token clients send as `authorization: Bearer TOKEN`. Required to listen on
+    /// anything but loopback; when set, every Simulation request without it is refused.
+    pub token: Option<String>,
+    /// Backend of new scenes unless a request names one.
+    pub backend: BackendSetting,
+    /// Preset to create at start, running in real time (empty for none). Default `pond-boat`.
+    pub demo: String,
+    /// Request limits.
+    pub limits: Limits,
+}
+
+impl Default for Config {
+    fn default() -> Config {
+        Config {
+            listen: SocketAddr::from(([127, 0, 0, 1], 50051)),
+            token: None,
+            backend: BackendSetting::Auto,
+            demo: "pond-boat".into(),
+            limits: Limits::default(),
+        }
+    }
+}
+
+/// Why a configuration is refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// The TOML did not parse or has an unknown key.
+    #[error("config: {0}")]
+    Parse(String),
+    /// Listening beyond loopback without a token would let anyone drive the daemon.
+    #[error("config `listen` = {0} is not a loopback address: set `token` (or --token) so that clients must authenticate")]
+    OpenWithoutToken(SocketAddr),
+    /// An empty token authenticates nobody.
+    #[error("config `token` must not be empty")]
+    EmptyToken,
+    /// No such preset for the demo scene.
+    #[error("config `demo`: no preset named {0:?} (see `swp presets`)")]
+    UnknownDemo(String),
+}
+
+impl Config {
+    /// Parses `swpd.toml` text and checks it.
+    pub fn from_toml(text: &str) -> Result<Config, ConfigError> {
+        let c: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.message().trim().to_string()))?;
+        c.check()?;
+        Ok(c)
+    }
+
+    /// Refuses an open address without a token, an empty token and an unknown demo preset.
+    pub fn check(&self) -> Result<(), ConfigError> {
+        if self.token.as_deref() == Some("") {
+            return Err(ConfigError::EmptyToken);
+        }
+        if !self.listen.ip().is_loopback() && self.token.is_none() {
+            return Err(ConfigError::OpenWithoutToken(self.listen));
+        }
+        if !self.demo.is_empty() && crate::scene::preset(&self.demo).is_none() {
+            return Err(ConfigError::UnknownDemo(self.demo.clone()));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_and_refusals() {
+        let c = Config::from_toml("").unwrap();
+        assert_eq!(c, Config::default());
+        assert!(matches!(Config::from_toml("listen = \"0.0.0.0:50051\""), Err(ConfigError::OpenWithoutToken(_))));
+        assert!(Config::from_toml("listen = \"0.0.0.0:50051\"\ntoken = \"s3cret\"").is_ok());
+        assert_eq!(Config::from_toml("token = \"\""), Err(ConfigError::EmptyToken));
+        assert!(matches!(Config::from_toml("demo = \"nope\""), Err(ConfigError::UnknownDemo(_))));
+        match Config::from_toml("[limits]\nmax_scene = 3") {
+            Err(ConfigError::Parse(m)) => assert!(m.contains("max_scene"), "{m}"),
+            other => panic!("{other:?}"),
+        }
+    }
+}

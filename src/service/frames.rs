@@ -1,0 +1,234 @@
+//! Height-field streams: what a stream asks for, the one-frame slot that decouples the
+//! simulation from a slow reader, and the encoded frames shared between streams.
+//!
+//! The scene worker never waits for a reader. Each stream owns a [`Slot`] holding at most one
+//! frame: publishing replaces a frame the reader has not taken yet and counts a drop, so a
+//! slow reader always gets the newest frame and a stream holds at most two frames (one in the
+//! slot, one in flight). Streams asking for the same region, cell, raster, codec and bound
+//! share one raster and one encoding per frame time; the bytes are shared, not copied.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use bytes::Bytes;
+use futures_util::Stream;
+use tokio::sync::Notify;
+use tonic::Status;
+
+use super::proto as pb;
+use crate::field::{codec, HeightField, RasterSpec};
+use crate::scene::RasterMode;
+
+/// How a stream wants its frames encoded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Encoding {
+    /// Little-endian f32.
+    Raw,
+    /// SWPZ within this bound, m.
+    Swpz(f64),
+}
+
+/// One stream's request, checked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameSpec {
+    /// Cells to raster.
+    pub raster: RasterSpec,
+    /// Codec.
+    pub encoding: Encoding,
+    /// Frames per simulated second.
+    pub rate: f64,
+}
+
+impl FrameSpec {
+    /// Streams with equal keys share a raster and an encoding.
+    fn key(&self) -> [u64; 8] {
+        let r = &self.raster;
+        let (codec, bound) = match self.encoding {
+            Encoding::Raw => (0, 0.0),
+            Encoding::Swpz(e) => (1, e),
+        };
+        [
+            r.origin.x.to_bits(),
+            r.origin.y.to_bits(),
+            r.cell.to_bits(),
+            r.nx as u64,
+            r.ny as u64,
+            (r.mode == RasterMode::Normalized) as u64,
+            codec,
+            bound.to_bits(),
+        ]
+    }
+}
+
+/// The newest unread frame of one stream.
+#[derive(Debug, Default)]
+pub struct Slot {
+    frame: Mutex<Option<pb::HeightFrame>>,
+    notify: Notify,
+    dropped: AtomicU64,
+    closed: AtomicBool,
+}
+
+impl Slot {
+    /// Puts `frame` in the slot, replacing (and counting as dropped) one not yet taken.
+    /// Returns whether a frame was dropped.
+    pub fn publish(&self, mut frame: pb::HeightFrame) -> bool {
+        let mut held = self.frame.lock().expect("slot lock");
+        let dropped = held.is_some();
+        if dropped {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+        frame.dropped = self.dropped.load(Ordering::Relaxed);
+        *held = Some(frame);
+        drop(held);
+        self.notify.notify_one();
+        dropped
+    }
+
+    /// Ends the stream after any frame still in the slot.
+    pub fn close(&self) {
+        self.closed.store(true, Ordering::Release);
+        self.notify.notify_one();
+    }
+
+    fn take(&self) -> Option<pb::HeightFrame> {
+        self.frame.lock().expect("slot lock").take()
+    }
+}
+
+/// Counts a daemon's open streams; a stream gives its place back when dropped.
+#[derive(Debug, Default)]
+pub struct StreamCount(AtomicUsize);
+
+/// A place among the daemon's streams.
+#[derive(Debug)]
+pub struct StreamPermit(Arc<StreamCount>);
+
+impl StreamCount {
+    /// A place if fewer than `limit` streams are open.
+    pub fn acquire(self: &Arc<Self>, limit: usize) -> Option<StreamPermit> {
+        self.0
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| (n < limit).then_some(n + 1))
+            .ok()
+            .map(|_| StreamPermit(self.clone()))
+    }
+
+    /// Streams open now.
+    pub fn open(&self) -> usize {
+        self.0.load(Ordering::Acquire)
+    }
+}
+
+impl Drop for StreamPermit {
+    fn drop(&mut self) {
+        self.0 .0.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+/// The response stream of `StreamHeightField`: frames from `slot` until it closes. Dropping it
+/// (the client went away) drops the last reference but the worker's, which then forgets it.
+pub fn frames(slot: Arc<Slot>, permit: StreamPermit) -> impl Stream<Item = Result<pb::HeightFrame, Status>> {
+    futures_util::stream::unfold((slot, permit), |(slot, permit)| async move {
+        loop {
+            if let Some(frame) = slot.take() {
+                return Some((Ok(frame), (slot, permit)));
+            }
+            if slot.closed.load(Ordering::Acquire) {
+                return None;
+            }
+            slot.notify.notified().await;
+        }
+    })
+}
+
+/// A stream as the scene worker holds it.
+#[derive(Debug)]
+pub struct Subscription {
+    /// What it asked for.
+    pub spec: FrameSpec,
+    /// Where its frames go.
+    pub slot: Arc<Slot>,
+    /// Next sequence number.
+    pub sequence: u64,
+    /// Simulated time the next frame is due at.
+    pub due: f64,
+}
+
+impl Subscription {
+    /// Whether the reader is gone (only the worker holds the slot).
+    pub fn abandoned(&self) -> bool {
+        Arc::strong_count(&self.slot) == 1
+    }
+}
+
+/// One encoded field, shared by every stream with the same key.
+#[derive(Debug, Clone)]
+struct Encoded {
+    data: Bytes,
+    codec: pb::Codec,
+    bound: f64,
+}
+
+fn encode(field: &HeightField, encoding: Encoding) -> Encoded {
+    match encoding {
+        Encoding::Raw => Encoded {
+            data: Bytes::from(field.data.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>()),
+            codec: pb::Codec::RawF32,
+            bound: 0.0,
+        },
+        Encoding::Swpz(e) => Encoded {
+            data: Bytes::from(codec::encode(&field.data, field.nx, field.ny, e).expect("bound and shape were checked")),
+            codec: pb::Codec::Swpz,
+            bound: e,
+        },
+    }
+}
+
+fn unix_micros() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_micros() as u64)
+}
+
+/// Publishes a frame to every subscription due at `time`, rastering and encoding once per
+/// distinct spec with `raster`. Returns (frames published, frames dropped).
+pub fn publish_due(
+    subs: &mut [Subscription],
+    scene_id: &str,
+    time: f64,
+    mut raster: impl FnMut(&RasterSpec) -> HeightField,
+) -> (u64, u64) {
+    let mut cache: HashMap<[u64; 8], (Encoded, HeightField)> = HashMap::new();
+    let (mut sent, mut dropped) = (0, 0);
+    let now = unix_micros();
+    for sub in subs.iter_mut().filter(|s| time >= s.due - 1e-9) {
+        let (enc, field) = cache.entry(sub.spec.key()).or_insert_with(|| {
+            let field = raster(&sub.spec.raster);
+            (encode(&field, sub.spec.encoding), field)
+        });
+        let frame = pb::HeightFrame {
+            scene_id: scene_id.to_string(),
+            sequence: sub.sequence,
+            time,
+            origin: Some(pb::Vec2 { x: field.origin[0], y: field.origin[1] }),
+            cell: field.cell,
+            nx: field.nx as u32,
+            ny: field.ny as u32,
+            codec: enc.codec as i32,
+            max_error: enc.bound,
+            data: enc.data.clone(),
+            dropped: 0,
+            published_unix_micros: now,
+        };
+        dropped += sub.slot.publish(frame) as u64;
+        sent += 1;
+        sub.sequence += 1;
+        // Due times stay on the grid k / rate; a stream that fell behind skips to the next.
+        let period = 1.0 / sub.spec.rate;
+        sub.due += period;
+        if sub.due <= time {
+            sub.due = time + period;
+        }
+    }
+    (sent, dropped)
+}

@@ -1,0 +1,99 @@
+//! `swpd`'s gRPC service: the `swp.v1.Simulation` API over a registry of scenes, each run by
+//! its own worker thread, plus `grpc.health.v1` and server reflection (v1 and v1alpha).
+//!
+//! [`serve`] is what the binary and the integration tests call: it serves on a listener the
+//! caller bound (tests bind `127.0.0.1:0`) until `shutdown` resolves, then stops every scene.
+
+mod api;
+pub mod config;
+mod convert;
+mod frames;
+mod registry;
+mod worker;
+
+/// Generated messages and service stubs of `proto/swp/v1/swp.proto`.
+pub mod proto {
+    #![allow(missing_docs, clippy::all)]
+    tonic::include_proto!("swp.v1");
+
+    /// The encoded descriptor set the reflection service serves.
+    pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("swp_descriptor");
+}
+
+use std::future::Future;
+use std::sync::Arc;
+
+use tokio::net::TcpListener;
+use tokio_stream::wrappers::TcpListenerStream;
+use tonic::{Request, Status};
+
+pub use api::SimulationService;
+pub use config::{BackendSetting, Config, ConfigError, Limits};
+pub use registry::Registry;
+pub use worker::{Mode, MAX_STEP_SECONDS, MAX_STEP_STEPS};
+
+/// Why the daemon could not serve.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    /// The configuration is refused.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// No device for the configured backend.
+    #[error(transparent)]
+    Backend(#[from] crate::solver::BackendError),
+    /// The reflection service could not be built from the descriptor set.
+    #[error("reflection: {0}")]
+    Reflection(String),
+    /// The transport failed.
+    #[error(transparent)]
+    Transport(#[from] tonic::transport::Error),
+}
+
+/// Checks `authorization: Bearer TOKEN` when a token is configured.
+#[derive(Debug, Clone)]
+pub struct Auth(Option<Arc<str>>);
+
+impl tonic::service::Interceptor for Auth {
+    fn call(&mut self, request: Request<()>) -> Result<Request<()>, Status> {
+        let Some(token) = &self.0 else { return Ok(request) };
+        let given = request.metadata().get("authorization").and_then(|v| v.to_str().ok());
+        match given.and_then(|v| v.strip_prefix("Bearer ")) {
+            Some(t) if t == &**token => Ok(request),
+            Some(_) => Err(Status::unauthenticated("authorization: wrong token")),
+            None => Err(Status::unauthenticated("authorization: send `authorization: Bearer TOKEN` metadata")),
+        }
+    }
+}
+
+/// Serves `registry` on `listener` until `shutdown` resolves; then stops every scene.
+pub async fn serve(
+    listener: TcpListener,
+    registry: Arc<Registry>,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<(), ServeError> {
+    use proto::simulation_server::SimulationServer;
+    let config = registry.config().clone();
+    config.check()?;
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health.set_serving::<SimulationServer<SimulationService>>().await;
+    let reflection = || {
+        tonic_reflection::server::Builder::configure().register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
+    };
+    let v1 = reflection().build_v1().map_err(|e| ServeError::Reflection(e.to_string()))?;
+    let v1alpha = reflection().build_v1alpha().map_err(|e| ServeError::Reflection(e.to_string()))?;
+    let auth = Auth(config.token.as_deref().map(Arc::from));
+    // Requests may come compressed; responses go plain, since frames carry their own codec.
+    let simulation = SimulationServer::new(SimulationService::new(registry.clone()))
+        .accept_compressed(tonic::codec::CompressionEncoding::Zstd)
+        .accept_compressed(tonic::codec::CompressionEncoding::Gzip);
+    let simulation = tonic::service::interceptor::InterceptedService::new(simulation, auth);
+    let result = tonic::transport::Server::builder()
+        .add_service(health_service)
+        .add_service(v1)
+        .add_service(v1alpha)
+        .add_service(simulation)
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+        .await;
+    registry.shutdown().await;
+    Ok(result?)
+}

@@ -1,0 +1,207 @@
+//! The scenes of one daemon: ids, worker threads, limits, and the devices they run on.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::thread::JoinHandle;
+
+use tokio::sync::oneshot;
+use tonic::Status;
+
+use super::config::{BackendSetting, Config};
+use super::frames::StreamCount;
+use super::worker::{world_status, Budget, Command, Mode, Reply, Summary, Worker};
+use crate::scene::Scene;
+use crate::solver::{BackendChoice, Device, GpuContext};
+use crate::world::World;
+
+/// A live scene as handlers see it.
+#[derive(Debug)]
+struct Handle {
+    tx: SyncSender<Command>,
+    /// The scene as created: its domain and output settings never change.
+    scene: Arc<Scene>,
+    summary: Arc<Mutex<Summary>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+/// A handle to one scene's worker.
+#[derive(Debug, Clone)]
+pub struct SceneRef {
+    id: String,
+    tx: SyncSender<Command>,
+    /// The scene as created (domain, solver and output settings).
+    pub scene: Arc<Scene>,
+}
+
+impl SceneRef {
+    /// Sends a command without waiting for the worker; a full queue is RESOURCE_EXHAUSTED.
+    pub fn send(&self, c: Command) -> Result<(), Status> {
+        self.tx.try_send(c).map_err(|e| match e {
+            TrySendError::Full(_) => Status::resource_exhausted(format!(
+                "scene {}: its command queue is full (limits.command_queue); slow down",
+                self.id
+            )),
+            TrySendError::Disconnected(_) => Status::not_found(format!("scene {} was deleted", self.id)),
+        })
+    }
+
+    /// Sends the command `make` builds around a reply and awaits the reply.
+    pub async fn ask<T>(&self, make: impl FnOnce(Reply<T>) -> Command) -> Result<T, Status> {
+        let (tx, rx) = oneshot::channel();
+        self.send(make(tx))?;
+        rx.await.map_err(|_| Status::internal(format!("scene {} stopped before replying", self.id)))?
+    }
+}
+
+/// Every scene of the daemon.
+#[derive(Debug)]
+pub struct Registry {
+    scenes: Mutex<BTreeMap<String, Handle>>,
+    next_id: AtomicU64,
+    config: Config,
+    /// The device `auto` scenes run on.
+    auto: Device,
+    /// A GPU for scenes that ask for one, opened on first request.
+    gpu: OnceLock<Result<Arc<GpuContext>, String>>,
+    budget: Arc<Budget>,
+    /// Open height-field streams.
+    pub streams: Arc<StreamCount>,
+}
+
+impl Registry {
+    /// A registry whose `auto` scenes run on the device `config.backend` names.
+    pub fn new(config: Config) -> Result<Registry, crate::solver::BackendError> {
+        let auto = Device::choose(BackendChoice::from(config.backend))?;
+        let gpu = OnceLock::new();
+        if let Device::Gpu(ctx) = &auto {
+            let _ = gpu.set(Ok(ctx.clone()));
+        }
+        let budget = Arc::new(Budget::new(config.limits.max_particles));
+        Ok(Registry {
+            scenes: Mutex::new(BTreeMap::new()),
+            next_id: AtomicU64::new(1),
+            config,
+            auto,
+            gpu,
+            budget,
+            streams: Arc::new(StreamCount::default()),
+        })
+    }
+
+    /// The daemon's configuration.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The backend `auto` scenes get, for logs.
+    pub fn auto_backend(&self) -> &'static str {
+        match self.auto {
+            Device::Cpu => "cpu",
+            Device::Gpu(_) => "gpu",
+        }
+    }
+
+    fn device(&self, backend: &str) -> Result<(Device, bool), Status> {
+        match backend {
+            "" | "auto" => Ok((self.auto.clone(), self.config.backend == BackendSetting::Auto)),
+            "cpu" => Ok((Device::Cpu, false)),
+            "gpu" => {
+                let ctx = self.gpu.get_or_init(|| {
+                    GpuContext::new(crate::solver::gpu::AdapterChoice::Any).map_err(|e| e.to_string())
+                });
+                match ctx {
+                    Ok(ctx) => Ok((Device::Gpu(ctx.clone()), false)),
+                    Err(e) => Err(Status::failed_precondition(format!("backend \"gpu\": {e}"))),
+                }
+            }
+            other => Err(Status::invalid_argument(format!("backend: expected \"auto\", \"cpu\" or \"gpu\", got {other:?}"))),
+        }
+    }
+
+    /// Seeds `scene` and starts its worker; returns (id, particles, backend).
+    pub async fn create(
+        self: &Arc<Self>,
+        mut scene: Scene,
+        name: String,
+        backend: &str,
+        mode: Mode,
+    ) -> Result<(String, u64, String), Status> {
+        let limits = &self.config.limits;
+        if self.scenes.lock().expect("registry lock").len() >= limits.max_scenes {
+            return Err(Status::resource_exhausted(format!(
+                "the daemon holds limits.max_scenes = {} scenes already",
+                limits.max_scenes
+            )));
+        }
+        scene.solver.max_particles = scene.solver.max_particles.min(limits.max_particles_per_scene);
+        let (device, fallback) = self.device(backend)?;
+        let base = Arc::new(scene.clone());
+        // Seeding and (on a GPU) buffer creation block: keep them off the async threads.
+        let world = tokio::task::spawn_blocking(move || World::new(scene, device, fallback))
+            .await
+            .map_err(|e| Status::internal(format!("seeding the scene failed: {e}")))?
+            .map_err(world_status)?;
+        let particles = world.solver().particles().len() as u64;
+        self.budget.reserve(particles)?;
+        let backend = world.solver().backend().backend.to_string();
+        let id = format!("scene-{}", self.next_id.fetch_add(1, Ordering::Relaxed));
+        let summary = Arc::new(Mutex::new(Summary { id: id.clone(), name, mode, time: 0.0, particles }));
+        let (tx, rx) = sync_channel(limits.command_queue);
+        let worker = Worker::new(world, rx, mode, summary.clone(), self.budget.clone(), particles);
+        let thread = std::thread::Builder::new()
+            .name(id.clone())
+            .spawn(move || worker.run())
+            .map_err(|e| Status::internal(format!("starting the scene thread failed: {e}")))?;
+        self.scenes.lock().expect("registry lock").insert(id.clone(), Handle { tx, scene: base, summary, thread: Some(thread) });
+        tracing::info!(scene = %id, particles, backend, "scene created");
+        Ok((id, particles, backend))
+    }
+
+    /// The scene with this id, or NOT_FOUND.
+    pub fn get(&self, id: &str) -> Result<SceneRef, Status> {
+        let scenes = self.scenes.lock().expect("registry lock");
+        let h = scenes.get(id).ok_or_else(|| Status::not_found(format!("scene_id: no scene {id:?}")))?;
+        Ok(SceneRef { id: id.to_string(), tx: h.tx.clone(), scene: h.scene.clone() })
+    }
+
+    /// Stops and removes a scene; its streams end.
+    pub async fn delete(&self, id: &str) -> Result<(), Status> {
+        let handle = self
+            .scenes
+            .lock()
+            .expect("registry lock")
+            .remove(id)
+            .ok_or_else(|| Status::not_found(format!("scene_id: no scene {id:?}")))?;
+        stop(handle).await;
+        tracing::info!(scene = %id, "scene deleted");
+        Ok(())
+    }
+
+    /// Summaries of every scene, by id.
+    pub fn list(&self) -> Vec<Summary> {
+        self.scenes.lock().expect("registry lock").values().map(|h| h.summary.lock().expect("summary lock").clone()).collect()
+    }
+
+    /// Stops every scene (at shutdown).
+    pub async fn shutdown(&self) {
+        let all: Vec<Handle> = std::mem::take(&mut *self.scenes.lock().expect("registry lock")).into_values().collect();
+        for h in all {
+            stop(h).await;
+        }
+    }
+}
+
+async fn stop(mut h: Handle) {
+    // The worker drains its queue first; a blocking send is fine off the async threads.
+    let tx = h.tx.clone();
+    let thread = h.thread.take();
+    let _ = tokio::task::spawn_blocking(move || {
+        let _ = tx.send(Command::Shutdown);
+        if let Some(t) = thread {
+            let _ = t.join();
+        }
+    })
+    .await;
+}

@@ -1,0 +1,517 @@
+//! The scene worker: one OS thread per scene owns its [`World`] and does everything that
+//! touches it — steps, edits, rasters, encodes — in the order commands arrive.
+//!
+//! gRPC handlers never touch a solver: they send a [`Command`] with a oneshot reply and await
+//! it. In real time the worker steps to `anchor_time + wall_elapsed · factor`, handing the
+//! commands that arrived a turn at least every [`TURN`]; when it cannot keep up it gives up the
+//! backlog (counted as `lag_dropped`) instead of spiralling. Paused and lock-step scenes block
+//! on the command queue and cost nothing.
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, TryRecvError};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use glam::DVec2;
+use tokio::sync::oneshot;
+use tonic::Status;
+
+use super::frames::{publish_due, FrameSpec, Slot, Subscription};
+use super::proto as pb;
+use crate::field::PointSample;
+use crate::scene::{ObjectSpec, SceneError, WaterBody};
+use crate::solver::{ObjectMotion, StepError, StepStats};
+use crate::world::{World, WorldError};
+
+/// Longest the worker steps before it looks at its queue again.
+const TURN: Duration = Duration::from_millis(20);
+/// Most steps one `Step` request may ask for.
+pub const MAX_STEP_STEPS: u64 = 1_000_000;
+/// Most simulated seconds one `Step` request may ask for.
+pub const MAX_STEP_SECONDS: f64 = 3600.0;
+
+/// A reply to a handler.
+pub type Reply<T> = oneshot::Sender<Result<T, Status>>;
+
+/// How a scene advances.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Time stands still.
+    Paused,
+    /// Advances with the wall clock times the real-time factor.
+    RealTime,
+    /// Advances only on `Step`.
+    LockStep,
+}
+
+impl Mode {
+    /// The wire enum.
+    pub fn message(self) -> pb::RunMode {
+        match self {
+            Mode::Paused => pb::RunMode::Paused,
+            Mode::RealTime => pb::RunMode::RealTime,
+            Mode::LockStep => pb::RunMode::LockStep,
+        }
+    }
+}
+
+/// How far a `Step` goes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Amount {
+    /// This many steps.
+    Steps(u64),
+    /// This much simulated time.
+    Seconds(f64),
+}
+
+/// What `ListScenes` shows; kept current by the worker so listing needs no round trip.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    /// Scene id.
+    pub id: String,
+    /// Name given at creation.
+    pub name: String,
+    /// Run mode.
+    pub mode: Mode,
+    /// Simulated time, s.
+    pub time: f64,
+    /// Water particles.
+    pub particles: u64,
+}
+
+/// Requests to a scene worker.
+#[derive(Debug)]
+pub enum Command {
+    /// Add water.
+    Spawn(WaterBody, Reply<(u64, u64)>),
+    /// Remove a body's particles.
+    RemoveBody(u64, Reply<u64>),
+    /// Add an object.
+    AddObject(ObjectSpec, Reply<u64>),
+    /// Remove an object.
+    RemoveObject(u64, Reply<()>),
+    /// Set an object's pose; replies with the time it took effect at, if asked.
+    Move(u64, ObjectMotion, Option<Reply<f64>>),
+    /// Change mode and factor.
+    Control(Option<Mode>, Option<f64>, Reply<(Mode, f64, f64)>),
+    /// Advance a lock-step or paused scene.
+    Step(Amount, Reply<pb::StepResponse>),
+    /// Open a height-field stream.
+    Subscribe(FrameSpec, Reply<Arc<Slot>>),
+    /// Heights and velocities at points.
+    Sample(Vec<DVec2>, Reply<(f64, Vec<PointSample>)>),
+    /// The scene's description.
+    Info(Reply<pb::SceneInfo>),
+    /// Counters.
+    Stats(Reply<pb::SceneStats>),
+    /// Stop: streams end, the thread exits.
+    Shutdown,
+}
+
+/// Particles reserved by every scene of a daemon, against its limit.
+#[derive(Debug)]
+pub struct Budget {
+    used: AtomicU64,
+    limit: u64,
+}
+
+impl Budget {
+    /// A budget of `limit` particles.
+    pub fn new(limit: u64) -> Budget {
+        Budget { used: AtomicU64::new(0), limit }
+    }
+
+    /// Reserves `n` particles, or says how many are left.
+    pub fn reserve(&self, n: u64) -> Result<(), Status> {
+        self.used
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |u| u.checked_add(n).filter(|&t| t <= self.limit))
+            .map(|_| ())
+            .map_err(|used| {
+                Status::resource_exhausted(format!(
+                    "{n} more particles would exceed the daemon's limits.max_particles = {} ({used} in use)",
+                    self.limit
+                ))
+            })
+    }
+
+    /// Gives `n` particles back.
+    pub fn release(&self, n: u64) {
+        self.used.fetch_sub(n, Ordering::AcqRel);
+    }
+}
+
+/// A world error as a status that says what was wrong.
+pub fn world_status(e: WorldError) -> Status {
+    match e {
+        WorldError::Scene(SceneError::TooManyParticles { .. }) => Status::resource_exhausted(e.to_string()),
+        WorldError::Scene(_) | WorldError::Solver(crate::solver::SolverError::BadMotion(_)) => {
+            Status::invalid_argument(e.to_string())
+        }
+        WorldError::UnknownBody(_) | WorldError::UnknownObject(_) => Status::not_found(e.to_string()),
+        WorldError::Solver(_) => Status::not_found(e.to_string()),
+        WorldError::Step(s) => step_status(s),
+        WorldError::Backend(_) => Status::failed_precondition(e.to_string()),
+    }
+}
+
+fn step_status(e: StepError) -> Status {
+    match e {
+        StepError::Unstable { .. } => Status::failed_precondition(e.to_string()),
+        StepError::Device(_) | StepError::NonFinite { .. } => Status::internal(e.to_string()),
+    }
+}
+
+/// One scene's thread.
+pub struct Worker {
+    id: String,
+    world: World,
+    rx: Receiver<Command>,
+    mode: Mode,
+    factor: f64,
+    /// Wall clock and simulated time when real time last (re)started.
+    anchor: (Instant, f64),
+    subs: Vec<Subscription>,
+    frames_sent: u64,
+    frames_dropped: u64,
+    lag_dropped: f64,
+    step_wall: Duration,
+    /// (when, total steps) over the last second of stepping, for the step rate.
+    recent: VecDeque<(Instant, u64)>,
+    error: String,
+    summary: Arc<Mutex<Summary>>,
+    budget: Arc<Budget>,
+    /// Particles this scene holds in the budget.
+    reserved: u64,
+}
+
+impl Worker {
+    /// A worker for `world`, which `reserved` particles of `budget` were reserved for.
+    pub fn new(
+        world: World,
+        rx: Receiver<Command>,
+        mode: Mode,
+        summary: Arc<Mutex<Summary>>,
+        budget: Arc<Budget>,
+        reserved: u64,
+    ) -> Worker {
+        let id = summary.lock().expect("summary lock").id.clone();
+        let time = world.solver().time();
+        Worker {
+            id,
+            world,
+            rx,
+            mode,
+            factor: 1.0,
+            anchor: (Instant::now(), time),
+            subs: Vec::new(),
+            frames_sent: 0,
+            frames_dropped: 0,
+            lag_dropped: 0.0,
+            step_wall: Duration::ZERO,
+            recent: VecDeque::new(),
+            error: String::new(),
+            summary,
+            budget,
+            reserved,
+        }
+    }
+
+    /// Runs until shut down or every sender is gone.
+    pub fn run(mut self) {
+        let span = tracing::info_span!("scene", id = %self.id);
+        let _enter = span.enter();
+        loop {
+            let next = match self.mode {
+                Mode::RealTime => match self.rx.recv_timeout(self.until_next_step()) {
+                    Ok(c) => Some(c),
+                    Err(RecvTimeoutError::Timeout) => None,
+                    Err(RecvTimeoutError::Disconnected) => break,
+                },
+                Mode::Paused | Mode::LockStep => match self.rx.recv() {
+                    Ok(c) => Some(c),
+                    Err(_) => break,
+                },
+            };
+            let mut command = next;
+            // Everything queued gets its turn before the next stretch of stepping.
+            while let Some(c) = command {
+                if matches!(c, Command::Shutdown) {
+                    self.finish();
+                    return;
+                }
+                self.handle(c);
+                command = match self.rx.try_recv() {
+                    Ok(c) => Some(c),
+                    Err(TryRecvError::Empty) => None,
+                    Err(TryRecvError::Disconnected) => {
+                        self.finish();
+                        return;
+                    }
+                };
+            }
+            if self.mode == Mode::RealTime {
+                self.real_time();
+            }
+            self.subs.retain(|s| !s.abandoned());
+            self.update_summary();
+        }
+        self.finish();
+    }
+
+    fn finish(&mut self) {
+        for s in &self.subs {
+            s.slot.close();
+        }
+        self.subs.clear();
+        self.budget.release(self.reserved);
+        tracing::info!("scene stopped");
+    }
+
+    fn until_next_step(&self) -> Duration {
+        let target = self.target_time();
+        let ahead = (self.world.solver().time() - target).max(0.0) / self.factor;
+        Duration::from_secs_f64(ahead.min(TURN.as_secs_f64()))
+    }
+
+    fn target_time(&self) -> f64 {
+        self.anchor.1 + self.anchor.0.elapsed().as_secs_f64() * self.factor
+    }
+
+    /// Steps towards the wall-clock target for at most one turn.
+    fn real_time(&mut self) {
+        let started = Instant::now();
+        let target = self.target_time();
+        while self.world.solver().time() < target && started.elapsed() < TURN {
+            if let Err(e) = self.step_once(f64::INFINITY) {
+                tracing::warn!(%e, "step failed; the scene is paused");
+                self.error = e.to_string();
+                self.mode = Mode::Paused;
+                return;
+            }
+        }
+        // More than a quarter second (of wall time) behind: give up the backlog.
+        let behind = target - self.world.solver().time();
+        if behind > 0.25 * self.factor {
+            self.lag_dropped += behind;
+            self.anchor = (Instant::now(), self.world.solver().time());
+        }
+    }
+
+    /// One step, then the frames that fell due.
+    fn step_once(&mut self, max_dt: f64) -> Result<(), StepError> {
+        let started = Instant::now();
+        self.world.solver_mut().step(max_dt)?;
+        let now = Instant::now();
+        self.step_wall += now - started;
+        let steps = self.world.stats().steps;
+        self.recent.push_back((now, steps));
+        while self.recent.front().is_some_and(|(t, _)| now.duration_since(*t) > Duration::from_secs(1)) {
+            self.recent.pop_front();
+        }
+        self.publish();
+        Ok(())
+    }
+
+    fn publish(&mut self) {
+        if self.subs.is_empty() {
+            return;
+        }
+        let time = self.world.solver().time();
+        let solver = self.world.solver_mut();
+        let (sent, dropped) = publish_due(&mut self.subs, &self.id, time, |spec| solver.raster(spec));
+        self.frames_sent += sent;
+        self.frames_dropped += dropped;
+    }
+
+    fn update_summary(&self) {
+        let mut s = self.summary.lock().expect("summary lock");
+        s.mode = self.mode;
+        s.time = self.world.solver().time();
+        s.particles = self.reserved;
+    }
+
+    fn handle(&mut self, command: Command) {
+        match command {
+            Command::Spawn(body, reply) => {
+                let r = self.world.spawn_body(body).map_err(world_status).and_then(|(id, added)| {
+                    let added = added as u64;
+                    match self.budget.reserve(added) {
+                        Ok(()) => {
+                            self.reserved += added;
+                            Ok((id, added))
+                        }
+                        Err(status) => {
+                            // Over the daemon's limit: undo exactly.
+                            self.world.remove_body(id).map_err(world_status)?;
+                            Err(status)
+                        }
+                    }
+                });
+                let _ = reply.send(r);
+            }
+            Command::RemoveBody(id, reply) => {
+                let r = self.world.remove_body(id).map_err(world_status).map(|n| {
+                    let n = n as u64;
+                    self.budget.release(n.min(self.reserved));
+                    self.reserved -= n.min(self.reserved);
+                    n
+                });
+                let _ = reply.send(r);
+            }
+            Command::AddObject(spec, reply) => {
+                let _ = reply.send(self.world.add_object(spec).map_err(world_status));
+            }
+            Command::RemoveObject(id, reply) => {
+                let _ = reply.send(self.world.remove_object(id).map_err(world_status));
+            }
+            Command::Move(id, motion, reply) => {
+                let r = self.world.move_object(id, motion).map_err(world_status).map(|()| self.world.solver().time());
+                match reply {
+                    Some(reply) => {
+                        let _ = reply.send(r);
+                    }
+                    None => {
+                        if let Err(e) = r {
+                            tracing::debug!(%e, "streamed pose not applied");
+                        }
+                    }
+                }
+            }
+            Command::Control(mode, factor, reply) => {
+                if let Some(f) = factor {
+                    self.factor = f;
+                }
+                if let Some(m) = mode {
+                    if m == Mode::RealTime {
+                        self.error.clear();
+                    }
+                    self.mode = m;
+                }
+                self.anchor = (Instant::now(), self.world.solver().time());
+                let _ = reply.send(Ok((self.mode, self.factor, self.world.solver().time())));
+            }
+            Command::Step(amount, reply) => {
+                let _ = reply.send(self.step_request(amount));
+            }
+            Command::Subscribe(spec, reply) => {
+                let slot = Arc::new(Slot::default());
+                let time = self.world.solver().time();
+                self.subs.push(Subscription { spec, slot: slot.clone(), sequence: 0, due: time });
+                // The first frame at once: a late joiner needs no other.
+                self.publish();
+                let _ = reply.send(Ok(slot));
+            }
+            Command::Sample(points, reply) => {
+                let time = self.world.solver().time();
+                let r = self.world.solver_mut().sample(&points).map(|s| (time, s)).map_err(step_status);
+                let _ = reply.send(r);
+            }
+            Command::Info(reply) => {
+                let _ = reply.send(Ok(self.info()));
+            }
+            Command::Stats(reply) => {
+                let _ = reply.send(Ok(self.stats()));
+            }
+            Command::Shutdown => unreachable!("handled by the loop"),
+        }
+    }
+
+    fn step_request(&mut self, amount: Amount) -> Result<pb::StepResponse, Status> {
+        if self.mode == Mode::RealTime {
+            return Err(Status::failed_precondition(
+                "Step: the scene runs in real time; switch it to lock-step or pause it with Control first",
+            ));
+        }
+        let before = self.world.stats().steps;
+        let result = match amount {
+            Amount::Steps(n) => (0..n).try_for_each(|_| self.step_once(f64::INFINITY)),
+            Amount::Seconds(s) => {
+                let until = self.world.solver().time() + s;
+                let mut r = Ok(());
+                while r.is_ok() && self.world.solver().time() < until - 5e-10 {
+                    r = self.step_once(until - self.world.solver().time());
+                }
+                r
+            }
+        };
+        result.map_err(step_status)?;
+        let total = self.world.stats().steps;
+        Ok(pb::StepResponse { time: self.world.solver().time(), steps: total - before, total_steps: total })
+    }
+
+    fn info(&self) -> pb::SceneInfo {
+        use super::convert::{body_message, domain_message, object_message, pose_message};
+        let scene = self.world.scene();
+        let water = self
+            .world
+            .bodies()
+            .iter()
+            .map(|b| pb::IdentifiedBody { body_id: b.id, body: Some(body_message(&b.spec)) })
+            .collect();
+        let objects = self
+            .world
+            .objects()
+            .map(|(id, spec)| pb::IdentifiedObject {
+                object_id: id,
+                spec: Some(object_message(spec)),
+                pose: self.world.object_motion(id).ok().map(|m| pose_message(&m)),
+            })
+            .collect();
+        pb::SceneInfo {
+            summary: Some(summary_message(&self.summary.lock().expect("summary lock"))),
+            domain: Some(domain_message(scene)),
+            water,
+            objects,
+            real_time_factor: self.factor,
+            toml: scene.to_toml(),
+        }
+    }
+
+    fn stats(&self) -> pb::SceneStats {
+        let s: StepStats = self.world.stats();
+        let solver = self.world.solver();
+        let d = solver.diagnostics();
+        let backend = solver.backend();
+        let rate = match (self.recent.front(), self.recent.back()) {
+            (Some(a), Some(b)) if b.0 > a.0 => (b.1 - a.1) as f64 / (b.0 - a.0).as_secs_f64(),
+            _ => 0.0,
+        };
+        pb::SceneStats {
+            scene_id: self.id.clone(),
+            particles: d.particles as u64,
+            steps: s.steps,
+            time: solver.time(),
+            backend: backend.backend.to_string(),
+            adapter: backend.adapter,
+            passes: s
+                .passes()
+                .into_iter()
+                .map(|p| pb::PassStats { name: p.name.to_string(), runs: p.runs, seconds: p.seconds })
+                .collect(),
+            step_seconds: self.step_wall.as_secs_f64(),
+            steps_per_second: rate,
+            frames_sent: self.frames_sent - self.frames_dropped,
+            frames_dropped: self.frames_dropped,
+            streams: self.subs.iter().filter(|s| !s.abandoned()).count() as u64,
+            volume: d.volume,
+            outflow_volume: d.outflow_volume,
+            dt_min: s.dt_min,
+            dt_max: s.dt_max,
+            lag_dropped: self.lag_dropped,
+            error: self.error.clone(),
+            mode: self.mode.message() as i32,
+        }
+    }
+}
+
+/// The wire form of a summary.
+pub fn summary_message(s: &Summary) -> pb::SceneSummary {
+    pb::SceneSummary {
+        scene_id: s.id.clone(),
+        name: s.name.clone(),
+        mode: s.mode.message() as i32,
+        time: s.time,
+        particles: s.particles,
+    }
+}
