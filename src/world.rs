@@ -85,7 +85,17 @@ impl World {
             .collect::<Vec<_>>();
         let objects: Vec<u64> = (0..scene.object.len() as u64).map(|k| bodies.len() as u64 + k + 1).collect();
         let next_id = (bodies.len() + objects.len()) as u64 + 1;
-        Ok(World { scene, device, fallback, solver, bodies, objects, next_id, next_particle, earlier: StepStats::default() })
+        Ok(World {
+            scene,
+            device,
+            fallback,
+            solver,
+            bodies,
+            objects,
+            next_id,
+            next_particle,
+            earlier: StepStats::default(),
+        })
     }
 
     /// The scene as it stands (bodies and objects as spawned; poses move on in the solver).
@@ -330,11 +340,11 @@ depth = 0.2
         assert_eq!(w.remove_body(99), Err(WorldError::UnknownBody(99)));
         assert_eq!(w.remove_object(99), Err(WorldError::UnknownObject(99)));
         let mut tight = pond();
-        tight.solver.max_particles = 250;
+        tight.solver.max_particles = 500;
         let mut t = World::new(tight, Device::Cpu, false).unwrap();
         assert!(matches!(
             t.spawn_body(body([1.0, 0.0], [2.0, 1.0], 0.2)),
-            Err(WorldError::Scene(SceneError::TooManyParticles { limit: 250, .. }))
+            Err(WorldError::Scene(SceneError::TooManyParticles { limit: 500, .. }))
         ));
         assert_eq!(w.solver().particles(), before);
         assert_eq!(w.bodies().len(), 1);

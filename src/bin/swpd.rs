@@ -82,17 +82,18 @@ async fn shutdown_signal() {
 }
 
 async fn run(config: Config) -> anyhow::Result<()> {
-    let listener = tokio::net::TcpListener::bind(config.listen).await.with_context(|| format!("binding {}", config.listen))?;
+    let listener =
+        tokio::net::TcpListener::bind(config.listen).await.with_context(|| format!("binding {}", config.listen))?;
     let addr = listener.local_addr()?;
     let demo = config.demo.clone();
     let registry = Arc::new(Registry::new(config)?);
     let service = tokio::spawn(swp::service::serve(listener, registry.clone(), shutdown_signal()));
     if !demo.is_empty() {
         let preset = swp::scene::preset(&demo).context("demo preset")?;
-        let (id, particles, backend) =
-            registry.create(preset.scene()?, demo.clone(), "", swp::service::Mode::RealTime).await.map_err(|s| {
-                anyhow::anyhow!("creating the demo scene: {}", s.message())
-            })?;
+        let (id, particles, backend) = registry
+            .create(preset.scene()?, demo.clone(), "", swp::service::Mode::RealTime)
+            .await
+            .map_err(|s| anyhow::anyhow!("creating the demo scene: {}", s.message()))?;
         println!("swpd: demo scene {id} ({demo}, {particles} particles, {backend}) running in real time");
     }
     println!("swpd: serving swp.v1.Simulation on {addr} (backend auto → {})", registry.auto_backend());

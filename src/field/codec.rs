@@ -138,8 +138,7 @@ pub fn decode(frame: &[u8]) -> Result<Decoded, CodecError> {
     if !(max_error.is_finite() && max_error > 0.0) {
         return Err(CodecError::Corrupt("bad bound"));
     }
-    let stream =
-        zstd::bulk::decompress(&frame[HEADER..], cells * 9).map_err(|e| CodecError::Zstd(e.to_string()))?;
+    let stream = zstd::bulk::decompress(&frame[HEADER..], cells * 9).map_err(|e| CodecError::Zstd(e.to_string()))?;
     let step = 2.0 * max_error;
     let mut q = vec![0i32; cells];
     let mut data = vec![0f32; cells];
@@ -184,7 +183,7 @@ fn take<const N: usize>(bytes: &mut impl Iterator<Item = u8>) -> Result<[u8; N],
 #[inline]
 fn quantise(v: f32, step: f64, bound: f64) -> Option<i32> {
     let q = (v as f64 / step).round();
-    if !(q.abs() <= i32::MAX as f64) {
+    if q.is_nan() || q.abs() > i32::MAX as f64 {
         return None; // not finite, or too large for the residual arithmetic
     }
     let q = q as i32;

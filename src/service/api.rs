@@ -106,7 +106,10 @@ impl pb::simulation_server::Simulation for SimulationService {
     }
 
     #[tracing::instrument(skip_all, fields(scene = %request.get_ref().scene_id))]
-    async fn add_object(&self, request: Request<pb::AddObjectRequest>) -> Result<Response<pb::AddObjectResponse>, Status> {
+    async fn add_object(
+        &self,
+        request: Request<pb::AddObjectRequest>,
+    ) -> Result<Response<pb::AddObjectResponse>, Status> {
         let r = request.into_inner();
         let scene = self.registry.get(&r.scene_id)?;
         let spec = object_spec(&r.spec)?;
@@ -125,7 +128,10 @@ impl pb::simulation_server::Simulation for SimulationService {
         Ok(Response::new(pb::RemoveObjectResponse {}))
     }
 
-    async fn move_object(&self, request: Request<pb::MoveObjectRequest>) -> Result<Response<pb::MoveObjectResponse>, Status> {
+    async fn move_object(
+        &self,
+        request: Request<pb::MoveObjectRequest>,
+    ) -> Result<Response<pb::MoveObjectResponse>, Status> {
         let r = request.into_inner();
         let scene = self.registry.get(&r.scene_id)?;
         let motion = pose(&r.pose)?;
@@ -143,7 +149,7 @@ impl pb::simulation_server::Simulation for SimulationService {
         let mut pending: Vec<oneshot::Receiver<Result<f64, Status>>> = Vec::new();
         let mut out = pb::StreamObjectPosesResponse::default();
         let tally = |rx: Result<Result<f64, Status>, oneshot::error::RecvError>,
-                         out: &mut pb::StreamObjectPosesResponse| match rx {
+                     out: &mut pb::StreamObjectPosesResponse| match rx {
             Ok(Ok(_)) => out.applied += 1,
             Ok(Err(s)) => {
                 out.rejected += 1;
@@ -266,7 +272,10 @@ impl SimulationService {
     /// Checks a stream request against the scene and the limits.
     fn frame_spec(&self, r: &pb::StreamHeightFieldRequest, scene: &Scene) -> Result<FrameSpec, Status> {
         if !(r.rate.is_finite() && r.rate > 0.0) {
-            return Err(invalid("rate", format!("must be a positive number of frames per simulated second, got {}", r.rate)));
+            return Err(invalid(
+                "rate",
+                format!("must be a positive number of frames per simulated second, got {}", r.rate),
+            ));
         }
         let cell = if r.cell == 0.0 { scene.output_cell() } else { r.cell };
         if !(cell.is_finite() && cell > 0.0) {

@@ -99,7 +99,9 @@ pub enum ConfigError {
     #[error("config: {0}")]
     Parse(String),
     /// Listening beyond loopback without a token would let anyone drive the daemon.
-    #[error("config `listen` = {0} is not a loopback address: set `token` (or --token) so that clients must authenticate")]
+    #[error(
+        "config `listen` = {0} is not a loopback address: set `token` (or --token) so that clients must authenticate"
+    )]
     OpenWithoutToken(SocketAddr),
     /// An empty token authenticates nobody.
     #[error("config `token` must not be empty")]

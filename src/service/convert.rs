@@ -48,7 +48,10 @@ fn shape_keys(shape: &Option<pb::Shape>, field: &str, into: &mut Table) -> Resul
     let (key, value) = match kind {
         Kind::Rect(r) => (
             "rect",
-            table([("min", opt_pair(&r.min, &format!("{field}.rect.min"))?), ("max", opt_pair(&r.max, &format!("{field}.rect.max"))?)]),
+            table([
+                ("min", opt_pair(&r.min, &format!("{field}.rect.min"))?),
+                ("max", opt_pair(&r.max, &format!("{field}.rect.max"))?),
+            ]),
         ),
         Kind::Box(b) => (
             "box",
@@ -60,7 +63,10 @@ fn shape_keys(shape: &Option<pb::Shape>, field: &str, into: &mut Table) -> Resul
         ),
         Kind::Circle(c) => (
             "circle",
-            table([("center", opt_pair(&c.center, &format!("{field}.circle.center"))?), ("radius", Value::Float(c.radius))]),
+            table([
+                ("center", opt_pair(&c.center, &format!("{field}.circle.center"))?),
+                ("radius", Value::Float(c.radius)),
+            ]),
         ),
         Kind::Polygon(p) => {
             into.insert("polygon".into(), Value::Array(p.vertices.iter().map(pair).collect()));
@@ -213,7 +219,11 @@ fn shape_of(
 
 /// A body for the wire.
 pub fn body_message(b: &WaterBody) -> pb::WaterBody {
-    pb::WaterBody { shape: shape_of(&b.rect, &b.rotated, &b.circle, &b.polygon), depth: b.depth, velocity: vec2(b.velocity) }
+    pb::WaterBody {
+        shape: shape_of(&b.rect, &b.rotated, &b.circle, &b.polygon),
+        depth: b.depth,
+        velocity: vec2(b.velocity),
+    }
 }
 
 /// An object for the wire.

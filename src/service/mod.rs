@@ -65,7 +65,8 @@ impl tonic::service::Interceptor for Auth {
     }
 }
 
-/// Serves `registry` on `listener` until `shutdown` resolves; then stops every scene.
+/// Serves `registry` on `listener` until `shutdown` resolves, then stops every scene and
+/// finishes the requests in flight.
 pub async fn serve(
     listener: TcpListener,
     registry: Arc<Registry>,
@@ -87,13 +88,18 @@ pub async fn serve(
         .accept_compressed(tonic::codec::CompressionEncoding::Zstd)
         .accept_compressed(tonic::codec::CompressionEncoding::Gzip);
     let simulation = tonic::service::interceptor::InterceptedService::new(simulation, auth);
-    let result = tonic::transport::Server::builder()
+    // Scenes stop first: that ends their streams, so the server's graceful shutdown (which
+    // waits for open requests) does not wait for streams that would never end.
+    let stop_scenes = async {
+        shutdown.await;
+        registry.shutdown().await;
+    };
+    tonic::transport::Server::builder()
         .add_service(health_service)
         .add_service(v1)
         .add_service(v1alpha)
         .add_service(simulation)
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
-        .await;
-    registry.shutdown().await;
-    Ok(result?)
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), stop_scenes)
+        .await?;
+    Ok(())
 }

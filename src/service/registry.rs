@@ -108,15 +108,17 @@ impl Registry {
             "" | "auto" => Ok((self.auto.clone(), self.config.backend == BackendSetting::Auto)),
             "cpu" => Ok((Device::Cpu, false)),
             "gpu" => {
-                let ctx = self.gpu.get_or_init(|| {
-                    GpuContext::new(crate::solver::gpu::AdapterChoice::Any).map_err(|e| e.to_string())
-                });
+                let ctx = self
+                    .gpu
+                    .get_or_init(|| GpuContext::new(crate::solver::gpu::AdapterChoice::Any).map_err(|e| e.to_string()));
                 match ctx {
                     Ok(ctx) => Ok((Device::Gpu(ctx.clone()), false)),
                     Err(e) => Err(Status::failed_precondition(format!("backend \"gpu\": {e}"))),
                 }
             }
-            other => Err(Status::invalid_argument(format!("backend: expected \"auto\", \"cpu\" or \"gpu\", got {other:?}"))),
+            other => {
+                Err(Status::invalid_argument(format!("backend: expected \"auto\", \"cpu\" or \"gpu\", got {other:?}")))
+            }
         }
     }
 
@@ -154,7 +156,10 @@ impl Registry {
             .name(id.clone())
             .spawn(move || worker.run())
             .map_err(|e| Status::internal(format!("starting the scene thread failed: {e}")))?;
-        self.scenes.lock().expect("registry lock").insert(id.clone(), Handle { tx, scene: base, summary, thread: Some(thread) });
+        self.scenes
+            .lock()
+            .expect("registry lock")
+            .insert(id.clone(), Handle { tx, scene: base, summary, thread: Some(thread) });
         tracing::info!(scene = %id, particles, backend, "scene created");
         Ok((id, particles, backend))
     }
@@ -181,7 +186,12 @@ impl Registry {
 
     /// Summaries of every scene, by id.
     pub fn list(&self) -> Vec<Summary> {
-        self.scenes.lock().expect("registry lock").values().map(|h| h.summary.lock().expect("summary lock").clone()).collect()
+        self.scenes
+            .lock()
+            .expect("registry lock")
+            .values()
+            .map(|h| h.summary.lock().expect("summary lock").clone())
+            .collect()
     }
 
     /// Stops every scene (at shutdown).

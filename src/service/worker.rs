@@ -171,6 +171,10 @@ pub struct Worker {
     factor: f64,
     /// Wall clock and simulated time when real time last (re)started.
     anchor: (Instant, f64),
+    /// Where `Step { seconds }` requests have taken the scene, exactly: steps are f32 and
+    /// land within 0.5 ns of a target, so targets are summed here rather than from the
+    /// reached time, and a run of 1/60 s Steps stays on the 1/60 s grid frames are due on.
+    requested: f64,
     subs: Vec<Subscription>,
     frames_sent: u64,
     frames_dropped: u64,
@@ -204,6 +208,7 @@ impl Worker {
             mode,
             factor: 1.0,
             anchor: (Instant::now(), time),
+            requested: time,
             subs: Vec::new(),
             frames_sent: 0,
             frames_dropped: 0,
@@ -427,7 +432,8 @@ impl Worker {
         let result = match amount {
             Amount::Steps(n) => (0..n).try_for_each(|_| self.step_once(f64::INFINITY)),
             Amount::Seconds(s) => {
-                let until = self.world.solver().time() + s;
+                let until = self.requested.max(self.world.solver().time()) + s;
+                self.requested = until;
                 let mut r = Ok(());
                 while r.is_ok() && self.world.solver().time() < until - 5e-10 {
                     r = self.step_once(until - self.world.solver().time());
@@ -436,6 +442,9 @@ impl Worker {
             }
         };
         result.map_err(step_status)?;
+        if let Amount::Steps(_) = amount {
+            self.requested = self.world.solver().time();
+        }
         let total = self.world.stats().steps;
         Ok(pb::StepResponse { time: self.world.solver().time(), steps: total - before, total_steps: total })
     }

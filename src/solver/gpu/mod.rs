@@ -641,7 +641,8 @@ impl Solver for GpuSolver {
 
     fn snapshot(&self) -> Result<Seeding, StepError> {
         let particles = self.read_state(true).map_err(|e| StepError::Device(e.to_string()))?;
-        let objects = self.objects.as_ref().map_or(Vec::new(), |o| o.objects.iter().map(Object::current_seed).collect());
+        let objects =
+            self.objects.as_ref().map_or(Vec::new(), |o| o.objects.iter().map(Object::current_seed).collect());
         let live: f64 = particles.vol.iter().map(|&v| v as f64).sum();
         Ok(Seeding { particles, objects, time: self.time, outflow_volume: self.initial_volume - live })
     }

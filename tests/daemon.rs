@@ -1,0 +1,512 @@
+//! The daemon end to end: a real server on 127.0.0.1:0 in-process, a real tonic client.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use swp::field::codec;
+use swp::field::RasterSpec;
+use swp::scene::{RasterMode, Scene};
+use swp::service::proto::simulation_client::SimulationClient;
+use swp::service::proto::{self as pb, shape::Kind};
+use swp::service::{BackendSetting, Config, Limits, Registry};
+use swp::solver::{CpuSolver, Solver};
+use tokio::sync::oneshot;
+use tonic::transport::Channel;
+use tonic::{Code, Request};
+
+struct Daemon {
+    client: SimulationClient<Channel>,
+    channel: Channel,
+    stop: Option<oneshot::Sender<()>>,
+    task: tokio::task::JoinHandle<()>,
+}
+
+impl Daemon {
+    async fn start(config: Config) -> Daemon {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let registry = Arc::new(Registry::new(config).unwrap());
+        let (stop, stopped) = oneshot::channel::<()>();
+        let task = tokio::spawn(async move {
+            swp::service::serve(listener, registry, async {
+                let _ = stopped.await;
+            })
+            .await
+            .unwrap();
+        });
+        let channel = Channel::from_shared(format!("http://{addr}")).unwrap().connect().await.unwrap();
+        Daemon { client: SimulationClient::new(channel.clone()), channel, stop: Some(stop), task }
+    }
+
+    async fn cpu() -> Daemon {
+        Daemon::start(cpu_config()).await
+    }
+
+    async fn stop(mut self) {
+        let _ = self.stop.take().unwrap().send(());
+        tokio::time::timeout(Duration::from_secs(30), self.task).await.expect("graceful shutdown").unwrap();
+    }
+}
+
+fn cpu_config() -> Config {
+    Config { backend: BackendSetting::Cpu, demo: String::new(), ..Config::default() }
+}
+
+const POND: &str = r#"
+[domain]
+min = [0.0, 0.0]
+max = [2.0, 1.0]
+[solver]
+spacing = 0.04
+[[water]]
+rect = { min = [0.0, 0.0], max = [2.0, 1.0] }
+depth = 0.2
+"#;
+
+const DAM: &str = r#"
+[domain]
+min = [0.0, 0.0]
+max = [2.0, 0.4]
+boundary_y = "periodic"
+[solver]
+spacing = 0.04
+[[water]]
+rect = { min = [0.0, 0.0], max = [1.0, 0.4] }
+depth = 0.3
+[[water]]
+rect = { min = [1.0, 0.0], max = [2.0, 0.4] }
+depth = 0.1
+"#;
+
+fn v(x: f64, y: f64) -> Option<pb::Vec2> {
+    Some(pb::Vec2 { x, y })
+}
+
+fn rect_shape(min: [f64; 2], max: [f64; 2]) -> Option<pb::Shape> {
+    Some(pb::Shape { kind: Some(Kind::Rect(pb::Rect { min: v(min[0], min[1]), max: v(max[0], max[1]) })) })
+}
+
+async fn create(client: &mut SimulationClient<Channel>, toml: &str, start: pb::RunMode) -> String {
+    let r = pb::CreateSceneRequest {
+        source: Some(pb::create_scene_request::Source::Toml(toml.into())),
+        start: start as i32,
+        ..Default::default()
+    };
+    client.create_scene(r).await.unwrap().into_inner().scene_id
+}
+
+async fn step(client: &mut SimulationClient<Channel>, id: &str, steps: u64) -> pb::StepResponse {
+    let r = pb::StepRequest { scene_id: id.into(), amount: Some(pb::step_request::Amount::Steps(steps)) };
+    client.step(r).await.unwrap().into_inner()
+}
+
+async fn sample(client: &mut SimulationClient<Channel>, id: &str, points: &[[f64; 2]]) -> Vec<pb::PointSample> {
+    let points = points.iter().map(|p| pb::Vec2 { x: p[0], y: p[1] }).collect();
+    client.sample_heights(pb::SampleHeightsRequest { scene_id: id.into(), points }).await.unwrap().into_inner().samples
+}
+
+fn stream_request(id: &str, codec: pb::Codec, rate: f64, max_error: f64) -> pb::StreamHeightFieldRequest {
+    pb::StreamHeightFieldRequest {
+        scene_id: id.into(),
+        region: None,
+        cell: 0.05,
+        rate,
+        max_error,
+        codec: codec as i32,
+        raster: pb::RasterMode::Sum as i32,
+    }
+}
+
+fn decode(frame: &pb::HeightFrame) -> Vec<f32> {
+    match pb::Codec::try_from(frame.codec).unwrap() {
+        pb::Codec::RawF32 => frame.data.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect(),
+        _ => codec::decode(&frame.data).unwrap().data,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_whole_api_round_trips() {
+    let mut d = Daemon::cpu().await;
+    let c = &mut d.client;
+    let id = create(c, POND, pb::RunMode::LockStep).await;
+
+    let list = c.list_scenes(pb::ListScenesRequest {}).await.unwrap().into_inner();
+    assert_eq!(list.scenes.len(), 1);
+    assert_eq!(list.scenes[0].scene_id, id);
+
+    let info = c.get_scene(pb::GetSceneRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+    assert_eq!(info.water.len(), 1);
+    assert!(Scene::from_toml(&info.toml).is_ok(), "GetScene's TOML is a scene file");
+
+    // Spawn a deeper body over part of the pond: the water there stands higher.
+    let before = sample(c, &id, &[[0.5, 0.5]]).await[0].height;
+    assert!((before - 0.2).abs() < 0.01, "the pond reads its depth, got {before}");
+    let body = pb::WaterBody { shape: rect_shape([0.2, 0.2], [0.8, 0.8]), depth: 0.3, velocity: None };
+    let spawned = c
+        .spawn_water_body(pb::SpawnWaterBodyRequest { scene_id: id.clone(), body: Some(body) })
+        .await
+        .unwrap()
+        .into_inner();
+    assert!(spawned.particles > 100);
+    let raised = sample(c, &id, &[[0.5, 0.5]]).await[0].height;
+    assert!(raised > before + 0.2, "spawned water adds its depth: {before} → {raised}");
+    let removed = c
+        .remove_water_body(pb::RemoveWaterBodyRequest { scene_id: id.clone(), body_id: spawned.body_id })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(removed.particles, spawned.particles);
+
+    // An object, moved by MoveObject and by a pose stream.
+    let spec = pb::ObjectSpec {
+        shape: Some(pb::Shape { kind: Some(Kind::Circle(pb::Circle { center: v(1.5, 0.5), radius: 0.1 })) }),
+        ..Default::default()
+    };
+    let object_id = c
+        .add_object(pb::AddObjectRequest { scene_id: id.clone(), spec: Some(spec) })
+        .await
+        .unwrap()
+        .into_inner()
+        .object_id;
+    let pose =
+        |x: f64| pb::ObjectPose { position: v(x, 0.5), angle: 0.0, velocity: v(0.2, 0.0), angular_velocity: 0.0 };
+    c.move_object(pb::MoveObjectRequest { scene_id: id.clone(), object_id, pose: Some(pose(1.4)) }).await.unwrap();
+    let poses: Vec<pb::MoveObjectRequest> = (0..10)
+        .map(|k| pb::MoveObjectRequest { scene_id: id.clone(), object_id, pose: Some(pose(1.3 + 0.01 * k as f64)) })
+        .chain(std::iter::once(pb::MoveObjectRequest { scene_id: id.clone(), object_id: 999, pose: Some(pose(1.0)) }))
+        .collect();
+    let streamed = c.stream_object_poses(tokio_stream::iter(poses)).await.unwrap().into_inner();
+    assert_eq!((streamed.applied, streamed.rejected), (10, 1), "{streamed:?}");
+    assert!(streamed.first_error.contains("999"), "{}", streamed.first_error);
+    let info = c.get_scene(pb::GetSceneRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+    let now = info.objects[0].pose.as_ref().unwrap().position.as_ref().unwrap().x;
+    assert!((now - 1.39).abs() < 1e-12, "the last streamed pose holds, got {now}");
+
+    let stepped = step(c, &id, 5).await;
+    assert_eq!(stepped.steps, 5);
+    let stats = c.get_stats(pb::GetStatsRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+    assert_eq!(stats.backend, "cpu");
+    assert_eq!(stats.steps, 5);
+    // Each edit rebuilds the solver, which evaluates the forces of the state once more.
+    assert!(stats.passes.iter().any(|p| p.name == "object-force" && p.runs >= 5), "{:?}", stats.passes);
+    c.remove_object(pb::RemoveObjectRequest { scene_id: id.clone(), object_id }).await.unwrap();
+    let info = c.get_scene(pb::GetSceneRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+    assert!(info.objects.is_empty());
+
+    c.delete_scene(pb::DeleteSceneRequest { scene_id: id.clone() }).await.unwrap();
+    let gone = c.get_stats(pb::GetStatsRequest { scene_id: id }).await.unwrap_err();
+    assert_eq!(gone.code(), Code::NotFound);
+    d.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_moving_object_raises_the_water_in_front_of_it() {
+    let mut d = Daemon::cpu().await;
+    let c = &mut d.client;
+    let boat = format!(
+        "{POND}\n[[object]]\nbox = {{ center = [0.5, 0.5], size = [0.2, 0.3] }}\nvelocity = [0.8, 0.0]\ndepth = 0.4\n"
+    );
+    let id = create(c, &boat, pb::RunMode::LockStep).await;
+    c.step(pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Seconds(0.4)) })
+        .await
+        .unwrap();
+    // The boat is at x ≈ 0.82 now: its bow wave is ahead, its wake behind.
+    let s = sample(c, &id, &[[1.02, 0.5], [0.62, 0.5]]).await;
+    let (front, behind) = (s[0].height, s[1].height);
+    assert!(front > 0.2 + 0.01, "the water ahead of the boat is raised: {front}");
+    assert!(front > behind + 0.02, "ahead {front} stands above behind {behind}");
+    assert!(s[0].velocity.as_ref().unwrap().x > 0.05, "the water ahead is pushed forward");
+    d.stop().await;
+}
+
+/// A local CPU solver of the same scene, stepped to `time`, rastered as the daemon does.
+fn local_field(toml: &str, time: f64, cell: f64) -> Vec<f32> {
+    let scene = Scene::from_toml(toml).unwrap();
+    let mut s = CpuSolver::new(&scene).unwrap();
+    while s.time() < time {
+        s.step(f64::INFINITY).unwrap();
+    }
+    assert_eq!(s.time(), time, "the frame's time is a step boundary of the same deterministic run");
+    let (lo, hi) = (scene.domain.min.into(), scene.domain.max.into());
+    s.raster(&RasterSpec::covering(lo, hi, cell, RasterMode::Sum)).data
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn streamed_frames_decode_to_the_solvers_field_within_the_bound() {
+    let mut d = Daemon::cpu().await;
+    let c = &mut d.client;
+    let id = create(c, DAM, pb::RunMode::LockStep).await;
+    let bound = 1e-3;
+    let mut swpz =
+        c.stream_height_field(stream_request(&id, pb::Codec::Swpz, 1000.0, bound)).await.unwrap().into_inner();
+    let mut raw =
+        c.stream_height_field(stream_request(&id, pb::Codec::RawF32, 1000.0, 0.0)).await.unwrap().into_inner();
+    let first = swpz.message().await.unwrap().unwrap();
+    assert_eq!((first.sequence, first.time), (0, 0.0), "a stream starts with the current field");
+    raw.message().await.unwrap().unwrap();
+    step(c, &id, 25).await;
+    // Take the newest frame of each stream (a reader that was not keeping up got the newest).
+    let f = swpz.message().await.unwrap().unwrap();
+    let r = raw.message().await.unwrap().unwrap();
+    assert_eq!((f.nx, f.ny), (40, 8));
+    assert_eq!(f.time, r.time);
+    assert!(f.time > 0.0);
+    let truth = local_field(DAM, f.time, 0.05);
+    assert_eq!(decode(&r), truth, "RAW_F32 frames are the solver's field exactly");
+    let got = decode(&f);
+    let worst = got.iter().zip(&truth).map(|(a, b)| (a - b).abs() as f64).fold(0.0, f64::max);
+    assert!(worst <= bound, "decoded within the bound: worst {worst}");
+    assert!(worst > 0.0, "the codec is lossy at this bound (else the test would not test it)");
+    assert!(f.data.len() * 4 < r.data.len(), "compressed frames are at least 4× smaller");
+    d.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn lock_step_runs_repeat_bit_for_bit() {
+    async fn run(toml: &str) -> Vec<(f64, Vec<u8>)> {
+        let mut d = Daemon::cpu().await;
+        let c = &mut d.client;
+        let id = create(c, toml, pb::RunMode::LockStep).await;
+        // One frame per Step: a frame is due every 20 simulated ms and each Step advances 20 ms.
+        let mut s = c.stream_height_field(stream_request(&id, pb::Codec::Swpz, 50.0, 1e-4)).await.unwrap().into_inner();
+        let mut frames = vec![];
+        frames.push(s.message().await.unwrap().unwrap());
+        for k in 0..8 {
+            let boat = pb::ObjectPose {
+                position: v(0.3 + 0.1 * k as f64, 0.2),
+                angle: 0.1,
+                velocity: v(1.0, 0.0),
+                angular_velocity: 0.0,
+            };
+            c.move_object(pb::MoveObjectRequest { scene_id: id.clone(), object_id: 3, pose: Some(boat) })
+                .await
+                .unwrap();
+            c.step(pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Seconds(0.02)) })
+                .await
+                .unwrap();
+            frames.push(s.message().await.unwrap().unwrap());
+        }
+        let seq: Vec<u64> = frames.iter().map(|f| f.sequence).collect();
+        assert_eq!(seq, (0..9).collect::<Vec<_>>(), "no frame dropped or missed");
+        d.stop().await;
+        frames.into_iter().map(|f| (f.time, f.data.to_vec())).collect()
+    }
+    let scene = format!("{DAM}\n[[object]]\ncircle = {{ center = [0.3, 0.2], radius = 0.06 }}\n");
+    let a = run(&scene).await;
+    let b = run(&scene).await;
+    assert_eq!(a.len(), 9);
+    assert!(a == b, "same requests, same frames, bit for bit");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_slow_reader_gets_the_newest_frame_and_a_gone_one_costs_nothing() {
+    let mut d = Daemon::cpu().await;
+    let c = &mut d.client;
+    let id = create(c, DAM, pb::RunMode::LockStep).await;
+    // Raw frames of 400 × 80 cells (128 kB) fill HTTP/2's flow-control window at once, so
+    // what the reader does not take stays in the daemon's one-frame slot.
+    let mut fine = stream_request(&id, pb::Codec::RawF32, 1e6, 0.0);
+    fine.cell = 0.005;
+    let mut s = c.stream_height_field(fine).await.unwrap().into_inner();
+    s.message().await.unwrap().unwrap();
+    // 40 steps, a frame due after each; the reader takes none of them until the end.
+    step(c, &id, 40).await;
+    let mut last = 0;
+    let mut received = 0;
+    while let Ok(Ok(Some(f))) = tokio::time::timeout(Duration::from_millis(300), s.message()).await {
+        last = f.sequence;
+        received += 1;
+    }
+    assert_eq!(last, 40, "the newest frame arrives");
+    assert!(received < 40, "frames the reader could not take were dropped, not queued ({received} arrived)");
+    let stats = c.get_stats(pb::GetStatsRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+    assert!(stats.frames_dropped > 0, "drops are counted");
+    assert_eq!(stats.streams, 1);
+    drop(s);
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    step(c, &id, 1).await;
+    let stats = c.get_stats(pb::GetStatsRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+    assert_eq!(stats.streams, 0, "a reader that went away is forgotten");
+    let before = stats.passes.iter().find(|p| p.name == "raster").map_or(0, |p| p.runs);
+    step(c, &id, 10).await;
+    let stats = c.get_stats(pb::GetStatsRequest { scene_id: id }).await.unwrap().into_inner();
+    let after = stats.passes.iter().find(|p| p.name == "raster").map_or(0, |p| p.runs);
+    assert_eq!(before, after, "with nobody subscribed nothing is rastered");
+    d.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_requests_get_the_right_status_and_name_the_field() {
+    let limits = Limits {
+        max_scenes: 2,
+        max_particles_per_scene: 2000,
+        max_particles: 2500,
+        max_streams: 1,
+        max_frame_cells: 10_000,
+        ..Limits::default()
+    };
+    let mut d = Daemon::start(Config { limits, ..cpu_config() }).await;
+    let c = &mut d.client;
+    let id = create(c, POND, pb::RunMode::Paused).await;
+    let status = |r: Result<(), tonic::Status>| {
+        let e = r.expect_err("an error");
+        (e.code(), e.message().to_string())
+    };
+    let check = |(code, msg): (Code, String), want: Code, names: &str| {
+        assert_eq!(code, want, "{msg}");
+        assert!(msg.contains(names), "the message names {names:?}: {msg}");
+    };
+
+    // INVALID_ARGUMENT
+    let nan = pb::SampleHeightsRequest { scene_id: id.clone(), points: vec![pb::Vec2 { x: f64::NAN, y: 0.0 }] };
+    check(status(c.sample_heights(nan).await.map(|_| ())), Code::InvalidArgument, "points[0]");
+    let deep = |depth| pb::SpawnWaterBodyRequest {
+        scene_id: id.clone(),
+        body: Some(pb::WaterBody { shape: rect_shape([0.1, 0.1], [0.3, 0.3]), depth, velocity: None }),
+    };
+    check(status(c.spawn_water_body(deep(-1.0)).await.map(|_| ())), Code::InvalidArgument, "body.depth");
+    let outside = pb::SpawnWaterBodyRequest {
+        scene_id: id.clone(),
+        body: Some(pb::WaterBody { shape: rect_shape([3.0, 0.0], [4.0, 1.0]), depth: 0.1, velocity: None }),
+    };
+    check(status(c.spawn_water_body(outside).await.map(|_| ())), Code::InvalidArgument, "body");
+    let no_shape = pb::AddObjectRequest { scene_id: id.clone(), spec: Some(pb::ObjectSpec::default()) };
+    check(status(c.add_object(no_shape).await.map(|_| ())), Code::InvalidArgument, "spec.shape");
+    check(
+        status(c.stream_height_field(stream_request(&id, pb::Codec::Swpz, 0.0, 1e-3)).await.map(|_| ())),
+        Code::InvalidArgument,
+        "rate",
+    );
+    check(
+        status(c.stream_height_field(stream_request(&id, pb::Codec::Swpz, 30.0, 0.0)).await.map(|_| ())),
+        Code::InvalidArgument,
+        "max_error",
+    );
+    let bad_toml = pb::CreateSceneRequest {
+        source: Some(pb::create_scene_request::Source::Toml(
+            "[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n[solver]\nspacing = -1.0\n".into(),
+        )),
+        ..Default::default()
+    };
+    check(status(c.create_scene(bad_toml).await.map(|_| ())), Code::InvalidArgument, "solver.spacing");
+    let bad_pose = pb::MoveObjectRequest {
+        scene_id: id.clone(),
+        object_id: 1,
+        pose: Some(pb::ObjectPose { position: v(f64::INFINITY, 0.0), ..Default::default() }),
+    };
+    check(status(c.move_object(bad_pose).await.map(|_| ())), Code::InvalidArgument, "pose.position");
+    let zero_steps = pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Steps(0)) };
+    check(status(c.step(zero_steps).await.map(|_| ())), Code::InvalidArgument, "steps");
+
+    // NOT_FOUND
+    check(
+        status(c.get_scene(pb::GetSceneRequest { scene_id: "scene-99".into() }).await.map(|_| ())),
+        Code::NotFound,
+        "scene-99",
+    );
+    let no_object = pb::MoveObjectRequest {
+        scene_id: id.clone(),
+        object_id: 77,
+        pose: Some(pb::ObjectPose { position: v(0.5, 0.5), ..Default::default() }),
+    };
+    check(status(c.move_object(no_object).await.map(|_| ())), Code::NotFound, "77");
+    check(
+        status(c.remove_water_body(pb::RemoveWaterBodyRequest { scene_id: id.clone(), body_id: 42 }).await.map(|_| ())),
+        Code::NotFound,
+        "42",
+    );
+
+    // RESOURCE_EXHAUSTED: frame size, streams, particles per scene and per daemon, scenes.
+    let mut fine = stream_request(&id, pb::Codec::Swpz, 30.0, 1e-3);
+    fine.cell = 0.001;
+    check(status(c.stream_height_field(fine).await.map(|_| ())), Code::ResourceExhausted, "max_frame_cells");
+    let _held = c.stream_height_field(stream_request(&id, pb::Codec::Swpz, 30.0, 1e-3)).await.unwrap();
+    check(
+        status(c.stream_height_field(stream_request(&id, pb::Codec::Swpz, 30.0, 1e-3)).await.map(|_| ())),
+        Code::ResourceExhausted,
+        "max_streams",
+    );
+    let big = POND.replace("spacing = 0.04", "spacing = 0.02");
+    let big =
+        pb::CreateSceneRequest { source: Some(pb::create_scene_request::Source::Toml(big)), ..Default::default() };
+    check(status(c.create_scene(big).await.map(|_| ())), Code::ResourceExhausted, "max_particles");
+    // The pond holds 1250 particles; 1250 more fit a scene but not the daemon's 2500 − 1250.
+    let second = create(c, POND, pb::RunMode::Paused).await;
+    check(status(c.spawn_water_body(deep(0.1)).await.map(|_| ())), Code::ResourceExhausted, "limits.max_particles");
+    let info = c.get_scene(pb::GetSceneRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+    assert_eq!(info.water.len(), 1, "a refused spawn leaves no body behind");
+    c.delete_scene(pb::DeleteSceneRequest { scene_id: second }).await.unwrap();
+    let tiny = "[domain]\nmin = [0.0, 0.0]\nmax = [0.5, 0.5]\n";
+    create(c, tiny, pb::RunMode::Paused).await;
+    let third = pb::CreateSceneRequest {
+        source: Some(pb::create_scene_request::Source::Toml(tiny.into())),
+        ..Default::default()
+    };
+    check(status(c.create_scene(third).await.map(|_| ())), Code::ResourceExhausted, "max_scenes");
+
+    // FAILED_PRECONDITION: Step while running in real time.
+    c.control(pb::ControlRequest { scene_id: id.clone(), mode: pb::RunMode::RealTime as i32, real_time_factor: None })
+        .await
+        .unwrap();
+    let one = pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Steps(1)) };
+    check(status(c.step(one).await.map(|_| ())), Code::FailedPrecondition, "real time");
+    let fast = pb::ControlRequest { scene_id: id.clone(), mode: 0, real_time_factor: Some(f64::NAN) };
+    check(status(c.control(fast).await.map(|_| ())), Code::InvalidArgument, "real_time_factor");
+    d.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_token_is_required_when_configured_and_health_and_reflection_answer() {
+    let mut d = Daemon::start(Config { token: Some("s3cret".into()), ..cpu_config() }).await;
+    let denied = d.client.list_scenes(pb::ListScenesRequest {}).await.unwrap_err();
+    assert_eq!(denied.code(), Code::Unauthenticated);
+    let mut wrong = Request::new(pb::ListScenesRequest {});
+    wrong.metadata_mut().insert("authorization", "Bearer nope".parse().unwrap());
+    assert_eq!(d.client.list_scenes(wrong).await.unwrap_err().code(), Code::Unauthenticated);
+    let mut right = Request::new(pb::ListScenesRequest {});
+    right.metadata_mut().insert("authorization", "Bearer s3cret".parse().unwrap());
+    assert!(d.client.list_scenes(right).await.is_ok());
+
+    let mut health = tonic_health::pb::health_client::HealthClient::new(d.channel.clone());
+    let h = health
+        .check(tonic_health::pb::HealthCheckRequest { service: "swp.v1.Simulation".into() })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(h.status, tonic_health::pb::health_check_response::ServingStatus::Serving as i32);
+
+    use tonic_reflection::pb::v1alpha as ra;
+    let mut reflection = ra::server_reflection_client::ServerReflectionClient::new(d.channel.clone());
+    let ask = ra::ServerReflectionRequest {
+        host: String::new(),
+        message_request: Some(ra::server_reflection_request::MessageRequest::ListServices(String::new())),
+    };
+    let mut answers = reflection.server_reflection_info(tokio_stream::iter([ask])).await.unwrap().into_inner();
+    let answer = answers.message().await.unwrap().unwrap();
+    let Some(ra::server_reflection_response::MessageResponse::ListServicesResponse(list)) = answer.message_response
+    else {
+        panic!("expected a service list, got {answer:?}");
+    };
+    let names: Vec<_> = list.service.iter().map(|s| s.name.as_str()).collect();
+    assert!(names.contains(&"swp.v1.Simulation"), "{names:?}");
+    d.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_real_time_scene_advances_with_the_clock() {
+    let mut d = Daemon::cpu().await;
+    let c = &mut d.client;
+    let id = create(c, POND, pb::RunMode::RealTime).await;
+    tokio::time::sleep(Duration::from_millis(400)).await;
+    let paused = c
+        .control(pb::ControlRequest { scene_id: id.clone(), mode: pb::RunMode::Paused as i32, real_time_factor: None })
+        .await
+        .unwrap()
+        .into_inner();
+    // Not a timing test: only that time moved and then stood still.
+    assert!(paused.time > 0.05, "simulated {} s in 0.4 s of wall time", paused.time);
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let stats = c.get_stats(pb::GetStatsRequest { scene_id: id }).await.unwrap().into_inner();
+    assert_eq!(stats.time, paused.time, "a paused scene stands still");
+    d.stop().await;
+}
