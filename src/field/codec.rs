@@ -8,15 +8,19 @@
 //!    in f64; a value that fails, is not finite, or whose `q` does not fit an `i32` is
 //!    *escaped*: stored as its raw f32 bits (and decodes bit-exactly). The bound therefore
 //!    holds for every value, not just in exact arithmetic.
-//! 2. **Predict** each `q` from its decoded neighbours with the 2D Lorenzo predictor
-//!    `q[j][i-1] + q[j-1][i] − q[j-1][i-1]` (zero outside the frame; an escaped cell counts as
-//!    `q = 0`). On a smooth field the residuals are mostly 0 and ±1.
+//! 2. **Predict** each `q` from its neighbours with the 2D Lorenzo predictor
+//!    `q[j][i-1] + q[j-1][i] − q[j-1][i-1]` (zero outside the frame) and keep the residual
+//!    `q − prediction`. An escaped cell takes its prediction as its `q` (residual 0), so the
+//!    decoder recovers every `q` as the 2D prefix sum of the residuals — two `cumsum`s in
+//!    numpy. Arithmetic is wrapping i64 on both sides, so the inverse is exact. On a smooth
+//!    field the residuals are mostly 0 and ±1.
 //! 3. **Entropy-code**: residuals are zig-zagged into one byte each (`0..=0xFD`); larger
 //!    residuals are `0xFE` then an i64, escaped cells `0xFF` then the f32 bits; the byte stream
 //!    is compressed with zstd.
 //!
 //! Each frame decodes on its own: no state is kept between frames, so late joiners and dropped
-//! frames need no resync.
+//! frames need no resync. `clients/python/swp_client/codec.py` is the reference decoder for
+//! other languages.
 //!
 //! # Layout (little-endian)
 //!
@@ -78,21 +82,26 @@ pub fn encode(data: &[f32], nx: usize, ny: usize, max_error: f64) -> Result<Vec<
     }
     let step = 2.0 * max_error;
     // Stage 1 for every cell in parallel: `None` marks an escaped cell.
-    let q: Vec<Option<i32>> = data.par_iter().map(|&v| quantise(v, step, max_error)).collect();
+    let quantised: Vec<Option<i32>> = data.par_iter().map(|&v| quantise(v, step, max_error)).collect();
+    let mut q: Vec<i64> = quantised.iter().map(|q| q.unwrap_or(0) as i64).collect();
+    // Escaped cells take their prediction, in row-major order (each may depend on earlier ones).
+    for (k, _) in quantised.iter().enumerate().filter(|(_, q)| q.is_none()) {
+        let (j, i) = (k / nx, k % nx);
+        q[k] = predict(&q, nx, j, i);
+    }
     // Stage 2 per row in parallel: a row's residuals need only its own and the previous row's q.
     let rows: Vec<Vec<u8>> = (0..ny)
         .into_par_iter()
         .map(|j| {
             let mut out = Vec::with_capacity(nx + 16);
-            let row = &q[j * nx..(j + 1) * nx];
-            let above = (j > 0).then(|| &q[(j - 1) * nx..j * nx]);
             for i in 0..nx {
-                match row[i] {
+                let k = j * nx + i;
+                match quantised[k] {
                     None => {
                         out.push(ESCAPE);
-                        out.extend_from_slice(&data[j * nx + i].to_bits().to_le_bytes());
+                        out.extend_from_slice(&data[k].to_bits().to_le_bytes());
                     }
-                    Some(v) => push_residual(&mut out, v as i64 - predict(row, above, i)),
+                    Some(_) => push_residual(&mut out, q[k].wrapping_sub(predict(&q, nx, j, i))),
                 }
             }
             out
@@ -140,28 +149,24 @@ pub fn decode(frame: &[u8]) -> Result<Decoded, CodecError> {
     }
     let stream = zstd::bulk::decompress(&frame[HEADER..], cells * 9).map_err(|e| CodecError::Zstd(e.to_string()))?;
     let step = 2.0 * max_error;
-    let mut q = vec![0i32; cells];
+    let mut q = vec![0i64; cells];
     let mut data = vec![0f32; cells];
     let mut bytes = stream.iter().copied();
-    for j in 0..ny {
-        let (done, rest) = q.split_at_mut(j * nx);
-        let above = (j > 0).then(|| &done[(j - 1) * nx..]);
-        let row = &mut rest[..nx];
-        for i in 0..nx {
-            let code = bytes.next().ok_or(CodecError::Corrupt("stream cut short"))?;
-            let residual = match code {
-                ESCAPE => {
-                    data[j * nx + i] = f32::from_bits(u32::from_le_bytes(take(&mut bytes)?));
-                    row[i] = 0;
-                    continue;
-                }
-                LONG => i64::from_le_bytes(take(&mut bytes)?),
-                z => unzigzag(z),
-            };
-            let value = i32::try_from(predict_mut(row, above, i) + residual)
-                .map_err(|_| CodecError::Corrupt("quantised value out of range"))?;
-            row[i] = value;
-            data[j * nx + i] = dequantise(value, step);
+    for k in 0..cells {
+        let (j, i) = (k / nx, k % nx);
+        let prediction = predict(&q, nx, j, i);
+        let code = bytes.next().ok_or(CodecError::Corrupt("stream cut short"))?;
+        match code {
+            ESCAPE => {
+                data[k] = f32::from_bits(u32::from_le_bytes(take(&mut bytes)?));
+                q[k] = prediction;
+            }
+            LONG => q[k] = prediction.wrapping_add(i64::from_le_bytes(take(&mut bytes)?)),
+            z => q[k] = prediction.wrapping_add(unzigzag(z)),
+        }
+        if code != ESCAPE {
+            let value = i32::try_from(q[k]).map_err(|_| CodecError::Corrupt("quantised value out of range"))?;
+            data[k] = dequantise(value, step);
         }
     }
     if bytes.next().is_some() {
@@ -195,30 +200,22 @@ fn dequantise(q: i32, step: f64) -> f32 {
     (q as f64 * step) as f32
 }
 
-/// 2D Lorenzo prediction of cell `i` of a row from escaped-as-zero neighbours.
+/// 2D Lorenzo prediction of cell `(i, j)` from the cells before it in row-major order.
 #[inline]
-fn predict(row: &[Option<i32>], above: Option<&[Option<i32>]>, i: usize) -> i64 {
-    let at = |r: &[Option<i32>], k: usize| r[k].unwrap_or(0) as i64;
-    let left = if i > 0 { at(row, i - 1) } else { 0 };
-    match above {
-        Some(a) => left + at(a, i) - if i > 0 { at(a, i - 1) } else { 0 },
-        None => left,
+fn predict(q: &[i64], nx: usize, j: usize, i: usize) -> i64 {
+    let k = j * nx + i;
+    let left = if i > 0 { q[k - 1] } else { 0 };
+    if j == 0 {
+        return left;
     }
-}
-
-#[inline]
-fn predict_mut(row: &[i32], above: Option<&[i32]>, i: usize) -> i64 {
-    let left = if i > 0 { row[i - 1] as i64 } else { 0 };
-    match above {
-        Some(a) => left + a[i] as i64 - if i > 0 { a[i - 1] as i64 } else { 0 },
-        None => left,
-    }
+    let diagonal = if i > 0 { q[k - nx - 1] } else { 0 };
+    left.wrapping_add(q[k - nx]).wrapping_sub(diagonal)
 }
 
 #[inline]
 fn push_residual(out: &mut Vec<u8>, r: i64) {
-    let z = (r << 1) ^ (r >> 63);
-    if (0..LONG as i64).contains(&z) {
+    let z = (r as u64).wrapping_shl(1) ^ ((r >> 63) as u64);
+    if z < LONG as u64 {
         out.push(z as u8);
     } else {
         out.push(LONG);
