@@ -86,3 +86,79 @@ pub fn time_steps(solver: &mut dyn Solver, warmup: u64, steps: u64) -> Result<St
         passes,
     })
 }
+
+/// One row of `swp bench codec` (`--json` prints a list of these).
+#[derive(Debug, Clone, Serialize)]
+pub struct CodecBench {
+    /// Frame width and height, cells.
+    pub size: usize,
+    /// Requested bound, m.
+    pub max_error: f64,
+    /// Raw float32 bytes.
+    pub raw_bytes: usize,
+    /// SWPZ bytes.
+    pub encoded_bytes: usize,
+    /// `raw_bytes / encoded_bytes`.
+    pub ratio: f64,
+    /// Median encode time, ms.
+    pub encode_ms: f64,
+    /// Median decode time, ms.
+    pub decode_ms: f64,
+    /// Largest decoding error measured, m.
+    pub measured_max_error: f64,
+}
+
+/// The height fields `swp bench codec` compresses: the `pond-boat` preset simulated for
+/// `seconds` on the CPU, rastered over its whole 4 m domain at each of `sizes`² cells.
+pub fn codec_fields(seconds: f64, sizes: &[usize]) -> Result<Vec<crate::field::HeightField>, StepError> {
+    let scene = crate::scene::preset("pond-boat").expect("built in").scene().expect("presets are valid");
+    let mut solver = crate::solver::CpuSolver::new(&scene).expect("presets seed");
+    solver.advance_to(seconds, &mut |_| {})?;
+    let (lo, hi) = scene.output_region();
+    Ok(sizes
+        .iter()
+        .map(|&n| {
+            let cell = (hi[0] - lo[0]) / n as f64;
+            let spec = crate::field::RasterSpec {
+                origin: lo.into(),
+                cell,
+                nx: n,
+                ny: n,
+                mode: crate::scene::RasterMode::Normalized,
+            };
+            solver.raster(&spec)
+        })
+        .collect())
+}
+
+/// Encodes and decodes `field` `reps` times at `max_error`; medians of the times.
+pub fn time_codec(field: &crate::field::HeightField, max_error: f64, reps: usize) -> CodecBench {
+    use crate::field::codec;
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (mut enc, mut dec) = (Vec::new(), Vec::new());
+    let mut frame = Vec::new();
+    let mut decoded = Vec::new();
+    for _ in 0..reps.max(1) {
+        let t = Instant::now();
+        frame = codec::encode(&field.data, field.nx, field.ny, max_error).expect("a valid field");
+        enc.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        decoded = codec::decode(&frame).expect("our own frame").data;
+        dec.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let worst = field.data.iter().zip(&decoded).map(|(a, b)| (*a as f64 - *b as f64).abs()).fold(0.0, f64::max);
+    let raw = field.data.len() * 4;
+    CodecBench {
+        size: field.nx,
+        max_error,
+        raw_bytes: raw,
+        encoded_bytes: frame.len(),
+        ratio: raw as f64 / frame.len() as f64,
+        encode_ms: median(enc),
+        decode_ms: median(dec),
+        measured_max_error: worst,
+    }
+}

@@ -28,10 +28,13 @@ fn the_python_decoder_matches_the_rust_one_bit_for_bit() {
     }
     let dir = tempfile::tempdir().unwrap();
     let (nx, ny) = (37, 23);
-    let smooth: Vec<f32> = (0..nx * ny).map(|k| 0.3 + 0.05 * ((k % nx) as f32 * 0.2).sin() * ((k / nx) as f32 * 0.1).cos()).collect();
+    let smooth: Vec<f32> =
+        (0..nx * ny).map(|k| 0.3 + 0.05 * ((k % nx) as f32 * 0.2).sin() * ((k / nx) as f32 * 0.1).cos()).collect();
     let mut nasty = smooth.clone();
     // Escapes (NaN, ∞, values beyond i32 quanta), long residuals and escape runs.
-    for (k, v) in [(0, f32::NAN), (5, 1e30), (40, -2.0e5), (41, 2.0e5), (100, f32::INFINITY), (101, f32::NAN), (102, 7.0)] {
+    for (k, v) in
+        [(0, f32::NAN), (5, 1e30), (40, -2.0e5), (41, 2.0e5), (100, f32::INFINITY), (101, f32::NAN), (102, 7.0)]
+    {
         nasty[k] = v;
     }
     for (name, data, bound) in [("smooth", &smooth, 1e-3), ("fine", &smooth, 1e-6), ("nasty", &nasty, 1e-4)] {
@@ -63,7 +66,8 @@ fn the_python_game_server_drives_a_boat_on_a_real_daemon() {
         let _ = stopped.await;
     }));
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/clients/python/game_server.py");
-    let run = Command::new("python3").arg(script).args(["--address", &addr.to_string(), "--seconds", "3"]).output().unwrap();
+    let run =
+        Command::new("python3").arg(script).args(["--address", &addr.to_string(), "--seconds", "3"]).output().unwrap();
     let out = String::from_utf8_lossy(&run.stdout);
     assert!(run.status.success(), "game_server.py failed:\n{out}\n{}", String::from_utf8_lossy(&run.stderr));
     assert!(out.contains("wave ahead of the bow"), "it printed wave heights:\n{out}");

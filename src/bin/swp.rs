@@ -100,6 +100,25 @@ enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Ratio and speed of the SWPZ height-field codec on frames of a simulated pond.
+    Codec {
+        /// Frame sizes (square), cells.
+        #[arg(long, value_delimiter = ',', default_values_t = [256, 1024])]
+        sizes: Vec<usize>,
+        /// Bounds, m.
+        #[arg(long, value_delimiter = ',', default_values_t = [1e-3, 1e-4])]
+        bounds: Vec<f64>,
+        /// Timed repetitions (the median is reported).
+        #[arg(long, default_value_t = 21)]
+        reps: usize,
+        /// Also write each field as DIR/field-N.f32 (little-endian, row-major) for
+        /// scripts/bench_zfp.py.
+        #[arg(long)]
+        dump: Option<PathBuf>,
+        /// Print a JSON list instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// An error with the exit status it should give.
@@ -172,6 +191,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
             check_out_dir(&out)?;
             simulate(&scene, until, &out, backend.into())
         }
+        Command::Bench { what: BenchCommand::Codec { sizes, bounds, reps, dump, json } } => {
+            bench_codec(&sizes, &bounds, reps, dump, json)
+        }
         Command::Bench {
             what:
                 BenchCommand::Step {
@@ -223,6 +245,46 @@ fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
     }
+}
+
+fn bench_codec(sizes: &[usize], bounds: &[f64], reps: usize, dump: Option<PathBuf>, json: bool) -> Result<(), Failure> {
+    if sizes.iter().any(|&n| n == 0 || n > 8192) {
+        return Err(BadInput("--sizes must be between 1 and 8192".into()).into());
+    }
+    if bounds.iter().any(|&e| !(e.is_finite() && e > 0.0)) {
+        return Err(BadInput("--bounds must be positive".into()).into());
+    }
+    let fields = swp::bench::codec_fields(2.0, sizes)?;
+    if let Some(dir) = dump {
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        for f in &fields {
+            let bytes: Vec<u8> = f.data.iter().flat_map(|v| v.to_le_bytes()).collect();
+            let path = dir.join(format!("field-{}.f32", f.nx));
+            std::fs::write(&path, bytes).with_context(|| format!("writing {}", path.display()))?;
+        }
+    }
+    let rows: Vec<_> =
+        fields.iter().flat_map(|f| bounds.iter().map(move |&e| swp::bench::time_codec(f, e, reps))).collect();
+    if json {
+        say!("{}", serde_json::to_string(&rows).context("encoding JSON")?);
+    } else {
+        say!("| frame | bound | raw | SWPZ | ratio | encode | decode | max error |");
+        say!("|---|---|---|---|---|---|---|---|");
+        for r in &rows {
+            say!(
+                "| {0}² | {1} mm | {2} kB | {3:.1} kB | {4:.1}× | {5:.2} ms | {6:.2} ms | {7:.3} mm |",
+                r.size,
+                r.max_error * 1e3,
+                r.raw_bytes / 1024,
+                r.encoded_bytes as f64 / 1024.0,
+                r.ratio,
+                r.encode_ms,
+                r.decode_ms,
+                r.measured_max_error * 1e3
+            );
+        }
+    }
+    Ok(())
 }
 
 fn load_scene(file: Option<PathBuf>, name: Option<String>, until: Option<f64>) -> Result<(Scene, f64), Failure> {

@@ -45,6 +45,8 @@ const LONG: u8 = 0xFE;
 const ESCAPE: u8 = 0xFF;
 /// zstd level: the fastest levels already take most of the gain on quantised residuals.
 const LEVEL: i32 = 1;
+/// Cells per parallel chunk of the encoder (whole rows).
+const CHUNK_CELLS: usize = 1 << 16;
 /// Largest frame a decoder accepts, in cells: guards against hostile headers.
 pub const MAX_CELLS: usize = 1 << 26;
 
@@ -81,33 +83,49 @@ pub fn encode(data: &[f32], nx: usize, ny: usize, max_error: f64) -> Result<Vec<
         return Err(CodecError::Shape { nx, ny, len: data.len() });
     }
     let step = 2.0 * max_error;
-    // Stage 1 for every cell in parallel: `None` marks an escaped cell.
-    let quantised: Vec<Option<i32>> = data.par_iter().map(|&v| quantise(v, step, max_error)).collect();
-    let mut q: Vec<i64> = quantised.iter().map(|q| q.unwrap_or(0) as i64).collect();
+    let cells = data.len();
+    // Stage 1 in parallel chunks of rows; escaped cells are marked, and listed in order.
+    let rows_per_chunk = (CHUNK_CELLS / nx.max(1)).max(1);
+    let chunk = rows_per_chunk * nx.max(1);
+    let mut q = vec![0i64; cells];
+    let escapes: Vec<usize> = q
+        .par_chunks_mut(chunk)
+        .zip(data.par_chunks(chunk))
+        .enumerate()
+        .flat_map_iter(|(c, (q, d))| {
+            let mut escaped = Vec::new();
+            for (k, (q, &v)) in q.iter_mut().zip(d).enumerate() {
+                match quantise(v, step, 1.0 / step, max_error) {
+                    Some(x) => *q = x as i64,
+                    None => escaped.push(c * chunk + k),
+                }
+            }
+            escaped
+        })
+        .collect();
     // Escaped cells take their prediction, in row-major order (each may depend on earlier ones).
-    for (k, _) in quantised.iter().enumerate().filter(|(_, q)| q.is_none()) {
-        let (j, i) = (k / nx, k % nx);
-        q[k] = predict(&q, nx, j, i);
+    for &k in &escapes {
+        q[k] = predict(&q, nx, k / nx, k % nx);
     }
-    // Stage 2 per row in parallel: a row's residuals need only its own and the previous row's q.
-    let rows: Vec<Vec<u8>> = (0..ny)
+    // Stage 2 in the same chunks: a row's residuals need only its own and the previous row's q.
+    let pieces: Vec<Vec<u8>> = (0..cells.div_ceil(chunk.max(1)))
         .into_par_iter()
-        .map(|j| {
-            let mut out = Vec::with_capacity(nx + 16);
-            for i in 0..nx {
-                let k = j * nx + i;
-                match quantised[k] {
-                    None => {
-                        out.push(ESCAPE);
-                        out.extend_from_slice(&data[k].to_bits().to_le_bytes());
-                    }
-                    Some(_) => push_residual(&mut out, q[k].wrapping_sub(predict(&q, nx, j, i))),
+        .map(|c| {
+            let range = c * chunk..((c + 1) * chunk).min(cells);
+            let mut out = Vec::with_capacity(range.len() + 64);
+            let mut esc = escapes[escapes.partition_point(|&k| k < range.start)..].iter().peekable();
+            for k in range {
+                if esc.next_if_eq(&&k).is_some() {
+                    out.push(ESCAPE);
+                    out.extend_from_slice(&data[k].to_bits().to_le_bytes());
+                } else {
+                    push_residual(&mut out, q[k].wrapping_sub(predict(&q, nx, k / nx, k % nx)));
                 }
             }
             out
         })
         .collect();
-    let stream: Vec<u8> = rows.concat();
+    let stream: Vec<u8> = pieces.concat();
     let packed = zstd::bulk::compress(&stream, LEVEL).map_err(|e| CodecError::Zstd(e.to_string()))?;
     let mut frame = Vec::with_capacity(HEADER + packed.len());
     frame.extend_from_slice(MAGIC);
@@ -184,14 +202,17 @@ fn take<const N: usize>(bytes: &mut impl Iterator<Item = u8>) -> Result<[u8; N],
     Ok(b)
 }
 
-/// `q = round(v / step)` where `dequantise(q)` is within `bound` of `v`, else `None`.
+/// `q ≈ v / step` (`inv = 1 / step`) where `dequantise(q)` is within `bound` of `v`, else
+/// `None`. Any `q` that passes the check is correct, since the decoder only dequantises: so a
+/// multiply and a truncating cast (no division, no libm `round`) do, with the check catching
+/// the rare value they round the wrong way.
 #[inline]
-fn quantise(v: f32, step: f64, bound: f64) -> Option<i32> {
-    let q = (v as f64 / step).round();
-    if q.is_nan() || q.abs() > i32::MAX as f64 {
+fn quantise(v: f32, step: f64, inv: f64, bound: f64) -> Option<i32> {
+    let x = v as f64 * inv;
+    if x.is_nan() || x.abs() >= i32::MAX as f64 {
         return None; // not finite, or too large for the residual arithmetic
     }
-    let q = q as i32;
+    let q = (x + 0.5f64.copysign(x)) as i32;
     ((dequantise(q, step) as f64 - v as f64).abs() <= bound).then_some(q)
 }
 
