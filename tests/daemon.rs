@@ -1,5 +1,7 @@
 //! The daemon end to end: a real server on 127.0.0.1:0 in-process, a real tonic client.
 
+mod common;
+
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -509,4 +511,57 @@ async fn a_real_time_scene_advances_with_the_clock() {
     let stats = c.get_stats(pb::GetStatsRequest { scene_id: id }).await.unwrap().into_inner();
     assert_eq!(stats.time, paused.time, "a paused scene stands still");
     d.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_gpu_scene_serves_the_same_api() {
+    if common::gpu_context().is_none() {
+        return;
+    }
+    let mut d = Daemon::cpu().await;
+    let c = &mut d.client;
+    let r = pb::CreateSceneRequest {
+        source: Some(pb::create_scene_request::Source::Toml(DAM.into())),
+        backend: "gpu".into(),
+        start: pb::RunMode::LockStep as i32,
+        ..Default::default()
+    };
+    let created = c.create_scene(r).await.unwrap().into_inner();
+    assert_eq!(created.backend, "gpu");
+    let id = created.scene_id;
+    let mut s = c.stream_height_field(stream_request(&id, pb::Codec::RawF32, 1000.0, 0.0)).await.unwrap().into_inner();
+    s.message().await.unwrap().unwrap();
+    step(c, &id, 10).await;
+    let f = s.message().await.unwrap().unwrap();
+    // The GPU agrees with the CPU to float32 tolerance (tests/gpu.rs); here: a sane field.
+    let cpu = local_field(DAM, f.time, 0.05);
+    let worst = decode(&f).iter().zip(&cpu).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-3, "GPU frame within 1 mm of the CPU's field, worst {worst}");
+    let body = pb::WaterBody { shape: rect_shape([1.5, 0.0], [2.0, 0.4]), depth: 0.2, velocity: None };
+    c.spawn_water_body(pb::SpawnWaterBodyRequest { scene_id: id.clone(), body: Some(body) }).await.unwrap();
+    let stats = c.get_stats(pb::GetStatsRequest { scene_id: id }).await.unwrap().into_inner();
+    assert_eq!(stats.backend, "gpu", "an edit keeps the scene on its device");
+    d.stop().await;
+}
+
+#[test]
+fn swpd_starts_prints_how_to_connect_and_stops_on_sigterm() {
+    use std::io::{BufRead, BufReader};
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_swpd"))
+        .args(["--listen", "127.0.0.1:0", "--demo", "", "--backend", "cpu"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let first = lines.next().unwrap().unwrap();
+    assert!(first.contains("serving swp.v1.Simulation on 127.0.0.1:"), "{first}");
+    let kill = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    assert!(kill.success());
+    let status = child.wait().unwrap();
+    assert!(status.success(), "a graceful shutdown exits 0, got {status}");
+    let refused =
+        std::process::Command::new(env!("CARGO_BIN_EXE_swpd")).args(["--listen", "0.0.0.0:0"]).output().unwrap();
+    assert_eq!(refused.status.code(), Some(2), "an open address without a token is refused");
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("token"));
 }

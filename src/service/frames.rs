@@ -163,6 +163,13 @@ impl Subscription {
     }
 }
 
+/// The first frame time on the grid `k / rate` after `time`. Every stream of a rate shares the
+/// grid, so streams opened at different times still share each frame's raster and encoding,
+/// and lock-step runs publish at the same simulated times.
+pub fn next_due(time: f64, rate: f64) -> f64 {
+    ((time * rate + 1e-6).floor() + 1.0) / rate
+}
+
 /// One encoded field, shared by every stream with the same key.
 #[derive(Debug, Clone)]
 struct Encoded {
@@ -223,12 +230,7 @@ pub fn publish_due(
         dropped += sub.slot.publish(frame) as u64;
         sent += 1;
         sub.sequence += 1;
-        // Due times stay on the grid k / rate; a stream that fell behind skips to the next.
-        let period = 1.0 / sub.spec.rate;
-        sub.due += period;
-        if sub.due <= time {
-            sub.due = time + period;
-        }
+        sub.due = next_due(time, sub.spec.rate);
     }
     (sent, dropped)
 }

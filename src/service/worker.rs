@@ -17,7 +17,7 @@ use glam::DVec2;
 use tokio::sync::oneshot;
 use tonic::Status;
 
-use super::frames::{publish_due, FrameSpec, Slot, Subscription};
+use super::frames::{next_due, publish_due, FrameSpec, Slot, Subscription};
 use super::proto as pb;
 use crate::field::PointSample;
 use crate::scene::{ObjectSpec, SceneError, WaterBody};
@@ -187,6 +187,8 @@ pub struct Worker {
     budget: Arc<Budget>,
     /// Particles this scene holds in the budget.
     reserved: u64,
+    /// A command that arrived while stepping in real time, handled next.
+    pending: Option<Command>,
 }
 
 impl Worker {
@@ -219,6 +221,7 @@ impl Worker {
             summary,
             budget,
             reserved,
+            pending: None,
         }
     }
 
@@ -227,33 +230,30 @@ impl Worker {
         let span = tracing::info_span!("scene", id = %self.id);
         let _enter = span.enter();
         loop {
-            let next = match self.mode {
-                Mode::RealTime => match self.rx.recv_timeout(self.until_next_step()) {
-                    Ok(c) => Some(c),
-                    Err(RecvTimeoutError::Timeout) => None,
-                    Err(RecvTimeoutError::Disconnected) => break,
-                },
-                Mode::Paused | Mode::LockStep => match self.rx.recv() {
-                    Ok(c) => Some(c),
-                    Err(_) => break,
+            let mut command = match self.pending.take() {
+                Some(c) => Some(c),
+                None => match self.next_command() {
+                    Some(Ok(c)) => Some(c),
+                    Some(Err(())) => break,
+                    None => None,
                 },
             };
-            let mut command = next;
             // Everything queued gets its turn before the next stretch of stepping.
-            while let Some(c) = command {
+            let mut stop = false;
+            while let Some(c) = command.take() {
                 if matches!(c, Command::Shutdown) {
-                    self.finish();
-                    return;
+                    stop = true;
+                    break;
                 }
                 self.handle(c);
                 command = match self.rx.try_recv() {
                     Ok(c) => Some(c),
                     Err(TryRecvError::Empty) => None,
-                    Err(TryRecvError::Disconnected) => {
-                        self.finish();
-                        return;
-                    }
+                    Err(TryRecvError::Disconnected) => Some(Command::Shutdown),
                 };
+            }
+            if stop {
+                break;
             }
             if self.mode == Mode::RealTime {
                 self.real_time();
@@ -262,6 +262,19 @@ impl Worker {
             self.update_summary();
         }
         self.finish();
+    }
+
+    /// The next command: waits until the next step is due in real time, for ever otherwise.
+    /// `Some(Err(()))` when every sender is gone.
+    fn next_command(&mut self) -> Option<Result<Command, ()>> {
+        match self.mode {
+            Mode::RealTime => match self.rx.recv_timeout(self.until_next_step()) {
+                Ok(c) => Some(Ok(c)),
+                Err(RecvTimeoutError::Timeout) => None,
+                Err(RecvTimeoutError::Disconnected) => Some(Err(())),
+            },
+            Mode::Paused | Mode::LockStep => Some(self.rx.recv().map_err(|_| ())),
+        }
     }
 
     fn finish(&mut self) {
@@ -292,6 +305,12 @@ impl Worker {
                 tracing::warn!(%e, "step failed; the scene is paused");
                 self.error = e.to_string();
                 self.mode = Mode::Paused;
+                return;
+            }
+            // A command waiting gets its turn after this step, not after the turn: a MoveObject
+            // waits at most one step.
+            if let Ok(c) = self.rx.try_recv() {
+                self.pending = Some(c);
                 return;
             }
         }
@@ -402,9 +421,15 @@ impl Worker {
             Command::Subscribe(spec, reply) => {
                 let slot = Arc::new(Slot::default());
                 let time = self.world.solver().time();
-                self.subs.push(Subscription { spec, slot: slot.clone(), sequence: 0, due: time });
-                // The first frame at once: a late joiner needs no other.
-                self.publish();
+                // The first frame at once (a late joiner needs no other), then on the rate's grid.
+                let mut sub = Subscription { spec, slot: slot.clone(), sequence: 0, due: time };
+                let mut first = [sub];
+                let solver = self.world.solver_mut();
+                let (sent, _) = publish_due(&mut first, &self.id, time, |spec| solver.raster(spec));
+                [sub] = first;
+                sub.due = next_due(time, spec.rate);
+                self.frames_sent += sent;
+                self.subs.push(sub);
                 let _ = reply.send(Ok(slot));
             }
             Command::Sample(points, reply) => {

@@ -3,6 +3,8 @@
 //! Exit status: 0 on success, 2 for bad input (scene, arguments, a refused time step),
 //! 1 for anything else (I/O, a diverged simulation).
 
+mod load;
+
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -100,6 +102,24 @@ enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// A scene's step rate in a daemon on loopback, alone and under streams and MoveObject calls.
+    Load {
+        /// Height-field streams.
+        #[arg(long, default_value_t = 32)]
+        streams: usize,
+        /// Frames per wall second per stream.
+        #[arg(long, default_value_t = 30.0)]
+        stream_rate: f64,
+        /// MoveObject calls per second.
+        #[arg(long, default_value_t = 500.0)]
+        moves: f64,
+        /// Seconds per phase (without and with load).
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+        /// Print one JSON object instead of a summary.
+        #[arg(long)]
+        json: bool,
+    },
     /// Ratio and speed of the SWPZ height-field codec on frames of a simulated pond.
     Codec {
         /// Frame sizes (square), cells.
@@ -190,6 +210,38 @@ fn run(cli: Cli) -> Result<(), Failure> {
             }
             check_out_dir(&out)?;
             simulate(&scene, until, &out, backend.into())
+        }
+        Command::Bench { what: BenchCommand::Load { streams, stream_rate, moves, seconds, json } } => {
+            if !(stream_rate > 0.0 && moves > 0.0 && seconds > 0.0) {
+                return Err(BadInput("--stream-rate, --moves and --seconds must be positive".into()).into());
+            }
+            let load = load::Load { streams, stream_rate, moves, seconds };
+            let runtime = tokio::runtime::Runtime::new().context("starting the runtime")?;
+            let r = runtime.block_on(load::run(load))?;
+            if json {
+                say!("{}", serde_json::to_string(&r).context("encoding JSON")?);
+            } else {
+                say!(
+                    "{} particles: {:.0} steps/s alone, {:.0} steps/s under {} streams at {} Hz and {:.0} MoveObject/s: {:.1} % slower",
+                    r.particles,
+                    r.idle_steps_per_s,
+                    r.loaded_steps_per_s,
+                    r.streams,
+                    r.stream_rate,
+                    r.moves_per_s,
+                    100.0 * r.load_cost
+                );
+                say!(
+                    "frames: {} received, {} dropped; latency p50 {:.2} ms, p90 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+                    r.frames_received,
+                    r.frames_dropped,
+                    r.latency_ms.p50,
+                    r.latency_ms.p90,
+                    r.latency_ms.p99,
+                    r.latency_ms.max
+                );
+            }
+            Ok(())
         }
         Command::Bench { what: BenchCommand::Codec { sizes, bounds, reps, dump, json } } => {
             bench_codec(&sizes, &bounds, reps, dump, json)
