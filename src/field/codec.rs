@@ -83,11 +83,29 @@ pub fn encode(data: &[f32], nx: usize, ny: usize, max_error: f64) -> Result<Vec<
         return Err(CodecError::Shape { nx, ny, len: data.len() });
     }
     let step = 2.0 * max_error;
-    let cells = data.len();
     // Stage 1 in parallel chunks of rows; escaped cells are marked, and listed in order.
     let rows_per_chunk = (CHUNK_CELLS / nx.max(1)).max(1);
     let chunk = rows_per_chunk * nx.max(1);
-    let mut q = vec![0i64; cells];
+    // The quantised values live in a buffer kept per thread: a fresh 8 MB one per 1024² frame
+    // costs more in page faults than the quantisation itself.
+    SCRATCH.with_borrow_mut(|q| encode_with(data, [nx, ny], max_error, step, chunk, q))
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Vec<i64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+fn encode_with(
+    data: &[f32],
+    [nx, ny]: [usize; 2],
+    max_error: f64,
+    step: f64,
+    chunk: usize,
+    q: &mut Vec<i64>,
+) -> Result<Vec<u8>, CodecError> {
+    let cells = data.len();
+    q.clear();
+    q.resize(cells, 0);
     let escapes: Vec<usize> = q
         .par_chunks_mut(chunk)
         .zip(data.par_chunks(chunk))
@@ -105,21 +123,26 @@ pub fn encode(data: &[f32], nx: usize, ny: usize, max_error: f64) -> Result<Vec<
         .collect();
     // Escaped cells take their prediction, in row-major order (each may depend on earlier ones).
     for &k in &escapes {
-        q[k] = predict(&q, nx, k / nx, k % nx);
+        q[k] = predict(q, nx, k / nx, k % nx);
     }
     // Stage 2 in the same chunks: a row's residuals need only its own and the previous row's q.
+    let rows_per_chunk = chunk / nx.max(1);
     let pieces: Vec<Vec<u8>> = (0..cells.div_ceil(chunk.max(1)))
         .into_par_iter()
         .map(|c| {
-            let range = c * chunk..((c + 1) * chunk).min(cells);
-            let mut out = Vec::with_capacity(range.len() + 64);
-            let mut esc = escapes[escapes.partition_point(|&k| k < range.start)..].iter().peekable();
-            for k in range {
-                if esc.next_if_eq(&&k).is_some() {
-                    out.push(ESCAPE);
-                    out.extend_from_slice(&data[k].to_bits().to_le_bytes());
-                } else {
-                    push_residual(&mut out, q[k].wrapping_sub(predict(&q, nx, k / nx, k % nx)));
+            let rows = c * rows_per_chunk..((c + 1) * rows_per_chunk).min(ny);
+            let mut out = Vec::with_capacity(rows.len() * nx + 64);
+            let mut esc = escapes[escapes.partition_point(|&k| k < rows.start * nx)..].iter().peekable();
+            for j in rows {
+                let row = &q[j * nx..(j + 1) * nx];
+                let above = (j > 0).then(|| &q[(j - 1) * nx..j * nx]);
+                for i in 0..nx {
+                    if esc.next_if_eq(&&(j * nx + i)).is_some() {
+                        out.push(ESCAPE);
+                        out.extend_from_slice(&data[j * nx + i].to_bits().to_le_bytes());
+                    } else {
+                        push_residual(&mut out, row[i].wrapping_sub(lorenzo(row, above, i)));
+                    }
                 }
             }
             out
@@ -170,20 +193,24 @@ pub fn decode(frame: &[u8]) -> Result<Decoded, CodecError> {
     let mut q = vec![0i64; cells];
     let mut data = vec![0f32; cells];
     let mut bytes = stream.iter().copied();
-    for k in 0..cells {
-        let (j, i) = (k / nx, k % nx);
-        let prediction = predict(&q, nx, j, i);
-        let code = bytes.next().ok_or(CodecError::Corrupt("stream cut short"))?;
-        match code {
-            ESCAPE => {
-                data[k] = f32::from_bits(u32::from_le_bytes(take(&mut bytes)?));
-                q[k] = prediction;
+    for j in 0..ny {
+        let (done, rest) = q.split_at_mut(j * nx);
+        let above = (j > 0).then(|| &done[(j - 1) * nx..]);
+        let row = &mut rest[..nx];
+        for i in 0..nx {
+            let k = j * nx + i;
+            let prediction = lorenzo(row, above, i);
+            let code = bytes.next().ok_or(CodecError::Corrupt("stream cut short"))?;
+            match code {
+                ESCAPE => {
+                    data[k] = f32::from_bits(u32::from_le_bytes(take(&mut bytes)?));
+                    row[i] = prediction;
+                    continue;
+                }
+                LONG => row[i] = prediction.wrapping_add(i64::from_le_bytes(take(&mut bytes)?)),
+                z => row[i] = prediction.wrapping_add(unzigzag(z)),
             }
-            LONG => q[k] = prediction.wrapping_add(i64::from_le_bytes(take(&mut bytes)?)),
-            z => q[k] = prediction.wrapping_add(unzigzag(z)),
-        }
-        if code != ESCAPE {
-            let value = i32::try_from(q[k]).map_err(|_| CodecError::Corrupt("quantised value out of range"))?;
+            let value = i32::try_from(row[i]).map_err(|_| CodecError::Corrupt("quantised value out of range"))?;
             data[k] = dequantise(value, step);
         }
     }
@@ -224,13 +251,18 @@ fn dequantise(q: i32, step: f64) -> f32 {
 /// 2D Lorenzo prediction of cell `(i, j)` from the cells before it in row-major order.
 #[inline]
 fn predict(q: &[i64], nx: usize, j: usize, i: usize) -> i64 {
-    let k = j * nx + i;
-    let left = if i > 0 { q[k - 1] } else { 0 };
-    if j == 0 {
-        return left;
+    let above = (j > 0).then(|| &q[(j - 1) * nx..j * nx]);
+    lorenzo(&q[j * nx..(j + 1) * nx], above, i)
+}
+
+/// The same prediction of column `i` from its row and the row above (none on row 0).
+#[inline]
+fn lorenzo(row: &[i64], above: Option<&[i64]>, i: usize) -> i64 {
+    let left = if i > 0 { row[i - 1] } else { 0 };
+    match above {
+        Some(a) => left.wrapping_add(a[i]).wrapping_sub(if i > 0 { a[i - 1] } else { 0 }),
+        None => left,
     }
-    let diagonal = if i > 0 { q[k - nx - 1] } else { 0 };
-    left.wrapping_add(q[k - nx]).wrapping_sub(diagonal)
 }
 
 #[inline]
@@ -299,6 +331,7 @@ mod tests {
     fn empty_and_single_frames() {
         round_trip(&[], 0, 0, 1e-3);
         round_trip(&[], 7, 0, 1e-3);
+        round_trip(&[], 0, 7, 1e-3);
         round_trip(&[0.25], 1, 1, 1e-3);
     }
 
