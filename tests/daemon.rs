@@ -233,6 +233,16 @@ fn local_field(toml: &str, time: f64, cell: f64) -> Vec<f32> {
     s.raster(&RasterSpec::covering(lo, hi, cell, RasterMode::Sum)).data
 }
 
+/// Frames of `s` up to the one at simulated time `end`.
+async fn newest(s: &mut tonic::Streaming<pb::HeightFrame>, end: f64) -> pb::HeightFrame {
+    loop {
+        let f = s.message().await.unwrap().unwrap();
+        if f.time == end {
+            return f;
+        }
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn streamed_frames_decode_to_the_solvers_field_within_the_bound() {
     let mut d = Daemon::cpu().await;
@@ -246,10 +256,11 @@ async fn streamed_frames_decode_to_the_solvers_field_within_the_bound() {
     let first = swpz.message().await.unwrap().unwrap();
     assert_eq!((first.sequence, first.time), (0, 0.0), "a stream starts with the current field");
     raw.message().await.unwrap().unwrap();
-    step(c, &id, 25).await;
-    // Take the newest frame of each stream (a reader that was not keeping up got the newest).
-    let f = swpz.message().await.unwrap().unwrap();
-    let r = raw.message().await.unwrap().unwrap();
+    let end = step(c, &id, 25).await.time;
+    // Frames are encoded off the scene's thread: read on to the newest, the end of the Step
+    // (a reader that does not keep up gets the newest; it is never dropped).
+    let f = newest(&mut swpz, end).await;
+    let r = newest(&mut raw, end).await;
     assert_eq!((f.nx, f.ny), (40, 8));
     assert_eq!(f.time, r.time);
     assert!(f.time > 0.0);

@@ -5,7 +5,9 @@
 //! frame: publishing replaces a frame the reader has not taken yet and counts a drop, so a
 //! slow reader always gets the newest frame and a stream holds at most two frames (one in the
 //! slot, one in flight). Streams asking for the same region, cell, raster, codec and bound
-//! share one raster and one encoding per frame time; the bytes are shared, not copied.
+//! share one raster and one encoding per frame time; the bytes are shared, not copied. The
+//! raster is taken on the scene's thread (it reads the solver); the encoding runs on an
+//! [`Encoder`] thread of the scene's own, so a large frame never delays a step.
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
@@ -197,40 +199,160 @@ fn unix_micros() -> u64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_micros() as u64)
 }
 
-/// Publishes a frame to every subscription due at `time`, rastering and encoding once per
-/// distinct spec with `raster`. Returns (frames published, frames dropped).
-pub fn publish_due(
-    subs: &mut [Subscription],
-    scene_id: &str,
+/// Frames published and dropped, shared by a scene's worker and its encoder.
+#[derive(Debug, Default)]
+pub struct Counters {
+    /// Frames that fell due (each stream's frame counts once).
+    pub due: AtomicU64,
+    /// Frames replaced unread in a slot, or not encoded because the encoder was behind.
+    pub dropped: AtomicU64,
+}
+
+/// One rastered field and the streams it goes to, with their sequence numbers.
+struct Job {
+    field: HeightField,
+    encoding: Encoding,
     time: f64,
-    mut raster: impl FnMut(&RasterSpec) -> HeightField,
-) -> (u64, u64) {
-    let mut cache: HashMap<[u64; 8], (Encoded, HeightField)> = HashMap::new();
-    let (mut sent, mut dropped) = (0, 0);
-    let now = unix_micros();
-    for sub in subs.iter_mut().filter(|s| time >= s.due - 1e-9) {
-        let (enc, field) = cache.entry(sub.spec.key()).or_insert_with(|| {
-            let field = raster(&sub.spec.raster);
-            (encode(&field, sub.spec.encoding), field)
-        });
-        let frame = pb::HeightFrame {
-            scene_id: scene_id.to_string(),
-            sequence: sub.sequence,
-            time,
-            origin: Some(pb::Vec2 { x: field.origin[0], y: field.origin[1] }),
-            cell: field.cell,
-            nx: field.nx as u32,
-            ny: field.ny as u32,
-            codec: enc.codec as i32,
-            max_error: enc.bound,
-            data: enc.data.clone(),
-            dropped: 0,
-            published_unix_micros: now,
-        };
-        dropped += sub.slot.publish(frame) as u64;
-        sent += 1;
-        sub.sequence += 1;
-        sub.due = next_due(time, sub.spec.rate);
+    targets: Vec<(Arc<Slot>, u64)>,
+}
+
+/// Fields waiting for the encoder: at most [`QUEUED`]; the oldest gives way to a newer one.
+#[derive(Default)]
+struct Queue {
+    jobs: Mutex<(std::collections::VecDeque<Job>, bool)>,
+    ready: std::sync::Condvar,
+}
+
+/// Fields the encoder queue holds.
+const QUEUED: usize = 2;
+
+/// Encodes a scene's frames on a thread of its own, so that compressing a large frame (about
+/// 7 ms at 1024², see the README) never holds up the scene's steps. Its queue holds two
+/// fields; when a third comes the oldest is dropped (and counted): the scene never waits,
+/// and the newest field always goes out.
+pub struct Encoder {
+    queue: Arc<Queue>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    /// Frame counters.
+    pub counters: Arc<Counters>,
+}
+
+impl std::fmt::Debug for Encoder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Encoder").field("counters", &self.counters).finish_non_exhaustive()
     }
-    (sent, dropped)
+}
+
+impl Encoder {
+    /// An encoder thread for the scene `scene_id`.
+    pub fn new(scene_id: &str) -> std::io::Result<Encoder> {
+        let queue = Arc::new(Queue::default());
+        let counters = Arc::new(Counters::default());
+        let (q, c, id) = (queue.clone(), counters.clone(), scene_id.to_string());
+        let thread = std::thread::Builder::new().name(format!("{scene_id}-frames")).spawn(move || {
+            while let Some(job) = q.next() {
+                job.publish(&id, &c);
+            }
+        })?;
+        Ok(Encoder { queue, thread: Some(thread), counters })
+    }
+
+    /// Rasters (with `raster`, on the caller's thread: it needs the solver) one field per
+    /// distinct spec among the subscriptions due at `time`, and queues them for encoding.
+    pub fn publish_due(
+        &self,
+        subs: &mut [Subscription],
+        time: f64,
+        mut raster: impl FnMut(&RasterSpec) -> HeightField,
+    ) {
+        let mut jobs: HashMap<[u64; 8], Job> = HashMap::new();
+        for sub in subs.iter_mut().filter(|s| time >= s.due - 1e-9) {
+            let job = jobs.entry(sub.spec.key()).or_insert_with(|| Job {
+                field: raster(&sub.spec.raster),
+                encoding: sub.spec.encoding,
+                time,
+                targets: Vec::new(),
+            });
+            job.targets.push((sub.slot.clone(), sub.sequence));
+            self.counters.due.fetch_add(1, Ordering::Relaxed);
+            // The sequence advances even if the frame is dropped: a gap tells the reader.
+            sub.sequence += 1;
+            sub.due = next_due(time, sub.spec.rate);
+        }
+        if jobs.is_empty() {
+            return;
+        }
+        let mut held = self.queue.jobs.lock().expect("encoder queue lock");
+        for job in jobs.into_values() {
+            if held.1 {
+                self.counters.dropped.fetch_add(job.targets.len() as u64, Ordering::Relaxed);
+                continue;
+            }
+            held.0.push_back(job);
+            if held.0.len() > QUEUED {
+                let old = held.0.pop_front().expect("over capacity");
+                self.counters.dropped.fetch_add(old.targets.len() as u64, Ordering::Relaxed);
+            }
+        }
+        drop(held);
+        self.queue.ready.notify_one();
+    }
+
+    /// Encodes what is queued, then stops the thread; fields queued later are dropped.
+    pub fn finish(&mut self) {
+        self.queue.jobs.lock().expect("encoder queue lock").1 = true;
+        self.queue.ready.notify_one();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Queue {
+    /// The oldest job, waiting for one; `None` once finished and empty.
+    fn next(&self) -> Option<Job> {
+        let mut held = self.jobs.lock().expect("encoder queue lock");
+        loop {
+            if let Some(job) = held.0.pop_front() {
+                return Some(job);
+            }
+            if held.1 {
+                return None;
+            }
+            held = self.ready.wait(held).expect("encoder queue lock");
+        }
+    }
+}
+
+impl Job {
+    /// Encodes the field once and puts a frame into every target slot.
+    fn publish(self, scene_id: &str, c: &Counters) {
+        let enc = encode(&self.field, self.encoding);
+        let now = unix_micros();
+        for (slot, sequence) in self.targets {
+            let frame = pb::HeightFrame {
+                scene_id: scene_id.to_string(),
+                sequence,
+                time: self.time,
+                origin: Some(pb::Vec2 { x: self.field.origin[0], y: self.field.origin[1] }),
+                cell: self.field.cell,
+                nx: self.field.nx as u32,
+                ny: self.field.ny as u32,
+                codec: enc.codec as i32,
+                max_error: enc.bound,
+                data: enc.data.clone(),
+                dropped: 0,
+                published_unix_micros: now,
+            };
+            if slot.publish(frame) {
+                c.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+}
+
+impl Drop for Encoder {
+    fn drop(&mut self) {
+        self.finish();
+    }
 }

@@ -10,7 +10,7 @@ use tokio::sync::oneshot;
 use tonic::Status;
 
 use super::config::{BackendSetting, Config};
-use super::frames::StreamCount;
+use super::frames::{Encoder, StreamCount};
 use super::worker::{world_status, Budget, Command, Mode, Reply, Summary, Worker};
 use crate::scene::Scene;
 use crate::solver::{BackendChoice, Device, GpuContext};
@@ -151,7 +151,9 @@ impl Registry {
         let id = format!("scene-{}", self.next_id.fetch_add(1, Ordering::Relaxed));
         let summary = Arc::new(Mutex::new(Summary { id: id.clone(), name, mode, time: 0.0, particles }));
         let (tx, rx) = sync_channel(limits.command_queue);
-        let worker = Worker::new(world, rx, mode, summary.clone(), self.budget.clone(), particles);
+        let encoder =
+            Encoder::new(&id).map_err(|e| Status::internal(format!("starting the frame encoder failed: {e}")))?;
+        let worker = Worker::new(world, rx, mode, summary.clone(), self.budget.clone(), particles, encoder);
         let thread = std::thread::Builder::new()
             .name(id.clone())
             .spawn(move || worker.run())

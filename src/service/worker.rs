@@ -17,7 +17,7 @@ use glam::DVec2;
 use tokio::sync::oneshot;
 use tonic::Status;
 
-use super::frames::{next_due, publish_due, FrameSpec, Slot, Subscription};
+use super::frames::{next_due, Encoder, FrameSpec, Slot, Subscription};
 use super::proto as pb;
 use crate::field::PointSample;
 use crate::scene::{ObjectSpec, SceneError, WaterBody};
@@ -176,8 +176,7 @@ pub struct Worker {
     /// reached time, and a run of 1/60 s Steps stays on the 1/60 s grid frames are due on.
     requested: f64,
     subs: Vec<Subscription>,
-    frames_sent: u64,
-    frames_dropped: u64,
+    encoder: Encoder,
     lag_dropped: f64,
     step_wall: Duration,
     /// (when, total steps) over the last second of stepping, for the step rate.
@@ -200,6 +199,7 @@ impl Worker {
         summary: Arc<Mutex<Summary>>,
         budget: Arc<Budget>,
         reserved: u64,
+        encoder: Encoder,
     ) -> Worker {
         let id = summary.lock().expect("summary lock").id.clone();
         let time = world.solver().time();
@@ -212,8 +212,7 @@ impl Worker {
             anchor: (Instant::now(), time),
             requested: time,
             subs: Vec::new(),
-            frames_sent: 0,
-            frames_dropped: 0,
+            encoder,
             lag_dropped: 0.0,
             step_wall: Duration::ZERO,
             recent: VecDeque::new(),
@@ -278,6 +277,8 @@ impl Worker {
     }
 
     fn finish(&mut self) {
+        // Frames still being encoded go out before the streams end.
+        self.encoder.finish();
         for s in &self.subs {
             s.slot.close();
         }
@@ -343,9 +344,7 @@ impl Worker {
         }
         let time = self.world.solver().time();
         let solver = self.world.solver_mut();
-        let (sent, dropped) = publish_due(&mut self.subs, &self.id, time, |spec| solver.raster(spec));
-        self.frames_sent += sent;
-        self.frames_dropped += dropped;
+        self.encoder.publish_due(&mut self.subs, time, |spec| solver.raster(spec));
     }
 
     fn update_summary(&self) {
@@ -422,13 +421,11 @@ impl Worker {
                 let slot = Arc::new(Slot::default());
                 let time = self.world.solver().time();
                 // The first frame at once (a late joiner needs no other), then on the rate's grid.
-                let mut sub = Subscription { spec, slot: slot.clone(), sequence: 0, due: time };
-                let mut first = [sub];
+                let mut first = [Subscription { spec, slot: slot.clone(), sequence: 0, due: time }];
                 let solver = self.world.solver_mut();
-                let (sent, _) = publish_due(&mut first, &self.id, time, |spec| solver.raster(spec));
-                [sub] = first;
+                self.encoder.publish_due(&mut first, time, |spec| solver.raster(spec));
+                let [mut sub] = first;
                 sub.due = next_due(time, spec.rate);
-                self.frames_sent += sent;
                 self.subs.push(sub);
                 let _ = reply.send(Ok(slot));
             }
@@ -507,6 +504,8 @@ impl Worker {
         let solver = self.world.solver();
         let d = solver.diagnostics();
         let backend = solver.backend();
+        let c = &self.encoder.counters;
+        let (due, dropped) = (c.due.load(Ordering::Relaxed), c.dropped.load(Ordering::Relaxed));
         let rate = match (self.recent.front(), self.recent.back()) {
             (Some(a), Some(b)) if b.0 > a.0 => (b.1 - a.1) as f64 / (b.0 - a.0).as_secs_f64(),
             _ => 0.0,
@@ -525,8 +524,8 @@ impl Worker {
                 .collect(),
             step_seconds: self.step_wall.as_secs_f64(),
             steps_per_second: rate,
-            frames_sent: self.frames_sent - self.frames_dropped,
-            frames_dropped: self.frames_dropped,
+            frames_sent: due.saturating_sub(dropped),
+            frames_dropped: dropped,
             streams: self.subs.iter().filter(|s| !s.abandoned()).count() as u64,
             volume: d.volume,
             outflow_volume: d.outflow_volume,
