@@ -163,6 +163,29 @@ fn rasters_agree_in_both_modes() {
 }
 
 #[test]
+fn a_raster_read_back_in_flight_does_not_hold_up_the_steps() {
+    let Some(ctx) = gpu() else { return };
+    let scene = channel(
+        settings(0.05, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
+        vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)],
+    );
+    let (mut cpu, mut gpu) = pair(&ctx, &scene);
+    cpu.run_steps(30).unwrap();
+    gpu.run_steps(30).unwrap();
+    let spec = swp::field::RasterSpec::of_scene(&scene);
+    let now = gpu.raster(&spec);
+    // Two read-backs in flight while 40 more steps are recorded and run.
+    let (first, second) = (gpu.raster_later(&spec), gpu.raster_later(&spec));
+    gpu.run_steps(40).unwrap();
+    assert_eq!(first.wait(), now, "a deferred raster is the state when it was asked for, bit for bit");
+    assert_eq!(second.wait(), now);
+    cpu.run_steps(40).unwrap();
+    let (c, g) = (cpu.raster(&spec), gpu.raster(&spec));
+    assert!(worst(&c.data, &g.data, 1.0) < 1e-5, "the steps taken meanwhile are the CPU's");
+    assert_ne!(g, now, "and they moved the water");
+}
+
+#[test]
 fn a_refused_fixed_step_leaves_the_gpu_state_untouched() {
     let Some(ctx) = gpu() else { return };
     let mut scene = basin([1.0, 1.0], 0.5, settings(0.05, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler));

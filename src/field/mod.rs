@@ -48,6 +48,34 @@ impl RasterSpec {
     }
 }
 
+/// A height field that may still be on its way from the device: the GPU backend submits the
+/// raster and its read-back and returns at once, so the steps recorded next are not held up;
+/// whoever needs the values (the daemon's encoder thread) waits for them.
+pub struct LaterField(Box<dyn FnOnce() -> HeightField + Send>);
+
+impl LaterField {
+    /// A field that will be `make()`.
+    pub fn new(make: impl FnOnce() -> HeightField + Send + 'static) -> LaterField {
+        LaterField(Box::new(make))
+    }
+
+    /// A field already on the host.
+    pub fn ready(field: HeightField) -> LaterField {
+        LaterField::new(move || field)
+    }
+
+    /// The values, waiting for them if they are still in flight.
+    pub fn wait(self) -> HeightField {
+        (self.0)()
+    }
+}
+
+impl std::fmt::Debug for LaterField {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("LaterField")
+    }
+}
+
 /// A rastered height field, row-major: `data[j * nx + i]` is the height at the centre of
 /// column `i`, row `j`.
 #[derive(Debug, Clone, PartialEq, Serialize)]

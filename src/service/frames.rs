@@ -20,7 +20,7 @@ use tokio::sync::Notify;
 use tonic::Status;
 
 use super::proto as pb;
-use crate::field::{codec, HeightField, RasterSpec};
+use crate::field::{codec, HeightField, LaterField, RasterSpec};
 use crate::scene::RasterMode;
 
 /// How a stream wants its frames encoded.
@@ -210,7 +210,7 @@ pub struct Counters {
 
 /// One rastered field and the streams it goes to, with their sequence numbers.
 struct Job {
-    field: HeightField,
+    field: LaterField,
     encoding: Encoding,
     time: f64,
     targets: Vec<(Arc<Slot>, u64)>,
@@ -259,12 +259,7 @@ impl Encoder {
 
     /// Rasters (with `raster`, on the caller's thread: it needs the solver) one field per
     /// distinct spec among the subscriptions due at `time`, and queues them for encoding.
-    pub fn publish_due(
-        &self,
-        subs: &mut [Subscription],
-        time: f64,
-        mut raster: impl FnMut(&RasterSpec) -> HeightField,
-    ) {
+    pub fn publish_due(&self, subs: &mut [Subscription], time: f64, mut raster: impl FnMut(&RasterSpec) -> LaterField) {
         let mut jobs: HashMap<[u64; 8], Job> = HashMap::new();
         for sub in subs.iter_mut().filter(|s| time >= s.due - 1e-9) {
             let job = jobs.entry(sub.spec.key()).or_insert_with(|| Job {
@@ -325,19 +320,21 @@ impl Queue {
 }
 
 impl Job {
-    /// Encodes the field once and puts a frame into every target slot.
+    /// Waits for the field (a GPU read-back may still be in flight), encodes it once and puts
+    /// a frame into every target slot.
     fn publish(self, scene_id: &str, c: &Counters) {
-        let enc = encode(&self.field, self.encoding);
+        let field = self.field.wait();
+        let enc = encode(&field, self.encoding);
         let now = unix_micros();
         for (slot, sequence) in self.targets {
             let frame = pb::HeightFrame {
                 scene_id: scene_id.to_string(),
                 sequence,
                 time: self.time,
-                origin: Some(pb::Vec2 { x: self.field.origin[0], y: self.field.origin[1] }),
-                cell: self.field.cell,
-                nx: self.field.nx as u32,
-                ny: self.field.ny as u32,
+                origin: Some(pb::Vec2 { x: field.origin[0], y: field.origin[1] }),
+                cell: field.cell,
+                nx: field.nx as u32,
+                ny: field.ny as u32,
                 codec: enc.codec as i32,
                 max_error: enc.bound,
                 data: enc.data.clone(),

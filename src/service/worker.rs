@@ -344,7 +344,7 @@ impl Worker {
         }
         let time = self.world.solver().time();
         let solver = self.world.solver_mut();
-        self.encoder.publish_due(&mut self.subs, time, |spec| solver.raster(spec));
+        self.encoder.publish_due(&mut self.subs, time, |spec| solver.raster_later(spec));
     }
 
     fn update_summary(&self) {
@@ -423,7 +423,7 @@ impl Worker {
                 // The first frame at once (a late joiner needs no other), then on the rate's grid.
                 let mut first = [Subscription { spec, slot: slot.clone(), sequence: 0, due: time }];
                 let solver = self.world.solver_mut();
-                self.encoder.publish_due(&mut first, time, |spec| solver.raster(spec));
+                self.encoder.publish_due(&mut first, time, |spec| solver.raster_later(spec));
                 let [mut sub] = first;
                 sub.due = next_due(time, spec.rate);
                 self.subs.push(sub);

@@ -15,7 +15,7 @@ pub use stats::{Pass, PassStat, StepStats};
 use glam::{DVec2, Vec2};
 use serde::Serialize;
 
-use crate::field::{HeightField, PointSample, RasterSpec};
+use crate::field::{HeightField, LaterField, PointSample, RasterSpec};
 use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding, TimeStep};
 use crate::sph::{AxisWrap, GridGeometry, KernelSet, Walls};
 
@@ -327,6 +327,12 @@ pub trait Solver: Send {
     fn particles(&self) -> Vec<ParticleRecord>;
     /// Height field over a region by gathering over the neighbour grid.
     fn raster(&mut self, spec: &RasterSpec) -> HeightField;
+    /// The same raster without waiting for a device read-back: the GPU backend returns as soon
+    /// as the pass and its copy are submitted (the next steps run while it is in flight), the
+    /// CPU backend with the field computed.
+    fn raster_later(&mut self, spec: &RasterSpec) -> LaterField {
+        LaterField::ready(self.raster(spec))
+    }
     /// Heights and velocities at world points, gathered like the raster.
     fn sample(&mut self, points: &[DVec2]) -> Result<Vec<PointSample>, StepError>;
     /// The whole state (particles, object poses, time, outflow) as a seeding that a solver of

@@ -14,6 +14,7 @@ mod set;
 
 pub use context::{AdapterChoice, GpuContext, GpuError};
 
+use std::marker::PhantomData;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -28,7 +29,7 @@ use super::{
     BackendInfo, Diagnostics, Effects, ObjectMotion, Params, ParticleRecord, Pass, Solver, SolverError, StepError,
     StepStats,
 };
-use crate::field::{raster, HeightField, PointSample, RasterSpec};
+use crate::field::{raster, HeightField, LaterField, PointSample, RasterSpec};
 use crate::scene::{Boundary, Scene, Seeding};
 use crate::sph::{GridGeometry, Neighbourhood, Particles};
 
@@ -84,6 +85,34 @@ struct Batch {
 
 /// Most timestamps one batch writes (wgpu's limit on a query set).
 const MAX_QUERIES: u32 = wgpu::QUERY_SET_MAX_QUERIES;
+
+/// A read-back in flight: the copy is submitted and the mapping requested. [`Readback::wait`]
+/// blocks until the data is on the host, for that submission only, and may be called on
+/// another thread while the solver records further steps.
+pub struct Readback<T> {
+    device: wgpu::Device,
+    staging: Option<wgpu::Buffer>,
+    bytes: u64,
+    index: Option<wgpu::SubmissionIndex>,
+    mapped: Option<std::sync::mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>>,
+    _of: PhantomData<T>,
+}
+
+impl<T: Pod> Readback<T> {
+    /// The data, once the copy has run.
+    pub fn wait(self) -> Result<Vec<T>, GpuError> {
+        let (Some(staging), Some(rx)) = (self.staging, self.mapped) else { return Ok(Vec::new()) };
+        let fail = |e: &dyn std::fmt::Display| GpuError::Readback(e.to_string());
+        self.device.poll(wgpu::PollType::Wait { submission_index: self.index, timeout: None }).map_err(|e| fail(&e))?;
+        rx.recv().map_err(|e| fail(&e))?.map_err(|e| fail(&e))?;
+        let data = {
+            let view = staging.slice(..).get_mapped_range().map_err(|e| fail(&e))?;
+            bytemuck::cast_slice::<u8, T>(&view[..self.bytes as usize]).to_vec()
+        };
+        staging.unmap();
+        Ok(data)
+    }
+}
 
 /// Shallow Water Particles on a GPU.
 #[derive(Debug)]
@@ -396,11 +425,17 @@ impl GpuSolver {
 
     /// Copies `count` elements of `buffer` back to the host and waits for them.
     fn read<T: Pod>(&self, buffer: &wgpu::Buffer, count: usize) -> Result<Vec<T>, GpuError> {
+        self.read_later(buffer, count).wait()
+    }
+
+    /// Submits the copy of `count` elements of `buffer` into a staging buffer and asks for it
+    /// to be mapped, without waiting: steps recorded after it run while it is in flight.
+    fn read_later<T: Pod>(&self, buffer: &wgpu::Buffer, count: usize) -> Readback<T> {
         let bytes = (count * std::mem::size_of::<T>()) as u64;
-        if bytes == 0 {
-            return Ok(Vec::new());
-        }
         let d = &self.ctx.device;
+        if bytes == 0 {
+            return Readback { device: d.clone(), staging: None, bytes, index: None, mapped: None, _of: PhantomData };
+        }
         let staging = d.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
             size: bytes.next_multiple_of(4),
@@ -409,19 +444,19 @@ impl GpuSolver {
         });
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
         enc.copy_buffer_to_buffer(buffer, 0, &staging, 0, Some(bytes.next_multiple_of(4)));
-        self.ctx.queue.submit([enc.finish()]);
+        let index = self.ctx.queue.submit([enc.finish()]);
         let (tx, rx) = std::sync::mpsc::channel();
         staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        d.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Readback(e.to_string()))?;
-        rx.recv().map_err(|e| GpuError::Readback(e.to_string()))?.map_err(|e| GpuError::Readback(e.to_string()))?;
-        let data = {
-            let view = staging.slice(..).get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
-            bytemuck::cast_slice::<u8, T>(&view[..bytes as usize]).to_vec()
-        };
-        staging.unmap();
-        Ok(data)
+        Readback {
+            device: d.clone(),
+            staging: Some(staging),
+            bytes,
+            index: Some(index),
+            mapped: Some(rx),
+            _of: PhantomData,
+        }
     }
 
     /// Live water particles (the scan's total).
@@ -598,6 +633,11 @@ impl Solver for GpuSolver {
     }
 
     fn raster(&mut self, spec: &RasterSpec) -> HeightField {
+        self.raster_later(spec).wait()
+    }
+
+    /// Records and submits the raster pass and its read-back without waiting for either.
+    fn raster_later(&mut self, spec: &RasterSpec) -> LaterField {
         let started = Instant::now();
         let d = &self.ctx.device;
         let cells = spec.nx * spec.ny;
@@ -619,12 +659,17 @@ impl Solver for GpuSolver {
             cp.dispatch_workgroups((spec.nx as u32).div_ceil(8), (spec.ny as u32).div_ceil(8), 1);
         }
         self.ctx.queue.submit([enc.finish()]);
-        let data = self.read(&field, cells).unwrap_or_else(|e| {
-            tracing::error!(%e, "reading the height field back failed");
-            vec![0.0; cells]
-        });
+        let pending = self.read_later::<f32>(&field, cells);
+        // The pass's time here is its recording and submission; the GPU runs it meanwhile.
         self.stats.record(Pass::Raster, started.elapsed());
-        HeightField { origin: spec.origin.to_array(), cell: spec.cell, nx: spec.nx, ny: spec.ny, data }
+        let spec = *spec;
+        LaterField::new(move || {
+            let data = pending.wait().unwrap_or_else(|e| {
+                tracing::error!(%e, "reading the height field back failed");
+                vec![0.0; cells]
+            });
+            HeightField { origin: spec.origin.to_array(), cell: spec.cell, nx: spec.nx, ny: spec.ny, data }
+        })
     }
 
     /// Reads the particles and cell starts back and gathers on the host: a sample is a few
