@@ -176,9 +176,14 @@ async fn the_whole_api_round_trips() {
     let poses: Vec<pb::MoveObjectRequest> = (0..10)
         .map(|k| pb::MoveObjectRequest { scene_id: id.clone(), object_id, pose: Some(pose(1.3 + 0.01 * k as f64)) })
         .chain(std::iter::once(pb::MoveObjectRequest { scene_id: id.clone(), object_id: 999, pose: Some(pose(1.0)) }))
+        .chain(std::iter::once(pb::MoveObjectRequest { scene_id: id.clone(), object_id, pose: None }))
         .collect();
     let streamed = c.stream_object_poses(tokio_stream::iter(poses)).await.unwrap().into_inner();
-    assert_eq!((streamed.applied, streamed.rejected), (10, 1), "{streamed:?}");
+    assert_eq!(
+        (streamed.applied, streamed.rejected),
+        (10, 2),
+        "a bad pose is counted, the stream goes on: {streamed:?}"
+    );
     assert!(streamed.first_error.contains("999"), "{}", streamed.first_error);
     let info = c.get_scene(pb::GetSceneRequest { scene_id: id.clone() }).await.unwrap().into_inner();
     let now = info.objects[0].pose.as_ref().unwrap().position.as_ref().unwrap().x;
@@ -191,6 +196,16 @@ async fn the_whole_api_round_trips() {
     assert_eq!(stats.steps, 5);
     // Each edit rebuilds the solver, which evaluates the forces of the state once more.
     assert!(stats.passes.iter().any(|p| p.name == "object-force" && p.runs >= 5), "{:?}", stats.passes);
+    // An object sent off at 10³⁰ m/s makes the time step vanish: Step refuses instead of
+    // spinning for ever, and the scene still answers.
+    let absurd = pb::ObjectPose { position: v(1.5, 0.5), angle: 0.0, velocity: v(1e30, 0.0), angular_velocity: 0.0 };
+    c.move_object(pb::MoveObjectRequest { scene_id: id.clone(), object_id, pose: Some(absurd) }).await.unwrap();
+    let stalled = c
+        .step(pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Seconds(1.0)) })
+        .await
+        .unwrap_err();
+    assert_eq!(stalled.code(), Code::FailedPrecondition, "{}", stalled.message());
+    c.move_object(pb::MoveObjectRequest { scene_id: id.clone(), object_id, pose: Some(pose(1.4)) }).await.unwrap();
     c.remove_object(pb::RemoveObjectRequest { scene_id: id.clone(), object_id }).await.unwrap();
     let info = c.get_scene(pb::GetSceneRequest { scene_id: id.clone() }).await.unwrap().into_inner();
     assert!(info.objects.is_empty());
@@ -410,6 +425,13 @@ async fn bad_requests_get_the_right_status_and_name_the_field() {
     check(status(c.move_object(bad_pose).await.map(|_| ())), Code::InvalidArgument, "pose.position");
     let zero_steps = pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Steps(0)) };
     check(status(c.step(zero_steps).await.map(|_| ())), Code::InvalidArgument, "steps");
+
+    let far = pb::SampleHeightsRequest { scene_id: id.clone(), points: vec![pb::Vec2 { x: 1e12, y: 0.5 }] };
+    check(status(c.sample_heights(far).await.map(|_| ())), Code::InvalidArgument, "outside the domain");
+    let mut sliver = stream_request(&id, pb::Codec::Swpz, 30.0, 1e-3);
+    sliver.region = Some(pb::Rect { min: v(0.0, 0.0), max: v(2.0, 1e-4) });
+    sliver.cell = 2e-6;
+    check(status(c.stream_height_field(sliver).await.map(|_| ())), Code::ResourceExhausted, "along a side");
 
     // NOT_FOUND
     check(

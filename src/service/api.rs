@@ -40,6 +40,10 @@ fn run_mode(m: i32, field: &str) -> Result<Option<Mode>, Status> {
     }
 }
 
+/// Most cells along one side of a frame: what one GPU raster dispatch covers (65,535
+/// workgroups of 8).
+const MAX_FRAME_SIDE: usize = 65_535 * 8;
+
 type FrameStream = Pin<Box<dyn Stream<Item = Result<pb::HeightFrame, Status>> + Send>>;
 
 #[tonic::async_trait]
@@ -146,44 +150,56 @@ impl pb::simulation_server::Simulation for SimulationService {
         request: Request<Streaming<pb::MoveObjectRequest>>,
     ) -> Result<Response<pb::StreamObjectPosesResponse>, Status> {
         let mut stream = request.into_inner();
-        let mut pending: Vec<oneshot::Receiver<Result<f64, Status>>> = Vec::new();
+        // Outcomes in flight, with the index of their message in the stream.
+        let mut pending: Vec<(u64, oneshot::Receiver<Result<f64, Status>>)> = Vec::new();
         let mut out = pb::StreamObjectPosesResponse::default();
-        let tally = |rx: Result<Result<f64, Status>, oneshot::error::RecvError>,
-                     out: &mut pb::StreamObjectPosesResponse| match rx {
-            Ok(Ok(_)) => out.applied += 1,
-            Ok(Err(s)) => {
+        // The first rejected message in stream order, whichever outcome arrives first.
+        let mut first: Option<(u64, String)> = None;
+        let mut tally = |k: u64, r: Result<f64, Status>, out: &mut pb::StreamObjectPosesResponse| match r {
+            Ok(_) => out.applied += 1,
+            Err(s) => {
                 out.rejected += 1;
-                if out.first_error.is_empty() {
-                    out.first_error = s.message().to_string();
+                if first.as_ref().is_none_or(|(j, _)| k < *j) {
+                    first = Some((k, s.message().to_string()));
                 }
             }
-            Err(_) => out.rejected += 1,
         };
+        let gone = || Status::internal("the scene stopped before applying the pose");
         let mut scene: Option<(String, super::registry::SceneRef)> = None;
+        let mut k = 0u64;
         while let Some(m) = stream.message().await? {
-            if scene.as_ref().is_none_or(|(id, _)| *id != m.scene_id) {
-                scene = Some((m.scene_id.clone(), self.registry.get(&m.scene_id)?));
+            // A bad pose is counted as rejected; the stream goes on.
+            let queued = (|| {
+                if scene.as_ref().is_none_or(|(id, _)| *id != m.scene_id) {
+                    scene = Some((m.scene_id.clone(), self.registry.get(&m.scene_id)?));
+                }
+                let motion = pose(&m.pose)?;
+                let (tx, rx) = oneshot::channel();
+                scene.as_ref().expect("set above").1.send(Command::Move(m.object_id, motion, Some(tx)))?;
+                Ok::<_, Status>(rx)
+            })();
+            match queued {
+                Ok(rx) => pending.push((k, rx)),
+                Err(s) => tally(k, Err(s), &mut out),
             }
-            let motion = pose(&m.pose)?;
-            let (tx, rx) = oneshot::channel();
-            scene.as_ref().expect("set above").1.send(Command::Move(m.object_id, motion, Some(tx)))?;
-            pending.push(rx);
+            k += 1;
             // Collect finished outcomes so a long stream holds only the ones in flight.
             if pending.len() >= 64 {
                 let mut still = Vec::with_capacity(pending.len());
-                for mut rx in pending.drain(..) {
+                for (j, mut rx) in pending.drain(..) {
                     match rx.try_recv() {
-                        Err(oneshot::error::TryRecvError::Empty) => still.push(rx),
-                        Ok(r) => tally(Ok(r), &mut out),
-                        Err(oneshot::error::TryRecvError::Closed) => out.rejected += 1,
+                        Err(oneshot::error::TryRecvError::Empty) => still.push((j, rx)),
+                        Ok(r) => tally(j, r, &mut out),
+                        Err(oneshot::error::TryRecvError::Closed) => tally(j, Err(gone()), &mut out),
                     }
                 }
                 pending = still;
             }
         }
-        for rx in pending {
-            tally(rx.await, &mut out);
+        for (j, rx) in pending {
+            tally(j, rx.await.unwrap_or_else(|_| Err(gone())), &mut out);
         }
+        out.first_error = first.map(|(_, m)| m).unwrap_or_default();
         Ok(Response::new(out))
     }
 
@@ -249,8 +265,16 @@ impl pb::simulation_server::Simulation for SimulationService {
                 r.points.len()
             )));
         }
-        let points: Vec<DVec2> =
-            r.points.iter().enumerate().map(|(i, p)| point(p, &format!("points[{i}]"))).collect::<Result<_, _>>()?;
+        let (lo, hi) = (DVec2::from(scene.scene.domain.min), DVec2::from(scene.scene.domain.max));
+        let inside = |(i, p): (usize, &pb::Vec2)| {
+            let field = format!("points[{i}]");
+            let x = point(p, &field)?;
+            if x.cmplt(lo).any() || x.cmpgt(hi).any() {
+                return Err(invalid(&field, format!("({}, {}) is outside the domain {lo}..{hi}", x.x, x.y)));
+            }
+            Ok(x)
+        };
+        let points: Vec<DVec2> = r.points.iter().enumerate().map(inside).collect::<Result<_, _>>()?;
         let (time, samples) = scene.ask(|reply| Command::Sample(points, reply)).await?;
         let samples = samples
             .into_iter()
@@ -298,6 +322,12 @@ impl SimulationService {
         };
         let cells = ((hi - lo) / cell).round().max(DVec2::ONE);
         let limit = self.registry.config().limits.max_frame_cells;
+        if cells.max_element() > MAX_FRAME_SIDE as f64 {
+            return Err(Status::resource_exhausted(format!(
+                "cell: {} × {} cells, more than {MAX_FRAME_SIDE} along a side",
+                cells.x, cells.y
+            )));
+        }
         if cells.x * cells.y > limit as f64 {
             return Err(Status::resource_exhausted(format!(
                 "cell: {} × {} cells, more than limits.max_frame_cells = {limit}",

@@ -216,20 +216,21 @@ struct Job {
     targets: Vec<(Arc<Slot>, u64)>,
 }
 
-/// Fields waiting for the encoder: at most [`QUEUED`]; the oldest gives way to a newer one.
+/// Frame times waiting for the encoder, each the fields of one publish: at most [`QUEUED`];
+/// the oldest gives way to a newer one, whole, so a frame time is never half sent.
 #[derive(Default)]
 struct Queue {
-    jobs: Mutex<(std::collections::VecDeque<Job>, bool)>,
+    jobs: Mutex<(std::collections::VecDeque<Vec<Job>>, bool)>,
     ready: std::sync::Condvar,
 }
 
-/// Fields the encoder queue holds.
+/// Frame times the encoder queue holds.
 const QUEUED: usize = 2;
 
 /// Encodes a scene's frames on a thread of its own, so that compressing a large frame (about
 /// 7 ms at 1024², see the README) never holds up the scene's steps. Its queue holds two
-/// fields; when a third comes the oldest is dropped (and counted): the scene never waits,
-/// and the newest field always goes out.
+/// frame times; when a third comes the oldest is dropped (and counted, in the streams' own
+/// drop counts too): the scene never waits, and the newest frame always goes out.
 pub struct Encoder {
     queue: Arc<Queue>,
     thread: Option<std::thread::JoinHandle<()>>,
@@ -250,8 +251,10 @@ impl Encoder {
         let counters = Arc::new(Counters::default());
         let (q, c, id) = (queue.clone(), counters.clone(), scene_id.to_string());
         let thread = std::thread::Builder::new().name(format!("{scene_id}-frames")).spawn(move || {
-            while let Some(job) = q.next() {
-                job.publish(&id, &c);
+            while let Some(batch) = q.next() {
+                for job in batch {
+                    job.publish(&id, &c);
+                }
             }
         })?;
         Ok(Encoder { queue, thread: Some(thread), counters })
@@ -277,20 +280,22 @@ impl Encoder {
         if jobs.is_empty() {
             return;
         }
+        let batch: Vec<Job> = jobs.into_values().collect();
         let mut held = self.queue.jobs.lock().expect("encoder queue lock");
-        for job in jobs.into_values() {
-            if held.1 {
-                self.counters.dropped.fetch_add(job.targets.len() as u64, Ordering::Relaxed);
-                continue;
-            }
-            held.0.push_back(job);
-            if held.0.len() > QUEUED {
-                let old = held.0.pop_front().expect("over capacity");
-                self.counters.dropped.fetch_add(old.targets.len() as u64, Ordering::Relaxed);
-            }
-        }
+        let dropped = if held.1 {
+            Some(batch)
+        } else {
+            held.0.push_back(batch);
+            (held.0.len() > QUEUED).then(|| held.0.pop_front().expect("over capacity"))
+        };
         drop(held);
         self.queue.ready.notify_one();
+        for job in dropped.into_iter().flatten() {
+            for (slot, _) in &job.targets {
+                slot.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+            self.counters.dropped.fetch_add(job.targets.len() as u64, Ordering::Relaxed);
+        }
     }
 
     /// Encodes what is queued, then stops the thread; fields queued later are dropped.
@@ -304,8 +309,8 @@ impl Encoder {
 }
 
 impl Queue {
-    /// The oldest job, waiting for one; `None` once finished and empty.
-    fn next(&self) -> Option<Job> {
+    /// The oldest batch, waiting for one; `None` once finished and empty.
+    fn next(&self) -> Option<Vec<Job>> {
         let mut held = self.jobs.lock().expect("encoder queue lock");
         loop {
             if let Some(job) = held.0.pop_front() {

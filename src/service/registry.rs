@@ -151,8 +151,12 @@ impl Registry {
         let id = format!("scene-{}", self.next_id.fetch_add(1, Ordering::Relaxed));
         let summary = Arc::new(Mutex::new(Summary { id: id.clone(), name, mode, time: 0.0, particles }));
         let (tx, rx) = sync_channel(limits.command_queue);
-        let encoder =
-            Encoder::new(&id).map_err(|e| Status::internal(format!("starting the frame encoder failed: {e}")))?;
+        let encoder = Encoder::new(&id).map_err(|e| {
+            self.budget.release(particles);
+            Status::internal(format!("starting the frame encoder failed: {e}"))
+        })?;
+        // From here the worker owns the reservation and gives it back when dropped, even if
+        // its thread never starts.
         let worker = Worker::new(world, rx, mode, summary.clone(), self.budget.clone(), particles, encoder);
         let thread = std::thread::Builder::new()
             .name(id.clone())

@@ -276,6 +276,7 @@ impl Worker {
         }
     }
 
+    /// Ends the streams and gives the budget back; runs once, also when the thread unwinds.
     fn finish(&mut self) {
         // Frames still being encoded go out before the streams end.
         self.encoder.finish();
@@ -283,7 +284,7 @@ impl Worker {
             s.slot.close();
         }
         self.subs.clear();
-        self.budget.release(self.reserved);
+        self.budget.release(std::mem::take(&mut self.reserved));
         tracing::info!("scene stopped");
     }
 
@@ -312,7 +313,7 @@ impl Worker {
             // waits at most one step.
             if let Ok(c) = self.rx.try_recv() {
                 self.pending = Some(c);
-                return;
+                break;
             }
         }
         // More than a quarter second (of wall time) behind: give up the backlog.
@@ -357,6 +358,12 @@ impl Worker {
     fn handle(&mut self, command: Command) {
         match command {
             Command::Spawn(body, reply) => {
+                // Particles that left through open boundaries give their budget back first.
+                let live = self.world.solver().diagnostics().particles as u64;
+                if live < self.reserved {
+                    self.budget.release(self.reserved - live);
+                    self.reserved = live;
+                }
                 let r = self.world.spawn_body(body).map_err(world_status).and_then(|(id, added)| {
                     let added = added as u64;
                     match self.budget.reserve(added) {
@@ -457,8 +464,23 @@ impl Worker {
                 let until = self.requested.max(self.world.solver().time()) + s;
                 self.requested = until;
                 let mut r = Ok(());
+                let mut taken = 0u64;
                 while r.is_ok() && self.world.solver().time() < until - 5e-10 {
-                    r = self.step_once(until - self.world.solver().time());
+                    let before = self.world.solver().time();
+                    r = self.step_once(until - before);
+                    taken += 1;
+                    // A step that did not advance time (an object so fast the time step
+                    // vanished), or a request that would take unboundedly many: refuse, the
+                    // state stays as far as it got.
+                    if r.is_ok() && (self.world.solver().time() <= before || taken >= MAX_STEP_STEPS) {
+                        return Err(Status::failed_precondition(format!(
+                            "Step: stopped at t = {} s after {taken} steps of at most {:.3e} s; the time step \
+                             collapsed (is an object moving absurdly fast?) or more than {MAX_STEP_STEPS} steps \
+                             were needed",
+                            self.world.solver().time(),
+                            self.world.stats().dt_max
+                        )));
+                    }
                 }
                 r
             }
@@ -534,6 +556,16 @@ impl Worker {
             lag_dropped: self.lag_dropped,
             error: self.error.clone(),
             mode: self.mode.message() as i32,
+        }
+    }
+}
+
+impl Drop for Worker {
+    /// Should the worker thread panic (a bug, never input: requests are checked before they
+    /// reach it), its streams still end and its particles go back to the daemon's budget.
+    fn drop(&mut self) {
+        if !self.subs.is_empty() || self.reserved > 0 {
+            self.finish();
         }
     }
 }

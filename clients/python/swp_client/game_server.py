@@ -78,8 +78,11 @@ def main(argv=None):
     def read_frames():
         try:
             for f in stream:
-                if frames.full():
+                # Keep only the newest frame (the main loop may take one meanwhile).
+                try:
                     frames.get_nowait()
+                except queue.Empty:
+                    pass
                 frames.put(f)
         except grpc.RpcError as e:
             if e.code() != grpc.StatusCode.CANCELLED:
