@@ -10,7 +10,7 @@ use std::ops::Range;
 
 use crate::scene::{ObjectSpec, Scene, SceneError, Seeding, WaterBody};
 use crate::solver::{BackendError, Device, ObjectMotion, Solver, SolverError, StepError, StepStats};
-use crate::sph::Particles;
+use crate::sph::ParticleScratch;
 
 /// Why an edit was refused; the world is unchanged.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -141,7 +141,7 @@ impl World {
         let (fresh, mut ranges) =
             probe.seed_water(self.next_particle, seeding.particles.len()).map_err(|e| rename(e, "water[0]", "body"))?;
         let added = fresh.len();
-        append(&mut seeding.particles, fresh);
+        seeding.particles.append(fresh);
         let mut scene = self.scene.clone();
         scene.water.push(spec.clone());
         self.replace(scene, seeding)?;
@@ -157,7 +157,9 @@ impl World {
         let ids = self.bodies[k].particles.clone();
         let mut seeding = self.solver.snapshot()?;
         let before = seeding.particles.len();
-        retain(&mut seeding.particles, |i| !ids.contains(&i));
+        let p = &mut seeding.particles;
+        let kept: Vec<u32> = (0..p.len() as u32).filter(|&k| !ids.contains(&p.id[k as usize])).collect();
+        p.permute(&kept, kept.len(), &mut ParticleScratch::default());
         let removed = before - seeding.particles.len();
         let mut scene = self.scene.clone();
         scene.water.remove(k);
@@ -234,28 +236,6 @@ fn rename(e: SceneError, from: &str, to: &str) -> SceneError {
         },
         e => e,
     }
-}
-
-fn append(p: &mut Particles, q: Particles) {
-    p.pos.extend(q.pos);
-    p.vel.extend(q.vel);
-    p.acc.extend(q.acc);
-    p.h.extend(q.h);
-    p.vol.extend(q.vol);
-    p.id.extend(q.id);
-}
-
-fn retain(p: &mut Particles, keep: impl Fn(u32) -> bool) {
-    let kept: Vec<usize> = (0..p.len()).filter(|&k| keep(p.id[k])).collect();
-    fn pick<T: Copy>(v: &mut Vec<T>, kept: &[usize]) {
-        *v = kept.iter().map(|&k| v[k]).collect();
-    }
-    pick(&mut p.pos, &kept);
-    pick(&mut p.vel, &kept);
-    pick(&mut p.acc, &kept);
-    pick(&mut p.h, &kept);
-    pick(&mut p.vol, &kept);
-    pick(&mut p.id, &kept);
 }
 
 #[cfg(test)]

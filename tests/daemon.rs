@@ -2,7 +2,6 @@
 
 mod common;
 
-use std::sync::Arc;
 use std::time::Duration;
 
 use swp::field::codec;
@@ -10,48 +9,40 @@ use swp::field::RasterSpec;
 use swp::scene::{RasterMode, Scene};
 use swp::service::proto::simulation_client::SimulationClient;
 use swp::service::proto::{self as pb, shape::Kind};
-use swp::service::{BackendSetting, Config, Limits, Registry};
+use swp::service::{BackendSetting, Background, Config, Limits};
 use swp::solver::{CpuSolver, Solver};
-use tokio::sync::oneshot;
 use tonic::transport::Channel;
 use tonic::{Code, Request};
 
 struct Daemon {
     client: SimulationClient<Channel>,
     channel: Channel,
-    stop: Option<oneshot::Sender<()>>,
-    task: tokio::task::JoinHandle<()>,
+    server: Background,
 }
 
 impl Daemon {
     async fn start(config: Config) -> Daemon {
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let addr = listener.local_addr().unwrap();
-        let registry = Arc::new(Registry::new(config).unwrap());
-        let (stop, stopped) = oneshot::channel::<()>();
-        let task = tokio::spawn(async move {
-            swp::service::serve(listener, registry, async {
-                let _ = stopped.await;
-            })
-            .await
-            .unwrap();
-        });
-        let channel = Channel::from_shared(format!("http://{addr}")).unwrap().connect().await.unwrap();
-        Daemon { client: SimulationClient::new(channel.clone()), channel, stop: Some(stop), task }
+        let server = Background::start(config).await.unwrap();
+        let channel = Channel::from_shared(format!("http://{}", server.addr)).unwrap().connect().await.unwrap();
+        Daemon { client: SimulationClient::new(channel.clone()), channel, server }
     }
 
     async fn cpu() -> Daemon {
         Daemon::start(cpu_config()).await
     }
 
-    async fn stop(mut self) {
-        let _ = self.stop.take().unwrap().send(());
-        tokio::time::timeout(Duration::from_secs(30), self.task).await.expect("graceful shutdown").unwrap();
+    async fn stop(self) {
+        tokio::time::timeout(Duration::from_secs(30), self.server.stop()).await.expect("graceful shutdown").unwrap();
     }
 }
 
 fn cpu_config() -> Config {
-    Config { backend: BackendSetting::Cpu, demo: String::new(), ..Config::default() }
+    Config {
+        listen: "127.0.0.1:0".parse().unwrap(),
+        backend: BackendSetting::Cpu,
+        demo: String::new(),
+        ..Config::default()
+    }
 }
 
 const POND: &str = r#"

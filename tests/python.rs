@@ -5,10 +5,9 @@
 //! unless SWP_REQUIRE_PYTHON=1 (CI), where a missing client fails.
 
 use std::process::Command;
-use std::sync::Arc;
 
 use swp::field::codec;
-use swp::service::{BackendSetting, Config, Registry};
+use swp::service::{BackendSetting, Background, Config};
 
 fn python_client() -> bool {
     let ok = Command::new("python3").args(["-c", "import swp_client"]).output().is_ok_and(|o| o.status.success());
@@ -57,14 +56,14 @@ fn the_python_game_server_drives_a_boat_on_a_real_daemon() {
         return;
     }
     let runtime = tokio::runtime::Runtime::new().unwrap();
-    let listener = runtime.block_on(tokio::net::TcpListener::bind("127.0.0.1:0")).unwrap();
-    let addr = listener.local_addr().unwrap();
-    let config = Config { backend: BackendSetting::Cpu, demo: String::new(), ..Config::default() };
-    let registry = Arc::new(Registry::new(config).unwrap());
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = runtime.spawn(swp::service::serve(listener, registry, async {
-        let _ = stopped.await;
-    }));
+    let config = Config {
+        listen: "127.0.0.1:0".parse().unwrap(),
+        backend: BackendSetting::Cpu,
+        demo: String::new(),
+        ..Config::default()
+    };
+    let server = runtime.block_on(Background::start(config)).unwrap();
+    let addr = server.addr;
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/clients/python/game_server.py");
     let run =
         Command::new("python3").arg(script).args(["--address", &addr.to_string(), "--seconds", "3"]).output().unwrap();
@@ -74,6 +73,5 @@ fn the_python_game_server_drives_a_boat_on_a_real_daemon() {
     let summary = out.lines().last().unwrap();
     let applied: u64 = summary.split_whitespace().nth(2).unwrap().trim_end_matches(',').parse().unwrap();
     assert!(applied > 60, "about 60 poses a second were applied: {summary}");
-    let _ = stop.send(());
-    runtime.block_on(server).unwrap().unwrap();
+    runtime.block_on(server.stop()).unwrap();
 }

@@ -139,7 +139,7 @@ impl pb::simulation_server::Simulation for SimulationService {
         let r = request.into_inner();
         let scene = self.registry.get(&r.scene_id)?;
         let motion = pose(&r.pose)?;
-        let time = scene.ask(|reply| Command::Move(r.object_id, motion, Some(reply))).await?;
+        let time = scene.ask(|reply| Command::Move(r.object_id, motion, reply)).await?;
         Ok(Response::new(pb::MoveObjectResponse { time }))
     }
 
@@ -175,7 +175,7 @@ impl pb::simulation_server::Simulation for SimulationService {
                 }
                 let motion = pose(&m.pose)?;
                 let (tx, rx) = oneshot::channel();
-                scene.as_ref().expect("set above").1.send(Command::Move(m.object_id, motion, Some(tx)))?;
+                scene.as_ref().expect("set above").1.send(Command::Move(m.object_id, motion, tx))?;
                 Ok::<_, Status>(rx)
             })();
             match queued {

@@ -47,6 +47,49 @@ pub enum ServeError {
     /// The transport failed.
     #[error(transparent)]
     Transport(#[from] tonic::transport::Error),
+    /// The address could not be bound.
+    #[error("binding {addr}: {source}")]
+    Bind {
+        /// The address asked for.
+        addr: std::net::SocketAddr,
+        /// Why it failed.
+        source: std::io::Error,
+    },
+    /// The server task ended abnormally.
+    #[error("the server task failed: {0}")]
+    Task(String),
+}
+
+/// A daemon serving on the current tokio runtime in the background: what the integration
+/// tests and `swp bench load` start (on `127.0.0.1:0`).
+#[derive(Debug)]
+pub struct Background {
+    /// Where it listens.
+    pub addr: std::net::SocketAddr,
+    stop: tokio::sync::oneshot::Sender<()>,
+    task: tokio::task::JoinHandle<Result<(), ServeError>>,
+}
+
+impl Background {
+    /// Binds `config.listen` and serves a new registry until [`Background::stop`].
+    pub async fn start(config: Config) -> Result<Background, ServeError> {
+        let listener = TcpListener::bind(config.listen)
+            .await
+            .map_err(|source| ServeError::Bind { addr: config.listen, source })?;
+        let addr = listener.local_addr().map_err(|source| ServeError::Bind { addr: config.listen, source })?;
+        let registry = Arc::new(Registry::new(config)?);
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let task = tokio::spawn(serve(listener, registry, async {
+            let _ = stopped.await;
+        }));
+        Ok(Background { addr, stop, task })
+    }
+
+    /// Shuts down gracefully (scenes stop, streams end) and waits for it.
+    pub async fn stop(self) -> Result<(), ServeError> {
+        let _ = self.stop.send(());
+        self.task.await.map_err(|e| ServeError::Task(e.to_string()))?
+    }
 }
 
 /// Checks `authorization: Bearer TOKEN` when a token is configured.

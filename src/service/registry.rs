@@ -13,7 +13,7 @@ use super::config::{BackendSetting, Config};
 use super::frames::{Encoder, StreamCount};
 use super::worker::{world_status, Budget, Command, Mode, Reply, Summary, Worker};
 use crate::scene::Scene;
-use crate::solver::{BackendChoice, Device, GpuContext};
+use crate::solver::{BackendChoice, Device};
 use crate::world::World;
 
 /// A live scene as handlers see it.
@@ -64,7 +64,7 @@ pub struct Registry {
     /// The device `auto` scenes run on.
     auto: Device,
     /// A GPU for scenes that ask for one, opened on first request.
-    gpu: OnceLock<Result<Arc<GpuContext>, String>>,
+    gpu: OnceLock<Result<Device, String>>,
     budget: Arc<Budget>,
     /// Open height-field streams.
     pub streams: Arc<StreamCount>,
@@ -75,8 +75,8 @@ impl Registry {
     pub fn new(config: Config) -> Result<Registry, crate::solver::BackendError> {
         let auto = Device::choose(BackendChoice::from(config.backend))?;
         let gpu = OnceLock::new();
-        if let Device::Gpu(ctx) = &auto {
-            let _ = gpu.set(Ok(ctx.clone()));
+        if let Device::Gpu(_) = &auto {
+            let _ = gpu.set(Ok(auto.clone()));
         }
         let budget = Arc::new(Budget::new(config.limits.max_particles));
         Ok(Registry {
@@ -108,11 +108,9 @@ impl Registry {
             "" | "auto" => Ok((self.auto.clone(), self.config.backend == BackendSetting::Auto)),
             "cpu" => Ok((Device::Cpu, false)),
             "gpu" => {
-                let ctx = self
-                    .gpu
-                    .get_or_init(|| GpuContext::new(crate::solver::gpu::AdapterChoice::Any).map_err(|e| e.to_string()));
-                match ctx {
-                    Ok(ctx) => Ok((Device::Gpu(ctx.clone()), false)),
+                let gpu = self.gpu.get_or_init(|| Device::choose(BackendChoice::Gpu).map_err(|e| e.to_string()));
+                match gpu {
+                    Ok(device) => Ok((device.clone(), false)),
                     Err(e) => Err(Status::failed_precondition(format!("backend \"gpu\": {e}"))),
                 }
             }

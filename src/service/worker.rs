@@ -91,8 +91,8 @@ pub enum Command {
     AddObject(ObjectSpec, Reply<u64>),
     /// Remove an object.
     RemoveObject(u64, Reply<()>),
-    /// Set an object's pose; replies with the time it took effect at, if asked.
-    Move(u64, ObjectMotion, Option<Reply<f64>>),
+    /// Set an object's pose; replies with the time it took effect at.
+    Move(u64, ObjectMotion, Reply<f64>),
     /// Change mode and factor.
     Control(Option<Mode>, Option<f64>, Reply<(Mode, f64, f64)>),
     /// Advance a lock-step or paused scene.
@@ -397,16 +397,7 @@ impl Worker {
             }
             Command::Move(id, motion, reply) => {
                 let r = self.world.move_object(id, motion).map_err(world_status).map(|()| self.world.solver().time());
-                match reply {
-                    Some(reply) => {
-                        let _ = reply.send(r);
-                    }
-                    None => {
-                        if let Err(e) = r {
-                            tracing::debug!(%e, "streamed pose not applied");
-                        }
-                    }
-                }
+                let _ = reply.send(r);
             }
             Command::Control(mode, factor, reply) => {
                 if let Some(f) = factor {

@@ -54,6 +54,16 @@ impl Particles {
         self.id.push(id);
     }
 
+    /// Appends every particle of `other`.
+    pub fn append(&mut self, other: Particles) {
+        self.pos.extend(other.pos);
+        self.vel.extend(other.vel);
+        self.acc.extend(other.acc);
+        self.h.extend(other.h);
+        self.vol.extend(other.vol);
+        self.id.extend(other.id);
+    }
+
     /// Reorders every array so that slot `k` holds old particle `perm[k]`, then keeps the
     /// first `keep` (the sort puts removed particles last).
     pub fn permute(&mut self, perm: &[u32], keep: usize, s: &mut ParticleScratch) {

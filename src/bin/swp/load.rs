@@ -9,7 +9,7 @@ use anyhow::Context;
 use serde::Serialize;
 use swp::service::proto::simulation_client::SimulationClient;
 use swp::service::proto::{self as pb};
-use swp::service::{BackendSetting, Config, Limits, Registry};
+use swp::service::{BackendSetting, Background, Config, Limits};
 use tonic::transport::Channel;
 
 /// What the load benchmark asks of the daemon.
@@ -86,16 +86,11 @@ fn micros_now() -> u64 {
 
 /// Runs the benchmark.
 pub async fn run(load: Load) -> anyhow::Result<LoadReport> {
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-    let addr = listener.local_addr()?;
     let limits = Limits { max_streams: load.streams.max(1), ..Limits::default() };
-    let config = Config { backend: BackendSetting::Cpu, demo: String::new(), limits, ..Config::default() };
-    let registry = Arc::new(Registry::new(config)?);
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(swp::service::serve(listener, registry, async {
-        let _ = stopped.await;
-    }));
-    let channel = Channel::from_shared(format!("http://{addr}"))?.connect().await?;
+    let listen = "127.0.0.1:0".parse().expect("an address");
+    let config = Config { listen, backend: BackendSetting::Cpu, demo: String::new(), limits, ..Config::default() };
+    let server = Background::start(config).await?;
+    let channel = Channel::from_shared(format!("http://{}", server.addr))?.connect().await?;
     let mut c = SimulationClient::new(channel.clone());
 
     let scene = swp::scene::preset("pond-boat").context("preset")?.scene()?;
@@ -177,8 +172,7 @@ pub async fn run(load: Load) -> anyhow::Result<LoadReport> {
     for r in &readers {
         r.abort();
     }
-    let _ = stop.send(());
-    server.await??;
+    server.stop().await?;
 
     let mut l = std::mem::take(&mut *latencies.lock().expect("latency lock"));
     l.sort_by(f64::total_cmp);
