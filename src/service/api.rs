@@ -44,6 +44,11 @@ fn run_mode(m: i32, field: &str) -> Result<Option<Mode>, Status> {
 /// workgroups of 8).
 const MAX_FRAME_SIDE: usize = 65_535 * 8;
 
+/// The domain's corners.
+fn domain(scene: &Scene) -> (DVec2, DVec2) {
+    (scene.domain.min.into(), scene.domain.max.into())
+}
+
 type FrameStream = Pin<Box<dyn Stream<Item = Result<pb::HeightFrame, Status>> + Send>>;
 
 #[tonic::async_trait]
@@ -265,7 +270,7 @@ impl pb::simulation_server::Simulation for SimulationService {
                 r.points.len()
             )));
         }
-        let (lo, hi) = (DVec2::from(scene.scene.domain.min), DVec2::from(scene.scene.domain.max));
+        let (lo, hi) = domain(&scene.scene);
         let inside = |(i, p): (usize, &pb::Vec2)| {
             let field = format!("points[{i}]");
             let x = point(p, &field)?;
@@ -309,7 +314,7 @@ impl SimulationService {
             Some(region) => {
                 let lo = point(region.min.as_ref().ok_or_else(|| invalid("region.min", "is required"))?, "region.min")?;
                 let hi = point(region.max.as_ref().ok_or_else(|| invalid("region.max", "is required"))?, "region.max")?;
-                let (dmin, dmax) = (DVec2::from(scene.domain.min), DVec2::from(scene.domain.max));
+                let (dmin, dmax) = domain(scene);
                 if !(lo.cmplt(hi).all() && lo.cmpge(dmin).all() && hi.cmple(dmax).all()) {
                     return Err(invalid(
                         "region",
@@ -318,7 +323,7 @@ impl SimulationService {
                 }
                 (lo, hi)
             }
-            None => (DVec2::from(scene.domain.min), DVec2::from(scene.domain.max)),
+            None => domain(scene),
         };
         let cells = ((hi - lo) / cell).round().max(DVec2::ONE);
         let limit = self.registry.config().limits.max_frame_cells;
