@@ -157,7 +157,7 @@ pub fn world_status(e: WorldError) -> Status {
 
 fn step_status(e: StepError) -> Status {
     match e {
-        StepError::Unstable { .. } => Status::failed_precondition(e.to_string()),
+        StepError::Unstable { .. } | StepError::Stalled { .. } => Status::failed_precondition(e.to_string()),
         StepError::Device(_) | StepError::NonFinite { .. } => Status::internal(e.to_string()),
     }
 }
@@ -324,10 +324,10 @@ impl Worker {
         }
     }
 
-    /// One step, then the frames that fell due.
-    fn step_once(&mut self, max_dt: f64) -> Result<(), StepError> {
+    /// One step towards `until`, then the frames that fell due.
+    fn step_once(&mut self, until: f64) -> Result<(), StepError> {
         let started = Instant::now();
-        self.world.solver_mut().step(max_dt)?;
+        self.world.solver_mut().step_toward(until)?;
         let now = Instant::now();
         self.step_wall += now - started;
         let steps = self.world.stats().steps;
@@ -457,19 +457,15 @@ impl Worker {
                 let mut r = Ok(());
                 let mut taken = 0u64;
                 while r.is_ok() && self.world.solver().time() < until - 5e-10 {
-                    let before = self.world.solver().time();
-                    r = self.step_once(until - before);
+                    r = self.step_once(until);
                     taken += 1;
-                    // A step that did not advance time (an object so fast the time step
-                    // vanished), or a request that would take unboundedly many: refuse, the
-                    // state stays as far as it got.
-                    if r.is_ok() && (self.world.solver().time() <= before || taken >= MAX_STEP_STEPS) {
+                    // Steps so small that a request would take unboundedly many: refuse, the
+                    // state stays as far as it got (a step of no time is StepError::Stalled).
+                    if r.is_ok() && taken >= MAX_STEP_STEPS {
                         return Err(Status::failed_precondition(format!(
-                            "Step: stopped at t = {} s after {taken} steps of at most {:.3e} s; the time step \
-                             collapsed (is an object moving absurdly fast?) or more than {MAX_STEP_STEPS} steps \
-                             were needed",
-                            self.world.solver().time(),
-                            self.world.stats().dt_max
+                            "Step: stopped at t = {} s after {taken} steps; more than {MAX_STEP_STEPS} steps \
+                             would be needed",
+                            self.world.solver().time()
                         )));
                     }
                 }

@@ -40,6 +40,13 @@ pub enum StepError {
     /// The device failed (a GPU read-back did not complete); the state is unknown.
     #[error("the GPU failed: {0}")]
     Device(String),
+    /// A step took no time (the time step vanished: something moves absurdly fast), so
+    /// stepping on would never reach the target; the state is as far as it got.
+    #[error("stepping stalled at t = {time} s: the time step vanished (is something moving absurdly fast?)")]
+    Stalled {
+        /// Simulated time reached.
+        time: f64,
+    },
     /// A value became NaN or infinite.
     #[error("non-finite {quantity} at step {step}: the simulation diverged")]
     NonFinite {
@@ -361,12 +368,23 @@ pub trait Solver: Send {
         Ok(())
     }
 
+    /// One step of at most `until − time`; [`StepError::Stalled`] if it took no time, so
+    /// that no loop towards `until` can spin for ever.
+    fn step_toward(&mut self, until: f64) -> Result<(), StepError> {
+        let before = self.time();
+        self.step(until - before)?;
+        if self.time() <= before {
+            return Err(StepError::Stalled { time: before });
+        }
+        Ok(())
+    }
+
     /// Steps until simulated time reaches `until` exactly (the last step is shortened),
     /// calling `progress(time)` after each step.
     fn advance_to(&mut self, until: f64, progress: &mut dyn FnMut(f64)) -> Result<(), StepError> {
         // Half a nanosecond of slack so rounding does not leave a vanishing last step.
         while self.time() < until - 5e-10 {
-            self.step(until - self.time())?;
+            self.step_toward(until)?;
             progress(self.time());
         }
         Ok(())
