@@ -18,9 +18,11 @@
 //! - [`output`]: what `swp simulate` writes, written all-or-nothing.
 //! - [`world`]: a scene edited while it runs (bodies and objects added and removed by id).
 //! - [`service`]: the gRPC daemon `swpd`: scene registry, scene workers, frame streams.
+//! - [`shm`]: shared-memory height maps for local renderers (iceoryx2): the frame header,
+//!   the publisher a scene worker owns, the subscriber renderers use.
 //!
 //! The physics core (scene, sph, solver, field, world) imports no network or IPC crate: only
-//! [`service`] does.
+//! [`service`] and [`shm`] do.
 
 pub mod analytic;
 pub mod bench;
@@ -28,6 +30,7 @@ pub mod field;
 pub mod output;
 pub mod scene;
 pub mod service;
+pub mod shm;
 pub mod solver;
 pub mod sph;
 pub mod world;

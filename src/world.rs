@@ -8,6 +8,8 @@
 
 use std::ops::Range;
 
+use glam::DVec2;
+
 use crate::scene::{ObjectSpec, Scene, SceneError, Seeding, WaterBody};
 use crate::solver::{BackendError, Device, ObjectMotion, Solver, SolverError, StepError, StepStats};
 use crate::sph::ParticleScratch;
@@ -200,6 +202,20 @@ impl World {
     /// Where object `id` is now.
     pub fn object_motion(&self, id: u64) -> Result<ObjectMotion, WorldError> {
         Ok(self.solver.object_motion(self.object_index(id)?)?)
+    }
+
+    /// Every object's outline at its current pose, world coordinates, with at most `segments`
+    /// vertices each: what a renderer draws over the water.
+    pub fn object_outlines(&self, segments: usize) -> Vec<(u64, Vec<DVec2>)> {
+        self.objects()
+            .enumerate()
+            .filter_map(|(k, (id, spec))| {
+                let shape = spec.shape().ok()?;
+                let m = self.solver.object_motion(k).ok()?;
+                let (centroid, rot) = (shape.centroid(), DVec2::from_angle(m.angle));
+                Some((id, shape.outline(segments).into_iter().map(|v| m.position + rot.rotate(v - centroid)).collect()))
+            })
+            .collect()
     }
 
     /// Sets object `id`'s pose and velocity (between steps).

@@ -2,74 +2,17 @@
 
 mod common;
 
+use common::daemon::{cpu_config, create, local_field, step, Daemon, DAM, POND};
+
 use std::time::Duration;
 
 use swp::field::codec;
-use swp::field::RasterSpec;
-use swp::scene::{RasterMode, Scene};
+use swp::scene::Scene;
 use swp::service::proto::simulation_client::SimulationClient;
 use swp::service::proto::{self as pb, shape::Kind};
-use swp::service::{BackendSetting, Background, Config, Limits};
-use swp::solver::{CpuSolver, Solver};
+use swp::service::{Config, Limits};
 use tonic::transport::Channel;
 use tonic::{Code, Request};
-
-struct Daemon {
-    client: SimulationClient<Channel>,
-    channel: Channel,
-    server: Background,
-}
-
-impl Daemon {
-    async fn start(config: Config) -> Daemon {
-        let server = Background::start(config).await.unwrap();
-        let channel = Channel::from_shared(format!("http://{}", server.addr)).unwrap().connect().await.unwrap();
-        Daemon { client: SimulationClient::new(channel.clone()), channel, server }
-    }
-
-    async fn cpu() -> Daemon {
-        Daemon::start(cpu_config()).await
-    }
-
-    async fn stop(self) {
-        tokio::time::timeout(Duration::from_secs(30), self.server.stop()).await.expect("graceful shutdown").unwrap();
-    }
-}
-
-fn cpu_config() -> Config {
-    Config {
-        listen: "127.0.0.1:0".parse().unwrap(),
-        backend: BackendSetting::Cpu,
-        demo: String::new(),
-        ..Config::default()
-    }
-}
-
-const POND: &str = r#"
-[domain]
-min = [0.0, 0.0]
-max = [2.0, 1.0]
-[solver]
-spacing = 0.04
-[[water]]
-rect = { min = [0.0, 0.0], max = [2.0, 1.0] }
-depth = 0.2
-"#;
-
-const DAM: &str = r#"
-[domain]
-min = [0.0, 0.0]
-max = [2.0, 0.4]
-boundary_y = "periodic"
-[solver]
-spacing = 0.04
-[[water]]
-rect = { min = [0.0, 0.0], max = [1.0, 0.4] }
-depth = 0.3
-[[water]]
-rect = { min = [1.0, 0.0], max = [2.0, 0.4] }
-depth = 0.1
-"#;
 
 fn v(x: f64, y: f64) -> Option<pb::Vec2> {
     Some(pb::Vec2 { x, y })
@@ -77,20 +20,6 @@ fn v(x: f64, y: f64) -> Option<pb::Vec2> {
 
 fn rect_shape(min: [f64; 2], max: [f64; 2]) -> Option<pb::Shape> {
     Some(pb::Shape { kind: Some(Kind::Rect(pb::Rect { min: v(min[0], min[1]), max: v(max[0], max[1]) })) })
-}
-
-async fn create(client: &mut SimulationClient<Channel>, toml: &str, start: pb::RunMode) -> String {
-    let r = pb::CreateSceneRequest {
-        source: Some(pb::create_scene_request::Source::Toml(toml.into())),
-        start: start as i32,
-        ..Default::default()
-    };
-    client.create_scene(r).await.unwrap().into_inner().scene_id
-}
-
-async fn step(client: &mut SimulationClient<Channel>, id: &str, steps: u64) -> pb::StepResponse {
-    let r = pb::StepRequest { scene_id: id.into(), amount: Some(pb::step_request::Amount::Steps(steps)) };
-    client.step(r).await.unwrap().into_inner()
 }
 
 async fn sample(client: &mut SimulationClient<Channel>, id: &str, points: &[[f64; 2]]) -> Vec<pb::PointSample> {
@@ -225,18 +154,6 @@ async fn a_moving_object_raises_the_water_in_front_of_it() {
     assert!(front > behind + 0.02, "ahead {front} stands above behind {behind}");
     assert!(s[0].velocity.as_ref().unwrap().x > 0.05, "the water ahead is pushed forward");
     d.stop().await;
-}
-
-/// A local CPU solver of the same scene, stepped to `time`, rastered as the daemon does.
-fn local_field(toml: &str, time: f64, cell: f64) -> Vec<f32> {
-    let scene = Scene::from_toml(toml).unwrap();
-    let mut s = CpuSolver::new(&scene).unwrap();
-    while s.time() < time {
-        s.step(f64::INFINITY).unwrap();
-    }
-    assert_eq!(s.time(), time, "the frame's time is a step boundary of the same deterministic run");
-    let (lo, hi) = (scene.domain.min.into(), scene.domain.max.into());
-    s.raster(&RasterSpec::covering(lo, hi, cell, RasterMode::Sum)).data
 }
 
 /// Frames of `s` up to the one at simulated time `end`.

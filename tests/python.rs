@@ -1,10 +1,18 @@
 //! The Python client (`clients/python`) against the real thing: its SWPZ decoder against the
-//! Rust one, and `game_server.py` against a daemon on 127.0.0.1:0.
+//! Rust one, `game_server.py` against a daemon on 127.0.0.1:0, and its shared-memory reader
+//! against the daemon's frames.
 //!
 //! Needs `pip install ./clients/python`; skipped with a line saying so when it is missing,
 //! unless SWP_REQUIRE_PYTHON=1 (CI), where a missing client fails.
 
-use std::process::Command;
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+
+use common::daemon::{cpu_config, create, stepped_fields, Daemon, DAM};
+use swp::service::proto as pb;
+use swp::shm::ShmSettings;
 
 use swp::field::codec;
 use swp::service::{BackendSetting, Background, Config};
@@ -74,4 +82,52 @@ fn the_python_game_server_drives_a_boat_on_a_real_daemon() {
     let applied: u64 = summary.split_whitespace().nth(2).unwrap().trim_end_matches(',').parse().unwrap();
     assert!(applied > 60, "about 60 poses a second were applied: {summary}");
     runtime.block_on(server.stop()).unwrap();
+}
+
+#[test]
+fn the_python_shared_memory_reader_maps_the_daemons_frames() {
+    if !python_client() {
+        return;
+    }
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let shm = ShmSettings { prefix: format!("swp-test-{}-python", std::process::id()), ..ShmSettings::default() };
+    let mut d = runtime.block_on(Daemon::start(Config { shm, ..cpu_config() }));
+    let id = runtime.block_on(create(&mut d.client, DAM, pb::RunMode::LockStep));
+    let on = pb::EnableSharedMemoryRequest { scene_id: id.clone(), cell: 0.05, rate: 50.0, ..Default::default() };
+    let service = runtime.block_on(d.client.enable_shared_memory(on)).unwrap().into_inner().service_name;
+    let dir = tempfile::tempdir().unwrap();
+    let mut reader = Command::new("python3")
+        .args(["-m", "swp_client.shm", &service, "--frames", "4", "--out"])
+        .arg(dir.path())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(reader.stdout.take().unwrap()).lines();
+    assert!(lines.next().unwrap().unwrap().contains("subscribed"));
+    // Lock-step, one frame per Step: the reader confirms each before the next is made.
+    let mut frames = vec![];
+    for k in 0..4 {
+        if k > 0 {
+            let r = pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Seconds(0.02)) };
+            runtime.block_on(d.client.step(r)).unwrap();
+        }
+        let line = lines.next().expect("a line per frame").unwrap();
+        let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+        assert_eq!(v["sequence"], k, "{line}");
+        assert_eq!((v["nx"].as_u64(), v["ny"].as_u64()), (Some(40), Some(8)));
+        assert_eq!(v["scene_id"], id.as_str());
+        assert_eq!(v["zero_copy"], true, "the numpy array is the shared-memory sample itself");
+        frames.push(v["time"].as_f64().unwrap());
+    }
+    assert!(reader.wait().unwrap().success());
+    for (k, (time, want)) in stepped_fields(DAM, 0.02, 4, 0.05).into_iter().enumerate() {
+        assert_eq!(frames[k], time, "frame {k} is of the time the Step reached");
+        let got: Vec<f32> = std::fs::read(dir.path().join(format!("{k}.f32")))
+            .unwrap()
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+            .collect();
+        assert!(got == want, "frame {k} as numpy read it is the solver's field exactly");
+    }
+    runtime.block_on(d.stop());
 }

@@ -92,11 +92,20 @@ async fn run(config: Config) -> anyhow::Result<()> {
     let service = tokio::spawn(swp::service::serve(listener, registry.clone(), shutdown_signal()?));
     if !demo.is_empty() {
         let preset = swp::scene::preset(&demo).context("demo preset")?;
-        let (id, particles, backend) = registry
-            .create(preset.scene()?, demo.clone(), "", swp::service::Mode::RealTime)
+        let mut scene = preset.scene()?;
+        // The demo is what a renderer shows first: publish it to shared memory too.
+        scene.output.shared_memory = registry.config().shm.enabled;
+        let c = registry
+            .create(scene, demo.clone(), "", swp::service::Mode::RealTime)
             .await
             .map_err(|s| anyhow::anyhow!("creating the demo scene: {}", s.message()))?;
-        println!("swpd: demo scene {id} ({demo}, {particles} particles, {backend}) running in real time");
+        println!("swpd: demo scene {} ({demo}, {} particles, {}) running in real time", c.id, c.particles, c.backend);
+        if !c.shm_service.is_empty() {
+            println!(
+                "  shared memory:  {} (cargo run --release -p swp-viewer -- --service {})",
+                c.shm_service, c.shm_service
+            );
+        }
     }
     println!("swpd: serving swp.v1.Simulation on {addr} (backend auto → {})", registry.auto_backend());
     println!("  list the API:   grpcurl -plaintext {addr} list swp.v1.Simulation");

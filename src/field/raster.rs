@@ -4,13 +4,15 @@
 use glam::{DVec2, Vec2};
 use rayon::prelude::*;
 
-use super::{HeightField, RasterSpec};
+use super::RasterSpec;
 use crate::scene::RasterMode;
 use crate::sph::{AxisWrap, KernelSet, Neighbourhood, Walls};
 
-/// Rasters `spec` from water particles in cell order. Wall images count, so still water reads
-/// its depth up to the wall; points outside the domain read 0 (periodic axes wrap).
-pub fn raster(
+/// Rasters `spec` from water particles in cell order into `out` (`nx · ny`, row-major). Wall
+/// images count, so still water reads its depth up to the wall; points outside the domain read
+/// 0 (periodic axes wrap).
+#[allow(clippy::too_many_arguments)] // the particles, the kernels, the walls and the request
+pub fn raster_into(
     n: &Neighbourhood,
     vol: &[f32],
     h: &[f32],
@@ -18,19 +20,20 @@ pub fn raster(
     walls: &Walls,
     origin: DVec2,
     spec: &RasterSpec,
-) -> HeightField {
-    let mut data = vec![0.0f32; spec.nx * spec.ny];
-    if spec.nx > 0 {
-        // Cell centres in f32, relative to the domain, exactly as shaders/raster.wgsl forms them.
-        let (o, cell) = ((spec.origin - origin).as_vec2(), spec.cell as f32);
-        data.par_chunks_mut(spec.nx).enumerate().for_each(|(j, row)| {
-            for (i, out) in row.iter_mut().enumerate() {
-                let p = wrap(n, o + (Vec2::new(i as f32, j as f32) + 0.5) * cell);
-                *out = cell_height(n, vol, h, k, walls, p, spec.mode);
-            }
-        });
+    out: &mut [f32],
+) {
+    assert_eq!(out.len(), spec.nx * spec.ny, "raster_into: wrong length");
+    if spec.nx == 0 {
+        return;
     }
-    HeightField { origin: spec.origin.to_array(), cell: spec.cell, nx: spec.nx, ny: spec.ny, data }
+    // Cell centres in f32, relative to the domain, exactly as shaders/raster.wgsl forms them.
+    let (o, cell) = ((spec.origin - origin).as_vec2(), spec.cell as f32);
+    out.par_chunks_mut(spec.nx).enumerate().for_each(|(j, row)| {
+        for (i, out) in row.iter_mut().enumerate() {
+            let p = wrap(n, o + (Vec2::new(i as f32, j as f32) + 0.5) * cell);
+            *out = cell_height(n, vol, h, k, walls, p, spec.mode);
+        }
+    });
 }
 
 /// Water height and velocity at one point, what gameplay code asks the water for.

@@ -269,6 +269,14 @@ pub struct ObjectSpec {
     pub depth: Option<f64>,
 }
 
+impl ObjectSpec {
+    /// The object's shape at angle 0, world coordinates. `Err` names the bad key for a spec
+    /// that was not validated.
+    pub fn shape(&self) -> Result<Shape, (&'static str, shape::ShapeProblem)> {
+        Shape::from_keys(self.rect.as_ref(), self.rotated.as_ref(), self.circle.as_ref(), self.polygon.as_ref())
+    }
+}
+
 /// `[output]`: the height field `swp simulate` writes.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -284,6 +292,20 @@ pub struct OutputSettings {
     pub max: Option<[f64; 2]>,
     /// `"sum"` or `"normalized"`. Default `"sum"`.
     pub raster: RasterMode,
+    /// Publish this field to renderers on the same machine through shared memory while the
+    /// daemon runs the scene (`swp simulate` ignores it). Default `false`.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub shared_memory: bool,
+    /// Shared-memory frames per simulated second. Default 60.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shared_memory_rate: Option<f64>,
+}
+
+impl OutputSettings {
+    /// Shared-memory frames per simulated second in force.
+    pub fn shared_memory_rate(&self) -> f64 {
+        self.shared_memory_rate.unwrap_or(60.0)
+    }
 }
 
 /// A whole scene file.
@@ -375,7 +397,8 @@ impl Scene {
         }
         for (i, w) in self.water.iter().enumerate() {
             let key = format!("water[{i}]");
-            let shape = shape_of(&key, w.rect.as_ref(), w.rotated.as_ref(), w.circle.as_ref(), w.polygon.as_ref())?;
+            let shape = Shape::from_keys(w.rect.as_ref(), w.rotated.as_ref(), w.circle.as_ref(), w.polygon.as_ref())
+                .map_err(|e| shape_error(&key, e))?;
             self.inside_domain(&key, &shape)?;
             positive(&format!("{key}.depth"), w.depth)?;
             if !finite(&w.velocity) {
@@ -384,7 +407,7 @@ impl Scene {
         }
         for (i, o) in self.object.iter().enumerate() {
             let key = format!("object[{i}]");
-            let shape = shape_of(&key, o.rect.as_ref(), o.rotated.as_ref(), o.circle.as_ref(), o.polygon.as_ref())?;
+            let shape = o.shape().map_err(|e| shape_error(&key, e))?;
             if !shape.is_convex() {
                 return Err(invalid(format!("{key}.polygon"), "must be convex"));
             }
@@ -395,6 +418,9 @@ impl Scene {
             if let Some(depth) = o.depth {
                 positive(&format!("{key}.depth"), depth)?;
             }
+        }
+        if let Some(rate) = self.output.shared_memory_rate {
+            positive("output.shared_memory_rate", rate)?;
         }
         if let Some(cell) = self.output.cell {
             positive("output.cell", cell)?;
@@ -438,17 +464,10 @@ impl Scene {
     }
 }
 
-fn shape_of(
-    key: &str,
-    rect: Option<&RectKeys>,
-    rotated: Option<&BoxKeys>,
-    circle: Option<&CircleKeys>,
-    polygon: Option<&Vec<[f64; 2]>>,
-) -> Result<Shape, SceneError> {
-    Shape::from_keys(rect, rotated, circle, polygon).map_err(|(sub, reason)| {
-        let key = if sub.is_empty() { key.to_string() } else { format!("{key}.{sub}") };
-        invalid(key, reason)
-    })
+/// A shape problem under `key` (or its sub-key).
+fn shape_error(key: &str, (sub, reason): (&str, shape::ShapeProblem)) -> SceneError {
+    let key = if sub.is_empty() { key.to_string() } else { format!("{key}.{sub}") };
+    invalid(key, reason)
 }
 
 fn positive(key: &str, v: f64) -> Result<(), SceneError> {

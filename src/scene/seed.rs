@@ -133,9 +133,7 @@ impl Scene {
             .iter()
             .enumerate()
             .map(|(i, o)| {
-                let shape =
-                    Shape::from_keys(o.rect.as_ref(), o.rotated.as_ref(), o.circle.as_ref(), o.polygon.as_ref())
-                        .expect("validated");
+                let shape = o.shape().expect("validated");
                 let depth = o.depth.unwrap_or(if deepest > 0.0 { 2.0 * deepest } else { 1.0 });
                 let seed = object_seed(self, shape, depth, o.velocity.into(), o.angular_velocity);
                 if seed.points.is_empty() {

@@ -156,6 +156,23 @@ impl Shape {
         }
     }
 
+    /// The boundary, counter-clockwise, as at most `segments` vertices (a disc as a regular
+    /// polygon of `segments`; a polygon with more vertices keeps every k-th): what a renderer
+    /// draws.
+    pub fn outline(&self, segments: usize) -> Vec<DVec2> {
+        let segments = segments.max(3);
+        match self {
+            Shape::Rect { min, max } => vec![*min, DVec2::new(max.x, min.y), *max, DVec2::new(min.x, max.y)],
+            Shape::Circle { center, radius } => (0..segments)
+                .map(|k| *center + *radius * DVec2::from_angle(std::f64::consts::TAU * k as f64 / segments as f64))
+                .collect(),
+            Shape::Polygon(v) => {
+                let step = v.len().div_ceil(segments);
+                v.iter().step_by(step).copied().collect()
+            }
+        }
+    }
+
     /// Whether the shape is convex (rectangles, discs and rotated boxes always are).
     pub fn is_convex(&self) -> bool {
         match self {

@@ -65,8 +65,13 @@ impl pb::simulation_server::Simulation for SimulationService {
             None => return Err(invalid("source", "give a spec or toml")),
         };
         let mode = run_mode(r.start, "start")?.unwrap_or(Mode::Paused);
-        let (scene_id, particles, backend) = self.registry.create(scene, r.name, &r.backend, mode).await?;
-        Ok(Response::new(pb::CreateSceneResponse { scene_id, particles, backend }))
+        let c = self.registry.create(scene, r.name, &r.backend, mode).await?;
+        Ok(Response::new(pb::CreateSceneResponse {
+            scene_id: c.id,
+            particles: c.particles,
+            backend: c.backend,
+            shared_memory_service: c.shm_service,
+        }))
     }
 
     #[tracing::instrument(skip_all, fields(scene = %request.get_ref().scene_id))]
@@ -295,22 +300,66 @@ impl pb::simulation_server::Simulation for SimulationService {
         let scene = self.registry.get(&request.get_ref().scene_id)?;
         Ok(Response::new(scene.ask(Command::Stats).await?))
     }
+
+    #[tracing::instrument(skip_all, fields(scene = %request.get_ref().scene_id))]
+    async fn enable_shared_memory(
+        &self,
+        request: Request<pb::EnableSharedMemoryRequest>,
+    ) -> Result<Response<pb::EnableSharedMemoryResponse>, Status> {
+        let r = request.into_inner();
+        let scene = self.registry.get(&r.scene_id)?;
+        if !self.registry.config().shm.enabled {
+            return Err(Status::failed_precondition("shared memory is off in this daemon's config (shm.enabled)"));
+        }
+        let rate = positive_rate(r.rate)?;
+        let spec = self.raster_spec(r.region.as_ref(), r.cell, r.raster, &scene.scene)?;
+        Ok(Response::new(scene.ask(|reply| Command::EnableShm(spec, rate, reply)).await?))
+    }
+
+    #[tracing::instrument(skip_all, fields(scene = %request.get_ref().scene_id))]
+    async fn disable_shared_memory(
+        &self,
+        request: Request<pb::DisableSharedMemoryRequest>,
+    ) -> Result<Response<pb::DisableSharedMemoryResponse>, Status> {
+        let scene = self.registry.get(&request.get_ref().scene_id)?;
+        let was_enabled = scene.ask(Command::DisableShm).await?;
+        Ok(Response::new(pb::DisableSharedMemoryResponse { was_enabled }))
+    }
 }
 
 impl SimulationService {
     /// Checks a stream request against the scene and the limits.
     fn frame_spec(&self, r: &pb::StreamHeightFieldRequest, scene: &Scene) -> Result<FrameSpec, Status> {
-        if !(r.rate.is_finite() && r.rate > 0.0) {
-            return Err(invalid(
-                "rate",
-                format!("must be a positive number of frames per simulated second, got {}", r.rate),
-            ));
-        }
-        let cell = if r.cell == 0.0 { scene.output_cell() } else { r.cell };
+        let rate = positive_rate(r.rate)?;
+        let raster = self.raster_spec(r.region.as_ref(), r.cell, r.raster, scene)?;
+        let encoding = match pb::Codec::try_from(r.codec) {
+            Ok(pb::Codec::RawF32) => Encoding::Raw,
+            Ok(pb::Codec::Unspecified | pb::Codec::Swpz) => {
+                if !(r.max_error.is_finite() && r.max_error > 0.0) {
+                    return Err(invalid("max_error", format!("must be positive for CODEC_SWPZ, got {}", r.max_error)));
+                }
+                Encoding::Swpz(r.max_error)
+            }
+            Err(_) => return Err(invalid("codec", format!("unknown codec {}", r.codec))),
+        };
+        Ok(FrameSpec { raster, encoding, rate })
+    }
+
+    /// The cells a stream or the shared-memory path asks for: `region` (the domain if unset)
+    /// in cells of `cell` (the scene's output cell if 0), within the frame limits.
+    fn raster_spec(
+        &self,
+        region: Option<&pb::Rect>,
+        cell: f64,
+        raster: i32,
+        scene: &Scene,
+    ) -> Result<RasterSpec, Status> {
+        let requested = cell;
+        let cell = if cell == 0.0 { scene.output_cell() } else { cell };
         if !(cell.is_finite() && cell > 0.0) {
-            return Err(invalid("cell", format!("must be positive, got {}", r.cell)));
+            return Err(invalid("cell", format!("must be positive, got {requested}")));
         }
-        let (lo, hi) = match &r.region {
+        let (lo, hi) = match region {
             Some(region) => {
                 let lo = point(region.min.as_ref().ok_or_else(|| invalid("region.min", "is required"))?, "region.min")?;
                 let hi = point(region.max.as_ref().ok_or_else(|| invalid("region.max", "is required"))?, "region.max")?;
@@ -339,21 +388,20 @@ impl SimulationService {
                 cells.x, cells.y
             )));
         }
-        let mode = match pb::RasterMode::try_from(r.raster) {
+        let mode = match pb::RasterMode::try_from(raster) {
             Ok(pb::RasterMode::Unspecified | pb::RasterMode::Sum) => RasterMode::Sum,
             Ok(pb::RasterMode::Normalized) => RasterMode::Normalized,
-            Err(_) => return Err(invalid("raster", format!("unknown raster mode {}", r.raster))),
+            Err(_) => return Err(invalid("raster", format!("unknown raster mode {raster}"))),
         };
-        let encoding = match pb::Codec::try_from(r.codec) {
-            Ok(pb::Codec::RawF32) => Encoding::Raw,
-            Ok(pb::Codec::Unspecified | pb::Codec::Swpz) => {
-                if !(r.max_error.is_finite() && r.max_error > 0.0) {
-                    return Err(invalid("max_error", format!("must be positive for CODEC_SWPZ, got {}", r.max_error)));
-                }
-                Encoding::Swpz(r.max_error)
-            }
-            Err(_) => return Err(invalid("codec", format!("unknown codec {}", r.codec))),
-        };
-        Ok(FrameSpec { raster: RasterSpec::covering(lo, hi, cell, mode), encoding, rate: r.rate })
+        Ok(RasterSpec::covering(lo, hi, cell, mode))
+    }
+}
+
+/// A frame rate, checked.
+fn positive_rate(rate: f64) -> Result<f64, Status> {
+    if rate.is_finite() && rate > 0.0 {
+        Ok(rate)
+    } else {
+        Err(invalid("rate", format!("must be a positive number of frames per simulated second, got {rate}")))
     }
 }

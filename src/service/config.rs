@@ -4,6 +4,7 @@ use std::net::SocketAddr;
 
 use serde::Deserialize;
 
+use crate::shm::ShmSettings;
 use crate::solver::BackendChoice;
 
 /// Limits on what clients may ask for; requests over them get RESOURCE_EXHAUSTED.
@@ -78,6 +79,8 @@ pub struct Config {
     pub demo: String,
     /// Request limits.
     pub limits: Limits,
+    /// The shared-memory path for local renderers.
+    pub shm: ShmSettings,
 }
 
 impl Default for Config {
@@ -88,6 +91,7 @@ impl Default for Config {
             backend: BackendSetting::Auto,
             demo: "pond-boat".into(),
             limits: Limits::default(),
+            shm: ShmSettings::default(),
         }
     }
 }
@@ -106,6 +110,9 @@ pub enum ConfigError {
     /// An empty token authenticates nobody.
     #[error("config `token` must not be empty")]
     EmptyToken,
+    /// A `[shm]` value is out of range.
+    #[error("config {0}")]
+    Shm(String),
     /// No such preset for the demo scene.
     #[error("config `demo`: no preset named {0:?} (see `swp presets`)")]
     UnknownDemo(String),
@@ -127,6 +134,7 @@ impl Config {
         if !self.listen.ip().is_loopback() && self.token.is_none() {
             return Err(ConfigError::OpenWithoutToken(self.listen));
         }
+        self.shm.check().map_err(|e| ConfigError::Shm(e.to_string()))?;
         if !self.demo.is_empty() && crate::scene::preset(&self.demo).is_none() {
             return Err(ConfigError::UnknownDemo(self.demo.clone()));
         }
@@ -146,6 +154,11 @@ mod tests {
         assert!(Config::from_toml("listen = \"0.0.0.0:50051\"\ntoken = \"s3cret\"").is_ok());
         assert_eq!(Config::from_toml("token = \"\""), Err(ConfigError::EmptyToken));
         assert!(matches!(Config::from_toml("demo = \"nope\""), Err(ConfigError::UnknownDemo(_))));
+        assert!(matches!(Config::from_toml("[shm]\nmax_subscribers = 0"), Err(ConfigError::Shm(_))));
+        assert_eq!(
+            Config::from_toml("[shm]\nprefix = \"p\"").unwrap().shm.height_service("scene-2"),
+            "p/scene-2/height"
+        );
         match Config::from_toml("[limits]\nmax_scene = 3") {
             Err(ConfigError::Parse(m)) => assert!(m.contains("max_scene"), "{m}"),
             other => panic!("{other:?}"),

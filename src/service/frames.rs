@@ -12,7 +12,6 @@
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::{SystemTime, UNIX_EPOCH};
 
 use bytes::Bytes;
 use futures_util::Stream;
@@ -20,8 +19,9 @@ use tokio::sync::Notify;
 use tonic::Status;
 
 use super::proto as pb;
-use crate::field::{codec, HeightField, LaterField, RasterSpec};
+use crate::field::{codec, next_due, HeightField, LaterField, RasterSpec};
 use crate::scene::RasterMode;
+use crate::shm::unix_micros;
 
 /// How a stream wants its frames encoded.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -165,13 +165,6 @@ impl Subscription {
     }
 }
 
-/// The first frame time on the grid `k / rate` after `time`. Every stream of a rate shares the
-/// grid, so streams opened at different times still share each frame's raster and encoding,
-/// and lock-step runs publish at the same simulated times.
-pub fn next_due(time: f64, rate: f64) -> f64 {
-    ((time * rate + 1e-6).floor() + 1.0) / rate
-}
-
 /// One encoded field, shared by every stream with the same key.
 #[derive(Debug, Clone)]
 struct Encoded {
@@ -193,10 +186,6 @@ fn encode(field: &HeightField, encoding: Encoding) -> Encoded {
             bound: e,
         },
     }
-}
-
-fn unix_micros() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_micros() as u64)
 }
 
 /// Frames published and dropped, shared by a scene's worker and its encoder.
@@ -329,8 +318,10 @@ impl Job {
     /// a frame into every target slot.
     fn publish(self, scene_id: &str, c: &Counters) {
         let field = self.field.wait();
-        let enc = encode(&field, self.encoding);
+        // Stamped before encoding, as the shared-memory path stamps its frames once rastered:
+        // a reader's latency counts the codec.
         let now = unix_micros();
+        let enc = encode(&field, self.encoding);
         for (slot, sequence) in self.targets {
             let frame = pb::HeightFrame {
                 scene_id: scene_id.to_string(),

@@ -12,7 +12,9 @@ use tonic::Status;
 use super::config::{BackendSetting, Config};
 use super::frames::{Encoder, StreamCount};
 use super::worker::{world_status, Budget, Command, Mode, Reply, Summary, Worker};
+use crate::field::RasterSpec;
 use crate::scene::Scene;
+use crate::shm::HeightPublisher;
 use crate::solver::{BackendChoice, Device};
 use crate::world::World;
 
@@ -53,6 +55,19 @@ impl SceneRef {
         self.send(make(tx))?;
         rx.await.map_err(|_| Status::internal(format!("scene {} stopped before replying", self.id)))?
     }
+}
+
+/// A scene just created.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Created {
+    /// Its id.
+    pub id: String,
+    /// Water particles seeded.
+    pub particles: u64,
+    /// The backend it runs on.
+    pub backend: String,
+    /// Its shared-memory height service, empty unless the scene asked for one.
+    pub shm_service: String,
 }
 
 /// Every scene of the daemon.
@@ -120,15 +135,18 @@ impl Registry {
         }
     }
 
-    /// Seeds `scene` and starts its worker; returns (id, particles, backend).
+    /// Seeds `scene` and starts its worker.
     pub async fn create(
         self: &Arc<Self>,
         mut scene: Scene,
         name: String,
         backend: &str,
         mode: Mode,
-    ) -> Result<(String, u64, String), Status> {
+    ) -> Result<Created, Status> {
         let limits = &self.config.limits;
+        if scene.output.shared_memory {
+            self.check_scene_shm(&scene)?;
+        }
         if self.scenes.lock().expect("registry lock").len() >= limits.max_scenes {
             return Err(Status::resource_exhausted(format!(
                 "the daemon holds limits.max_scenes = {} scenes already",
@@ -155,7 +173,10 @@ impl Registry {
         })?;
         // From here the worker owns the reservation and gives it back when dropped, even if
         // its thread never starts.
-        let worker = Worker::new(world, rx, mode, summary.clone(), self.budget.clone(), particles, encoder);
+        let shm = self.scene_shm(&base, &id).inspect_err(|_| self.budget.release(particles))?;
+        let shm_service = shm.as_ref().map_or(String::new(), |p| p.service_name().to_string());
+        let worker = Worker::new(world, rx, mode, summary.clone(), self.budget.clone(), particles, encoder)
+            .with_shm(self.config.shm.clone(), shm);
         let thread = std::thread::Builder::new()
             .name(id.clone())
             .spawn(move || worker.run())
@@ -165,7 +186,35 @@ impl Registry {
             .expect("registry lock")
             .insert(id.clone(), Handle { tx, scene: base, summary, thread: Some(thread) });
         tracing::info!(scene = %id, particles, backend, "scene created");
-        Ok((id, particles, backend))
+        Ok(Created { id, particles, backend, shm_service })
+    }
+
+    /// Refuses a scene whose `[output] shared_memory` this daemon cannot serve.
+    fn check_scene_shm(&self, scene: &Scene) -> Result<(), Status> {
+        if !self.config.shm.enabled {
+            return Err(Status::failed_precondition(
+                "output.shared_memory: shared memory is off in this daemon's config (shm.enabled)",
+            ));
+        }
+        let spec = RasterSpec::of_scene(scene);
+        let limit = self.config.limits.max_frame_cells;
+        if spec.nx * spec.ny > limit {
+            return Err(Status::resource_exhausted(format!(
+                "output.cell: {} × {} cells, more than limits.max_frame_cells = {limit}",
+                spec.nx, spec.ny
+            )));
+        }
+        Ok(())
+    }
+
+    /// The publisher of a scene created with `[output] shared_memory = true`.
+    fn scene_shm(&self, scene: &Scene, id: &str) -> Result<Option<HeightPublisher>, Status> {
+        if !scene.output.shared_memory {
+            return Ok(None);
+        }
+        HeightPublisher::open(&self.config.shm, id, RasterSpec::of_scene(scene), scene.output.shared_memory_rate())
+            .map(Some)
+            .map_err(|e| Status::internal(e.to_string()))
     }
 
     /// The scene with this id, or NOT_FOUND.

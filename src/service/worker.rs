@@ -5,7 +5,8 @@
 //! it. In real time the worker steps to `anchor_time + wall_elapsed · factor`, handing the
 //! commands that arrived a turn at least every [`TURN`]; when it cannot keep up it gives up the
 //! backlog (counted as `lag_dropped`) instead of spiralling. Paused and lock-step scenes block
-//! on the command queue and cost nothing.
+//! on the command queue and cost nothing (with the shared-memory path on, they wake every
+//! [`TEND_EVERY`] to connect new renderers).
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -17,10 +18,11 @@ use glam::DVec2;
 use tokio::sync::oneshot;
 use tonic::Status;
 
-use super::frames::{next_due, Encoder, FrameSpec, Slot, Subscription};
+use super::frames::{Encoder, FrameSpec, Slot, Subscription};
 use super::proto as pb;
-use crate::field::PointSample;
+use crate::field::{next_due, PointSample, RasterSpec};
 use crate::scene::{ObjectSpec, SceneError, WaterBody};
+use crate::shm::{HeightPublisher, ObjectOutline, ShmSettings, OUTLINE_VERTICES, TEND_EVERY};
 use crate::solver::{ObjectMotion, StepError, StepStats};
 use crate::world::{World, WorldError};
 
@@ -105,6 +107,10 @@ pub enum Command {
     Info(Reply<pb::SceneInfo>),
     /// Counters.
     Stats(Reply<pb::SceneStats>),
+    /// Turn the shared-memory path on (or change it): cells and frames per simulated second.
+    EnableShm(RasterSpec, f64, Reply<pb::EnableSharedMemoryResponse>),
+    /// Turn the shared-memory path off; replies whether it was on.
+    DisableShm(Reply<bool>),
     /// Stop: streams end, the thread exits.
     Shutdown,
 }
@@ -177,6 +183,9 @@ pub struct Worker {
     requested: f64,
     subs: Vec<Subscription>,
     encoder: Encoder,
+    /// The shared-memory path, when on, and how new ones are opened.
+    shm: Option<HeightPublisher>,
+    shm_settings: ShmSettings,
     lag_dropped: f64,
     step_wall: Duration,
     /// (when, total steps) over the last second of stepping, for the step rate.
@@ -213,6 +222,8 @@ impl Worker {
             requested: time,
             subs: Vec::new(),
             encoder,
+            shm: None,
+            shm_settings: ShmSettings::default(),
             lag_dropped: 0.0,
             step_wall: Duration::ZERO,
             recent: VecDeque::new(),
@@ -224,10 +235,20 @@ impl Worker {
         }
     }
 
+    /// The worker with the daemon's shared-memory settings and, for a scene that asked for
+    /// it at creation, its open publisher.
+    pub fn with_shm(mut self, settings: ShmSettings, publisher: Option<HeightPublisher>) -> Worker {
+        self.shm_settings = settings;
+        self.shm = publisher;
+        self
+    }
+
     /// Runs until shut down or every sender is gone.
     pub fn run(mut self) {
         let span = tracing::info_span!("scene", id = %self.id);
         let _enter = span.enter();
+        // A renderer sees the field before the first step (a paused scene's too).
+        self.publish_shm();
         loop {
             let mut command = match self.pending.take() {
                 Some(c) => Some(c),
@@ -258,21 +279,27 @@ impl Worker {
                 self.real_time();
             }
             self.subs.retain(|s| !s.abandoned());
+            if let Some(p) = &mut self.shm {
+                p.tend();
+            }
             self.update_summary();
         }
         self.finish();
     }
 
-    /// The next command: waits until the next step is due in real time, for ever otherwise.
-    /// `Some(Err(()))` when every sender is gone.
+    /// The next command: waits until the next step is due in real time, until the
+    /// shared-memory path needs tending when it is on, for ever otherwise. `Some(Err(()))`
+    /// when every sender is gone.
     fn next_command(&mut self) -> Option<Result<Command, ()>> {
-        match self.mode {
-            Mode::RealTime => match self.rx.recv_timeout(self.until_next_step()) {
-                Ok(c) => Some(Ok(c)),
-                Err(RecvTimeoutError::Timeout) => None,
-                Err(RecvTimeoutError::Disconnected) => Some(Err(())),
-            },
-            Mode::Paused | Mode::LockStep => Some(self.rx.recv().map_err(|_| ())),
+        let timeout = match self.mode {
+            Mode::RealTime => Some(self.until_next_step()),
+            Mode::Paused | Mode::LockStep => self.shm.as_ref().map(|_| TEND_EVERY),
+        };
+        let Some(timeout) = timeout else { return Some(self.rx.recv().map_err(|_| ())) };
+        match self.rx.recv_timeout(timeout) {
+            Ok(c) => Some(Ok(c)),
+            Err(RecvTimeoutError::Timeout) => None,
+            Err(RecvTimeoutError::Disconnected) => Some(Err(())),
         }
     }
 
@@ -280,6 +307,7 @@ impl Worker {
     fn finish(&mut self) {
         // Frames still being encoded go out before the streams end.
         self.encoder.finish();
+        self.shm = None;
         for s in &self.subs {
             s.slot.close();
         }
@@ -339,13 +367,27 @@ impl Worker {
         Ok(())
     }
 
+    /// The frames that fell due: streams' and the shared-memory path's. Nothing is rastered
+    /// for a path that is off.
     fn publish(&mut self) {
-        if self.subs.is_empty() {
-            return;
+        if !self.subs.is_empty() {
+            let time = self.world.solver().time();
+            let solver = self.world.solver_mut();
+            self.encoder.publish_due(&mut self.subs, time, |spec| solver.raster_later(spec));
         }
+        self.publish_shm();
+    }
+
+    /// The shared-memory frame, if one is due: rastered straight into the loaned sample.
+    fn publish_shm(&mut self) {
         let time = self.world.solver().time();
+        let Some(shm) = self.shm.as_mut().filter(|p| p.is_due(time)) else { return };
+        let outlines: Vec<ObjectOutline> =
+            self.world.object_outlines(OUTLINE_VERTICES).iter().map(|(id, pts)| ObjectOutline::new(*id, pts)).collect();
         let solver = self.world.solver_mut();
-        self.encoder.publish_due(&mut self.subs, time, |spec| solver.raster_later(spec));
+        if let Err(e) = shm.publish(time, |spec, out| solver.raster_into(spec, out), &outlines) {
+            tracing::debug!(%e, "shared-memory frame not sent");
+        }
     }
 
     fn update_summary(&self) {
@@ -437,6 +479,20 @@ impl Worker {
             }
             Command::Stats(reply) => {
                 let _ = reply.send(Ok(self.stats()));
+            }
+            Command::EnableShm(spec, rate, reply) => {
+                // The old publisher goes first: a service has one publisher place.
+                self.shm = None;
+                let r = HeightPublisher::open(&self.shm_settings, &self.id, spec, rate).map(|p| {
+                    let response = shm_response(&p);
+                    self.shm = Some(p);
+                    self.publish_shm();
+                    response
+                });
+                let _ = reply.send(r.map_err(|e| Status::internal(e.to_string())));
+            }
+            Command::DisableShm(reply) => {
+                let _ = reply.send(Ok(self.shm.take().is_some()));
             }
             Command::Shutdown => unreachable!("handled by the loop"),
         }
@@ -543,6 +599,10 @@ impl Worker {
             lag_dropped: self.lag_dropped,
             error: self.error.clone(),
             mode: self.mode.message() as i32,
+            shared_memory_service: self.shm.as_ref().map_or(String::new(), |p| p.service_name().to_string()),
+            shared_memory_frames: self.shm.as_ref().map_or(0, |p| p.sent),
+            shared_memory_failed: self.shm.as_ref().map_or(0, |p| p.failed),
+            shared_memory_subscribers: self.shm.as_ref().map_or(0, |p| p.subscribers() as u64),
         }
     }
 }
@@ -554,6 +614,20 @@ impl Drop for Worker {
         if !self.subs.is_empty() || self.reserved > 0 {
             self.finish();
         }
+    }
+}
+
+/// What `EnableSharedMemory` answers for an open publisher.
+pub fn shm_response(p: &HeightPublisher) -> pb::EnableSharedMemoryResponse {
+    let spec = p.spec();
+    pb::EnableSharedMemoryResponse {
+        service_name: p.service_name().to_string(),
+        objects_service_name: p.objects_service_name().to_string(),
+        origin: Some(pb::Vec2 { x: spec.origin.x, y: spec.origin.y }),
+        cell: spec.cell,
+        nx: spec.nx as u32,
+        ny: spec.ny as u32,
+        shared_memory_bytes: p.shared_memory_bytes(),
     }
 }
 

@@ -332,8 +332,16 @@ pub trait Solver: Send {
     fn step(&mut self, max_dt: f64) -> Result<f64, StepError>;
     /// Water particles ordered by their stable id.
     fn particles(&self) -> Vec<ParticleRecord>;
-    /// Height field over a region by gathering over the neighbour grid.
-    fn raster(&mut self, spec: &RasterSpec) -> HeightField;
+    /// Height field over a region by gathering over the neighbour grid, written into `out`
+    /// (`nx · ny`, row-major): the daemon passes a shared-memory sample, so the field is
+    /// written where renderers read it.
+    fn raster_into(&mut self, spec: &RasterSpec, out: &mut [f32]);
+    /// The same raster into a field of its own.
+    fn raster(&mut self, spec: &RasterSpec) -> HeightField {
+        let mut data = vec![0.0; spec.nx * spec.ny];
+        self.raster_into(spec, &mut data);
+        HeightField::new(spec, data)
+    }
     /// The same raster without waiting for a device read-back: the GPU backend returns as soon
     /// as the pass and its copy are submitted (the next steps run while it is in flight), the
     /// CPU backend with the field computed.

@@ -158,3 +158,4 @@ pub fn max_speed_over(solver: &mut dyn Solver, steps: u64, every: u64) -> f64 {
     }
     max_speed
 }
+pub mod daemon;

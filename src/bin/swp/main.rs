@@ -3,6 +3,7 @@
 //! Exit status: 0 on success, 2 for bad input (scene, arguments, a refused time step),
 //! 1 for anything else (I/O, a diverged simulation).
 
+mod ipc;
 mod load;
 
 use std::io::IsTerminal;
@@ -117,6 +118,19 @@ enum BenchCommand {
         #[arg(long, default_value_t = 3.0)]
         seconds: f64,
         /// Print one JSON object instead of a summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The same frames through shared memory and through StreamHeightField on loopback:
+    /// latency and throughput.
+    Shm {
+        /// Frame sizes (square), cells.
+        #[arg(long, value_delimiter = ',', default_values_t = [256, 1024])]
+        sizes: Vec<usize>,
+        /// Seconds each path is measured for.
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+        /// Print a JSON list instead of a table.
         #[arg(long)]
         json: bool,
     },
@@ -240,6 +254,39 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     r.latency_ms.p99,
                     r.latency_ms.max
                 );
+            }
+            Ok(())
+        }
+        Command::Bench { what: BenchCommand::Shm { sizes, seconds, json } } => {
+            if !(seconds.is_finite() && seconds > 0.0) || sizes.iter().any(|&n| n == 0 || n > 4096) {
+                return Err(BadInput("--seconds must be positive and --sizes within 1..=4096".into()).into());
+            }
+            let runtime = tokio::runtime::Runtime::new().context("starting the runtime")?;
+            let rows = runtime.block_on(ipc::run(&sizes, seconds))?;
+            if json {
+                say!("{}", serde_json::to_string(&rows).context("encoding JSON")?);
+            } else {
+                say!("frame  path        frames/s  latency p50 / p99 ms  bytes/frame  raster ms  shared memory");
+                for r in &rows {
+                    say!(
+                        "{:>5}² {:<10} {:>9.1}  {:>8.3} / {:>8.3}     {:>11.0}  {:>9.2}  {}",
+                        r.size,
+                        serde_json::to_value(r.path)
+                            .ok()
+                            .and_then(|v| v.as_str().map(String::from))
+                            .unwrap_or_default(),
+                        r.frames_per_s,
+                        r.latency_ms.p50,
+                        r.latency_ms.p99,
+                        r.bytes_per_frame,
+                        r.raster_ms,
+                        if r.shared_memory_bytes > 0 {
+                            format!("{:.1} MiB", r.shared_memory_bytes as f64 / 1048576.0)
+                        } else {
+                            "-".into()
+                        }
+                    );
+                }
             }
             Ok(())
         }

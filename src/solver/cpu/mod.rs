@@ -19,7 +19,7 @@ use super::{
     BackendInfo, Diagnostics, Effects, ObjectMotion, Params, ParticleRecord, Pass, Solver, SolverError, StepError,
     StepStats,
 };
-use crate::field::{raster, HeightField, PointSample, RasterSpec};
+use crate::field::{raster, PointSample, RasterSpec};
 use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding};
 use crate::sph::grid::permute;
 use crate::sph::{CellSort, GridGeometry, Neighbourhood, ParticleScratch, Particles, Walls};
@@ -316,13 +316,12 @@ impl Solver for CpuSolver {
         out.into_iter().map(|r| r.1).collect()
     }
 
-    fn raster(&mut self, spec: &RasterSpec) -> HeightField {
+    fn raster_into(&mut self, spec: &RasterSpec, out: &mut [f32]) {
         let started = Instant::now();
         let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
-        let field =
-            raster::raster(&n, &self.p.vol, &self.p.h, &self.params.kernels, &self.walls, self.params.origin, spec);
+        let (p, k) = (&self.p, &self.params.kernels);
+        raster::raster_into(&n, &p.vol, &p.h, k, &self.walls, self.params.origin, spec, out);
         self.stats.record(Pass::Raster, started.elapsed());
-        field
     }
 
     fn sample(&mut self, points: &[DVec2]) -> Result<Vec<PointSample>, StepError> {

@@ -29,7 +29,7 @@ use super::{
     BackendInfo, Diagnostics, Effects, ObjectMotion, Params, ParticleRecord, Pass, Solver, SolverError, StepError,
     StepStats,
 };
-use crate::field::{raster, HeightField, LaterField, PointSample, RasterSpec};
+use crate::field::{raster, LaterField, PointSample, RasterSpec};
 use crate::scene::{Boundary, Scene, Seeding};
 use crate::sph::{GridGeometry, Neighbourhood, Particles};
 
@@ -101,16 +101,24 @@ pub struct Readback<T> {
 impl<T: Pod> Readback<T> {
     /// The data, once the copy has run.
     pub fn wait(self) -> Result<Vec<T>, GpuError> {
-        let (Some(staging), Some(rx)) = (self.staging, self.mapped) else { return Ok(Vec::new()) };
+        let mut data = vec![T::zeroed(); self.bytes as usize / std::mem::size_of::<T>()];
+        self.wait_into(&mut data)?;
+        Ok(data)
+    }
+
+    /// Copies the data, once the copy has run, from the mapped staging buffer into `out`,
+    /// which must hold exactly as many values as were read back.
+    pub fn wait_into(self, out: &mut [T]) -> Result<(), GpuError> {
+        let (Some(staging), Some(rx)) = (self.staging, self.mapped) else { return Ok(()) };
         let fail = |e: &dyn std::fmt::Display| GpuError::Readback(e.to_string());
         self.device.poll(wgpu::PollType::Wait { submission_index: self.index, timeout: None }).map_err(|e| fail(&e))?;
         rx.recv().map_err(|e| fail(&e))?.map_err(|e| fail(&e))?;
-        let data = {
+        {
             let view = staging.slice(..).get_mapped_range().map_err(|e| fail(&e))?;
-            bytemuck::cast_slice::<u8, T>(&view[..self.bytes as usize]).to_vec()
-        };
+            out.copy_from_slice(bytemuck::cast_slice::<u8, T>(&view[..self.bytes as usize]));
+        }
         staging.unmap();
-        Ok(data)
+        Ok(())
     }
 }
 
@@ -632,8 +640,9 @@ impl Solver for GpuSolver {
         out.into_iter().map(|r| r.1).collect()
     }
 
-    fn raster(&mut self, spec: &RasterSpec) -> HeightField {
-        self.raster_later(spec).wait()
+    /// Waits for the read-back and copies the mapped staging buffer straight into `out`.
+    fn raster_into(&mut self, spec: &RasterSpec, out: &mut [f32]) {
+        self.raster_later(spec).wait_into(out)
     }
 
     /// Records and submits the raster pass and its read-back without waiting for either.
@@ -662,13 +671,11 @@ impl Solver for GpuSolver {
         let pending = self.read_later::<f32>(&field, cells);
         // The pass's time here is its recording and submission; the GPU runs it meanwhile.
         self.stats.record(Pass::Raster, started.elapsed());
-        let spec = *spec;
-        LaterField::new(move || {
-            let data = pending.wait().unwrap_or_else(|e| {
+        LaterField::new(*spec, move |out| {
+            if let Err(e) = pending.wait_into(out) {
                 tracing::error!(%e, "reading the height field back failed");
-                vec![0.0; cells]
-            });
-            HeightField { origin: spec.origin.to_array(), cell: spec.cell, nx: spec.nx, ny: spec.ny, data }
+                out.fill(0.0);
+            }
         })
     }
 

@@ -1,0 +1,201 @@
+//! # swp-viewer
+//!
+//! Draws what `swpd` publishes to shared memory: the height map shaded like water (colour by
+//! depth, light from the surface normal, dry ground as sand) with the objects' outlines filled
+//! on top. [`render`] turns one frame into an RGB image; [`write_png`] saves it; the binary
+//! subscribes and writes PNG frames (and, built with `--features window`, shows them live).
+
+use std::path::Path;
+
+use swp::shm::{FrameHeader, ObjectOutline};
+
+/// An RGB image, row-major from the top row, 3 bytes a pixel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Image {
+    /// Pixels across.
+    pub width: usize,
+    /// Pixels down.
+    pub height: usize,
+    /// `[r, g, b]` per pixel.
+    pub rgb: Vec<u8>,
+}
+
+impl Image {
+    /// The pixel at column `x`, row `y` (row 0 at the top).
+    pub fn pixel(&self, x: usize, y: usize) -> [u8; 3] {
+        let k = 3 * (y * self.width + x);
+        [self.rgb[k], self.rgb[k + 1], self.rgb[k + 2]]
+    }
+}
+
+/// How the water is drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Style {
+    /// Pixels per cell along each axis.
+    pub scale: usize,
+    /// Depth drawn as the deepest blue, m; deeper water looks the same.
+    pub full_depth: f32,
+    /// Water shallower than this is drawn as dry ground, m.
+    pub dry: f32,
+    /// How much the slope shades (the normal's height exaggeration).
+    pub relief: f32,
+}
+
+impl Default for Style {
+    fn default() -> Style {
+        Style { scale: 4, full_depth: 0.5, dry: 1e-3, relief: 20.0 }
+    }
+}
+
+const SAND: [f32; 3] = [0.76, 0.70, 0.55];
+const SHALLOW: [f32; 3] = [0.45, 0.80, 0.90];
+const DEEP: [f32; 3] = [0.02, 0.18, 0.42];
+/// Objects are filled with this colour.
+pub const HULL: [u8; 3] = [0x6b, 0x3e, 0x26];
+/// And rimmed with this one.
+pub const EDGE: [u8; 3] = [0xf2, 0xe8, 0xd5];
+
+/// Draws one frame: `heights` row-major (`nx · ny`, row 0 at the bottom: world y grows up,
+/// image rows grow down, so the image is flipped), objects filled over the water.
+pub fn render(header: &FrameHeader, heights: &[f32], outlines: &[ObjectOutline], style: &Style) -> Image {
+    let (nx, ny, s) = (header.nx as usize, header.ny as usize, style.scale.max(1));
+    assert_eq!(heights.len(), nx * ny, "a frame holds nx·ny heights");
+    let (width, height) = (nx * s, ny * s);
+    let mut img = Image { width, height, rgb: vec![0; width * height * 3] };
+    let at = |i: isize, j: isize| {
+        heights[(j.clamp(0, ny as isize - 1) as usize) * nx + i.clamp(0, nx as isize - 1) as usize]
+    };
+    // Light from the upper left, a little above the horizon of the surface.
+    let light = glam::Vec3::new(-0.5, 0.5, 0.7).normalize();
+    for j in 0..ny {
+        for i in 0..nx {
+            let h = heights[j * nx + i];
+            let colour = if h.is_nan() || h <= style.dry {
+                SAND
+            } else {
+                let (ii, jj) = (i as isize, j as isize);
+                let dx = (at(ii + 1, jj) - at(ii - 1, jj)) / (2.0 * header.cell as f32);
+                let dy = (at(ii, jj + 1) - at(ii, jj - 1)) / (2.0 * header.cell as f32);
+                let normal = glam::Vec3::new(-style.relief * dx, -style.relief * dy, 1.0).normalize();
+                let lit = 0.55 + 0.45 * normal.dot(light).max(0.0);
+                let t = (h / style.full_depth).clamp(0.0, 1.0).sqrt();
+                let c = [0, 1, 2].map(|k| (SHALLOW[k] + (DEEP[k] - SHALLOW[k]) * t) * lit);
+                [c[0], c[1], c[2]]
+            };
+            let rgb = colour.map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8);
+            for py in 0..s {
+                let row = (ny - 1 - j) * s + py;
+                for px in 0..s {
+                    let k = 3 * (row * width + i * s + px);
+                    img.rgb[k..k + 3].copy_from_slice(&rgb);
+                }
+            }
+        }
+    }
+    for o in outlines {
+        fill_outline(&mut img, header, o, s);
+    }
+    img
+}
+
+/// Fills an object's outline (even-odd scanlines at pixel centres) and marks its vertices'
+/// edges, in the frame's pixel grid.
+fn fill_outline(img: &mut Image, header: &FrameHeader, o: &ObjectOutline, scale: usize) {
+    let px = (header.cell / scale as f64) as f32;
+    let (ox, oy) = (header.origin_x as f32, header.origin_y as f32);
+    // Vertices in pixel coordinates, y down.
+    let v: Vec<[f32; 2]> =
+        o.points().iter().map(|p| [(p[0] - ox) / px, img.height as f32 - (p[1] - oy) / px]).collect();
+    if v.len() < 3 {
+        return;
+    }
+    for row in 0..img.height {
+        let y = row as f32 + 0.5;
+        let mut xs: Vec<f32> = Vec::new();
+        for (a, b) in v.iter().zip(v.iter().cycle().skip(1)) {
+            if (a[1] <= y) != (b[1] <= y) {
+                xs.push(a[0] + (y - a[1]) / (b[1] - a[1]) * (b[0] - a[0]));
+            }
+        }
+        xs.sort_by(f32::total_cmp);
+        for pair in xs.chunks_exact(2) {
+            let (x0, x1) =
+                ((pair[0] - 0.5).ceil().max(0.0) as usize, ((pair[1] - 0.5).floor() + 1.0).max(0.0) as usize);
+            for x in x0..x1.min(img.width) {
+                // The rim, one pixel wide, where the span starts or ends.
+                let c = if x == x0 || x + 1 == x1 { EDGE } else { HULL };
+                let k = 3 * (row * img.width + x);
+                img.rgb[k..k + 3].copy_from_slice(&c);
+            }
+        }
+    }
+}
+
+/// Writes `img` as an 8-bit RGB PNG, all or nothing (a temporary file renamed into place).
+pub fn write_png(img: &Image, path: &Path) -> anyhow::Result<()> {
+    let tmp = path.with_extension("png.tmp");
+    {
+        let file = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
+        let mut enc = png::Encoder::new(file, img.width as u32, img.height as u32);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header()?;
+        w.write_image_data(&img.rgb)?;
+        w.finish()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DVec2;
+
+    fn header(nx: u32, ny: u32) -> FrameHeader {
+        FrameHeader { nx, ny, cell: 0.1, ..FrameHeader::default() }
+    }
+
+    #[test]
+    fn deeper_water_is_darker_dry_ground_is_sand_and_rows_flip() {
+        let (nx, ny) = (4, 2);
+        // Bottom row dry, top row deep.
+        let heights = [0.0, 0.0, 0.0, 0.0, 0.4, 0.4, 0.4, 0.4];
+        let img = render(&header(nx, ny), &heights, &[], &Style { scale: 1, relief: 0.0, ..Style::default() });
+        assert_eq!((img.width, img.height), (4, 2));
+        let sand = SAND.map(|c| (c * 255.0).round() as u8);
+        assert_eq!(img.pixel(0, 1), sand, "world row 0 is the image's bottom row");
+        let deep = img.pixel(0, 0);
+        assert!(deep[2] > deep[0] && deep[2] < 200, "deep water is a dark blue: {deep:?}");
+    }
+
+    #[test]
+    fn objects_are_filled_where_they_are() {
+        let (nx, ny) = (20, 20);
+        let heights = vec![0.2; nx * ny];
+        // A square from (0.5, 0.5) to (1.5, 1.5) m in a 2 m frame: pixels 20..60 at scale 4.
+        let square = [[0.5, 0.5], [1.5, 0.5], [1.5, 1.5], [0.5, 1.5]].map(|p| DVec2::new(p[0], p[1]));
+        let o = ObjectOutline::new(1, &square);
+        let img = render(&header(nx as u32, ny as u32), &heights, &[o], &Style::default());
+        assert_eq!((img.width, img.height), (80, 80));
+        assert_eq!(img.pixel(40, 40), HULL, "inside the square");
+        assert_ne!(img.pixel(10, 10), HULL, "outside it");
+        assert_ne!(img.pixel(70, 40), HULL);
+        assert_eq!(img.pixel(20, 40), EDGE, "its left rim");
+    }
+
+    #[test]
+    fn a_png_reads_back_as_the_image() {
+        let img = render(&header(3, 2), &[0.1, 0.2, 0.3, 0.0, 0.5, 0.1], &[], &Style { scale: 2, ..Style::default() });
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f.png");
+        write_png(&img, &path).unwrap();
+        let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&path).unwrap()));
+        let mut reader = decoder.read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert_eq!((info.width, info.height), (6, 4));
+        assert_eq!(&buf[..info.buffer_size()], img.rgb.as_slice());
+        assert!(!path.with_extension("png.tmp").exists());
+    }
+}

@@ -1,0 +1,166 @@
+//! `swp-viewer`: subscribes to a scene's shared-memory height service and draws the water to
+//! PNG frames (and live in a window when built with `--features window` and a display).
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use clap::Parser;
+use swp::shm::HeightSubscriber;
+use swp_viewer::{render, write_png, Style};
+
+/// Draws the water swpd publishes to shared memory.
+#[derive(Debug, Parser)]
+#[command(version)]
+struct Args {
+    /// The height service (`EnableSharedMemory` returns it; the demo's is swp/scene-1/height).
+    #[arg(long, default_value = "swp/scene-1/height")]
+    service: String,
+    /// The object-outline service. Default: the height service's sibling `…/objects`.
+    #[arg(long)]
+    objects: Option<String>,
+    /// Directory for the PNG frames (`frame-SEQUENCE.png`); none: no files.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Frames to draw, then exit (0: until stopped).
+    #[arg(long, default_value_t = 1)]
+    frames: u64,
+    /// Draw every k-th frame received.
+    #[arg(long, default_value_t = 1)]
+    every: u64,
+    /// Pixels per cell.
+    #[arg(long, default_value_t = 4)]
+    scale: usize,
+    /// Depth drawn as the deepest blue, m.
+    #[arg(long, default_value_t = 0.5)]
+    full_depth: f32,
+    /// Seconds to wait for the service and for each frame.
+    #[arg(long, default_value_t = 30.0)]
+    timeout: f64,
+    /// Show the frames in a window (needs `--features window` and a display).
+    #[arg(long)]
+    window: bool,
+}
+
+fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::from_default_env()).init();
+    let args = Args::parse();
+    if args.every == 0 || args.scale == 0 {
+        bail!("--every and --scale must be at least 1");
+    }
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let objects = args.objects.clone().unwrap_or_else(|| match args.service.strip_suffix("/height") {
+        Some(root) => format!("{root}/objects"),
+        None => format!("{}/objects", args.service),
+    });
+    let timeout = Duration::from_secs_f64(args.timeout);
+    let sub = open(&args.service, &objects, timeout)?;
+    let style = Style { scale: args.scale, full_depth: args.full_depth, ..Style::default() };
+    let mut window = Window::new(args.window)?;
+    let (mut drawn, mut received, mut outlines) = (0u64, 0u64, Vec::new());
+    let mut last = Instant::now();
+    while args.frames == 0 || drawn < args.frames {
+        if let Some((_, o)) = sub.latest_outlines()? {
+            outlines = o;
+        }
+        let Some(frame) = sub.receive()? else {
+            if last.elapsed() > timeout {
+                bail!("no frame from {} for {:?}", args.service, timeout);
+            }
+            if !window.alive() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+            continue;
+        };
+        last = Instant::now();
+        received += 1;
+        if (received - 1) % args.every != 0 {
+            continue;
+        }
+        let h = *frame.header();
+        let img = render(&h, frame.heights(), &outlines, &style);
+        drop(frame); // the sample goes back to the publisher before the PNG is compressed
+        if let Some(dir) = &args.out {
+            let path = dir.join(format!("frame-{:06}.png", h.sequence));
+            write_png(&img, &path)?;
+            println!("{} t={:.3}s {}x{} cells -> {}", h.scene_id(), h.time, h.nx, h.ny, path.display());
+        }
+        window.show(&img)?;
+        drawn += 1;
+    }
+    Ok(())
+}
+
+/// Subscribes, waiting up to `timeout` for the daemon to create the services.
+fn open(service: &str, objects: &str, timeout: Duration) -> anyhow::Result<HeightSubscriber> {
+    let started = Instant::now();
+    loop {
+        // Outlines are optional: a daemon always creates both, but an older one may not.
+        match HeightSubscriber::open(service, Some(objects)).or_else(|_| HeightSubscriber::open(service, None)) {
+            Ok(s) => return Ok(s),
+            Err(e) if started.elapsed() > timeout => return Err(e).context("is swpd running with the path on?"),
+            Err(_) => std::thread::sleep(Duration::from_millis(100)),
+        }
+    }
+}
+
+/// A live window, opened at the first frame's size.
+#[cfg(feature = "window")]
+struct Window {
+    wanted: bool,
+    win: Option<minifb::Window>,
+}
+
+#[cfg(feature = "window")]
+impl Window {
+    fn new(wanted: bool) -> anyhow::Result<Window> {
+        if wanted && std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none() {
+            bail!("--window: no display (DISPLAY and WAYLAND_DISPLAY are unset); write PNG frames with --out");
+        }
+        Ok(Window { wanted, win: None })
+    }
+
+    /// False once the user closed it.
+    fn alive(&self) -> bool {
+        self.win.as_ref().is_none_or(|w| w.is_open())
+    }
+
+    fn show(&mut self, img: &swp_viewer::Image) -> anyhow::Result<()> {
+        if !self.wanted {
+            return Ok(());
+        }
+        if self.win.is_none() {
+            let w = minifb::Window::new("swp-viewer", img.width, img.height, minifb::WindowOptions::default())?;
+            self.win = Some(w);
+        }
+        let w = self.win.as_mut().expect("opened above");
+        let pixels: Vec<u32> =
+            img.rgb.chunks_exact(3).map(|p| (p[0] as u32) << 16 | (p[1] as u32) << 8 | p[2] as u32).collect();
+        w.update_with_buffer(&pixels, img.width, img.height)?;
+        Ok(())
+    }
+}
+
+#[cfg(not(feature = "window"))]
+struct Window;
+
+#[cfg(not(feature = "window"))]
+impl Window {
+    fn new(wanted: bool) -> anyhow::Result<Window> {
+        if wanted {
+            bail!("--window needs a viewer built with `--features window`");
+        }
+        Ok(Window)
+    }
+
+    fn alive(&self) -> bool {
+        true
+    }
+
+    fn show(&mut self, _img: &swp_viewer::Image) -> anyhow::Result<()> {
+        Ok(())
+    }
+}

@@ -1,0 +1,607 @@
+//! Shared-memory height maps for renderers on the same machine, through iceoryx2 0.10.
+//!
+//! A scene with the path on publishes each height field on an iceoryx2 publish-subscribe
+//! service of `[f32]` (row-major, `nx · ny` cells) with a [`FrameHeader`] user header, and the
+//! outlines of its objects on a sibling service of `[ObjectOutline]` under the same header. The
+//! raster is written straight into the loaned sample (the CPU backend gathers into it; the GPU
+//! backend copies its mapped read-back into it): there is no other copy, and a renderer maps
+//! the sample without one.
+//!
+//! Service names: `{prefix}/{scene_id}/height` and `{prefix}/{scene_id}/objects`, with the
+//! daemon's `[shm] prefix` (default `swp`), e.g. `swp/scene-1/height`.
+//!
+//! The publisher never waits for a reader:
+//! - *safe overflow* is on: a subscriber that does not keep up loses its oldest frame, the
+//!   publisher never blocks;
+//! - every buffer is bounded, so the shared memory a scene takes is fixed when the path is
+//!   turned on ([`HeightPublisher::shared_memory_bytes`]);
+//! - dead nodes (a renderer killed with SIGKILL, a daemon that crashed) are cleaned up when a
+//!   publisher opens and every [`ShmSettings::cleanup_seconds`] after, so their connections
+//!   and samples come back, and a restarted daemon reopens the services of its scenes.
+
+use std::time::{Duration, Instant};
+
+use glam::DVec2;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSub;
+use serde::Deserialize;
+
+use crate::field::RasterSpec;
+
+/// The service type: inter-process, and safe to move between threads (a scene's publisher
+/// lives on its worker thread, created from a request).
+pub type Ipc = ipc_threadsafe::Service;
+
+/// Header of every shared-memory frame. Mirrored by `clients/python/swp_client/shm.py`; the
+/// type name is part of the contract: a subscriber must use the same one.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("SwpFrameHeader")]
+#[repr(C)]
+pub struct FrameHeader {
+    /// 0, 1, 2, … from when the path was turned on; a gap is a frame the reader missed.
+    pub sequence: u64,
+    /// Simulated time of the field, s.
+    pub time: f64,
+    /// World x of the lower-left corner of cell (0, 0), m.
+    pub origin_x: f64,
+    /// World y of that corner, m.
+    pub origin_y: f64,
+    /// Cell size, m.
+    pub cell: f64,
+    /// Columns.
+    pub nx: u32,
+    /// Rows.
+    pub ny: u32,
+    /// Wall clock when the field was ready and went out, µs since the Unix epoch (latency).
+    pub published_unix_micros: u64,
+    /// The scene id, UTF-8, NUL-padded.
+    pub scene_id: [u8; 32],
+}
+
+impl FrameHeader {
+    /// The scene id as text.
+    pub fn scene_id(&self) -> String {
+        let end = self.scene_id.iter().position(|&b| b == 0).unwrap_or(self.scene_id.len());
+        String::from_utf8_lossy(&self.scene_id[..end]).into_owned()
+    }
+
+    /// The cells the frame covers.
+    pub fn spec(&self) -> RasterSpec {
+        RasterSpec {
+            origin: DVec2::new(self.origin_x, self.origin_y),
+            cell: self.cell,
+            nx: self.nx as usize,
+            ny: self.ny as usize,
+            mode: crate::scene::RasterMode::Sum,
+        }
+    }
+}
+
+/// Most vertices of one object outline (a circle is drawn as this many).
+pub const OUTLINE_VERTICES: usize = 32;
+
+/// One object's outline at the frame's time, world coordinates, counter-clockwise.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("SwpObjectOutline")]
+#[repr(C)]
+pub struct ObjectOutline {
+    /// The object's id in the scene.
+    pub object_id: u64,
+    /// Vertices used, at most [`OUTLINE_VERTICES`].
+    pub vertices: u32,
+    /// Padding, 0.
+    pub reserved: u32,
+    /// Vertices `(x, y)`, m; those past `vertices` are 0.
+    pub xy: [[f32; 2]; OUTLINE_VERTICES],
+}
+
+impl Default for ObjectOutline {
+    fn default() -> ObjectOutline {
+        ObjectOutline { object_id: 0, vertices: 0, reserved: 0, xy: [[0.0; 2]; OUTLINE_VERTICES] }
+    }
+}
+
+impl ObjectOutline {
+    /// The outline of object `object_id` through `points` (the first [`OUTLINE_VERTICES`]).
+    pub fn new(object_id: u64, points: &[DVec2]) -> ObjectOutline {
+        let mut o = ObjectOutline { object_id, ..ObjectOutline::default() };
+        for (slot, p) in o.xy.iter_mut().zip(points) {
+            *slot = p.as_vec2().to_array();
+        }
+        o.vertices = points.len().min(OUTLINE_VERTICES) as u32;
+        o
+    }
+
+    /// The vertices in use.
+    pub fn points(&self) -> &[[f32; 2]] {
+        &self.xy[..(self.vertices as usize).min(OUTLINE_VERTICES)]
+    }
+}
+
+/// `[shm]` of the daemon's config: names and sizes of the shared-memory path.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ShmSettings {
+    /// Whether scenes may turn the path on at all.
+    pub enabled: bool,
+    /// First part of every service name: `{prefix}/{scene_id}/height`.
+    pub prefix: String,
+    /// Renderers per scene at once.
+    pub max_subscribers: usize,
+    /// Frames queued per renderer before the oldest is overwritten.
+    pub subscriber_buffer: usize,
+    /// Frames one renderer may hold at once (the one it draws and the next).
+    pub subscriber_borrowed: usize,
+    /// Seconds between sweeps for dead nodes.
+    pub cleanup_seconds: f64,
+}
+
+impl Default for ShmSettings {
+    fn default() -> ShmSettings {
+        ShmSettings {
+            enabled: true,
+            prefix: "swp".into(),
+            max_subscribers: 4,
+            subscriber_buffer: 2,
+            subscriber_borrowed: 2,
+            cleanup_seconds: 1.0,
+        }
+    }
+}
+
+/// Frames the publisher keeps for a renderer that connects later (a paused scene still shows).
+const HISTORY: usize = 1;
+/// Samples the publisher loans at once: it writes one frame at a time.
+const LOANED: usize = 1;
+
+impl ShmSettings {
+    /// Checks the values; the error names the key.
+    pub fn check(&self) -> Result<(), ShmError> {
+        let bad = |key: &str, why: &str| Err(ShmError::Settings(format!("shm.{key} {why}")));
+        if self.prefix.is_empty() || self.prefix.contains(char::is_whitespace) {
+            return bad("prefix", "must be non-empty, without spaces");
+        }
+        if self.max_subscribers == 0 || self.subscriber_buffer == 0 || self.subscriber_borrowed == 0 {
+            return bad("max_subscribers, subscriber_buffer and subscriber_borrowed", "must be at least 1");
+        }
+        if !(self.cleanup_seconds.is_finite() && self.cleanup_seconds > 0.0) {
+            return bad("cleanup_seconds", "must be positive");
+        }
+        Ok(())
+    }
+
+    /// The height service of a scene.
+    pub fn height_service(&self, scene_id: &str) -> String {
+        format!("{}/{scene_id}/height", self.prefix)
+    }
+
+    /// The object-outline service of a scene.
+    pub fn objects_service(&self, scene_id: &str) -> String {
+        format!("{}/{scene_id}/objects", self.prefix)
+    }
+
+    /// Samples in a publisher's data segment: every renderer's queue and borrowed frames, the
+    /// history and the publisher's own loan (iceoryx2 sizes the segment exactly so).
+    pub fn samples(&self) -> usize {
+        self.max_subscribers * (self.subscriber_buffer + self.subscriber_borrowed) + HISTORY + LOANED
+    }
+}
+
+/// What went wrong on the shared-memory path.
+#[derive(Debug, thiserror::Error)]
+pub enum ShmError {
+    /// A setting is out of range.
+    #[error("{0}")]
+    Settings(String),
+    /// The service name is not one iceoryx2 accepts.
+    #[error("shared memory: bad service name {name:?}: {reason}")]
+    Name {
+        /// The name.
+        name: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// Creating the node, the service or a port failed.
+    #[error("shared memory: opening {what} failed: {reason}")]
+    Open {
+        /// What was being opened.
+        what: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// Loaning, sending or receiving a sample failed.
+    #[error("shared memory: {what} failed: {reason}")]
+    Transfer {
+        /// The operation.
+        what: &'static str,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+}
+
+fn open_err(what: impl Into<String>) -> impl FnOnce(&dyn std::fmt::Debug) -> ShmError {
+    let what = what.into();
+    move |e| ShmError::Open { what, reason: format!("{e:?}") }
+}
+
+fn transfer_err(what: &'static str) -> impl FnOnce(&dyn std::fmt::Debug) -> ShmError {
+    move |e| ShmError::Transfer { what, reason: format!("{e:?}") }
+}
+
+fn service_name(name: &str) -> Result<ServiceName, ShmError> {
+    ServiceName::new(name).map_err(|e| ShmError::Name { name: name.into(), reason: format!("{e:?}") })
+}
+
+/// A node that leaves signals to the program (swpd handles SIGINT/SIGTERM itself). iceoryx2
+/// logs errors only, unless `IOX2_LOG_LEVEL` says otherwise (its one warning on every start is that no
+/// config file was loaded, which is how swpd runs it).
+pub fn node() -> Result<Node<Ipc>, ShmError> {
+    static LOG: std::sync::Once = std::sync::Once::new();
+    LOG.call_once(|| set_log_level_from_env_or(LogLevel::Error));
+    NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| open_err("the iceoryx2 node")(&e))
+}
+
+/// Microseconds since the Unix epoch.
+pub fn unix_micros() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_micros() as u64)
+}
+
+/// Removes what dead nodes (killed renderers, crashed daemons) left in shared memory.
+pub fn remove_dead_nodes() -> Result<(), ShmError> {
+    cleanup(&node()?);
+    Ok(())
+}
+
+/// Removes what dead nodes left behind.
+fn cleanup(node: &Node<Ipc>) {
+    let state = node.try_cleanup_dead_nodes();
+    if state.cleanups > 0 || state.failed_cleanups > 0 {
+        tracing::info!(cleaned = state.cleanups, failed = state.failed_cleanups, "shared memory: dead nodes removed");
+    }
+}
+
+/// Longest a scene with the path on goes between [`HeightPublisher::tend`] calls while it
+/// does not step: a renderer that subscribes to a paused scene sees its field this soon.
+pub const TEND_EVERY: Duration = Duration::from_millis(20);
+
+/// Opens (or creates) the service `name` of `[P]` under a [`FrameHeader`], sized by
+/// `settings`, never blocking its publisher.
+fn pubsub<P: std::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<Ipc>,
+    name: &str,
+    settings: &ShmSettings,
+) -> Result<PubSub<Ipc, [P], FrameHeader>, ShmError> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<[P]>()
+        .user_header::<FrameHeader>()
+        .enable_safe_overflow(true)
+        .max_publishers(1)
+        .max_subscribers(settings.max_subscribers)
+        .subscriber_max_borrowed_samples(settings.subscriber_borrowed)
+        .subscriber_max_buffer_size(settings.subscriber_buffer)
+        .history_size(HISTORY)
+        .open_or_create()
+        .map_err(|e| open_err(name)(&e))
+}
+
+/// The one publisher of `service`, for slices of `len` (growing by `strategy`).
+fn publisher<P: std::fmt::Debug + ZeroCopySend + 'static>(
+    service: &PubSub<Ipc, [P], FrameHeader>,
+    name: &str,
+    len: usize,
+    strategy: AllocationStrategy,
+) -> Result<Publisher<Ipc, [P], FrameHeader>, ShmError> {
+    service
+        .publisher_builder()
+        .initial_max_slice_len(len)
+        .allocation_strategy(strategy)
+        .max_loaned_samples(LOANED)
+        .create()
+        .map_err(|e| open_err(format!("the publisher of {name}"))(&e))
+}
+
+/// A scene's shared-memory publisher: the height service and the outline service.
+pub struct HeightPublisher {
+    node: Node<Ipc>,
+    heights_service: PubSub<Ipc, [f32], FrameHeader>,
+    heights: Publisher<Ipc, [f32], FrameHeader>,
+    _objects_service: PubSub<Ipc, [ObjectOutline], FrameHeader>,
+    objects: Publisher<Ipc, [ObjectOutline], FrameHeader>,
+    names: (String, String),
+    spec: RasterSpec,
+    rate: f64,
+    scene_id: [u8; 32],
+    bytes: u64,
+    cleanup_every: Duration,
+    last_cleanup: Instant,
+    /// Next sequence number.
+    pub sequence: u64,
+    /// Simulated time the next frame is due at.
+    pub due: f64,
+    /// Frames sent.
+    pub sent: u64,
+    /// Frames that fell due but could not be loaned or sent.
+    pub failed: u64,
+}
+
+impl std::fmt::Debug for HeightPublisher {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HeightPublisher")
+            .field("names", &self.names)
+            .field("spec", &self.spec)
+            .field("rate", &self.rate)
+            .field("sequence", &self.sequence)
+            .finish_non_exhaustive()
+    }
+}
+
+impl HeightPublisher {
+    /// Opens (or, after a crash, reopens) the services of scene `scene_id` for frames of
+    /// `spec` at `rate` per simulated second; the first frame is due at once.
+    pub fn open(settings: &ShmSettings, scene_id: &str, spec: RasterSpec, rate: f64) -> Result<Self, ShmError> {
+        settings.check()?;
+        if spec.nx * spec.ny == 0 {
+            return Err(ShmError::Settings("shared memory: the frame has no cells".into()));
+        }
+        let node = node()?;
+        // A crashed daemon's publisher would hold the service's only publisher place.
+        cleanup(&node);
+        let names = (settings.height_service(scene_id), settings.objects_service(scene_id));
+        let heights_service = pubsub::<f32>(&node, &names.0, settings)?;
+        let heights = publisher(&heights_service, &names.0, spec.nx * spec.ny, AllocationStrategy::Static)?;
+        let objects_service = pubsub::<ObjectOutline>(&node, &names.1, settings)?;
+        let objects = publisher(&objects_service, &names.1, 4, AllocationStrategy::PowerOfTwo)?;
+        let mut id = [0u8; 32];
+        let n = scene_id.len().min(id.len());
+        id[..n].copy_from_slice(&scene_id.as_bytes()[..n]);
+        let sample_bytes = (spec.nx * spec.ny * 4 + std::mem::size_of::<FrameHeader>()) as u64;
+        tracing::info!(service = %names.0, nx = spec.nx, ny = spec.ny, rate, "shared memory: publishing");
+        Ok(HeightPublisher {
+            node,
+            heights_service,
+            heights,
+            _objects_service: objects_service,
+            objects,
+            names,
+            spec,
+            rate,
+            scene_id: id,
+            bytes: settings.samples() as u64 * sample_bytes,
+            cleanup_every: Duration::from_secs_f64(settings.cleanup_seconds),
+            last_cleanup: Instant::now(),
+            sequence: 0,
+            due: f64::NEG_INFINITY,
+            sent: 0,
+            failed: 0,
+        })
+    }
+
+    /// The height service's name.
+    pub fn service_name(&self) -> &str {
+        &self.names.0
+    }
+
+    /// The outline service's name.
+    pub fn objects_service_name(&self) -> &str {
+        &self.names.1
+    }
+
+    /// The cells each frame covers.
+    pub fn spec(&self) -> &RasterSpec {
+        &self.spec
+    }
+
+    /// Frames per simulated second.
+    pub fn rate(&self) -> f64 {
+        self.rate
+    }
+
+    /// Shared memory the height frames take: every sample of the data segment.
+    pub fn shared_memory_bytes(&self) -> u64 {
+        self.bytes
+    }
+
+    /// Renderers connected now.
+    pub fn subscribers(&self) -> usize {
+        self.heights_service.dynamic_config().number_of_subscribers()
+    }
+
+    /// Housekeeping between frames, for a scene that is paused or waits for `Step`: connects
+    /// renderers that subscribed since the last frame (they get the newest frame from the
+    /// history at once) and sweeps dead nodes every [`ShmSettings::cleanup_seconds`]. Cheap:
+    /// the scene worker calls it at least every [`TEND_EVERY`].
+    pub fn tend(&mut self) {
+        self.sweep();
+        for (what, r) in
+            [("heights", self.heights.update_connections()), ("objects", self.objects.update_connections())]
+        {
+            if let Err(e) = r {
+                tracing::debug!(?e, what, "shared memory: updating connections failed");
+            }
+        }
+    }
+
+    /// Cleans up dead nodes if the sweep is due.
+    fn sweep(&mut self) {
+        if self.last_cleanup.elapsed() >= self.cleanup_every {
+            cleanup(&self.node);
+            self.last_cleanup = Instant::now();
+        }
+    }
+
+    /// Whether a frame is due at simulated `time`.
+    pub fn is_due(&self, time: f64) -> bool {
+        time >= self.due - 1e-9
+    }
+
+    /// Publishes the frame of simulated `time`: `raster` writes the field into the loaned
+    /// sample; `outlines` are the objects' (none: no outline sample). Advances the sequence
+    /// whether or not the frame went out, so a reader sees the gap.
+    pub fn publish(
+        &mut self,
+        time: f64,
+        raster: impl FnOnce(&RasterSpec, &mut [f32]),
+        outlines: &[ObjectOutline],
+    ) -> Result<(), ShmError> {
+        self.sweep();
+        let header = FrameHeader {
+            sequence: self.sequence,
+            time,
+            origin_x: self.spec.origin.x,
+            origin_y: self.spec.origin.y,
+            cell: self.spec.cell,
+            nx: self.spec.nx as u32,
+            ny: self.spec.ny as u32,
+            published_unix_micros: 0,
+            scene_id: self.scene_id,
+        };
+        self.sequence += 1;
+        self.due = crate::field::next_due(time, self.rate);
+        let result = self.send(header, raster, outlines);
+        match &result {
+            Ok(()) => self.sent += 1,
+            Err(_) => self.failed += 1,
+        }
+        result
+    }
+
+    fn send(
+        &self,
+        header: FrameHeader,
+        raster: impl FnOnce(&RasterSpec, &mut [f32]),
+        outlines: &[ObjectOutline],
+    ) -> Result<(), ShmError> {
+        // `loan_slice` zeroes the sample (no uninitialised f32 is ever exposed); the raster
+        // then writes every cell in place.
+        let mut sample = self.heights.loan_slice(self.spec.nx * self.spec.ny).map_err(|e| transfer_err("loan")(&e))?;
+        *sample.user_header_mut() = header;
+        raster(&self.spec, sample.payload_mut());
+        sample.user_header_mut().published_unix_micros = unix_micros();
+        sample.send().map_err(|e| transfer_err("send")(&e))?;
+        if !outlines.is_empty() {
+            let sample = self.objects.loan_slice_uninit(outlines.len()).map_err(|e| transfer_err("loan")(&e))?;
+            let mut sample = sample.write_from_slice(outlines);
+            *sample.user_header_mut() = header;
+            sample.send().map_err(|e| transfer_err("send")(&e))?;
+        }
+        Ok(())
+    }
+}
+
+/// One received frame: the sample stays mapped (and borrowed from the publisher) while held.
+pub struct Frame(Sample<Ipc, [f32], FrameHeader>);
+
+impl Frame {
+    /// The header.
+    pub fn header(&self) -> &FrameHeader {
+        self.0.user_header()
+    }
+
+    /// The heights, row-major, read in place from shared memory.
+    pub fn heights(&self) -> &[f32] {
+        self.0.payload()
+    }
+}
+
+impl std::fmt::Debug for Frame {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Frame").field("header", self.header()).finish_non_exhaustive()
+    }
+}
+
+/// A subscriber of the existing service `name` of `[P]` under a [`FrameHeader`].
+fn subscriber<P: std::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<Subscriber<Ipc, [P], FrameHeader>, ShmError> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<[P]>()
+        .user_header::<FrameHeader>()
+        .open()
+        .map_err(|e| open_err(name)(&e))?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| open_err(format!("a subscriber of {name}"))(&e))
+}
+
+/// A renderer's end: subscribes to a scene's height service (and its outline service).
+pub struct HeightSubscriber {
+    _node: Node<Ipc>,
+    heights: Subscriber<Ipc, [f32], FrameHeader>,
+    objects: Option<Subscriber<Ipc, [ObjectOutline], FrameHeader>>,
+}
+
+impl std::fmt::Debug for HeightSubscriber {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HeightSubscriber").finish_non_exhaustive()
+    }
+}
+
+impl HeightSubscriber {
+    /// Subscribes to the height service `name` (it must exist: the daemon creates it) and,
+    /// if given, the outline service `objects`.
+    pub fn open(name: &str, objects: Option<&str>) -> Result<HeightSubscriber, ShmError> {
+        let node = node()?;
+        let heights = subscriber::<f32>(&node, name)?;
+        let objects = objects.map(|o| subscriber::<ObjectOutline>(&node, o)).transpose()?;
+        Ok(HeightSubscriber { _node: node, heights, objects })
+    }
+
+    /// The oldest frame not yet received, if any.
+    pub fn receive(&self) -> Result<Option<Frame>, ShmError> {
+        Ok(self.heights.receive().map_err(|e| transfer_err("receive")(&e))?.map(Frame))
+    }
+
+    /// The newest outlines waiting (older ones are skipped), with their frame's header.
+    pub fn latest_outlines(&self) -> Result<Option<(FrameHeader, Vec<ObjectOutline>)>, ShmError> {
+        let Some(sub) = &self.objects else { return Ok(None) };
+        let mut latest = None;
+        while let Some(s) = sub.receive().map_err(|e| transfer_err("receive")(&e))? {
+            latest = Some((*s.user_header(), s.payload().to_vec()));
+        }
+        Ok(latest)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn header_layout_is_the_documented_one() {
+        // clients/python/swp_client/shm.py mirrors this layout byte for byte.
+        assert_eq!(std::mem::size_of::<FrameHeader>(), 88);
+        assert_eq!(std::mem::align_of::<FrameHeader>(), 8);
+        assert_eq!(std::mem::size_of::<ObjectOutline>(), 16 + 8 * OUTLINE_VERTICES);
+        let mut h = FrameHeader::default();
+        h.scene_id[..7].copy_from_slice(b"scene-3");
+        assert_eq!(h.scene_id(), "scene-3");
+    }
+
+    #[test]
+    fn settings_name_services_and_size_segments() {
+        let s = ShmSettings::default();
+        assert_eq!(s.height_service("scene-1"), "swp/scene-1/height");
+        assert_eq!(s.objects_service("scene-1"), "swp/scene-1/objects");
+        assert_eq!(s.samples(), 4 * (2 + 2) + 1 + 1);
+        assert!(ShmSettings { max_subscribers: 0, ..s.clone() }.check().is_err());
+        assert!(ShmSettings { prefix: "a b".into(), ..s.clone() }.check().is_err());
+        assert!(s.check().is_ok());
+    }
+
+    #[test]
+    fn outlines_keep_at_most_the_fixed_vertex_count() {
+        let pts: Vec<DVec2> = (0..40).map(|i| DVec2::new(i as f64, 1.0)).collect();
+        let o = ObjectOutline::new(7, &pts);
+        assert_eq!(o.points().len(), OUTLINE_VERTICES);
+        assert_eq!(o.points()[3], [3.0, 1.0]);
+        assert_eq!(ObjectOutline::new(1, &pts[..3]).points().len(), 3);
+    }
+}
