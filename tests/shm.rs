@@ -58,7 +58,7 @@ async fn frames_are_the_solvers_field_exactly_and_arrive_without_gaps() {
     assert!(on.service_name.ends_with(&format!("/{id}/height")), "{}", on.service_name);
     assert_eq!((on.nx, on.ny), (40, 8));
     let samples = ShmSettings::default().samples() as u64;
-    assert_eq!(on.shared_memory_bytes, samples * (40 * 8 * 4 + 88), "every sample of the segment, counted");
+    assert_eq!(on.shared_memory_bytes, samples * (40 * 8 * 4 + 96), "every sample of the segment, counted");
 
     let sub = HeightSubscriber::open(&on.service_name, Some(&on.objects_service_name)).unwrap();
     // The first frame is the field at enable time (kept as history for late subscribers), then
@@ -191,6 +191,7 @@ fn a_daemon_restarted_after_a_crash_reopens_its_services() {
     next_frame(&sub);
     first.kill().unwrap(); // a crash: nothing is closed
     first.wait().unwrap();
+    let crashed_at = swp::shm::unix_micros();
 
     let mut second = spawn_swpd(&path);
     let fresh = HeightSubscriber::open(&service, None).unwrap();
@@ -201,7 +202,7 @@ fn a_daemon_restarted_after_a_crash_reopens_its_services() {
     let deadline = Instant::now() + Duration::from_secs(10);
     let resumed = loop {
         match sub.receive().unwrap() {
-            Some(f) if f.header().sequence < 3 && f.header().time < 0.5 => break true,
+            Some(f) if f.header().published_unix_micros > crashed_at => break true,
             Some(_) => continue,
             None if Instant::now() > deadline => break false,
             None => std::thread::sleep(Duration::from_millis(2)),
@@ -258,4 +259,45 @@ async fn bad_shared_memory_requests_get_the_right_status() {
     assert_eq!(e.code(), Code::FailedPrecondition);
     assert!(e.message().contains("shm.enabled"), "{}", e.message());
     off.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_gpu_scene_publishes_the_field_its_stream_sends() {
+    if common::gpu_context().is_none() {
+        return;
+    }
+    let mut d = Daemon::start(config("gpu")).await;
+    let r = pb::CreateSceneRequest {
+        source: Some(pb::create_scene_request::Source::Toml(format!("{DAM}{BOAT}"))),
+        backend: "gpu".into(),
+        start: pb::RunMode::LockStep as i32,
+        ..Default::default()
+    };
+    let id = d.client.create_scene(r).await.unwrap().into_inner().scene_id;
+    let on = d.client.enable_shared_memory(enable(&id, 50.0, 0.05)).await.unwrap().into_inner();
+    let sub = HeightSubscriber::open(&on.service_name, None).unwrap();
+    let raw = pb::StreamHeightFieldRequest {
+        scene_id: id.clone(),
+        cell: 0.05,
+        rate: 50.0,
+        codec: pb::Codec::RawF32 as i32,
+        ..Default::default()
+    };
+    let mut stream = d.client.stream_height_field(raw).await.unwrap().into_inner();
+    stream.message().await.unwrap().unwrap(); // the stream's first frame: the field now
+    next_frame(&sub); // and the path's
+    for k in 1..6u64 {
+        let r = pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Seconds(0.02)) };
+        d.client.step(r).await.unwrap();
+        // The read-back is in flight across the next step; the Step's last frame is out when
+        // the Step returns.
+        let f = next_frame(&sub);
+        let g = stream.message().await.unwrap().unwrap();
+        assert_eq!((f.header().sequence, f.header().time), (k, g.time), "frame {k}, no gap");
+        let streamed: Vec<f32> = g.data.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().unwrap())).collect();
+        assert!(f.heights() == streamed.as_slice(), "frame {k}: the same GPU field as its RAW_F32 stream");
+    }
+    let s = stats(&mut d, &id).await;
+    assert_eq!((s.backend.as_str(), s.shared_memory_frames, s.shared_memory_failed), ("gpu", 6, 0));
+    d.stop().await;
 }

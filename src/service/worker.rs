@@ -20,9 +20,9 @@ use tonic::Status;
 
 use super::frames::{Encoder, FrameSpec, Slot, Subscription};
 use super::proto as pb;
-use crate::field::{next_due, PointSample, RasterSpec};
+use crate::field::{next_due, LaterField, PointSample, RasterSpec};
 use crate::scene::{ObjectSpec, SceneError, WaterBody};
-use crate::shm::{HeightPublisher, ObjectOutline, ShmSettings, OUTLINE_VERTICES, TEND_EVERY};
+use crate::shm::{FrameHeader, HeightPublisher, ObjectOutline, ShmSettings, OUTLINE_VERTICES, TEND_EVERY};
 use crate::solver::{ObjectMotion, StepError, StepStats};
 use crate::world::{World, WorldError};
 
@@ -186,6 +186,8 @@ pub struct Worker {
     /// The shared-memory path, when on, and how new ones are opened.
     shm: Option<HeightPublisher>,
     shm_settings: ShmSettings,
+    /// A shared-memory frame whose GPU read-back is in flight, sent after the next step.
+    shm_pending: Option<PendingFrame>,
     lag_dropped: f64,
     step_wall: Duration,
     /// (when, total steps) over the last second of stepping, for the step rate.
@@ -224,6 +226,7 @@ impl Worker {
             encoder,
             shm: None,
             shm_settings: ShmSettings::default(),
+            shm_pending: None,
             lag_dropped: 0.0,
             step_wall: Duration::ZERO,
             recent: VecDeque::new(),
@@ -279,6 +282,7 @@ impl Worker {
                 self.real_time();
             }
             self.subs.retain(|s| !s.abandoned());
+            self.flush_shm();
             if let Some(p) = &mut self.shm {
                 p.tend();
             }
@@ -307,6 +311,7 @@ impl Worker {
     fn finish(&mut self) {
         // Frames still being encoded go out before the streams end.
         self.encoder.finish();
+        self.flush_shm();
         self.shm = None;
         for s in &self.subs {
             s.slot.close();
@@ -378,14 +383,29 @@ impl Worker {
         self.publish_shm();
     }
 
-    /// The shared-memory frame, if one is due: rastered straight into the loaned sample.
+    /// The shared-memory frame, if one is due: rastered straight into the loaned sample, or,
+    /// where the raster is a device read-back, sent after the next step (or when the worker
+    /// next looks at its queue) so the read-back never stalls the steps.
     fn publish_shm(&mut self) {
+        self.flush_shm();
         let time = self.world.solver().time();
         let Some(shm) = self.shm.as_mut().filter(|p| p.is_due(time)) else { return };
         let outlines: Vec<ObjectOutline> =
             self.world.object_outlines(OUTLINE_VERTICES).iter().map(|(id, pts)| ObjectOutline::new(*id, pts)).collect();
         let solver = self.world.solver_mut();
-        if let Err(e) = shm.publish(time, |spec, out| solver.raster_into(spec, out), &outlines) {
+        if solver.defers_raster() {
+            let header = shm.claim(time, outlines.len());
+            let field = solver.raster_later(shm.spec());
+            self.shm_pending = Some(PendingFrame { header, field, outlines });
+        } else if let Err(e) = shm.publish(time, |spec, out| solver.raster_into(spec, out), &outlines) {
+            tracing::debug!(%e, "shared-memory frame not sent");
+        }
+    }
+
+    /// Sends the frame whose read-back was in flight, if there is one.
+    fn flush_shm(&mut self) {
+        let (Some(p), Some(shm)) = (self.shm_pending.take(), self.shm.as_mut()) else { return };
+        if let Err(e) = shm.send(p.header, |_, out| p.field.wait_into(out), &p.outlines) {
             tracing::debug!(%e, "shared-memory frame not sent");
         }
     }
@@ -481,7 +501,9 @@ impl Worker {
                 let _ = reply.send(Ok(self.stats()));
             }
             Command::EnableShm(spec, rate, reply) => {
-                // The old publisher goes first: a service has one publisher place.
+                // The old publisher goes first (a service has one publisher place), its last
+                // frame sent.
+                self.flush_shm();
                 self.shm = None;
                 let r = HeightPublisher::open(&self.shm_settings, &self.id, spec, rate).map(|p| {
                     let response = shm_response(&p);
@@ -492,6 +514,7 @@ impl Worker {
                 let _ = reply.send(r.map_err(|e| Status::internal(e.to_string())));
             }
             Command::DisableShm(reply) => {
+                self.flush_shm();
                 let _ = reply.send(Ok(self.shm.take().is_some()));
             }
             Command::Shutdown => unreachable!("handled by the loop"),
@@ -528,6 +551,8 @@ impl Worker {
                 r
             }
         };
+        // The last frame is out when the Step returns, read-back or not.
+        self.flush_shm();
         result.map_err(step_status)?;
         if let Amount::Steps(_) = amount {
             self.requested = self.world.solver().time();
@@ -615,6 +640,14 @@ impl Drop for Worker {
             self.finish();
         }
     }
+}
+
+/// A claimed shared-memory frame waiting for its field.
+#[derive(Debug)]
+struct PendingFrame {
+    header: FrameHeader,
+    field: LaterField,
+    outlines: Vec<ObjectOutline>,
 }
 
 /// What `EnableSharedMemory` answers for an open publisher.

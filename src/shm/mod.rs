@@ -58,6 +58,11 @@ pub struct FrameHeader {
     pub ny: u32,
     /// Wall clock when the field was ready and went out, µs since the Unix epoch (latency).
     pub published_unix_micros: u64,
+    /// Object outlines published for this frame on the sibling service (sent before the
+    /// heights, so a reader holding this frame finds them there); 0: none.
+    pub objects: u32,
+    /// Padding, 0.
+    pub reserved: u32,
     /// The scene id, UTF-8, NUL-padded.
     pub scene_id: [u8; 32],
 }
@@ -420,7 +425,7 @@ impl HeightPublisher {
     pub fn tend(&mut self) {
         self.sweep();
         for (what, r) in
-            [("heights", self.heights.update_connections()), ("objects", self.objects.update_connections())]
+            [("objects", self.objects.update_connections()), ("heights", self.heights.update_connections())]
         {
             if let Err(e) = r {
                 tracing::debug!(?e, what, "shared memory: updating connections failed");
@@ -442,14 +447,23 @@ impl HeightPublisher {
     }
 
     /// Publishes the frame of simulated `time`: `raster` writes the field into the loaned
-    /// sample; `outlines` are the objects' (none: no outline sample). Advances the sequence
-    /// whether or not the frame went out, so a reader sees the gap.
+    /// sample; `outlines` are the objects' (none: no outline sample).
     pub fn publish(
         &mut self,
         time: f64,
         raster: impl FnOnce(&RasterSpec, &mut [f32]),
         outlines: &[ObjectOutline],
     ) -> Result<(), ShmError> {
+        let header = self.claim(time, outlines.len());
+        self.send(header, raster, outlines)
+    }
+
+    /// Takes the next frame, of simulated `time` with `objects` outlines, for a [`send`]
+    /// that may come later (a GPU read-back in flight): the sequence and the next due time
+    /// advance now, whether or not the frame goes out, so a reader sees any gap.
+    ///
+    /// [`send`]: HeightPublisher::send
+    pub fn claim(&mut self, time: f64, objects: usize) -> FrameHeader {
         self.sweep();
         let header = FrameHeader {
             sequence: self.sequence,
@@ -460,11 +474,24 @@ impl HeightPublisher {
             nx: self.spec.nx as u32,
             ny: self.spec.ny as u32,
             published_unix_micros: 0,
+            objects: objects as u32,
+            reserved: 0,
             scene_id: self.scene_id,
         };
         self.sequence += 1;
         self.due = crate::field::next_due(time, self.rate);
-        let result = self.send(header, raster, outlines);
+        header
+    }
+
+    /// Sends a claimed frame: the outlines, then the heights `raster` writes into the loaned
+    /// sample. Counted as sent or failed.
+    pub fn send(
+        &mut self,
+        header: FrameHeader,
+        raster: impl FnOnce(&RasterSpec, &mut [f32]),
+        outlines: &[ObjectOutline],
+    ) -> Result<(), ShmError> {
+        let result = self.transfer(header, raster, outlines);
         match &result {
             Ok(()) => self.sent += 1,
             Err(_) => self.failed += 1,
@@ -472,12 +499,19 @@ impl HeightPublisher {
         result
     }
 
-    fn send(
+    fn transfer(
         &self,
         header: FrameHeader,
         raster: impl FnOnce(&RasterSpec, &mut [f32]),
         outlines: &[ObjectOutline],
     ) -> Result<(), ShmError> {
+        // Outlines first: a reader that holds the heights of this frame finds them waiting.
+        if !outlines.is_empty() {
+            let sample = self.objects.loan_slice_uninit(outlines.len()).map_err(|e| transfer_err("loan")(&e))?;
+            let mut sample = sample.write_from_slice(outlines);
+            *sample.user_header_mut() = header;
+            sample.send().map_err(|e| transfer_err("send")(&e))?;
+        }
         // `loan_slice` zeroes the sample (no uninitialised f32 is ever exposed); the raster
         // then writes every cell in place.
         let mut sample = self.heights.loan_slice(self.spec.nx * self.spec.ny).map_err(|e| transfer_err("loan")(&e))?;
@@ -485,12 +519,6 @@ impl HeightPublisher {
         raster(&self.spec, sample.payload_mut());
         sample.user_header_mut().published_unix_micros = unix_micros();
         sample.send().map_err(|e| transfer_err("send")(&e))?;
-        if !outlines.is_empty() {
-            let sample = self.objects.loan_slice_uninit(outlines.len()).map_err(|e| transfer_err("loan")(&e))?;
-            let mut sample = sample.write_from_slice(outlines);
-            *sample.user_header_mut() = header;
-            sample.send().map_err(|e| transfer_err("send")(&e))?;
-        }
         Ok(())
     }
 }
@@ -577,7 +605,7 @@ mod tests {
     #[test]
     fn header_layout_is_the_documented_one() {
         // clients/python/swp_client/shm.py mirrors this layout byte for byte.
-        assert_eq!(std::mem::size_of::<FrameHeader>(), 88);
+        assert_eq!(std::mem::size_of::<FrameHeader>(), 96);
         assert_eq!(std::mem::align_of::<FrameHeader>(), 8);
         assert_eq!(std::mem::size_of::<ObjectOutline>(), 16 + 8 * OUTLINE_VERTICES);
         let mut h = FrameHeader::default();

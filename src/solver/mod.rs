@@ -348,6 +348,12 @@ pub trait Solver: Send {
     fn raster_later(&mut self, spec: &RasterSpec) -> LaterField {
         LaterField::ready(self.raster(spec))
     }
+    /// Whether [`raster_later`](Solver::raster_later) returns before the field exists (a
+    /// device read-back in flight): a caller that can wait should hold the field across the
+    /// next step instead of waiting for it at once.
+    fn defers_raster(&self) -> bool {
+        false
+    }
     /// Heights and velocities at world points, gathered like the raster.
     fn sample(&mut self, points: &[DVec2]) -> Result<Vec<PointSample>, StepError>;
     /// The whole state (particles, object poses, time, outflow) as a seeding that a solver of

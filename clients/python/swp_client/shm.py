@@ -30,7 +30,7 @@ import numpy as np
 
 
 class FrameHeader(ctypes.Structure):
-    """``swp::shm::FrameHeader``, field for field (88 bytes, 8-aligned)."""
+    """``swp::shm::FrameHeader``, field for field (96 bytes, 8-aligned)."""
 
     _fields_ = [
         ("sequence", ctypes.c_uint64),
@@ -41,6 +41,8 @@ class FrameHeader(ctypes.Structure):
         ("nx", ctypes.c_uint32),
         ("ny", ctypes.c_uint32),
         ("published_unix_micros", ctypes.c_uint64),
+        ("objects", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
         ("scene_id", ctypes.c_char * 32),
     ]
 
@@ -50,7 +52,7 @@ class FrameHeader(ctypes.Structure):
         return "SwpFrameHeader"
 
 
-assert ctypes.sizeof(FrameHeader) == 88
+assert ctypes.sizeof(FrameHeader) == 96
 
 
 class Frame:

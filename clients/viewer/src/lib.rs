@@ -43,7 +43,7 @@ pub struct Style {
 
 impl Default for Style {
     fn default() -> Style {
-        Style { scale: 4, full_depth: 0.5, dry: 1e-3, relief: 20.0 }
+        Style { scale: 4, full_depth: 0.5, dry: 1e-3, relief: 6.0 }
     }
 }
 
@@ -98,8 +98,8 @@ pub fn render(header: &FrameHeader, heights: &[f32], outlines: &[ObjectOutline],
     img
 }
 
-/// Fills an object's outline (even-odd scanlines at pixel centres) and marks its vertices'
-/// edges, in the frame's pixel grid.
+/// Fills an object's outline (even-odd scanlines at pixel centres) with a one-pixel rim where
+/// the inside meets the outside, in the frame's pixel grid.
 fn fill_outline(img: &mut Image, header: &FrameHeader, o: &ObjectOutline, scale: usize) {
     let px = (header.cell / scale as f64) as f32;
     let (ox, oy) = (header.origin_x as f32, header.origin_y as f32);
@@ -109,7 +109,17 @@ fn fill_outline(img: &mut Image, header: &FrameHeader, o: &ObjectOutline, scale:
     if v.len() < 3 {
         return;
     }
-    for row in 0..img.height {
+    // Work in the outline's bounding box (one pixel wider, for the rim test).
+    let (lo, hi) = v.iter().fold(([f32::MAX; 2], [f32::MIN; 2]), |(lo, hi), p| {
+        ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])])
+    });
+    let clamp = |t: f32, n: usize| (t.max(0.0) as usize).min(n);
+    let (x_lo, x_hi) = (clamp(lo[0] - 1.0, img.width), clamp(hi[0] + 2.0, img.width));
+    let (y_lo, y_hi) = (clamp(lo[1] - 1.0, img.height), clamp(hi[1] + 2.0, img.height));
+    let (w, h) = (x_hi - x_lo, y_hi - y_lo);
+    let mut inside = vec![false; w * h];
+    for r in 0..h {
+        let row = y_lo + r;
         let y = row as f32 + 0.5;
         let mut xs: Vec<f32> = Vec::new();
         for (a, b) in v.iter().zip(v.iter().cycle().skip(1)) {
@@ -119,14 +129,23 @@ fn fill_outline(img: &mut Image, header: &FrameHeader, o: &ObjectOutline, scale:
         }
         xs.sort_by(f32::total_cmp);
         for pair in xs.chunks_exact(2) {
-            let (x0, x1) =
-                ((pair[0] - 0.5).ceil().max(0.0) as usize, ((pair[1] - 0.5).floor() + 1.0).max(0.0) as usize);
-            for x in x0..x1.min(img.width) {
-                // The rim, one pixel wide, where the span starts or ends.
-                let c = if x == x0 || x + 1 == x1 { EDGE } else { HULL };
-                let k = 3 * (row * img.width + x);
-                img.rgb[k..k + 3].copy_from_slice(&c);
+            let x0 = clamp((pair[0] - 0.5).ceil(), x_hi).max(x_lo) - x_lo;
+            let x1 = clamp((pair[1] - 0.5).floor() + 1.0, x_hi).max(x_lo) - x_lo;
+            inside[r * w..][x0.min(x1)..x1].fill(true);
+        }
+    }
+    let is_in = |x: isize, y: isize| {
+        x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h && inside[y as usize * w + x as usize]
+    };
+    for y in 0..h {
+        for x in 0..w {
+            if !inside[y * w + x] {
+                continue;
             }
+            let (xi, yi) = (x as isize, y as isize);
+            let rim = !(is_in(xi - 1, yi) && is_in(xi + 1, yi) && is_in(xi, yi - 1) && is_in(xi, yi + 1));
+            let k = 3 * ((y_lo + y) * img.width + x_lo + x);
+            img.rgb[k..k + 3].copy_from_slice(if rim { &EDGE } else { &HULL });
         }
     }
 }
@@ -182,6 +201,8 @@ mod tests {
         assert_ne!(img.pixel(10, 10), HULL, "outside it");
         assert_ne!(img.pixel(70, 40), HULL);
         assert_eq!(img.pixel(20, 40), EDGE, "its left rim");
+        assert_eq!(img.pixel(40, 20), EDGE, "its top rim");
+        assert_eq!(img.pixel(59, 40), EDGE, "its right rim");
     }
 
     #[test]

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use clap::Parser;
-use swp::shm::HeightSubscriber;
+use swp::shm::{FrameHeader, HeightSubscriber, ObjectOutline};
 use swp_viewer::{render, write_png, Style};
 
 /// Draws the water swpd publishes to shared memory.
@@ -59,12 +59,10 @@ fn main() -> anyhow::Result<()> {
     let sub = open(&args.service, &objects, timeout)?;
     let style = Style { scale: args.scale, full_depth: args.full_depth, ..Style::default() };
     let mut window = Window::new(args.window)?;
-    let (mut drawn, mut received, mut outlines) = (0u64, 0u64, Vec::new());
+    let (mut drawn, mut received) = (0u64, 0u64);
+    let mut outlines = Outlines::default();
     let mut last = Instant::now();
     while args.frames == 0 || drawn < args.frames {
-        if let Some((_, o)) = sub.latest_outlines()? {
-            outlines = o;
-        }
         let Some(frame) = sub.receive()? else {
             if last.elapsed() > timeout {
                 bail!("no frame from {} for {:?}", args.service, timeout);
@@ -81,7 +79,7 @@ fn main() -> anyhow::Result<()> {
             continue;
         }
         let h = *frame.header();
-        let img = render(&h, frame.heights(), &outlines, &style);
+        let img = render(&h, frame.heights(), outlines.of(&sub, &h)?, &style);
         drop(frame); // the sample goes back to the publisher before the PNG is compressed
         if let Some(dir) = &args.out {
             let path = dir.join(format!("frame-{:06}.png", h.sequence));
@@ -92,6 +90,33 @@ fn main() -> anyhow::Result<()> {
         drawn += 1;
     }
     Ok(())
+}
+
+/// The newest object outlines received, with the sequence of their frame.
+#[derive(Default)]
+struct Outlines {
+    sequence: Option<u64>,
+    outlines: Vec<ObjectOutline>,
+}
+
+impl Outlines {
+    /// The outlines to draw over frame `h`: none if it has none, else those of its frame (sent
+    /// just before it; a renderer that has only just connected waits a moment for them).
+    fn of(&mut self, sub: &HeightSubscriber, h: &FrameHeader) -> anyhow::Result<&[ObjectOutline]> {
+        if h.objects == 0 {
+            return Ok(&[]);
+        }
+        let deadline = Instant::now() + Duration::from_millis(200);
+        loop {
+            if let Some((oh, o)) = sub.latest_outlines()? {
+                (self.sequence, self.outlines) = (Some(oh.sequence), o);
+            }
+            if self.sequence.is_some_and(|s| s >= h.sequence) || Instant::now() > deadline {
+                return Ok(&self.outlines);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
 }
 
 /// Subscribes, waiting up to `timeout` for the daemon to create the services.

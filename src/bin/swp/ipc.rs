@@ -50,8 +50,16 @@ pub struct IpcRow {
     pub bytes_per_frame: f64,
     /// Daemon's raster time per frame, ms (the same work for every path).
     pub raster_ms: f64,
-    /// Shared memory the path's frames take, bytes (0 for gRPC).
+    /// Shared memory the path's frames take as the daemon counts it, bytes (0 for gRPC).
     pub shared_memory_bytes: u64,
+    /// What `/dev/shm` grew by when the path was turned on, bytes (0 for gRPC, and where
+    /// there is no `/dev/shm`).
+    pub dev_shm_bytes: u64,
+}
+
+/// Bytes of the files in `/dev/shm` (0 where it does not exist).
+fn dev_shm() -> u64 {
+    std::fs::read_dir("/dev/shm").map(|d| d.filter_map(|e| e.ok()?.metadata().ok()).map(|m| m.len()).sum()).unwrap_or(0)
 }
 
 /// How the reader polls shared memory: no notification is sent with a frame, so the reader
@@ -92,13 +100,15 @@ async fn one(size: usize, path: Path, seconds: f64) -> anyhow::Result<IpcRow> {
     let rate = 1e6;
     let warmup = Duration::from_millis(500);
     let window = Duration::from_secs_f64(seconds);
-    let (mut latencies, mut bytes, mut shared_memory_bytes) = (Vec::new(), 0u64, 0u64);
+    let (mut latencies, mut bytes, mut shared_memory_bytes, mut dev_shm_bytes) = (Vec::new(), 0u64, 0u64, 0u64);
     let before;
     let wall;
     match path {
         Path::Shm => {
             let on = pb::EnableSharedMemoryRequest { scene_id: id.clone(), cell, rate, ..Default::default() };
+            let shm_before = dev_shm();
             let on = c.enable_shared_memory(on).await?.into_inner();
+            dev_shm_bytes = dev_shm().saturating_sub(shm_before);
             shared_memory_bytes = on.shared_memory_bytes;
             let service = on.service_name.clone();
             before = raster_stats(&mut c, &id).await?;
@@ -180,6 +190,7 @@ async fn one(size: usize, path: Path, seconds: f64) -> anyhow::Result<IpcRow> {
         bytes_per_frame: bytes as f64 / frames.max(1) as f64,
         raster_ms: 1e3 * (after.1 - before.1) / rasters,
         shared_memory_bytes,
+        dev_shm_bytes,
     })
 }
 

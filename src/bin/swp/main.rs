@@ -281,7 +281,12 @@ fn run(cli: Cli) -> Result<(), Failure> {
                         r.bytes_per_frame,
                         r.raster_ms,
                         if r.shared_memory_bytes > 0 {
-                            format!("{:.1} MiB", r.shared_memory_bytes as f64 / 1048576.0)
+                            let mib = |b: u64| b as f64 / 1048576.0;
+                            format!(
+                                "{:.2} MiB ({:.2} MiB in /dev/shm)",
+                                mib(r.shared_memory_bytes),
+                                mib(r.dev_shm_bytes)
+                            )
                         } else {
                             "-".into()
                         }

@@ -640,6 +640,10 @@ impl Solver for GpuSolver {
         out.into_iter().map(|r| r.1).collect()
     }
 
+    fn defers_raster(&self) -> bool {
+        true
+    }
+
     /// Waits for the read-back and copies the mapped staging buffer straight into `out`.
     fn raster_into(&mut self, spec: &RasterSpec, out: &mut [f32]) {
         self.raster_later(spec).wait_into(out)
