@@ -14,6 +14,7 @@
 //!   kinematic objects; [`solver::cpu`] is the reference backend.
 //! - [`field`]: height-field raster by gather, and `.npy` output.
 //! - [`analytic`]: exact solutions the validation compares against (Ritter, Stoker, seiche).
+//! - [`accuracy`]: the cases of the accuracy-against-cost study behind `swp bench accuracy`.
 //! - [`bench`]: the scenes and runners behind `swp bench`.
 //! - [`output`]: what `swp simulate` writes, written all-or-nothing.
 //! - [`world`]: a scene edited while it runs (bodies and objects added and removed by id).
@@ -24,6 +25,7 @@
 //! The physics core (scene, sph, solver, field, world) imports no network or IPC crate: only
 //! [`service`] and [`shm`] do.
 
+pub mod accuracy;
 pub mod analytic;
 pub mod bench;
 pub mod field;

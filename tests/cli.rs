@@ -145,3 +145,55 @@ fn bench_step_json_has_the_contract_fields() {
     let expect = v["particles"].as_f64().unwrap() * 5.0 / v["seconds"].as_f64().unwrap();
     assert!((rate - expect).abs() < 1e-6 * expect);
 }
+
+#[test]
+fn bench_accuracy_smoke_writes_its_files_and_error_falls_with_spacing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("acc");
+    let o = swp(&["bench", "accuracy", "--smoke", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    for key in [
+        "case",
+        "spacing",
+        "smoothing_ratio",
+        "kernel",
+        "integrator",
+        "cfl",
+        "wall_per_sim_second",
+        "l1",
+        "l2",
+        "linf",
+        "particle_l1",
+        "front_error",
+        "pareto",
+    ] {
+        assert!(header.contains(&key), "runs.csv has a {key} column: {header:?}");
+    }
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(String::from).collect()).collect();
+    assert_eq!(rows.len(), 8, "four cases at two spacings");
+    let value = |case: &str, spacing: &str, name: &str| -> f64 {
+        let r = rows.iter().find(|r| r[col("case")] == case && r[col("spacing")] == spacing).unwrap();
+        r[col(name)].parse().unwrap_or_else(|_| panic!("{case} {spacing}: {name} = {:?}", r[col(name)]))
+    };
+    // Halving the spacing buys accuracy on the dam breaks (height) and the circular release
+    // (front radius), and costs time.
+    for (case, metric) in
+        [("ritter", "l1"), ("stoker", "l1"), ("ritter", "front_error"), ("circular-dam-break", "front_error")]
+    {
+        let (coarse, fine) = (value(case, "0.04", metric), value(case, "0.02", metric));
+        assert!(fine.abs() < coarse.abs(), "{case}: {metric} {coarse} at 0.04 m, {fine} at 0.02 m");
+        assert!(value(case, "0.02", "wall_per_sim_second") > value(case, "0.04", "wall_per_sim_second"));
+    }
+    // The standing wave keeps its amplitude and its period to a few percent.
+    assert!(value("standing-wave", "0.02", "amplitude_kept") > 0.95);
+    assert!(value("standing-wave", "0.02", "period_error").abs() < 0.03);
+    let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(md.contains("## circular-dam-break") && md.contains("**"), "tables with the Pareto front marked");
+    let svg = std::fs::read_to_string(out.join("pareto.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>") && svg.matches("<circle").count() == 8);
+    assert!(!std::fs::read_dir(&out).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().ends_with(".tmp")));
+}

@@ -136,10 +136,13 @@ fn wall() -> Boundary {
 }
 
 /// `[solver]`: the method's knobs. Every key has a default chosen by the validation study
-/// (see the README).
+/// (see the README); `quality` sets several at once and keys given beside it override it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(from = "SolverKeys")]
 pub struct SolverSettings {
+    /// The preset the knobs started from, if the scene named one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub quality: Option<Quality>,
     /// Initial particle spacing, m. Default 0.02.
     pub spacing: f64,
     /// Smoothing length `H` over the spacing; must exceed 1. Default 2.0 (the paper's).
@@ -169,9 +172,79 @@ pub struct SolverSettings {
     pub max_particles: u64,
 }
 
+/// `quality = "fast" | "balanced" | "accurate"`: smoothing ratio, kernel, integrator and CFL
+/// number together, chosen from the Pareto front of `swp bench accuracy` (see the README).
+/// The spacing is the resolution, the scene's own choice, and no preset changes it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Quality {
+    /// The cheapest step: CFL 0.5.
+    Fast,
+    /// The defaults.
+    Balanced,
+    /// A wider kernel and the second-order integrator.
+    Accurate,
+}
+
+impl Quality {
+    /// The settings the preset stands for, every other key at its default.
+    pub fn settings(self) -> SolverSettings {
+        let d = SolverSettings::default();
+        let (smoothing_ratio, integrator, cfl) = match self {
+            Quality::Fast => (2.0, Integrator::SymplecticEuler, 0.5),
+            Quality::Balanced => (d.smoothing_ratio, d.integrator, DEFAULT_CFL),
+            Quality::Accurate => (3.0, Integrator::Leapfrog, DEFAULT_CFL),
+        };
+        SolverSettings { quality: Some(self), smoothing_ratio, integrator, cfl: Some(cfl), ..d }
+    }
+}
+
+/// `[solver]` as written: every key optional, so that a `quality` preset can fill the keys the
+/// scene leaves out and the keys it gives win.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SolverKeys {
+    quality: Option<Quality>,
+    spacing: Option<f64>,
+    smoothing_ratio: Option<f64>,
+    gravity: Option<f64>,
+    viscosity: Option<f64>,
+    artificial_viscosity: Option<f64>,
+    kernel: Option<KernelChoice>,
+    integrator: Option<Integrator>,
+    cfl: Option<f64>,
+    dt: Option<f64>,
+    max_dt: Option<f64>,
+    max_cfl: Option<f64>,
+    max_particles: Option<u64>,
+}
+
+impl From<SolverKeys> for SolverSettings {
+    fn from(k: SolverKeys) -> SolverSettings {
+        let base = k.quality.map_or_else(SolverSettings::default, Quality::settings);
+        SolverSettings {
+            quality: k.quality,
+            spacing: k.spacing.unwrap_or(base.spacing),
+            smoothing_ratio: k.smoothing_ratio.unwrap_or(base.smoothing_ratio),
+            gravity: k.gravity.unwrap_or(base.gravity),
+            viscosity: k.viscosity.unwrap_or(base.viscosity),
+            artificial_viscosity: k.artificial_viscosity.unwrap_or(base.artificial_viscosity),
+            kernel: k.kernel.unwrap_or(base.kernel),
+            integrator: k.integrator.unwrap_or(base.integrator),
+            // A fixed step given beside a preset replaces the preset's CFL number.
+            cfl: k.cfl.or(if k.dt.is_some() { None } else { base.cfl }),
+            dt: k.dt.or(base.dt),
+            max_dt: k.max_dt.unwrap_or(base.max_dt),
+            max_cfl: k.max_cfl.unwrap_or(base.max_cfl),
+            max_particles: k.max_particles.unwrap_or(base.max_particles),
+        }
+    }
+}
+
 impl Default for SolverSettings {
     fn default() -> Self {
         SolverSettings {
+            quality: None,
             spacing: 0.02,
             smoothing_ratio: 2.0,
             gravity: 9.81,
@@ -497,6 +570,27 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_quality_preset_fills_the_keys_the_scene_leaves_out() {
+        let base = "[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n[solver]\n";
+        let accurate = Scene::from_toml(&format!("{base}quality = \"accurate\"\n")).unwrap();
+        assert_eq!(accurate.solver, Quality::Accurate.settings());
+        assert_eq!((accurate.solver.smoothing_ratio, accurate.solver.integrator), (3.0, Integrator::Leapfrog));
+        let mixed =
+            Scene::from_toml(&format!("{base}quality = \"accurate\"\nsmoothing_ratio = 2.5\ndt = 0.001\n")).unwrap();
+        assert_eq!(mixed.solver.smoothing_ratio, 2.5, "an explicit key wins");
+        assert_eq!(mixed.solver.integrator, Integrator::Leapfrog, "the rest comes from the preset");
+        assert_eq!((mixed.solver.cfl, mixed.solver.dt), (None, Some(0.001)), "a fixed step replaces the preset's CFL");
+        assert_eq!(Scene::from_toml(&mixed.to_toml()).unwrap(), mixed, "round-trips through TOML");
+        let fast = Scene::from_toml(&format!("{base}quality = \"fast\"\n")).unwrap();
+        assert_eq!(fast.solver.cfl, Some(0.5));
+        match Scene::from_toml(&format!("{base}quality = \"best\"\n")) {
+            Err(e) => assert!(e.to_string().contains("best"), "{e}"),
+            Ok(_) => panic!("an unknown preset is refused"),
+        }
+        assert!(Scene::from_toml(&format!("{base}qualty = \"fast\"\n")).is_err(), "unknown keys stay errors");
+    }
 
     const MINIMAL: &str = "[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n";
 

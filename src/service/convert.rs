@@ -149,7 +149,7 @@ pub fn scene_spec(s: &pb::SceneSpec) -> Result<Scene, Status> {
                 solver.insert(k.into(), Value::Float(x));
             }
         }
-        for (k, x) in [("kernel", &v.kernel), ("integrator", &v.integrator)] {
+        for (k, x) in [("kernel", &v.kernel), ("integrator", &v.integrator), ("quality", &v.quality)] {
             if let Some(x) = x {
                 solver.insert(k.into(), Value::String(x.clone()));
             }

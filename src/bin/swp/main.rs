@@ -3,6 +3,7 @@
 //! Exit status: 0 on success, 2 for bad input (scene, arguments, a refused time step),
 //! 1 for anything else (I/O, a diverged simulation).
 
+mod accuracy;
 mod ipc;
 mod load;
 
@@ -120,6 +121,40 @@ enum BenchCommand {
         /// Print one JSON object instead of a summary.
         #[arg(long)]
         json: bool,
+    },
+    /// Error against analytic solutions and the wall time it costs, over a matrix of knobs:
+    /// writes runs.csv, summary.md and pareto.svg.
+    Accuracy {
+        /// Output folder (created; the three files are replaced whole).
+        #[arg(long)]
+        out: PathBuf,
+        /// A small matrix for CI: two spacings, one setting of every other knob.
+        #[arg(long)]
+        smoke: bool,
+        /// Cases.
+        #[arg(long, value_delimiter = ',', value_parser = ["ritter", "stoker", "standing-wave", "circular-dam-break"],
+              default_values_t = ["ritter".to_string(), "stoker".into(), "standing-wave".into(), "circular-dam-break".into()])]
+        cases: Vec<String>,
+        /// Particle spacings, m (smoke: 0.04,0.02).
+        #[arg(long, value_delimiter = ',', default_values_t = [0.04, 0.02, 0.01])]
+        spacings: Vec<f64>,
+        /// Smoothing ratios H / spacing (smoke: 2).
+        #[arg(long, value_delimiter = ',', default_values_t = [2.0, 3.0])]
+        ratios: Vec<f64>,
+        /// Kernel sets (smoke: consistent).
+        #[arg(long, value_delimiter = ',', value_parser = ["paper", "consistent"],
+              default_values_t = ["paper".to_string(), "consistent".into()])]
+        kernels: Vec<String>,
+        /// Integrators (smoke: symplectic-euler).
+        #[arg(long, value_delimiter = ',', value_parser = ["symplectic-euler", "leapfrog"],
+              default_values_t = ["symplectic-euler".to_string(), "leapfrog".into()])]
+        integrators: Vec<String>,
+        /// CFL numbers (smoke: 0.25).
+        #[arg(long, value_delimiter = ',', default_values_t = [0.25, 0.5])]
+        cfls: Vec<f64>,
+        /// Backend.
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: Backend,
     },
     /// The same frames through shared memory and through StreamHeightField on loopback:
     /// latency and throughput.
@@ -255,6 +290,44 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     r.latency_ms.max
                 );
             }
+            Ok(())
+        }
+        Command::Bench {
+            what: BenchCommand::Accuracy { out, smoke, cases, spacings, ratios, kernels, integrators, cfls, backend },
+        } => {
+            let kernel = |k: &String| if k == "paper" { KernelChoice::Paper } else { KernelChoice::Consistent };
+            let integrator =
+                |i: &String| if i == "leapfrog" { Integrator::Leapfrog } else { Integrator::SymplecticEuler };
+            let mut matrix = accuracy::Matrix {
+                cases: cases.iter().filter_map(|c| swp::accuracy::Case::from_name(c)).collect(),
+                spacings,
+                ratios,
+                kernels: kernels.iter().map(kernel).collect(),
+                integrators: integrators.iter().map(integrator).collect(),
+                cfls,
+            };
+            if smoke {
+                matrix = accuracy::Matrix {
+                    spacings: vec![0.04, 0.02],
+                    ratios: vec![2.0],
+                    kernels: vec![KernelChoice::Consistent],
+                    integrators: vec![Integrator::SymplecticEuler],
+                    cfls: vec![0.25],
+                    ..matrix
+                };
+            }
+            let positive = |v: &[f64]| !v.is_empty() && v.iter().all(|x| x.is_finite() && *x > 0.0);
+            if !(positive(&matrix.spacings) && positive(&matrix.ratios) && positive(&matrix.cfls)) {
+                return Err(BadInput("--spacings, --ratios and --cfls must be positive numbers".into()).into());
+            }
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            let device = swp::solver::Device::choose(backend.into())?;
+            let rows = accuracy::run(&matrix, &device)?;
+            let command: Vec<String> = std::env::args().collect();
+            accuracy::write(&out, "runs.csv", &accuracy::csv(&rows))?;
+            accuracy::write(&out, "summary.md", &accuracy::markdown(&rows, &command.join(" ")))?;
+            accuracy::write(&out, "pareto.svg", &accuracy::svg(&rows))?;
+            say!("{} runs: {}/runs.csv, summary.md, pareto.svg", rows.len(), out.display());
             Ok(())
         }
         Command::Bench { what: BenchCommand::Shm { sizes, seconds, json } } => {

@@ -1,0 +1,421 @@
+//! What accuracy costs in time: the analytic cases of the study behind `swp bench accuracy`,
+//! run for a choice of knobs, measured against their exact solutions next to the wall time
+//! that bought the result.
+//!
+//! Cases (all on a flat bed, gravity 9.81):
+//! - [`Case::Ritter`]: dry-bed dam break, 1 m of water in the left half of a 10 m channel, at
+//!   0.4 s. Errors of the y-averaged raster profile and of the particle heights against
+//!   [`Ritter`]; front error: the exact front minus the furthest particle (SPH fronts lag).
+//! - [`Case::Stoker`]: wet-bed dam break, 1 m against 0.1 m, at 0.4 s, against [`Stoker`].
+//! - [`Case::StandingWave`]: the first seiche of a 2 m basin 0.5 m deep, 1 cm amplitude, run
+//!   for 3¼ periods (to a crest): period error (from the mode's upward zero crossings),
+//!   amplitude kept (third crest over first), and the error of the surface *elevation*
+//!   `h − D` against [`Seiche`] at the end (relative to the wave, not to the depth, which
+//!   would make any error look small).
+//! - [`Case::CircularDamBreak`]: a 0.5 m column 1 m deep released on a dry 4 m floor, at
+//!   0.15 s: the mean front radius against `R0 + 2√(g h0) t`, and its spread over 16 angular
+//!   sectors (radial symmetry). No closed-form height: height errors are not given.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::analytic::{Ritter, Seiche, Stoker};
+use crate::field::RasterSpec;
+use crate::scene::{
+    Boundary, CircleKeys, Domain, Integrator, OutputSettings, RasterMode, RectKeys, Scene, SolverSettings, WaterBody,
+};
+use crate::solver::{BackendError, Device, Solver, StepError};
+use crate::sph::KernelChoice;
+
+const G: f64 = 9.81;
+
+/// A problem with an exact answer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Case {
+    /// Dry-bed dam break.
+    Ritter,
+    /// Wet-bed dam break.
+    Stoker,
+    /// Standing wave in a closed basin.
+    StandingWave,
+    /// Circular dam break on a dry floor.
+    CircularDamBreak,
+}
+
+impl Case {
+    /// Every case, in the study's order.
+    pub const ALL: [Case; 4] = [Case::Ritter, Case::Stoker, Case::StandingWave, Case::CircularDamBreak];
+
+    /// The name on the command line and in the outputs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Case::Ritter => "ritter",
+            Case::Stoker => "stoker",
+            Case::StandingWave => "standing-wave",
+            Case::CircularDamBreak => "circular-dam-break",
+        }
+    }
+
+    /// The case called `name`.
+    pub fn from_name(name: &str) -> Option<Case> {
+        Case::ALL.into_iter().find(|c| c.name() == name)
+    }
+
+    /// The error that ranks runs of this case: relative L1 of the height profile, or for the
+    /// circular dam break the relative front-radius error.
+    pub fn headline(self, m: &Measurement) -> f64 {
+        match self {
+            Case::CircularDamBreak => m.front_error.map_or(f64::NAN, |e| e.abs() / m.front_exact.unwrap_or(1.0)),
+            _ => m.l1.unwrap_or(f64::NAN),
+        }
+    }
+
+    fn scene(self, knobs: &Knobs) -> Scene {
+        let solver = SolverSettings {
+            spacing: knobs.spacing,
+            smoothing_ratio: knobs.smoothing_ratio,
+            kernel: knobs.kernel,
+            integrator: knobs.integrator,
+            cfl: Some(knobs.cfl),
+            dt: None,
+            ..SolverSettings::default()
+        };
+        let rect = |min: [f64; 2], max: [f64; 2], depth: f64| WaterBody {
+            rect: Some(RectKeys { min, max }),
+            rotated: None,
+            circle: None,
+            polygon: None,
+            depth,
+            velocity: [0.0, 0.0],
+        };
+        // A 1D channel: walls at the ends, periodic across, 16 spacings wide.
+        let width = 16.0 * knobs.spacing;
+        let channel = |length: f64, water: Vec<WaterBody>, solver: SolverSettings| Scene {
+            domain: Domain {
+                min: [0.0, 0.0],
+                max: [length, width],
+                boundary_x: Boundary::Wall,
+                boundary_y: Boundary::Periodic,
+            },
+            solver,
+            water,
+            object: vec![],
+            output: OutputSettings::default(),
+        };
+        match self {
+            Case::Ritter => channel(10.0, vec![rect([0.0, 0.0], [5.0, width], 1.0)], solver),
+            Case::Stoker => {
+                channel(10.0, vec![rect([0.0, 0.0], [5.0, width], 1.0), rect([5.0, 0.0], [10.0, width], 0.1)], solver)
+            }
+            // Damping would take the amplitude the case measures.
+            Case::StandingWave => channel(
+                SEICHE.length,
+                vec![rect([0.0, 0.0], [SEICHE.length, width], SEICHE.depth)],
+                SolverSettings { artificial_viscosity: 0.0, ..solver },
+            ),
+            Case::CircularDamBreak => Scene {
+                domain: Domain {
+                    min: [0.0, 0.0],
+                    max: [4.0, 4.0],
+                    boundary_x: Boundary::Wall,
+                    boundary_y: Boundary::Wall,
+                },
+                solver,
+                water: vec![WaterBody {
+                    rect: None,
+                    rotated: None,
+                    circle: Some(CircleKeys { center: [2.0, 2.0], radius: CIRCLE_R0 }),
+                    polygon: None,
+                    depth: 1.0,
+                    velocity: [0.0, 0.0],
+                }],
+                object: vec![],
+                output: OutputSettings::default(),
+            },
+        }
+    }
+
+    /// Simulated time the case runs to.
+    fn end(self) -> f64 {
+        match self {
+            Case::Ritter | Case::Stoker => 0.4,
+            Case::StandingWave => 3.25 * SEICHE.period(),
+            Case::CircularDamBreak => 0.15,
+        }
+    }
+}
+
+const SEICHE: Seiche = Seiche { length: 2.0, depth: 0.5, amplitude: 0.01, g: G };
+const CIRCLE_R0: f64 = 0.5;
+
+/// The knobs a run is made with.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Knobs {
+    /// Particle spacing, m.
+    pub spacing: f64,
+    /// H / spacing.
+    pub smoothing_ratio: f64,
+    /// Kernel set.
+    pub kernel: KernelChoice,
+    /// Time integrator.
+    pub integrator: Integrator,
+    /// CFL number of the adaptive step.
+    pub cfl: f64,
+}
+
+/// One run of one case: its errors and what they cost. Errors a case does not define are
+/// `None`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Measurement {
+    /// The case.
+    pub case: Case,
+    /// `"cpu"` or `"gpu"`.
+    pub backend: &'static str,
+    /// The knobs.
+    #[serde(flatten)]
+    pub knobs: Knobs,
+    /// Water particles.
+    pub particles: usize,
+    /// Steps taken.
+    pub steps: u64,
+    /// Simulated seconds.
+    pub sim_seconds: f64,
+    /// Wall seconds stepping (seeding and measuring excluded).
+    pub wall_seconds: f64,
+    /// Wall seconds per simulated second: the price.
+    pub wall_per_sim_second: f64,
+    /// Mean time step, s.
+    pub dt_mean: f64,
+    /// Relative L1 error of the height profile (raster, y-averaged for the channels).
+    pub l1: Option<f64>,
+    /// Relative L2 error of the same profile.
+    pub l2: Option<f64>,
+    /// Relative L∞ error (largest error over the largest exact height).
+    pub linf: Option<f64>,
+    /// Relative L1 error of the particles' own heights against the exact height where each is.
+    pub particle_l1: Option<f64>,
+    /// Exact front position (radius for the circular case), m.
+    pub front_exact: Option<f64>,
+    /// Exact front minus the simulated one, m (positive: the simulated front lags).
+    pub front_error: Option<f64>,
+    /// Standing wave: relative period error.
+    pub period_error: Option<f64>,
+    /// Standing wave: amplitude of the last peak over the first.
+    pub amplitude_kept: Option<f64>,
+    /// Circular dam break: spread of the front radius over 16 sectors, (max − min) / mean.
+    pub asymmetry: Option<f64>,
+}
+
+/// Why a run could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum AccuracyError {
+    /// The knobs make an invalid scene.
+    #[error("{case}: {source}")]
+    Scene {
+        /// The case.
+        case: &'static str,
+        /// Why.
+        source: crate::scene::SceneError,
+    },
+    /// The backend could not run it.
+    #[error("{case}: {source}")]
+    Backend {
+        /// The case.
+        case: &'static str,
+        /// Why.
+        source: BackendError,
+    },
+    /// A step failed.
+    #[error("{case}: {source}")]
+    Step {
+        /// The case.
+        case: &'static str,
+        /// Why.
+        source: StepError,
+    },
+}
+
+/// Relative L1, L2 and L∞ errors of `sim` against `exact`.
+pub fn norms(sim: &[f64], exact: &[f64]) -> (f64, f64, f64) {
+    let (mut d1, mut e1, mut d2, mut e2, mut dmax, mut emax) = (0.0, 0.0, 0.0, 0.0, 0.0f64, 0.0f64);
+    for (a, b) in sim.iter().zip(exact) {
+        let d = (a - b).abs();
+        (d1, e1, d2, e2) = (d1 + d, e1 + b.abs(), d2 + d * d, e2 + b * b);
+        (dmax, emax) = (dmax.max(d), emax.max(b.abs()));
+    }
+    (d1 / e1, (d2 / e2).sqrt(), dmax / emax)
+}
+
+/// Runs `case` with `knobs` on `device`.
+pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement, AccuracyError> {
+    let name = case.name();
+    let scene = case.scene(&knobs);
+    let mut seeding = scene.seed().map_err(|source| AccuracyError::Scene { case: name, source })?;
+    if case == Case::StandingWave {
+        for (x, u) in seeding.particles.pos.iter().zip(seeding.particles.vel.iter_mut()) {
+            u.x = SEICHE.velocity(x.x as f64) as f32;
+        }
+    }
+    let mut solver =
+        device.solver(&scene, seeding, false).map_err(|source| AccuracyError::Backend { case: name, source })?;
+    let particles = solver.particles().len();
+    let end = case.end();
+    let step = |e| AccuracyError::Step { case: name, source: e };
+    let started = Instant::now();
+    let mut wave = Vec::new();
+    if case == Case::StandingWave {
+        // The mode's amplitude after every step: the projection of the surface on cos(πx/L).
+        while solver.time() < end - 5e-10 {
+            solver.step_toward(end).map_err(step)?;
+            wave.push((solver.time(), seiche_mode(solver.as_ref())));
+        }
+    } else {
+        solver.advance_to(end, &mut |_| {}).map_err(step)?;
+    }
+    let wall_seconds = started.elapsed().as_secs_f64();
+    let steps = solver.stats().steps;
+    let mut m = Measurement {
+        case,
+        backend: solver.backend().backend,
+        knobs,
+        particles,
+        steps,
+        sim_seconds: solver.time(),
+        wall_seconds,
+        wall_per_sim_second: wall_seconds / solver.time(),
+        dt_mean: solver.time() / steps.max(1) as f64,
+        l1: None,
+        l2: None,
+        linf: None,
+        particle_l1: None,
+        front_exact: None,
+        front_error: None,
+        period_error: None,
+        amplitude_kept: None,
+        asymmetry: None,
+    };
+    let t = solver.time();
+    let exact: Box<dyn Fn(f64) -> f64> = match case {
+        Case::Ritter => {
+            let r = Ritter { h0: 1.0, x0: 5.0, g: G };
+            let front = solver.particles().iter().map(|p| p[0] as f64).fold(0.0, f64::max);
+            (m.front_exact, m.front_error) = (Some(r.front(t)), Some(r.front(t) - front));
+            Box::new(move |x| r.height(x, t))
+        }
+        Case::Stoker => {
+            let s = Stoker::new(1.0, 0.1, 5.0, G);
+            Box::new(move |x| s.height(x, t))
+        }
+        Case::StandingWave => {
+            (m.period_error, m.amplitude_kept) = seiche_period_and_amplitude(&wave);
+            Box::new(move |x| SEICHE.elevation(x, t))
+        }
+        Case::CircularDamBreak => {
+            let (radius, asymmetry) = front_radius(solver.as_ref(), [2.0, 2.0]);
+            let exact = CIRCLE_R0 + 2.0 * (G * 1.0f64).sqrt() * t;
+            (m.front_exact, m.front_error, m.asymmetry) = (Some(exact), Some(exact - radius), Some(asymmetry));
+            return Ok(m);
+        }
+    };
+    // The profile along x, y-averaged over the channel, at the spacing.
+    // A centimetre wave on half a metre of water is smaller than the plain sum's ripple where
+    // the lattice stretches: the standing wave is rastered in the normalised (Shepard) form.
+    let mode = if case == Case::StandingWave { RasterMode::Normalized } else { RasterMode::Sum };
+    let spec = RasterSpec::covering(scene.domain.min.into(), scene.domain.max.into(), scene.solver.spacing, mode);
+    // The standing wave is measured as elevation above the still depth.
+    let base = if case == Case::StandingWave { SEICHE.depth } else { 0.0 };
+    let profile: Vec<f64> = solver.raster(&spec).column_means().into_iter().map(|h| h - base).collect();
+    let reference: Vec<f64> = (0..spec.nx).map(|i| exact(spec.centre(i, 0).x)).collect();
+    let (l1, l2, linf) = norms(&profile, &reference);
+    (m.l1, m.l2, m.linf) = (Some(l1), Some(l2), Some(linf));
+    let p = solver.particles();
+    let (sim, want): (Vec<f64>, Vec<f64>) = p.iter().map(|r| (r[2] as f64 - base, exact(r[0] as f64))).unzip();
+    m.particle_l1 = Some(norms(&sim, &want).0);
+    Ok(m)
+}
+
+fn seiche_mode(s: &dyn Solver) -> f64 {
+    let p = s.particles();
+    let k = std::f64::consts::PI / SEICHE.length;
+    2.0 * p.iter().map(|r| (r[2] as f64 - SEICHE.depth) * (k * r[0] as f64).cos()).sum::<f64>() / p.len() as f64
+}
+
+/// Period from the mean spacing of the mode's upward zero crossings, and the last peak over the
+/// first (the mode goes as sin ωt).
+fn seiche_period_and_amplitude(wave: &[(f64, f64)]) -> (Option<f64>, Option<f64>) {
+    let crossings: Vec<f64> = wave
+        .windows(2)
+        .filter(|w| w[0].1 < 0.0 && w[1].1 >= 0.0)
+        .map(|w| w[0].0 + (w[1].0 - w[0].0) * (-w[0].1) / (w[1].1 - w[0].1))
+        .collect();
+    let period = SEICHE.period();
+    // η ∝ sin ωt starts at zero going up: the k-th upward crossing is at k periods.
+    let measured = (!crossings.is_empty()).then(|| {
+        let k = crossings.len() as f64;
+        crossings.iter().enumerate().map(|(i, c)| c / (i + 1) as f64).sum::<f64>() / k
+    });
+    let peak =
+        |from: f64, to: f64| wave.iter().filter(|s| s.0 >= from && s.0 < to).map(|s| s.1).fold(f64::MIN, f64::max);
+    let (first, last) = (peak(0.0, period), peak(2.0 * period, 3.0 * period));
+    // (crests at ¼, 1¼ and 2¼ periods: the first and the third)
+    (measured.map(|p| (p - period) / period), (first > 0.0).then(|| last / first))
+}
+
+/// Mean over 16 angular sectors of the furthest particle from `centre`, and the sectors'
+/// spread (max − min) / mean.
+fn front_radius(s: &dyn Solver, centre: [f64; 2]) -> (f64, f64) {
+    const SECTORS: usize = 16;
+    let mut far = [0.0f64; SECTORS];
+    for p in s.particles() {
+        let (dx, dy) = (p[0] as f64 - centre[0], p[1] as f64 - centre[1]);
+        let a = dy.atan2(dx).rem_euclid(std::f64::consts::TAU);
+        let k = ((a / std::f64::consts::TAU * SECTORS as f64) as usize).min(SECTORS - 1);
+        far[k] = far[k].max(dx.hypot(dy));
+    }
+    let mean = far.iter().sum::<f64>() / SECTORS as f64;
+    let (lo, hi) = far.iter().fold((f64::MAX, 0.0f64), |(lo, hi), &r| (lo.min(r), hi.max(r)));
+    (mean, (hi - lo) / mean)
+}
+
+/// Indices of the runs on the Pareto front of (cost, error): no other run is both cheaper and
+/// more accurate. Runs without a finite error are never on it.
+pub fn pareto(points: &[(f64, f64)]) -> Vec<usize> {
+    let ok = |p: &(f64, f64)| p.0.is_finite() && p.1.is_finite();
+    (0..points.len())
+        .filter(|&i| {
+            ok(&points[i])
+                && !points.iter().any(|q| {
+                    ok(q) && q.0 <= points[i].0 && q.1 <= points[i].1 && (q.0 < points[i].0 || q.1 < points[i].1)
+                })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn norms_of_a_known_difference() {
+        let (l1, l2, linf) = norms(&[1.0, 2.0, 4.0], &[1.0, 2.0, 3.0]);
+        assert!((l1 - 1.0 / 6.0).abs() < 1e-12);
+        assert!((l2 - (1.0f64 / 14.0).sqrt()).abs() < 1e-12);
+        assert!((linf - 1.0 / 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_pareto_front_keeps_only_undominated_runs() {
+        let pts = [(1.0, 0.5), (2.0, 0.2), (3.0, 0.3), (4.0, 0.1), (1.5, f64::NAN), (1.0, 0.6)];
+        assert_eq!(pareto(&pts), vec![0, 1, 3]);
+    }
+
+    #[test]
+    fn case_names_round_trip() {
+        for c in Case::ALL {
+            assert_eq!(Case::from_name(c.name()), Some(c));
+        }
+        assert_eq!(Case::from_name("nope"), None);
+    }
+}
