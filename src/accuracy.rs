@@ -23,7 +23,7 @@ use serde::Serialize;
 use crate::analytic::{Ritter, Seiche, Stoker};
 use crate::field::RasterSpec;
 use crate::scene::{
-    Boundary, CircleKeys, Domain, Integrator, OutputSettings, RasterMode, RectKeys, Scene, SolverSettings, WaterBody,
+    Boundary, CircleKeys, Domain, Integrator, OutputSettings, RasterMode, Scene, SolverSettings, WaterBody,
 };
 use crate::solver::{BackendError, Device, Solver, StepError};
 use crate::sph::KernelChoice;
@@ -82,38 +82,19 @@ impl Case {
             dt: None,
             ..SolverSettings::default()
         };
-        let rect = |min: [f64; 2], max: [f64; 2], depth: f64| WaterBody {
-            rect: Some(RectKeys { min, max }),
-            rotated: None,
-            circle: None,
-            polygon: None,
-            depth,
-            velocity: [0.0, 0.0],
-        };
-        // A 1D channel: walls at the ends, periodic across, 16 spacings wide.
+        let (rect, channel) = (WaterBody::rect, crate::bench::channel);
+        // The channel makes each body span its width.
         let width = 16.0 * knobs.spacing;
-        let channel = |length: f64, water: Vec<WaterBody>, solver: SolverSettings| Scene {
-            domain: Domain {
-                min: [0.0, 0.0],
-                max: [length, width],
-                boundary_x: Boundary::Wall,
-                boundary_y: Boundary::Periodic,
-            },
-            solver,
-            water,
-            object: vec![],
-            output: OutputSettings::default(),
-        };
         match self {
-            Case::Ritter => channel(10.0, vec![rect([0.0, 0.0], [5.0, width], 1.0)], solver),
+            Case::Ritter => channel(10.0, solver, vec![rect([0.0, 0.0], [5.0, width], 1.0)]),
             Case::Stoker => {
-                channel(10.0, vec![rect([0.0, 0.0], [5.0, width], 1.0), rect([5.0, 0.0], [10.0, width], 0.1)], solver)
+                channel(10.0, solver, vec![rect([0.0, 0.0], [5.0, width], 1.0), rect([5.0, 0.0], [10.0, width], 0.1)])
             }
             // Damping would take the amplitude the case measures.
             Case::StandingWave => channel(
                 SEICHE.length,
-                vec![rect([0.0, 0.0], [SEICHE.length, width], SEICHE.depth)],
                 SolverSettings { artificial_viscosity: 0.0, ..solver },
+                vec![rect([0.0, 0.0], [SEICHE.length, width], SEICHE.depth)],
             ),
             Case::CircularDamBreak => Scene {
                 domain: Domain {

@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::scene::{Boundary, Domain, OutputSettings, RectKeys, Scene, SolverSettings, WaterBody};
+use crate::scene::{Boundary, Domain, OutputSettings, Scene, SolverSettings, WaterBody};
 use crate::solver::{PassStat, Solver, StepError};
 
 /// The dam-break-like scene of `swp bench step`: a block of about `particles` particles
@@ -18,14 +18,34 @@ pub fn dam_break_scene(particles: usize, solver: SolverSettings) -> Scene {
     Scene {
         domain: Domain { min: [0.0, 0.0], max: [2.0 * lx, ly], boundary_x: Boundary::Wall, boundary_y: Boundary::Wall },
         solver,
-        water: vec![WaterBody {
-            rect: Some(RectKeys { min: [0.0, 0.0], max: [lx, ly] }),
-            rotated: None,
-            circle: None,
-            polygon: None,
-            depth: 1.0,
-            velocity: [0.0, 0.0],
-        }],
+        water: vec![WaterBody::rect([0.0, 0.0], [lx, ly], 1.0)],
+        object: vec![],
+        output: OutputSettings::default(),
+    }
+}
+
+/// A 1D channel `length` long for the analytic problems: walls at the ends, periodic across,
+/// 16 spacings wide; each body's rectangle spans the width.
+pub fn channel(length: f64, solver: SolverSettings, water: Vec<WaterBody>) -> Scene {
+    let width = 16.0 * solver.spacing;
+    let water = water
+        .into_iter()
+        .map(|mut w| {
+            if let Some(r) = w.rect.as_mut() {
+                r.max[1] = width;
+            }
+            w
+        })
+        .collect();
+    Scene {
+        domain: Domain {
+            min: [0.0, 0.0],
+            max: [length, width],
+            boundary_x: Boundary::Wall,
+            boundary_y: Boundary::Periodic,
+        },
+        solver,
+        water,
         object: vec![],
         output: OutputSettings::default(),
     }

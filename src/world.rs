@@ -257,7 +257,7 @@ fn rename(e: SceneError, from: &str, to: &str) -> SceneError {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::{CircleKeys, RectKeys};
+    use crate::scene::CircleKeys;
 
     fn pond() -> Scene {
         Scene::from_toml(
@@ -276,14 +276,7 @@ depth = 0.2
     }
 
     fn body(min: [f64; 2], max: [f64; 2], depth: f64) -> WaterBody {
-        WaterBody {
-            rect: Some(RectKeys { min, max }),
-            rotated: None,
-            circle: None,
-            polygon: None,
-            depth,
-            velocity: [0.0, 0.0],
-        }
+        WaterBody::rect(min, max, depth)
     }
 
     #[test]

@@ -342,6 +342,20 @@ pub struct ObjectSpec {
     pub depth: Option<f64>,
 }
 
+impl WaterBody {
+    /// Still water `depth` deep over the rectangle `[min, max]`.
+    pub fn rect(min: [f64; 2], max: [f64; 2], depth: f64) -> WaterBody {
+        WaterBody {
+            rect: Some(RectKeys { min, max }),
+            rotated: None,
+            circle: None,
+            polygon: None,
+            depth,
+            velocity: [0.0, 0.0],
+        }
+    }
+}
+
 impl ObjectSpec {
     /// The object's shape at angle 0, world coordinates. `Err` names the bad key for a spec
     /// that was not validated.

@@ -2,7 +2,7 @@
 #![allow(dead_code)]
 
 use std::sync::{Arc, OnceLock};
-use swp::scene::{Boundary, Domain, Integrator, OutputSettings, RectKeys, Scene, Seeding, SolverSettings, WaterBody};
+use swp::scene::{Boundary, Domain, Integrator, OutputSettings, Scene, Seeding, SolverSettings, WaterBody};
 
 use swp::solver::gpu::AdapterChoice;
 use swp::solver::{CpuSolver, GpuContext, GpuSolver, Solver};
@@ -73,14 +73,7 @@ impl Backend {
 }
 
 pub fn rect(min: [f64; 2], max: [f64; 2], depth: f64) -> WaterBody {
-    WaterBody {
-        rect: Some(RectKeys { min, max }),
-        rotated: None,
-        circle: None,
-        polygon: None,
-        depth,
-        velocity: [0.0, 0.0],
-    }
+    WaterBody::rect(min, max, depth)
 }
 
 pub fn settings(spacing: f64, ratio: f64, kernel: KernelChoice, integrator: Integrator) -> SolverSettings {
@@ -89,28 +82,7 @@ pub fn settings(spacing: f64, ratio: f64, kernel: KernelChoice, integrator: Inte
 
 /// A 10 m channel, walls at the ends, periodic across (16 spacings wide), water bodies given.
 pub fn channel(solver: SolverSettings, water: Vec<WaterBody>) -> Scene {
-    let width = 16.0 * solver.spacing;
-    let water = water
-        .into_iter()
-        .map(|mut w| {
-            if let Some(r) = w.rect.as_mut() {
-                r.max[1] = width;
-            }
-            w
-        })
-        .collect();
-    Scene {
-        domain: Domain {
-            min: [0.0, 0.0],
-            max: [10.0, width],
-            boundary_x: Boundary::Wall,
-            boundary_y: Boundary::Periodic,
-        },
-        solver,
-        water,
-        object: vec![],
-        output: OutputSettings::default(),
-    }
+    swp::bench::channel(10.0, solver, water)
 }
 
 /// A walled basin filled to `depth`.
