@@ -393,6 +393,27 @@ mod tests {
     }
 
     #[test]
+    fn every_quality_preset_is_accurate_and_stable_on_the_dam_break_and_the_wave() {
+        use crate::scene::Quality;
+        for q in [Quality::Fast, Quality::Balanced, Quality::Accurate] {
+            let s = q.settings();
+            let knobs = Knobs {
+                spacing: 0.04,
+                smoothing_ratio: s.smoothing_ratio,
+                kernel: s.kernel,
+                integrator: s.integrator,
+                cfl: s.cfl.expect("a preset sets the CFL number"),
+            };
+            let dam = measure(Case::Ritter, knobs, &Device::Cpu).unwrap();
+            assert!(dam.l1.unwrap() < 0.05, "{q:?}: Ritter L1 {:?}", dam.l1);
+            // The trap the study found: the paper's H/s = 2 at CFL 0.5 loses the standing wave.
+            let wave = measure(Case::StandingWave, knobs, &Device::Cpu).unwrap();
+            assert!(wave.period_error.unwrap().abs() < 0.01, "{q:?}: period error {:?}", wave.period_error);
+            assert!(wave.amplitude_kept.unwrap() > 0.98, "{q:?}: amplitude kept {:?}", wave.amplitude_kept);
+        }
+    }
+
+    #[test]
     fn case_names_round_trip() {
         for c in Case::ALL {
             assert_eq!(Case::from_name(c.name()), Some(c));

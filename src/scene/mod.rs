@@ -178,11 +178,13 @@ pub struct SolverSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Quality {
-    /// The cheapest step: CFL 0.5.
+    /// H/s = 3, CFL 0.5: as cheap as the defaults per simulated second (the wider kernel
+    /// allows a step twice as long) and more accurate on every case of the study.
     Fast,
-    /// The defaults.
+    /// H/s = 4, CFL 0.5: the Pareto front's knee; beyond it only the spacing buys accuracy.
     Balanced,
-    /// A wider kernel and the second-order integrator.
+    /// H/s = 4, leapfrog, CFL 0.25: the most accurate setting of the study at about twice the
+    /// cost of `balanced`.
     Accurate,
 }
 
@@ -191,11 +193,18 @@ impl Quality {
     pub fn settings(self) -> SolverSettings {
         let d = SolverSettings::default();
         let (smoothing_ratio, integrator, cfl) = match self {
-            Quality::Fast => (2.0, Integrator::SymplecticEuler, 0.5),
-            Quality::Balanced => (d.smoothing_ratio, d.integrator, DEFAULT_CFL),
-            Quality::Accurate => (3.0, Integrator::Leapfrog, DEFAULT_CFL),
+            Quality::Fast => (3.0, Integrator::SymplecticEuler, 0.5),
+            Quality::Balanced => (4.0, Integrator::SymplecticEuler, 0.5),
+            Quality::Accurate => (4.0, Integrator::Leapfrog, DEFAULT_CFL),
         };
-        SolverSettings { quality: Some(self), smoothing_ratio, integrator, cfl: Some(cfl), ..d }
+        SolverSettings {
+            quality: Some(self),
+            smoothing_ratio,
+            kernel: KernelChoice::Consistent,
+            integrator,
+            cfl: Some(cfl),
+            ..d
+        }
     }
 }
 
@@ -590,7 +599,7 @@ mod tests {
         let base = "[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n[solver]\n";
         let accurate = Scene::from_toml(&format!("{base}quality = \"accurate\"\n")).unwrap();
         assert_eq!(accurate.solver, Quality::Accurate.settings());
-        assert_eq!((accurate.solver.smoothing_ratio, accurate.solver.integrator), (3.0, Integrator::Leapfrog));
+        assert_eq!((accurate.solver.smoothing_ratio, accurate.solver.integrator), (4.0, Integrator::Leapfrog));
         let mixed =
             Scene::from_toml(&format!("{base}quality = \"accurate\"\nsmoothing_ratio = 2.5\ndt = 0.001\n")).unwrap();
         assert_eq!(mixed.solver.smoothing_ratio, 2.5, "an explicit key wins");

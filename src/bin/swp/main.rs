@@ -139,7 +139,7 @@ enum BenchCommand {
         #[arg(long, value_delimiter = ',', default_values_t = [0.04, 0.02, 0.01])]
         spacings: Vec<f64>,
         /// Smoothing ratios H / spacing (smoke: 2).
-        #[arg(long, value_delimiter = ',', default_values_t = [2.0, 3.0])]
+        #[arg(long, value_delimiter = ',', default_values_t = [2.0, 3.0, 4.0])]
         ratios: Vec<f64>,
         /// Kernel sets (smoke: consistent).
         #[arg(long, value_delimiter = ',', value_parser = ["paper", "consistent"],
