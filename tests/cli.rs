@@ -197,3 +197,30 @@ fn bench_accuracy_smoke_writes_its_files_and_error_falls_with_spacing() {
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>") && svg.matches("<circle").count() == 8);
     assert!(!std::fs::read_dir(&out).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().ends_with(".tmp")));
 }
+
+#[test]
+fn bench_effects_runs_exactly_the_passes_each_effect_asks_for() {
+    let o = swp(&["bench", "effects", "--particles", "2000", "--steps", "2", "--reps", "1", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let passes = |variant: &str| -> Vec<String> {
+        let row = rows.as_array().unwrap().iter().find(|r| r["variant"] == variant).expect(variant);
+        assert!(row["ms_per_step"].as_f64().unwrap() > 0.0);
+        row["passes"].as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap().to_string()).collect()
+    };
+    let core = ["integrate", "grid-count", "grid-scan", "grid-scatter", "height", "pressure", "time-step"];
+    assert_eq!(passes("bare"), core, "the bare step is the SWP step and nothing else");
+    let extra = |variant: &str| -> Vec<String> {
+        passes(variant).into_iter().filter(|p| !core.contains(&p.as_str())).collect()
+    };
+    assert_eq!(extra("walls"), ["wall-height", "wall-pressure"]);
+    assert_eq!(extra("viscosity"), ["viscosity"]);
+    assert_eq!(extra("objects"), ["object-move", "object-grid", "object-force"]);
+    for output in ["height-field", "shared-memory", "streaming"] {
+        assert_eq!(extra(output), ["raster"], "{output}");
+    }
+    let all = extra("all");
+    for p in ["wall-height", "viscosity", "object-force", "raster"] {
+        assert!(all.iter().any(|q| q == p), "all has {p}: {all:?}");
+    }
+}

@@ -4,6 +4,7 @@
 //! 1 for anything else (I/O, a diverged simulation).
 
 mod accuracy;
+mod effects;
 mod ipc;
 mod load;
 
@@ -155,6 +156,25 @@ enum BenchCommand {
         /// Backend.
         #[arg(long, value_enum, default_value = "cpu")]
         backend: Backend,
+    },
+    /// What each effect costs: a pond bare and with walls, viscosity, objects, height-field
+    /// output, shared memory, streaming, and all of them; per-pass times per step.
+    Effects {
+        /// Approximate number of water particles.
+        #[arg(long, default_value_t = 65_536)]
+        particles: usize,
+        /// Steps per timed block.
+        #[arg(long, default_value_t = 20)]
+        steps: u64,
+        /// Timed blocks (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        reps: usize,
+        /// Backend.
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: Backend,
+        /// Print a JSON list instead of a table.
+        #[arg(long)]
+        json: bool,
     },
     /// The same frames through shared memory and through StreamHeightField on loopback:
     /// latency and throughput.
@@ -328,6 +348,31 @@ fn run(cli: Cli) -> Result<(), Failure> {
             accuracy::write(&out, "summary.md", &accuracy::markdown(&rows, &command.join(" ")))?;
             accuracy::write(&out, "pareto.svg", &accuracy::svg(&rows))?;
             say!("{} runs: {}/runs.csv, summary.md, pareto.svg", rows.len(), out.display());
+            Ok(())
+        }
+        Command::Bench { what: BenchCommand::Effects { particles, steps, reps, backend, json } } => {
+            if particles == 0 || steps == 0 || reps == 0 {
+                return Err(BadInput("--particles, --steps and --reps must be at least 1".into()).into());
+            }
+            let device = swp::solver::Device::choose(backend.into())?;
+            let rows = effects::run(particles, steps, reps, &device)?;
+            if json {
+                say!("{}", serde_json::to_string(&rows).context("encoding JSON")?);
+            } else {
+                for r in &rows {
+                    let name = serde_json::to_value(r.variant).ok().and_then(|v| v.as_str().map(String::from));
+                    let passes: Vec<String> =
+                        r.passes.iter().map(|p| format!("{} {:.2}", p.name, p.ms_per_step)).collect();
+                    say!(
+                        "{:<14} {:>8.2} ms/step ({:.2}×)  output {:.2} ms  passes: {}",
+                        name.unwrap_or_default(),
+                        r.ms_per_step,
+                        r.relative,
+                        r.output_ms_per_step,
+                        passes.join(", ")
+                    );
+                }
+            }
             Ok(())
         }
         Command::Bench { what: BenchCommand::Shm { sizes, seconds, json } } => {

@@ -1,0 +1,186 @@
+//! `swp bench effects`: what each effect a scene can ask for costs. The same pond runs bare
+//! (periodic on both axes: no walls, no viscosity, no objects, no output) and with one effect
+//! at a time, then with all of them; each variant reports its wall time per step, the passes
+//! that ran and their time per step (from the step statistics), so the cost of an effect is
+//! the passes it adds. Outputs are taken once per step, the most a scene can ask for.
+
+use std::time::Instant;
+
+use serde::Serialize;
+use swp::field::{codec, RasterSpec};
+use swp::scene::{Boundary, ObjectSpec, Scene, SolverSettings};
+use swp::shm::{HeightPublisher, ShmSettings};
+use swp::solver::{Device, Solver};
+
+/// One effect on top of the bare step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Variant {
+    /// Nothing extra.
+    Bare,
+    /// Walls on both axes (mirror-image passes).
+    Walls,
+    /// `solver.viscosity > 0` (the viscous pass).
+    Viscosity,
+    /// A boat of virtual particles.
+    Objects,
+    /// A height-field raster of the whole domain every step.
+    HeightField,
+    /// The raster written into a shared-memory sample every step.
+    SharedMemory,
+    /// The raster encoded as an SWPZ frame (1 mm) every step, as a stream needs.
+    Streaming,
+    /// Everything above at once (each output rasters on its own, as the daemon's paths do).
+    All,
+}
+
+impl Variant {
+    const ALL: [Variant; 8] = [
+        Variant::Bare,
+        Variant::Walls,
+        Variant::Viscosity,
+        Variant::Objects,
+        Variant::HeightField,
+        Variant::SharedMemory,
+        Variant::Streaming,
+        Variant::All,
+    ];
+
+    fn has(self, v: Variant) -> bool {
+        self == v || (self == Variant::All && v != Variant::Bare)
+    }
+}
+
+/// Time per step of one pass.
+#[derive(Debug, Clone, Serialize)]
+pub struct PassTime {
+    /// Pass name.
+    pub name: &'static str,
+    /// Milliseconds per step.
+    pub ms_per_step: f64,
+}
+
+/// One variant's figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct EffectRow {
+    /// Which effect.
+    pub variant: Variant,
+    /// Water particles.
+    pub particles: usize,
+    /// Median wall time per step, step and outputs, ms.
+    pub ms_per_step: f64,
+    /// `ms_per_step` over the bare variant's.
+    pub relative: f64,
+    /// Passes that ran (outputs included), ms per step each.
+    pub passes: Vec<PassTime>,
+    /// Output work outside the solver's passes (shared-memory transfer, SWPZ encoding), ms per step.
+    pub output_ms_per_step: f64,
+}
+
+/// Runs every variant: `reps` timed blocks of `steps` steps each after 5 untimed steps.
+pub fn run(particles: usize, steps: u64, reps: usize, device: &Device) -> anyhow::Result<Vec<EffectRow>> {
+    let mut rows: Vec<EffectRow> = Vec::new();
+    for variant in Variant::ALL {
+        let scene = scene(particles, variant);
+        let mut solver = device.solver(&scene, scene.seed()?, false)?;
+        let spec = RasterSpec::covering(
+            scene.domain.min.into(),
+            scene.domain.max.into(),
+            scene.solver.spacing,
+            swp::scene::RasterMode::Sum,
+        );
+        let mut shm = if variant.has(Variant::SharedMemory) {
+            let settings =
+                ShmSettings { prefix: format!("swp-bench-effects-{}", std::process::id()), ..ShmSettings::default() };
+            Some(HeightPublisher::open(&settings, "scene", spec, 1e9)?)
+        } else {
+            None
+        };
+        let mut output = 0.0;
+        let mut once = |solver: &mut dyn Solver, output: &mut f64| -> anyhow::Result<()> {
+            solver.step(f64::INFINITY)?;
+            if variant.has(Variant::HeightField) {
+                std::hint::black_box(solver.raster(&spec));
+            }
+            if let Some(p) = shm.as_mut() {
+                // The transfer alone: the publish less the raster it wrote into the sample.
+                let (t, rastered) = (Instant::now(), raster_seconds(solver));
+                let time = solver.time();
+                p.publish(time, |spec, out| solver.raster_into(spec, out), &[])?;
+                *output += t.elapsed().as_secs_f64() - (raster_seconds(solver) - rastered);
+            }
+            if variant.has(Variant::Streaming) {
+                let field = solver.raster(&spec);
+                let t = Instant::now();
+                std::hint::black_box(codec::encode(&field.data, field.nx, field.ny, 1e-3)?);
+                *output += t.elapsed().as_secs_f64();
+            }
+            Ok(())
+        };
+        for _ in 0..5 {
+            once(solver.as_mut(), &mut output)?;
+        }
+        output = 0.0;
+        let before = solver.stats().passes();
+        let mut per_step = Vec::with_capacity(reps);
+        for _ in 0..reps {
+            let t = Instant::now();
+            for _ in 0..steps {
+                once(solver.as_mut(), &mut output)?;
+            }
+            per_step.push(t.elapsed().as_secs_f64() * 1e3 / steps as f64);
+        }
+        per_step.sort_by(f64::total_cmp);
+        let total = (steps * reps as u64) as f64;
+        let passes = solver
+            .stats()
+            .passes()
+            .into_iter()
+            .filter_map(|p| {
+                let b = before.iter().find(|q| q.name == p.name).map_or((0, 0.0), |q| (q.runs, q.seconds));
+                (p.runs > b.0).then(|| PassTime { name: p.name, ms_per_step: (p.seconds - b.1) * 1e3 / total })
+            })
+            .collect();
+        let ms = per_step[per_step.len() / 2];
+        let bare = rows.first().map_or(ms, |r| r.ms_per_step);
+        rows.push(EffectRow {
+            variant,
+            particles: solver.particles().len(),
+            ms_per_step: ms,
+            relative: ms / bare,
+            passes,
+            output_ms_per_step: output * 1e3 / total,
+        });
+    }
+    Ok(rows)
+}
+
+/// Seconds the solver has spent rastering.
+fn raster_seconds(solver: &dyn Solver) -> f64 {
+    solver.stats().passes().iter().find(|p| p.name == "raster").map_or(0.0, |p| p.seconds)
+}
+
+/// The pond of about `particles` particles, 0.3 m deep, with `variant`'s effect.
+fn scene(particles: usize, variant: Variant) -> Scene {
+    let solver = SolverSettings {
+        spacing: 0.02,
+        viscosity: if variant.has(Variant::Viscosity) { 1e-3 } else { 0.0 },
+        max_particles: (particles as u64 * 2).max(1000),
+        ..SolverSettings::default()
+    };
+    let side = (particles as f64).sqrt().ceil() * solver.spacing;
+    let boundary = if variant.has(Variant::Walls) { Boundary::Wall } else { Boundary::Periodic };
+    let mut scene = swp::bench::dam_break_scene(particles, solver);
+    scene.domain.max = [side, side];
+    scene.domain.boundary_x = boundary;
+    scene.domain.boundary_y = boundary;
+    scene.water = vec![swp::scene::WaterBody::rect([0.0, 0.0], [side, side], 0.3)];
+    if variant.has(Variant::Objects) {
+        let toml = format!(
+            "box = {{ center = [{0}, {0}], size = [0.5, 0.2], angle = 0.3 }}\nvelocity = [1.0, 0.0]\n",
+            side / 2.0
+        );
+        scene.object.push(toml::from_str::<ObjectSpec>(&toml).expect("a valid object"));
+    }
+    scene
+}
