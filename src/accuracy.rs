@@ -177,6 +177,10 @@ pub struct Measurement {
     pub linf: Option<f64>,
     /// Relative L1 error of the particles' own heights against the exact height where each is.
     pub particle_l1: Option<f64>,
+    /// Relative L2 error of the particles' heights.
+    pub particle_l2: Option<f64>,
+    /// Relative L∞ error of the particles' heights.
+    pub particle_linf: Option<f64>,
     /// Exact front position (radius for the circular case), m.
     pub front_exact: Option<f64>,
     /// Exact front minus the simulated one, m (positive: the simulated front lags).
@@ -271,6 +275,8 @@ pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement,
         l2: None,
         linf: None,
         particle_l1: None,
+        particle_l2: None,
+        particle_linf: None,
         front_exact: None,
         front_error: None,
         period_error: None,
@@ -313,7 +319,8 @@ pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement,
     (m.l1, m.l2, m.linf) = (Some(l1), Some(l2), Some(linf));
     let p = solver.particles();
     let (sim, want): (Vec<f64>, Vec<f64>) = p.iter().map(|r| (r[2] as f64 - base, exact(r[0] as f64))).unzip();
-    m.particle_l1 = Some(norms(&sim, &want).0);
+    let (pl1, pl2, plinf) = norms(&sim, &want);
+    (m.particle_l1, m.particle_l2, m.particle_linf) = (Some(pl1), Some(pl2), Some(plinf));
     Ok(m)
 }
 

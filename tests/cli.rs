@@ -150,7 +150,22 @@ fn bench_step_json_has_the_contract_fields() {
 fn bench_accuracy_smoke_writes_its_files_and_error_falls_with_spacing() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("acc");
-    let o = swp(&["bench", "accuracy", "--smoke", "--out", out.to_str().unwrap()]);
+    // Another solver's runs go on the same plot (scripts/anuga_dambreak.py writes this CSV).
+    let reference = dir.path().join("ref.csv");
+    std::fs::write(&reference, "case,solver,dx,wall_per_sim_second,l1\nritter,other 1.0,0.02,2.5,0.002\n").unwrap();
+    let bad = swp(&["bench", "accuracy", "--smoke", "--reference", "/nonexistent.csv", "--out", out.to_str().unwrap()]);
+    assert_eq!(bad.status.code(), Some(2), "a missing reference is bad input");
+    assert!(stderr(&bad).contains("--reference"), "{}", stderr(&bad));
+    assert!(!out.exists(), "nothing is written for bad input");
+    let o = swp(&[
+        "bench",
+        "accuracy",
+        "--smoke",
+        "--reference",
+        reference.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
     let mut lines = csv.lines();
@@ -195,6 +210,7 @@ fn bench_accuracy_smoke_writes_its_files_and_error_falls_with_spacing() {
     assert!(md.contains("## circular-dam-break") && md.contains("**"), "tables with the Pareto front marked");
     let svg = std::fs::read_to_string(out.join("pareto.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>") && svg.matches("<circle").count() == 8);
+    assert!(svg.contains("<title>other 1.0 dx=0.02</title>"), "the reference run is drawn");
     assert!(!std::fs::read_dir(&out).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().ends_with(".tmp")));
 }
 

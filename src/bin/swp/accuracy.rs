@@ -86,7 +86,8 @@ fn opt(v: Option<f64>) -> String {
 pub fn csv(rows: &[Measurement]) -> String {
     let mut s = String::from(
         "case,backend,spacing,smoothing_ratio,kernel,integrator,cfl,particles,steps,sim_seconds,wall_seconds,\
-         wall_per_sim_second,dt_mean,l1,l2,linf,particle_l1,front_exact,front_error,period_error,amplitude_kept,\
+         wall_per_sim_second,dt_mean,l1,l2,linf,particle_l1,particle_l2,particle_linf,front_exact,front_error,\
+         period_error,amplitude_kept,\
          asymmetry,pareto\n",
     );
     let front = front_set(rows);
@@ -94,7 +95,7 @@ pub fn csv(rows: &[Measurement]) -> String {
         let k = &m.knobs;
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.6e},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.6e},{},{},{},{},{},{},{},{},{},{},{},{}",
             m.case.name(),
             m.backend,
             k.spacing,
@@ -112,6 +113,8 @@ pub fn csv(rows: &[Measurement]) -> String {
             opt(m.l2),
             opt(m.linf),
             opt(m.particle_l1),
+            opt(m.particle_l2),
+            opt(m.particle_linf),
             opt(m.front_exact),
             opt(m.front_error),
             opt(m.period_error),
@@ -182,9 +185,50 @@ pub fn markdown(rows: &[Measurement], command: &str) -> String {
     s
 }
 
+/// Another solver's runs of the same cases (`scripts/anuga_dambreak.py` writes them): drawn
+/// on the same panels as black squares.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reference {
+    /// The case.
+    pub case: Case,
+    /// Which solver and resolution.
+    pub label: String,
+    /// Wall seconds per simulated second.
+    pub cost: f64,
+    /// Relative L1 height error.
+    pub error: f64,
+}
+
+/// Reads a reference CSV with the columns `case`, `solver`, `dx`, `wall_per_sim_second`, `l1`.
+pub fn read_reference(path: &Path) -> anyhow::Result<Vec<Reference>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().context("an empty reference file")?.split(',').collect();
+    let col = |name: &str| {
+        header.iter().position(|h| *h == name).with_context(|| format!("{}: no column {name}", path.display()))
+    };
+    let (case, solver, dx, cost, l1) =
+        (col("case")?, col("solver")?, col("dx")?, col("wall_per_sim_second")?, col("l1")?);
+    lines
+        .filter(|l| !l.trim().is_empty())
+        .enumerate()
+        .map(|(i, line)| {
+            let f: Vec<&str> = line.split(',').collect();
+            let bad = || format!("{} line {}: {line:?}", path.display(), i + 2);
+            let number = |k: usize| f.get(k).and_then(|v| v.parse::<f64>().ok()).with_context(bad);
+            Ok(Reference {
+                case: f.get(case).and_then(|c| Case::from_name(c)).with_context(bad)?,
+                label: format!("{} dx={}", f.get(solver).with_context(bad)?, f.get(dx).with_context(bad)?),
+                cost: number(cost)?,
+                error: number(l1)?,
+            })
+        })
+        .collect()
+}
+
 /// `pareto.svg`: per case, headline error against wall seconds per simulated second, both
-/// logarithmic; kernels by colour, the Pareto front joined.
-pub fn svg(rows: &[Measurement]) -> String {
+/// logarithmic; kernels by colour, the Pareto front joined, reference runs as black squares.
+pub fn svg(rows: &[Measurement], refs: &[Reference]) -> String {
     let cases: Vec<Case> = Case::ALL.into_iter().filter(|c| rows.iter().any(|m| m.case == *c)).collect();
     let (pw, ph, margin) = (420.0, 300.0, 60.0);
     let width = margin + cases.len().max(1) as f64 * (pw + margin);
@@ -199,6 +243,8 @@ pub fn svg(rows: &[Measurement]) -> String {
             .map(|i| (i, rows[i].wall_per_sim_second, case.headline(&rows[i])))
             .filter(|p| p.1 > 0.0 && p.2 > 0.0 && p.1.is_finite() && p.2.is_finite())
             .collect();
+        let others: Vec<&Reference> =
+            refs.iter().filter(|r| r.case == *case && r.cost > 0.0 && r.error > 0.0).collect();
         let x0 = margin + c as f64 * (pw + margin);
         let y0 = margin;
         let _ =
@@ -231,8 +277,8 @@ pub fn svg(rows: &[Measurement]) -> String {
             let (lo, hi) = v.fold((f64::MAX, f64::MIN), |(lo, hi), x| (lo.min(x.log10()), hi.max(x.log10())));
             (lo.floor(), hi.ceil().max(lo.floor() + 1.0))
         };
-        let (xl, xh) = decades(&mut pts.iter().map(|p| p.1));
-        let (yl, yh) = decades(&mut pts.iter().map(|p| p.2));
+        let (xl, xh) = decades(&mut pts.iter().map(|p| p.1).chain(others.iter().map(|r| r.cost)));
+        let (yl, yh) = decades(&mut pts.iter().map(|p| p.2).chain(others.iter().map(|r| r.error)));
         let px = |v: f64| x0 + (v.log10() - xl) / (xh - xl) * pw;
         let py = |v: f64| y0 + ph - (v.log10() - yl) / (yh - yl) * ph;
         for d in xl as i32..=xh as i32 {
@@ -251,6 +297,15 @@ pub fn svg(rows: &[Measurement]) -> String {
             "<polyline points=\"{}\" fill=\"none\" stroke=\"#d62728\" stroke-width=\"1.5\"/>",
             path.join(" ")
         );
+        for r in &others {
+            let _ = writeln!(
+                s,
+                "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"9\" height=\"9\" fill=\"black\"><title>{}</title></rect>",
+                px(r.cost) - 4.5,
+                py(r.error) - 4.5,
+                r.label
+            );
+        }
         for &(i, x, y) in &pts {
             let k = &rows[i].knobs;
             let colour = if k.kernel == KernelChoice::Paper { "#ff7f0e" } else { "#1f77b4" };
@@ -270,7 +325,7 @@ pub fn svg(rows: &[Measurement]) -> String {
     }
     let _ = writeln!(
         s,
-        "<text x=\"{margin}\" y=\"{}\">blue: consistent kernel, orange: paper's pair; larger dots: coarser spacing; red line: the Pareto front</text>\n</svg>",
+        "<text x=\"{margin}\" y=\"{}\">blue: consistent kernel, orange: paper's pair; larger dots: coarser spacing; red line: the Pareto front; black squares: reference solver</text>\n</svg>",
         height - 10.0
     );
     s

@@ -132,6 +132,10 @@ enum BenchCommand {
         /// A small matrix for CI: two spacings, one setting of every other knob.
         #[arg(long)]
         smoke: bool,
+        /// Another solver's runs to draw on the plot (CSV: case, solver, dx, wall_per_sim_second,
+        /// l1; `scripts/anuga_dambreak.py` writes one).
+        #[arg(long)]
+        reference: Option<PathBuf>,
         /// Cases.
         #[arg(long, value_delimiter = ',', value_parser = ["ritter", "stoker", "standing-wave", "circular-dam-break"],
               default_values_t = ["ritter".to_string(), "stoker".into(), "standing-wave".into(), "circular-dam-break".into()])]
@@ -313,7 +317,19 @@ fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Bench {
-            what: BenchCommand::Accuracy { out, smoke, cases, spacings, ratios, kernels, integrators, cfls, backend },
+            what:
+                BenchCommand::Accuracy {
+                    out,
+                    smoke,
+                    reference,
+                    cases,
+                    spacings,
+                    ratios,
+                    kernels,
+                    integrators,
+                    cfls,
+                    backend,
+                },
         } => {
             let kernel = |k: &String| if k == "paper" { KernelChoice::Paper } else { KernelChoice::Consistent };
             let integrator =
@@ -340,13 +356,17 @@ fn run(cli: Cli) -> Result<(), Failure> {
             if !(positive(&matrix.spacings) && positive(&matrix.ratios) && positive(&matrix.cfls)) {
                 return Err(BadInput("--spacings, --ratios and --cfls must be positive numbers".into()).into());
             }
+            let refs = match &reference {
+                Some(path) => accuracy::read_reference(path).map_err(|e| BadInput(format!("--reference: {e:#}")))?,
+                None => Vec::new(),
+            };
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             let device = swp::solver::Device::choose(backend.into())?;
             let rows = accuracy::run(&matrix, &device)?;
             let command: Vec<String> = std::env::args().collect();
             accuracy::write(&out, "runs.csv", &accuracy::csv(&rows))?;
             accuracy::write(&out, "summary.md", &accuracy::markdown(&rows, &command.join(" ")))?;
-            accuracy::write(&out, "pareto.svg", &accuracy::svg(&rows))?;
+            accuracy::write(&out, "pareto.svg", &accuracy::svg(&rows, &refs))?;
             say!("{} runs: {}/runs.csv, summary.md, pareto.svg", rows.len(), out.display());
             Ok(())
         }
