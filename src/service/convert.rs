@@ -276,3 +276,32 @@ pub fn pose(p: &Option<pb::ObjectPose>) -> Result<ObjectMotion, Status> {
     }
     Ok(ObjectMotion { position, angle: p.angle, velocity, angular_velocity: p.angular_velocity })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_scene_spec_names_a_quality_preset_and_overrides_it() {
+        let spec = pb::SceneSpec {
+            domain: Some(pb::Domain {
+                min: Some(pb::Vec2 { x: 0.0, y: 0.0 }),
+                max: Some(pb::Vec2 { x: 1.0, y: 1.0 }),
+                ..Default::default()
+            }),
+            solver: Some(pb::SolverSettings { quality: Some("balanced".into()), cfl: Some(0.3), ..Default::default() }),
+            ..Default::default()
+        };
+        let scene = scene_spec(&spec).unwrap();
+        assert_eq!(scene.solver.quality, Some(crate::scene::Quality::Balanced));
+        assert_eq!(scene.solver.smoothing_ratio, 4.0, "from the preset");
+        assert_eq!(scene.solver.cfl, Some(0.3), "the key given wins");
+        let bad = pb::SceneSpec {
+            solver: Some(pb::SolverSettings { quality: Some("best".into()), ..Default::default() }),
+            ..spec
+        };
+        let e = scene_spec(&bad).unwrap_err();
+        assert_eq!(e.code(), tonic::Code::InvalidArgument);
+        assert!(e.message().contains("best"), "{}", e.message());
+    }
+}
