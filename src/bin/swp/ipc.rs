@@ -172,21 +172,13 @@ async fn one(size: usize, path: Path, seconds: f64) -> anyhow::Result<IpcRow> {
     let after = raster_stats(&mut c, &id).await?;
     server.stop().await?;
     let frames = latencies.len() as u64;
-    latencies.sort_by(f64::total_cmp);
-    let pick = |q: f64| {
-        if latencies.is_empty() {
-            f64::NAN
-        } else {
-            latencies[((latencies.len() - 1) as f64 * q).round() as usize]
-        }
-    };
     let rasters = (after.0 - before.0).max(1) as f64;
     Ok(IpcRow {
         size,
         path,
         frames,
         frames_per_s: frames as f64 / wall.as_secs_f64(),
-        latency_ms: Latency { p50: pick(0.5), p90: pick(0.9), p99: pick(0.99), max: pick(1.0) },
+        latency_ms: Latency::of(latencies),
         bytes_per_frame: bytes as f64 / frames.max(1) as f64,
         raster_ms: 1e3 * (after.1 - before.1) / rasters,
         shared_memory_bytes,

@@ -3,13 +3,14 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde::Serialize;
 use swp::service::proto::simulation_client::SimulationClient;
 use swp::service::proto::{self as pb};
 use swp::service::{BackendSetting, Background, Config, Limits};
+use swp::shm::unix_micros;
 use tonic::transport::Channel;
 
 /// What the load benchmark asks of the daemon.
@@ -36,6 +37,18 @@ pub struct Latency {
     pub p99: f64,
     /// Largest.
     pub max: f64,
+}
+
+impl Latency {
+    /// The percentiles of `samples`, ms (NaN for none).
+    pub fn of(mut samples: Vec<f64>) -> Latency {
+        samples.sort_by(f64::total_cmp);
+        let pick = |q: f64| match samples.len() {
+            0 => f64::NAN,
+            n => samples[((n - 1) as f64 * q).round() as usize],
+        };
+        Latency { p50: pick(0.5), p90: pick(0.9), p99: pick(0.99), max: pick(1.0) }
+    }
 }
 
 /// What `swp bench load --json` prints.
@@ -80,10 +93,6 @@ async fn rate(c: &mut SimulationClient<Channel>, id: &str, seconds: f64) -> anyh
     Ok(((b.steps - a.steps) as f64 / wall, (b.time - a.time) / wall))
 }
 
-fn micros_now() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_micros() as u64)
-}
-
 /// Runs the benchmark.
 pub async fn run(load: Load) -> anyhow::Result<LoadReport> {
     let limits = Limits { max_streams: load.streams.max(1), ..Limits::default() };
@@ -126,7 +135,7 @@ pub async fn run(load: Load) -> anyhow::Result<LoadReport> {
         let (received, latencies) = (received.clone(), latencies.clone());
         readers.push(tokio::spawn(async move {
             while let Ok(Some(f)) = s.message().await {
-                let ms = micros_now().saturating_sub(f.published_unix_micros) as f64 / 1e3;
+                let ms = unix_micros().saturating_sub(f.published_unix_micros) as f64 / 1e3;
                 received.fetch_add(1, Ordering::Relaxed);
                 latencies.lock().expect("latency lock").push(ms);
             }
@@ -174,9 +183,7 @@ pub async fn run(load: Load) -> anyhow::Result<LoadReport> {
     }
     server.stop().await?;
 
-    let mut l = std::mem::take(&mut *latencies.lock().expect("latency lock"));
-    l.sort_by(f64::total_cmp);
-    let pick = |q: f64| if l.is_empty() { f64::NAN } else { l[((l.len() - 1) as f64 * q).round() as usize] };
+    let latency_ms = Latency::of(std::mem::take(&mut *latencies.lock().expect("latency lock")));
     Ok(LoadReport {
         particles: created.particles,
         seconds: load.seconds,
@@ -187,7 +194,7 @@ pub async fn run(load: Load) -> anyhow::Result<LoadReport> {
         stream_rate: load.stream_rate,
         frames_received,
         frames_dropped: dropped,
-        latency_ms: Latency { p50: pick(0.5), p90: pick(0.9), p99: pick(0.99), max: pick(1.0) },
+        latency_ms,
         moves,
         moves_per_s: moves as f64 / wall,
     })
