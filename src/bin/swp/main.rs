@@ -331,15 +331,12 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     backend,
                 },
         } => {
-            let kernel = |k: &String| if k == "paper" { KernelChoice::Paper } else { KernelChoice::Consistent };
-            let integrator =
-                |i: &String| if i == "leapfrog" { Integrator::Leapfrog } else { Integrator::SymplecticEuler };
             let mut matrix = accuracy::Matrix {
                 cases: cases.iter().filter_map(|c| swp::accuracy::Case::from_name(c)).collect(),
                 spacings,
                 ratios,
-                kernels: kernels.iter().map(kernel).collect(),
-                integrators: integrators.iter().map(integrator).collect(),
+                kernels: kernels.iter().map(|k| kernel_named(k)).collect(),
+                integrators: integrators.iter().map(|i| integrator_named(i)).collect(),
                 cfls,
             };
             if smoke {
@@ -380,12 +377,11 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 say!("{}", serde_json::to_string(&rows).context("encoding JSON")?);
             } else {
                 for r in &rows {
-                    let name = serde_json::to_value(r.variant).ok().and_then(|v| v.as_str().map(String::from));
                     let passes: Vec<String> =
                         r.passes.iter().map(|p| format!("{} {:.2}", p.name, p.ms_per_step)).collect();
                     say!(
                         "{:<14} {:>8.2} ms/step ({:.2}×)  output {:.2} ms  passes: {}",
-                        name.unwrap_or_default(),
+                        wire_name(r.variant),
                         r.ms_per_step,
                         r.relative,
                         r.output_ms_per_step,
@@ -409,10 +405,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     say!(
                         "{:>5}² {:<10} {:>9.1}  {:>8.3} / {:>8.3}     {:>11.0}  {:>9.2}  {}",
                         r.size,
-                        serde_json::to_value(r.path)
-                            .ok()
-                            .and_then(|v| v.as_str().map(String::from))
-                            .unwrap_or_default(),
+                        wire_name(r.path),
                         r.frames_per_s,
                         r.latency_ms.p50,
                         r.latency_ms.p99,
@@ -454,10 +447,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 settings.smoothing_ratio = r;
             }
             if let Some(k) = kernel {
-                settings.kernel = if k == "paper" { KernelChoice::Paper } else { KernelChoice::Consistent };
+                settings.kernel = kernel_named(&k);
             }
             if let Some(i) = integrator {
-                settings.integrator = if i == "leapfrog" { Integrator::Leapfrog } else { Integrator::SymplecticEuler };
+                settings.integrator = integrator_named(&i);
             }
             if let Some(alpha) = artificial_viscosity {
                 settings.artificial_viscosity = alpha;
@@ -550,6 +543,29 @@ fn load_scene(file: Option<PathBuf>, name: Option<String>, until: Option<f64>) -
         return Err(BadInput(format!("--until must be a finite time of at least 0, got {until}")).into());
     }
     Ok((scene, until))
+}
+
+/// The kernel set a `--kernel` value (checked by clap: "paper" or "consistent") names.
+fn kernel_named(name: &str) -> KernelChoice {
+    if name == "paper" {
+        KernelChoice::Paper
+    } else {
+        KernelChoice::Consistent
+    }
+}
+
+/// The integrator a `--integrator` value (checked by clap) names.
+fn integrator_named(name: &str) -> Integrator {
+    if name == "leapfrog" {
+        Integrator::Leapfrog
+    } else {
+        Integrator::SymplecticEuler
+    }
+}
+
+/// The name a unit enum has in `--json` output, for the tables.
+fn wire_name(v: impl serde::Serialize) -> String {
+    serde_json::to_value(v).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default()
 }
 
 impl From<Backend> for BackendChoice {
