@@ -82,53 +82,57 @@ fn opt(v: Option<f64>) -> String {
     v.map_or(String::new(), |x| format!("{x:.6e}"))
 }
 
-/// `runs.csv`: one row per run, the header naming every column.
-pub fn csv(rows: &[Measurement]) -> String {
-    let mut s = String::from(
-        "case,backend,spacing,smoothing_ratio,kernel,integrator,cfl,particles,steps,sim_seconds,wall_seconds,\
-         wall_per_sim_second,dt_mean,l1,l2,linf,particle_l1,particle_l2,particle_linf,front_exact,front_error,\
-         period_error,amplitude_kept,\
-         asymmetry,pareto\n",
-    );
-    let front = front_set(rows);
+/// One run's `runs.csv` columns, name beside value, so the header and the rows cannot drift
+/// apart.
+fn columns(m: &Measurement, on_front: bool) -> Vec<(&'static str, String)> {
+    let k = &m.knobs;
+    vec![
+        ("case", m.case.name().into()),
+        ("backend", m.backend.into()),
+        ("spacing", k.spacing.to_string()),
+        ("smoothing_ratio", k.smoothing_ratio.to_string()),
+        ("kernel", k.kernel.name().into()),
+        ("integrator", k.integrator.name().into()),
+        ("cfl", k.cfl.to_string()),
+        ("particles", m.particles.to_string()),
+        ("steps", m.steps.to_string()),
+        ("sim_seconds", format!("{:.6}", m.sim_seconds)),
+        ("wall_seconds", format!("{:.6}", m.wall_seconds)),
+        ("wall_per_sim_second", format!("{:.6}", m.wall_per_sim_second)),
+        ("dt_mean", format!("{:.6e}", m.dt_mean)),
+        ("l1", opt(m.l1)),
+        ("l2", opt(m.l2)),
+        ("linf", opt(m.linf)),
+        ("particle_l1", opt(m.particle_l1)),
+        ("particle_l2", opt(m.particle_l2)),
+        ("particle_linf", opt(m.particle_linf)),
+        ("front_exact", opt(m.front_exact)),
+        ("front_error", opt(m.front_error)),
+        ("period_error", opt(m.period_error)),
+        ("amplitude_kept", opt(m.amplitude_kept)),
+        ("asymmetry", opt(m.asymmetry)),
+        ("pareto", on_front.to_string()),
+    ]
+}
+
+/// `runs.csv`: one row per run, the header naming every column; `front` as [`front_set`].
+pub fn csv(rows: &[Measurement], front: &[usize]) -> String {
+    let mut s = String::new();
     for (i, m) in rows.iter().enumerate() {
-        let k = &m.knobs;
-        let _ = writeln!(
-            s,
-            "{},{},{},{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.6e},{},{},{},{},{},{},{},{},{},{},{},{}",
-            m.case.name(),
-            m.backend,
-            k.spacing,
-            k.smoothing_ratio,
-            k.kernel.name(),
-            k.integrator.name(),
-            k.cfl,
-            m.particles,
-            m.steps,
-            m.sim_seconds,
-            m.wall_seconds,
-            m.wall_per_sim_second,
-            m.dt_mean,
-            opt(m.l1),
-            opt(m.l2),
-            opt(m.linf),
-            opt(m.particle_l1),
-            opt(m.particle_l2),
-            opt(m.particle_linf),
-            opt(m.front_exact),
-            opt(m.front_error),
-            opt(m.period_error),
-            opt(m.amplitude_kept),
-            opt(m.asymmetry),
-            front.contains(&i)
-        );
+        let cols = columns(m, front.contains(&i));
+        if i == 0 {
+            s += &cols.iter().map(|c| c.0).collect::<Vec<_>>().join(",");
+            s.push('\n');
+        }
+        s += &cols.into_iter().map(|c| c.1).collect::<Vec<_>>().join(",");
+        s.push('\n');
     }
     s
 }
 
 /// Indices of the rows on their case's Pareto front of (wall per simulated second, headline
-/// error).
-fn front_set(rows: &[Measurement]) -> Vec<usize> {
+/// error): computed once, marked in every output.
+pub fn front_set(rows: &[Measurement]) -> Vec<usize> {
     let mut on = Vec::new();
     for case in Case::ALL {
         let idx: Vec<usize> = (0..rows.len()).filter(|&i| rows[i].case == case).collect();
@@ -143,9 +147,8 @@ fn pct(v: Option<f64>) -> String {
     v.map_or("–".into(), |x| format!("{:.2} %", 100.0 * x))
 }
 
-/// `summary.md`: a table per case, cheapest first, Pareto runs in bold.
-pub fn markdown(rows: &[Measurement], command: &str) -> String {
-    let front = front_set(rows);
+/// `summary.md`: a table per case, cheapest first, Pareto runs (`front`) in bold.
+pub fn markdown(rows: &[Measurement], front: &[usize], command: &str) -> String {
     let mut s = format!("# swp bench accuracy\n\n`{command}`\n\nBold: the Pareto front of its case (no run is both cheaper and more accurate).\n");
     for case in Case::ALL {
         let mut idx: Vec<usize> = (0..rows.len()).filter(|&i| rows[i].case == case).collect();
@@ -228,7 +231,7 @@ pub fn read_reference(path: &Path) -> anyhow::Result<Vec<Reference>> {
 
 /// `pareto.svg`: per case, headline error against wall seconds per simulated second, both
 /// logarithmic; kernels by colour, the Pareto front joined, reference runs as black squares.
-pub fn svg(rows: &[Measurement], refs: &[Reference]) -> String {
+pub fn svg(rows: &[Measurement], front: &[usize], refs: &[Reference]) -> String {
     let cases: Vec<Case> = Case::ALL.into_iter().filter(|c| rows.iter().any(|m| m.case == *c)).collect();
     let (pw, ph, margin) = (420.0, 300.0, 60.0);
     let width = margin + cases.len().max(1) as f64 * (pw + margin);
@@ -236,7 +239,6 @@ pub fn svg(rows: &[Measurement], refs: &[Reference]) -> String {
     let mut s = format!(
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width}\" height=\"{height}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
     );
-    let front = front_set(rows);
     for (c, case) in cases.iter().enumerate() {
         let pts: Vec<(usize, f64, f64)> = (0..rows.len())
             .filter(|&i| rows[i].case == *case)

@@ -361,9 +361,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let device = swp::solver::Device::choose(backend.into())?;
             let rows = accuracy::run(&matrix, &device)?;
             let command: Vec<String> = std::env::args().collect();
-            accuracy::write(&out, "runs.csv", &accuracy::csv(&rows))?;
-            accuracy::write(&out, "summary.md", &accuracy::markdown(&rows, &command.join(" ")))?;
-            accuracy::write(&out, "pareto.svg", &accuracy::svg(&rows, &refs))?;
+            let front = accuracy::front_set(&rows);
+            accuracy::write(&out, "runs.csv", &accuracy::csv(&rows, &front))?;
+            accuracy::write(&out, "summary.md", &accuracy::markdown(&rows, &front, &command.join(" ")))?;
+            accuracy::write(&out, "pareto.svg", &accuracy::svg(&rows, &front, &refs))?;
             say!("{} runs: {}/runs.csv, summary.md, pareto.svg", rows.len(), out.display());
             Ok(())
         }
