@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 use swp::field::{codec, RasterSpec};
-use swp::scene::{Boundary, ObjectSpec, Scene, SolverSettings};
+use swp::scene::{Boundary, Domain, ObjectSpec, OutputSettings, Scene, SolverSettings, WaterBody};
 use swp::shm::{HeightPublisher, ShmSettings};
 use swp::solver::{Device, Solver};
 
@@ -170,17 +170,18 @@ fn scene(particles: usize, variant: Variant) -> Scene {
     };
     let side = (particles as f64).sqrt().ceil() * solver.spacing;
     let boundary = if variant.has(Variant::Walls) { Boundary::Wall } else { Boundary::Periodic };
-    let mut scene = swp::bench::dam_break_scene(particles, solver);
-    scene.domain.max = [side, side];
-    scene.domain.boundary_x = boundary;
-    scene.domain.boundary_y = boundary;
-    scene.water = vec![swp::scene::WaterBody::rect([0.0, 0.0], [side, side], 0.3)];
-    if variant.has(Variant::Objects) {
+    let boat = || {
         let toml = format!(
             "box = {{ center = [{0}, {0}], size = [0.5, 0.2], angle = 0.3 }}\nvelocity = [1.0, 0.0]\n",
             side / 2.0
         );
-        scene.object.push(toml::from_str::<ObjectSpec>(&toml).expect("a valid object"));
+        toml::from_str::<ObjectSpec>(&toml).expect("a valid object")
+    };
+    Scene {
+        domain: Domain { min: [0.0, 0.0], max: [side, side], boundary_x: boundary, boundary_y: boundary },
+        solver,
+        water: vec![WaterBody::rect([0.0, 0.0], [side, side], 0.3)],
+        object: if variant.has(Variant::Objects) { vec![boat()] } else { vec![] },
+        output: OutputSettings::default(),
     }
-    scene
 }
