@@ -85,11 +85,6 @@ impl LaterField {
         LaterField::new(spec, move |out| out.copy_from_slice(&field.data))
     }
 
-    /// The cells it covers.
-    pub fn spec(&self) -> &RasterSpec {
-        &self.spec
-    }
-
     /// The values, waiting for them if they are still in flight.
     pub fn wait(self) -> HeightField {
         let mut data = vec![0.0; self.spec.nx * self.spec.ny];

@@ -73,17 +73,6 @@ impl FrameHeader {
         let end = self.scene_id.iter().position(|&b| b == 0).unwrap_or(self.scene_id.len());
         String::from_utf8_lossy(&self.scene_id[..end]).into_owned()
     }
-
-    /// The cells the frame covers.
-    pub fn spec(&self) -> RasterSpec {
-        RasterSpec {
-            origin: DVec2::new(self.origin_x, self.origin_y),
-            cell: self.cell,
-            nx: self.nx as usize,
-            ny: self.ny as usize,
-            mode: crate::scene::RasterMode::Sum,
-        }
-    }
 }
 
 /// Most vertices of one object outline (a circle is drawn as this many).
@@ -401,11 +390,6 @@ impl HeightPublisher {
     /// The cells each frame covers.
     pub fn spec(&self) -> &RasterSpec {
         &self.spec
-    }
-
-    /// Frames per simulated second.
-    pub fn rate(&self) -> f64 {
-        self.rate
     }
 
     /// Shared memory the height frames take: every sample of the data segment.
