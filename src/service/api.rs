@@ -40,10 +40,6 @@ fn run_mode(m: i32, field: &str) -> Result<Option<Mode>, Status> {
     }
 }
 
-/// Most cells along one side of a frame: what one GPU raster dispatch covers (65,535
-/// workgroups of 8).
-const MAX_FRAME_SIDE: usize = 65_535 * 8;
-
 /// The domain's corners.
 fn domain(scene: &Scene) -> (DVec2, DVec2) {
     (scene.domain.min.into(), scene.domain.max.into())
@@ -308,9 +304,7 @@ impl pb::simulation_server::Simulation for SimulationService {
     ) -> Result<Response<pb::EnableSharedMemoryResponse>, Status> {
         let r = request.into_inner();
         let scene = self.registry.get(&r.scene_id)?;
-        if !self.registry.config().shm.enabled {
-            return Err(Status::failed_precondition("shared memory is off in this daemon's config (shm.enabled)"));
-        }
+        self.registry.check_shm_enabled("")?;
         let rate = positive_rate(r.rate)?;
         let spec = self.raster_spec(r.region.as_ref(), r.cell, r.raster, &scene.scene)?;
         Ok(Response::new(scene.ask(|reply| Command::EnableShm(spec, rate, reply)).await?))
@@ -374,26 +368,14 @@ impl SimulationService {
             }
             None => domain(scene),
         };
-        let cells = ((hi - lo) / cell).round().max(DVec2::ONE);
-        let limit = self.registry.config().limits.max_frame_cells;
-        if cells.max_element() > MAX_FRAME_SIDE as f64 {
-            return Err(Status::resource_exhausted(format!(
-                "cell: {} × {} cells, more than {MAX_FRAME_SIDE} along a side",
-                cells.x, cells.y
-            )));
-        }
-        if cells.x * cells.y > limit as f64 {
-            return Err(Status::resource_exhausted(format!(
-                "cell: {} × {} cells, more than limits.max_frame_cells = {limit}",
-                cells.x, cells.y
-            )));
-        }
         let mode = match pb::RasterMode::try_from(raster) {
             Ok(pb::RasterMode::Unspecified | pb::RasterMode::Sum) => RasterMode::Sum,
             Ok(pb::RasterMode::Normalized) => RasterMode::Normalized,
             Err(_) => return Err(invalid("raster", format!("unknown raster mode {raster}"))),
         };
-        Ok(RasterSpec::covering(lo, hi, cell, mode))
+        let spec = RasterSpec::covering(lo, hi, cell, mode);
+        self.registry.check_frame(&spec, "cell")?;
+        Ok(spec)
     }
 }
 

@@ -57,6 +57,10 @@ impl SceneRef {
     }
 }
 
+/// Most cells along one side of a frame: what one GPU raster dispatch covers (65,535
+/// workgroups of 8).
+const MAX_FRAME_SIDE: usize = 65_535 * 8;
+
 /// A scene just created.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Created {
@@ -191,17 +195,33 @@ impl Registry {
 
     /// Refuses a scene whose `[output] shared_memory` this daemon cannot serve.
     fn check_scene_shm(&self, scene: &Scene) -> Result<(), Status> {
-        if !self.config.shm.enabled {
-            return Err(Status::failed_precondition(
-                "output.shared_memory: shared memory is off in this daemon's config (shm.enabled)",
-            ));
+        self.check_shm_enabled("output.shared_memory: ")?;
+        self.check_frame(&RasterSpec::of_scene(scene), "output.cell")
+    }
+
+    /// FAILED_PRECONDITION (after `prefix`, the field that asked) if the daemon's config
+    /// turns the shared-memory path off.
+    pub fn check_shm_enabled(&self, prefix: &str) -> Result<(), Status> {
+        if self.config.shm.enabled {
+            return Ok(());
         }
-        let spec = RasterSpec::of_scene(scene);
-        let limit = self.config.limits.max_frame_cells;
-        if spec.nx * spec.ny > limit {
+        Err(Status::failed_precondition(format!("{prefix}shared memory is off in this daemon's config (shm.enabled)")))
+    }
+
+    /// RESOURCE_EXHAUSTED, naming `field`, for a frame wider than one GPU raster dispatch
+    /// or with more cells than `limits.max_frame_cells`: the one check for streams, the
+    /// shared-memory path and scenes that publish from their `[output]`.
+    pub fn check_frame(&self, spec: &RasterSpec, field: &str) -> Result<(), Status> {
+        let (nx, ny, limit) = (spec.nx, spec.ny, self.config.limits.max_frame_cells);
+        if nx.max(ny) > MAX_FRAME_SIDE {
             return Err(Status::resource_exhausted(format!(
-                "output.cell: {} × {} cells, more than limits.max_frame_cells = {limit}",
-                spec.nx, spec.ny
+                "{field}: {nx} × {ny} cells, more than {MAX_FRAME_SIDE} along a side"
+            )));
+        }
+        // In f64: the product of two huge sides must not overflow.
+        if nx as f64 * ny as f64 > limit as f64 {
+            return Err(Status::resource_exhausted(format!(
+                "{field}: {nx} × {ny} cells, more than limits.max_frame_cells = {limit}"
             )));
         }
         Ok(())
