@@ -65,39 +65,76 @@ impl GridGeometry {
         [c.x.floor() as i32, c.y.floor() as i32]
     }
 
-    /// Cell index of a point inside the domain, clamped into the grid so that a point exactly
-    /// on the upper edge lands in the last cell.
+    /// Cell coordinates of a point inside the domain, clamped into the grid so that a point
+    /// exactly on the upper edge lands in the last cell.
+    #[inline]
+    pub fn cell_coords(&self, p: Vec2) -> [i32; 2] {
+        let [cx, cy] = self.coords(p);
+        [cx.clamp(0, self.dims[0] - 1), cy.clamp(0, self.dims[1] - 1)]
+    }
+
+    /// Cell index of a point inside the domain (see [`cell_coords`](Self::cell_coords)).
     #[inline]
     pub fn cell_of(&self, p: Vec2) -> u32 {
-        let [cx, cy] = self.coords(p);
-        let cx = cx.clamp(0, self.dims[0] - 1);
-        let cy = cy.clamp(0, self.dims[1] - 1);
+        let [cx, cy] = self.cell_coords(p);
         (cy * self.dims[0] + cx) as u32
+    }
+
+    /// How many adjacent cells of one row a block may be centred on: the block is then
+    /// `span + 2·REACH` cells wide, which a periodic x axis must not wrap onto itself.
+    pub fn max_span(&self, span: i32) -> i32 {
+        match self.wrap[0] {
+            AxisWrap::Clamp => span,
+            AxisWrap::Periodic => span.min(self.dims[0] - 2 * REACH).max(1),
+        }
     }
 
     /// Calls `f(first, last, shift)` for each run of cells in the block around `p`, where
     /// particles `first..last` (in cell order, indices into `start`) are candidates and `shift`
     /// is what to add to `p − x_j` to get the minimum-image displacement on periodic axes.
+    #[inline]
+    pub fn for_each_neighbor_run(&self, p: Vec2, start: &[u32], f: impl FnMut(usize, usize, Vec2)) {
+        let [cx, cy] = self.coords(p);
+        self.for_each_block_run([cx, cx], [cy, cy], start, f);
+    }
+
+    /// [`for_each_neighbor_run`](Self::for_each_neighbor_run) for every point of the cells
+    /// with columns `cols[0] ..= cols[1]` and rows `rows[0] ..= rows[1]` at once (unclamped
+    /// coordinates, as [`coords`](Self::coords) gives them): the block of columns
+    /// `cols[0] − REACH ..= cols[1] + REACH` and rows `rows[0] − REACH ..= rows[1] + REACH`,
+    /// visited row by row and, within a row, by ascending column, so that the candidates of
+    /// each point come in the same order as from its own block. On a periodic x axis the
+    /// block must not wrap onto itself ([`max_span`](Self::max_span)).
     ///
     /// A row of the block that needs no wrap is one contiguous run, so most calls make one
-    /// loops of consecutive memory.
+    /// loop over consecutive memory per row.
     #[inline]
-    pub fn for_each_neighbor_run(&self, p: Vec2, start: &[u32], mut f: impl FnMut(usize, usize, Vec2)) {
-        let [cx, cy] = self.coords(p);
+    pub fn for_each_block_run(
+        &self,
+        cols: [i32; 2],
+        rows: [i32; 2],
+        start: &[u32],
+        mut f: impl FnMut(usize, usize, Vec2),
+    ) {
         let [nx, ny] = self.dims;
-        for dy in -REACH..=REACH {
-            let Some((row, shift_y)) = wrap_index(cy + dy, ny, self.wrap[1], self.size.y) else {
+        let (lo, hi) = (cols[0] - REACH, cols[1] + REACH);
+        debug_assert!(
+            self.wrap[0] == AxisWrap::Clamp || hi - lo < nx,
+            "a block of columns {lo}..={hi} wraps onto itself"
+        );
+        for r in rows[0] - REACH..=rows[1] + REACH {
+            let Some((row, shift_y)) = wrap_index(r, ny, self.wrap[1], self.size.y) else {
                 continue;
             };
             let base = row * nx;
-            if cx >= REACH && cx + REACH < nx {
-                let first = start[(base + cx - REACH) as usize] as usize;
-                let last = start[(base + cx + REACH + 1) as usize] as usize;
+            if lo >= 0 && hi < nx {
+                let first = start[(base + lo) as usize] as usize;
+                let last = start[(base + hi + 1) as usize] as usize;
                 f(first, last, Vec2::new(0.0, shift_y));
                 continue;
             }
-            for dx in -REACH..=REACH {
-                let Some((col, shift_x)) = wrap_index(cx + dx, nx, self.wrap[0], self.size.x) else {
+            for col in lo..=hi {
+                let Some((col, shift_x)) = wrap_index(col, nx, self.wrap[0], self.size.x) else {
                     continue;
                 };
                 let c = (base + col) as usize;

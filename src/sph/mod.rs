@@ -12,4 +12,4 @@ pub use kernel::{KernelChoice, KernelSet, PairKernel, PaperKernels, WendlandKern
 pub use lattice::{kernel_sum, Lattice};
 pub use neighbours::{Neighbourhood, Walls};
 pub use particles::{ParticleScratch, Particles};
-pub use real::{F32x4, Real};
+pub use real::{F32x4, F32x8, Real};

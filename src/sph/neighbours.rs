@@ -1,5 +1,7 @@
 //! Neighbour queries over particles sorted by cell, and the mirror images that walls add.
 
+use std::ops::Range;
+
 use glam::Vec2;
 
 use super::grid::GridGeometry;
@@ -88,6 +90,33 @@ impl Walls {
                     continue;
                 }
                 f(Vec2::new(x, y), Vec2::new(fx, fy));
+            }
+        }
+    }
+
+    /// Fills `out` with the sorted, disjoint slot ranges (into particles in cell order) of
+    /// the cells within `reach` of a wall: every particle that has a mirror image lies in
+    /// one, so the wall passes visit these few cells instead of testing every particle.
+    pub fn slots(&self, geo: &GridGeometry, start: &[u32], out: &mut Vec<Range<usize>>) {
+        out.clear();
+        let [nx, ny] = geo.dims;
+        let band = |on: bool, cell: f32, n: i32| if on { ((self.reach / cell).ceil() as i32).clamp(0, n) } else { 0 };
+        let (kx, ky) = (band(self.x, geo.cell.x, nx), band(self.y, geo.cell.y, ny));
+        let mut push = |a: i32, b: i32| {
+            let (a, b) = (start[a as usize] as usize, start[b as usize] as usize);
+            match out.last_mut() {
+                _ if a == b => {}
+                Some(r) if r.end == a => r.end = b,
+                _ => out.push(a..b),
+            }
+        };
+        for row in 0..ny {
+            let base = row * nx;
+            if row < ky || row >= ny - ky {
+                push(base, base + nx);
+            } else if kx > 0 {
+                push(base, base + kx);
+                push(base + (nx - kx).max(kx), base + nx);
             }
         }
     }

@@ -2,6 +2,8 @@
 
 use glam::Vec2;
 
+use rayon::prelude::*;
+
 use super::grid::permute;
 
 /// The state of every water particle, one array per quantity.
@@ -28,7 +30,8 @@ pub struct Particles {
 /// Scratch arrays for [`Particles::permute`], kept to avoid reallocating every step.
 #[derive(Debug, Default, Clone)]
 pub struct ParticleScratch {
-    vec2: Vec<Vec2>,
+    pos: Vec<Vec2>,
+    vel: Vec<Vec2>,
     f32s: Vec<f32>,
     u32s: Vec<u32>,
 }
@@ -67,12 +70,35 @@ impl Particles {
     /// Reorders every array so that slot `k` holds old particle `perm[k]`, then keeps the
     /// first `keep` (the sort puts removed particles last).
     pub fn permute(&mut self, perm: &[u32], keep: usize, s: &mut ParticleScratch) {
-        permute(&mut self.pos, &mut s.vec2, perm);
-        permute(&mut self.vel, &mut s.vec2, perm);
-        permute(&mut self.acc, &mut s.vec2, perm);
+        permute(&mut self.acc, &mut s.pos, perm);
         permute(&mut self.h, &mut s.f32s, perm);
-        permute(&mut self.vol, &mut s.f32s, perm);
-        permute(&mut self.id, &mut s.u32s, perm);
+        self.permute_state(perm, keep, s);
+    }
+
+    /// [`permute`](Self::permute) for the neighbour sort of a step: only the state that
+    /// carries over (position, velocity, volume, identity) moves, gathered in one parallel
+    /// pass. Heights and accelerations are recomputed from it by the height and pressure
+    /// passes that follow the sort before anything reads them, so they are only truncated:
+    /// reordering them would be a third of the sort's memory traffic for values about to be
+    /// overwritten.
+    pub fn permute_state(&mut self, perm: &[u32], keep: usize, s: &mut ParticleScratch) {
+        let n = perm.len();
+        for v in [&mut s.pos, &mut s.vel] {
+            v.resize(n, Vec2::ZERO);
+        }
+        s.f32s.resize(n, 0.0);
+        s.u32s.resize(n, 0);
+        (&mut s.pos[..], &mut s.vel[..], &mut s.f32s[..], &mut s.u32s[..], perm)
+            .into_par_iter()
+            .with_min_len(4096)
+            .for_each(|(x, u, v, id, &k)| {
+                let k = k as usize;
+                (*x, *u, *v, *id) = (self.pos[k], self.vel[k], self.vol[k], self.id[k]);
+            });
+        std::mem::swap(&mut self.pos, &mut s.pos);
+        std::mem::swap(&mut self.vel, &mut s.vel);
+        std::mem::swap(&mut self.vol, &mut s.f32s);
+        std::mem::swap(&mut self.id, &mut s.u32s);
         self.truncate(keep);
     }
 

@@ -6,12 +6,14 @@
 //! pass, the hottest, runs in lane groups; the image, object and viscous passes one particle
 //! at a time through the same pair formula.
 
+use std::ops::Range;
+
 use glam::Vec2;
 use rayon::prelude::*;
 
-use super::groups::{for_each_group, lanes, shifted, CHUNK};
+use super::groups::{for_each_group, for_each_image, shifted, within, Lanes, CHUNK};
 use super::height::MIN_CHUNK;
-use crate::sph::{F32x4, KernelSet, Neighbourhood, PairKernel, Real, Walls};
+use crate::sph::{KernelSet, Neighbourhood, PairKernel, Real, Walls};
 
 /// What the pressure-type passes read about a set of particles.
 #[derive(Debug, Clone, Copy)]
@@ -98,6 +100,8 @@ impl PressureParams {
         if AV {
             let vr = (du.0 * o.dx + du.1 * o.dy).negative_part();
             let hl = self.h;
+            // The same operations in the same order as `shaders/pair.wgsl`, so that the two
+            // backends agree exactly where the GPU tests expect it.
             p = p - R::splat(self.alpha) * (me.c + peer.c) * R::splat(hl) * vr
                 / ((o.r2 + R::splat(0.01 * hl * hl)) * (me.h + peer.h));
         }
@@ -120,63 +124,88 @@ impl PressureParams {
 }
 
 /// `a_i = −g Σ_j V_j ∇W_ij` (+ artificial viscosity): overwrites `acc`. In lane groups (see
-/// [`super::groups`]): each candidate is loaded once per group and evaluated on four lanes.
+/// [`super::groups`]): each candidate is loaded once per group and evaluated on all the group's lanes.
 pub fn pressure<K: PairKernel, const AV: bool>(w: &Sources, c: &PressureParams, k: &K, acc: &mut [Vec2]) {
     acc.par_chunks_mut(CHUNK).enumerate().for_each(|(chunk, out)| {
         let lo = chunk * CHUNK;
-        for_each_group(&w.n, lo, lo + out.len(), |first, len| {
-            let p = lanes(w.n.pos, first, len);
-            let u = lanes(w.vel, first, len);
-            let (ux, uy) = (F32x4::new(u.map(|u| u.x)), F32x4::new(u.map(|u| u.y)));
-            let me = Peer {
-                h: F32x4::new(lanes(w.h, first, len)),
-                c: if AV { F32x4::new(lanes(w.c, first, len)) } else { F32x4::splat(0.0) },
-            };
-            let (mut ax, mut ay) = (F32x4::splat(0.0), F32x4::splat(0.0));
-            w.n.geo.for_each_neighbor_run(p[0], w.n.start, |a, b, shift| {
+        for_each_group(&w.n, lo, lo + out.len(), |g| {
+            let p = g.lanes(w.n.pos);
+            let u = g.lanes(w.vel);
+            let (ux, uy) = (Lanes::new(u.map(|u| u.x)), Lanes::new(u.map(|u| u.y)));
+            let me = Peer { h: g.load(w.h), c: if AV { g.load(w.c) } else { Lanes::splat(0.0) } };
+            let (mut ax, mut ay) = (Lanes::splat(0.0), Lanes::splat(0.0));
+            g.for_each_run(&w.n, |a, b, shift| {
                 let (px, py) = shifted(&p, shift);
-                for j in a..b {
-                    let (x, v) = (w.n.pos[j], w.vel[j]);
-                    let (dx, dy) = (px - F32x4::splat(x.x), py - F32x4::splat(x.y));
+                // Zipped slices rather than indices: no bounds check per candidate and array.
+                // Without the artificial viscosity the wave speeds are not read (the heights
+                // stand in for them so that the zip runs the full length).
+                let cs = if AV { &w.c[a..b] } else { &w.h[a..b] };
+                let run = w.n.pos[a..b].iter().zip(&w.vel[a..b]).zip(&w.h[a..b]).zip(cs).zip(&w.vol[a..b]);
+                for ((((x, v), &hj), &cj), &vol) in run {
+                    let (dx, dy) = (px - Lanes::splat(x.x), py - Lanes::splat(x.y));
                     let o = Offset { dx, dy, r2: dx * dx + dy * dy };
-                    let peer = w.peer::<AV>(j);
-                    let peer = Peer { h: F32x4::splat(peer.h), c: F32x4::splat(peer.c) };
-                    let du = (ux - F32x4::splat(v.x), uy - F32x4::splat(v.y));
-                    let wt = c.pair::<F32x4, K, AV>(k, o, F32x4::splat(w.vol[j]), du, me, peer);
+                    let peer = Peer { h: Lanes::splat(hj), c: Lanes::splat(if AV { cj } else { 0.0 }) };
+                    let du = (ux - Lanes::splat(v.x), uy - Lanes::splat(v.y));
+                    let wt = c.pair::<Lanes, K, AV>(k, o, Lanes::splat(vol), du, me, peer);
                     ax += dx * wt;
                     ay += dy * wt;
                 }
             });
             let (ax, ay) = (ax.to_array(), ay.to_array());
-            for l in 0..len {
-                out[first - lo + l] = Vec2::new(ax[l], ay[l]);
-            }
+            g.store(out, lo, std::array::from_fn(|l| Vec2::new(ax[l], ay[l])));
         });
     });
 }
 
-/// Adds the pressure (and artificial viscosity) of the walls' mirror images.
+/// Adds the pressure (and artificial viscosity) of the walls' mirror images, in lane groups.
+///
+/// The image of particle `j` across a wall sits at `M x_j` with velocity `M u_j`; its
+/// displacement to `x_i` is `flip · (M x_i − x_j)` (see [`Walls`]). Only the particles in
+/// `slots` (from [`Walls::slots`]) can have images.
 pub fn wall_pressure<K: PairKernel, const AV: bool>(
     w: &Sources,
     walls: &Walls,
+    slots: &[Range<usize>],
     c: &PressureParams,
     k: &K,
     acc: &mut [Vec2],
 ) {
-    acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).for_each(|(i, ai)| {
-        let p = w.n.pos[i];
-        if !walls.near(p) {
-            return;
-        }
-        let (u, me) = (w.vel[i], w.peer::<AV>(i));
-        let mut a = Vec2::ZERO;
-        walls.for_each_image(p, |m, flip| {
-            w.n.for_each(m, c.h * c.h, |j, dm, r2| {
-                let d = dm * flip;
-                a += d * c.pair1::<K, AV>(k, Offset::of(d, r2), w.vol[j], u - w.vel[j] * flip, me, w.peer::<AV>(j));
-            });
+    acc.par_chunks_mut(CHUNK).enumerate().for_each(|(chunk, out)| {
+        let lo = chunk * CHUNK;
+        within(slots, lo, lo + out.len()).for_each(|r| {
+            for_each_group(&w.n, r.start, r.end, |g| {
+                let p = g.lanes(w.n.pos);
+                let mut sum = None;
+                for_each_image(&g, &p, walls, w.n.geo, |m| {
+                    let u = g.lanes(w.vel);
+                    let (ux, uy) = (Lanes::new(u.map(|u| u.x)), Lanes::new(u.map(|u| u.y)));
+                    let me = Peer { h: g.load(w.h), c: if AV { g.load(w.c) } else { Lanes::splat(0.0) } };
+                    let (ax, ay) = sum.get_or_insert((Lanes::splat(0.0), Lanes::splat(0.0)));
+                    let (fx, fy) = (Lanes::splat(m.flip.x), Lanes::splat(m.flip.y));
+                    m.for_each_run(&w.n, |a, b, shift| {
+                        let (mx, my) = (m.x + Lanes::splat(shift.x), m.y + Lanes::splat(shift.y));
+                        for j in a..b {
+                            let (x, v) = (w.n.pos[j], w.vel[j] * m.flip);
+                            let (dmx, dmy) = (mx - Lanes::splat(x.x), my - Lanes::splat(x.y));
+                            let r2 = dmx * dmx + dmy * dmy;
+                            let o = Offset { dx: dmx * fx, dy: dmy * fy, r2 };
+                            let peer = w.peer::<AV>(j);
+                            let peer = Peer { h: Lanes::splat(peer.h), c: Lanes::splat(peer.c) };
+                            let du = (ux - Lanes::splat(v.x), uy - Lanes::splat(v.y));
+                            let wt = c.pair::<Lanes, K, AV>(k, o, Lanes::splat(w.vol[j]), du, me, peer);
+                            *ax += o.dx * wt;
+                            *ay += o.dy * wt;
+                        }
+                    });
+                });
+                if let Some((ax, ay)) = sum {
+                    let (ax, ay) = (ax.to_array(), ay.to_array());
+                    for (l, a) in out[g.first - lo..g.first - lo + g.len].iter_mut().enumerate() {
+                        *a += Vec2::new(ax[l], ay[l]);
+                    }
+                }
+            })
         });
-        *ai += a;
     });
 }
 
@@ -224,37 +253,41 @@ pub fn viscosity(w: &Sources, k: &KernelSet, nu: f32, acc: &mut [Vec2]) {
 
 #[cfg(test)]
 mod tests {
-    use super::super::groups::cloud;
+    use super::super::groups::clouds;
     use super::*;
     use crate::sph::KernelChoice;
 
     #[test]
-    fn grouped_pressure_equals_the_one_particle_gather() {
+    fn grouped_pressures_equal_the_one_particle_gathers() {
         for choice in [KernelChoice::Paper, KernelChoice::Consistent] {
             let set = KernelSet::new(choice, 0.1);
-            let (geo, sort, pos, vol) = cloud(1500, set.h);
-            let h: Vec<f32> = vol.iter().map(|v| 0.2 + 0.3 * v).collect();
-            let c: Vec<f32> = h.iter().map(|h| (9.81 * h).sqrt()).collect();
-            let vel: Vec<Vec2> = pos.iter().map(|p| Vec2::new((7.0 * p.y).sin(), (5.0 * p.x).cos())).collect();
-            let w = Sources {
-                n: Neighbourhood { geo: &geo, start: &sort.start, pos: &pos },
-                vel: &vel,
-                h: &h,
-                vol: &vol,
-                c: &c,
-            };
-            let prm = PressureParams { h: set.h, g: 9.81, alpha: 0.3 };
-            let mut grouped = vec![Vec2::ZERO; pos.len()];
-            crate::with_kernels!(set, k => {
-                pressure::<_, true>(&w, &prm, &k, &mut grouped);
-                for (i, g) in grouped.iter().enumerate() {
-                    let mut a = Vec2::ZERO;
-                    w.n.for_each(pos[i], set.h2, |j, d, r2| {
-                        a += d * prm.pair1::<_, true>(&k, Offset::of(d, r2), vol[j], vel[i] - vel[j], w.peer::<true>(i), w.peer::<true>(j));
-                    });
-                    assert!(*g == a, "{choice:?} particle {i}: {g} vs {a}");
-                }
-            });
+            for (case, cl) in clouds(1500, set.h).iter().enumerate() {
+                let pos = &cl.pos;
+                let h: Vec<f32> = cl.vol.iter().map(|v| 0.2 + 0.3 * v).collect();
+                let c: Vec<f32> = h.iter().map(|h| (9.81 * h).sqrt()).collect();
+                let vel: Vec<Vec2> = pos.iter().map(|p| Vec2::new((7.0 * p.y).sin(), (5.0 * p.x).cos())).collect();
+                let w = Sources { n: cl.n(), vel: &vel, h: &h, vol: &cl.vol, c: &c };
+                let prm = PressureParams { h: set.h, g: 9.81, alpha: 0.3 };
+                let mut grouped = vec![Vec2::ZERO; pos.len()];
+                let mut walled = vec![Vec2::ONE; pos.len()];
+                crate::with_kernels!(set, k => {
+                    pressure::<_, true>(&w, &prm, &k, &mut grouped);
+                    wall_pressure::<_, true>(&w, &cl.walls, &cl.slots, &prm, &k, &mut walled);
+                    for (i, &p) in pos.iter().enumerate() {
+                        let (u, me) = (vel[i], w.peer::<true>(i));
+                        let pair = |d: Vec2, r2, j: usize, du| d * prm.pair1::<_, true>(&k, Offset::of(d, r2), cl.vol[j], du, me, w.peer::<true>(j));
+                        let mut a = Vec2::ZERO;
+                        w.n.for_each(p, set.h2, |j, d, r2| a += pair(d, r2, j, u - vel[j]));
+                        assert!(grouped[i] == a, "{choice:?} case {case} particle {i}: {} vs {a}", grouped[i]);
+                        let mut images = Vec2::ZERO;
+                        cl.walls.for_each_image(p, |m, flip| {
+                            w.n.for_each(m, set.h2, |j, dm, r2| images += pair(dm * flip, r2, j, u - vel[j] * flip))
+                        });
+                        let want = if cl.walls.near(p) { Vec2::ONE + images } else { Vec2::ONE };
+                        assert!(walled[i] == want, "{choice:?} case {case} particle {i}: {} vs {want} (images)", walled[i]);
+                    }
+                });
+            }
         }
     }
 }

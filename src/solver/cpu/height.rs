@@ -2,8 +2,10 @@
 
 use rayon::prelude::*;
 
-use super::groups::{for_each_group, lanes, shifted, CHUNK};
-use crate::sph::{F32x4, KernelSet, Neighbourhood, PairKernel, Walls};
+use std::ops::Range;
+
+use super::groups::{for_each_group, for_each_image, shifted, within, Lanes, CHUNK};
+use crate::sph::{Neighbourhood, PairKernel, Walls};
 
 /// Minimum particles per parallel task: below this, splitting costs more than it saves.
 pub(super) const MIN_CHUNK: usize = 256;
@@ -13,53 +15,88 @@ pub(super) const MIN_CHUNK: usize = 256;
 pub fn height<K: PairKernel>(n: &Neighbourhood, vol: &[f32], k: &K, h: &mut [f32]) {
     h.par_chunks_mut(CHUNK).enumerate().for_each(|(chunk, out)| {
         let lo = chunk * CHUNK;
-        for_each_group(n, lo, lo + out.len(), |first, len| {
-            let p = lanes(n.pos, first, len);
-            let mut sum = F32x4::splat(0.0);
-            n.geo.for_each_neighbor_run(p[0], n.start, |a, b, shift| {
+        for_each_group(n, lo, lo + out.len(), |g| {
+            let p = g.lanes(n.pos);
+            let mut sum = Lanes::splat(0.0);
+            g.for_each_run(n, |a, b, shift| {
                 let (px, py) = shifted(&p, shift);
                 for (x, &v) in n.pos[a..b].iter().zip(&vol[a..b]) {
-                    let (dx, dy) = (px - F32x4::splat(x.x), py - F32x4::splat(x.y));
-                    sum += F32x4::splat(v) * k.w(dx * dx + dy * dy);
+                    let (dx, dy) = (px - Lanes::splat(x.x), py - Lanes::splat(x.y));
+                    sum += Lanes::splat(v) * k.w(dx * dx + dy * dy);
                 }
             });
-            let sum = sum.to_array();
-            out[first - lo..first - lo + len].copy_from_slice(&sum[..len]);
+            g.store(out, lo, sum.to_array());
         });
     });
 }
 
-/// Adds the mirror images' share of eq. (13) for particles near walls.
-pub fn wall_height(n: &Neighbourhood, vol: &[f32], k: &KernelSet, walls: &Walls, h: &mut [f32]) {
-    h.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).for_each(|(i, hi)| {
-        let p = n.pos[i];
-        if !walls.near(p) {
-            return;
-        }
-        let mut sum = 0.0;
-        walls.for_each_image(p, |m, _| n.for_each(m, k.h2, |j, _, r2| sum += vol[j] * k.w(r2)));
-        *hi += sum;
+/// Adds the mirror images' share of eq. (13) for particles near walls, in lane groups.
+///
+/// Only the particles in `slots` (from [`Walls::slots`]) can have images.
+pub fn wall_height<K: PairKernel>(
+    n: &Neighbourhood,
+    vol: &[f32],
+    k: &K,
+    walls: &Walls,
+    slots: &[Range<usize>],
+    h: &mut [f32],
+) {
+    h.par_chunks_mut(CHUNK).enumerate().for_each(|(chunk, out)| {
+        let lo = chunk * CHUNK;
+        within(slots, lo, lo + out.len()).for_each(|r| {
+            for_each_group(n, r.start, r.end, |g| {
+                let p = g.lanes(n.pos);
+                let mut sum = None;
+                for_each_image(&g, &p, walls, n.geo, |m| {
+                    let s = sum.get_or_insert(Lanes::splat(0.0));
+                    m.for_each_run(n, |a, b, shift| {
+                        let (mx, my) = (m.x + Lanes::splat(shift.x), m.y + Lanes::splat(shift.y));
+                        for (x, &v) in n.pos[a..b].iter().zip(&vol[a..b]) {
+                            let (dx, dy) = (mx - Lanes::splat(x.x), my - Lanes::splat(x.y));
+                            *s += Lanes::splat(v) * k.w(dx * dx + dy * dy);
+                        }
+                    });
+                });
+                if let Some(sum) = sum {
+                    let sum = sum.to_array();
+                    for (hi, s) in out[g.first - lo..g.first - lo + g.len].iter_mut().zip(sum) {
+                        *hi += s;
+                    }
+                }
+            })
+        });
     });
 }
 
 #[cfg(test)]
 mod tests {
-    use super::super::groups::cloud;
+    use super::super::groups::clouds;
     use super::*;
-    use crate::sph::KernelChoice;
+    use crate::sph::{KernelChoice, KernelSet};
 
     #[test]
-    fn grouped_height_equals_the_one_particle_gather_bit_for_bit() {
+    fn grouped_heights_equal_the_one_particle_gathers_bit_for_bit() {
         for choice in [KernelChoice::Paper, KernelChoice::Consistent] {
             let set = KernelSet::new(choice, 0.1);
-            let (geo, sort, pos, vol) = cloud(1500, set.h);
-            let n = Neighbourhood { geo: &geo, start: &sort.start, pos: &pos };
-            let mut grouped = vec![0.0; pos.len()];
-            crate::with_kernels!(set, k => height(&n, &vol, &k, &mut grouped));
-            for (i, &g) in grouped.iter().enumerate() {
-                let mut sum = 0.0;
-                n.for_each(pos[i], set.h2, |j, _, r2| sum += vol[j] * set.w(r2));
-                assert_eq!(g.to_bits(), sum.to_bits(), "{choice:?} particle {i}: {g} vs {sum}");
+            for (case, c) in clouds(1500, set.h).iter().enumerate() {
+                let n = c.n();
+                let (mut grouped, mut walled) = (vec![0.0; c.pos.len()], vec![1.0; c.pos.len()]);
+                crate::with_kernels!(set, k => {
+                    height(&n, &c.vol, &k, &mut grouped);
+                    wall_height(&n, &c.vol, &k, &c.walls, &c.slots, &mut walled);
+                });
+                let mut imaged = 0;
+                for (i, &p) in c.pos.iter().enumerate() {
+                    let mut sum = 0.0;
+                    n.for_each(p, set.h2, |j, _, r2| sum += c.vol[j] * set.w(r2));
+                    assert_eq!(grouped[i].to_bits(), sum.to_bits(), "{choice:?} case {case} particle {i}");
+                    let mut images = 0.0;
+                    c.walls.for_each_image(p, |m, _| n.for_each(m, set.h2, |j, _, r2| images += c.vol[j] * set.w(r2)));
+                    let want = if c.walls.near(p) { 1.0 + images } else { 1.0 };
+                    assert_eq!(walled[i].to_bits(), want.to_bits(), "{choice:?} case {case} particle {i}: images");
+                    imaged += (images > 0.0) as usize;
+                }
+                assert!(imaged > 50, "case {case}: only {imaged} particles have images");
             }
         }
     }

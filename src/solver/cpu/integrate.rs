@@ -70,19 +70,21 @@ pub struct Signal {
 }
 
 /// Reduces the signal speed and acceleration over the water. Max is order-independent, so
-/// the parallel reduction is deterministic.
+/// the parallel reduction is deterministic. The largest acceleration is the root of the
+/// largest `|a|²`: the same value (the root is monotonic and correctly rounded) for one root
+/// instead of one per particle.
 pub fn signal(vel: &[Vec2], acc: &[Vec2], h: &[f32], g: f32) -> Signal {
-    let (speed, accel, finite) = vel
+    let (speed, accel2, finite) = vel
         .par_iter()
         .zip(acc.par_iter())
         .zip(h.par_iter())
         .with_min_len(MIN_CHUNK)
         .map(|((u, a), &h)| {
             let finite = u.is_finite() && a.is_finite() && h.is_finite();
-            (u.length() + (g * h.max(0.0)).sqrt(), a.length(), finite)
+            (u.length() + (g * h.max(0.0)).sqrt(), a.length_squared(), finite)
         })
         .reduce(|| (0.0f32, 0.0f32, true), |x, y| (x.0.max(y.0), x.1.max(y.1), x.2 && y.2));
-    Signal { speed, accel, finite }
+    Signal { speed, accel: accel2.sqrt(), finite }
 }
 
 #[cfg(test)]

@@ -6,6 +6,7 @@ mod groups;
 mod height;
 mod integrate;
 
+use std::ops::Range;
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -68,6 +69,8 @@ pub struct CpuSolver {
     plan: Vec<Pass>,
     geo: GridGeometry,
     walls: Walls,
+    /// Slot ranges of the cells next to walls, refreshed by each sort when there are walls.
+    wall_slots: Vec<Range<usize>>,
     sort: CellSort,
     p: Particles,
     scratch: ParticleScratch,
@@ -100,6 +103,7 @@ impl CpuSolver {
             effects,
             geo,
             walls,
+            wall_slots: Vec::new(),
             sort: CellSort::default(),
             p: seeding.particles,
             scratch: ParticleScratch::default(),
@@ -176,7 +180,10 @@ impl CpuSolver {
                 self.sort.scatter();
                 let live = self.sort.live();
                 self.outflow += self.sort.perm[live..].iter().map(|&i| self.p.vol[i as usize] as f64).sum::<f64>();
-                self.p.permute(&self.sort.perm, live, &mut self.scratch);
+                self.p.permute_state(&self.sort.perm, live, &mut self.scratch);
+                if self.effects.walls {
+                    self.walls.slots(&self.geo, &self.sort.start, &mut self.wall_slots);
+                }
             }
             Pass::Height => {
                 let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
@@ -184,7 +191,7 @@ impl CpuSolver {
             }
             Pass::WallHeight => {
                 let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
-                height::wall_height(&n, &self.p.vol, &k, &self.walls, &mut self.p.h);
+                crate::with_kernels!(k, kk => height::wall_height(&n, &self.p.vol, &kk, &self.walls, &self.wall_slots, &mut self.p.h));
             }
             Pass::Pressure => {
                 if av {
@@ -199,13 +206,14 @@ impl CpuSolver {
                 });
             }
             Pass::WallPressure => {
-                let walls = self.walls;
+                let (walls, slots) = (self.walls, std::mem::take(&mut self.wall_slots));
                 let (w, acc) = self.water();
                 crate::with_kernels!(k, kk => if av {
-                    forces::wall_pressure::<_, true>(&w, &walls, &pressure, &kk, acc)
+                    forces::wall_pressure::<_, true>(&w, &walls, &slots, &pressure, &kk, acc)
                 } else {
-                    forces::wall_pressure::<_, false>(&w, &walls, &pressure, &kk, acc)
+                    forces::wall_pressure::<_, false>(&w, &walls, &slots, &pressure, &kk, acc)
                 });
+                self.wall_slots = slots;
             }
             Pass::Viscosity => {
                 let (w, acc) = self.water();
@@ -292,9 +300,14 @@ impl Solver for CpuSolver {
         if dt.is_nan() || dt <= 0.0 {
             return Ok(0.0);
         }
-        for i in 0..self.plan.len() {
-            self.run(self.plan[i], dt);
-        }
+        // The passes run on a pool thread: each parallel pass then forks from inside the pool
+        // instead of waking a worker from this thread and sleeping until it is done, which
+        // costs two context switches per pass (about a tenth of a millisecond each here).
+        rayon::scope(|_| {
+            for i in 0..self.plan.len() {
+                self.run(self.plan[i], dt);
+            }
+        });
         self.time += dt;
         self.stats.record_step(dt);
         if !self.signal.finite {
