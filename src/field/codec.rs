@@ -83,81 +83,192 @@ pub fn encode(data: &[f32], nx: usize, ny: usize, max_error: f64) -> Result<Vec<
         return Err(CodecError::Shape { nx, ny, len: data.len() });
     }
     let step = 2.0 * max_error;
-    // Stage 1 in parallel chunks of rows; escaped cells are marked, and listed in order.
+    // Stages 1 and 2 run in parallel chunks of whole rows.
     let rows_per_chunk = (CHUNK_CELLS / nx.max(1)).max(1);
     let chunk = rows_per_chunk * nx.max(1);
-    // The quantised values live in a buffer kept per thread: a fresh 8 MB one per 1024² frame
-    // costs more in page faults than the quantisation itself.
-    SCRATCH.with_borrow_mut(|q| encode_with(data, [nx, ny], max_error, step, chunk, q))
+    // The two-pass path keeps its quantised values in a buffer kept per thread: a fresh 8 MB
+    // one per 1024² frame costs more in page faults than the quantisation itself.
+    let job = Job { data, nx, ny, max_error, step, chunk };
+    SCRATCH.with_borrow_mut(|q| job.encode(q))
 }
 
 thread_local! {
     static SCRATCH: std::cell::RefCell<Vec<i64>> = const { std::cell::RefCell::new(Vec::new()) };
+    static ZSTD: std::cell::RefCell<Zstd> = std::cell::RefCell::new(Zstd::default());
 }
 
-fn encode_with(
-    data: &[f32],
-    [nx, ny]: [usize; 2],
+/// Residual streams at least this long are compressed in jobs of this size on zstd's worker
+/// threads (its smallest job; a 1024² frame's stream is two): the output is one ordinary
+/// zstd frame, the same whatever the number of workers, so any zstd decoder reads it.
+const JOB: usize = 512 << 10;
+
+/// The zstd contexts of one encoding thread, made on first use and kept: a context with
+/// workers starts its threads once, not per frame.
+#[derive(Default)]
+struct Zstd {
+    one: Option<zstd::bulk::Compressor<'static>>,
+    jobs: Option<zstd::bulk::Compressor<'static>>,
+}
+
+impl Zstd {
+    fn compress(&mut self, stream: &[u8]) -> std::io::Result<Vec<u8>> {
+        use zstd::zstd_safe::CParameter;
+        let (slot, workers) = if stream.len() < 2 * JOB {
+            (&mut self.one, 0)
+        } else {
+            (&mut self.jobs, std::thread::available_parallelism().map_or(1, |n| n.get()).min(4) as u32)
+        };
+        let c = match slot {
+            Some(c) => c,
+            None => {
+                let mut c = zstd::bulk::Compressor::new(LEVEL)?;
+                if workers > 0 {
+                    c.set_parameter(CParameter::NbWorkers(workers))?;
+                    c.set_parameter(CParameter::JobSize(JOB as u32))?;
+                }
+                slot.insert(c)
+            }
+        };
+        c.compress(stream)
+    }
+}
+
+/// One frame to encode: the field, its shape, the bound and quantisation step, and the
+/// cells per parallel chunk (whole rows).
+#[derive(Clone, Copy)]
+struct Job<'a> {
+    data: &'a [f32],
+    nx: usize,
+    ny: usize,
     max_error: f64,
     step: f64,
     chunk: usize,
-    q: &mut Vec<i64>,
-) -> Result<Vec<u8>, CodecError> {
-    let cells = data.len();
-    q.clear();
-    q.resize(cells, 0);
-    let escapes: Vec<usize> = q
-        .par_chunks_mut(chunk)
-        .zip(data.par_chunks(chunk))
-        .enumerate()
-        .flat_map_iter(|(c, (q, d))| {
-            let mut escaped = Vec::new();
-            for (k, (q, &v)) in q.iter_mut().zip(d).enumerate() {
-                match quantise(v, step, 1.0 / step, max_error) {
-                    Some(x) => *q = x as i64,
-                    None => escaped.push(c * chunk + k),
-                }
-            }
-            escaped
-        })
-        .collect();
-    // Escaped cells take their prediction, in row-major order (each may depend on earlier ones).
-    for &k in &escapes {
-        q[k] = predict(q, nx, k / nx, k % nx);
+}
+
+impl Job<'_> {
+    fn encode(&self, q: &mut Vec<i64>) -> Result<Vec<u8>, CodecError> {
+        let Job { nx, ny, max_error, .. } = *self;
+        let pieces = self.residuals_without_escapes().unwrap_or_else(|| self.residuals(q));
+        let stream: Vec<u8> = pieces.concat();
+        let packed = ZSTD.with_borrow_mut(|z| z.compress(&stream)).map_err(|e| CodecError::Zstd(e.to_string()))?;
+        let mut frame = Vec::with_capacity(HEADER + packed.len());
+        frame.extend_from_slice(MAGIC);
+        frame.extend_from_slice(&[VERSION, 0, 0, 0]);
+        frame.extend_from_slice(&(nx as u32).to_le_bytes());
+        frame.extend_from_slice(&(ny as u32).to_le_bytes());
+        frame.extend_from_slice(&max_error.to_le_bytes());
+        frame.extend_from_slice(&packed);
+        Ok(frame)
     }
-    // Stage 2 in the same chunks: a row's residuals need only its own and the previous row's q.
-    let rows_per_chunk = chunk / nx.max(1);
-    let pieces: Vec<Vec<u8>> = (0..cells.div_ceil(chunk.max(1)))
-        .into_par_iter()
-        .map(|c| {
-            let rows = c * rows_per_chunk..((c + 1) * rows_per_chunk).min(ny);
-            let mut out = Vec::with_capacity(rows.len() * nx + 64);
-            let mut esc = escapes[escapes.partition_point(|&k| k < rows.start * nx)..].iter().peekable();
-            for j in rows {
-                let row = &q[j * nx..(j + 1) * nx];
-                let above = (j > 0).then(|| &q[(j - 1) * nx..j * nx]);
-                for i in 0..nx {
-                    if esc.next_if_eq(&&(j * nx + i)).is_some() {
-                        out.push(ESCAPE);
-                        out.extend_from_slice(&data[j * nx + i].to_bits().to_le_bytes());
-                    } else {
-                        push_residual(&mut out, row[i].wrapping_sub(lorenzo(row, above, i)));
+
+    /// Stages 1 and 2 fused, for the common frame in which no value is escaped: each parallel
+    /// chunk of rows quantises its rows and the one above them into two rolling row buffers and
+    /// writes their residual bytes at once, so nothing frame-sized but the byte stream is
+    /// written or read. `None` as soon as a chunk meets a value to escape: an escaped cell's `q`
+    /// is its prediction, which chains through the rows above, so that frame takes the two-pass
+    /// [`residuals`](Self::residuals).
+    fn residuals_without_escapes(&self) -> Option<Vec<Vec<u8>>> {
+        let Job { data, nx, ny, max_error, step, chunk } = *self;
+        let rows_per_chunk = chunk / nx.max(1);
+        let inv = 1.0 / step;
+        // `move`: the constants are copied into the closure, so the loop keeps them in registers
+        // instead of reloading them after every store.
+        let quantise_row = move |j: usize, q: &mut [i64]| {
+            let mut ok = true;
+            for (q, &v) in q.iter_mut().zip(&data[j * nx..(j + 1) * nx]) {
+                let (x, fits) = quantise_fast(v, step, inv, max_error);
+                *q = x as i64;
+                ok &= fits;
+            }
+            ok
+        };
+        (0..data.len().div_ceil(chunk.max(1)))
+            .into_par_iter()
+            .map(|c| {
+                let rows = c * rows_per_chunk..((c + 1) * rows_per_chunk).min(ny);
+                let (mut above, mut row) = (vec![0i64; nx], vec![0i64; nx]);
+                if rows.start > 0 && !quantise_row(rows.start - 1, &mut above) {
+                    return None;
+                }
+                let mut out = Vec::with_capacity(rows.len() * nx + 64);
+                for j in rows {
+                    if !quantise_row(j, &mut row) {
+                        return None;
+                    }
+                    row_residuals(&mut out, &row, (j > 0).then_some(&above[..]));
+                    std::mem::swap(&mut above, &mut row);
+                }
+                Some(out)
+            })
+            .collect()
+    }
+
+    /// Stages 1 and 2 for any frame, in two passes over the frame's `q` (kept in `q`): escaped
+    /// cells are listed in the first and take their predictions in row-major order between the
+    /// passes.
+    fn residuals(&self, q: &mut Vec<i64>) -> Vec<Vec<u8>> {
+        let Job { data, nx, ny, max_error, step, chunk } = *self;
+        let cells = data.len();
+        // No zeroing: stage 1 writes every cell but the escaped ones, and the escape pass then
+        // writes those before anything reads them.
+        q.resize(cells, 0);
+        let inv = 1.0 / step;
+        let escapes: Vec<usize> = q
+            .par_chunks_mut(chunk)
+            .zip(data.par_chunks(chunk))
+            .enumerate()
+            .flat_map_iter(|(c, (q, d))| {
+                let mut escaped = Vec::new();
+                for (k, (q, &v)) in q.iter_mut().zip(d).enumerate() {
+                    match quantise(v, step, inv, max_error) {
+                        Some(x) => *q = x as i64,
+                        None => escaped.push(c * chunk + k),
                     }
                 }
-            }
-            out
-        })
-        .collect();
-    let stream: Vec<u8> = pieces.concat();
-    let packed = zstd::bulk::compress(&stream, LEVEL).map_err(|e| CodecError::Zstd(e.to_string()))?;
-    let mut frame = Vec::with_capacity(HEADER + packed.len());
-    frame.extend_from_slice(MAGIC);
-    frame.extend_from_slice(&[VERSION, 0, 0, 0]);
-    frame.extend_from_slice(&(nx as u32).to_le_bytes());
-    frame.extend_from_slice(&(ny as u32).to_le_bytes());
-    frame.extend_from_slice(&max_error.to_le_bytes());
-    frame.extend_from_slice(&packed);
-    Ok(frame)
+                escaped
+            })
+            .collect();
+        // Escaped cells take their prediction, in row-major order (each may depend on earlier ones).
+        for &k in &escapes {
+            q[k] = predict(q, nx, k / nx, k % nx);
+        }
+        // Stage 2 in the same chunks: a row's residuals need only its own and the previous row's q.
+        let rows_per_chunk = chunk / nx.max(1);
+        (0..cells.div_ceil(chunk.max(1)))
+            .into_par_iter()
+            .map(|c| {
+                let rows = c * rows_per_chunk..((c + 1) * rows_per_chunk).min(ny);
+                let mut out = Vec::with_capacity(rows.len() * nx + 64);
+                let mut esc = escapes[escapes.partition_point(|&k| k < rows.start * nx)..].iter().peekable();
+                for j in rows {
+                    let row = &q[j * nx..(j + 1) * nx];
+                    let above = (j > 0).then(|| &q[(j - 1) * nx..j * nx]);
+                    if esc.peek().is_none_or(|&&k| k >= (j + 1) * nx) {
+                        row_residuals(&mut out, row, above);
+                        continue;
+                    }
+                    for i in 0..nx {
+                        if esc.next_if_eq(&&(j * nx + i)).is_some() {
+                            out.push(ESCAPE);
+                            out.extend_from_slice(&data[j * nx + i].to_bits().to_le_bytes());
+                        } else {
+                            push_residual(&mut out, row[i].wrapping_sub(lorenzo(row, above, i)));
+                        }
+                    }
+                }
+                out
+            })
+            .collect()
+    }
+}
+
+/// The residual bytes of a row without escaped cells.
+fn row_residuals(out: &mut Vec<u8>, row: &[i64], above: Option<&[i64]>) {
+    if !short_residuals(out, row, above) {
+        for i in 0..row.len() {
+            push_residual(out, row[i].wrapping_sub(lorenzo(row, above, i)));
+        }
+    }
 }
 
 /// A decoded frame.
@@ -227,6 +338,51 @@ fn take<const N: usize>(bytes: &mut impl Iterator<Item = u8>) -> Result<[u8; N],
         *x = bytes.next().ok_or(CodecError::Corrupt("stream cut short"))?;
     }
     Ok(b)
+}
+
+/// [`quantise`] without branches: `(q, true)` where it gives `Some(q)`, `(_, false)` where it
+/// gives `None`.
+#[inline(always)]
+fn quantise_fast(v: f32, step: f64, inv: f64, bound: f64) -> (i32, bool) {
+    let x = v as f64 * inv;
+    let in_range = x.abs() < i32::MAX as f64; // false for NaN
+    let x = if in_range { x } else { 0.0 };
+    let q = (x + 0.5f64.copysign(x)) as i32;
+    (q, in_range && (dequantise(q, step) as f64 - v as f64).abs() <= bound)
+}
+
+/// Appends the residual bytes of a row without escapes when each fits one byte, as the
+/// general loop would (same Lorenzo prediction, wrapping arithmetic); otherwise leaves `out`
+/// as it was and returns false.
+fn short_residuals(out: &mut Vec<u8>, row: &[i64], above: Option<&[i64]>) -> bool {
+    let Some(&first) = row.first() else { return true };
+    let base = out.len();
+    out.resize(base + row.len(), 0);
+    let bytes = &mut out[base..];
+    let mut wide = 0u64;
+    let mut put = |b: &mut u8, r: i64| {
+        let z = (r as u64).wrapping_shl(1) ^ ((r >> 63) as u64);
+        wide |= (z >= LONG as u64) as u64;
+        *b = z as u8;
+    };
+    match above {
+        None => {
+            put(&mut bytes[0], first);
+            for (b, w) in bytes[1..].iter_mut().zip(row.windows(2)) {
+                put(b, w[1].wrapping_sub(w[0]));
+            }
+        }
+        Some(a) => {
+            put(&mut bytes[0], first.wrapping_sub(a[0]));
+            for ((b, w), v) in bytes[1..].iter_mut().zip(row.windows(2)).zip(a.windows(2)) {
+                put(b, w[1].wrapping_sub(w[0].wrapping_add(v[1]).wrapping_sub(v[0])));
+            }
+        }
+    }
+    if wide != 0 {
+        out.truncate(base);
+    }
+    wide == 0
 }
 
 /// `q ≈ v / step` (`inv = 1 / step`) where `dequantise(q)` is within `bound` of `v`, else
@@ -301,19 +457,36 @@ mod tests {
         d.data
     }
 
+    /// A smooth wave over `nx × ny` cells with wave numbers `kx`, `ky` per cell, plus `extra(k)`.
+    fn wave(nx: usize, ny: usize, kx: f32, ky: f32, extra: impl Fn(usize) -> f32) -> Vec<f32> {
+        (0..nx * ny)
+            .map(|k| {
+                let (i, j) = ((k % nx) as f32, (k / nx) as f32);
+                0.5 + 0.1 * (i * kx).sin() * (j * ky).cos() + extra(k)
+            })
+            .collect()
+    }
+
     #[test]
     fn smooth_field_compresses_and_keeps_the_bound() {
         let (nx, ny) = (256, 256);
-        let data: Vec<f32> = (0..nx * ny)
-            .map(|k| {
-                let (i, j) = ((k % nx) as f32, (k / nx) as f32);
-                0.5 + 0.1 * (i * 0.05).sin() * (j * 0.03).cos()
-            })
-            .collect();
+        let data = wave(nx, ny, 0.05, 0.03, |_| 0.0);
         round_trip(&data, nx, ny, 1e-3);
         let frame = encode(&data, nx, ny, 1e-3).unwrap();
         let ratio = (data.len() * 4) as f64 / frame.len() as f64;
         assert!(ratio > 10.0, "a smooth field compresses more than 10×, got {ratio:.1}×");
+    }
+
+    #[test]
+    fn large_frames_compress_in_jobs_the_same_every_time() {
+        // 1024² cells: a residual stream of at least a megabyte, compressed in zstd jobs.
+        let (nx, ny) = (1024, 1024);
+        let data = wave(nx, ny, 0.013, 0.007, |k| if (k * 7919) % 1013 == 0 { 0.3 } else { 0.0 });
+        round_trip(&data, nx, ny, 1e-4);
+        let frames: Vec<Vec<u8>> = (0..3).map(|_| encode(&data, nx, ny, 1e-4).unwrap()).collect();
+        assert!(frames.iter().all(|f| *f == frames[0]), "encoding the same frame twice gave different bytes");
+        let other = std::thread::spawn(move || encode(&data, nx, ny, 1e-4).unwrap()).join().unwrap();
+        assert!(other == frames[0], "another thread's contexts encode the same frame differently");
     }
 
     #[test]
