@@ -34,6 +34,8 @@ pub const LANES: usize = std::mem::size_of::<Lanes>() / std::mem::size_of::<f32>
 /// Adjacent cells of one row a group may take particles from: two when there are lanes to
 /// fill beyond one cell's four or so particles.
 pub const SPAN: i32 = if LANES > 4 { 2 } else { 1 };
+// `for_each_group` tells a group's span from whether it reaches past its first cell.
+const _: () = assert!(SPAN == 1 || SPAN == 2);
 
 /// Particles per parallel task. Fixed, so the grouping never depends on the thread count.
 pub const CHUNK: usize = 256;
