@@ -340,17 +340,6 @@ fn take<const N: usize>(bytes: &mut impl Iterator<Item = u8>) -> Result<[u8; N],
     Ok(b)
 }
 
-/// [`quantise`] without branches: `(q, true)` where it gives `Some(q)`, `(_, false)` where it
-/// gives `None`.
-#[inline(always)]
-fn quantise_fast(v: f32, step: f64, inv: f64, bound: f64) -> (i32, bool) {
-    let x = v as f64 * inv;
-    let in_range = x.abs() < i32::MAX as f64; // false for NaN
-    let x = if in_range { x } else { 0.0 };
-    let q = (x + 0.5f64.copysign(x)) as i32;
-    (q, in_range && (dequantise(q, step) as f64 - v as f64).abs() <= bound)
-}
-
 /// Appends the residual bytes of a row without escapes when each fits one byte, as the
 /// general loop would (same Lorenzo prediction, wrapping arithmetic); otherwise leaves `out`
 /// as it was and returns false.
@@ -361,7 +350,7 @@ fn short_residuals(out: &mut Vec<u8>, row: &[i64], above: Option<&[i64]>) -> boo
     let bytes = &mut out[base..];
     let mut wide = 0u64;
     let mut put = |b: &mut u8, r: i64| {
-        let z = (r as u64).wrapping_shl(1) ^ ((r >> 63) as u64);
+        let z = zigzag(r);
         wide |= (z >= LONG as u64) as u64;
         *b = z as u8;
     };
@@ -391,12 +380,20 @@ fn short_residuals(out: &mut Vec<u8>, row: &[i64], above: Option<&[i64]>) -> boo
 /// the rare value they round the wrong way.
 #[inline]
 fn quantise(v: f32, step: f64, inv: f64, bound: f64) -> Option<i32> {
+    let (q, ok) = quantise_fast(v, step, inv, bound);
+    ok.then_some(q)
+}
+
+/// [`quantise`] without branches: `(q, true)` where it gives `Some(q)`, `(_, false)` where it
+/// gives `None` (not finite, or too large for the residual arithmetic, or off by more than the
+/// bound).
+#[inline(always)]
+fn quantise_fast(v: f32, step: f64, inv: f64, bound: f64) -> (i32, bool) {
     let x = v as f64 * inv;
-    if x.is_nan() || x.abs() >= i32::MAX as f64 {
-        return None; // not finite, or too large for the residual arithmetic
-    }
+    let in_range = x.abs() < i32::MAX as f64; // false for NaN
+    let x = if in_range { x } else { 0.0 };
     let q = (x + 0.5f64.copysign(x)) as i32;
-    ((dequantise(q, step) as f64 - v as f64).abs() <= bound).then_some(q)
+    (q, in_range && (dequantise(q, step) as f64 - v as f64).abs() <= bound)
 }
 
 #[inline]
@@ -423,13 +420,19 @@ fn lorenzo(row: &[i64], above: Option<&[i64]>, i: usize) -> i64 {
 
 #[inline]
 fn push_residual(out: &mut Vec<u8>, r: i64) {
-    let z = (r as u64).wrapping_shl(1) ^ ((r >> 63) as u64);
+    let z = zigzag(r);
     if z < LONG as u64 {
         out.push(z as u8);
     } else {
         out.push(LONG);
         out.extend_from_slice(&r.to_le_bytes());
     }
+}
+
+/// Zig-zag code of a residual: 0, −1, 1, −2, … → 0, 1, 2, 3, ….
+#[inline(always)]
+fn zigzag(r: i64) -> u64 {
+    (r as u64).wrapping_shl(1) ^ ((r >> 63) as u64)
 }
 
 #[inline]

@@ -11,7 +11,7 @@ use std::ops::Range;
 use glam::Vec2;
 use rayon::prelude::*;
 
-use super::groups::{for_each_group, for_each_image, shifted, within, Lanes, CHUNK};
+use super::groups::{for_each_group, for_each_image, shifted, vec2s, within, Group, Lanes, CHUNK};
 use super::height::MIN_CHUNK;
 use crate::sph::{KernelSet, Neighbourhood, PairKernel, Real, Walls};
 
@@ -32,6 +32,14 @@ pub struct Sources<'a> {
 }
 
 impl Sources<'_> {
+    /// The velocity components and the height and wave speed of a group's lanes.
+    #[inline(always)]
+    fn lanes<const AV: bool>(&self, g: &Group) -> ((Lanes, Lanes), Peer<Lanes>) {
+        let u = g.lanes(self.vel);
+        let me = Peer { h: g.load(self.h), c: if AV { g.load(self.c) } else { Lanes::splat(0.0) } };
+        ((Lanes::new(u.map(|u| u.x)), Lanes::new(u.map(|u| u.y))), me)
+    }
+
     /// Height and wave speed of particle `j` (wave speed 0 when the pass does not use it).
     #[inline(always)]
     fn peer<const AV: bool>(&self, j: usize) -> Peer<f32> {
@@ -130,9 +138,7 @@ pub fn pressure<K: PairKernel, const AV: bool>(w: &Sources, c: &PressureParams, 
         let lo = chunk * CHUNK;
         for_each_group(&w.n, lo, lo + out.len(), |g| {
             let p = g.lanes(w.n.pos);
-            let u = g.lanes(w.vel);
-            let (ux, uy) = (Lanes::new(u.map(|u| u.x)), Lanes::new(u.map(|u| u.y)));
-            let me = Peer { h: g.load(w.h), c: if AV { g.load(w.c) } else { Lanes::splat(0.0) } };
+            let ((ux, uy), me) = w.lanes::<AV>(&g);
             let (mut ax, mut ay) = (Lanes::splat(0.0), Lanes::splat(0.0));
             g.for_each_run(&w.n, |a, b, shift| {
                 let (px, py) = shifted(&p, shift);
@@ -151,8 +157,7 @@ pub fn pressure<K: PairKernel, const AV: bool>(w: &Sources, c: &PressureParams, 
                     ay += dy * wt;
                 }
             });
-            let (ax, ay) = (ax.to_array(), ay.to_array());
-            g.store(out, lo, std::array::from_fn(|l| Vec2::new(ax[l], ay[l])));
+            g.store(out, lo, vec2s(ax, ay));
         });
     });
 }
@@ -175,11 +180,9 @@ pub fn wall_pressure<K: PairKernel, const AV: bool>(
         within(slots, lo, lo + out.len()).for_each(|r| {
             for_each_group(&w.n, r.start, r.end, |g| {
                 let p = g.lanes(w.n.pos);
+                let ((ux, uy), me) = w.lanes::<AV>(&g);
                 let mut sum = None;
                 for_each_image(&g, &p, walls, w.n.geo, |m| {
-                    let u = g.lanes(w.vel);
-                    let (ux, uy) = (Lanes::new(u.map(|u| u.x)), Lanes::new(u.map(|u| u.y)));
-                    let me = Peer { h: g.load(w.h), c: if AV { g.load(w.c) } else { Lanes::splat(0.0) } };
                     let (ax, ay) = sum.get_or_insert((Lanes::splat(0.0), Lanes::splat(0.0)));
                     let (fx, fy) = (Lanes::splat(m.flip.x), Lanes::splat(m.flip.y));
                     m.for_each_run(&w.n, |a, b, shift| {
@@ -199,10 +202,7 @@ pub fn wall_pressure<K: PairKernel, const AV: bool>(
                     });
                 });
                 if let Some((ax, ay)) = sum {
-                    let (ax, ay) = (ax.to_array(), ay.to_array());
-                    for (l, a) in out[g.first - lo..g.first - lo + g.len].iter_mut().enumerate() {
-                        *a += Vec2::new(ax[l], ay[l]);
-                    }
+                    g.add(out, lo, vec2s(ax, ay));
                 }
             })
         });

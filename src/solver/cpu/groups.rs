@@ -76,13 +76,34 @@ impl Group {
         n.geo.for_each_block_run([cx, cx + self.span - 1], [cy, cy], n.start, f);
     }
 
+    /// The group's slots in `out`, whose slot 0 is sorted slot `lo`.
+    #[inline(always)]
+    fn slots_in<'o, T>(&self, out: &'o mut [T], lo: usize) -> &'o mut [T] {
+        &mut out[self.first - lo..self.first - lo + self.len]
+    }
+
     /// Stores the used lanes of `v` into `out`, whose slot 0 is sorted slot `lo`.
     #[inline(always)]
     pub fn store<T>(&self, out: &mut [T], lo: usize, v: [T; LANES]) {
-        for (o, x) in out[self.first - lo..self.first - lo + self.len].iter_mut().zip(v) {
+        for (o, x) in self.slots_in(out, lo).iter_mut().zip(v) {
             *o = x;
         }
     }
+
+    /// Adds the used lanes of `v` to `out`, whose slot 0 is sorted slot `lo`.
+    #[inline(always)]
+    pub fn add<T: std::ops::AddAssign>(&self, out: &mut [T], lo: usize, v: [T; LANES]) {
+        for (o, x) in self.slots_in(out, lo).iter_mut().zip(v) {
+            *o += x;
+        }
+    }
+}
+
+/// Lane vectors of x and y components as one vector per lane.
+#[inline(always)]
+pub fn vec2s(x: Lanes, y: Lanes) -> [Vec2; LANES] {
+    let (x, y) = (x.to_array(), y.to_array());
+    std::array::from_fn(|l| Vec2::new(x[l], y[l]))
 }
 
 /// Calls `f` for consecutive groups that cover slots `lo..hi`.

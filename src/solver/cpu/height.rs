@@ -58,10 +58,7 @@ pub fn wall_height<K: PairKernel>(
                     });
                 });
                 if let Some(sum) = sum {
-                    let sum = sum.to_array();
-                    for (hi, s) in out[g.first - lo..g.first - lo + g.len].iter_mut().zip(sum) {
-                        *hi += s;
-                    }
+                    g.add(out, lo, sum.to_array());
                 }
             })
         });
