@@ -1,8 +1,9 @@
 """Decoder of the SWPZ height-field codec (see src/field/codec.rs for the format).
 
-The residual stream is parsed with numpy (markers are rare and walked one by one), and the
-Lorenzo prediction is undone as a 2D prefix sum: escaped cells carry a residual of 0, so
-``q = cumsum(cumsum(r, axis=0), axis=1)`` in wrapping int64, exactly as the Rust decoder.
+Every step is a whole-array numpy operation: the 2-bit symbols are unpacked with shifts, the
+cells whose symbol is 3 take their codes (and payloads) in order, and the Lorenzo prediction
+is undone as a 2D prefix sum: escaped cells carry a residual of 0, so
+``q = cumsum(cumsum(r, axis=0), axis=1)`` in wrapping int32, exactly as the Rust decoder.
 """
 
 import struct
@@ -11,7 +12,9 @@ import numpy as np
 import zstandard
 
 MAGIC = b"SWPZ"
-LONG, ESCAPE = 0xFE, 0xFF
+VERSION = 2
+HEADER = 28
+OTHER, LONG, ESCAPE = 3, 0xFE, 0xFF
 MAX_CELLS = 1 << 26
 
 
@@ -19,63 +22,70 @@ class CodecError(ValueError):
     """The bytes are not a valid SWPZ frame."""
 
 
+def max_sections(cells):
+    """The most bytes a frame's sections can hold (every cell a long residual)."""
+    return -(-cells // 4) + 5 * cells
+
+
+def _decompress(data, limit):
+    # python-zstandard sizes its output from the frame's content-size field when there is one
+    # and ignores max_output_size then, so a hostile frame could claim any size: check it first.
+    size = zstandard.frame_content_size(data)
+    if size > limit:
+        raise CodecError(f"frame claims {size} bytes of sections, at most {limit} fit its cells")
+    try:
+        out = zstandard.ZstdDecompressor().decompress(data, max_output_size=limit)
+    except zstandard.ZstdError as e:
+        raise CodecError(f"zstd: {e}") from e
+    if len(out) > limit:
+        raise CodecError("sections larger than the frame's cells allow")
+    return np.frombuffer(out, np.uint8)
+
+
 def decode_swpz(frame: bytes):
     """Returns (nx, ny, max_error, values[ny, nx] float32)."""
-    if len(frame) < 24 or frame[:4] != MAGIC:
+    if len(frame) < HEADER or frame[:4] != MAGIC:
         raise CodecError("missing SWPZ header")
-    if frame[4] != 1:
+    if frame[4] != VERSION:
         raise CodecError(f"unknown version {frame[4]}")
     nx, ny = struct.unpack_from("<II", frame, 8)
     (bound,) = struct.unpack_from("<d", frame, 16)
+    step = np.frombuffer(frame, "<f4", count=1, offset=24)[0]
     cells = nx * ny
-    if cells > MAX_CELLS or not (bound > 0 and np.isfinite(bound)):
+    if cells > MAX_CELLS or not (bound > 0 and np.isfinite(bound)) or not (step > 0 and np.isfinite(step)):
         raise CodecError("bad header")
-    stream = np.frombuffer(zstandard.ZstdDecompressor().decompress(frame[24:], max_output_size=cells * 9), np.uint8)
+    stream = _decompress(frame[HEADER:], max_sections(cells))
 
-    residual = np.zeros(cells, np.int64)
-    escaped = np.zeros(cells, bool)
-    raw = np.zeros(cells, np.float32)
-    candidates = np.flatnonzero(stream >= LONG)
-    if len(candidates) == 0:
-        if len(stream) != cells:
-            raise CodecError("stream length does not match the frame")
-        codes = stream.astype(np.int64)
-        residual = (codes >> 1) ^ -(codes & 1)
-    else:
-        # Walk the markers in order; bytes inside a marker's payload are not markers.
-        plain = np.ones(len(stream), bool)
-        cell_of_byte = np.full(len(stream), -1, np.int64)
-        skip_until, cell_shift = 0, 0
-        spans = []
-        for pos in candidates:
-            if pos < skip_until:
-                continue
-            width = 8 if stream[pos] == LONG else 4
-            if pos + width >= len(stream):
-                raise CodecError("stream cut short")
-            plain[pos + 1 : pos + 1 + width] = False
-            spans.append((pos, width))
-            skip_until = pos + 1 + width
-        # Each cell starts at a byte that is not payload: marker bytes and plain residual bytes.
-        starts = np.flatnonzero(plain)
-        if len(starts) != cells:
-            raise CodecError("stream length does not match the frame")
-        cell_of_byte[starts] = np.arange(cells)
-        codes = stream[starts].astype(np.int64)
-        residual = (codes >> 1) ^ -(codes & 1)
-        for pos, width in spans:
-            k = cell_of_byte[pos]
-            payload = stream[pos + 1 : pos + 1 + width].tobytes()
-            if width == 8:
-                residual[k] = struct.unpack("<q", payload)[0]
-            else:
-                residual[k] = 0
-                escaped[k] = True
-                raw[k] = np.frombuffer(payload, "<f4")[0]
-    with np.errstate(over="ignore"):
-        q = np.cumsum(np.cumsum(residual.reshape(ny, nx), axis=0), axis=1)
-    values = (q.astype(np.float64) * (2.0 * bound)).astype(np.float32).reshape(-1)
-    values[escaped] = raw[escaped]
+    n_symbols = -(-cells // 4)
+    if len(stream) < n_symbols:
+        raise CodecError("stream cut short")
+    packed = stream[:n_symbols]
+    symbols = ((packed[:, None] >> np.array([0, 2, 4, 6], np.uint8)) & 3).reshape(-1)
+    if np.any(symbols[cells:]):
+        raise CodecError("unused symbol bits set")
+    symbols = symbols[:cells]
+    other = np.flatnonzero(symbols == OTHER)
+    codes = stream[n_symbols : n_symbols + len(other)]
+    if len(codes) != len(other):
+        raise CodecError("stream cut short")
+    if np.any(codes < OTHER):
+        raise CodecError("a code below 3 in the codes section")
+    carried = codes >= LONG
+    payload = stream[n_symbols + len(other) :]
+    if len(payload) != 4 * int(carried.sum()):
+        raise CodecError("payload length does not match the codes")
+    payload = payload.view("<u4")
+
+    z = symbols.astype(np.int32)
+    z[other] = codes
+    residual = (z >> 1) ^ -(z & 1)
+    cells_carried, kinds = other[carried], codes[carried]
+    longs, escapes = kinds == LONG, kinds == ESCAPE
+    residual[cells_carried[longs]] = payload[longs].view("<i4")
+    residual[cells_carried[escapes]] = 0
+    q = np.cumsum(np.cumsum(residual.reshape(ny, nx), axis=0, dtype=np.int32), axis=1, dtype=np.int32)
+    values = np.multiply(q.reshape(-1).astype(np.float32), step, dtype=np.float32)
+    values[cells_carried[escapes]] = payload[escapes].view("<f4")
     return nx, ny, bound, values.reshape(ny, nx)
 
 
