@@ -399,6 +399,36 @@ async fn bad_requests_get_the_right_status_and_name_the_field() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_creates_never_pass_the_scene_limit() {
+    let limits = Limits { max_scenes: 3, ..Limits::default() };
+    let mut d = Daemon::start(Config { limits, ..cpu_config() }).await;
+    // Eight at once: each seeds on a blocking thread, so all are in flight together and a
+    // check made before seeding alone would let them all through.
+    let creates = (0..8).map(|_| {
+        let mut c = d.client.clone();
+        let r = pb::CreateSceneRequest {
+            source: Some(pb::create_scene_request::Source::Toml(DAM.into())),
+            ..Default::default()
+        };
+        async move { c.create_scene(r).await }
+    });
+    let results = futures_util::future::join_all(creates).await;
+    let created: Vec<String> =
+        results.iter().filter_map(|r| r.as_ref().ok()).map(|r| r.get_ref().scene_id.clone()).collect();
+    assert_eq!(created.len(), 3, "exactly limits.max_scenes scenes were created");
+    for e in results.iter().filter_map(|r| r.as_ref().err()) {
+        assert_eq!(e.code(), Code::ResourceExhausted, "{}", e.message());
+        assert!(e.message().contains("limits.max_scenes"), "{}", e.message());
+    }
+    let c = &mut d.client;
+    assert_eq!(c.list_scenes(pb::ListScenesRequest {}).await.unwrap().into_inner().scenes.len(), 3);
+    // A deleted scene gives its slot back; a refused one took none.
+    c.delete_scene(pb::DeleteSceneRequest { scene_id: created[0].clone() }).await.unwrap();
+    create(c, POND, pb::RunMode::Paused).await;
+    d.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_token_is_required_when_configured_and_health_and_reflection_answer() {
     let mut d = Daemon::start(Config { token: Some("s3cret".into()), ..cpu_config() }).await;
     let denied = d.client.list_scenes(pb::ListScenesRequest {}).await.unwrap_err();

@@ -85,6 +85,9 @@ pub struct Registry {
     /// A GPU for scenes that ask for one, opened on first request.
     gpu: OnceLock<Result<Device, String>>,
     budget: Arc<Budget>,
+    /// Scenes held or being created, against `limits.max_scenes`: a slot is taken before a
+    /// scene is seeded, so concurrent creates cannot pass the limit together.
+    slots: Budget,
     /// Open height-field streams.
     pub streams: Arc<StreamCount>,
 }
@@ -97,7 +100,8 @@ impl Registry {
         if let Device::Gpu(_) = &auto {
             let _ = gpu.set(Ok(auto.clone()));
         }
-        let budget = Arc::new(Budget::new(config.limits.max_particles));
+        let budget = Arc::new(Budget::new(config.limits.max_particles, "limits.max_particles", "particles"));
+        let slots = Budget::new(config.limits.max_scenes as u64, "limits.max_scenes", "scenes");
         Ok(Registry {
             scenes: Mutex::new(BTreeMap::new()),
             next_id: AtomicU64::new(1),
@@ -105,6 +109,7 @@ impl Registry {
             auto,
             gpu,
             budget,
+            slots,
             streams: Arc::new(StreamCount::default()),
         })
     }
@@ -151,12 +156,8 @@ impl Registry {
         if scene.output.shared_memory {
             self.check_scene_shm(&scene)?;
         }
-        if self.scenes.lock().expect("registry lock").len() >= limits.max_scenes {
-            return Err(Status::resource_exhausted(format!(
-                "the daemon holds limits.max_scenes = {} scenes already",
-                limits.max_scenes
-            )));
-        }
+        // Taken before seeding, which awaits: concurrent creates each hold a slot meanwhile.
+        let slot = self.slots.hold(1)?;
         scene.solver.max_particles = scene.solver.max_particles.min(limits.max_particles_per_scene);
         let (device, fallback) = self.device(backend)?;
         let base = Arc::new(scene.clone());
@@ -166,19 +167,18 @@ impl Registry {
             .map_err(|e| Status::internal(format!("seeding the scene failed: {e}")))?
             .map_err(world_status)?;
         let particles = world.solver().particles().len() as u64;
-        self.budget.reserve(particles)?;
+        let held = self.budget.hold(particles)?;
         let backend = world.solver().backend().backend.to_string();
         let id = format!("scene-{}", self.next_id.fetch_add(1, Ordering::Relaxed));
         let summary = Arc::new(Mutex::new(Summary { id: id.clone(), name, mode, time: 0.0, particles }));
         let (tx, rx) = sync_channel(limits.command_queue);
-        let encoder = Encoder::new(&id).map_err(|e| {
-            self.budget.release(particles);
-            Status::internal(format!("starting the frame encoder failed: {e}"))
-        })?;
-        // From here the worker owns the reservation and gives it back when dropped, even if
-        // its thread never starts.
-        let shm = self.scene_shm(&base, &id).inspect_err(|_| self.budget.release(particles))?;
+        let encoder =
+            Encoder::new(&id).map_err(|e| Status::internal(format!("starting the frame encoder failed: {e}")))?;
+        let shm = self.scene_shm(&base, &id)?;
         let shm_service = shm.as_ref().map_or(String::new(), |p| p.service_name().to_string());
+        // From here the worker owns the particles' reservation and gives it back when dropped,
+        // even if its thread never starts.
+        held.keep();
         let worker = Worker::new(world, rx, mode, summary.clone(), self.budget.clone(), particles, encoder)
             .with_shm(self.config.shm.clone(), shm);
         let thread = std::thread::Builder::new()
@@ -189,6 +189,8 @@ impl Registry {
             .lock()
             .expect("registry lock")
             .insert(id.clone(), Handle { tx, scene: base, summary, thread: Some(thread) });
+        // The slot is the scene's until it is deleted.
+        slot.keep();
         tracing::info!(scene = %id, particles, backend, "scene created");
         Ok(Created { id, particles, backend, shm_service })
     }
@@ -252,6 +254,7 @@ impl Registry {
             .expect("registry lock")
             .remove(id)
             .ok_or_else(|| Status::not_found(format!("scene_id: no scene {id:?}")))?;
+        self.slots.release(1);
         stop(handle).await;
         tracing::info!(scene = %id, "scene deleted");
         Ok(())

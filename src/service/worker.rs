@@ -115,35 +115,70 @@ pub enum Command {
     Shutdown,
 }
 
-/// Particles reserved by every scene of a daemon, against its limit.
+/// What every scene of a daemon holds of one limit (particles, or scenes), reserved before
+/// it is used: the check and the count are one atomic step, so concurrent requests cannot
+/// pass the limit together.
 #[derive(Debug)]
 pub struct Budget {
     used: AtomicU64,
     limit: u64,
+    /// The limit's config key, for errors: `limits.max_particles`.
+    key: &'static str,
+    /// What is counted, plural: `particles`.
+    unit: &'static str,
 }
 
 impl Budget {
-    /// A budget of `limit` particles.
-    pub fn new(limit: u64) -> Budget {
-        Budget { used: AtomicU64::new(0), limit }
+    /// A budget of `limit` of `unit`, set by the config key `key`.
+    pub fn new(limit: u64, key: &'static str, unit: &'static str) -> Budget {
+        Budget { used: AtomicU64::new(0), limit, key, unit }
     }
 
-    /// Reserves `n` particles, or says how many are left.
+    /// Reserves `n`, or says how many are in use.
     pub fn reserve(&self, n: u64) -> Result<(), Status> {
         self.used
             .fetch_update(Ordering::AcqRel, Ordering::Acquire, |u| u.checked_add(n).filter(|&t| t <= self.limit))
             .map(|_| ())
             .map_err(|used| {
                 Status::resource_exhausted(format!(
-                    "{n} more particles would exceed the daemon's limits.max_particles = {} ({used} in use)",
-                    self.limit
+                    "{n} more {} would exceed the daemon's {} = {} ({used} in use)",
+                    self.unit, self.key, self.limit
                 ))
             })
     }
 
-    /// Gives `n` particles back.
+    /// Gives `n` back.
     pub fn release(&self, n: u64) {
         self.used.fetch_sub(n, Ordering::AcqRel);
+    }
+
+    /// Reserves `n` until the [`Held`] is dropped or [kept](Held::keep): a request that fails,
+    /// or whose client goes away while it awaits, gives its reservation back.
+    pub fn hold(&self, n: u64) -> Result<Held<'_>, Status> {
+        self.reserve(n)?;
+        Ok(Held { budget: Some(self), n })
+    }
+}
+
+/// A reservation of a [`Budget`], given back on drop unless kept.
+#[derive(Debug)]
+pub struct Held<'a> {
+    budget: Option<&'a Budget>,
+    n: u64,
+}
+
+impl Held<'_> {
+    /// Keeps the reservation: whoever now holds the thing reserved gives it back.
+    pub fn keep(mut self) {
+        self.budget = None;
+    }
+}
+
+impl Drop for Held<'_> {
+    fn drop(&mut self) {
+        if let Some(b) = self.budget {
+            b.release(self.n);
+        }
     }
 }
 
