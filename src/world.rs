@@ -12,7 +12,7 @@ use glam::DVec2;
 
 use crate::scene::{ObjectSpec, Scene, SceneError, Seeding, WaterBody};
 use crate::solver::{BackendError, Device, ObjectMotion, Solver, SolverError, StepError, StepStats};
-use crate::sph::ParticleScratch;
+use crate::sph::{ParticleScratch, Particles};
 
 /// Why an edit was refused; the world is unchanged.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -35,6 +35,16 @@ pub enum WorldError {
     /// No object with this id.
     #[error("no object {0}")]
     UnknownObject(u64),
+    /// The particles would need more ids than a scene has, even renumbered.
+    #[error("{live} particles in the world and {added} more need more than the {limit} particle ids a scene has")]
+    OutOfIds {
+        /// Particles in the world.
+        live: u64,
+        /// Particles the edit would add.
+        added: u64,
+        /// Ids a scene has.
+        limit: u64,
+    },
 }
 
 /// A water body in the world and the particles it seeded.
@@ -59,7 +69,12 @@ pub struct World {
     /// Object ids in solver (and `scene.object`) order.
     objects: Vec<u64>,
     next_id: u64,
+    /// The id the next seeded particle gets. Ids are not reused while there are fresh ones:
+    /// when `id_limit` would be passed, the live particles are renumbered (see
+    /// [`renumber`]), so a long-running scene that spawns and removes water never wraps.
     next_particle: u32,
+    /// Particle ids run from 0 to this (exclusive): u32 ids, as the GPU stores them.
+    id_limit: u32,
     /// Counters of the solvers that edits replaced.
     earlier: StepStats,
 }
@@ -96,6 +111,7 @@ impl World {
             objects,
             next_id,
             next_particle,
+            id_limit: u32::MAX,
             earlier: StepStats::default(),
         })
     }
@@ -140,17 +156,34 @@ impl World {
         probe.object.clear();
         probe.validate().map_err(|e| rename(e, "water[0]", "body"))?;
         let mut seeding = self.solver.snapshot()?;
-        let (fresh, mut ranges) =
-            probe.seed_water(self.next_particle, seeding.particles.len()).map_err(|e| rename(e, "water[0]", "body"))?;
-        let added = fresh.len();
+        let (mut fresh, mut ranges) =
+            probe.seed_water(0, seeding.particles.len()).map_err(|e| rename(e, "water[0]", "body"))?;
+        let added = fresh.len() as u64;
+        let (mut first, mut renumbered) = (self.next_particle as u64, None);
+        if first + added > self.id_limit as u64 {
+            let (ranges, live) = renumber(&mut seeding.particles, &self.bodies);
+            if live + added > self.id_limit as u64 {
+                return Err(WorldError::OutOfIds { live, added, limit: self.id_limit as u64 });
+            }
+            (first, renumbered) = (live, Some(ranges));
+        }
+        // Fits: `first + added` is at most `id_limit`.
+        let first = first as u32;
+        fresh.id.iter_mut().for_each(|id| *id += first);
+        let range = ranges.remove(0);
+        let range = range.start + first..range.end + first;
         seeding.particles.append(fresh);
         let mut scene = self.scene.clone();
         scene.water.push(spec.clone());
         self.replace(scene, seeding)?;
+        if let Some(ranges) = renumbered {
+            self.bodies.iter_mut().zip(ranges).for_each(|(b, r)| b.particles = r);
+            tracing::info!(live = first, "particle ids renumbered");
+        }
         let id = self.take_id();
-        self.bodies.push(Body { id, spec, particles: ranges.remove(0) });
-        self.next_particle += added as u32;
-        Ok((id, added))
+        self.bodies.push(Body { id, spec, particles: range });
+        self.next_particle = first + added as u32;
+        Ok((id, added as usize))
     }
 
     /// Removes the particles body `id` seeded that are still in the world; returns how many.
@@ -243,6 +276,40 @@ impl World {
     }
 }
 
+/// Gives the particles `p` new ids from 0: body by body in spawn order, each body's in the
+/// order they are stored, so each body's are again one range (returned, one per body), and
+/// the particles of no body after them. Returns the ranges and how many ids were used.
+fn renumber(p: &mut Particles, bodies: &[Body]) -> (Vec<Range<u32>>, u64) {
+    // Bodies' ranges are disjoint and ascending in spawn order, so a binary search finds a
+    // particle's body; `bodies.len()` stands for none.
+    let body_of = |id: u32| {
+        let k = bodies.partition_point(|b| b.particles.end <= id);
+        if bodies.get(k).is_some_and(|b| b.particles.contains(&id)) {
+            k
+        } else {
+            bodies.len()
+        }
+    };
+    let owners: Vec<usize> = p.id.iter().map(|&id| body_of(id)).collect();
+    let mut next = vec![0u32; bodies.len() + 1];
+    owners.iter().for_each(|&b| next[b] += 1);
+    let mut start = 0;
+    let mut ranges = Vec::with_capacity(bodies.len());
+    for (k, n) in next.iter_mut().enumerate() {
+        let count = *n;
+        *n = start;
+        if k < bodies.len() {
+            ranges.push(start..start + count);
+        }
+        start += count;
+    }
+    for (id, &b) in p.id.iter_mut().zip(&owners) {
+        *id = next[b];
+        next[b] += 1;
+    }
+    (ranges, start as u64)
+}
+
 /// The error with the key prefix `from` (the probe scene's) replaced by `to` (the request's).
 fn rename(e: SceneError, from: &str, to: &str) -> SceneError {
     match e {
@@ -315,6 +382,43 @@ depth = 0.2
         a.solver_mut().run_steps(10).unwrap();
         b.solver_mut().run_steps(10).unwrap();
         assert_eq!(a.solver().particles(), b.solver().particles(), "a rebuilt solver continues bit-identically");
+    }
+
+    #[test]
+    fn particle_ids_are_renumbered_before_they_run_out() {
+        let mut w = World::new(pond(), Device::Cpu, false).unwrap();
+        let first = w.solver().particles().len() as u32;
+        // Ids for the pond and three and a half small bodies; the pond and two stay.
+        let small = body([1.5, 0.0], [2.0, 0.5], 0.3);
+        let (_, per_body) = w.spawn_body(small.clone()).unwrap();
+        w.id_limit = first + (7 * per_body as u32) / 2;
+        for round in 0..12 {
+            let (id, _) = w.spawn_body(small.clone()).unwrap();
+            w.solver_mut().run_steps(2).unwrap();
+            // Keep the first, remove the rest: ids would run out from round 2 without renumbering.
+            if round > 0 {
+                let before = w.solver().particles().len();
+                assert_eq!(w.remove_body(id).unwrap(), per_body, "round {round}: the body's own particles go");
+                assert_eq!(w.solver().particles().len(), before - per_body);
+            }
+            let mut ids = w.solver().snapshot().unwrap().particles.id;
+            assert!(ids.iter().all(|&id| id < w.id_limit), "round {round}: ids stay below the limit");
+            let n = ids.len();
+            ids.sort_unstable();
+            ids.dedup();
+            assert_eq!(ids.len(), n, "round {round}: ids stay unique");
+        }
+        // What is left: the pond and two small bodies; removing them all leaves
+        // nothing, so each body's range still names exactly its particles.
+        let all: Vec<u64> = w.bodies().iter().map(|b| b.id).collect();
+        assert_eq!(all.len(), 3);
+        for id in all {
+            w.remove_body(id).unwrap();
+        }
+        assert_eq!(w.solver().particles().len(), 0);
+        // More water than the ids allow is refused, and changes nothing.
+        w.id_limit = 10;
+        assert!(matches!(w.spawn_body(small), Err(WorldError::OutOfIds { live: 0, limit: 10, .. })));
     }
 
     #[test]

@@ -185,7 +185,9 @@ impl Drop for Held<'_> {
 /// A world error as a status that says what was wrong.
 pub fn world_status(e: WorldError) -> Status {
     match e {
-        WorldError::Scene(SceneError::TooManyParticles { .. }) => Status::resource_exhausted(e.to_string()),
+        WorldError::Scene(SceneError::TooManyParticles { .. }) | WorldError::OutOfIds { .. } => {
+            Status::resource_exhausted(e.to_string())
+        }
         WorldError::Scene(_) | WorldError::Solver(crate::solver::SolverError::BadMotion(_)) => {
             Status::invalid_argument(e.to_string())
         }
