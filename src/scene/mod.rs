@@ -26,7 +26,8 @@ pub use shape::{BoxKeys, CircleKeys, RectKeys, Shape};
 
 use serde::{Deserialize, Serialize};
 
-use crate::sph::KernelChoice;
+use crate::sph::grid::MAX_GRID_CELLS;
+use crate::sph::{GridGeometry, KernelChoice};
 
 /// Largest number of water particles a scene may seed unless it says otherwise.
 pub const DEFAULT_MAX_PARTICLES: u64 = 4_000_000;
@@ -480,6 +481,18 @@ impl Scene {
             }
         }
         let h = s.smoothing_length();
+        let extent = [d.max[0] - d.min[0], d.max[1] - d.min[1]];
+        let cells = GridGeometry::cells_for(extent, h);
+        if cells > MAX_GRID_CELLS as f64 {
+            return Err(invalid(
+                "domain",
+                format!(
+                    "{} × {} m needs a neighbour grid of {cells:.3e} cells of the smoothing length ({h} m), more than \
+                     {MAX_GRID_CELLS}: make the domain smaller or solver.spacing larger",
+                    extent[0], extent[1]
+                ),
+            ));
+        }
         for (axis, b, lo, hi) in [("x", d.boundary_x, d.min[0], d.max[0]), ("y", d.boundary_y, d.min[1], d.max[1])] {
             if b == Boundary::Periodic && hi - lo < 3.0 * h {
                 return Err(invalid(
@@ -686,6 +699,21 @@ cell = 0.02
                 e => panic!("{tail}: {e}"),
             }
         }
+    }
+
+    #[test]
+    fn a_domain_too_large_for_its_neighbour_grid_is_refused() {
+        // 10 km square at 1 cm spacing: 2.5·10¹¹ cells of 2 cm.
+        let text = "[domain]\nmin = [0.0, 0.0]\nmax = [1e4, 1e4]\n[solver]\nspacing = 0.01\n";
+        match err(text) {
+            SceneError::Invalid { key, reason } => {
+                assert_eq!(key, "domain");
+                assert!(reason.contains("neighbour grid"), "{reason}");
+            }
+            e => panic!("{e}"),
+        }
+        // The same domain at 10 m spacing: 500² cells.
+        Scene::from_toml("[domain]\nmin = [0.0, 0.0]\nmax = [1e4, 1e4]\n[solver]\nspacing = 10.0\n").unwrap();
     }
 
     #[test]

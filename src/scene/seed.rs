@@ -198,7 +198,9 @@ depth = 2.0
         tight.solver.max_particles = 99;
         assert!(matches!(tight.seed(), Err(SceneError::TooManyParticles { limit: 99, .. })));
         let mut huge = s;
-        huge.solver.spacing = 1e-5;
+        // 2.5·10⁷ sites, refused from the bounding boxes before any is walked (a finer spacing
+        // would already fail validation, for its neighbour grid).
+        huge.solver.spacing = 2e-4;
         huge.output.cell = Some(0.1);
         assert!(matches!(huge.seed(), Err(SceneError::TooManyParticles { .. })));
     }

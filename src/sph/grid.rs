@@ -17,6 +17,12 @@ use glam::Vec2;
 /// Cells of the neighbour block on each side of a point's own cell.
 pub const REACH: i32 = 1;
 
+/// Most cells a neighbour grid may have. Its arrays take 8 bytes a cell on the CPU (counts
+/// and first slots) and are rebuilt every step, so a scene's grid must be bounded however
+/// large its domain: 2²⁴ cells (128 MB) is about 40 times what four million particles that
+/// fill their domain need at `H/s = 2`. Scene validation refuses larger grids.
+pub const MAX_GRID_CELLS: u64 = 1 << 24;
+
 /// How the grid treats one axis at its ends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum AxisWrap {
@@ -48,9 +54,19 @@ impl GridGeometry {
     /// twice; scene validation (periodic axes at least 3 H long) guarantees 6.
     pub fn new(size: Vec2, support: f32, wrap: [AxisWrap; 2]) -> Self {
         let n = |len: f32| ((len * REACH as f32 / support).floor() as i32).max(1);
+        debug_assert!(
+            n(size.x) as f64 * n(size.y) as f64 <= 2.0 * MAX_GRID_CELLS as f64,
+            "scene validation bounds the grid (cells_for)"
+        );
         let dims = [n(size.x), n(size.y)];
         let cell = Vec2::new(size.x / dims[0] as f32, size.y / dims[1] as f32);
         GridGeometry { size, dims, cell, inv_cell: cell.recip(), wrap }
+    }
+
+    /// Cells of a grid over `size` with cells no smaller than `support / REACH`, in f64 so
+    /// that no domain overflows it: what [`new`](Self::new) would make, to within rounding.
+    pub fn cells_for(size: [f64; 2], support: f64) -> f64 {
+        size.iter().map(|len| (len * REACH as f64 / support).floor().max(1.0)).product()
     }
 
     /// Number of live cells (the dead cell has this index).
