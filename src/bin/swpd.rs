@@ -29,6 +29,9 @@ struct Args {
     /// Preset to create at start and run in real time; "" for none.
     #[arg(long)]
     demo: Option<String>,
+    /// Threads serving gRPC (0: a quarter of the cores, at least one).
+    #[arg(long)]
+    network_threads: Option<usize>,
 }
 
 fn config(args: Args) -> anyhow::Result<Config> {
@@ -54,6 +57,9 @@ fn config(args: Args) -> anyhow::Result<Config> {
     }
     if let Some(d) = args.demo {
         c.demo = d;
+    }
+    if let Some(n) = args.network_threads {
+        c.network_threads = n;
     }
     c.check()?;
     Ok(c)
@@ -128,7 +134,12 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let runtime = match tokio::runtime::Runtime::new() {
+    // The solver's pool, named so that logs and profilers tell its threads from the
+    // runtime's (unnamed, they would inherit the name of whichever thread first used them).
+    if let Err(e) = rayon::ThreadPoolBuilder::new().thread_name(|i| format!("swp-solver-{i}")).build_global() {
+        tracing::warn!(%e, "the solver's thread pool was already started");
+    }
+    let runtime = match config.runtime() {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: starting the runtime: {e}");

@@ -81,6 +81,9 @@ pub struct Config {
     pub limits: Limits,
     /// The shared-memory path for local renderers.
     pub shm: ShmSettings,
+    /// Threads of the async runtime that serves gRPC; 0 (the default) picks
+    /// [`Config::network_thread_count`]'s automatic count.
+    pub network_threads: usize,
 }
 
 impl Default for Config {
@@ -92,6 +95,7 @@ impl Default for Config {
             demo: "pond-boat".into(),
             limits: Limits::default(),
             shm: ShmSettings::default(),
+            network_threads: 0,
         }
     }
 }
@@ -119,6 +123,29 @@ pub enum ConfigError {
 }
 
 impl Config {
+    /// The gRPC runtime's threads: `network_threads`, or for 0 a quarter of the cores (at
+    /// least one). Serving is light, async I/O; the heavy work runs on the scenes' threads
+    /// and the solver's pool, which use every core. Each runtime thread beyond what the
+    /// network needs is one more thread waking up on a core a solver thread was using: on two
+    /// cores, two runtime threads made `swp bench load` cost the scene 15.6 % of its step rate
+    /// against 10.3 % with one (medians of seven alternating runs, README "Under load").
+    pub fn network_thread_count(&self) -> usize {
+        match self.network_threads {
+            0 => std::thread::available_parallelism().map_or(1, |n| n.get() / 4).max(1),
+            n => n,
+        }
+    }
+
+    /// The multi-threaded runtime with [`network_thread_count`](Self::network_thread_count)
+    /// threads that serves this configuration.
+    pub fn runtime(&self) -> std::io::Result<tokio::runtime::Runtime> {
+        tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(self.network_thread_count())
+            .thread_name("swpd-net")
+            .enable_all()
+            .build()
+    }
+
     /// Parses `swpd.toml` text and checks it.
     pub fn from_toml(text: &str) -> Result<Config, ConfigError> {
         let c: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.message().trim().to_string()))?;
@@ -159,6 +186,8 @@ mod tests {
             Config::from_toml("[shm]\nprefix = \"p\"").unwrap().shm.height_service("scene-2"),
             "p/scene-2/height"
         );
+        assert_eq!(Config::from_toml("network_threads = 3").unwrap().network_thread_count(), 3);
+        assert!(c.network_thread_count() >= 1, "0 picks a count, never zero threads");
         match Config::from_toml("[limits]\nmax_scene = 3") {
             Err(ConfigError::Parse(m)) => assert!(m.contains("max_scene"), "{m}"),
             other => panic!("{other:?}"),

@@ -1,5 +1,11 @@
 //! `swp bench load`: one scene stepping flat out in a daemon on loopback, its step rate alone
 //! and then under streams and MoveObject calls, with the latency of the frames.
+//!
+//! Both phases simulate the same thing, so that the difference is the load's: the boat is
+//! parked in mid-pond before the first, and the MoveObject calls of the second park it there
+//! again. (Driving it around would change the physics between the phases: left alone, the
+//! preset's boat sails out of the pond within a few simulated seconds, a few hundred
+//! milliseconds of flat-out stepping, and a boat in the water costs more per step than none.)
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -24,6 +30,8 @@ pub struct Load {
     pub moves: f64,
     /// Seconds of each phase.
     pub seconds: f64,
+    /// Rounds of a phase alone and a phase under load.
+    pub rounds: usize,
 }
 
 /// Latency percentiles, ms.
@@ -58,23 +66,33 @@ pub struct LoadReport {
     pub particles: u64,
     /// Seconds per phase.
     pub seconds: f64,
-    /// Steps per wall second without load.
+    /// Rounds of a phase alone and a phase under load.
+    pub rounds: usize,
+    /// Steps per wall second without load (median over the rounds).
     pub idle_steps_per_s: f64,
-    /// Steps per wall second under load.
+    /// Steps per wall second under load (median over the rounds).
     pub loaded_steps_per_s: f64,
-    /// `1 − loaded / idle`.
+    /// Mean wall time of one step without load (the scene's own timing; median), ms.
+    pub idle_step_ms: f64,
+    /// Mean wall time of one step under load (median), ms.
+    pub loaded_step_ms: f64,
+    /// Median over the rounds of `1 − loaded / idle`.
     pub load_cost: f64,
+    /// Each round's `1 − loaded / idle`.
+    pub round_costs: Vec<f64>,
     /// Streams opened.
     pub streams: usize,
     /// Frames the streams asked for per wall second each.
     pub stream_rate: f64,
-    /// Frames received over all streams.
+    /// Frames received over all streams, in the measured phases.
     pub frames_received: u64,
     /// Frames the daemon dropped for slow readers.
     pub frames_dropped: u64,
+    /// Threads of the runtime serving gRPC (and running the load generator).
+    pub network_threads: usize,
     /// Publish-to-receive latency of the frames.
     pub latency_ms: Latency,
-    /// MoveObject calls that succeeded.
+    /// MoveObject calls that succeeded in the measured phases.
     pub moves: u64,
     /// MoveObject calls per wall second achieved.
     pub moves_per_s: f64,
@@ -84,20 +102,102 @@ async fn stats(c: &mut SimulationClient<Channel>, id: &str) -> anyhow::Result<pb
     Ok(c.get_stats(pb::GetStatsRequest { scene_id: id.into() }).await?.into_inner())
 }
 
-/// Steps and simulated seconds per wall second over `seconds`.
-async fn rate(c: &mut SimulationClient<Channel>, id: &str, seconds: f64) -> anyhow::Result<(f64, f64)> {
+/// Over `seconds`: steps and simulated seconds per wall second, and the mean wall time of a
+/// step in ms.
+async fn rate(c: &mut SimulationClient<Channel>, id: &str, seconds: f64) -> anyhow::Result<(f64, f64, f64)> {
     let (a, t0) = (stats(c, id).await?, Instant::now());
     tokio::time::sleep(Duration::from_secs_f64(seconds)).await;
     let b = stats(c, id).await?;
     let wall = t0.elapsed().as_secs_f64();
-    Ok(((b.steps - a.steps) as f64 / wall, (b.time - a.time) / wall))
+    let steps = (b.steps - a.steps) as f64;
+    Ok((steps / wall, (b.time - a.time) / wall, 1e3 * (b.step_seconds - a.step_seconds) / steps.max(1.0)))
 }
 
-/// Runs the benchmark.
-pub async fn run(load: Load) -> anyhow::Result<LoadReport> {
+/// Where both phases keep the boat: mid-pond, at rest.
+fn parked() -> pb::ObjectPose {
+    pb::ObjectPose {
+        position: Some(pb::Vec2 { x: 2.0, y: 2.0 }),
+        angle: 0.0,
+        velocity: Some(pb::Vec2 { x: 0.0, y: 0.0 }),
+        angular_velocity: 0.0,
+    }
+}
+
+/// The preset's boat: the scene's one water body is id 1, its object id 2.
+const BOAT: u64 = 2;
+
+/// The load, running: stream readers and the MoveObject sender, with what they counted.
+struct Generator {
+    tasks: Vec<tokio::task::JoinHandle<()>>,
+}
+
+/// What the load's tasks count, across rounds.
+#[derive(Default)]
+struct Counts {
+    received: AtomicU64,
+    moved: AtomicU64,
+    latencies: Mutex<Vec<f64>>,
+}
+
+impl Generator {
+    /// Opens the streams and starts the MoveObject calls.
+    async fn start(
+        load: &Load,
+        channel: &Channel,
+        stream: &pb::StreamHeightFieldRequest,
+        park: &pb::MoveObjectRequest,
+        counts: &Arc<Counts>,
+    ) -> anyhow::Result<Generator> {
+        let mut tasks = Vec::new();
+        for _ in 0..load.streams {
+            let mut s = SimulationClient::new(channel.clone()).stream_height_field(stream.clone()).await?.into_inner();
+            let counts = counts.clone();
+            tasks.push(tokio::spawn(async move {
+                while let Ok(Some(f)) = s.message().await {
+                    let ms = unix_micros().saturating_sub(f.published_unix_micros) as f64 / 1e3;
+                    counts.received.fetch_add(1, Ordering::Relaxed);
+                    counts.latencies.lock().expect("latency lock").push(ms);
+                }
+            }));
+        }
+        let (c, counts, park) = (SimulationClient::new(channel.clone()), counts.clone(), park.clone());
+        let period = Duration::from_secs_f64(1.0 / load.moves.max(1e-3));
+        tasks.push(tokio::spawn(async move {
+            let mut tick = tokio::time::interval(period);
+            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+            loop {
+                tick.tick().await;
+                // A game loop does not wait for one pose before sending the next.
+                let (mut c, counts, r) = (c.clone(), counts.clone(), park.clone());
+                tokio::spawn(async move {
+                    if c.move_object(r).await.is_ok() {
+                        counts.moved.fetch_add(1, Ordering::Relaxed);
+                    }
+                });
+            }
+        }));
+        Ok(Generator { tasks })
+    }
+
+    /// Stops it: the readers hang up, which ends their streams in the daemon.
+    fn stop(self) {
+        self.tasks.iter().for_each(|t| t.abort());
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Runs the benchmark on a daemon configured as `base` (its runtime's threads), on loopback:
+/// `load.rounds` rounds of a phase alone and a phase under load, so that the machine's drift
+/// over the run touches both alike; each round's cost compares its two adjacent phases.
+pub async fn run(load: Load, base: Config) -> anyhow::Result<LoadReport> {
     let limits = Limits { max_streams: load.streams.max(1), ..Limits::default() };
     let listen = "127.0.0.1:0".parse().expect("an address");
-    let config = Config { listen, backend: BackendSetting::Cpu, demo: String::new(), limits, ..Config::default() };
+    let config = Config { listen, backend: BackendSetting::Cpu, demo: String::new(), limits, ..base };
+    let network_threads = config.network_thread_count();
     let server = Background::start(config).await?;
     let channel = Channel::from_shared(format!("http://{}", server.addr))?.connect().await?;
     let mut c = SimulationClient::new(channel.clone());
@@ -112,89 +212,64 @@ pub async fn run(load: Load) -> anyhow::Result<LoadReport> {
         .await?
         .into_inner();
     let id = created.scene_id;
+    let park = pb::MoveObjectRequest { scene_id: id.clone(), object_id: BOAT, pose: Some(parked()) };
+    c.move_object(park.clone()).await?;
     // A factor no machine keeps up with: the scene steps flat out and its step rate is the
     // daemon's capacity for it.
     c.control(pb::ControlRequest { scene_id: id.clone(), mode: 0, real_time_factor: Some(1e6) }).await?;
-    tokio::time::sleep(Duration::from_millis(300)).await;
-    let (idle, sim_speed) = rate(&mut c, &id, load.seconds).await?;
+    let settle = Duration::from_millis(300);
+    tokio::time::sleep(settle).await;
 
-    // Streams at `stream_rate` wall Hz: the rate is per simulated second, so scale by the
-    // simulated seconds the scene covers per wall second.
-    let received = Arc::new(AtomicU64::new(0));
-    let latencies = Arc::new(Mutex::new(Vec::<f64>::new()));
-    let mut readers = Vec::new();
-    for _ in 0..load.streams {
-        let request = pb::StreamHeightFieldRequest {
+    let counts = Arc::new(Counts::default());
+    // Per round: steps/s alone and under load, and their mean step times.
+    let mut phases: Vec<[f64; 4]> = Vec::new();
+    let (mut frames_received, mut moves, mut wall, mut latencies) = (0, 0, 0.0, Vec::new());
+    for _ in 0..load.rounds.max(1) {
+        let (alone, sim_speed, step_ms) = rate(&mut c, &id, load.seconds).await?;
+        // Streams at `stream_rate` wall Hz: the rate is per simulated second, so scale by the
+        // simulated seconds the scene covers per wall second.
+        let stream = pb::StreamHeightFieldRequest {
             scene_id: id.clone(),
             rate: load.stream_rate / sim_speed.max(1e-9),
             max_error: 1e-3,
             codec: pb::Codec::Swpz as i32,
             ..Default::default()
         };
-        let mut s = SimulationClient::new(channel.clone()).stream_height_field(request).await?.into_inner();
-        let (received, latencies) = (received.clone(), latencies.clone());
-        readers.push(tokio::spawn(async move {
-            while let Ok(Some(f)) = s.message().await {
-                let ms = unix_micros().saturating_sub(f.published_unix_micros) as f64 / 1e3;
-                received.fetch_add(1, Ordering::Relaxed);
-                latencies.lock().expect("latency lock").push(ms);
-            }
-        }));
+        let generator = Generator::start(&load, &channel, &stream, &park, &counts).await?;
+        tokio::time::sleep(settle).await;
+        counts.latencies.lock().expect("latency lock").clear();
+        let (received0, moved0, t0) =
+            (counts.received.load(Ordering::Relaxed), counts.moved.load(Ordering::Relaxed), Instant::now());
+        let (under, _, under_ms) = rate(&mut c, &id, load.seconds).await?;
+        wall += t0.elapsed().as_secs_f64();
+        frames_received += counts.received.load(Ordering::Relaxed) - received0;
+        moves += counts.moved.load(Ordering::Relaxed) - moved0;
+        latencies.append(&mut counts.latencies.lock().expect("latency lock"));
+        generator.stop();
+        tokio::time::sleep(settle).await;
+        phases.push([alone, under, step_ms, under_ms]);
     }
-    let moved = Arc::new(AtomicU64::new(0));
-    let mover = {
-        let (c, id, moved) = (SimulationClient::new(channel.clone()), id.clone(), moved.clone());
-        let period = Duration::from_secs_f64(1.0 / load.moves.max(1e-3));
-        tokio::spawn(async move {
-            let mut tick = tokio::time::interval(period);
-            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-            let t0 = Instant::now();
-            loop {
-                tick.tick().await;
-                let a = t0.elapsed().as_secs_f64();
-                let pose = pb::ObjectPose {
-                    position: Some(pb::Vec2 { x: 2.0 + a.cos(), y: 2.0 + a.sin() }),
-                    angle: a,
-                    velocity: Some(pb::Vec2 { x: -a.sin(), y: a.cos() }),
-                    angular_velocity: 1.0,
-                };
-                // A game loop does not wait for one pose before sending the next.
-                let r = pb::MoveObjectRequest { scene_id: id.clone(), object_id: 2, pose: Some(pose) };
-                let (mut c, moved) = (c.clone(), moved.clone());
-                tokio::spawn(async move {
-                    if c.move_object(r).await.is_ok() {
-                        moved.fetch_add(1, Ordering::Relaxed);
-                    }
-                });
-            }
-        })
-    };
-    tokio::time::sleep(Duration::from_millis(300)).await;
-    latencies.lock().expect("latency lock").clear();
-    let (received0, moved0, t0) = (received.load(Ordering::Relaxed), moved.load(Ordering::Relaxed), Instant::now());
-    let (loaded, _) = rate(&mut c, &id, load.seconds).await?;
-    let wall = t0.elapsed().as_secs_f64();
-    let frames_received = received.load(Ordering::Relaxed) - received0;
-    let moves = moved.load(Ordering::Relaxed) - moved0;
     let dropped = stats(&mut c, &id).await?.frames_dropped;
-    mover.abort();
-    for r in &readers {
-        r.abort();
-    }
     server.stop().await?;
 
-    let latency_ms = Latency::of(std::mem::take(&mut *latencies.lock().expect("latency lock")));
+    let column = |k: usize| median(phases.iter().map(|p| p[k]).collect());
+    let costs: Vec<f64> = phases.iter().map(|[alone, under, ..]| 1.0 - under / alone).collect();
     Ok(LoadReport {
         particles: created.particles,
         seconds: load.seconds,
-        idle_steps_per_s: idle,
-        loaded_steps_per_s: loaded,
-        load_cost: 1.0 - loaded / idle,
+        rounds: phases.len(),
+        idle_steps_per_s: column(0),
+        loaded_steps_per_s: column(1),
+        idle_step_ms: column(2),
+        loaded_step_ms: column(3),
+        load_cost: median(costs.clone()),
+        round_costs: costs,
         streams: load.streams,
         stream_rate: load.stream_rate,
         frames_received,
         frames_dropped: dropped,
-        latency_ms,
+        network_threads,
+        latency_ms: Latency::of(latencies),
         moves,
         moves_per_s: moves as f64 / wall,
     })

@@ -117,8 +117,14 @@ enum BenchCommand {
         #[arg(long, default_value_t = 500.0)]
         moves: f64,
         /// Seconds per phase (without and with load).
-        #[arg(long, default_value_t = 3.0)]
+        #[arg(long, default_value_t = 1.5)]
         seconds: f64,
+        /// Rounds of a phase without and a phase with load; the cost is the median round's.
+        #[arg(long, default_value_t = 5)]
+        rounds: usize,
+        /// Threads serving gRPC, as swpd's `network_threads` (0: its default).
+        #[arg(long, default_value_t = 0)]
+        network_threads: usize,
         /// Print one JSON object instead of a summary.
         #[arg(long)]
         json: bool,
@@ -284,25 +290,30 @@ fn run(cli: Cli) -> Result<(), Failure> {
             check_out_dir(&out)?;
             simulate(&scene, until, &out, backend.into())
         }
-        Command::Bench { what: BenchCommand::Load { streams, stream_rate, moves, seconds, json } } => {
-            if !(stream_rate > 0.0 && moves > 0.0 && seconds > 0.0) {
-                return Err(BadInput("--stream-rate, --moves and --seconds must be positive".into()).into());
+        Command::Bench {
+            what: BenchCommand::Load { streams, stream_rate, moves, seconds, rounds, network_threads, json },
+        } => {
+            if !(stream_rate > 0.0 && moves > 0.0 && seconds > 0.0 && rounds > 0) {
+                return Err(BadInput("--stream-rate, --moves, --seconds and --rounds must be positive".into()).into());
             }
-            let load = load::Load { streams, stream_rate, moves, seconds };
-            let runtime = tokio::runtime::Runtime::new().context("starting the runtime")?;
-            let r = runtime.block_on(load::run(load))?;
+            let load = load::Load { streams, stream_rate, moves, seconds, rounds };
+            // The daemon's runtime, as swpd makes it; the load generator runs on it too.
+            let config = swp::service::Config { network_threads, ..Default::default() };
+            let runtime = config.runtime().context("starting the runtime")?;
+            let r = runtime.block_on(load::run(load, config))?;
             if json {
                 say!("{}", serde_json::to_string(&r).context("encoding JSON")?);
             } else {
                 say!(
-                    "{} particles: {:.0} steps/s alone, {:.0} steps/s under {} streams at {} Hz and {:.0} MoveObject/s: {:.1} % slower",
+                    "{} particles: {:.0} steps/s alone, {:.0} steps/s under {} streams at {} Hz and {:.0} MoveObject/s: {:.1} % slower (median of {} rounds)",
                     r.particles,
                     r.idle_steps_per_s,
                     r.loaded_steps_per_s,
                     r.streams,
                     r.stream_rate,
                     r.moves_per_s,
-                    100.0 * r.load_cost
+                    100.0 * r.load_cost,
+                    r.rounds
                 );
                 say!(
                     "frames: {} received, {} dropped; latency p50 {:.2} ms, p90 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
