@@ -127,8 +127,8 @@ impl Config {
     /// least one). Serving is light, async I/O; the heavy work runs on the scenes' threads
     /// and the solver's pool, which use every core. Each runtime thread beyond what the
     /// network needs is one more thread waking up on a core a solver thread was using: on two
-    /// cores, two runtime threads made `swp bench load` cost the scene 15.6 % of its step rate
-    /// against 10.3 % with one (medians of seven alternating runs, README "Under load").
+    /// cores, two runtime threads made `swp bench load` cost the scene 16.3 % of its step rate
+    /// against 10.3 % with one (medians of four alternating runs, README "Under load").
     pub fn network_thread_count(&self) -> usize {
         match self.network_threads {
             0 => std::thread::available_parallelism().map_or(1, |n| n.get() / 4).max(1),
