@@ -56,6 +56,15 @@ fn the_python_decoder_matches_the_rust_one_bit_for_bit() {
         let want: Vec<u32> = want.iter().map(|v| v.to_bits()).collect();
         assert_eq!(got, want, "{name}: the Python decoder gives the Rust decoder's values");
     }
+    // Both decoders refuse bytes after the zstd frame (python-zstandard alone would ignore them).
+    let mut junk = codec::encode(&smooth, nx, ny, 1e-3).unwrap();
+    junk.extend_from_slice(&[0x28, 0xb5, 0x2f, 0xfd]);
+    assert!(codec::decode(&junk).is_err());
+    let (fp, out) = (dir.path().join("junk.swpz"), dir.path().join("junk.f32"));
+    std::fs::write(&fp, &junk).unwrap();
+    let run = Command::new("python3").args(["-m", "swp_client.decode_file"]).arg(&fp).arg(&out).output().unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success() && err.contains("CodecError"), "the Python decoder refuses it too: {err}");
 }
 
 #[test]

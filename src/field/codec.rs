@@ -21,8 +21,8 @@
 //!    per such cell: the zig-zag code (3..=0xFD) of a larger residual, `0xFE` for a residual
 //!    whose 4 bytes are in the payload section, or `0xFF` for an escaped cell, whose f32 bits
 //!    are. The three sections are compressed as one zstd frame. Packing first gives zstd a
-//!    quarter of the bytes to match, which made frames both faster to encode (2.3×) and smaller
-//!    (a third) than one byte per residual.
+//!    quarter of the bytes to match: against one byte per residual, zstd ran 2.3× faster and
+//!    the frames came out a third smaller.
 //!
 //! Each frame decodes on its own: no state is kept between frames, so late joiners and dropped
 //! frames need no resync. `clients/python/swp_client/codec.py` is the reference decoder for
@@ -399,8 +399,13 @@ pub fn decode(frame: &[u8]) -> Result<Decoded, CodecError> {
     if !(step.is_finite() && step > 0.0) {
         return Err(CodecError::Corrupt("bad step"));
     }
-    let stream =
-        zstd::bulk::decompress(&frame[HEADER..], max_sections(cells)).map_err(|e| CodecError::Zstd(e.to_string()))?;
+    // One zstd frame and nothing after it, as every decoder reads it (python-zstandard reads
+    // only the first frame).
+    let packed = &frame[HEADER..];
+    if zstd::zstd_safe::find_frame_compressed_size(packed) != Ok(packed.len()) {
+        return Err(CodecError::Corrupt("not exactly one zstd frame after the header"));
+    }
+    let stream = zstd::bulk::decompress(packed, max_sections(cells)).map_err(|e| CodecError::Zstd(e.to_string()))?;
     let symbols = stream.get(..n_symbols).ok_or(CodecError::Corrupt("stream cut short"))?;
     if cells % 4 != 0 && symbols[n_symbols - 1] >> (2 * (cells % 4)) != 0 {
         return Err(CodecError::Corrupt("unused symbol bits set"));
@@ -424,17 +429,27 @@ pub fn decode(frame: &[u8]) -> Result<Decoded, CodecError> {
         r.copy_from_slice(&RESIDUALS[b as usize]);
     }
     q.truncate(cells);
-    // The other cells take their codes and payloads in order.
-    let mut codes = stream[n_symbols..].iter();
-    let mut escaped = Vec::new();
-    let mut others = Vec::new();
-    for (w, word) in symbols.chunks(8).enumerate() {
+    // The other cells take their codes and payloads in order. Each has a byte in the codes
+    // section, so a frame that claims more of them than it has bytes is refused before
+    // their list is made.
+    let other_cells = |word: &[u8]| {
         let mut bytes = [0u8; 8];
         bytes[..word.len()].copy_from_slice(word);
         let x = u64::from_le_bytes(bytes);
-        let mut other = x & (x >> 1) & 0x5555_5555_5555_5555;
+        x & (x >> 1) & 0x5555_5555_5555_5555
+    };
+    let count: usize = symbols.chunks(8).map(|w| other_cells(w).count_ones() as usize).sum();
+    if count > stream.len() - n_symbols {
+        return Err(CodecError::Corrupt("stream cut short"));
+    }
+    let mut codes = stream[n_symbols..].iter();
+    let mut escaped = Vec::new();
+    let mut others: Vec<u32> = Vec::with_capacity(count);
+    for (w, word) in symbols.chunks(8).enumerate() {
+        let mut other = other_cells(word);
         while other != 0 {
-            others.push(w * 32 + other.trailing_zeros() as usize / 2);
+            // Below `cells` (at most MAX_CELLS): the unused bits were checked to be 0.
+            others.push((w * 32 + other.trailing_zeros() as usize / 2) as u32);
             other &= other - 1;
         }
     }
@@ -445,6 +460,7 @@ pub fn decode(frame: &[u8]) -> Result<Decoded, CodecError> {
         Ok(p.try_into().expect("4 bytes"))
     };
     for &k in &others {
+        let k = k as usize;
         let code = *codes.next().ok_or(CodecError::Corrupt("stream cut short"))?;
         q[k] = match code {
             ESCAPE => {
@@ -459,8 +475,9 @@ pub fn decode(frame: &[u8]) -> Result<Decoded, CodecError> {
     if payload_at != stream.len() {
         return Err(CodecError::Corrupt("trailing bytes"));
     }
-    // Undo the prediction in place: each row's prefix sum, plus the row above.
-    for j in 0..ny {
+    // Undo the prediction in place: each row's prefix sum, plus the row above. (A frame
+    // without cells has nothing to undo, however many empty rows it claims.)
+    for j in 0..if cells == 0 { 0 } else { ny } {
         let (done, rest) = q.split_at_mut(j * nx);
         let row = &mut rest[..nx];
         let mut sum = 0i32;
@@ -489,11 +506,12 @@ pub fn max_sections(cells: usize) -> usize {
 /// Stage 1: quantisation by the bound, in f32 (eight vector lanes a register).
 ///
 /// The step is `2e(1 − MARGIN)` rounded to f32, a little under `2e`: rounding to the nearest
-/// step then errs by at most `e(1 − MARGIN)`, which leaves `e·MARGIN` for the f32 rounding of
-/// `v / step` and of the decoded `q · step` (each about `|v|·2⁻²⁴`). So values up to about
-/// `2¹⁷·e` (130 m at 1 mm, 13 m at 0.1 mm) are not escaped for rounding, at a cost in size
-/// of about `MARGIN` bits per cell. Beyond that the check below escapes the few values that
-/// need it, and the bound still holds.
+/// step then errs by at most `e(1 − MARGIN)`, which leaves `e·MARGIN` for the f32 roundings
+/// (of `1 / step`, of `v · inv`, of the decoded `q · step` and of `e` to f32): together at most
+/// `3·|v|·2⁻²⁴`. So no value below `MARGIN · 2²⁴/3 · e = 2¹⁸/3 · e ≈ 87,000·e` (87 m at 1 mm,
+/// 8.7 m at 0.1 mm) is escaped for rounding, at a cost in size of about `MARGIN` bits per
+/// cell. Beyond that the check below escapes the few values that need it, and the bound
+/// still holds.
 #[derive(Debug, Clone, Copy)]
 struct Quantiser {
     /// The step, `> 0` and finite, written in the header.
@@ -642,10 +660,10 @@ mod tests {
 
     #[test]
     fn deep_water_at_a_fine_bound_is_not_escaped() {
-        // 10 m of water with waves at 0.1 mm: 10⁵ steps, where f32 rounding alone would push
-        // about one value in three hundred past the bound without the step's margin.
+        // 8 m of water with waves at 0.1 mm: 8·10⁴·e, inside the margin's guarantee (87,000·e),
+        // where f32 rounding alone would push values past the bound without the margin.
         let (nx, ny) = (256, 256);
-        let data = wave(nx, ny, 0.05, 0.03, |_| 9.8);
+        let data = wave(nx, ny, 0.05, 0.03, |_| 7.5);
         assert!(job(&data, nx, 1e-4).chunks_without_escapes().is_some(), "a value was escaped");
         round_trip(&data, nx, ny, 1e-4);
     }
@@ -674,6 +692,17 @@ mod tests {
         for (frame, why) in cases {
             assert_eq!(decode(&frame), Err(CodecError::Corrupt(why)));
         }
+        let one_frame = "not exactly one zstd frame after the header";
+        let mut junk = ok.clone();
+        junk.push(0);
+        assert_eq!(decode(&junk), Err(CodecError::Corrupt(one_frame)));
+        let mut two = frame_of(5, 2e-3, &[0b0000_0011]);
+        two.extend_from_slice(&zstd::bulk::compress(&[0, 7], 1).unwrap());
+        assert_eq!(decode(&two), Err(CodecError::Corrupt(one_frame)), "sections split over two zstd frames");
+        // No cells in u32::MAX rows: nothing to decode, and no loop over the rows.
+        let mut empty = frame_of(0, 2e-3, &[]);
+        empty[8..16].copy_from_slice(&[0, 0, 0, 0, 0xff, 0xff, 0xff, 0xff]);
+        assert_eq!(decode(&empty).unwrap().data, Vec::<f32>::new());
     }
 
     #[test]

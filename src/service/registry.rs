@@ -87,7 +87,7 @@ pub struct Registry {
     budget: Arc<Budget>,
     /// Scenes held or being created, against `limits.max_scenes`: a slot is taken before a
     /// scene is seeded, so concurrent creates cannot pass the limit together.
-    slots: Budget,
+    slots: Arc<Budget>,
     /// Open height-field streams.
     pub streams: Arc<StreamCount>,
 }
@@ -101,7 +101,7 @@ impl Registry {
             let _ = gpu.set(Ok(auto.clone()));
         }
         let budget = Arc::new(Budget::new(config.limits.max_particles, "limits.max_particles", "particles"));
-        let slots = Budget::new(config.limits.max_scenes as u64, "limits.max_scenes", "scenes");
+        let slots = Arc::new(Budget::new(config.limits.max_scenes as u64, "limits.max_scenes", "scenes"));
         Ok(Registry {
             scenes: Mutex::new(BTreeMap::new()),
             next_id: AtomicU64::new(1),
@@ -157,15 +157,17 @@ impl Registry {
             self.check_scene_shm(&scene)?;
         }
         // Taken before seeding, which awaits: concurrent creates each hold a slot meanwhile.
+        // The slot goes with the seeding to its blocking thread and comes back with the world:
+        // a client that gives up mid-seeding cannot start more seedings than there are slots.
         let slot = self.slots.hold(1)?;
         scene.solver.max_particles = scene.solver.max_particles.min(limits.max_particles_per_scene);
         let (device, fallback) = self.device(backend)?;
         let base = Arc::new(scene.clone());
         // Seeding and (on a GPU) buffer creation block: keep them off the async threads.
-        let world = tokio::task::spawn_blocking(move || World::new(scene, device, fallback))
+        let (world, slot) = tokio::task::spawn_blocking(move || (World::new(scene, device, fallback), slot))
             .await
-            .map_err(|e| Status::internal(format!("seeding the scene failed: {e}")))?
-            .map_err(world_status)?;
+            .map_err(|e| Status::internal(format!("seeding the scene failed: {e}")))?;
+        let world = world.map_err(world_status)?;
         let particles = world.solver().particles().len() as u64;
         let held = self.budget.hold(particles)?;
         let backend = world.solver().backend().backend.to_string();
@@ -254,6 +256,8 @@ impl Registry {
             .expect("registry lock")
             .remove(id)
             .ok_or_else(|| Status::not_found(format!("scene_id: no scene {id:?}")))?;
+        // The scene is gone for clients now, so its slot is free; its particles go back to the
+        // budget when its worker has wound down.
         self.slots.release(1);
         stop(handle).await;
         tracing::info!(scene = %id, "scene deleted");

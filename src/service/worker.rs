@@ -152,31 +152,32 @@ impl Budget {
         self.used.fetch_sub(n, Ordering::AcqRel);
     }
 
-    /// Reserves `n` until the [`Held`] is dropped or [kept](Held::keep): a request that fails,
-    /// or whose client goes away while it awaits, gives its reservation back.
-    pub fn hold(&self, n: u64) -> Result<Held<'_>, Status> {
+    /// Reserves `n` until the [`Held`] is dropped or [kept](Held::keep): a request that fails
+    /// gives its reservation back. The guard owns its budget, so it can go where the work it
+    /// reserved for goes (a blocking thread that outlives a cancelled request).
+    pub fn hold(self: &Arc<Self>, n: u64) -> Result<Held, Status> {
         self.reserve(n)?;
-        Ok(Held { budget: Some(self), n })
+        Ok(Held { budget: Some(self.clone()), n })
     }
 }
 
 /// A reservation of a [`Budget`], given back on drop unless kept.
 #[derive(Debug)]
-pub struct Held<'a> {
-    budget: Option<&'a Budget>,
+pub struct Held {
+    budget: Option<Arc<Budget>>,
     n: u64,
 }
 
-impl Held<'_> {
+impl Held {
     /// Keeps the reservation: whoever now holds the thing reserved gives it back.
     pub fn keep(mut self) {
         self.budget = None;
     }
 }
 
-impl Drop for Held<'_> {
+impl Drop for Held {
     fn drop(&mut self) {
-        if let Some(b) = self.budget {
+        if let Some(b) = self.budget.take() {
             b.release(self.n);
         }
     }

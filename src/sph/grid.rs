@@ -19,8 +19,9 @@ pub const REACH: i32 = 1;
 
 /// Most cells a neighbour grid may have. Its arrays take 8 bytes a cell on the CPU (counts
 /// and first slots) and are rebuilt every step, so a scene's grid must be bounded however
-/// large its domain: 2²⁴ cells (128 MB) is about 40 times what four million particles that
-/// fill their domain need at `H/s = 2`. Scene validation refuses larger grids.
+/// large its domain: 2²⁴ cells (128 MB) is about 16 times what four million particles that
+/// fill their domain need at `H/s = 2` (cells of `H`, four particles each). Scene validation
+/// refuses larger grids.
 pub const MAX_GRID_CELLS: u64 = 1 << 24;
 
 /// How the grid treats one axis at its ends.

@@ -28,13 +28,14 @@ def max_sections(cells):
 
 
 def _decompress(data, limit):
-    # python-zstandard sizes its output from the frame's content-size field when there is one
-    # and ignores max_output_size then, so a hostile frame could claim any size: check it first.
-    size = zstandard.frame_content_size(data)
-    if size > limit:
-        raise CodecError(f"frame claims {size} bytes of sections, at most {limit} fit its cells")
     try:
-        out = zstandard.ZstdDecompressor().decompress(data, max_output_size=limit)
+        # python-zstandard sizes its output from the frame's content-size field when there is
+        # one and ignores max_output_size then, so a hostile frame could claim any size: check
+        # it first. Exactly one zstd frame, as the Rust decoder requires.
+        size = zstandard.frame_content_size(data)
+        if size > limit:
+            raise CodecError(f"frame claims {size} bytes of sections, at most {limit} fit its cells")
+        out = zstandard.ZstdDecompressor().decompress(data, max_output_size=limit, allow_extra_data=False)
     except zstandard.ZstdError as e:
         raise CodecError(f"zstd: {e}") from e
     if len(out) > limit:
