@@ -151,13 +151,16 @@ pub fn codec_fields(seconds: f64, sizes: &[usize]) -> Result<Vec<crate::field::H
         .collect())
 }
 
+/// The median of timings (the upper one of an even count), as every benchmark reports them.
+/// `v` must not be empty.
+pub fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
 /// Encodes and decodes `field` `reps` times at `max_error`; medians of the times.
 pub fn time_codec(field: &crate::field::HeightField, max_error: f64, reps: usize) -> CodecBench {
     use crate::field::codec;
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
     let (mut enc, mut dec) = (Vec::new(), Vec::new());
     let mut frame = Vec::new();
     let mut decoded = Vec::new();

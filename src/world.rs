@@ -12,7 +12,7 @@ use glam::DVec2;
 
 use crate::scene::{ObjectSpec, Scene, SceneError, Seeding, WaterBody};
 use crate::solver::{BackendError, Device, ObjectMotion, Solver, SolverError, StepError, StepStats};
-use crate::sph::{ParticleScratch, Particles};
+use crate::sph::{CellSort, ParticleScratch, Particles};
 
 /// Why an edit was refused; the world is unchanged.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -279,6 +279,9 @@ impl World {
 /// Gives the particles `p` new ids from 0: body by body in spawn order, each body's in the
 /// order they are stored, so each body's are again one range (returned, one per body), and
 /// the particles of no body after them. Returns the ranges and how many ids were used.
+///
+/// That order is the neighbour grid's stable counting sort with bodies for cells (and "no
+/// body" for the dead cell): the new id of a particle is its slot in the sorted order.
 fn renumber(p: &mut Particles, bodies: &[Body]) -> (Vec<Range<u32>>, u64) {
     // Bodies' ranges are disjoint and ascending in spawn order, so a binary search finds a
     // particle's body; `bodies.len()` stands for none.
@@ -290,24 +293,16 @@ fn renumber(p: &mut Particles, bodies: &[Body]) -> (Vec<Range<u32>>, u64) {
             bodies.len()
         }
     };
-    let owners: Vec<usize> = p.id.iter().map(|&id| body_of(id)).collect();
-    let mut next = vec![0u32; bodies.len() + 1];
-    owners.iter().for_each(|&b| next[b] += 1);
-    let mut start = 0;
-    let mut ranges = Vec::with_capacity(bodies.len());
-    for (k, n) in next.iter_mut().enumerate() {
-        let count = *n;
-        *n = start;
-        if k < bodies.len() {
-            ranges.push(start..start + count);
-        }
-        start += count;
+    let mut sort = CellSort::default();
+    sort.cell_of = p.id.iter().map(|&id| body_of(id) as u32).collect();
+    sort.count(bodies.len());
+    sort.scan();
+    sort.scatter();
+    for (slot, &old) in sort.perm.iter().enumerate() {
+        p.id[old as usize] = slot as u32;
     }
-    for (id, &b) in p.id.iter_mut().zip(&owners) {
-        *id = next[b];
-        next[b] += 1;
-    }
-    (ranges, start as u64)
+    let ranges = sort.start.windows(2).take(bodies.len()).map(|w| w[0]..w[1]).collect();
+    (ranges, p.len() as u64)
 }
 
 /// The error with the key prefix `from` (the probe scene's) replaced by `to` (the request's).

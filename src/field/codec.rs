@@ -430,8 +430,7 @@ pub fn decode(frame: &[u8]) -> Result<Decoded, CodecError> {
     }
     q.truncate(cells);
     // The other cells take their codes and payloads in order. Each has a byte in the codes
-    // section, so a frame that claims more of them than it has bytes is refused before
-    // their list is made.
+    // section, so the payload section starts after as many bytes as there are such cells.
     let other_cells = |word: &[u8]| {
         let mut bytes = [0u8; 8];
         bytes[..word.len()].copy_from_slice(word);
@@ -439,38 +438,31 @@ pub fn decode(frame: &[u8]) -> Result<Decoded, CodecError> {
         x & (x >> 1) & 0x5555_5555_5555_5555
     };
     let count: usize = symbols.chunks(8).map(|w| other_cells(w).count_ones() as usize).sum();
-    if count > stream.len() - n_symbols {
-        return Err(CodecError::Corrupt("stream cut short"));
-    }
     let mut codes = stream[n_symbols..].iter();
-    let mut escaped = Vec::new();
-    let mut others: Vec<u32> = Vec::with_capacity(count);
-    for (w, word) in symbols.chunks(8).enumerate() {
-        let mut other = other_cells(word);
-        while other != 0 {
-            // Below `cells` (at most MAX_CELLS): the unused bits were checked to be 0.
-            others.push((w * 32 + other.trailing_zeros() as usize / 2) as u32);
-            other &= other - 1;
-        }
-    }
-    let mut payload_at = n_symbols + others.len();
-    let mut payload = |stream: &[u8]| -> Result<[u8; 4], CodecError> {
+    let mut payload_at = n_symbols + count;
+    let mut payload = || -> Result<[u8; 4], CodecError> {
         let p = stream.get(payload_at..payload_at + 4).ok_or(CodecError::Corrupt("stream cut short"))?;
         payload_at += 4;
         Ok(p.try_into().expect("4 bytes"))
     };
-    for &k in &others {
-        let k = k as usize;
-        let code = *codes.next().ok_or(CodecError::Corrupt("stream cut short"))?;
-        q[k] = match code {
-            ESCAPE => {
-                escaped.push((k, f32::from_bits(u32::from_le_bytes(payload(&stream)?))));
-                0
-            }
-            LONG => i32::from_le_bytes(payload(&stream)?),
-            c if c >= OTHER => unzigzag(c as u32),
-            _ => return Err(CodecError::Corrupt("a code below 3 in the codes section")),
-        };
+    let mut escaped = Vec::new();
+    for (w, word) in symbols.chunks(8).enumerate() {
+        let mut other = other_cells(word);
+        while other != 0 {
+            // Below `cells`: the unused bits were checked to be 0.
+            let k = w * 32 + other.trailing_zeros() as usize / 2;
+            other &= other - 1;
+            let code = *codes.next().ok_or(CodecError::Corrupt("stream cut short"))?;
+            q[k] = match code {
+                ESCAPE => {
+                    escaped.push((k, f32::from_bits(u32::from_le_bytes(payload()?))));
+                    0
+                }
+                LONG => i32::from_le_bytes(payload()?),
+                c if c >= OTHER => unzigzag(c as u32),
+                _ => return Err(CodecError::Corrupt("a code below 3 in the codes section")),
+            };
+        }
     }
     if payload_at != stream.len() {
         return Err(CodecError::Corrupt("trailing bytes"));

@@ -55,11 +55,11 @@ impl GridGeometry {
     /// twice; scene validation (periodic axes at least 3 H long) guarantees 6.
     pub fn new(size: Vec2, support: f32, wrap: [AxisWrap; 2]) -> Self {
         let n = |len: f32| ((len * REACH as f32 / support).floor() as i32).max(1);
+        let dims = [n(size.x), n(size.y)];
         debug_assert!(
-            n(size.x) as f64 * n(size.y) as f64 <= 2.0 * MAX_GRID_CELLS as f64,
+            dims[0] as f64 * dims[1] as f64 <= 2.0 * MAX_GRID_CELLS as f64,
             "scene validation bounds the grid (cells_for)"
         );
-        let dims = [n(size.x), n(size.y)];
         let cell = Vec2::new(size.x / dims[0] as f32, size.y / dims[1] as f32);
         GridGeometry { size, dims, cell, inv_cell: cell.recip(), wrap }
     }

@@ -130,7 +130,6 @@ pub fn run(particles: usize, steps: u64, reps: usize, device: &Device) -> anyhow
             }
             per_step.push(t.elapsed().as_secs_f64() * 1e3 / steps as f64);
         }
-        per_step.sort_by(f64::total_cmp);
         let total = (steps * reps as u64) as f64;
         let passes = solver
             .stats()
@@ -141,7 +140,7 @@ pub fn run(particles: usize, steps: u64, reps: usize, device: &Device) -> anyhow
                 (p.runs > b.0).then(|| PassTime { name: p.name, ms_per_step: (p.seconds - b.1) * 1e3 / total })
             })
             .collect();
-        let ms = per_step[per_step.len() / 2];
+        let ms = swp::bench::median(per_step);
         let bare = rows.first().map_or(ms, |r| r.ms_per_step);
         rows.push(EffectRow {
             variant,

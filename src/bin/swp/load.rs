@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde::Serialize;
+use swp::bench::median;
 use swp::service::proto::simulation_client::SimulationClient;
 use swp::service::proto::{self as pb};
 use swp::service::{BackendSetting, Background, Config, Limits};
@@ -183,11 +184,6 @@ impl Generator {
     fn stop(self) {
         self.tasks.iter().for_each(|t| t.abort());
     }
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 /// Runs the benchmark on a daemon configured as `base` (its runtime's threads), on loopback:
