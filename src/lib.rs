@@ -17,6 +17,8 @@
 //! - [`accuracy`]: the cases of the accuracy-against-cost study behind `swp bench accuracy`.
 //! - [`bench`]: the scenes and runners behind `swp bench`.
 //! - [`output`]: what `swp simulate` writes, written all-or-nothing.
+//! - [`par`]: how parallel passes split into tasks, so a pool thread that is descheduled
+//!   holds up little of a pass.
 //! - [`world`]: a scene edited while it runs (bodies and objects added and removed by id).
 //! - [`service`]: the gRPC daemon `swpd`: scene registry, scene workers, frame streams.
 //! - [`shm`]: shared-memory height maps for local renderers (iceoryx2): the frame header,
@@ -30,6 +32,7 @@ pub mod analytic;
 pub mod bench;
 pub mod field;
 pub mod output;
+pub mod par;
 pub mod scene;
 pub mod service;
 pub mod shm;

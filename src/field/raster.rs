@@ -1,5 +1,8 @@
-//! The CPU raster: `H(x) = Σ_j V_j W(x − x_j)` at each cell centre, gathered over the
-//! neighbour grid (the deterministic form of the paper's kernel-sprite splatting, sect. 4.5).
+//! Heights at points: `H(x) = Σ_j V_j W(x − x_j)` gathered over the neighbour grid (the
+//! deterministic form of the paper's kernel-sprite splatting, sect. 4.5), one point at a
+//! time. The CPU backend rasters whole rows in lane groups (`solver::cpu::raster`) with the
+//! same sums in the same order; this is the reference it is tested against, and what
+//! `SampleHeights` reads.
 
 use glam::{DVec2, Vec2};
 use rayon::prelude::*;
@@ -8,32 +11,17 @@ use super::RasterSpec;
 use crate::scene::RasterMode;
 use crate::sph::{AxisWrap, KernelSet, Neighbourhood, Walls};
 
-/// Rasters `spec` from water particles in cell order into `out` (`nx · ny`, row-major). Wall
-/// images count, so still water reads its depth up to the wall; points outside the domain read
-/// 0 (periodic axes wrap).
-#[allow(clippy::too_many_arguments)] // the particles, the kernels, the walls and the request
-pub fn raster_into(
-    n: &Neighbourhood,
-    vol: &[f32],
-    h: &[f32],
-    k: &KernelSet,
-    walls: &Walls,
-    origin: DVec2,
-    spec: &RasterSpec,
-    out: &mut [f32],
-) {
-    assert_eq!(out.len(), spec.nx * spec.ny, "raster_into: wrong length");
-    if spec.nx == 0 {
-        return;
-    }
-    // Cell centres in f32, relative to the domain, exactly as shaders/raster.wgsl forms them.
-    let (o, cell) = ((spec.origin - origin).as_vec2(), spec.cell as f32);
-    out.par_chunks_mut(spec.nx).enumerate().for_each(|(j, row)| {
-        for (i, out) in row.iter_mut().enumerate() {
-            let p = wrap(n, o + (Vec2::new(i as f32, j as f32) + 0.5) * cell);
-            *out = cell_height(n, vol, h, k, walls, p, spec.mode);
-        }
-    });
+/// Where `spec`'s cells lie relative to the domain at `origin`, in f32: the offset of cell
+/// (0, 0)'s corner and the cell size, exactly as shaders/raster.wgsl forms them.
+pub(crate) fn cell_frame(spec: &RasterSpec, origin: DVec2) -> (Vec2, f32) {
+    ((spec.origin - origin).as_vec2(), spec.cell as f32)
+}
+
+/// The centre of cell `(i, j)` in the frame `(o, cell)` of [`cell_frame`], moved into the
+/// domain along periodic axes.
+#[inline]
+pub(crate) fn cell_centre(n: &Neighbourhood, (o, cell): (Vec2, f32), i: usize, j: usize) -> Vec2 {
+    wrap(n, o + (Vec2::new(i as f32, j as f32) + 0.5) * cell)
 }
 
 /// Water height and velocity at one point, what gameplay code asks the water for.
@@ -61,7 +49,7 @@ pub fn sample(
         .par_iter()
         .map(|&x| {
             let p = wrap(n, (x - origin).as_vec2());
-            let height = cell_height(n, vol, h, k, walls, p, RasterMode::Sum);
+            let height = height_at(n, vol, h, k, walls, p, RasterMode::Sum);
             let (mut weight, mut momentum) = (0.0f32, Vec2::ZERO);
             n.for_each(p, k.h2, |j, _, r2| {
                 let w = vol[j] * k.w(r2);
@@ -86,8 +74,11 @@ fn wrap(n: &Neighbourhood, mut p: Vec2) -> Vec2 {
     p
 }
 
+/// The raster's value at `p`: the plain sum `Σ_j V_j W(p − x_j)` with wall images, or its
+/// Shepard-normalised form. One point at a time: the reference the CPU raster's lane groups
+/// reproduce bit for bit, and what `SampleHeights` reads.
 #[inline]
-fn cell_height(
+pub(crate) fn height_at(
     n: &Neighbourhood,
     vol: &[f32],
     h: &[f32],
@@ -112,15 +103,19 @@ fn cell_height(
     }
     match mode {
         RasterMode::Sum => sum,
-        RasterMode::Normalized => {
-            // Blend from the plain sum (dry edge, weight ≤ ¼) to the Shepard ratio (weight ≥ ¾).
-            let t = ((weight - 0.25) * 2.0).clamp(0.0, 1.0);
-            let t = t * t * (3.0 - 2.0 * t);
-            if t > 0.0 {
-                t * sum / weight + (1.0 - t) * sum
-            } else {
-                sum
-            }
-        }
+        RasterMode::Normalized => normalized(sum, weight),
+    }
+}
+
+/// The Shepard-normalised height from the plain sum `Σ V_j W` and the weight `Σ V_j W / h_j`:
+/// a blend from the plain sum (dry edge, weight ≤ ¼) to the ratio (weight ≥ ¾).
+#[inline]
+pub(crate) fn normalized(sum: f32, weight: f32) -> f32 {
+    let t = ((weight - 0.25) * 2.0).clamp(0.0, 1.0);
+    let t = t * t * (3.0 - 2.0 * t);
+    if t > 0.0 {
+        t * sum / weight + (1.0 - t) * sum
+    } else {
+        sum
     }
 }

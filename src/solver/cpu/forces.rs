@@ -13,6 +13,7 @@ use rayon::prelude::*;
 
 use super::groups::{for_each_group, for_each_image, shifted, vec2s, within, Group, Lanes, CHUNK};
 use super::height::MIN_CHUNK;
+use crate::par::Leaves;
 use crate::sph::{KernelSet, Neighbourhood, PairKernel, Real, Walls};
 
 /// What the pressure-type passes read about a set of particles.
@@ -134,7 +135,7 @@ impl PressureParams {
 /// `a_i = −g Σ_j V_j ∇W_ij` (+ artificial viscosity): overwrites `acc`. In lane groups (see
 /// [`super::groups`]): each candidate is loaded once per group and evaluated on all the group's lanes.
 pub fn pressure<K: PairKernel, const AV: bool>(w: &Sources, c: &PressureParams, k: &K, acc: &mut [Vec2]) {
-    acc.par_chunks_mut(CHUNK).enumerate().for_each(|(chunk, out)| {
+    acc.par_chunks_mut(CHUNK).enumerate().leaves().for_each(|(chunk, out)| {
         let lo = chunk * CHUNK;
         for_each_group(&w.n, lo, lo + out.len(), |g| {
             let p = g.lanes(w.n.pos);
@@ -175,14 +176,14 @@ pub fn wall_pressure<K: PairKernel, const AV: bool>(
     k: &K,
     acc: &mut [Vec2],
 ) {
-    acc.par_chunks_mut(CHUNK).enumerate().for_each(|(chunk, out)| {
+    acc.par_chunks_mut(CHUNK).enumerate().leaves().for_each(|(chunk, out)| {
         let lo = chunk * CHUNK;
         within(slots, lo, lo + out.len()).for_each(|r| {
             for_each_group(&w.n, r.start, r.end, |g| {
                 let p = g.lanes(w.n.pos);
                 let ((ux, uy), me) = w.lanes::<AV>(&g);
                 let mut sum = None;
-                for_each_image(&g, &p, walls, w.n.geo, |m| {
+                for_each_image(g.len, &p, walls, w.n.geo, |m| {
                     let (ax, ay) = sum.get_or_insert((Lanes::splat(0.0), Lanes::splat(0.0)));
                     let (fx, fy) = (Lanes::splat(m.flip.x), Lanes::splat(m.flip.y));
                     m.for_each_run(&w.n, |a, b, shift| {
@@ -221,7 +222,7 @@ pub fn object_force<K: PairKernel, const AV: bool>(
     if virt.n.pos.is_empty() {
         return;
     }
-    acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).for_each(|(i, ai)| {
+    acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).leaves().for_each(|(i, ai)| {
         let (p, u, me) = (water.n.pos[i], water.vel[i], water.peer::<AV>(i));
         let mut a = Vec2::ZERO;
         virt.n.for_each(p, c.h * c.h, |j, d, r2| {
@@ -240,7 +241,7 @@ pub fn object_force<K: PairKernel, const AV: bool>(
 /// for smooth flow. The pair's mean height `h̄_ij = ½(h_i + h_j)` stands in for `h_j` so that
 /// the pair forces `V_i a_i` and `V_j a_j` are exactly opposite: momentum is conserved.
 pub fn viscosity(w: &Sources, k: &KernelSet, nu: f32, acc: &mut [Vec2]) {
-    acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).for_each(|(i, ai)| {
+    acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).leaves().for_each(|(i, ai)| {
         let (p, u) = (w.n.pos[i], w.vel[i]);
         let mut a = Vec2::ZERO;
         let hi = w.h[i];

@@ -148,12 +148,13 @@ impl Images {
     }
 }
 
-/// Calls `f` for each combination of walls across which some lane of `g` (positions `p`)
-/// has a mirror image, in the order in which [`Walls::for_each_image`] visits them for one
-/// particle: so each lane sums its images' terms in the same order as a one-particle gather.
+/// Calls `f` for each combination of walls across which one of the first `len` lanes (at
+/// positions `p`) has a mirror image, in the order in which [`Walls::for_each_image`] visits
+/// them for one point: so each lane sums its images' terms in the same order as a one-point
+/// gather.
 #[inline(always)]
-pub fn for_each_image(g: &Group, p: &[Vec2; LANES], walls: &Walls, geo: &GridGeometry, mut f: impl FnMut(&Images)) {
-    if !p[..g.len].iter().any(|&q| walls.near(q)) {
+pub fn for_each_image(len: usize, p: &[Vec2; LANES], walls: &Walls, geo: &GridGeometry, mut f: impl FnMut(&Images)) {
+    if !p[..len].iter().any(|&q| walls.near(q)) {
         return;
     }
     let far = -4.0 * (walls.size.x + walls.size.y + walls.reach);

@@ -5,6 +5,7 @@ use rayon::prelude::*;
 use std::ops::Range;
 
 use super::groups::{for_each_group, for_each_image, shifted, within, Lanes, CHUNK};
+use crate::par::Leaves;
 use crate::sph::{Neighbourhood, PairKernel, Walls};
 
 /// Minimum particles per parallel task: below this, splitting costs more than it saves.
@@ -13,7 +14,7 @@ pub(super) const MIN_CHUNK: usize = 256;
 /// `h_i = Σ_j V_j W(x_i − x_j)` over the water particles (the particle itself included),
 /// in lane groups (see [`super::groups`]).
 pub fn height<K: PairKernel>(n: &Neighbourhood, vol: &[f32], k: &K, h: &mut [f32]) {
-    h.par_chunks_mut(CHUNK).enumerate().for_each(|(chunk, out)| {
+    h.par_chunks_mut(CHUNK).enumerate().leaves().for_each(|(chunk, out)| {
         let lo = chunk * CHUNK;
         for_each_group(n, lo, lo + out.len(), |g| {
             let p = g.lanes(n.pos);
@@ -41,13 +42,13 @@ pub fn wall_height<K: PairKernel>(
     slots: &[Range<usize>],
     h: &mut [f32],
 ) {
-    h.par_chunks_mut(CHUNK).enumerate().for_each(|(chunk, out)| {
+    h.par_chunks_mut(CHUNK).enumerate().leaves().for_each(|(chunk, out)| {
         let lo = chunk * CHUNK;
         within(slots, lo, lo + out.len()).for_each(|r| {
             for_each_group(n, r.start, r.end, |g| {
                 let p = g.lanes(n.pos);
                 let mut sum = None;
-                for_each_image(&g, &p, walls, n.geo, |m| {
+                for_each_image(g.len, &p, walls, n.geo, |m| {
                     let s = sum.get_or_insert(Lanes::splat(0.0));
                     m.for_each_run(n, |a, b, shift| {
                         let (mx, my) = (m.x + Lanes::splat(shift.x), m.y + Lanes::splat(shift.y));

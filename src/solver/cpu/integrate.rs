@@ -4,6 +4,7 @@ use glam::Vec2;
 use rayon::prelude::*;
 
 use super::height::MIN_CHUNK;
+use crate::par::Leaves;
 use crate::scene::Boundary;
 
 /// `u += kick · a; x += dt · u`, then each axis's boundary condition: walls reflect position
@@ -18,12 +19,14 @@ pub fn integrate(
     size: Vec2,
     boundary: [Boundary; 2],
 ) {
-    pos.par_iter_mut().zip(vel.par_iter_mut()).zip(acc.par_iter()).with_min_len(MIN_CHUNK).for_each(|((x, u), a)| {
-        *u += kick * *a;
-        *x += dt * *u;
-        apply_boundary(&mut x.x, &mut u.x, size.x, boundary[0]);
-        apply_boundary(&mut x.y, &mut u.y, size.y, boundary[1]);
-    });
+    pos.par_iter_mut().zip(vel.par_iter_mut()).zip(acc.par_iter()).with_min_len(MIN_CHUNK).leaves().for_each(
+        |((x, u), a)| {
+            *u += kick * *a;
+            *x += dt * *u;
+            apply_boundary(&mut x.x, &mut u.x, size.x, boundary[0]);
+            apply_boundary(&mut x.y, &mut u.y, size.y, boundary[1]);
+        },
+    );
 }
 
 #[inline]
@@ -55,7 +58,7 @@ fn apply_boundary(x: &mut f32, u: &mut f32, len: f32, b: Boundary) {
 
 /// Leapfrog's closing half kick, `u += kick · a`.
 pub fn kick(vel: &mut [Vec2], acc: &[Vec2], kick: f32) {
-    vel.par_iter_mut().zip(acc.par_iter()).with_min_len(MIN_CHUNK).for_each(|(u, a)| *u += kick * *a);
+    vel.par_iter_mut().zip(acc.par_iter()).with_min_len(MIN_CHUNK).leaves().for_each(|(u, a)| *u += kick * *a);
 }
 
 /// What the next time step is chosen from.
@@ -79,6 +82,7 @@ pub fn signal(vel: &[Vec2], acc: &[Vec2], h: &[f32], g: f32) -> Signal {
         .zip(acc.par_iter())
         .zip(h.par_iter())
         .with_min_len(MIN_CHUNK)
+        .leaves()
         .map(|((u, a), &h)| {
             let finite = u.is_finite() && a.is_finite() && h.is_finite();
             (u.length() + (g * h.max(0.0)).sqrt(), a.length_squared(), finite)

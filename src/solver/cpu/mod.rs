@@ -5,6 +5,7 @@ mod forces;
 mod groups;
 mod height;
 mod integrate;
+mod raster;
 
 use std::ops::Range;
 use std::time::Instant;
@@ -20,7 +21,7 @@ use super::{
     BackendInfo, Diagnostics, Effects, ObjectMotion, Params, ParticleRecord, Pass, Solver, SolverError, StepError,
     StepStats,
 };
-use crate::field::{raster, PointSample, RasterSpec};
+use crate::field::{PointSample, RasterSpec};
 use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding};
 use crate::sph::grid::permute;
 use crate::sph::{CellSort, GridGeometry, Neighbourhood, ParticleScratch, Particles, Walls};
@@ -333,14 +334,23 @@ impl Solver for CpuSolver {
         let started = Instant::now();
         let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
         let (p, k) = (&self.p, &self.params.kernels);
-        raster::raster_into(&n, &p.vol, &p.h, k, &self.walls, self.params.origin, spec, out);
+        crate::with_kernels!(k, kk => raster::raster_into(&n, &p.vol, &p.h, &kk, &self.walls, self.params.origin, spec, out));
         self.stats.record(Pass::Raster, started.elapsed());
     }
 
     fn sample(&mut self, points: &[DVec2]) -> Result<Vec<PointSample>, StepError> {
         let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
         let p = &self.p;
-        Ok(raster::sample(&n, &p.vol, &p.h, &p.vel, &self.params.kernels, &self.walls, self.params.origin, points))
+        Ok(crate::field::raster::sample(
+            &n,
+            &p.vol,
+            &p.h,
+            &p.vel,
+            &self.params.kernels,
+            &self.walls,
+            self.params.origin,
+            points,
+        ))
     }
 
     fn snapshot(&self) -> Result<Seeding, StepError> {
