@@ -24,7 +24,6 @@ use std::future::Future;
 use std::sync::Arc;
 
 use tokio::net::TcpListener;
-use tokio_stream::wrappers::TcpListenerStream;
 use tonic::{Request, Status};
 
 pub use api::SimulationService;
@@ -108,6 +107,16 @@ impl tonic::service::Interceptor for Auth {
     }
 }
 
+/// The connections `listener` accepts, with Nagle's algorithm off. Frames and replies are
+/// small writes: with it on, each waits for the client to acknowledge the one before, and a
+/// client that sends nothing meanwhile acknowledges late (a delayed ACK, or its next
+/// request). Measured with `swp bench load`: frames waited for the next MoveObject call, a
+/// frame's latency p50 1.4 ms at 500 calls per second and 8.5 ms at 60 ticks per second.
+/// (tonic sets this only on listeners it binds itself.)
+pub fn incoming(listener: TcpListener) -> tonic::transport::server::TcpIncoming {
+    tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true))
+}
+
 /// Serves `registry` on `listener` until `shutdown` resolves, then stops every scene and
 /// finishes the requests in flight.
 pub async fn serve(
@@ -142,7 +151,22 @@ pub async fn serve(
         .add_service(v1)
         .add_service(v1alpha)
         .add_service(simulation)
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), stop_scenes)
+        .serve_with_incoming_shutdown(incoming(listener), stop_scenes)
         .await?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use futures_util::StreamExt;
+
+    #[tokio::test]
+    async fn accepted_connections_have_nagle_off() {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let mut incoming = super::incoming(listener);
+        let _client = tokio::net::TcpStream::connect(addr).await.unwrap();
+        let accepted = incoming.next().await.unwrap().unwrap();
+        assert!(accepted.nodelay().unwrap(), "an accepted connection still waits for acknowledgements");
+    }
 }
