@@ -134,9 +134,7 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    // The solver's pool, named so that logs and profilers tell its threads from the
-    // runtime's (unnamed, they would inherit the name of whichever thread first used them).
-    if let Err(e) = rayon::ThreadPoolBuilder::new().thread_name(|i| format!("swp-solver-{i}")).build_global() {
+    if let Err(e) = swp::par::pool().build_global() {
         tracing::warn!(%e, "the solver's thread pool was already started");
     }
     let runtime = match config.runtime() {

@@ -6,6 +6,16 @@
 //! again. (Driving it around would change the physics between the phases: left alone, the
 //! preset's boat sails out of the pond within a few simulated seconds, a few hundred
 //! milliseconds of flat-out stepping, and a boat in the water costs more per step than none.)
+//!
+//! The load generator stands in for a game server: a game loop at `tick_hz` sending its
+//! share of the MoveObject calls each tick, all at once (a game server moves its objects
+//! once per tick, and does not wait for one reply before sending the next call), and 32
+//! readers of the streams. It runs on a runtime thread of its own (`swp-load`), as a game
+//! server would be a process of its own, so that the report can say where the CPU went:
+//! the solver's pool, the scene's thread, its encoder, the daemon's network thread and the
+//! generator, each in cores. On this benchmark's machine the generator shares the daemon's
+//! cores, so its CPU counts against the scene as well; a game server on another machine
+//! would not.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -18,6 +28,8 @@ use swp::service::proto::simulation_client::SimulationClient;
 use swp::service::proto::{self as pb};
 use swp::service::{BackendSetting, Background, Config, Limits};
 use swp::shm::unix_micros;
+
+use crate::cpu::{sample, Split};
 use tonic::transport::Channel;
 
 /// What the load benchmark asks of the daemon.
@@ -33,6 +45,8 @@ pub struct Load {
     pub seconds: f64,
     /// Rounds of a phase alone and a phase under load.
     pub rounds: usize,
+    /// Ticks per second of the game loop that sends the MoveObject calls.
+    pub tick_hz: f64,
 }
 
 /// Latency percentiles, ms.
@@ -89,8 +103,22 @@ pub struct LoadReport {
     pub frames_received: u64,
     /// Frames the daemon dropped for slow readers.
     pub frames_dropped: u64,
-    /// Threads of the runtime serving gRPC (and running the load generator).
+    /// Threads of the runtime serving gRPC.
     pub network_threads: usize,
+    /// Ticks per second of the generator's game loop; each tick sends `moves / tick_hz`
+    /// MoveObject calls at once.
+    pub tick_hz: f64,
+    /// Whether the generator kept the rates asked for: at least 90 % of the MoveObject calls
+    /// and of the frames due (the cost of a load not offered would mean nothing).
+    pub generator_kept_up: bool,
+    /// Frames the streams were due over the measured phases (their rate is per simulated
+    /// second, scaled to `stream_rate` per wall second alone: a slower scene owes fewer).
+    pub frames_due: f64,
+    /// CPU cores each thread group kept busy without load (mean over the rounds); absent
+    /// where the platform does not account CPU time per thread.
+    pub cpu_idle: Option<Split>,
+    /// The same under load.
+    pub cpu_loaded: Option<Split>,
     /// Publish-to-receive latency of the frames.
     pub latency_ms: Latency,
     /// MoveObject calls that succeeded in the measured phases.
@@ -103,15 +131,34 @@ async fn stats(c: &mut SimulationClient<Channel>, id: &str) -> anyhow::Result<pb
     Ok(c.get_stats(pb::GetStatsRequest { scene_id: id.into() }).await?.into_inner())
 }
 
-/// Over `seconds`: steps and simulated seconds per wall second, and the mean wall time of a
-/// step in ms.
-async fn rate(c: &mut SimulationClient<Channel>, id: &str, seconds: f64) -> anyhow::Result<(f64, f64, f64)> {
-    let (a, t0) = (stats(c, id).await?, Instant::now());
+/// What one phase measured.
+struct Phase {
+    /// Steps per wall second.
+    steps_per_s: f64,
+    /// Simulated seconds per wall second.
+    sim_speed: f64,
+    /// Mean wall time of a step, ms.
+    step_ms: f64,
+    /// Wall seconds.
+    wall: f64,
+    /// Where the CPU went, where that is known.
+    cpu: Option<Split>,
+}
+
+/// Measures one phase of `seconds`.
+async fn phase(c: &mut SimulationClient<Channel>, id: &str, seconds: f64) -> anyhow::Result<Phase> {
+    let (a, cpu0, t0) = (stats(c, id).await?, sample(), Instant::now());
     tokio::time::sleep(Duration::from_secs_f64(seconds)).await;
-    let b = stats(c, id).await?;
+    let (b, cpu1) = (stats(c, id).await?, sample());
     let wall = t0.elapsed().as_secs_f64();
     let steps = (b.steps - a.steps) as f64;
-    Ok((steps / wall, (b.time - a.time) / wall, 1e3 * (b.step_seconds - a.step_seconds) / steps.max(1.0)))
+    Ok(Phase {
+        steps_per_s: steps / wall,
+        sim_speed: (b.time - a.time) / wall,
+        step_ms: 1e3 * (b.step_seconds - a.step_seconds) / steps.max(1.0),
+        wall,
+        cpu: cpu0.zip(cpu1).map(|(x, y)| Split::between(&x, &y, id)),
+    })
 }
 
 /// Where both phases keep the boat: mid-pond, at rest.
@@ -130,6 +177,20 @@ const BOAT: u64 = 2;
 /// The load, running: stream readers and the MoveObject sender, with what they counted.
 struct Generator {
     tasks: Vec<tokio::task::JoinHandle<()>>,
+}
+
+/// The generator's runtime: one thread, `swp-load`, with a connection of its own to the
+/// daemon at `addr`.
+async fn generator_runtime(addr: &str) -> anyhow::Result<(tokio::runtime::Runtime, Channel)> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .thread_name("swp-load")
+        .enable_all()
+        .build()
+        .context("starting the load generator's runtime")?;
+    let endpoint = Channel::from_shared(addr.to_string())?;
+    let channel = runtime.spawn(async move { endpoint.connect().await }).await??;
+    Ok((runtime, channel))
 }
 
 /// What the load's tasks count, across rounds.
@@ -162,19 +223,26 @@ impl Generator {
             }));
         }
         let (c, counts, park) = (SimulationClient::new(channel.clone()), counts.clone(), park.clone());
-        let period = Duration::from_secs_f64(1.0 / load.moves.max(1e-3));
+        let period = Duration::from_secs_f64(1.0 / load.tick_hz);
+        let per_tick = load.moves / load.tick_hz;
         tasks.push(tokio::spawn(async move {
             let mut tick = tokio::time::interval(period);
             tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+            // Calls owed, carried over so that the rate is exact when it is not a multiple of
+            // the tick rate.
+            let mut owed = 0.0;
             loop {
                 tick.tick().await;
-                // A game loop does not wait for one pose before sending the next.
-                let (mut c, counts, r) = (c.clone(), counts.clone(), park.clone());
-                tokio::spawn(async move {
-                    if c.move_object(r).await.is_ok() {
-                        counts.moved.fetch_add(1, Ordering::Relaxed);
-                    }
-                });
+                owed += per_tick;
+                while owed >= 1.0 {
+                    owed -= 1.0;
+                    let (mut c, counts, r) = (c.clone(), counts.clone(), park.clone());
+                    tokio::spawn(async move {
+                        if c.move_object(r).await.is_ok() {
+                            counts.moved.fetch_add(1, Ordering::Relaxed);
+                        }
+                    });
+                }
             }
         }));
         Ok(Generator { tasks })
@@ -195,8 +263,9 @@ pub async fn run(load: Load, base: Config) -> anyhow::Result<LoadReport> {
     let config = Config { listen, backend: BackendSetting::Cpu, demo: String::new(), limits, ..base };
     let network_threads = config.network_thread_count();
     let server = Background::start(config).await?;
-    let channel = Channel::from_shared(format!("http://{}", server.addr))?.connect().await?;
-    let mut c = SimulationClient::new(channel.clone());
+    let addr = format!("http://{}", server.addr);
+    let mut c = SimulationClient::new(Channel::from_shared(addr.clone())?.connect().await?);
+    let (generator_rt, channel) = generator_runtime(&addr).await?;
 
     let scene = swp::scene::preset("pond-boat").context("preset")?.scene()?;
     let created = c
@@ -217,47 +286,51 @@ pub async fn run(load: Load, base: Config) -> anyhow::Result<LoadReport> {
     tokio::time::sleep(settle).await;
 
     let counts = Arc::new(Counts::default());
-    // Per round: steps/s alone and under load, and their mean step times.
-    let mut phases: Vec<[f64; 4]> = Vec::new();
-    let (mut frames_received, mut moves, mut wall, mut latencies) = (0, 0, 0.0, Vec::new());
+    let (mut alone, mut under) = (Vec::new(), Vec::new());
+    let (mut frames_received, mut frames_due, mut moves, mut wall, mut latencies) = (0, 0.0, 0, 0.0, Vec::new());
     for _ in 0..load.rounds.max(1) {
-        let (alone, sim_speed, step_ms) = rate(&mut c, &id, load.seconds).await?;
+        let quiet = phase(&mut c, &id, load.seconds).await?;
         // Streams at `stream_rate` wall Hz: the rate is per simulated second, so scale by the
         // simulated seconds the scene covers per wall second.
         let stream = pb::StreamHeightFieldRequest {
             scene_id: id.clone(),
-            rate: load.stream_rate / sim_speed.max(1e-9),
+            rate: load.stream_rate / quiet.sim_speed.max(1e-9),
             max_error: 1e-3,
             codec: pb::Codec::Swpz as i32,
             ..Default::default()
         };
-        let generator = Generator::start(&load, &channel, &stream, &park, &counts).await?;
+        let (ch, s, p, n) = (channel.clone(), stream.clone(), park.clone(), counts.clone());
+        let generator = generator_rt.spawn(async move { Generator::start(&load, &ch, &s, &p, &n).await }).await??;
         tokio::time::sleep(settle).await;
         counts.latencies.lock().expect("latency lock").clear();
-        let (received0, moved0, t0) =
-            (counts.received.load(Ordering::Relaxed), counts.moved.load(Ordering::Relaxed), Instant::now());
-        let (under, _, under_ms) = rate(&mut c, &id, load.seconds).await?;
-        wall += t0.elapsed().as_secs_f64();
+        let (received0, moved0) = (counts.received.load(Ordering::Relaxed), counts.moved.load(Ordering::Relaxed));
+        let busy = phase(&mut c, &id, load.seconds).await?;
+        wall += busy.wall;
         frames_received += counts.received.load(Ordering::Relaxed) - received0;
+        frames_due += load.streams as f64 * stream.rate * busy.sim_speed * busy.wall;
         moves += counts.moved.load(Ordering::Relaxed) - moved0;
         latencies.append(&mut counts.latencies.lock().expect("latency lock"));
         generator.stop();
         tokio::time::sleep(settle).await;
-        phases.push([alone, under, step_ms, under_ms]);
+        alone.push(quiet);
+        under.push(busy);
     }
     let dropped = stats(&mut c, &id).await?.frames_dropped;
+    generator_rt.shutdown_background();
     server.stop().await?;
 
-    let column = |k: usize| median(phases.iter().map(|p| p[k]).collect());
-    let costs: Vec<f64> = phases.iter().map(|[alone, under, ..]| 1.0 - under / alone).collect();
+    let column = |phases: &[Phase], f: fn(&Phase) -> f64| median(phases.iter().map(f).collect());
+    let costs: Vec<f64> = alone.iter().zip(&under).map(|(a, u)| 1.0 - u.steps_per_s / a.steps_per_s).collect();
+    let cpu = |phases: &[Phase]| phases.iter().map(|p| p.cpu).collect::<Option<Vec<_>>>().map(|s| Split::mean(&s));
+    let moves_per_s = moves as f64 / wall;
     Ok(LoadReport {
         particles: created.particles,
         seconds: load.seconds,
-        rounds: phases.len(),
-        idle_steps_per_s: column(0),
-        loaded_steps_per_s: column(1),
-        idle_step_ms: column(2),
-        loaded_step_ms: column(3),
+        rounds: alone.len(),
+        idle_steps_per_s: column(&alone, |p| p.steps_per_s),
+        loaded_steps_per_s: column(&under, |p| p.steps_per_s),
+        idle_step_ms: column(&alone, |p| p.step_ms),
+        loaded_step_ms: column(&under, |p| p.step_ms),
         load_cost: median(costs.clone()),
         round_costs: costs,
         streams: load.streams,
@@ -265,8 +338,13 @@ pub async fn run(load: Load, base: Config) -> anyhow::Result<LoadReport> {
         frames_received,
         frames_dropped: dropped,
         network_threads,
+        tick_hz: load.tick_hz,
+        generator_kept_up: moves_per_s >= 0.9 * load.moves && frames_received as f64 >= 0.9 * frames_due,
+        frames_due,
+        cpu_idle: cpu(&alone),
+        cpu_loaded: cpu(&under),
         latency_ms: Latency::of(latencies),
         moves,
-        moves_per_s: moves as f64 / wall,
+        moves_per_s,
     })
 }

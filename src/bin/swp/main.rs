@@ -4,6 +4,7 @@
 //! 1 for anything else (I/O, a diverged simulation).
 
 mod accuracy;
+mod cpu;
 mod effects;
 mod ipc;
 mod load;
@@ -125,6 +126,11 @@ enum BenchCommand {
         /// Threads serving gRPC, as swpd's `network_threads` (0: its default).
         #[arg(long, default_value_t = 0)]
         network_threads: usize,
+        /// Ticks per second of the generator's game loop, which sends its share of the
+        /// MoveObject calls each tick, all at once (`--tick-hz` equal to `--moves`: one call
+        /// at a time, evenly spaced).
+        #[arg(long, default_value_t = 60.0)]
+        tick_hz: f64,
         /// Print one JSON object instead of a summary.
         #[arg(long)]
         json: bool,
@@ -269,12 +275,10 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> Result<(), Failure> {
-    if let Some(n) = cli.threads {
-        if n == 0 {
-            return Err(BadInput("--threads must be at least 1".into()).into());
-        }
-        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("starting worker threads")?;
+    if cli.threads == Some(0) {
+        return Err(BadInput("--threads must be at least 1".into()).into());
     }
+    swp::par::pool().num_threads(cli.threads.unwrap_or(0)).build_global().context("starting worker threads")?;
     match cli.command {
         Command::Presets => {
             for p in PRESETS {
@@ -291,13 +295,22 @@ fn run(cli: Cli) -> Result<(), Failure> {
             simulate(&scene, until, &out, backend.into())
         }
         Command::Bench {
-            what: BenchCommand::Load { streams, stream_rate, moves, seconds, rounds, network_threads, json },
+            what: BenchCommand::Load { streams, stream_rate, moves, seconds, rounds, network_threads, tick_hz, json },
         } => {
-            if !(stream_rate > 0.0 && moves > 0.0 && seconds > 0.0 && rounds > 0) {
-                return Err(BadInput("--stream-rate, --moves, --seconds and --rounds must be positive".into()).into());
+            if !(stream_rate > 0.0 && moves > 0.0 && seconds > 0.0 && rounds > 0 && tick_hz > 0.0) {
+                return Err(BadInput(
+                    "--stream-rate, --moves, --seconds, --rounds and --tick-hz must be positive".into(),
+                )
+                .into());
             }
-            let load = load::Load { streams, stream_rate, moves, seconds, rounds };
-            // The daemon's runtime, as swpd makes it; the load generator runs on it too.
+            if tick_hz > moves {
+                return Err(BadInput(format!(
+                    "--tick-hz {tick_hz} is more than --moves {moves}: some ticks would send no call"
+                ))
+                .into());
+            }
+            let load = load::Load { streams, stream_rate, moves, seconds, rounds, tick_hz };
+            // The daemon's runtime, as swpd makes it (the load generator has its own).
             let config = swp::service::Config { network_threads, ..Default::default() };
             let runtime = config.runtime().context("starting the runtime")?;
             let r = runtime.block_on(load::run(load, config))?;
@@ -305,13 +318,14 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 say!("{}", serde_json::to_string(&r).context("encoding JSON")?);
             } else {
                 say!(
-                    "{} particles: {:.0} steps/s alone, {:.0} steps/s under {} streams at {} Hz and {:.0} MoveObject/s: {:.1} % slower (median of {} rounds)",
+                    "{} particles: {:.0} steps/s alone, {:.0} steps/s under {} streams at {} Hz and {:.0} MoveObject/s in {} ticks/s: {:.1} % slower (median of {} rounds)",
                     r.particles,
                     r.idle_steps_per_s,
                     r.loaded_steps_per_s,
                     r.streams,
                     r.stream_rate,
                     r.moves_per_s,
+                    r.tick_hz,
                     100.0 * r.load_cost,
                     r.rounds
                 );
@@ -324,6 +338,25 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     r.latency_ms.p99,
                     r.latency_ms.max
                 );
+                if let Some(cpu) = r.cpu_loaded {
+                    say!(
+                        "CPU cores under load: solver {:.2}, scene {:.3}, encoder {:.3}, network {:.3}, generator {:.3}",
+                        cpu.solver,
+                        cpu.scene,
+                        cpu.encoder,
+                        cpu.network,
+                        cpu.generator
+                    );
+                }
+                if !r.generator_kept_up {
+                    say!(
+                        "warning: the load generator fell behind ({:.0} of {} MoveObject/s, {} of {:.0} frames): the cost is of a lighter load",
+                        r.moves_per_s,
+                        load.moves,
+                        r.frames_received,
+                        r.frames_due
+                    );
+                }
             }
             Ok(())
         }
