@@ -217,7 +217,7 @@ struct Queue {
 const QUEUED: usize = 2;
 
 /// Encodes a scene's frames on a thread of its own, so that compressing a large frame (about
-/// 7 ms at 1024², see the README) never holds up the scene's steps. Its queue holds two
+/// 2 ms at 1024², see the README) never holds up the scene's steps. Its queue holds two
 /// frame times; when a third comes the oldest is dropped (and counted, in the streams' own
 /// drop counts too): the scene never waits, and the newest frame always goes out.
 pub struct Encoder {
