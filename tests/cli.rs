@@ -147,6 +147,66 @@ fn bench_step_json_has_the_contract_fields() {
 }
 
 #[test]
+fn bench_load_json_has_the_contract_fields_and_the_cpu_split() {
+    let args = ["--rounds", "1", "--seconds", "0.4", "--streams", "2", "--moves", "40", "--tick-hz", "20", "--json"];
+    let o = swp(&[&["bench", "load"][..], &args].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let contract = [
+        "particles",
+        "seconds",
+        "rounds",
+        "idle_steps_per_s",
+        "loaded_steps_per_s",
+        "idle_step_ms",
+        "loaded_step_ms",
+        "load_cost",
+        "round_costs",
+        "streams",
+        "stream_rate",
+        "frames_received",
+        "frames_dropped",
+        "network_threads",
+        "latency_ms",
+        "moves",
+        "moves_per_s",
+        "tick_hz",
+        "generator_kept_up",
+        "frames_due",
+    ];
+    for key in contract {
+        assert!(!v[key].is_null(), "`{key}` missing: {v}");
+    }
+    assert_eq!(v["tick_hz"], 20.0);
+    assert!(v["moves"].as_u64().unwrap() > 0 && v["frames_received"].as_u64().unwrap() > 0, "{v}");
+    if cfg!(target_os = "linux") {
+        // The split sees the threads it names: the pool steps in both phases, and only the
+        // loaded phase has a generator and a network to speak of.
+        let (idle, loaded) = (&v["cpu_idle"], &v["cpu_loaded"]);
+        assert!(idle["solver"].as_f64().unwrap() > 0.1 && loaded["solver"].as_f64().unwrap() > 0.1, "{v}");
+        assert!(loaded["generator"].as_f64().unwrap() > 0.0 && loaded["network"].as_f64().unwrap() > 0.0, "{v}");
+        assert!(idle["generator"].as_f64().unwrap() < 0.005, "{v}");
+    }
+}
+
+#[test]
+fn bench_load_refuses_rates_it_cannot_keep() {
+    let cases: &[(&[&str], &str)] = &[
+        (&["--tick-hz", "1000"], "--tick-hz"),
+        (&["--moves", "inf"], "--moves"),
+        (&["--stream-rate", "nan"], "--stream-rate"),
+        (&["--tick-hz", "0.1", "--seconds", "1.5"], "--tick-hz"),
+        (&["--rounds", "0"], "--rounds"),
+    ];
+    for (args, flag) in cases {
+        let o = swp(&[&["bench", "load"][..], args].concat());
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(flag), "{args:?}: the error does not name {flag}: {}", stderr(&o));
+        assert!(!stderr(&o).contains("panicked"), "{args:?}: {}", stderr(&o));
+    }
+}
+
+#[test]
 fn bench_accuracy_smoke_writes_its_files_and_error_falls_with_spacing() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("acc");

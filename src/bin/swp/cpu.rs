@@ -22,7 +22,8 @@ pub fn sample() -> Option<Sample> {
     let at = Instant::now();
     let mut threads = HashMap::new();
     for entry in std::fs::read_dir("/proc/self/task").ok()? {
-        let dir = entry.ok()?.path();
+        let Ok(entry) = entry else { continue };
+        let dir = entry.path();
         let Some(tid) = dir.file_name().and_then(|n| n.to_str()).and_then(|n| n.parse().ok()) else { continue };
         // A thread that ended between the listing and the reads is simply not counted.
         let (Ok(comm), Ok(stat)) =

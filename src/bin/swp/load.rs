@@ -179,18 +179,37 @@ struct Generator {
     tasks: Vec<tokio::task::JoinHandle<()>>,
 }
 
-/// The generator's runtime: one thread, `swp-load`, with a connection of its own to the
-/// daemon at `addr`.
-async fn generator_runtime(addr: &str) -> anyhow::Result<(tokio::runtime::Runtime, Channel)> {
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .thread_name("swp-load")
-        .enable_all()
-        .build()
-        .context("starting the load generator's runtime")?;
-    let endpoint = Channel::from_shared(addr.to_string())?;
-    let channel = runtime.spawn(async move { endpoint.connect().await }).await??;
-    Ok((runtime, channel))
+/// The generator's runtime. It is created and ended inside the benchmark's own async code,
+/// where dropping a runtime would panic (it blocks on its threads), so it ends in the
+/// background when dropped: on an early error as well as at the end.
+struct GeneratorRuntime(Option<tokio::runtime::Runtime>);
+
+impl GeneratorRuntime {
+    /// One thread, `swp-load`, with a connection of its own to the daemon at `addr`.
+    async fn start(addr: &str) -> anyhow::Result<(GeneratorRuntime, Channel)> {
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .thread_name("swp-load")
+            .enable_all()
+            .build()
+            .context("starting the load generator's runtime")?;
+        let runtime = GeneratorRuntime(Some(runtime));
+        let endpoint = Channel::from_shared(addr.to_string())?;
+        let channel = runtime.handle().spawn(async move { endpoint.connect().await }).await??;
+        Ok((runtime, channel))
+    }
+
+    fn handle(&self) -> &tokio::runtime::Handle {
+        self.0.as_ref().expect("running until dropped").handle()
+    }
+}
+
+impl Drop for GeneratorRuntime {
+    fn drop(&mut self) {
+        if let Some(r) = self.0.take() {
+            r.shutdown_background();
+        }
+    }
 }
 
 /// What the load's tasks count, across rounds.
@@ -265,7 +284,7 @@ pub async fn run(load: Load, base: Config) -> anyhow::Result<LoadReport> {
     let server = Background::start(config).await?;
     let addr = format!("http://{}", server.addr);
     let mut c = SimulationClient::new(Channel::from_shared(addr.clone())?.connect().await?);
-    let (generator_rt, channel) = generator_runtime(&addr).await?;
+    let (generator_rt, channel) = GeneratorRuntime::start(&addr).await?;
 
     let scene = swp::scene::preset("pond-boat").context("preset")?.scene()?;
     let created = c
@@ -300,7 +319,8 @@ pub async fn run(load: Load, base: Config) -> anyhow::Result<LoadReport> {
             ..Default::default()
         };
         let (ch, s, p, n) = (channel.clone(), stream.clone(), park.clone(), counts.clone());
-        let generator = generator_rt.spawn(async move { Generator::start(&load, &ch, &s, &p, &n).await }).await??;
+        let generator =
+            generator_rt.handle().spawn(async move { Generator::start(&load, &ch, &s, &p, &n).await }).await??;
         tokio::time::sleep(settle).await;
         counts.latencies.lock().expect("latency lock").clear();
         let (received0, moved0) = (counts.received.load(Ordering::Relaxed), counts.moved.load(Ordering::Relaxed));
@@ -316,7 +336,7 @@ pub async fn run(load: Load, base: Config) -> anyhow::Result<LoadReport> {
         under.push(busy);
     }
     let dropped = stats(&mut c, &id).await?.frames_dropped;
-    generator_rt.shutdown_background();
+    drop(generator_rt);
     server.stop().await?;
 
     let column = |phases: &[Phase], f: fn(&Phase) -> f64| median(phases.iter().map(f).collect());

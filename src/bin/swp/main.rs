@@ -297,15 +297,19 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Bench {
             what: BenchCommand::Load { streams, stream_rate, moves, seconds, rounds, network_threads, tick_hz, json },
         } => {
-            if !(stream_rate > 0.0 && moves > 0.0 && seconds > 0.0 && rounds > 0 && tick_hz > 0.0) {
-                return Err(BadInput(
-                    "--stream-rate, --moves, --seconds, --rounds and --tick-hz must be positive".into(),
-                )
-                .into());
+            let rates =
+                [("--stream-rate", stream_rate), ("--moves", moves), ("--seconds", seconds), ("--tick-hz", tick_hz)];
+            if let Some((flag, v)) = rates.into_iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+                return Err(BadInput(format!("{flag} must be positive and finite, got {v}")).into());
             }
-            if tick_hz > moves {
+            if rounds == 0 {
+                return Err(BadInput("--rounds must be at least 1".into()).into());
+            }
+            // At least one tick in a phase, and one call a tick.
+            if !(tick_hz * seconds >= 1.0 && tick_hz <= moves) {
                 return Err(BadInput(format!(
-                    "--tick-hz {tick_hz} is more than --moves {moves}: some ticks would send no call"
+                    "--tick-hz {tick_hz} must be at least 1 / --seconds ({}) and at most --moves ({moves})",
+                    1.0 / seconds
                 ))
                 .into());
             }

@@ -7,8 +7,8 @@
 //! (see [`super::groups`]). A candidate beyond a lane's support adds an exact zero, so each
 //! lane sums the same nonzero terms in the same order as the one-point gather
 //! [`field::raster::height_at`](crate::field::raster::height_at) that `SampleHeights` uses:
-//! the two agree bit for bit (tested). A group ends where the next cell would widen its
-//! block past [`MAX_COLUMNS`] grid columns, or where a periodic axis wraps the row around.
+//! the two agree bit for bit (tested). A group ends where its cells would fall in more than
+//! [`MAX_COLUMNS`] grid columns, or where a periodic axis wraps the row around.
 
 use glam::{DVec2, Vec2};
 use rayon::prelude::*;
@@ -72,7 +72,7 @@ pub fn raster_into<K: PairKernel>(
 
 /// One group: the cells at `p` (the first `out.len()` lanes), whose grid columns are
 /// `c0..=c1` of row `cy`.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments)] // raster_into's inputs plus the group
 #[inline(always)]
 fn group<K: PairKernel, const NORMALIZED: bool>(
     n: &Neighbourhood,
