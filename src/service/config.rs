@@ -122,13 +122,16 @@ pub enum ConfigError {
     UnknownDemo(String),
 }
 
+/// The name of the gRPC runtime's threads.
+pub const NETWORK_THREAD_NAME: &str = "swpd-net";
+
 impl Config {
     /// The gRPC runtime's threads: `network_threads`, or for 0 a quarter of the cores (at
     /// least one). Serving is light, async I/O; the heavy work runs on the scenes' threads
     /// and the solver's pool, which use every core. Each runtime thread beyond what the
     /// network needs is one more thread waking up on a core a solver thread was using: on two
-    /// cores, two runtime threads made `swp bench load` cost the scene 16.3 % of its step rate
-    /// against 10.3 % with one (medians of four alternating runs, README "Under load").
+    /// cores, two runtime threads made `swp bench load` cost the scene 7.5 % of its step rate
+    /// against 6.3 % with one (medians of three alternating runs, README "Threads").
     pub fn network_thread_count(&self) -> usize {
         match self.network_threads {
             0 => std::thread::available_parallelism().map_or(1, |n| n.get() / 4).max(1),
@@ -141,7 +144,7 @@ impl Config {
     pub fn runtime(&self) -> std::io::Result<tokio::runtime::Runtime> {
         tokio::runtime::Builder::new_multi_thread()
             .worker_threads(self.network_thread_count())
-            .thread_name("swpd-net")
+            .thread_name(NETWORK_THREAD_NAME)
             .enable_all()
             .build()
     }

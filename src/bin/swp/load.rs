@@ -179,6 +179,9 @@ struct Generator {
     tasks: Vec<tokio::task::JoinHandle<()>>,
 }
 
+/// The name of the generator's runtime thread.
+pub const GENERATOR_THREAD_NAME: &str = "swp-load";
+
 /// The generator's runtime. It is created and ended inside the benchmark's own async code,
 /// where dropping a runtime would panic (it blocks on its threads), so it ends in the
 /// background when dropped: on an early error as well as at the end.
@@ -189,7 +192,7 @@ impl GeneratorRuntime {
     async fn start(addr: &str) -> anyhow::Result<(GeneratorRuntime, Channel)> {
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
-            .thread_name("swp-load")
+            .thread_name(GENERATOR_THREAD_NAME)
             .enable_all()
             .build()
             .context("starting the load generator's runtime")?;
