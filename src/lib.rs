@@ -19,6 +19,7 @@
 //! - [`output`]: what `swp simulate` writes, written all-or-nothing.
 //! - [`par`]: how parallel passes split into tasks, so a pool thread that is descheduled
 //!   holds up little of a pass.
+//! - [`threads`]: the name of every thread the library starts.
 //! - [`world`]: a scene edited while it runs (bodies and objects added and removed by id).
 //! - [`service`]: the gRPC daemon `swpd`: scene registry, scene workers, frame streams.
 //! - [`shm`]: shared-memory height maps for local renderers (iceoryx2): the frame header,
@@ -38,4 +39,5 @@ pub mod service;
 pub mod shm;
 pub mod solver;
 pub mod sph;
+pub mod threads;
 pub mod world;

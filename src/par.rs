@@ -27,12 +27,9 @@ pub trait Leaves: IndexedParallelIterator {
 
 impl<I: IndexedParallelIterator> Leaves for I {}
 
-/// What the solver pool's thread names start with (then the thread's index).
-pub const POOL_THREAD_PREFIX: &str = "swp-solver-";
-
 /// The solver's pool, its threads named `swp-solver-N` so that logs, profilers and the load
 /// benchmark's CPU split tell them from the runtime's (unnamed, they would take the name of
 /// whichever thread first used the pool).
 pub fn pool() -> rayon::ThreadPoolBuilder {
-    rayon::ThreadPoolBuilder::new().thread_name(|i| format!("{POOL_THREAD_PREFIX}{i}"))
+    rayon::ThreadPoolBuilder::new().thread_name(crate::threads::pool)
 }

@@ -15,7 +15,8 @@ use swp::service::proto as pb;
 use swp::shm::ShmSettings;
 
 use swp::field::codec;
-use swp::service::{BackendSetting, Background, Config};
+use swp::service::{Background, Config};
+use swp::solver::BackendChoice;
 
 fn python_client() -> bool {
     let ok = Command::new("python3").args(["-c", "import swp_client"]).output().is_ok_and(|o| o.status.success());
@@ -75,7 +76,7 @@ fn the_python_game_server_drives_a_boat_on_a_real_daemon() {
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let config = Config {
         listen: "127.0.0.1:0".parse().unwrap(),
-        backend: BackendSetting::Cpu,
+        backend: BackendChoice::Cpu,
         demo: String::new(),
         ..Config::default()
     };

@@ -8,7 +8,8 @@ use std::sync::Arc;
 
 use anyhow::Context;
 use clap::Parser;
-use swp::service::{BackendSetting, Config, Registry};
+use swp::service::{Config, Registry};
+use swp::solver::BackendChoice;
 
 /// Shallow Water Particles daemon: serves `swp.v1.Simulation` over gRPC.
 #[derive(Debug, Parser)]
@@ -25,7 +26,7 @@ struct Args {
     token: Option<String>,
     /// Backend of new scenes: auto, cpu or gpu.
     #[arg(long, value_parser = ["auto", "cpu", "gpu"])]
-    backend: Option<String>,
+    backend: Option<BackendChoice>,
     /// Preset to create at start and run in real time; "" for none.
     #[arg(long)]
     demo: Option<String>,
@@ -48,12 +49,8 @@ fn config(args: Args) -> anyhow::Result<Config> {
     if args.token.is_some() {
         c.token = args.token;
     }
-    if let Some(b) = args.backend.as_deref() {
-        c.backend = match b {
-            "cpu" => BackendSetting::Cpu,
-            "gpu" => BackendSetting::Gpu,
-            _ => BackendSetting::Auto,
-        };
+    if let Some(b) = args.backend {
+        c.backend = b;
     }
     if let Some(d) = args.demo {
         c.demo = d;
@@ -102,7 +99,7 @@ async fn run(config: Config) -> anyhow::Result<()> {
         // The demo is what a renderer shows first: publish it to shared memory too.
         scene.output.shared_memory = registry.config().shm.enabled;
         let c = registry
-            .create(scene, demo.clone(), "", swp::service::Mode::RealTime)
+            .create(scene, demo.clone(), BackendChoice::Auto, swp::service::Mode::RealTime)
             .await
             .map_err(|s| anyhow::anyhow!("creating the demo scene: {}", s.message()))?;
         println!("swpd: demo scene {} ({demo}, {} particles, {}) running in real time", c.id, c.particles, c.backend);

@@ -16,6 +16,7 @@ use super::registry::Registry;
 use super::worker::{summary_message, Amount, Command, Mode, MAX_STEP_SECONDS, MAX_STEP_STEPS};
 use crate::field::RasterSpec;
 use crate::scene::{RasterMode, Scene};
+use crate::solver::BackendChoice;
 
 /// The gRPC service over a registry.
 #[derive(Debug, Clone)]
@@ -61,7 +62,11 @@ impl pb::simulation_server::Simulation for SimulationService {
             None => return Err(invalid("source", "give a spec or toml")),
         };
         let mode = run_mode(r.start, "start")?.unwrap_or(Mode::Paused);
-        let c = self.registry.create(scene, r.name, &r.backend, mode).await?;
+        let backend = match r.backend.as_str() {
+            "" => BackendChoice::Auto,
+            name => name.parse().map_err(|e: crate::solver::UnknownBackend| Status::invalid_argument(e.to_string()))?,
+        };
+        let c = self.registry.create(scene, r.name, backend, mode).await?;
         Ok(Response::new(pb::CreateSceneResponse {
             scene_id: c.id,
             particles: c.particles,

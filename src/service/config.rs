@@ -41,29 +41,6 @@ impl Default for Limits {
     }
 }
 
-/// Which backend new scenes run on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum BackendSetting {
-    /// A hardware GPU if there is one, else the CPU.
-    #[default]
-    Auto,
-    /// The CPU backend.
-    Cpu,
-    /// Any GPU adapter (a software one included).
-    Gpu,
-}
-
-impl From<BackendSetting> for BackendChoice {
-    fn from(b: BackendSetting) -> BackendChoice {
-        match b {
-            BackendSetting::Auto => BackendChoice::Auto,
-            BackendSetting::Cpu => BackendChoice::Cpu,
-            BackendSetting::Gpu => BackendChoice::Gpu,
-        }
-    }
-}
-
 /// `swpd.toml`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -74,7 +51,7 @@ pub struct Config {
     /// anything but loopback; when set, every Simulation request without it is refused.
     pub token: Option<String>,
     /// Backend of new scenes unless a request names one.
-    pub backend: BackendSetting,
+    pub backend: BackendChoice,
     /// Preset to create at start, running in real time (empty for none). Default `pond-boat`.
     pub demo: String,
     /// Request limits.
@@ -91,7 +68,7 @@ impl Default for Config {
         Config {
             listen: SocketAddr::from(([127, 0, 0, 1], 50051)),
             token: None,
-            backend: BackendSetting::Auto,
+            backend: BackendChoice::Auto,
             demo: "pond-boat".into(),
             limits: Limits::default(),
             shm: ShmSettings::default(),
@@ -122,9 +99,6 @@ pub enum ConfigError {
     UnknownDemo(String),
 }
 
-/// The name of the gRPC runtime's threads.
-pub const NETWORK_THREAD_NAME: &str = "swpd-net";
-
 impl Config {
     /// The gRPC runtime's threads: `network_threads`, or for 0 a quarter of the cores (at
     /// least one). Serving is light, async I/O; the heavy work runs on the scenes' threads
@@ -144,7 +118,7 @@ impl Config {
     pub fn runtime(&self) -> std::io::Result<tokio::runtime::Runtime> {
         tokio::runtime::Builder::new_multi_thread()
             .worker_threads(self.network_thread_count())
-            .thread_name(NETWORK_THREAD_NAME)
+            .thread_name(crate::threads::NETWORK)
             .enable_all()
             .build()
     }

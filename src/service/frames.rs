@@ -233,18 +233,13 @@ impl std::fmt::Debug for Encoder {
     }
 }
 
-/// The name of the encoder thread of the scene `scene_id` (its worker thread's is the id).
-pub fn encoder_thread_name(scene_id: &str) -> String {
-    format!("{scene_id}-frames")
-}
-
 impl Encoder {
     /// An encoder thread for the scene `scene_id`.
     pub fn new(scene_id: &str) -> std::io::Result<Encoder> {
         let queue = Arc::new(Queue::default());
         let counters = Arc::new(Counters::default());
         let (q, c, id) = (queue.clone(), counters.clone(), scene_id.to_string());
-        let thread = std::thread::Builder::new().name(encoder_thread_name(scene_id)).spawn(move || {
+        let thread = std::thread::Builder::new().name(crate::threads::encoder(scene_id)).spawn(move || {
             while let Some(batch) = q.next() {
                 for job in batch {
                     job.publish(&id, &c);

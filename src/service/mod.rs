@@ -27,8 +27,7 @@ use tokio::net::TcpListener;
 use tonic::{Request, Status};
 
 pub use api::SimulationService;
-pub use config::{BackendSetting, Config, ConfigError, Limits, NETWORK_THREAD_NAME};
-pub use frames::encoder_thread_name;
+pub use config::{Config, ConfigError, Limits};
 pub use registry::Registry;
 pub use worker::{Mode, MAX_STEP_SECONDS, MAX_STEP_STEPS};
 

@@ -9,7 +9,7 @@ use std::thread::JoinHandle;
 use tokio::sync::oneshot;
 use tonic::Status;
 
-use super::config::{BackendSetting, Config};
+use super::config::Config;
 use super::frames::{Encoder, StreamCount};
 use super::worker::{world_status, Budget, Command, Mode, Reply, Summary, Worker};
 use crate::field::RasterSpec;
@@ -95,7 +95,7 @@ pub struct Registry {
 impl Registry {
     /// A registry whose `auto` scenes run on the device `config.backend` names.
     pub fn new(config: Config) -> Result<Registry, crate::solver::BackendError> {
-        let auto = Device::choose(BackendChoice::from(config.backend))?;
+        let auto = Device::choose(config.backend)?;
         let gpu = OnceLock::new();
         if let Device::Gpu(_) = &auto {
             let _ = gpu.set(Ok(auto.clone()));
@@ -127,19 +127,18 @@ impl Registry {
         }
     }
 
-    fn device(&self, backend: &str) -> Result<(Device, bool), Status> {
+    /// The device a scene asks for (the request's empty `backend` is `auto`), and whether a
+    /// GPU that cannot run it may hand it to the CPU.
+    fn device(&self, backend: BackendChoice) -> Result<(Device, bool), Status> {
         match backend {
-            "" | "auto" => Ok((self.auto.clone(), self.config.backend == BackendSetting::Auto)),
-            "cpu" => Ok((Device::Cpu, false)),
-            "gpu" => {
+            BackendChoice::Auto => Ok((self.auto.clone(), self.config.backend == BackendChoice::Auto)),
+            BackendChoice::Cpu => Ok((Device::Cpu, false)),
+            BackendChoice::Gpu => {
                 let gpu = self.gpu.get_or_init(|| Device::choose(BackendChoice::Gpu).map_err(|e| e.to_string()));
                 match gpu {
                     Ok(device) => Ok((device.clone(), false)),
                     Err(e) => Err(Status::failed_precondition(format!("backend \"gpu\": {e}"))),
                 }
-            }
-            other => {
-                Err(Status::invalid_argument(format!("backend: expected \"auto\", \"cpu\" or \"gpu\", got {other:?}")))
             }
         }
     }
@@ -149,7 +148,7 @@ impl Registry {
         self: &Arc<Self>,
         mut scene: Scene,
         name: String,
-        backend: &str,
+        backend: BackendChoice,
         mode: Mode,
     ) -> Result<Created, Status> {
         let limits = &self.config.limits;
@@ -184,7 +183,7 @@ impl Registry {
         let worker = Worker::new(world, rx, mode, summary.clone(), self.budget.clone(), particles, encoder)
             .with_shm(self.config.shm.clone(), shm);
         let thread = std::thread::Builder::new()
-            .name(id.clone())
+            .name(crate::threads::scene(&id))
             .spawn(move || worker.run())
             .map_err(|e| Status::internal(format!("starting the scene thread failed: {e}")))?;
         self.scenes

@@ -8,15 +8,52 @@ use super::gpu::{AdapterChoice, GpuContext, GpuError};
 use super::{CpuSolver, GpuSolver, Solver};
 use crate::scene::{Scene, SceneError, Seeding};
 
-/// Which backend to run a scene on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which backend to run a scene on: the one type the CLI's `--backend`, swpd's `backend`
+/// config key and flag, and a gRPC request's `backend` field are all read into. The names
+/// (`auto`, `cpu`, `gpu`) are a contract.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum BackendChoice {
     /// A hardware GPU if there is one (and it runs the scene), else the CPU.
+    #[default]
     Auto,
     /// The reference CPU backend.
     Cpu,
     /// The wgpu backend on any adapter.
     Gpu,
+}
+
+impl BackendChoice {
+    /// Every choice, in the order help texts list them.
+    pub const ALL: [BackendChoice; 3] = [BackendChoice::Auto, BackendChoice::Cpu, BackendChoice::Gpu];
+
+    /// The name scene requests, flags and config files spell it with.
+    pub fn name(self) -> &'static str {
+        match self {
+            BackendChoice::Auto => "auto",
+            BackendChoice::Cpu => "cpu",
+            BackendChoice::Gpu => "gpu",
+        }
+    }
+}
+
+impl std::fmt::Display for BackendChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A backend name that is not `auto`, `cpu` or `gpu`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("backend: expected \"auto\", \"cpu\" or \"gpu\", got {0:?}")]
+pub struct UnknownBackend(pub String);
+
+impl std::str::FromStr for BackendChoice {
+    type Err = UnknownBackend;
+
+    fn from_str(s: &str) -> Result<BackendChoice, UnknownBackend> {
+        BackendChoice::ALL.into_iter().find(|c| c.name() == s).ok_or_else(|| UnknownBackend(s.to_string()))
+    }
 }
 
 /// Why no solver could be made.

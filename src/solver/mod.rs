@@ -7,7 +7,7 @@ pub mod gpu;
 pub mod objects;
 mod stats;
 
-pub use backend::{make_solver, BackendChoice, BackendError, Device};
+pub use backend::{make_solver, BackendChoice, BackendError, Device, UnknownBackend};
 pub use cpu::CpuSolver;
 pub use gpu::{GpuContext, GpuSolver};
 pub use stats::{Pass, PassStat, StepStats};

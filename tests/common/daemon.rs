@@ -7,7 +7,8 @@ use swp::field::RasterSpec;
 use swp::scene::{RasterMode, Scene};
 use swp::service::proto as pb;
 use swp::service::proto::simulation_client::SimulationClient;
-use swp::service::{BackendSetting, Background, Config};
+use swp::service::{Background, Config};
+use swp::solver::BackendChoice;
 use swp::solver::{CpuSolver, Solver};
 use tonic::transport::Channel;
 
@@ -38,7 +39,7 @@ impl Daemon {
 pub fn cpu_config() -> Config {
     Config {
         listen: "127.0.0.1:0".parse().unwrap(),
-        backend: BackendSetting::Cpu,
+        backend: BackendChoice::Cpu,
         demo: String::new(),
         ..Config::default()
     }

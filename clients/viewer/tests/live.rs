@@ -5,8 +5,9 @@ use std::process::{Command, Stdio};
 
 use swp::service::proto::simulation_client::SimulationClient;
 use swp::service::proto::{self as pb};
-use swp::service::{BackendSetting, Background, Config};
+use swp::service::{Background, Config};
 use swp::shm::ShmSettings;
+use swp::solver::BackendChoice;
 
 const SCENE: &str = r#"
 [domain]
@@ -36,7 +37,7 @@ async fn the_viewer_draws_png_frames_of_a_running_scene() {
     let shm = ShmSettings { prefix: format!("swp-viewer-test-{}", std::process::id()), ..ShmSettings::default() };
     let config = Config {
         listen: "127.0.0.1:0".parse().unwrap(),
-        backend: BackendSetting::Cpu,
+        backend: BackendChoice::Cpu,
         demo: String::new(),
         shm,
         ..Config::default()

@@ -6,13 +6,7 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 use serde::Serialize;
-use swp::par::POOL_THREAD_PREFIX;
-use swp::service::{encoder_thread_name, NETWORK_THREAD_NAME};
-
-use crate::load::GENERATOR_THREAD_NAME;
-
-/// Linux keeps the first 15 bytes of a thread's name.
-const COMM_LEN: usize = 15;
+use swp::threads;
 
 /// Nanoseconds on a CPU so far of each thread, by thread id, with its name.
 #[derive(Debug, Clone)]
@@ -62,17 +56,17 @@ impl Split {
     /// What each group used between `a` and `b`, for the scene `scene_id`.
     pub fn between(a: &Sample, b: &Sample, scene_id: &str) -> Split {
         let wall = b.at.duration_since(a.at).as_secs_f64().max(1e-9);
-        let (scene, encoder) = (comm(scene_id), comm(&encoder_thread_name(scene_id)));
+        let (scene, encoder) = (threads::comm(&threads::scene(scene_id)), threads::comm(&threads::encoder(scene_id)));
         let mut s = Split::default();
         for (tid, (name, ns)) in &b.threads {
             let before = a.threads.get(tid).map_or(0, |t| t.1);
             let cores = ns.saturating_sub(before) as f64 / 1e9 / wall;
             let group = match name.as_str() {
-                n if n.starts_with(POOL_THREAD_PREFIX) => &mut s.solver,
+                n if n.starts_with(threads::POOL_PREFIX) => &mut s.solver,
                 n if n == scene => &mut s.scene,
                 n if n == encoder => &mut s.encoder,
-                n if n == NETWORK_THREAD_NAME => &mut s.network,
-                n if n == GENERATOR_THREAD_NAME => &mut s.generator,
+                n if n == threads::NETWORK => &mut s.network,
+                n if n == threads::LOAD_GENERATOR => &mut s.generator,
                 _ => &mut s.other,
             };
             *group += cores;
@@ -93,14 +87,4 @@ impl Split {
             other: sum(|s| s.other),
         }
     }
-}
-
-/// A thread name as the kernel keeps it.
-fn comm(name: &str) -> String {
-    name.chars()
-        .scan(0, |len, c| {
-            *len += c.len_utf8();
-            (*len <= COMM_LEN).then_some(c)
-        })
-        .collect()
 }

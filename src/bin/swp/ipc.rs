@@ -15,7 +15,7 @@ use serde::Serialize;
 use swp::field::codec;
 use swp::service::proto::simulation_client::SimulationClient;
 use swp::service::proto::{self as pb};
-use swp::service::{BackendSetting, Background, Config};
+use swp::service::{Background, Config};
 use swp::shm::{unix_micros, HeightSubscriber, ShmSettings};
 use tonic::transport::Channel;
 
@@ -80,7 +80,8 @@ pub async fn run(sizes: &[usize], seconds: f64) -> anyhow::Result<Vec<IpcRow>> {
 async fn one(size: usize, path: Path, seconds: f64) -> anyhow::Result<IpcRow> {
     let shm = ShmSettings { prefix: format!("swp-bench-{}", std::process::id()), ..ShmSettings::default() };
     let listen = "127.0.0.1:0".parse().expect("an address");
-    let config = Config { listen, backend: BackendSetting::Cpu, demo: String::new(), shm, ..Config::default() };
+    let config =
+        Config { listen, backend: swp::solver::BackendChoice::Cpu, demo: String::new(), shm, ..Config::default() };
     let server = Background::start(config).await?;
     let channel = Channel::from_shared(format!("http://{}", server.addr))?.connect().await?;
     let mut c = SimulationClient::new(channel.clone());

@@ -26,7 +26,7 @@ use serde::Serialize;
 use swp::bench::median;
 use swp::service::proto::simulation_client::SimulationClient;
 use swp::service::proto::{self as pb};
-use swp::service::{BackendSetting, Background, Config, Limits};
+use swp::service::{Background, Config, Limits};
 use swp::shm::unix_micros;
 
 use crate::cpu::{sample, Split};
@@ -179,9 +179,6 @@ struct Generator {
     tasks: Vec<tokio::task::JoinHandle<()>>,
 }
 
-/// The name of the generator's runtime thread.
-pub const GENERATOR_THREAD_NAME: &str = "swp-load";
-
 /// The generator's runtime. It is created and ended inside the benchmark's own async code,
 /// where dropping a runtime would panic (it blocks on its threads), so it ends in the
 /// background when dropped: on an early error as well as at the end.
@@ -192,7 +189,7 @@ impl GeneratorRuntime {
     async fn start(addr: &str) -> anyhow::Result<(GeneratorRuntime, Channel)> {
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
-            .thread_name(GENERATOR_THREAD_NAME)
+            .thread_name(swp::threads::LOAD_GENERATOR)
             .enable_all()
             .build()
             .context("starting the load generator's runtime")?;
@@ -282,7 +279,7 @@ impl Generator {
 pub async fn run(load: Load, base: Config) -> anyhow::Result<LoadReport> {
     let limits = Limits { max_streams: load.streams.max(1), ..Limits::default() };
     let listen = "127.0.0.1:0".parse().expect("an address");
-    let config = Config { listen, backend: BackendSetting::Cpu, demo: String::new(), limits, ..base };
+    let config = Config { listen, backend: swp::solver::BackendChoice::Cpu, demo: String::new(), limits, ..base };
     let network_threads = config.network_thread_count();
     let server = Background::start(config).await?;
     let addr = format!("http://{}", server.addr);

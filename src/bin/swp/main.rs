@@ -36,16 +36,6 @@ struct Cli {
     command: Command,
 }
 
-#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Backend {
-    /// A hardware GPU when there is one, else the CPU.
-    Auto,
-    /// The reference CPU backend.
-    Cpu,
-    /// The wgpu backend on any adapter (a software one such as lavapipe included).
-    Gpu,
-}
-
 #[derive(Subcommand)]
 enum Command {
     /// Run a scene until a time and write heights.npy, particles.npy and meta.json.
@@ -61,9 +51,10 @@ enum Command {
         /// Output folder; nothing is written to it unless the run succeeds.
         #[arg(long)]
         out: PathBuf,
-        /// Backend.
-        #[arg(long, value_enum, default_value = "auto")]
-        backend: Backend,
+        /// Backend: auto (a hardware GPU when there is one, else the CPU), cpu, or gpu (any
+        /// adapter, a software one such as lavapipe included).
+        #[arg(long, default_value = "auto")]
+        backend: BackendChoice,
         /// Override `solver.max_particles`.
         #[arg(long)]
         max_particles: Option<u64>,
@@ -292,7 +283,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 scene.solver.max_particles = limit;
             }
             check_out_dir(&out)?;
-            simulate(&scene, until, &out, backend.into())
+            simulate(&scene, until, &out, backend)
         }
         Command::Bench {
             what: BenchCommand::Load { streams, stream_rate, moves, seconds, rounds, network_threads, tick_hz, json },
@@ -406,7 +397,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 None => Vec::new(),
             };
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-            let device = swp::solver::Device::choose(backend.into())?;
+            let device = swp::solver::Device::choose(backend)?;
             let rows = accuracy::run(&matrix, &device)?;
             let command: Vec<String> = std::env::args().collect();
             let front = accuracy::front_set(&rows);
@@ -420,7 +411,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             if particles == 0 || steps == 0 || reps == 0 {
                 return Err(BadInput("--particles, --steps and --reps must be at least 1".into()).into());
             }
-            let device = swp::solver::Device::choose(backend.into())?;
+            let device = swp::solver::Device::choose(backend)?;
             let rows = effects::run(particles, steps, reps, &device)?;
             if json {
                 say!("{}", serde_json::to_string(&rows).context("encoding JSON")?);
@@ -506,7 +497,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             }
             settings.max_particles = settings.max_particles.max(particles as u64 * 2);
             let scene = dam_break_scene(particles, settings.clone());
-            let mut solver = make_solver(backend.into(), &scene)?;
+            let mut solver = make_solver(backend, &scene)?;
             let result = time_steps(solver.as_mut(), 5, steps)?;
             if json {
                 say!("{}", serde_json::to_string(&result).context("encoding JSON")?);
@@ -615,16 +606,6 @@ fn integrator_named(name: &str) -> Integrator {
 /// The name a unit enum has in `--json` output, for the tables.
 fn wire_name(v: impl serde::Serialize) -> String {
     serde_json::to_value(v).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default()
-}
-
-impl From<Backend> for BackendChoice {
-    fn from(b: Backend) -> Self {
-        match b {
-            Backend::Auto => BackendChoice::Auto,
-            Backend::Cpu => BackendChoice::Cpu,
-            Backend::Gpu => BackendChoice::Gpu,
-        }
-    }
 }
 
 fn simulate(scene: &Scene, until: f64, out: &std::path::Path, backend: BackendChoice) -> Result<(), Failure> {
