@@ -245,16 +245,17 @@ pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement,
     }
     let mut solver =
         device.solver(&scene, seeding, false).map_err(|source| AccuracyError::Backend { case: name, source })?;
-    let particles = solver.particles().len();
-    let end = case.end();
     let step = |e| AccuracyError::Step { case: name, source: e };
+    let read = |e: crate::solver::DeviceError| step(e.into());
+    let particles = solver.particles().map_err(read)?.len();
+    let end = case.end();
     let started = Instant::now();
     let mut wave = Vec::new();
     if case == Case::StandingWave {
         // The mode's amplitude after every step: the projection of the surface on cos(πx/L).
         while solver.time() < end - 5e-10 {
             solver.step_toward(end).map_err(step)?;
-            wave.push((solver.time(), seiche_mode(solver.as_ref())));
+            wave.push((solver.time(), seiche_mode(solver.as_ref()).map_err(read)?));
         }
     } else {
         solver.advance_to(end, &mut |_| {}).map_err(step)?;
@@ -287,7 +288,7 @@ pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement,
     let exact: Box<dyn Fn(f64) -> f64> = match case {
         Case::Ritter => {
             let r = Ritter { h0: 1.0, x0: 5.0, g: G };
-            let front = solver.particles().iter().map(|p| p[0] as f64).fold(0.0, f64::max);
+            let front = solver.particles().map_err(read)?.iter().map(|p| p[0] as f64).fold(0.0, f64::max);
             (m.front_exact, m.front_error) = (Some(r.front(t)), Some(r.front(t) - front));
             Box::new(move |x| r.height(x, t))
         }
@@ -300,7 +301,7 @@ pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement,
             Box::new(move |x| SEICHE.elevation(x, t))
         }
         Case::CircularDamBreak => {
-            let (radius, asymmetry) = front_radius(solver.as_ref(), [2.0, 2.0]);
+            let (radius, asymmetry) = front_radius(solver.as_ref(), [2.0, 2.0]).map_err(read)?;
             let exact = CIRCLE_R0 + 2.0 * (G * 1.0f64).sqrt() * t;
             (m.front_exact, m.front_error, m.asymmetry) = (Some(exact), Some(exact - radius), Some(asymmetry));
             return Ok(m);
@@ -313,21 +314,21 @@ pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement,
     let spec = RasterSpec::covering(scene.domain.min.into(), scene.domain.max.into(), scene.solver.spacing, mode);
     // The standing wave is measured as elevation above the still depth.
     let base = if case == Case::StandingWave { SEICHE.depth } else { 0.0 };
-    let profile: Vec<f64> = solver.raster(&spec).column_means().into_iter().map(|h| h - base).collect();
+    let profile: Vec<f64> = solver.raster(&spec).map_err(read)?.column_means().into_iter().map(|h| h - base).collect();
     let reference: Vec<f64> = (0..spec.nx).map(|i| exact(spec.centre(i, 0).x)).collect();
     let (l1, l2, linf) = norms(&profile, &reference);
     (m.l1, m.l2, m.linf) = (Some(l1), Some(l2), Some(linf));
-    let p = solver.particles();
+    let p = solver.particles().map_err(read)?;
     let (sim, want): (Vec<f64>, Vec<f64>) = p.iter().map(|r| (r[2] as f64 - base, exact(r[0] as f64))).unzip();
     let (pl1, pl2, plinf) = norms(&sim, &want);
     (m.particle_l1, m.particle_l2, m.particle_linf) = (Some(pl1), Some(pl2), Some(plinf));
     Ok(m)
 }
 
-fn seiche_mode(s: &dyn Solver) -> f64 {
-    let p = s.particles();
+fn seiche_mode(s: &dyn Solver) -> Result<f64, crate::solver::DeviceError> {
+    let p = s.particles()?;
     let k = std::f64::consts::PI / SEICHE.length;
-    2.0 * p.iter().map(|r| (r[2] as f64 - SEICHE.depth) * (k * r[0] as f64).cos()).sum::<f64>() / p.len() as f64
+    Ok(2.0 * p.iter().map(|r| (r[2] as f64 - SEICHE.depth) * (k * r[0] as f64).cos()).sum::<f64>() / p.len() as f64)
 }
 
 /// Period from the mean spacing of the mode's upward zero crossings, and the last peak over the
@@ -353,10 +354,10 @@ fn seiche_period_and_amplitude(wave: &[(f64, f64)]) -> (Option<f64>, Option<f64>
 
 /// Mean over 16 angular sectors of the furthest particle from `centre`, and the sectors'
 /// spread (max − min) / mean.
-fn front_radius(s: &dyn Solver, centre: [f64; 2]) -> (f64, f64) {
+fn front_radius(s: &dyn Solver, centre: [f64; 2]) -> Result<(f64, f64), crate::solver::DeviceError> {
     const SECTORS: usize = 16;
     let mut far = [0.0f64; SECTORS];
-    for p in s.particles() {
+    for p in s.particles()? {
         let (dx, dy) = (p[0] as f64 - centre[0], p[1] as f64 - centre[1]);
         let a = dy.atan2(dx).rem_euclid(std::f64::consts::TAU);
         let k = ((a / std::f64::consts::TAU * SECTORS as f64) as usize).min(SECTORS - 1);
@@ -364,7 +365,7 @@ fn front_radius(s: &dyn Solver, centre: [f64; 2]) -> (f64, f64) {
     }
     let mean = far.iter().sum::<f64>() / SECTORS as f64;
     let (lo, hi) = far.iter().fold((f64::MAX, 0.0f64), |(lo, hi), &r| (lo.min(r), hi.max(r)));
-    (mean, (hi - lo) / mean)
+    Ok((mean, (hi - lo) / mean))
 }
 
 /// Indices of the runs on the Pareto front of (cost, error): no other run is both cheaper and

@@ -89,12 +89,14 @@ pub fn time_steps(solver: &mut dyn Solver, warmup: u64, steps: u64) -> Result<St
                 name: p.name,
                 runs: p.runs - old.map_or(0, |b| b.runs),
                 seconds: p.seconds - old.map_or(0.0, |b| b.seconds),
+                dispatches: p.dispatches - old.map_or(0, |b| b.dispatches),
+                commands: p.commands - old.map_or(0, |b| b.commands),
             }
         })
         .filter(|p| p.runs > 0)
         .collect();
     let info = solver.backend();
-    let particles = solver.diagnostics().particles;
+    let particles = solver.diagnostics()?.particles;
     Ok(StepBench {
         backend: info.backend,
         adapter: info.adapter,
@@ -135,7 +137,7 @@ pub fn codec_fields(seconds: f64, sizes: &[usize]) -> Result<Vec<crate::field::H
     let mut solver = crate::solver::CpuSolver::new(&scene).expect("presets seed");
     solver.advance_to(seconds, &mut |_| {})?;
     let (lo, hi) = scene.output_region();
-    Ok(sizes
+    sizes
         .iter()
         .map(|&n| {
             let cell = (hi[0] - lo[0]) / n as f64;
@@ -146,9 +148,9 @@ pub fn codec_fields(seconds: f64, sizes: &[usize]) -> Result<Vec<crate::field::H
                 ny: n,
                 mode: crate::scene::RasterMode::Normalized,
             };
-            solver.raster(&spec)
+            Ok(solver.raster(&spec)?)
         })
-        .collect())
+        .collect()
 }
 
 /// The median of timings (the upper one of an even count), as every benchmark reports them.

@@ -345,13 +345,13 @@ depth = 0.2
     fn edits_keep_time_and_particles_and_undo_exactly() {
         let mut w = World::new(pond(), Device::Cpu, false).unwrap();
         w.solver_mut().run_steps(20).unwrap();
-        let (t, before) = (w.solver().time(), w.solver().particles());
+        let (t, before) = (w.solver().time(), w.solver().particles().unwrap());
         let (id, added) = w.spawn_body(body([1.5, 0.0], [2.0, 0.5], 0.3)).unwrap();
         assert!(added > 0);
         assert_eq!(w.solver().time(), t, "an edit keeps the simulated time");
-        assert_eq!(w.solver().particles().len(), before.len() + added);
+        assert_eq!(w.solver().particles().unwrap().len(), before.len() + added);
         assert_eq!(w.remove_body(id).unwrap(), added);
-        assert_eq!(w.solver().particles(), before, "removing the body leaves exactly the state before it");
+        assert_eq!(w.solver().particles().unwrap(), before, "removing the body leaves exactly the state before it");
         assert_eq!(w.stats().steps, 20, "counters carry over edits");
     }
 
@@ -376,13 +376,17 @@ depth = 0.2
         b.remove_object(id).unwrap();
         a.solver_mut().run_steps(10).unwrap();
         b.solver_mut().run_steps(10).unwrap();
-        assert_eq!(a.solver().particles(), b.solver().particles(), "a rebuilt solver continues bit-identically");
+        assert_eq!(
+            a.solver().particles().unwrap(),
+            b.solver().particles().unwrap(),
+            "a rebuilt solver continues bit-identically"
+        );
     }
 
     #[test]
     fn particle_ids_are_renumbered_before_they_run_out() {
         let mut w = World::new(pond(), Device::Cpu, false).unwrap();
-        let first = w.solver().particles().len() as u32;
+        let first = w.solver().particles().unwrap().len() as u32;
         // Ids for the pond and three and a half small bodies; the pond and two stay.
         let small = body([1.5, 0.0], [2.0, 0.5], 0.3);
         let (_, per_body) = w.spawn_body(small.clone()).unwrap();
@@ -392,9 +396,9 @@ depth = 0.2
             w.solver_mut().run_steps(2).unwrap();
             // Keep the first, remove the rest: ids would run out from round 2 without renumbering.
             if round > 0 {
-                let before = w.solver().particles().len();
+                let before = w.solver().particles().unwrap().len();
                 assert_eq!(w.remove_body(id).unwrap(), per_body, "round {round}: the body's own particles go");
-                assert_eq!(w.solver().particles().len(), before - per_body);
+                assert_eq!(w.solver().particles().unwrap().len(), before - per_body);
             }
             let mut ids = w.solver().snapshot().unwrap().particles.id;
             assert!(ids.iter().all(|&id| id < w.id_limit), "round {round}: ids stay below the limit");
@@ -410,7 +414,7 @@ depth = 0.2
         for id in all {
             w.remove_body(id).unwrap();
         }
-        assert_eq!(w.solver().particles().len(), 0);
+        assert_eq!(w.solver().particles().unwrap().len(), 0);
         // More water than the ids allow is refused, and changes nothing.
         w.id_limit = 10;
         assert!(matches!(w.spawn_body(small), Err(WorldError::OutOfIds { live: 0, limit: 10, .. })));
@@ -419,7 +423,7 @@ depth = 0.2
     #[test]
     fn bad_edits_name_the_field_and_change_nothing() {
         let mut w = World::new(pond(), Device::Cpu, false).unwrap();
-        let before = w.solver().particles();
+        let before = w.solver().particles().unwrap();
         match w.spawn_body(body([0.0, 0.0], [1.0, 1.0], -1.0)) {
             Err(WorldError::Scene(SceneError::Invalid { key, .. })) => assert_eq!(key, "body.depth"),
             other => panic!("expected an invalid depth, got {other:?}"),
@@ -434,7 +438,7 @@ depth = 0.2
             t.spawn_body(body([1.0, 0.0], [2.0, 1.0], 0.2)),
             Err(WorldError::Scene(SceneError::TooManyParticles { limit: 500, .. }))
         ));
-        assert_eq!(w.solver().particles(), before);
+        assert_eq!(w.solver().particles().unwrap(), before);
         assert_eq!(w.bodies().len(), 1);
     }
 }

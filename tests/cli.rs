@@ -1,5 +1,7 @@
 //! The `swp` command line as other tools script it: outputs, exit statuses, JSON fields.
 
+mod common;
+
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -16,10 +18,7 @@ fn stderr(o: &Output) -> String {
 fn check_with_numpy(dir: &Path, nx: u64, ny: u64, particles: u64) {
     let have = Command::new("python3").args(["-c", "import numpy"]).status().map(|s| s.success()).unwrap_or(false);
     if !have {
-        assert!(
-            std::env::var_os("SWP_REQUIRE_NUMPY").is_none(),
-            "SWP_REQUIRE_NUMPY is set but python3 cannot import numpy"
-        );
+        assert!(!common::required("SWP_REQUIRE_NUMPY"), "SWP_REQUIRE_NUMPY=1 but python3 cannot import numpy");
         eprintln!("skipping the numpy check: python3 with numpy not found");
         return;
     }

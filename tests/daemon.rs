@@ -2,15 +2,18 @@
 
 mod common;
 
-use common::daemon::{cpu_config, create, local_field, step, Daemon, DAM, POND};
+use common::daemon::{cpu_config, create, local_field, step, until_time, Daemon, DAM, POND};
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use swp::field::codec;
 use swp::scene::Scene;
 use swp::service::proto::simulation_client::SimulationClient;
 use swp::service::proto::{self as pb, shape::Kind};
-use swp::service::{Config, Limits};
+use swp::service::{Config, Limits, ManualClock, Registry, SystemClock};
+use swp::solver::gpu::AdapterChoice;
+use swp::solver::{Device, GpuContext};
 use tonic::transport::Channel;
 use tonic::{Code, Request};
 
@@ -259,10 +262,19 @@ async fn a_slow_reader_gets_the_newest_frame_and_a_gone_one_costs_nothing() {
     assert!(stats.frames_dropped > 0, "drops are counted");
     assert_eq!(stats.streams, 1);
     drop(s);
-    tokio::time::sleep(Duration::from_millis(100)).await;
-    step(c, &id, 1).await;
-    let stats = c.get_stats(pb::GetStatsRequest { scene_id: id.clone() }).await.unwrap().into_inner();
-    assert_eq!(stats.streams, 0, "a reader that went away is forgotten");
+    // The reader's going reaches the daemon through HTTP/2: wait for it, for a minute at most.
+    let forgotten = async {
+        loop {
+            step(c, &id, 1).await;
+            let stats = c.get_stats(pb::GetStatsRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+            if stats.streams == 0 {
+                return stats;
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    };
+    let stats =
+        tokio::time::timeout(Duration::from_secs(60), forgotten).await.expect("a reader that went away is forgotten");
     let before = stats.passes.iter().find(|p| p.name == "raster").map_or(0, |p| p.runs);
     step(c, &id, 10).await;
     let stats = c.get_stats(pb::GetStatsRequest { scene_id: id }).await.unwrap().into_inner();
@@ -465,22 +477,124 @@ async fn a_token_is_required_when_configured_and_health_and_reflection_answer() 
     d.stop().await;
 }
 
+/// A daemon whose real time is a clock the test moves by hand.
+async fn on_manual_clock(config: Config) -> (Daemon, Arc<ManualClock>, Arc<Registry>) {
+    let clock = Arc::new(ManualClock::default());
+    let registry = Arc::new(Registry::on(config, Device::Cpu, clock.clone()));
+    (Daemon::serve(registry.clone()).await, clock, registry)
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_real_time_scene_advances_with_the_clock() {
-    let mut d = Daemon::cpu().await;
+async fn a_real_time_scene_follows_its_clock_at_its_factor_and_stands_still_when_paused() {
+    let (mut d, clock, _) = on_manual_clock(cpu_config()).await;
     let c = &mut d.client;
     let id = create(c, POND, pb::RunMode::RealTime).await;
-    tokio::time::sleep(Duration::from_millis(400)).await;
-    let paused = c
-        .control(pb::ControlRequest { scene_id: id.clone(), mode: pb::RunMode::Paused as i32, real_time_factor: None })
-        .await
-        .unwrap()
-        .into_inner();
-    // Not a timing test: only that time moved and then stood still.
-    assert!(paused.time > 0.05, "simulated {} s in 0.4 s of wall time", paused.time);
-    tokio::time::sleep(Duration::from_millis(100)).await;
-    let stats = c.get_stats(pb::GetStatsRequest { scene_id: id }).await.unwrap().into_inner();
-    assert_eq!(stats.time, paused.time, "a paused scene stands still");
+    let stats = |c: &mut SimulationClient<Channel>| {
+        let id = id.clone();
+        let mut c = c.clone();
+        async move { c.get_stats(pb::GetStatsRequest { scene_id: id }).await.unwrap().into_inner() }
+    };
+    // Two round trips through the worker's queue: each is a turn of its loop.
+    stats(c).await;
+    assert_eq!(stats(c).await.time, 0.0, "the clock stood still, and so did the scene");
+    clock.advance(Duration::from_millis(200));
+    let s = until_time(c, &id, 0.2).await;
+    // Real time steps whole steps up to the target: it ends at most one step past it.
+    assert!(s.time - 0.2 <= s.dt_max + 1e-9, "reached {} s for 0.2 s of clock", s.time);
+    let factor = pb::ControlRequest { scene_id: id.clone(), mode: 0, real_time_factor: Some(2.0) };
+    let t = c.control(factor).await.unwrap().into_inner().time;
+    clock.advance(Duration::from_millis(100));
+    let s = until_time(c, &id, t + 0.2).await;
+    assert!(s.time - (t + 0.2) <= s.dt_max + 1e-9, "twice the clock's 0.1 s from {t} s reached {} s", s.time);
+    let pause = pb::ControlRequest { scene_id: id.clone(), mode: pb::RunMode::Paused as i32, real_time_factor: None };
+    let paused = c.control(pause).await.unwrap().into_inner().time;
+    clock.advance(Duration::from_secs(5));
+    stats(c).await;
+    let s = stats(c).await;
+    assert_eq!(s.time, paused, "a paused scene stands still");
+    assert_eq!(s.lag_dropped, 0.0, "a scene that kept up gave nothing up");
+    d.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_demo_boat_circles_the_pond_and_keeps_the_water_moving() {
+    // Not published to shared memory: service names must be unique to this test.
+    let shm = swp::shm::ShmSettings { enabled: false, ..Default::default() };
+    let (mut d, clock, registry) = on_manual_clock(Config { demo: "pond-boat".into(), shm, ..cpu_config() }).await;
+    let created = swp::service::demo::start(&registry).await.unwrap().expect("a demo scene");
+    let c = &mut d.client;
+    // Eight seconds: a boat going on at its preset's 1 m/s would have left the 4 m pond at 3.2 s.
+    for k in 1..=40 {
+        clock.advance(Duration::from_millis(200));
+        until_time(c, &created.id, 0.2 * k as f64).await;
+    }
+    let info = c.get_scene(pb::GetSceneRequest { scene_id: created.id.clone() }).await.unwrap().into_inner();
+    let pose = info.objects[0].pose.unwrap();
+    let (p, u) = (pose.position.unwrap(), pose.velocity.unwrap());
+    let r = (p.x - 2.0).hypot(p.y - 2.0);
+    assert!((r - 1.2).abs() < 0.1, "the boat is {r} m from the pond's centre, not on its 1.2 m circle");
+    assert!((u.x.hypot(u.y) - 1.0).abs() < 1e-6, "at its preset's speed");
+    // The water beside the boat moves with it.
+    let beside = [[p.x + 0.3 * (p.x - 2.0) / r, p.y + 0.3 * (p.y - 2.0) / r]];
+    let s = &sample(c, &created.id, &beside).await[0];
+    let speed = s.velocity.as_ref().map_or(0.0, |v| v.x.hypot(v.y));
+    assert!(speed > 0.02, "the water 0.3 m outside the boat moves at {speed} m/s");
+    d.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_failed_gpu_read_back_is_an_error_and_pauses_the_scene() {
+    if common::gpu_context().is_none() {
+        return;
+    }
+    // A device of its own: failures injected on it reach no other test.
+    let ctx = GpuContext::new(AdapterChoice::Any).unwrap();
+    let registry = Arc::new(Registry::on(cpu_config(), Device::Gpu(ctx.clone()), Arc::new(SystemClock)));
+    let mut d = Daemon::serve(registry).await;
+    let c = &mut d.client;
+    let r = pb::CreateSceneRequest {
+        source: Some(pb::create_scene_request::Source::Toml(POND.into())),
+        backend: "gpu".into(),
+        start: pb::RunMode::LockStep as i32,
+        ..Default::default()
+    };
+    let created = c.create_scene(r).await.unwrap().into_inner();
+    let id = created.scene_id;
+    let failed = |e: tonic::Status| {
+        assert_eq!(e.code(), Code::Internal, "{e:?}");
+        assert!(e.message().contains("injected"), "{e:?}");
+    };
+    // Counters read the device: a failed read is an error, not a scene of no water.
+    ctx.fail_readbacks(1);
+    failed(c.get_stats(pb::GetStatsRequest { scene_id: id.clone() }).await.unwrap_err());
+    let s = c.get_stats(pb::GetStatsRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+    assert_eq!(s.mode, pb::RunMode::Paused as i32, "the scene is paused");
+    assert!(s.error.contains("injected"), "with the reason: {:?}", s.error);
+    assert_eq!(s.particles, created.particles, "and its water as it was");
+    // Spawning reads the live particles first: with that read failed nothing is added or reserved.
+    ctx.fail_readbacks(1);
+    let body = pb::WaterBody { shape: rect_shape([0.0, 0.0], [0.5, 0.5]), depth: 0.1, velocity: None };
+    let spawn = pb::SpawnWaterBodyRequest { scene_id: id.clone(), body: Some(body) };
+    failed(c.spawn_water_body(spawn).await.unwrap_err());
+    let listed = c.list_scenes(pb::ListScenesRequest {}).await.unwrap().into_inner().scenes;
+    assert_eq!(listed[0].particles, created.particles, "no particles were reserved for the failed spawn");
+    // Steps, samples and frames read back too.
+    ctx.fail_readbacks(1);
+    let one = pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Steps(1)) };
+    failed(c.step(one.clone()).await.unwrap_err());
+    ctx.fail_readbacks(1);
+    let points = vec![pb::Vec2 { x: 1.0, y: 0.5 }];
+    failed(c.sample_heights(pb::SampleHeightsRequest { scene_id: id.clone(), points }).await.unwrap_err());
+    // A stream's first frame is rastered at once; its read-back fails on the encoder thread:
+    // the frame is not sent, the stream ends with the error.
+    ctx.fail_readbacks(1);
+    let mut frames =
+        c.stream_height_field(stream_request(&id, pb::Codec::RawF32, 1.0, 0.0)).await.unwrap().into_inner();
+    failed(frames.message().await.unwrap_err());
+    let s = c.get_stats(pb::GetStatsRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+    assert!(s.frames_dropped >= 1, "the frame that could not be read counts as dropped");
+    // With the device answering again, the scene runs on from where it stood.
+    c.step(one).await.unwrap();
     d.stop().await;
 }
 

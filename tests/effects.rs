@@ -1,10 +1,11 @@
 //! The step is assembled from the passes a scene's effects call for, and nothing else runs.
 
+#[macro_use]
 mod common;
 
 use common::*;
 use swp::scene::{preset, Boundary, Integrator};
-use swp::solver::Pass;
+use swp::solver::{Pass, StepStats};
 use swp::sph::KernelChoice;
 
 /// The step passes that only an effect turns on (walls, viscosity, objects, leapfrog).
@@ -18,9 +19,34 @@ const OPTIONAL_PASSES: [Pass; 7] = [
     Pass::Kick,
 ];
 
-#[test]
-fn a_bare_scene_runs_no_optional_pass() {
-    for b in backends() {
+/// How often `pass` did work: on the GPU the compute dispatches it recorded (a pass in the
+/// plan whose recording dispatched nothing counts 0, whatever the plan says), on the CPU the
+/// times it ran.
+fn work(b: &Backend, s: &StepStats, pass: Pass) -> u64 {
+    match b.name {
+        "gpu" => s.dispatches(pass),
+        _ => s.runs(pass),
+    }
+}
+
+/// On the GPU every pass that ran recorded at least one dispatch each time, and commands
+/// only in passes that ran.
+fn dispatches_match_runs(b: &Backend, s: &StepStats) {
+    for pass in Pass::ALL {
+        let (runs, dispatches, commands) = (s.runs(pass), s.dispatches(pass), s.commands(pass));
+        match b.name {
+            "gpu" => {
+                assert!(dispatches >= runs, "{}: {runs} runs recorded {dispatches} dispatches", pass.name());
+                assert!(commands >= dispatches, "{}: {commands} commands, {dispatches} dispatches", pass.name());
+                assert_eq!(runs == 0, commands == 0, "{}: {runs} runs, {commands} commands", pass.name());
+            }
+            _ => assert_eq!((dispatches, commands), (0, 0), "the CPU records no GPU commands"),
+        }
+    }
+}
+
+backend_tests! {
+    fn a_bare_scene_runs_no_optional_pass(b) {
         let mut scene = channel(
             settings(0.04, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
             vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)],
@@ -32,17 +58,17 @@ fn a_bare_scene_runs_no_optional_pass() {
         }
         let s = solver.stats();
         for pass in OPTIONAL_PASSES.into_iter().chain([Pass::Raster]) {
-            assert_eq!(s.runs(pass), 0, "{} ran in a scene without its effect", pass.name());
+            assert_eq!(work(&b, s, pass), 0, "{} ran in a scene without its effect", pass.name());
         }
         for pass in [Pass::Integrate, Pass::Height, Pass::Pressure, Pass::TimeStep] {
-            assert!(s.runs(pass) >= 10, "{} did not run", pass.name());
+            assert!(work(&b, s, pass) >= 10, "{} did not run", pass.name());
         }
+        dispatches_match_runs(&b, s);
     }
 }
 
-#[test]
-fn each_effect_adds_its_passes() {
-    for b in backends_with_objects() {
+backend_tests! {
+    fn each_effect_adds_its_passes(b) {
         let mut scene = preset("pond-boat").unwrap().scene().unwrap();
         scene.solver.viscosity = 1e-3;
         scene.solver.integrator = Integrator::Leapfrog;
@@ -52,17 +78,17 @@ fn each_effect_adds_its_passes() {
         }
         let s = solver.stats();
         for pass in OPTIONAL_PASSES {
-            assert!(s.runs(pass) >= 5, "{} did not run", pass.name());
+            assert!(work(&b, s, pass) >= 5, "{} did not run", pass.name());
         }
-        assert_eq!(s.runs(Pass::Raster), 0, "nobody asked for a height field");
+        assert_eq!(work(&b, s, Pass::Raster), 0, "nobody asked for a height field");
+        dispatches_match_runs(&b, s);
         let names: Vec<&str> = s.passes().iter().map(|p| p.name).collect();
         assert!(names.contains(&"viscosity") && names.contains(&"object-force"));
     }
 }
 
-#[test]
-fn a_moving_object_pushes_water_up_ahead_and_down_behind() {
-    for b in backends_with_objects() {
+backend_tests! {
+    fn a_moving_object_pushes_water_up_ahead_and_down_behind(b) {
         let scene = preset("pond-boat").unwrap().scene().unwrap();
         let mut solver = b.solver(&scene);
         solver.advance_to(0.6, &mut |_| {}).unwrap();
@@ -72,6 +98,7 @@ fn a_moving_object_pushes_water_up_ahead_and_down_behind() {
         let mean_h = |x0: f64, x1: f64| {
             let ps: Vec<_> = solver
                 .particles()
+                .unwrap()
                 .into_iter()
                 .filter(|p| (p[0] as f64) > x0 && (p[0] as f64) < x1 && (p[1] as f64 - 2.0).abs() < 0.08)
                 .collect();

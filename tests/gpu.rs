@@ -64,7 +64,7 @@ fn a_thousand_dam_break_steps_agree() {
         let (mut cpu, mut gpu) = pair(&ctx, &scene);
         cpu.run_steps(1000).unwrap();
         gpu.run_steps(1000).unwrap();
-        let (c, g) = (cpu.particles(), gpu.particles());
+        let (c, g) = (cpu.particles().unwrap(), gpu.particles().unwrap());
         let col = |p: &[[f32; 5]], k: usize| p.iter().map(|r| r[k]).collect::<Vec<f32>>();
         let ex = worst(&col(&c, 0), &col(&g, 0), 1.0);
         let eh = worst(&col(&c, 2), &col(&g, 2), 1.0);
@@ -135,11 +135,11 @@ fn open_periodic_and_a_three_level_scan_agree() {
     );
     cpu.run_steps(100).unwrap();
     gpu.run_steps(100).unwrap();
-    let (dc, dg) = (cpu.diagnostics(), gpu.diagnostics());
+    let (dc, dg) = (cpu.diagnostics().unwrap(), gpu.diagnostics().unwrap());
     assert!(dc.particles < 640, "water should have left: {}", dc.particles);
     assert_eq!(dc.particles, dg.particles);
     assert!((dc.outflow_volume - dg.outflow_volume).abs() < 1e-9, "{} vs {}", dc.outflow_volume, dg.outflow_volume);
-    assert_eq!(cpu.particles(), gpu.particles());
+    assert_eq!(cpu.particles().unwrap(), gpu.particles().unwrap());
 }
 
 #[test]
@@ -155,7 +155,7 @@ fn rasters_agree_in_both_modes() {
     for mode in [swp::scene::RasterMode::Sum, swp::scene::RasterMode::Normalized] {
         let spec =
             swp::field::RasterSpec::covering(glam::DVec2::new(-0.3, 0.1), glam::DVec2::new(7.7, 0.75), 0.037, mode);
-        let (c, g) = (cpu.raster(&spec), gpu.raster(&spec));
+        let (c, g) = (cpu.raster(&spec).unwrap(), gpu.raster(&spec).unwrap());
         let e = worst(&c.data, &g.data, 1.0);
         println!("{mode:?}: {} x {} cells, largest difference {e:.2e} m", c.nx, c.ny);
         assert!(e < 1e-5, "{mode:?}: rasters differ by {e}");
@@ -173,14 +173,14 @@ fn a_raster_read_back_in_flight_does_not_hold_up_the_steps() {
     cpu.run_steps(30).unwrap();
     gpu.run_steps(30).unwrap();
     let spec = swp::field::RasterSpec::of_scene(&scene);
-    let now = gpu.raster(&spec);
+    let now = gpu.raster(&spec).unwrap();
     // Two read-backs in flight while 40 more steps are recorded and run.
     let (first, second) = (gpu.raster_later(&spec), gpu.raster_later(&spec));
     gpu.run_steps(40).unwrap();
-    assert_eq!(first.wait(), now, "a deferred raster is the state when it was asked for, bit for bit");
-    assert_eq!(second.wait(), now);
+    assert_eq!(first.wait().unwrap(), now, "a deferred raster is the state when it was asked for, bit for bit");
+    assert_eq!(second.wait().unwrap(), now);
     cpu.run_steps(40).unwrap();
-    let (c, g) = (cpu.raster(&spec), gpu.raster(&spec));
+    let (c, g) = (cpu.raster(&spec).unwrap(), gpu.raster(&spec).unwrap());
     assert!(worst(&c.data, &g.data, 1.0) < 1e-5, "the steps taken meanwhile are the CPU's");
     assert_ne!(g, now, "and they moved the water");
 }
@@ -191,10 +191,10 @@ fn a_refused_fixed_step_leaves_the_gpu_state_untouched() {
     let mut scene = basin([1.0, 1.0], 0.5, settings(0.05, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
     scene.solver.dt = Some(scene.solver.smoothing_length() / (9.81f64 * 0.5).sqrt());
     let mut gpu = GpuSolver::new(ctx, &scene).unwrap();
-    let before = gpu.particles();
+    let before = gpu.particles().unwrap();
     assert!(matches!(gpu.step(f64::INFINITY), Err(swp::solver::StepError::Unstable { .. })));
     assert_eq!(gpu.time(), 0.0);
-    assert_eq!(gpu.particles(), before);
+    assert_eq!(gpu.particles().unwrap(), before);
 }
 
 #[test]
@@ -210,7 +210,7 @@ fn objects_agree() {
     cpu.run_steps(100).unwrap();
     gpu.run_steps(100).unwrap();
     assert_eq!(cpu.time(), gpu.time());
-    let (c, g) = (cpu.particles(), gpu.particles());
+    let (c, g) = (cpu.particles().unwrap(), gpu.particles().unwrap());
     let col = |p: &[[f32; 5]], k: usize| p.iter().map(|r| r[k]).collect::<Vec<f32>>();
     let ex = worst(&col(&c, 0), &col(&g, 0), 1.0).max(worst(&col(&c, 1), &col(&g, 1), 1.0));
     let eh = worst(&col(&c, 2), &col(&g, 2), 1.0);
@@ -232,4 +232,35 @@ fn objects_agree() {
     gpu.set_object_motion(0, m).unwrap();
     gpu.run_steps(3).unwrap();
     assert_eq!(gpu.object_motion(0).unwrap().position, m.position);
+}
+
+#[test]
+fn a_failed_read_back_is_an_error_at_every_read_never_data() {
+    if gpu().is_none() {
+        return;
+    }
+    // A device of its own: the failures injected on it reach no other test's reads.
+    let ctx = GpuContext::new(swp::solver::gpu::AdapterChoice::Any).unwrap();
+    let scene = basin([1.0, 1.0], 0.5, settings(0.05, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
+    let mut gpu = GpuSolver::new(ctx.clone(), &scene).unwrap();
+    let spec = swp::field::RasterSpec::covering(glam::DVec2::ZERO, glam::DVec2::ONE, 0.05, swp::scene::RasterMode::Sum);
+    use swp::solver::{DeviceError::Injected, StepError};
+    ctx.fail_readbacks(1);
+    assert_eq!(gpu.particles(), Err(Injected));
+    ctx.fail_readbacks(1);
+    assert_eq!(gpu.diagnostics(), Err(Injected));
+    ctx.fail_readbacks(1);
+    assert_eq!(gpu.raster(&spec), Err(Injected));
+    ctx.fail_readbacks(1);
+    assert_eq!(gpu.raster_later(&spec).wait(), Err(Injected));
+    ctx.fail_readbacks(1);
+    assert_eq!(gpu.sample(&[glam::DVec2::splat(0.5)]), Err(StepError::Device(Injected)));
+    ctx.fail_readbacks(1);
+    assert!(matches!(gpu.snapshot(), Err(StepError::Device(Injected))));
+    ctx.fail_readbacks(1);
+    assert_eq!(gpu.step(f64::INFINITY), Err(StepError::Device(Injected)));
+    // Nothing left to fail: every read answers again.
+    let d = gpu.diagnostics().unwrap();
+    assert!(d.volume > 0.0 && d.particles > 0, "{d:?}");
+    assert_eq!(gpu.particles().unwrap().len(), d.particles);
 }

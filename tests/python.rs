@@ -21,7 +21,7 @@ use swp::solver::BackendChoice;
 fn python_client() -> bool {
     let ok = Command::new("python3").args(["-c", "import swp_client"]).output().is_ok_and(|o| o.status.success());
     if !ok {
-        if std::env::var("SWP_REQUIRE_PYTHON").is_ok_and(|v| v == "1") {
+        if common::required("SWP_REQUIRE_PYTHON") {
             panic!("SWP_REQUIRE_PYTHON=1 but `import swp_client` fails: pip install ./clients/python");
         }
         eprintln!("skipped: the Python client is not installed (pip install ./clients/python)");

@@ -1,6 +1,7 @@
 //! Hard cases that must stay numerically stable: no NaN, no blow-up, no lost water. Written
 //! once over every backend.
 
+#[macro_use]
 mod common;
 
 use common::*;
@@ -12,17 +13,16 @@ use swp::sph::KernelChoice;
 /// Runs `until` and checks the water is finite, inside, and of constant volume.
 fn run_sane(b: &Backend, scene: &Scene, until: f64, what: &str) -> Box<dyn Solver> {
     let mut solver = b.solver(scene);
-    let v0 = solver.diagnostics().volume;
+    let v0 = solver.diagnostics().unwrap().volume;
     solver.advance_to(until, &mut |_| {}).unwrap_or_else(|e| panic!("{what}: {e}"));
-    let d = solver.diagnostics();
+    let d = solver.diagnostics().unwrap();
     assert!(((d.volume + d.outflow_volume) - v0).abs() <= 1e-9 * v0, "{what}: volume {v0} -> {}", d.volume);
     assert_sane(solver.as_ref(), scene, what);
     solver
 }
 
-#[test]
-fn dry_front_thins_out_and_reflects_without_blowing_up() {
-    for b in backends() {
+backend_tests! {
+    fn dry_front_thins_out_and_reflects_without_blowing_up(b) {
         for kernel in KERNELS {
             let scene = channel(
                 settings(0.04, 2.0, kernel, Integrator::SymplecticEuler),
@@ -30,17 +30,20 @@ fn dry_front_thins_out_and_reflects_without_blowing_up() {
             );
             // Past the front reaching the far wall at ~0.8 s and reflecting.
             let solver = run_sane(&b, &scene, 2.0, &format!("{kernel:?} dry front"));
-            assert!(solver.diagnostics().max_speed < 20.0, "{kernel:?}: max speed {}", solver.diagnostics().max_speed);
+            assert!(
+                solver.diagnostics().unwrap().max_speed < 20.0,
+                "{kernel:?}: max speed {}",
+                solver.diagnostics().unwrap().max_speed
+            );
         }
     }
 }
 
-/// Two particles at one point feel no force from each other (the pair direction is undefined
-/// at r = 0, so both kernels give zero), so they move as one particle of twice the volume.
-/// What must hold is that the doubled particle does not blow up its neighbourhood.
-#[test]
-fn two_particles_at_one_point_stay_stable() {
-    for b in backends() {
+backend_tests! {
+    /// Two particles at one point feel no force from each other (the pair direction is undefined
+    /// at r = 0, so both kernels give zero), so they move as one particle of twice the volume.
+    /// What must hold is that the doubled particle does not blow up its neighbourhood.
+    fn two_particles_at_one_point_stay_stable(b) {
         for kernel in KERNELS {
             let scene = basin([0.5, 0.5], 0.3, settings(0.025, 2.0, kernel, Integrator::SymplecticEuler));
             let mut seeding = scene.seed().unwrap();
@@ -49,10 +52,10 @@ fn two_particles_at_one_point_stay_stable() {
             let id = p.len() as u32;
             p.push(x, v, vol, id);
             let mut solver = b.seeded(&scene, seeding);
-            let v0 = solver.diagnostics().volume;
+            let v0 = solver.diagnostics().unwrap().volume;
             solver.advance_to(1.0, &mut |_| {}).unwrap();
             assert_sane(solver.as_ref(), &scene, "coincident");
-            let d = solver.diagnostics();
+            let d = solver.diagnostics().unwrap();
             assert_eq!(d.volume, v0);
             let c = (9.81f64 * 0.3).sqrt();
             assert!(d.max_speed < 0.5 * c, "{kernel:?}: the doubled particle stirred the basin to {}", d.max_speed);
@@ -60,9 +63,8 @@ fn two_particles_at_one_point_stay_stable() {
     }
 }
 
-#[test]
-fn depth_ratio_of_a_thousand_to_one() {
-    for b in backends() {
+backend_tests! {
+    fn depth_ratio_of_a_thousand_to_one(b) {
         for kernel in KERNELS {
             let scene = channel(
                 settings(0.02, 2.0, kernel, Integrator::SymplecticEuler),
@@ -73,9 +75,8 @@ fn depth_ratio_of_a_thousand_to_one() {
     }
 }
 
-#[test]
-fn object_faster_than_the_waves() {
-    for b in backends_with_objects() {
+backend_tests! {
+    fn object_faster_than_the_waves(b) {
         for kernel in KERNELS {
             let mut scene = preset("pond-boat").unwrap().scene().unwrap();
             scene.solver.kernel = kernel;
@@ -83,41 +84,39 @@ fn object_faster_than_the_waves() {
             scene.object[0].velocity = [5.0, 0.0];
             scene.object[0].angular_velocity = 2.0;
             let solver = run_sane(&b, &scene, 0.5, &format!("{kernel:?} fast object"));
-            assert!(solver.diagnostics().max_speed < 50.0);
+            assert!(solver.diagnostics().unwrap().max_speed < 50.0);
         }
     }
 }
 
-#[test]
-fn fixed_step_at_cfl_one_is_refused_without_touching_the_state() {
-    for b in backends() {
+backend_tests! {
+    fn fixed_step_at_cfl_one_is_refused_without_touching_the_state(b) {
         let mut scene =
             basin([1.0, 1.0], 0.5, settings(0.025, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
         let h = scene.solver.smoothing_length();
         let c = (9.81f64 * 0.5).sqrt();
         scene.solver.dt = Some(h / c);
         let mut solver = b.solver(&scene);
-        let before = solver.particles();
+        let before = solver.particles().unwrap();
         match solver.step(f64::INFINITY) {
             Err(StepError::Unstable { number, .. }) => assert!(number >= 0.99, "{number}"),
             other => panic!("CFL 1 was not refused: {other:?}"),
         }
         assert_eq!(solver.time(), 0.0);
-        assert_eq!(solver.particles(), before, "a refused step changed the state");
+        assert_eq!(solver.particles().unwrap(), before, "a refused step changed the state");
         // Under the limit the same scene runs.
         scene.solver.dt = Some(0.2 * h / c);
         run_sane(&b, &scene, 0.2, "fixed dt at CFL 0.2");
     }
 }
 
-#[test]
-fn hundred_thousand_steps_at_rest_keep_energy_bounded() {
-    for b in backends() {
+backend_tests! {
+    fn hundred_thousand_steps_at_rest_keep_energy_bounded(b) {
         for kernel in KERNELS {
             let scene = basin([0.5, 0.5], 0.3, settings(0.05, 2.0, kernel, Integrator::SymplecticEuler));
             let mut solver = b.solver(&scene);
             let energy = |s: &dyn Solver| {
-                let d = s.diagnostics();
+                let d = s.diagnostics().unwrap();
                 d.kinetic_energy + d.potential_energy
             };
             let e0 = energy(solver.as_ref());
@@ -157,7 +156,7 @@ fn results_do_not_depend_on_the_thread_count() {
         pool.install(|| {
             let mut solver = CpuSolver::from_seeding(&scene, scene.seed().unwrap());
             solver.advance_to(0.3, &mut |_| {}).unwrap();
-            (solver.particles(), solver.time())
+            (solver.particles().unwrap(), solver.time())
         })
     };
     let one = run(1);
@@ -205,14 +204,24 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
 
     #[test]
-    fn random_small_scenes_stay_finite_inside_and_conserve_volume(scene in arb_scene()) {
-        for b in backends() {
-            let mut solver = b.solver(&scene);
-            let v0 = solver.diagnostics().volume;
-            solver.run_steps(150).unwrap();
-            let d = solver.diagnostics();
-            prop_assert!(((d.volume + d.outflow_volume) - v0).abs() <= 1e-9 * v0.max(1e-12));
-            assert_sane(solver.as_ref(), &scene, "random scene");
+    fn random_small_scenes_stay_finite_inside_and_conserve_volume_on_the_cpu(scene in arb_scene()) {
+        random_scene_stays_sane(&Backend::cpu(), &scene)?;
+    }
+
+    #[test]
+    fn random_small_scenes_stay_finite_inside_and_conserve_volume_on_the_gpu(scene in arb_scene()) {
+        if let Some(b) = Backend::gpu() {
+            random_scene_stays_sane(&b, &scene)?;
         }
     }
+}
+
+fn random_scene_stays_sane(b: &Backend, scene: &Scene) -> Result<(), TestCaseError> {
+    let mut solver = b.solver(scene);
+    let v0 = solver.diagnostics().unwrap().volume;
+    solver.run_steps(150).unwrap();
+    let d = solver.diagnostics().unwrap();
+    prop_assert!(((d.volume + d.outflow_volume) - v0).abs() <= 1e-9 * v0.max(1e-12));
+    assert_sane(solver.as_ref(), scene, "random scene");
+    Ok(())
 }

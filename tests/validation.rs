@@ -1,6 +1,7 @@
 //! Validation against analytic solutions, written once and run for every backend. The bounds
 //! are measured values with a margin; the README records the figures.
 
+#[macro_use]
 mod common;
 
 use common::*;
@@ -17,7 +18,7 @@ const G: f64 = 9.81;
 fn profile_error(solver: &mut dyn Solver, scene: &Scene, exact: impl Fn(f64) -> f64) -> f64 {
     let s = scene.solver.spacing;
     let spec = RasterSpec::covering(DVec2::ZERO, DVec2::from(scene.domain.max), s, RasterMode::Sum);
-    let profile = solver.raster(&spec).column_means();
+    let profile = solver.raster(&spec).unwrap().column_means();
     let reference: Vec<f64> = (0..spec.nx).map(|i| exact(spec.centre(i, 0).x)).collect();
     relative_l1(&profile, &reference)
 }
@@ -29,13 +30,12 @@ fn ritter_run(backend: &Backend, spacing: f64, kernel: KernelChoice, integrator:
     solver.advance_to(t, &mut |_| {}).unwrap();
     let exact = Ritter { h0: 1.0, x0: 5.0, g: G };
     let l1 = profile_error(solver.as_mut(), &scene, |x| exact.height(x, t));
-    let front = solver.particles().iter().map(|p| p[0] as f64).fold(0.0, f64::max);
+    let front = solver.particles().unwrap().iter().map(|p| p[0] as f64).fold(0.0, f64::max);
     (l1, exact.front(t) - front)
 }
 
-#[test]
-fn dry_dam_break_matches_ritter() {
-    for b in backends() {
+backend_tests! {
+    fn dry_dam_break_matches_ritter(b) {
         for kernel in KERNELS {
             for integrator in INTEGRATORS {
                 let (coarse, _) = ritter_run(&b, 0.04, kernel, integrator);
@@ -53,9 +53,8 @@ fn dry_dam_break_matches_ritter() {
     }
 }
 
-#[test]
-fn wet_dam_break_matches_stoker() {
-    for b in backends() {
+backend_tests! {
+    fn wet_dam_break_matches_stoker(b) {
         for kernel in KERNELS {
             let scene = channel(
                 settings(0.02, 2.0, kernel, Integrator::SymplecticEuler),
@@ -75,11 +74,10 @@ fn wet_dam_break_matches_stoker() {
     }
 }
 
-#[test]
-fn seiche_keeps_its_period_and_amplitude() {
-    let length = 2.0;
-    let depth = 0.5;
-    for b in backends() {
+backend_tests! {
+    fn seiche_keeps_its_period_and_amplitude(b) {
+        let length = 2.0;
+        let depth = 0.5;
         let mut results = Vec::new();
         for kernel in KERNELS {
             let mut scene = channel(
@@ -96,7 +94,7 @@ fn seiche_keeps_its_period_and_amplitude() {
             let mut solver = b.seeded(&scene, seeding);
             // Mode amplitude: projection of the surface on cos(πx/L).
             let amplitude = |s: &dyn Solver| {
-                let p = s.particles();
+                let p = s.particles().unwrap();
                 let k = std::f64::consts::PI / length;
                 2.0 * p.iter().map(|r| (r[2] as f64 - depth) * (k * r[0] as f64).cos()).sum::<f64>() / p.len() as f64
             };
@@ -146,10 +144,9 @@ fn seiche_keeps_its_period_and_amplitude() {
     }
 }
 
-#[test]
-fn lake_at_rest_stays_at_rest_next_to_walls() {
-    let depth = 0.4;
-    for b in backends() {
+backend_tests! {
+    fn lake_at_rest_stays_at_rest_next_to_walls(b) {
+        let depth = 0.4;
         let scene =
             basin([1.0, 1.0], depth, settings(0.025, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
         let mut solver = b.solver(&scene);
@@ -164,12 +161,11 @@ fn lake_at_rest_stays_at_rest_next_to_walls() {
     }
 }
 
-/// The published kernel pair is not lattice-stable: the rest state decays into noise that
-/// saturates. This records that (so a fix would show) and bounds it.
-#[test]
-fn paper_kernels_at_rest_saturate_but_stay_bounded() {
-    let depth = 0.4;
-    for b in backends() {
+backend_tests! {
+    /// The published kernel pair is not lattice-stable: the rest state decays into noise that
+    /// saturates. This records that (so a fix would show) and bounds it.
+    fn paper_kernels_at_rest_saturate_but_stay_bounded(b) {
+        let depth = 0.4;
         let scene = basin([1.0, 1.0], depth, settings(0.025, 2.0, KernelChoice::Paper, Integrator::SymplecticEuler));
         let mut solver = b.solver(&scene);
         let max_speed = max_speed_over(solver.as_mut(), 10_000, 10);
@@ -185,9 +181,8 @@ fn paper_kernels_at_rest_saturate_but_stay_bounded() {
     }
 }
 
-#[test]
-fn seam_between_bodies_reads_both_depths() {
-    for b in backends() {
+backend_tests! {
+    fn seam_between_bodies_reads_both_depths(b) {
         let s = 0.02;
         let scene = channel(
             settings(s, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
@@ -196,7 +191,7 @@ fn seam_between_bodies_reads_both_depths() {
         let solver = b.solver(&scene);
         let h = scene.solver.smoothing_length();
         let mut previous = f64::INFINITY;
-        let mut by_x: Vec<[f32; 5]> = solver.particles();
+        let mut by_x: Vec<[f32; 5]> = solver.particles().unwrap();
         by_x.sort_by(|a, b| a[0].total_cmp(&b[0]));
         for p in by_x {
             let (x, hp) = (p[0] as f64, p[2] as f64);
@@ -214,9 +209,8 @@ fn seam_between_bodies_reads_both_depths() {
     }
 }
 
-#[test]
-fn volume_count_and_momentum_are_conserved_when_periodic() {
-    for b in backends() {
+backend_tests! {
+    fn volume_count_and_momentum_are_conserved_when_periodic(b) {
         for kernel in KERNELS {
             let mut scene = channel(
                 settings(0.04, 2.0, kernel, Integrator::SymplecticEuler),
@@ -226,9 +220,9 @@ fn volume_count_and_momentum_are_conserved_when_periodic() {
             scene.water[0].velocity = [0.5, 0.2];
             scene.solver.viscosity = 1e-3;
             let mut solver = b.solver(&scene);
-            let d0 = solver.diagnostics();
+            let d0 = solver.diagnostics().unwrap();
             solver.advance_to(1.0, &mut |_| {}).unwrap();
-            let d1 = solver.diagnostics();
+            let d1 = solver.diagnostics().unwrap();
             assert_eq!(d1.particles, d0.particles);
             assert_eq!(d1.volume, d0.volume, "volume is a sum of constant particle volumes");
             let scale = d0.volume * 0.5;
@@ -244,18 +238,17 @@ fn volume_count_and_momentum_are_conserved_when_periodic() {
     }
 }
 
-#[test]
-fn open_boundaries_count_outflow() {
-    for b in backends() {
+backend_tests! {
+    fn open_boundaries_count_outflow(b) {
         let mut scene = channel(
             settings(0.04, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
             vec![rect([5.0, 0.0], [10.0, 1.0], 0.5)],
         );
         scene.domain.boundary_x = Boundary::Open;
         let mut solver = b.solver(&scene);
-        let d0 = solver.diagnostics();
+        let d0 = solver.diagnostics().unwrap();
         solver.advance_to(1.0, &mut |_| {}).unwrap();
-        let d1 = solver.diagnostics();
+        let d1 = solver.diagnostics().unwrap();
         assert!(d1.particles < d0.particles, "water should have left through x = 10");
         let total = d1.volume + d1.outflow_volume;
         assert!((total - d0.volume).abs() < 1e-9 * d0.volume, "{} + {} != {}", d1.volume, d1.outflow_volume, d0.volume);
@@ -263,15 +256,14 @@ fn open_boundaries_count_outflow() {
     }
 }
 
-/// What picked the default smoothing ratio: the square seeding lattice at rest is stable
-/// under Wendland C2 at H/s = 2 and 4 but not at 3, while larger ratios cut the dam-break
-/// error (the lattice sum approaches the continuum integral, so calibrated volumes are closer
-/// to `depth·s²`).
-#[test]
-fn smoothing_ratio_study() {
-    let depth = 0.4;
-    let c = (G * depth).sqrt();
-    for b in backends() {
+backend_tests! {
+    /// What picked the default smoothing ratio: the square seeding lattice at rest is stable
+    /// under Wendland C2 at H/s = 2 and 4 but not at 3, while larger ratios cut the dam-break
+    /// error (the lattice sum approaches the continuum integral, so calibrated volumes are closer
+    /// to `depth·s²`).
+    fn smoothing_ratio_study(b) {
+        let depth = 0.4;
+        let c = (G * depth).sqrt();
         let mut noise = Vec::new();
         for ratio in [2.0, 3.0, 4.0] {
             let scene =
@@ -299,13 +291,12 @@ fn smoothing_ratio_study() {
     }
 }
 
-/// Stabilisers for the paper's pair at rest: they damp the lattice mode but do not stop the
-/// lattice rearranging; the figures go in the README.
-#[test]
-fn paper_kernel_stabilisers() {
-    let depth = 0.4;
-    let c = (G * depth).sqrt();
-    for b in backends() {
+backend_tests! {
+    /// Stabilisers for the paper's pair at rest: they damp the lattice mode but do not stop the
+    /// lattice rearranging; the figures go in the README.
+    fn paper_kernel_stabilisers(b) {
+        let depth = 0.4;
+        let c = (G * depth).sqrt();
         let mut results = Vec::new();
         for (alpha, nu) in [(0.0, 0.0), (0.1, 0.0), (1.0, 0.0), (0.0, 0.02)] {
             let mut scene =
@@ -323,23 +314,22 @@ fn paper_kernel_stabilisers() {
     }
 }
 
-#[test]
-fn raster_reads_still_water_up_to_the_walls_and_covers_sub_rectangles() {
-    let depth = 0.4;
-    for b in backends() {
+backend_tests! {
+    fn raster_reads_still_water_up_to_the_walls_and_covers_sub_rectangles(b) {
+        let depth = 0.4;
         let scene =
             basin([1.0, 0.6], depth, settings(0.025, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
         let mut solver = b.solver(&scene);
         for mode in [RasterMode::Sum, RasterMode::Normalized] {
             // Cell centres on the particle lattice (cell = spacing, same origin).
             let spec = RasterSpec::covering(DVec2::ZERO, DVec2::new(1.0, 0.6), 0.025, mode);
-            let f = solver.raster(&spec);
+            let f = solver.raster(&spec).unwrap();
             assert_eq!((f.nx, f.ny), (40, 24));
             let worst = f.data.iter().map(|&h| (h as f64 - depth).abs() / depth).fold(0.0, f64::max);
             assert!(worst < 1e-3, "{mode:?}: raster off by {worst} somewhere");
         }
         let spec = RasterSpec::covering(DVec2::new(0.2, 0.1), DVec2::new(0.5, 0.3), 0.05, RasterMode::Sum);
-        let f = solver.raster(&spec);
+        let f = solver.raster(&spec).unwrap();
         assert_eq!((f.nx, f.ny, f.origin), (6, 4, [0.2, 0.1]));
         assert!(f.data.iter().all(|&h| h > 0.35 && h < 0.45), "{:?}", f.data);
     }

@@ -25,7 +25,7 @@ struct Args {
     #[arg(long, env = "SWPD_TOKEN", hide_env_values = true)]
     token: Option<String>,
     /// Backend of new scenes: auto, cpu or gpu.
-    #[arg(long, value_parser = ["auto", "cpu", "gpu"])]
+    #[arg(long)]
     backend: Option<BackendChoice>,
     /// Preset to create at start and run in real time; "" for none.
     #[arg(long)]
@@ -90,19 +90,16 @@ async fn run(config: Config) -> anyhow::Result<()> {
     let listener =
         tokio::net::TcpListener::bind(config.listen).await.with_context(|| format!("binding {}", config.listen))?;
     let addr = listener.local_addr()?;
-    let demo = config.demo.clone();
     let registry = Arc::new(Registry::new(config)?);
     let service = tokio::spawn(swp::service::serve(listener, registry.clone(), shutdown_signal()?));
-    if !demo.is_empty() {
-        let preset = swp::scene::preset(&demo).context("demo preset")?;
-        let mut scene = preset.scene()?;
-        // The demo is what a renderer shows first: publish it to shared memory too.
-        scene.output.shared_memory = registry.config().shm.enabled;
-        let c = registry
-            .create(scene, demo.clone(), BackendChoice::Auto, swp::service::Mode::RealTime)
-            .await
-            .map_err(|s| anyhow::anyhow!("creating the demo scene: {}", s.message()))?;
-        println!("swpd: demo scene {} ({demo}, {} particles, {}) running in real time", c.id, c.particles, c.backend);
+    if let Some(c) = swp::service::demo::start(&registry).await.context("creating the demo scene")? {
+        println!(
+            "swpd: demo scene {} ({}, {} particles, {}) running in real time",
+            c.id,
+            registry.config().demo,
+            c.particles,
+            c.backend
+        );
         if !c.shm_service.is_empty() {
             println!(
                 "  shared memory:  {} (cargo run --release -p swp-viewer -- --service {})",

@@ -55,60 +55,6 @@ pub fn next_due(time: f64, rate: f64) -> f64 {
     ((time * rate + 1e-6).floor() + 1.0) / rate
 }
 
-/// A height field that may still be on its way from the device: the GPU backend submits the
-/// raster and its read-back and returns at once, so the steps recorded next are not held up;
-/// whoever needs the values (the daemon's encoder thread) waits for them, into a buffer of its
-/// own or one it lends (a shared-memory sample), so a field is written once where it is read.
-pub struct LaterField {
-    spec: RasterSpec,
-    fill: Fill,
-}
-
-/// Writes a field's every cell into the buffer it is given.
-type Fill = Box<dyn FnOnce(&mut [f32]) + Send>;
-
-impl LaterField {
-    /// A field of `spec` that `fill` will write, every cell, row-major.
-    pub fn new(spec: RasterSpec, fill: impl FnOnce(&mut [f32]) + Send + 'static) -> LaterField {
-        LaterField { spec, fill: Box::new(fill) }
-    }
-
-    /// A field already on the host.
-    pub fn ready(field: HeightField) -> LaterField {
-        let spec = RasterSpec {
-            origin: field.origin.into(),
-            cell: field.cell,
-            nx: field.nx,
-            ny: field.ny,
-            mode: RasterMode::Sum,
-        };
-        LaterField::new(spec, move |out| out.copy_from_slice(&field.data))
-    }
-
-    /// The values, waiting for them if they are still in flight.
-    pub fn wait(self) -> HeightField {
-        let mut data = vec![0.0; self.spec.nx * self.spec.ny];
-        let spec = self.spec;
-        self.wait_into(&mut data);
-        HeightField::new(&spec, data)
-    }
-
-    /// Writes the values into `out` (`nx · ny` long), waiting for them if they are in flight.
-    ///
-    /// # Panics
-    /// If `out` has another length: a caller's bug, never input.
-    pub fn wait_into(self, out: &mut [f32]) {
-        assert_eq!(out.len(), self.spec.nx * self.spec.ny, "LaterField::wait_into: wrong length");
-        (self.fill)(out)
-    }
-}
-
-impl std::fmt::Debug for LaterField {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("LaterField").field("spec", &self.spec).finish_non_exhaustive()
-    }
-}
-
 /// A rastered height field, row-major: `data[j * nx + i]` is the height at the centre of
 /// column `i`, row `j`.
 #[derive(Debug, Clone, PartialEq, Serialize)]

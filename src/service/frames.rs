@@ -14,14 +14,12 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 use bytes::Bytes;
-use futures_util::Stream;
 use tokio::sync::Notify;
-use tonic::Status;
 
-use super::proto as pb;
-use crate::field::{codec, next_due, HeightField, LaterField, RasterSpec};
+use crate::field::{codec, next_due, HeightField, RasterSpec};
 use crate::scene::RasterMode;
 use crate::shm::unix_micros;
+use crate::solver::{DeviceError, LaterField};
 
 /// How a stream wants its frames encoded.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,10 +62,39 @@ impl FrameSpec {
     }
 }
 
+/// One encoded height field as a stream delivers it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// The scene's id.
+    pub scene_id: Arc<str>,
+    /// 0, 1, 2, … per stream; a gap is a frame this reader missed.
+    pub sequence: u64,
+    /// Simulated time of the field, s.
+    pub time: f64,
+    /// World position of the lower-left corner of cell (0, 0), m.
+    pub origin: [f64; 2],
+    /// Cell size, m.
+    pub cell: f64,
+    /// Columns.
+    pub nx: usize,
+    /// Rows.
+    pub ny: usize,
+    /// How `data` is encoded (with SWPZ's bound).
+    pub encoding: Encoding,
+    /// The encoded field, shared by every stream that asked for the same.
+    pub data: Bytes,
+    /// Frames this stream has dropped so far.
+    pub dropped: u64,
+    /// Wall clock when the field was rastered, µs since the Unix epoch (latency).
+    pub published_unix_micros: u64,
+}
+
 /// The newest unread frame of one stream.
 #[derive(Debug, Default)]
 pub struct Slot {
-    frame: Mutex<Option<pb::HeightFrame>>,
+    frame: Mutex<Option<Frame>>,
+    /// Why the stream ended, if a frame's field could not be read.
+    failure: Mutex<Option<DeviceError>>,
     notify: Notify,
     dropped: AtomicU64,
     closed: AtomicBool,
@@ -76,7 +103,7 @@ pub struct Slot {
 impl Slot {
     /// Puts `frame` in the slot, replacing (and counting as dropped) one not yet taken.
     /// Returns whether a frame was dropped.
-    pub fn publish(&self, mut frame: pb::HeightFrame) -> bool {
+    pub fn publish(&self, mut frame: Frame) -> bool {
         let mut held = self.frame.lock().expect("slot lock");
         let dropped = held.is_some();
         if dropped {
@@ -95,8 +122,29 @@ impl Slot {
         self.notify.notify_one();
     }
 
-    fn take(&self) -> Option<pb::HeightFrame> {
+    fn take(&self) -> Option<Frame> {
         self.frame.lock().expect("slot lock").take()
+    }
+
+    /// Ends the stream with `e`, after any frame still in the slot: a field the device
+    /// could not deliver reaches the reader as an error, never as a frame.
+    pub fn fail(&self, e: DeviceError) {
+        *self.failure.lock().expect("slot lock") = Some(e);
+        self.close();
+    }
+
+    /// The next frame: the one in the slot, or the next published; then the failure that
+    /// ended the stream, if one did; `None` once the slot is closed and empty.
+    pub async fn next(&self) -> Option<Result<Frame, DeviceError>> {
+        loop {
+            if let Some(frame) = self.take() {
+                return Some(Ok(frame));
+            }
+            if self.closed.load(Ordering::Acquire) {
+                return self.failure.lock().expect("slot lock").take().map(Err);
+            }
+            self.notify.notified().await;
+        }
     }
 }
 
@@ -129,22 +177,6 @@ impl Drop for StreamPermit {
     }
 }
 
-/// The response stream of `StreamHeightField`: frames from `slot` until it closes. Dropping it
-/// (the client went away) drops the last reference but the worker's, which then forgets it.
-pub fn frames(slot: Arc<Slot>, permit: StreamPermit) -> impl Stream<Item = Result<pb::HeightFrame, Status>> {
-    futures_util::stream::unfold((slot, permit), |(slot, permit)| async move {
-        loop {
-            if let Some(frame) = slot.take() {
-                return Some((Ok(frame), (slot, permit)));
-            }
-            if slot.closed.load(Ordering::Acquire) {
-                return None;
-            }
-            slot.notify.notified().await;
-        }
-    })
-}
-
 /// A stream as the scene worker holds it.
 #[derive(Debug)]
 pub struct Subscription {
@@ -165,26 +197,13 @@ impl Subscription {
     }
 }
 
-/// One encoded field, shared by every stream with the same key.
-#[derive(Debug, Clone)]
-struct Encoded {
-    data: Bytes,
-    codec: pb::Codec,
-    bound: f64,
-}
-
-fn encode(field: &HeightField, encoding: Encoding) -> Encoded {
+/// One field encoded, shared by every stream with the same key.
+fn encode(field: &HeightField, encoding: Encoding) -> Bytes {
     match encoding {
-        Encoding::Raw => Encoded {
-            data: Bytes::from(field.data.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>()),
-            codec: pb::Codec::RawF32,
-            bound: 0.0,
-        },
-        Encoding::Swpz(e) => Encoded {
-            data: Bytes::from(codec::encode(&field.data, field.nx, field.ny, e).expect("bound and shape were checked")),
-            codec: pb::Codec::Swpz,
-            bound: e,
-        },
+        Encoding::Raw => Bytes::from(field.data.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>()),
+        Encoding::Swpz(e) => {
+            Bytes::from(codec::encode(&field.data, field.nx, field.ny, e).expect("bound and shape were checked"))
+        }
     }
 }
 
@@ -195,6 +214,15 @@ pub struct Counters {
     pub due: AtomicU64,
     /// Frames replaced unread in a slot, or not encoded because the encoder was behind.
     pub dropped: AtomicU64,
+    /// A field the device failed to deliver, not yet seen by the worker.
+    failure: Mutex<Option<DeviceError>>,
+}
+
+impl Counters {
+    /// The device failure the encoder met since last asked, if any.
+    pub fn take_failure(&self) -> Option<DeviceError> {
+        self.failure.lock().expect("failure lock").take()
+    }
 }
 
 /// One rastered field and the streams it goes to, with their sequence numbers.
@@ -238,7 +266,7 @@ impl Encoder {
     pub fn new(scene_id: &str) -> std::io::Result<Encoder> {
         let queue = Arc::new(Queue::default());
         let counters = Arc::new(Counters::default());
-        let (q, c, id) = (queue.clone(), counters.clone(), scene_id.to_string());
+        let (q, c, id) = (queue.clone(), counters.clone(), Arc::<str>::from(scene_id));
         let thread = std::thread::Builder::new().name(crate::threads::encoder(scene_id)).spawn(move || {
             while let Some(batch) = q.next() {
                 for job in batch {
@@ -316,24 +344,37 @@ impl Queue {
 impl Job {
     /// Waits for the field (a GPU read-back may still be in flight), encodes it once and puts
     /// a frame into every target slot.
-    fn publish(self, scene_id: &str, c: &Counters) {
-        let field = self.field.wait();
+    /// A field the device failed to deliver sends nothing: its frames count as dropped, its
+    /// streams end with the error, and the failure is kept for the worker, which pauses the
+    /// scene with it.
+    fn publish(self, scene_id: &Arc<str>, c: &Counters) {
+        let field = match self.field.wait() {
+            Ok(field) => field,
+            Err(e) => {
+                for (slot, _) in &self.targets {
+                    slot.dropped.fetch_add(1, Ordering::Relaxed);
+                    slot.fail(e.clone());
+                }
+                c.dropped.fetch_add(self.targets.len() as u64, Ordering::Relaxed);
+                *c.failure.lock().expect("failure lock") = Some(e);
+                return;
+            }
+        };
         // Stamped before encoding, as the shared-memory path stamps its frames once rastered:
         // a reader's latency counts the codec.
         let now = unix_micros();
-        let enc = encode(&field, self.encoding);
+        let data = encode(&field, self.encoding);
         for (slot, sequence) in self.targets {
-            let frame = pb::HeightFrame {
-                scene_id: scene_id.to_string(),
+            let frame = Frame {
+                scene_id: scene_id.clone(),
                 sequence,
                 time: self.time,
-                origin: Some(pb::Vec2 { x: field.origin[0], y: field.origin[1] }),
+                origin: field.origin,
                 cell: field.cell,
-                nx: field.nx as u32,
-                ny: field.ny as u32,
-                codec: enc.codec as i32,
-                max_error: enc.bound,
-                data: enc.data.clone(),
+                nx: field.nx,
+                ny: field.ny,
+                encoding: self.encoding,
+                data: data.clone(),
                 dropped: 0,
                 published_unix_micros: now,
             };

@@ -1,172 +1,31 @@
-//! `swpd`'s gRPC service: the `swp.v1.Simulation` API over a registry of scenes, each run by
-//! its own worker thread, plus `grpc.health.v1` and server reflection (v1 and v1alpha).
+//! `swpd`'s service: a registry of scenes, each run by its own worker thread, behind the
+//! `swp.v1.Simulation` gRPC API (plus `grpc.health.v1` and server reflection, v1 and v1alpha).
 //!
-//! [`serve`] is what the binary and the integration tests call: it serves on a listener the
-//! caller bound (tests bind `127.0.0.1:0`) until `shutdown` resolves, then stops every scene.
+//! - [`config`]: `swpd.toml`; [`budget`]: the limits every scene shares; [`clock`]: the time
+//!   real-time scenes follow.
+//! - [`request`]: every check of what a client asks for; [`error`]: what can go wrong.
+//! - [`registry`]: the scenes, their devices and threads; [`worker`]: one scene's loop;
+//!   [`frames`]: height-field streams and their encoder; [`demo`]: the scene swpd starts with.
+//! - [`grpc`]: the edge, and the only module that knows tonic's `Status` and the generated
+//!   wire types. [`serve`] is what the binary and the integration tests call: it serves on a
+//!   listener the caller bound (tests bind `127.0.0.1:0`) until `shutdown` resolves, then
+//!   stops every scene.
 
-mod api;
+pub mod budget;
+pub mod clock;
 pub mod config;
-mod convert;
-mod frames;
-mod registry;
-mod worker;
+pub mod demo;
+pub mod error;
+pub mod frames;
+pub mod grpc;
+pub mod registry;
+pub mod request;
+pub mod worker;
 
-/// Generated messages and service stubs of `proto/swp/v1/swp.proto`.
-pub mod proto {
-    #![allow(missing_docs, clippy::all)]
-    tonic::include_proto!("swp.v1");
-
-    /// The encoded descriptor set the reflection service serves.
-    pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("swp_descriptor");
-}
-
-use std::future::Future;
-use std::sync::Arc;
-
-use tokio::net::TcpListener;
-use tonic::{Request, Status};
-
-pub use api::SimulationService;
+pub use clock::{Clock, ManualClock, SystemClock};
 pub use config::{Config, ConfigError, Limits};
+pub use error::ServiceError;
+pub use grpc::{proto, serve, Background, ServeError};
 pub use registry::Registry;
-pub use worker::{Mode, MAX_STEP_SECONDS, MAX_STEP_STEPS};
-
-/// Why the daemon could not serve.
-#[derive(Debug, thiserror::Error)]
-pub enum ServeError {
-    /// The configuration is refused.
-    #[error(transparent)]
-    Config(#[from] ConfigError),
-    /// No device for the configured backend.
-    #[error(transparent)]
-    Backend(#[from] crate::solver::BackendError),
-    /// The reflection service could not be built from the descriptor set.
-    #[error("reflection: {0}")]
-    Reflection(String),
-    /// The transport failed.
-    #[error(transparent)]
-    Transport(#[from] tonic::transport::Error),
-    /// The address could not be bound.
-    #[error("binding {addr}: {source}")]
-    Bind {
-        /// The address asked for.
-        addr: std::net::SocketAddr,
-        /// Why it failed.
-        source: std::io::Error,
-    },
-    /// The server task ended abnormally.
-    #[error("the server task failed: {0}")]
-    Task(String),
-}
-
-/// A daemon serving on the current tokio runtime in the background: what the integration
-/// tests and `swp bench load` start (on `127.0.0.1:0`).
-#[derive(Debug)]
-pub struct Background {
-    /// Where it listens.
-    pub addr: std::net::SocketAddr,
-    stop: tokio::sync::oneshot::Sender<()>,
-    task: tokio::task::JoinHandle<Result<(), ServeError>>,
-}
-
-impl Background {
-    /// Binds `config.listen` and serves a new registry until [`Background::stop`].
-    pub async fn start(config: Config) -> Result<Background, ServeError> {
-        let listener = TcpListener::bind(config.listen)
-            .await
-            .map_err(|source| ServeError::Bind { addr: config.listen, source })?;
-        let addr = listener.local_addr().map_err(|source| ServeError::Bind { addr: config.listen, source })?;
-        let registry = Arc::new(Registry::new(config)?);
-        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-        let task = tokio::spawn(serve(listener, registry, async {
-            let _ = stopped.await;
-        }));
-        Ok(Background { addr, stop, task })
-    }
-
-    /// Shuts down gracefully (scenes stop, streams end) and waits for it.
-    pub async fn stop(self) -> Result<(), ServeError> {
-        let _ = self.stop.send(());
-        self.task.await.map_err(|e| ServeError::Task(e.to_string()))?
-    }
-}
-
-/// Checks `authorization: Bearer TOKEN` when a token is configured.
-#[derive(Debug, Clone)]
-pub struct Auth(Option<Arc<str>>);
-
-impl tonic::service::Interceptor for Auth {
-    fn call(&mut self, request: Request<()>) -> Result<Request<()>, Status> {
-        let Some(token) = &self.0 else { return Ok(request) };
-        let given = request.metadata().get("authorization").and_then(|v| v.to_str().ok());
-        match given.and_then(|v| v.strip_prefix("Bearer ")) {
-            Some(t) if t == &**token => Ok(request),
-            Some(_) => Err(Status::unauthenticated("authorization: wrong token")),
-            None => Err(Status::unauthenticated("authorization: send `authorization: Bearer TOKEN` metadata")),
-        }
-    }
-}
-
-/// The connections `listener` accepts, with Nagle's algorithm off. Frames and replies are
-/// small writes: with it on, each waits for the client to acknowledge the one before, and a
-/// client that sends nothing meanwhile acknowledges late (a delayed ACK, or its next
-/// request). Measured with `swp bench load`: frames waited for the next MoveObject call, a
-/// frame's latency p50 1.4 ms at 500 calls per second and 8.5 ms at 60 ticks per second.
-/// (tonic sets this only on listeners it binds itself.)
-pub fn incoming(listener: TcpListener) -> tonic::transport::server::TcpIncoming {
-    tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true))
-}
-
-/// Serves `registry` on `listener` until `shutdown` resolves, then stops every scene and
-/// finishes the requests in flight.
-pub async fn serve(
-    listener: TcpListener,
-    registry: Arc<Registry>,
-    shutdown: impl Future<Output = ()> + Send,
-) -> Result<(), ServeError> {
-    use proto::simulation_server::SimulationServer;
-    let config = registry.config().clone();
-    config.check()?;
-    let (health, health_service) = tonic_health::server::health_reporter();
-    health.set_serving::<SimulationServer<SimulationService>>().await;
-    let reflection = || {
-        tonic_reflection::server::Builder::configure().register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
-    };
-    let v1 = reflection().build_v1().map_err(|e| ServeError::Reflection(e.to_string()))?;
-    let v1alpha = reflection().build_v1alpha().map_err(|e| ServeError::Reflection(e.to_string()))?;
-    let auth = Auth(config.token.as_deref().map(Arc::from));
-    // Requests may come compressed; responses go plain, since frames carry their own codec.
-    let simulation = SimulationServer::new(SimulationService::new(registry.clone()))
-        .accept_compressed(tonic::codec::CompressionEncoding::Zstd)
-        .accept_compressed(tonic::codec::CompressionEncoding::Gzip);
-    let simulation = tonic::service::interceptor::InterceptedService::new(simulation, auth);
-    // Scenes stop first: that ends their streams, so the server's graceful shutdown (which
-    // waits for open requests) does not wait for streams that would never end.
-    let stop_scenes = async {
-        shutdown.await;
-        registry.shutdown().await;
-    };
-    tonic::transport::Server::builder()
-        .add_service(health_service)
-        .add_service(v1)
-        .add_service(v1alpha)
-        .add_service(simulation)
-        .serve_with_incoming_shutdown(incoming(listener), stop_scenes)
-        .await?;
-    Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use futures_util::StreamExt;
-
-    #[tokio::test]
-    async fn accepted_connections_have_nagle_off() {
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let addr = listener.local_addr().unwrap();
-        let mut incoming = super::incoming(listener);
-        let _client = tokio::net::TcpStream::connect(addr).await.unwrap();
-        let accepted = incoming.next().await.unwrap().unwrap();
-        assert!(accepted.nodelay().unwrap(), "an accepted connection still waits for acknowledgements");
-    }
-}
+pub use request::{MAX_STEP_SECONDS, MAX_STEP_STEPS};
+pub use worker::Mode;

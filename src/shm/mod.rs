@@ -207,6 +207,9 @@ pub enum ShmError {
         /// iceoryx2's reason.
         reason: String,
     },
+    /// The field could not be rastered (a GPU read-back failed); nothing was sent.
+    #[error(transparent)]
+    Raster(#[from] crate::solver::DeviceError),
     /// Loaning, sending or receiving a sample failed.
     #[error("shared memory: {what} failed: {reason}")]
     Transfer {
@@ -431,11 +434,12 @@ impl HeightPublisher {
     }
 
     /// Publishes the frame of simulated `time`: `raster` writes the field into the loaned
-    /// sample; `outlines` are the objects' (none: no outline sample).
+    /// sample (a raster that fails sends nothing); `outlines` are the objects' (none: no
+    /// outline sample).
     pub fn publish(
         &mut self,
         time: f64,
-        raster: impl FnOnce(&RasterSpec, &mut [f32]),
+        raster: impl FnOnce(&RasterSpec, &mut [f32]) -> Result<(), crate::solver::DeviceError>,
         outlines: &[ObjectOutline],
     ) -> Result<(), ShmError> {
         let header = self.claim(time, outlines.len());
@@ -472,7 +476,7 @@ impl HeightPublisher {
     pub fn send(
         &mut self,
         header: FrameHeader,
-        raster: impl FnOnce(&RasterSpec, &mut [f32]),
+        raster: impl FnOnce(&RasterSpec, &mut [f32]) -> Result<(), crate::solver::DeviceError>,
         outlines: &[ObjectOutline],
     ) -> Result<(), ShmError> {
         let result = self.transfer(header, raster, outlines);
@@ -486,7 +490,7 @@ impl HeightPublisher {
     fn transfer(
         &self,
         header: FrameHeader,
-        raster: impl FnOnce(&RasterSpec, &mut [f32]),
+        raster: impl FnOnce(&RasterSpec, &mut [f32]) -> Result<(), crate::solver::DeviceError>,
         outlines: &[ObjectOutline],
     ) -> Result<(), ShmError> {
         // Outlines first: a reader that holds the heights of this frame finds them waiting.
@@ -500,7 +504,8 @@ impl HeightPublisher {
         // then writes every cell in place.
         let mut sample = self.heights.loan_slice(self.spec.nx * self.spec.ny).map_err(|e| transfer_err("loan")(&e))?;
         *sample.user_header_mut() = header;
-        raster(&self.spec, sample.payload_mut());
+        // A field that could not be rastered is not sent: the sample goes back unsent.
+        raster(&self.spec, sample.payload_mut())?;
         sample.user_header_mut().published_unix_micros = unix_micros();
         sample.send().map_err(|e| transfer_err("send")(&e))?;
         Ok(())

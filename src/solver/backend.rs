@@ -45,7 +45,7 @@ impl std::fmt::Display for BackendChoice {
 
 /// A backend name that is not `auto`, `cpu` or `gpu`.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("backend: expected \"auto\", \"cpu\" or \"gpu\", got {0:?}")]
+#[error("expected \"auto\", \"cpu\" or \"gpu\", got {0:?}")]
 pub struct UnknownBackend(pub String);
 
 impl std::str::FromStr for BackendChoice {

@@ -4,18 +4,20 @@
 mod backend;
 pub mod cpu;
 pub mod gpu;
+mod later;
 pub mod objects;
 mod stats;
 
 pub use backend::{make_solver, BackendChoice, BackendError, Device, UnknownBackend};
 pub use cpu::CpuSolver;
 pub use gpu::{GpuContext, GpuSolver};
+pub use later::LaterField;
 pub use stats::{Pass, PassStat, StepStats};
 
 use glam::{DVec2, Vec2};
 use serde::Serialize;
 
-use crate::field::{HeightField, LaterField, PointSample, RasterSpec};
+use crate::field::{HeightField, PointSample, RasterSpec};
 use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding, TimeStep};
 use crate::sph::{AxisWrap, GridGeometry, KernelSet, Walls};
 
@@ -38,8 +40,8 @@ pub enum StepError {
         max_cfl: f64,
     },
     /// The device failed (a GPU read-back did not complete); the state is unknown.
-    #[error("the GPU failed: {0}")]
-    Device(String),
+    #[error(transparent)]
+    Device(#[from] DeviceError),
     /// A step took no time (the time step vanished: something moves absurdly fast), so
     /// stepping on would never reach the target; the state is as far as it got.
     #[error("stepping stalled at t = {time} s: the time step vanished (is something moving absurdly fast?)")]
@@ -55,6 +57,28 @@ pub enum StepError {
         /// Step count when it was found.
         step: u64,
     },
+}
+
+/// A device that did not hand back what it was asked for. What it held is unknown, and no
+/// value stands in for what could not be read: a caller gets this error, never an empty
+/// particle list, diagnostics of no water or a field of zeros.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum DeviceError {
+    /// The GPU did not finish the submitted work in the time allowed.
+    #[error("the GPU did not finish its work in time")]
+    Timeout,
+    /// Waiting for a submission failed otherwise (wgpu's reason).
+    #[error("waiting for the GPU failed: {0}")]
+    Poll(String),
+    /// Mapping a read-back buffer failed.
+    #[error("mapping a GPU read-back buffer failed")]
+    Map,
+    /// The read-back was dropped before it completed (the device was lost).
+    #[error("the GPU dropped a read-back before it completed (device lost?)")]
+    Dropped,
+    /// A failure injected with [`GpuContext::fail_readbacks`], for tests of failure paths.
+    #[error("GPU read-back failed (injected)")]
+    Injected,
 }
 
 /// Errors of calls that change a solver between steps.
@@ -331,22 +355,25 @@ pub trait Solver: Send {
     /// state is unchanged when the step was refused ([`StepError::Unstable`]).
     fn step(&mut self, max_dt: f64) -> Result<f64, StepError>;
     /// Water particles ordered by their stable id.
-    fn particles(&self) -> Vec<ParticleRecord>;
+    fn particles(&self) -> Result<Vec<ParticleRecord>, DeviceError>;
     /// Height field over a region by gathering over the neighbour grid, written into `out`
     /// (`nx · ny`, row-major): the daemon passes a shared-memory sample, so the field is
-    /// written where renderers read it.
-    fn raster_into(&mut self, spec: &RasterSpec, out: &mut [f32]);
+    /// written where renderers read it. On an error `out` holds no field.
+    fn raster_into(&mut self, spec: &RasterSpec, out: &mut [f32]) -> Result<(), DeviceError>;
     /// The same raster into a field of its own.
-    fn raster(&mut self, spec: &RasterSpec) -> HeightField {
+    fn raster(&mut self, spec: &RasterSpec) -> Result<HeightField, DeviceError> {
         let mut data = vec![0.0; spec.nx * spec.ny];
-        self.raster_into(spec, &mut data);
-        HeightField::new(spec, data)
+        self.raster_into(spec, &mut data)?;
+        Ok(HeightField::new(spec, data))
     }
     /// The same raster without waiting for a device read-back: the GPU backend returns as soon
     /// as the pass and its copy are submitted (the next steps run while it is in flight), the
     /// CPU backend with the field computed.
     fn raster_later(&mut self, spec: &RasterSpec) -> LaterField {
-        LaterField::ready(self.raster(spec))
+        match self.raster(spec) {
+            Ok(field) => LaterField::ready(field),
+            Err(e) => LaterField::new(*spec, move |_| Err(e)),
+        }
     }
     /// Whether [`raster_later`](Solver::raster_later) returns before the field exists (a
     /// device read-back in flight): a caller that can wait should hold the field across the
@@ -362,7 +389,7 @@ pub trait Solver: Send {
     /// (adding water or objects) goes through it.
     fn snapshot(&self) -> Result<Seeding, StepError>;
     /// Conservation totals.
-    fn diagnostics(&self) -> Diagnostics;
+    fn diagnostics(&self) -> Result<Diagnostics, DeviceError>;
     /// Pass and step counters.
     fn stats(&self) -> &StepStats;
     /// The effects the step is assembled from.

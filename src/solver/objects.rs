@@ -3,7 +3,7 @@
 
 use glam::{DVec2, Vec2};
 
-use super::ObjectMotion;
+use super::{ObjectMotion, SolverError};
 use crate::scene::ObjectSeed;
 
 /// One object: its virtual particles in its own frame and its motion.
@@ -65,4 +65,21 @@ impl Object {
     pub fn max_point_speed(&self) -> f64 {
         self.motion.velocity.length() + self.motion.angular_velocity.abs() * self.radius
     }
+}
+
+/// The motion of object `index` among `objects`: what both backends answer
+/// [`Solver::object_motion`](super::Solver::object_motion) with.
+pub fn motion(objects: &[Object], index: usize) -> Result<ObjectMotion, SolverError> {
+    objects.get(index).map(|o| o.motion).ok_or(SolverError::UnknownObject { index, count: objects.len() })
+}
+
+/// Sets the motion of object `index` among `objects`, refusing a pose that is not finite:
+/// what both backends do for [`Solver::set_object_motion`](super::Solver::set_object_motion).
+pub fn set_motion(objects: &mut [Object], index: usize, motion: ObjectMotion) -> Result<(), SolverError> {
+    if !motion.is_finite() {
+        return Err(SolverError::BadMotion(motion));
+    }
+    let count = objects.len();
+    objects.get_mut(index).ok_or(SolverError::UnknownObject { index, count })?.motion = motion;
+    Ok(())
 }

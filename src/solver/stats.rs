@@ -96,6 +96,10 @@ pub struct PassStat {
     pub runs: u64,
     /// Total wall time, seconds.
     pub seconds: f64,
+    /// GPU compute dispatches it recorded (0 on the CPU).
+    pub dispatches: u64,
+    /// GPU commands it recorded: dispatches, buffer copies and clears (0 on the CPU).
+    pub commands: u64,
 }
 
 /// Counters of a solver since it was created.
@@ -103,6 +107,8 @@ pub struct PassStat {
 pub struct StepStats {
     runs: [u64; Pass::ALL.len()],
     time: [Duration; Pass::ALL.len()],
+    dispatches: [u64; Pass::ALL.len()],
+    commands: [u64; Pass::ALL.len()],
     /// Steps taken.
     pub steps: u64,
     /// Smallest and largest step taken, seconds (0 before the first step).
@@ -122,6 +128,24 @@ impl StepStats {
         self.time[i] += elapsed;
     }
 
+    /// Records the GPU commands one run of `pass` recorded: `dispatches` compute dispatches
+    /// among `commands` in all.
+    pub fn record_commands(&mut self, pass: Pass, dispatches: u64, commands: u64) {
+        let i = pass.index();
+        self.dispatches[i] += dispatches;
+        self.commands[i] += commands;
+    }
+
+    /// GPU compute dispatches `pass` recorded so far.
+    pub fn dispatches(&self, pass: Pass) -> u64 {
+        self.dispatches[pass.index()]
+    }
+
+    /// GPU commands (dispatches, copies, clears) `pass` recorded so far.
+    pub fn commands(&self, pass: Pass) -> u64 {
+        self.commands[pass.index()]
+    }
+
     /// Records a completed step of `dt` seconds.
     pub fn record_step(&mut self, dt: f64) {
         self.dt_min = if self.steps == 0 { dt } else { self.dt_min.min(dt) };
@@ -134,6 +158,8 @@ impl StepStats {
         for i in 0..Pass::ALL.len() {
             self.runs[i] += other.runs[i];
             self.time[i] += other.time[i];
+            self.dispatches[i] += other.dispatches[i];
+            self.commands[i] += other.commands[i];
         }
         if other.steps > 0 {
             self.dt_min = if self.steps == 0 { other.dt_min } else { self.dt_min.min(other.dt_min) };
@@ -153,7 +179,13 @@ impl StepStats {
         Pass::ALL
             .iter()
             .filter(|p| self.runs(**p) > 0)
-            .map(|&p| PassStat { name: p.name(), runs: self.runs(p), seconds: self.time[p.index()].as_secs_f64() })
+            .map(|&p| PassStat {
+                name: p.name(),
+                runs: self.runs(p),
+                seconds: self.time[p.index()].as_secs_f64(),
+                dispatches: self.dispatches(p),
+                commands: self.commands(p),
+            })
             .collect()
     }
 }

@@ -3,11 +3,13 @@
 
 use std::time::Duration;
 
+use std::sync::Arc;
 use swp::field::RasterSpec;
 use swp::scene::{RasterMode, Scene};
 use swp::service::proto as pb;
 use swp::service::proto::simulation_client::SimulationClient;
-use swp::service::{Background, Config};
+
+use swp::service::{Background, Config, Registry};
 use swp::solver::BackendChoice;
 use swp::solver::{CpuSolver, Solver};
 use tonic::transport::Channel;
@@ -21,7 +23,15 @@ pub struct Daemon {
 
 impl Daemon {
     pub async fn start(config: Config) -> Daemon {
-        let server = Background::start(config).await.unwrap();
+        Daemon::connect(Background::start(config).await.unwrap()).await
+    }
+
+    /// A daemon serving `registry` (one built on a device or a clock the test holds).
+    pub async fn serve(registry: Arc<Registry>) -> Daemon {
+        Daemon::connect(Background::serve(registry).await.unwrap()).await
+    }
+
+    async fn connect(server: Background) -> Daemon {
         let channel = Channel::from_shared(format!("http://{}", server.addr)).unwrap().connect().await.unwrap();
         Daemon { client: SimulationClient::new(channel.clone()), channel, server }
     }
@@ -83,6 +93,21 @@ pub async fn create(client: &mut SimulationClient<Channel>, toml: &str, start: p
     client.create_scene(r).await.unwrap().into_inner().scene_id
 }
 
+/// Waits until the scene's simulated time reaches `time` (a real-time scene catching up with
+/// a clock the test moved on) and returns its stats then. Fails after a minute.
+pub async fn until_time(client: &mut SimulationClient<Channel>, id: &str, time: f64) -> pb::SceneStats {
+    let wait = async {
+        loop {
+            let s = client.get_stats(pb::GetStatsRequest { scene_id: id.into() }).await.unwrap().into_inner();
+            if s.time >= time {
+                return s;
+            }
+            tokio::time::sleep(Duration::from_millis(2)).await;
+        }
+    };
+    tokio::time::timeout(Duration::from_secs(60), wait).await.expect("the scene reaches the clock's time")
+}
+
 /// Steps a scene `steps` times.
 pub async fn step(client: &mut SimulationClient<Channel>, id: &str, steps: u64) -> pb::StepResponse {
     let r = pb::StepRequest { scene_id: id.into(), amount: Some(pb::step_request::Amount::Steps(steps)) };
@@ -98,7 +123,7 @@ pub fn local_field(toml: &str, time: f64, cell: f64) -> Vec<f32> {
     }
     assert_eq!(s.time(), time, "the frame's time is a step boundary of the same deterministic run");
     let (lo, hi) = (scene.domain.min.into(), scene.domain.max.into());
-    s.raster(&RasterSpec::covering(lo, hi, cell, RasterMode::Sum)).data
+    s.raster(&RasterSpec::covering(lo, hi, cell, RasterMode::Sum)).unwrap().data
 }
 
 /// The fields a lock-step scene shows after `Step { seconds: dt }` requests: the first at
@@ -114,7 +139,7 @@ pub fn stepped_fields(toml: &str, dt: f64, count: usize, cell: f64) -> Vec<(f64,
                 target += dt;
                 s.advance_to(target, &mut |_| {}).unwrap();
             }
-            (s.time(), s.raster(&spec).data)
+            (s.time(), s.raster(&spec).unwrap().data)
         })
         .collect()
 }

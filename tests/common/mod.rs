@@ -1,5 +1,5 @@
 //! Shared by the conformance suites: the backends every suite runs for and scene builders.
-#![allow(dead_code)]
+#![allow(dead_code, unused_macros)]
 
 use std::sync::{Arc, OnceLock};
 use swp::scene::{Boundary, Domain, Integrator, OutputSettings, Scene, Seeding, SolverSettings, WaterBody};
@@ -14,11 +14,16 @@ type Build = dyn Fn(&Scene, Seeding) -> Box<dyn Solver>;
 /// A backend under test: its name and how to build a solver from a (possibly edited) seeding.
 pub struct Backend {
     pub name: &'static str,
-    /// Whether it runs scenes with objects.
-    pub objects: bool,
     /// Whether it is a software device (lavapipe), where long runs cost CI minutes.
     pub software: bool,
     build: Box<Build>,
+}
+
+/// Whether the environment requires what `var` names (`SWP_REQUIRE_GPU`, `SWP_REQUIRE_NUMPY`,
+/// `SWP_REQUIRE_PYTHON`): the one convention is `=1`, which CI sets. A test whose
+/// requirement is missing fails when it is required and says it skipped otherwise.
+pub fn required(var: &str) -> bool {
+    std::env::var(var).is_ok_and(|v| v == "1")
 }
 
 /// The shared GPU context, if an adapter exists. Without one the GPU is left out of the suites
@@ -27,7 +32,7 @@ pub fn gpu_context() -> Option<Arc<GpuContext>> {
     static CTX: OnceLock<Option<Arc<GpuContext>>> = OnceLock::new();
     CTX.get_or_init(|| match GpuContext::new(AdapterChoice::Any) {
         Ok(ctx) => Some(ctx),
-        Err(e) if std::env::var("SWP_REQUIRE_GPU").is_ok_and(|v| v == "1") => panic!("SWP_REQUIRE_GPU=1 but {e}"),
+        Err(e) if required("SWP_REQUIRE_GPU") => panic!("SWP_REQUIRE_GPU=1 but {e}"),
         Err(e) => {
             eprintln!("GPU backend not tested: {e}");
             None
@@ -36,33 +41,54 @@ pub fn gpu_context() -> Option<Arc<GpuContext>> {
     .clone()
 }
 
-/// Every backend the suites run for: the CPU, and the GPU when there is an adapter.
-pub fn backends() -> Vec<Backend> {
-    let mut out = vec![Backend {
-        name: "cpu",
-        objects: true,
-        software: false,
-        build: Box::new(|scene, seeding| Box::new(CpuSolver::from_seeding(scene, seeding))),
-    }];
-    if let Some(ctx) = gpu_context() {
-        out.push(Backend {
+/// Defines a conformance test once and runs it on every backend: `NAME::cpu` and
+/// `NAME::gpu` are separate tests, so a GPU failure and a CPU failure are separate lines.
+/// Without an adapter the GPU test returns at once (see [`gpu_context`]).
+macro_rules! backend_tests {
+    ($($(#[$meta:meta])* fn $name:ident($b:ident) $body:block)*) => {$(
+        mod $name {
+            #[allow(unused_imports)]
+            use super::*;
+
+            #[test]
+            $(#[$meta])*
+            fn cpu() {
+                let $b = crate::common::Backend::cpu();
+                $body
+            }
+
+            #[test]
+            $(#[$meta])*
+            fn gpu() {
+                let Some($b) = crate::common::Backend::gpu() else { return };
+                $body
+            }
+        }
+    )*};
+}
+
+impl Backend {
+    /// The reference CPU backend.
+    pub fn cpu() -> Backend {
+        Backend {
+            name: "cpu",
+            software: false,
+            build: Box::new(|scene, seeding| Box::new(CpuSolver::from_seeding(scene, seeding))),
+        }
+    }
+
+    /// The GPU backend on the shared adapter, if there is one.
+    pub fn gpu() -> Option<Backend> {
+        let ctx = gpu_context()?;
+        Some(Backend {
             name: "gpu",
-            objects: true,
             software: !ctx.is_hardware(),
             build: Box::new(move |scene, seeding| {
                 Box::new(GpuSolver::from_seeding(ctx.clone(), scene, seeding).expect("GPU solver"))
             }),
-        });
+        })
     }
-    out
-}
 
-/// The backends that run scenes with objects.
-pub fn backends_with_objects() -> Vec<Backend> {
-    backends().into_iter().filter(|b| b.objects).collect()
-}
-
-impl Backend {
     pub fn solver(&self, scene: &Scene) -> Box<dyn Solver> {
         (self.build)(scene, scene.seed().expect("test scene seeds"))
     }
@@ -101,13 +127,13 @@ pub const INTEGRATORS: [Integrator; 2] = [Integrator::SymplecticEuler, Integrato
 
 /// Largest |h − depth| / depth over the particles.
 pub fn max_height_error(solver: &dyn Solver, depth: f64) -> f64 {
-    solver.particles().iter().map(|p| (p[2] as f64 - depth).abs() / depth).fold(0.0, f64::max)
+    solver.particles().unwrap().iter().map(|p| (p[2] as f64 - depth).abs() / depth).fold(0.0, f64::max)
 }
 
 /// Fails on any non-finite value or particle outside `[min, max]`.
 pub fn assert_sane(solver: &dyn Solver, scene: &Scene, what: &str) {
     let (lo, hi) = (scene.domain.min, scene.domain.max);
-    for p in solver.particles() {
+    for p in solver.particles().unwrap() {
         assert!(p.iter().all(|v| v.is_finite()), "{what}: non-finite particle {p:?}");
         let eps = 1e-4 * (hi[0] - lo[0]).max(hi[1] - lo[1]);
         assert!(
@@ -126,7 +152,7 @@ pub fn max_speed_over(solver: &mut dyn Solver, steps: u64, every: u64) -> f64 {
     let mut max_speed: f64 = 0.0;
     for _ in 0..steps / every {
         solver.run_steps(every).unwrap();
-        max_speed = max_speed.max(solver.diagnostics().max_speed);
+        max_speed = max_speed.max(solver.diagnostics().unwrap().max_speed);
     }
     max_speed
 }

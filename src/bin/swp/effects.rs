@@ -100,7 +100,7 @@ pub fn run(particles: usize, steps: u64, reps: usize, device: &Device) -> anyhow
         let mut once = |solver: &mut dyn Solver, output: &mut f64| -> anyhow::Result<()> {
             solver.step(f64::INFINITY)?;
             if variant.has(Variant::HeightField) {
-                std::hint::black_box(solver.raster(&spec));
+                std::hint::black_box(solver.raster(&spec)?);
             }
             if let Some(p) = shm.as_mut() {
                 // The transfer alone: the publish less the raster it wrote into the sample.
@@ -110,7 +110,7 @@ pub fn run(particles: usize, steps: u64, reps: usize, device: &Device) -> anyhow
                 *output += t.elapsed().as_secs_f64() - (raster_seconds(solver) - rastered);
             }
             if variant.has(Variant::Streaming) {
-                let field = solver.raster(&spec);
+                let field = solver.raster(&spec)?;
                 let t = Instant::now();
                 std::hint::black_box(codec::encode(&field.data, field.nx, field.ny, 1e-3)?);
                 *output += t.elapsed().as_secs_f64();
@@ -144,7 +144,7 @@ pub fn run(particles: usize, steps: u64, reps: usize, device: &Device) -> anyhow
         let bare = rows.first().map_or(ms, |r| r.ms_per_step);
         rows.push(EffectRow {
             variant,
-            particles: solver.particles().len(),
+            particles: solver.particles()?.len(),
             ms_per_step: ms,
             relative: ms / bare,
             passes,

@@ -15,7 +15,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context;
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use swp::bench::{dam_break_scene, time_steps};
@@ -78,9 +78,10 @@ enum BenchCommand {
         /// Timed steps (after 5 untimed ones).
         #[arg(long, default_value_t = 50)]
         steps: u64,
-        /// Backend.
-        #[arg(long, value_enum, default_value = "cpu")]
-        backend: Backend,
+        /// Backend: cpu, gpu (any adapter, lavapipe included) or auto (a hardware GPU when
+        /// there is one).
+        #[arg(long, default_value = "cpu")]
+        backend: BackendChoice,
         /// Smoothing ratio H/spacing (default: the scene default).
         #[arg(long)]
         smoothing_ratio: Option<f64>,
@@ -160,9 +161,10 @@ enum BenchCommand {
         /// CFL numbers (smoke: 0.25).
         #[arg(long, value_delimiter = ',', default_values_t = [0.25, 0.5])]
         cfls: Vec<f64>,
-        /// Backend.
-        #[arg(long, value_enum, default_value = "cpu")]
-        backend: Backend,
+        /// Backend: cpu, gpu (any adapter, lavapipe included) or auto (a hardware GPU when
+        /// there is one).
+        #[arg(long, default_value = "cpu")]
+        backend: BackendChoice,
     },
     /// What each effect costs: a pond bare and with walls, viscosity, objects, height-field
     /// output, shared memory, streaming, and all of them; per-pass times per step.
@@ -176,9 +178,10 @@ enum BenchCommand {
         /// Timed blocks (the median is reported).
         #[arg(long, default_value_t = 5)]
         reps: usize,
-        /// Backend.
-        #[arg(long, value_enum, default_value = "cpu")]
-        backend: Backend,
+        /// Backend: cpu, gpu (any adapter, lavapipe included) or auto (a hardware GPU when
+        /// there is one).
+        #[arg(long, default_value = "cpu")]
+        backend: BackendChoice,
         /// Print a JSON list instead of a table.
         #[arg(long)]
         json: bool,
@@ -611,7 +614,7 @@ fn wire_name(v: impl serde::Serialize) -> String {
 fn simulate(scene: &Scene, until: f64, out: &std::path::Path, backend: BackendChoice) -> Result<(), Failure> {
     let started = Instant::now();
     let mut solver = make_solver(backend, scene)?;
-    tracing::info!(particles = solver.diagnostics().particles, until, "simulating");
+    tracing::info!(particles = solver.diagnostics()?.particles, until, "simulating");
     let bar = if std::io::stderr().is_terminal() && until > 0.0 {
         let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
         bar.set_style(
@@ -627,9 +630,9 @@ fn simulate(scene: &Scene, until: f64, out: &std::path::Path, backend: BackendCh
     })?;
     bar.finish_and_clear();
     let spec = RasterSpec::of_scene(scene);
-    let heights = solver.raster(&spec);
-    let particles = solver.particles();
-    let d = solver.diagnostics();
+    let heights = solver.raster(&spec)?;
+    let particles = solver.particles()?;
+    let d = solver.diagnostics()?;
     let stats = solver.stats();
     let info = solver.backend();
     let meta = Meta {

@@ -18,8 +18,8 @@ use self::forces::{PressureParams, Sources};
 use self::integrate::Signal;
 use super::objects::Object;
 use super::{
-    BackendInfo, Diagnostics, Effects, ObjectMotion, Params, ParticleRecord, Pass, Solver, SolverError, StepError,
-    StepStats,
+    BackendInfo, DeviceError, Diagnostics, Effects, ObjectMotion, Params, ParticleRecord, Pass, Solver, SolverError,
+    StepError, StepStats,
 };
 use crate::field::{PointSample, RasterSpec};
 use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding};
@@ -317,7 +317,7 @@ impl Solver for CpuSolver {
         Ok(dt)
     }
 
-    fn particles(&self) -> Vec<ParticleRecord> {
+    fn particles(&self) -> Result<Vec<ParticleRecord>, DeviceError> {
         let o = self.params.origin;
         let mut out: Vec<(u32, ParticleRecord)> = (0..self.p.len())
             .map(|i| {
@@ -327,15 +327,16 @@ impl Solver for CpuSolver {
             })
             .collect();
         out.sort_unstable_by_key(|r| r.0);
-        out.into_iter().map(|r| r.1).collect()
+        Ok(out.into_iter().map(|r| r.1).collect())
     }
 
-    fn raster_into(&mut self, spec: &RasterSpec, out: &mut [f32]) {
+    fn raster_into(&mut self, spec: &RasterSpec, out: &mut [f32]) -> Result<(), DeviceError> {
         let started = Instant::now();
         let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
         let (p, k) = (&self.p, &self.params.kernels);
         crate::with_kernels!(k, kk => raster::raster_into(&n, &p.vol, &p.h, &kk, &self.walls, self.params.origin, spec, out));
         self.stats.record(Pass::Raster, started.elapsed());
+        Ok(())
     }
 
     fn sample(&mut self, points: &[DVec2]) -> Result<Vec<PointSample>, StepError> {
@@ -362,8 +363,8 @@ impl Solver for CpuSolver {
         })
     }
 
-    fn diagnostics(&self) -> Diagnostics {
-        Diagnostics::of(&self.p.vel, &self.p.h, &self.p.vol, self.params.gravity, self.outflow)
+    fn diagnostics(&self) -> Result<Diagnostics, DeviceError> {
+        Ok(Diagnostics::of(&self.p.vel, &self.p.h, &self.p.vol, self.params.gravity, self.outflow))
     }
 
     fn stats(&self) -> &StepStats {
@@ -379,17 +380,10 @@ impl Solver for CpuSolver {
     }
 
     fn object_motion(&self, index: usize) -> Result<ObjectMotion, SolverError> {
-        let count = self.objects.len();
-        self.objects.get(index).map(|o| o.motion).ok_or(SolverError::UnknownObject { index, count })
+        super::objects::motion(&self.objects, index)
     }
 
     fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError> {
-        if !motion.is_finite() {
-            return Err(SolverError::BadMotion(motion));
-        }
-        let count = self.objects.len();
-        let o = self.objects.get_mut(index).ok_or(SolverError::UnknownObject { index, count })?;
-        o.motion = motion;
-        Ok(())
+        super::objects::set_motion(&mut self.objects, index, motion)
     }
 }

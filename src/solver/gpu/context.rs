@@ -19,9 +19,9 @@ pub enum GpuError {
     /// The scene is not acceptable.
     #[error(transparent)]
     Scene(#[from] crate::scene::SceneError),
-    /// Mapping a result back failed.
-    #[error("reading back from the GPU failed: {0}")]
-    Readback(String),
+    /// Reading a result back failed.
+    #[error(transparent)]
+    Readback(#[from] crate::solver::DeviceError),
 }
 
 /// Which adapters may be used.
@@ -71,16 +71,37 @@ pub struct Pipelines {
 /// A device with its queue and compiled pipelines.
 #[derive(Debug)]
 pub struct GpuContext {
+    /// The logical device every scene on this adapter allocates from.
     pub device: wgpu::Device,
+    /// Its queue: one per device, shared by the scenes' submissions.
     pub queue: wgpu::Queue,
+    /// The adapter, for reports (name, type, backend).
     pub info: wgpu::AdapterInfo,
+    /// Every compute pipeline, compiled once.
     pub pipelines: Pipelines,
     /// Whether passes can be timed with timestamps written between them (then per-pass GPU
     /// times are in the step statistics).
     pub timestamps: bool,
+    /// Read-backs still to fail on purpose: see [`GpuContext::fail_readbacks`].
+    failures: std::sync::atomic::AtomicU32,
 }
 
 impl GpuContext {
+    /// Makes the next `n` read-backs on this device fail with [`DeviceError::Injected`]
+    /// instead of returning data, as a lost device would: the tests of every caller's failure
+    /// path use it, since a real device cannot be made to fail on cue.
+    ///
+    /// [`DeviceError::Injected`]: crate::solver::DeviceError::Injected
+    pub fn fail_readbacks(&self, n: u32) {
+        self.failures.store(n, std::sync::atomic::Ordering::SeqCst);
+    }
+
+    /// Takes one injected failure, if any are left.
+    pub(crate) fn injected_failure(&self) -> bool {
+        use std::sync::atomic::Ordering;
+        self.failures.fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| n.checked_sub(1)).is_ok()
+    }
+
     /// Opens an adapter of the kind asked for and compiles every pipeline.
     pub fn new(choice: AdapterChoice) -> Result<Arc<GpuContext>, GpuError> {
         // Vulkan, Metal or DX12: compute needs no GL, and probing GL only logs EGL failures.
@@ -152,7 +173,7 @@ impl GpuContext {
         if info.device_type == wgpu::DeviceType::Cpu {
             tracing::warn!(adapter = %info.name, "software GPU adapter: slower than the CPU backend");
         }
-        Ok(Arc::new(GpuContext { device, queue, info, pipelines, timestamps }))
+        Ok(Arc::new(GpuContext { device, queue, info, pipelines, timestamps, failures: Default::default() }))
     }
 
     /// Whether the adapter is a hardware GPU.

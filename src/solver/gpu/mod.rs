@@ -26,10 +26,10 @@ use self::params::{Control, GpuParams, GpuPose, FLAG_NON_FINITE, FLAG_UNSTABLE};
 use self::set::SortedSet;
 use super::objects::Object;
 use super::{
-    BackendInfo, Diagnostics, Effects, ObjectMotion, Params, ParticleRecord, Pass, Solver, SolverError, StepError,
-    StepStats,
+    BackendInfo, DeviceError, Diagnostics, Effects, LaterField, ObjectMotion, Params, ParticleRecord, Pass, Solver,
+    SolverError, StepError, StepStats,
 };
-use crate::field::{raster, LaterField, PointSample, RasterSpec};
+use crate::field::{raster, PointSample, RasterSpec};
 use crate::scene::{Boundary, Scene, Seeding};
 use crate::sph::{GridGeometry, Neighbourhood, Particles};
 
@@ -91,6 +91,9 @@ const MAX_QUERIES: u32 = wgpu::QUERY_SET_MAX_QUERIES;
 /// another thread while the solver records further steps.
 pub struct Readback<T> {
     device: wgpu::Device,
+    /// Fails on [`Readback::wait_into`] without reading: a failure injected by
+    /// [`GpuContext::fail_readbacks`].
+    injected: bool,
     staging: Option<wgpu::Buffer>,
     bytes: u64,
     index: Option<wgpu::SubmissionIndex>,
@@ -100,7 +103,7 @@ pub struct Readback<T> {
 
 impl<T: Pod> Readback<T> {
     /// The data, once the copy has run.
-    pub fn wait(self) -> Result<Vec<T>, GpuError> {
+    pub fn wait(self) -> Result<Vec<T>, DeviceError> {
         let mut data = vec![T::zeroed(); self.bytes as usize / std::mem::size_of::<T>()];
         self.wait_into(&mut data)?;
         Ok(data)
@@ -108,13 +111,20 @@ impl<T: Pod> Readback<T> {
 
     /// Copies the data, once the copy has run, from the mapped staging buffer into `out`,
     /// which must hold exactly as many values as were read back.
-    pub fn wait_into(self, out: &mut [T]) -> Result<(), GpuError> {
+    pub fn wait_into(self, out: &mut [T]) -> Result<(), DeviceError> {
+        if self.injected {
+            return Err(DeviceError::Injected);
+        }
         let (Some(staging), Some(rx)) = (self.staging, self.mapped) else { return Ok(()) };
-        let fail = |e: &dyn std::fmt::Display| GpuError::Readback(e.to_string());
-        self.device.poll(wgpu::PollType::Wait { submission_index: self.index, timeout: None }).map_err(|e| fail(&e))?;
-        rx.recv().map_err(|e| fail(&e))?.map_err(|e| fail(&e))?;
+        self.device.poll(wgpu::PollType::Wait { submission_index: self.index, timeout: None }).map_err(
+            |e| match e {
+                wgpu::PollError::Timeout => DeviceError::Timeout,
+                other => DeviceError::Poll(other.to_string()),
+            },
+        )?;
+        rx.recv().map_err(|_| DeviceError::Dropped)?.map_err(|_| DeviceError::Map)?;
         {
-            let view = staging.slice(..).get_mapped_range().map_err(|e| fail(&e))?;
+            let view = staging.slice(..).get_mapped_range().map_err(|_| DeviceError::Map)?;
             out.copy_from_slice(bytemuck::cast_slice::<u8, T>(&view[..self.bytes as usize]));
         }
         staging.unmap();
@@ -157,18 +167,46 @@ fn zeroed(device: &wgpu::Device, label: &str, size: u64) -> wgpu::Buffer {
     })
 }
 
-/// One labelled compute pass of one dispatch.
-fn dispatch(
-    enc: &mut wgpu::CommandEncoder,
-    label: &str,
-    pipeline: &wgpu::ComputePipeline,
-    group: &wgpu::BindGroup,
-    x: u32,
-) {
-    let mut cp = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
-    cp.set_pipeline(pipeline);
-    cp.set_bind_group(0, group, &[]);
-    cp.dispatch_workgroups(x, 1, 1);
+/// Records one step pass's GPU commands, labelling each compute pass `{pass}/{shader}` and
+/// counting what it records: the statistics then say which shaders a pass ran and how many
+/// commands a step takes, not what the plan meant to run.
+pub(crate) struct Recorder<'a> {
+    enc: &'a mut wgpu::CommandEncoder,
+    pass: Pass,
+    /// Compute dispatches recorded.
+    dispatches: u64,
+    /// Commands recorded: dispatches, copies and clears.
+    commands: u64,
+}
+
+impl<'a> Recorder<'a> {
+    fn new(enc: &'a mut wgpu::CommandEncoder, pass: Pass) -> Recorder<'a> {
+        Recorder { enc, pass, dispatches: 0, commands: 0 }
+    }
+
+    /// A compute pass of `x` workgroups of `shader`'s pipeline over `group`.
+    pub(crate) fn dispatch(&mut self, shader: &str, pipeline: &wgpu::ComputePipeline, group: &wgpu::BindGroup, x: u32) {
+        let label = format!("{}/{shader}", self.pass.name());
+        let mut cp =
+            self.enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(&label), timestamp_writes: None });
+        cp.set_pipeline(pipeline);
+        cp.set_bind_group(0, group, &[]);
+        cp.dispatch_workgroups(x, 1, 1);
+        self.dispatches += 1;
+        self.commands += 1;
+    }
+
+    /// A whole-buffer copy.
+    pub(crate) fn copy(&mut self, from: &wgpu::Buffer, to: &wgpu::Buffer) {
+        self.enc.copy_buffer_to_buffer(from, 0, to, 0, None);
+        self.commands += 1;
+    }
+
+    /// Zeroes a buffer.
+    pub(crate) fn clear(&mut self, buffer: &wgpu::Buffer) {
+        self.enc.clear_buffer(buffer, 0, None);
+        self.commands += 1;
+    }
 }
 
 fn bind(
@@ -267,7 +305,10 @@ impl GpuSolver {
         let mut enc = s.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("prime") });
         for pass in s.plan.clone() {
             if !matches!(pass, Pass::Integrate | Pass::Kick) {
-                s.record(&mut enc, pass);
+                let mut r = Recorder::new(&mut enc, pass);
+                s.record(&mut r);
+                let (dispatches, commands) = (r.dispatches, r.commands);
+                s.stats.record_commands(pass, dispatches, commands);
             }
         }
         s.ctx.queue.submit([enc.finish()]);
@@ -381,42 +422,45 @@ fn pose_of(m: &ObjectMotion, origin: DVec2) -> GpuPose {
 
 impl GpuSolver {
     /// Records one pass of the plan (and its part of the step) into `enc`.
-    fn record(&self, enc: &mut wgpu::CommandEncoder, pass: Pass) {
+    fn record(&self, r: &mut Recorder) {
         let ctx = &*self.ctx;
         let pl = &ctx.pipelines;
         let b = &self.physics;
         let w = &self.water;
         let n = w.groups();
-        match pass {
+        match r.pass {
             Pass::Integrate => {
-                // The step size is chosen first, on the GPU, from the last step's signal.
-                dispatch(enc, "time-step", &pl.time_step, &b.time_step, 1);
-                dispatch(enc, "integrate", &pl.integrate, &b.integrate, n);
+                // The step size is chosen first, on the GPU, from the last step's signal (as
+                // the CPU's integrate pass chooses it): `shaders/time_step.wgsl`.
+                r.dispatch("choose-dt", &pl.time_step, &b.time_step, 1);
+                r.dispatch("kick-drift", &pl.integrate, &b.integrate, n);
             }
             Pass::ObjectMove => {
                 let o = self.objects.as_ref().expect("the plan has objects");
-                dispatch(enc, "object-place", &pl.object_place, &o.place_group, o.set.groups());
+                r.dispatch("object-place", &pl.object_place, &o.place_group, o.set.groups());
             }
-            Pass::GridCount => w.record_count(ctx, enc),
-            Pass::GridScan => w.record_scan(ctx, enc),
-            Pass::GridScatter => w.record_scatter(ctx, enc),
-            Pass::Height => dispatch(enc, "height", &pl.height, &b.height, n),
-            Pass::WallHeight => dispatch(enc, "wall-height", &pl.wall_height, &b.wall_height, n),
-            Pass::Pressure => dispatch(enc, "pressure", &pl.pressure, &b.pressure, n),
-            Pass::WallPressure => dispatch(enc, "wall-pressure", &pl.wall_pressure, &b.wall_pressure, n),
-            Pass::Viscosity => dispatch(enc, "viscosity", &pl.viscosity, &b.viscosity, n),
+            Pass::GridCount => w.record_count(ctx, r),
+            Pass::GridScan => w.record_scan(ctx, r),
+            Pass::GridScatter => w.record_scatter(ctx, r),
+            Pass::Height => r.dispatch("height", &pl.height, &b.height, n),
+            Pass::WallHeight => r.dispatch("wall-height", &pl.wall_height, &b.wall_height, n),
+            Pass::Pressure => r.dispatch("pressure", &pl.pressure, &b.pressure, n),
+            Pass::WallPressure => r.dispatch("wall-pressure", &pl.wall_pressure, &b.wall_pressure, n),
+            Pass::Viscosity => r.dispatch("viscosity", &pl.viscosity, &b.viscosity, n),
             Pass::ObjectGrid => {
                 let o = self.objects.as_ref().expect("the plan has objects");
-                o.set.record_count(ctx, enc);
-                o.set.record_scan(ctx, enc);
-                o.set.record_scatter(ctx, enc);
+                o.set.record_count(ctx, r);
+                o.set.record_scan(ctx, r);
+                o.set.record_scatter(ctx, r);
             }
             Pass::ObjectForce => {
                 let o = self.objects.as_ref().expect("the plan has objects");
-                dispatch(enc, "object-force", &pl.object_force, &o.force_group, n);
+                r.dispatch("object-force", &pl.object_force, &o.force_group, n);
             }
-            Pass::Kick => dispatch(enc, "kick", &pl.kick, &b.kick, n),
-            Pass::TimeStep => dispatch(enc, "signal", &pl.signal, &b.signal, n),
+            Pass::Kick => r.dispatch("kick", &pl.kick, &b.kick, n),
+            // The reduction of signal speed and acceleration the next step's dt is chosen from:
+            // `shaders/signal.wgsl`.
+            Pass::TimeStep => r.dispatch("signal", &pl.signal, &b.signal, n),
             Pass::Raster => unreachable!("the raster is not a step pass"),
         }
     }
@@ -432,7 +476,7 @@ impl GpuSolver {
     }
 
     /// Copies `count` elements of `buffer` back to the host and waits for them.
-    fn read<T: Pod>(&self, buffer: &wgpu::Buffer, count: usize) -> Result<Vec<T>, GpuError> {
+    fn read<T: Pod>(&self, buffer: &wgpu::Buffer, count: usize) -> Result<Vec<T>, DeviceError> {
         self.read_later(buffer, count).wait()
     }
 
@@ -441,8 +485,17 @@ impl GpuSolver {
     fn read_later<T: Pod>(&self, buffer: &wgpu::Buffer, count: usize) -> Readback<T> {
         let bytes = (count * std::mem::size_of::<T>()) as u64;
         let d = &self.ctx.device;
-        if bytes == 0 {
-            return Readback { device: d.clone(), staging: None, bytes, index: None, mapped: None, _of: PhantomData };
+        let injected = self.ctx.injected_failure();
+        if bytes == 0 || injected {
+            return Readback {
+                device: d.clone(),
+                injected,
+                staging: None,
+                bytes,
+                index: None,
+                mapped: None,
+                _of: PhantomData,
+            };
         }
         let staging = d.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
@@ -459,6 +512,7 @@ impl GpuSolver {
         });
         Readback {
             device: d.clone(),
+            injected: false,
             staging: Some(staging),
             bytes,
             index: Some(index),
@@ -468,7 +522,7 @@ impl GpuSolver {
     }
 
     /// Live water particles (the scan's total).
-    fn live(&self) -> Result<usize, GpuError> {
+    fn live(&self) -> Result<usize, DeviceError> {
         let n_cells = self.gpu_params.n_cells as usize;
         let start: Vec<u32> = self.read(&self.water.start, n_cells + 1)?;
         Ok(start[n_cells] as usize)
@@ -498,7 +552,10 @@ impl GpuSolver {
                 if let Some(t) = &self.timer {
                     enc.write_timestamp(&t.queries, query);
                 }
-                self.record(&mut enc, pass);
+                let mut r = Recorder::new(&mut enc, pass);
+                self.record(&mut r);
+                let (dispatches, commands) = (r.dispatches, r.commands);
+                self.stats.record_commands(pass, dispatches, commands);
                 if let Some(t) = &self.timer {
                     enc.write_timestamp(&t.queries, query + 1);
                     query += 2;
@@ -509,15 +566,13 @@ impl GpuSolver {
             enc.resolve_query_set(&t.queries, 0..query, &t.resolved, 0);
         }
         self.ctx.queue.submit([enc.finish()]);
-        let control: Vec<Control> =
-            self.read(&self.physics.control, 1).map_err(|e| StepError::Device(e.to_string()))?;
-        let log: Vec<f32> =
-            self.read(&self.physics.dt_log, steps as usize).map_err(|e| StepError::Device(e.to_string()))?;
+        let control: Vec<Control> = self.read(&self.physics.control, 1)?;
+        let log: Vec<f32> = self.read(&self.physics.dt_log, steps as usize)?;
         let c = control[0];
         // Each pass's GPU time from its two timestamps; without timestamps runs are counted
         // with zero time and only the batches' wall time is known (`StepStats::batch_seconds`).
         let ticks: Vec<u64> = match &self.timer {
-            Some(t) => self.read(&t.resolved, query as usize).map_err(|e| StepError::Device(e.to_string()))?,
+            Some(t) => self.read(&t.resolved, query as usize)?,
             None => Vec::new(),
         };
         let period = self.timer.as_ref().map_or(0.0, |t| t.period);
@@ -565,7 +620,7 @@ impl GpuSolver {
 
     /// Raw particle state in cell order, as [`super::CpuSolver::state`] gives it: what the
     /// agreement tests compare. Accelerations only when `with_acc` (outputs do not need them).
-    fn read_state(&self, with_acc: bool) -> Result<Particles, GpuError> {
+    fn read_state(&self, with_acc: bool) -> Result<Particles, DeviceError> {
         let n = self.live()?;
         Ok(Particles {
             pos: self.read(&self.water.pos, n)?,
@@ -578,7 +633,7 @@ impl GpuSolver {
     }
 
     /// The whole particle state, read back from the GPU.
-    pub fn state(&self) -> Result<Particles, GpuError> {
+    pub fn state(&self) -> Result<Particles, DeviceError> {
         self.read_state(true)
     }
 }
@@ -624,11 +679,8 @@ impl Solver for GpuSolver {
         Ok(())
     }
 
-    fn particles(&self) -> Vec<ParticleRecord> {
-        let Ok(p) = self.read_state(false) else {
-            tracing::error!("reading particles back from the GPU failed");
-            return Vec::new();
-        };
+    fn particles(&self) -> Result<Vec<ParticleRecord>, DeviceError> {
+        let p = self.read_state(false)?;
         let o = self.params.origin;
         let mut out: Vec<(u32, ParticleRecord)> = (0..p.len())
             .map(|i| {
@@ -637,7 +689,7 @@ impl Solver for GpuSolver {
             })
             .collect();
         out.sort_unstable_by_key(|r| r.0);
-        out.into_iter().map(|r| r.1).collect()
+        Ok(out.into_iter().map(|r| r.1).collect())
     }
 
     fn defers_raster(&self) -> bool {
@@ -645,7 +697,7 @@ impl Solver for GpuSolver {
     }
 
     /// Waits for the read-back and copies the mapped staging buffer straight into `out`.
-    fn raster_into(&mut self, spec: &RasterSpec, out: &mut [f32]) {
+    fn raster_into(&mut self, spec: &RasterSpec, out: &mut [f32]) -> Result<(), DeviceError> {
         self.raster_later(spec).wait_into(out)
     }
 
@@ -675,20 +727,15 @@ impl Solver for GpuSolver {
         let pending = self.read_later::<f32>(&field, cells);
         // The pass's time here is its recording and submission; the GPU runs it meanwhile.
         self.stats.record(Pass::Raster, started.elapsed());
-        LaterField::new(*spec, move |out| {
-            if let Err(e) = pending.wait_into(out) {
-                tracing::error!(%e, "reading the height field back failed");
-                out.fill(0.0);
-            }
-        })
+        self.stats.record_commands(Pass::Raster, 1, 1);
+        LaterField::new(*spec, move |out| pending.wait_into(out))
     }
 
     /// Reads the particles and cell starts back and gathers on the host: a sample is a few
     /// points, not worth a pass of its own.
     fn sample(&mut self, points: &[DVec2]) -> Result<Vec<PointSample>, StepError> {
-        let device = |e: GpuError| StepError::Device(e.to_string());
-        let p = self.read_state(false).map_err(device)?;
-        let start: Vec<u32> = self.read(&self.water.start, self.gpu_params.n_cells as usize + 1).map_err(device)?;
+        let p = self.read_state(false)?;
+        let start: Vec<u32> = self.read(&self.water.start, self.gpu_params.n_cells as usize + 1)?;
         let geo = self.params.grid();
         let n = Neighbourhood { geo: &geo, start: &start, pos: &p.pos };
         let (k, walls, origin) = (&self.params.kernels, &self.params.walls(), self.params.origin);
@@ -696,17 +743,17 @@ impl Solver for GpuSolver {
     }
 
     fn snapshot(&self) -> Result<Seeding, StepError> {
-        let particles = self.read_state(true).map_err(|e| StepError::Device(e.to_string()))?;
+        let particles = self.read_state(true)?;
         let objects =
             self.objects.as_ref().map_or(Vec::new(), |o| o.objects.iter().map(Object::current_seed).collect());
         let live: f64 = particles.vol.iter().map(|&v| v as f64).sum();
         Ok(Seeding { particles, objects, time: self.time, outflow_volume: self.initial_volume - live })
     }
 
-    fn diagnostics(&self) -> Diagnostics {
-        let Particles { vel, h, vol, .. } = self.read_state(false).unwrap_or_default();
+    fn diagnostics(&self) -> Result<Diagnostics, DeviceError> {
+        let Particles { vel, h, vol, .. } = self.read_state(false)?;
         let live: f64 = vol.iter().map(|&v| v as f64).sum();
-        Diagnostics::of(&vel, &h, &vol, self.params.gravity, self.initial_volume - live)
+        Ok(Diagnostics::of(&vel, &h, &vol, self.params.gravity, self.initial_volume - live))
     }
 
     fn stats(&self) -> &StepStats {
@@ -722,26 +769,11 @@ impl Solver for GpuSolver {
     }
 
     fn object_motion(&self, index: usize) -> Result<ObjectMotion, SolverError> {
-        let count = self.object_count();
-        self.objects
-            .as_ref()
-            .and_then(|o| o.objects.get(index))
-            .map(|o| o.motion)
-            .ok_or(SolverError::UnknownObject { index, count })
+        super::objects::motion(self.objects.as_ref().map_or(&[], |o| &o.objects), index)
     }
 
     /// Takes effect from the next step: the pose is uploaded when the next batch starts.
     fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError> {
-        if !motion.is_finite() {
-            return Err(SolverError::BadMotion(motion));
-        }
-        let count = self.object_count();
-        let o = self
-            .objects
-            .as_mut()
-            .and_then(|o| o.objects.get_mut(index))
-            .ok_or(SolverError::UnknownObject { index, count })?;
-        o.motion = motion;
-        Ok(())
+        super::objects::set_motion(self.objects.as_mut().map_or(&mut [], |o| &mut o.objects), index, motion)
     }
 }

@@ -158,15 +158,59 @@ pub const FLAG_NON_FINITE: u32 = 2;
 mod tests {
     use super::*;
 
-    /// The WGSL struct must have exactly the fields of the Rust one, in order.
+    /// `(name, byte offset)` of each named field of a WGSL struct in `source`, and the
+    /// struct's size, by WGSL's layout rules for the types these structs use (4-byte scalars,
+    /// their atomics, and `vec2<f32>`). Padding fields (`_…`) count for the layout only.
+    fn wgsl_layout(source: &str, name: &str) -> (Vec<(String, usize)>, usize) {
+        let start = source.find(&format!("struct {name} {{")).unwrap_or_else(|| panic!("no struct {name}"));
+        let body = &source[start..];
+        let body = &body[body.find('{').unwrap() + 1..body.find('}').unwrap()];
+        let (mut fields, mut offset, mut align_max) = (Vec::new(), 0usize, 4usize);
+        for line in body.lines().map(|l| l.split("//").next().unwrap().trim()).filter(|l| !l.is_empty()) {
+            let (field, ty) = line.trim_end_matches(',').split_once(':').expect("name: type");
+            let (size, align) = match ty.trim() {
+                "u32" | "f32" | "i32" | "atomic<u32>" | "atomic<i32>" => (4, 4),
+                "vec2<f32>" | "vec2<u32>" => (8, 8),
+                other => panic!("{name}.{field}: type {other} not handled"),
+            };
+            offset = offset.next_multiple_of(align);
+            align_max = align_max.max(align);
+            if !field.trim().starts_with('_') {
+                fields.push((field.trim().to_string(), offset));
+            }
+            offset += size;
+        }
+        (fields, offset.next_multiple_of(align_max))
+    }
+
+    /// Each named field of a Rust struct with its offset.
+    macro_rules! layout {
+        ($t:ty: $($f:ident),* $(,)?) => {
+            vec![$((stringify!($f).to_string(), std::mem::offset_of!($t, $f))),*]
+        };
+    }
+
+    /// The WGSL structs must have the Rust ones' fields, by name, at the same offsets, and
+    /// the same size: a field renamed, moved, added or dropped on either side fails.
     #[test]
-    fn params_mirror_the_wgsl_struct() {
-        let wgsl = include_str!("../../../shaders/common.wgsl");
-        let body = &wgsl[wgsl.find("struct Params {").unwrap()..];
-        let body = &body[..body.find('}').unwrap()];
-        let fields = body.lines().filter(|l| l.contains(':') && !l.trim_start().starts_with("//")).count();
-        assert_eq!(fields, 36, "shaders/common.wgsl Params has {fields} fields");
-        assert_eq!(std::mem::size_of::<GpuParams>(), 36 * 4);
-        assert_eq!(std::mem::size_of::<Control>(), 32);
+    fn params_pose_and_control_mirror_their_wgsl_structs() {
+        let common = include_str!("../../../shaders/common.wgsl");
+        let control = include_str!("../../../shaders/control.wgsl");
+        let params = layout!(GpuParams: capacity, n_cells, dims_x, dims_y, size_x, size_y, inv_cell_x, inv_cell_y,
+            boundary_x, boundary_y, kernel, support, support2, inv_h, c_w, c_g, gravity, alpha, viscosity,
+            integrator, adaptive, cfl, fixed_dt, max_dt, max_cfl, object_speed, n_virtual, raster_nx, raster_ny,
+            raster_origin_x, raster_origin_y, raster_cell, raster_mode, drop_outside, n_objects);
+        let pose = layout!(GpuPose: x, y, angle, vx, vy, omega);
+        let ctrl = layout!(Control: dt, elapsed, remaining, steps, speed_bits, accel_bits, flags, refused_number);
+        for (name, source, rust, size) in [
+            ("Params", common, params, std::mem::size_of::<GpuParams>()),
+            ("Pose", common, pose, std::mem::size_of::<GpuPose>()),
+            ("Control", control, ctrl, std::mem::size_of::<Control>()),
+        ] {
+            let (wgsl, wgsl_size) = wgsl_layout(source, name);
+            assert_eq!(rust, wgsl, "{name}: the Rust fields (left) and the WGSL fields (right) differ");
+            assert_eq!(size, wgsl_size, "{name}: sizes differ");
+        }
+        assert_eq!(std::mem::size_of::<GpuParams>() % 16, 0, "a uniform buffer is a multiple of 16 bytes");
     }
 }

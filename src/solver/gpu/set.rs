@@ -6,7 +6,7 @@ use wgpu::util::DeviceExt;
 
 use super::context::GpuContext;
 use super::params::GpuParams;
-use super::{bind, dispatch, storage, zeroed, WG};
+use super::{bind, storage, zeroed, Recorder, WG};
 use crate::sph::Particles;
 
 /// Elements per workgroup of the prefix sum (`scan_block.wgsl`).
@@ -146,34 +146,34 @@ impl SortedSet {
     }
 
     /// Phase 1: the cell of every particle and a histogram by atomics.
-    pub fn record_count(&self, ctx: &GpuContext, enc: &mut wgpu::CommandEncoder) {
-        enc.clear_buffer(&self.counts, 0, None);
-        dispatch(enc, "grid-count", &ctx.pipelines.grid_count, &self.grid_count, self.groups());
+    pub fn record_count(&self, ctx: &GpuContext, r: &mut Recorder) {
+        r.clear(&self.counts);
+        r.dispatch("grid-count", &ctx.pipelines.grid_count, &self.grid_count, self.groups());
     }
 
     /// Phase 2: exclusive prefix sum of the counts into `start`.
-    pub fn record_scan(&self, ctx: &GpuContext, enc: &mut wgpu::CommandEncoder) {
+    pub fn record_scan(&self, ctx: &GpuContext, r: &mut Recorder) {
         let pl = &ctx.pipelines;
-        enc.copy_buffer_to_buffer(&self.counts, 0, &self.start, 0, None);
+        r.copy(&self.counts, &self.start);
         for level in &self.scan {
-            dispatch(enc, "scan-block", &pl.scan_block, &level.block, level.len.div_ceil(SCAN_BLOCK));
+            r.dispatch("scan-block", &pl.scan_block, &level.block, level.len.div_ceil(SCAN_BLOCK));
         }
         for level in self.scan.iter().rev().skip(1) {
-            dispatch(enc, "scan-add", &pl.scan_add, &level.add, level.len.div_ceil(256));
+            r.dispatch("scan-add", &pl.scan_add, &level.add, level.len.div_ceil(256));
         }
     }
 
     /// Phase 3: stable scatter into cell order, and every state array gathered through it.
-    pub fn record_scatter(&self, ctx: &GpuContext, enc: &mut wgpu::CommandEncoder) {
+    pub fn record_scatter(&self, ctx: &GpuContext, r: &mut Recorder) {
         let pl = &ctx.pipelines;
-        enc.clear_buffer(&self.cursor, 0, None);
-        dispatch(enc, "grid-scatter", &pl.grid_scatter, &self.grid_scatter, self.groups());
-        dispatch(enc, "cell-order", &pl.cell_order, &self.cell_order, (self.n_cells + 1).div_ceil(WG));
-        dispatch(enc, "reorder-vec2", &pl.reorder_vec2, &self.reorder_vec2, self.groups());
-        dispatch(enc, "reorder-scalar", &pl.reorder_scalar, &self.reorder_scalar, self.groups());
+        r.clear(&self.cursor);
+        r.dispatch("grid-scatter", &pl.grid_scatter, &self.grid_scatter, self.groups());
+        r.dispatch("cell-order", &pl.cell_order, &self.cell_order, (self.n_cells + 1).div_ceil(WG));
+        r.dispatch("reorder-vec2", &pl.reorder_vec2, &self.reorder_vec2, self.groups());
+        r.dispatch("reorder-scalar", &pl.reorder_scalar, &self.reorder_scalar, self.groups());
         let targets = [&self.pos, &self.vel, &self.acc, &self.h, &self.vol, &self.id];
         for (from, to) in self.scratch.iter().zip(targets) {
-            enc.copy_buffer_to_buffer(from, 0, to, 0, None);
+            r.copy(from, to);
         }
     }
 }

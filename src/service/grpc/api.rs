@@ -1,5 +1,7 @@
-//! The `swp.v1.Simulation` service: checks each request, names the field that is wrong, and
-//! hands the work to the scene's worker.
+//! The `swp.v1.Simulation` service: decodes each request, has it checked
+//! ([`crate::service::request`]), hands the work to the scene's worker and encodes the answer.
+//! Errors are domain errors until the last line of each handler, where `?` turns them into
+//! statuses (see [`super::status`]).
 
 use std::pin::Pin;
 use std::sync::Arc;
@@ -9,13 +11,14 @@ use glam::DVec2;
 use tokio::sync::oneshot;
 use tonic::{Request, Response, Status, Streaming};
 
-use super::convert::{invalid, object_spec, point, pose, scene_error, scene_spec, water_body};
-use super::frames::{frames, Encoding, FrameSpec};
+use super::convert::{self, object_spec, point, pose, run_mode, scene_spec, water_body};
 use super::proto as pb;
-use super::registry::Registry;
-use super::worker::{summary_message, Amount, Command, Mode, MAX_STEP_SECONDS, MAX_STEP_STEPS};
-use crate::field::RasterSpec;
-use crate::scene::{RasterMode, Scene};
+use crate::scene::Scene;
+use crate::service::error::ServiceError;
+use crate::service::frames::{Slot, StreamPermit};
+use crate::service::registry::{Registry, SceneRef};
+use crate::service::request::{self, Amount};
+use crate::service::worker::{Command, Mode};
 use crate::solver::BackendChoice;
 
 /// The gRPC service over a registry.
@@ -31,21 +34,6 @@ impl SimulationService {
     }
 }
 
-fn run_mode(m: i32, field: &str) -> Result<Option<Mode>, Status> {
-    match pb::RunMode::try_from(m) {
-        Ok(pb::RunMode::Unspecified) => Ok(None),
-        Ok(pb::RunMode::Paused) => Ok(Some(Mode::Paused)),
-        Ok(pb::RunMode::RealTime) => Ok(Some(Mode::RealTime)),
-        Ok(pb::RunMode::LockStep) => Ok(Some(Mode::LockStep)),
-        Err(_) => Err(invalid(field, format!("unknown run mode {m}"))),
-    }
-}
-
-/// The domain's corners.
-fn domain(scene: &Scene) -> (DVec2, DVec2) {
-    (scene.domain.min.into(), scene.domain.max.into())
-}
-
 type FrameStream = Pin<Box<dyn Stream<Item = Result<pb::HeightFrame, Status>> + Send>>;
 
 #[tonic::async_trait]
@@ -58,13 +46,13 @@ impl pb::simulation_server::Simulation for SimulationService {
         let r = request.into_inner();
         let scene = match &r.source {
             Some(pb::create_scene_request::Source::Spec(s)) => scene_spec(s)?,
-            Some(pb::create_scene_request::Source::Toml(t)) => Scene::from_toml(t).map_err(scene_error)?,
-            None => return Err(invalid("source", "give a spec or toml")),
+            Some(pb::create_scene_request::Source::Toml(t)) => Scene::from_toml(t).map_err(ServiceError::from)?,
+            None => return Err(ServiceError::bad("source", "give a spec or toml").into()),
         };
         let mode = run_mode(r.start, "start")?.unwrap_or(Mode::Paused);
         let backend = match r.backend.as_str() {
             "" => BackendChoice::Auto,
-            name => name.parse().map_err(|e: crate::solver::UnknownBackend| Status::invalid_argument(e.to_string()))?,
+            name => name.parse().map_err(|e: crate::solver::UnknownBackend| ServiceError::bad("backend", e))?,
         };
         let c = self.registry.create(scene, r.name, backend, mode).await?;
         Ok(Response::new(pb::CreateSceneResponse {
@@ -88,13 +76,13 @@ impl pb::simulation_server::Simulation for SimulationService {
         &self,
         _request: Request<pb::ListScenesRequest>,
     ) -> Result<Response<pb::ListScenesResponse>, Status> {
-        let scenes = self.registry.list().iter().map(summary_message).collect();
+        let scenes = self.registry.list().iter().map(convert::summary_message).collect();
         Ok(Response::new(pb::ListScenesResponse { scenes }))
     }
 
     async fn get_scene(&self, request: Request<pb::GetSceneRequest>) -> Result<Response<pb::SceneInfo>, Status> {
         let scene = self.registry.get(&request.get_ref().scene_id)?;
-        Ok(Response::new(scene.ask(Command::Info).await?))
+        Ok(Response::new(convert::info_message(&scene.ask(Command::Info).await?)))
     }
 
     #[tracing::instrument(skip_all, fields(scene = %request.get_ref().scene_id))]
@@ -162,21 +150,20 @@ impl pb::simulation_server::Simulation for SimulationService {
     ) -> Result<Response<pb::StreamObjectPosesResponse>, Status> {
         let mut stream = request.into_inner();
         // Outcomes in flight, with the index of their message in the stream.
-        let mut pending: Vec<(u64, oneshot::Receiver<Result<f64, Status>>)> = Vec::new();
+        let mut pending: Vec<(u64, oneshot::Receiver<Result<f64, ServiceError>>)> = Vec::new();
         let mut out = pb::StreamObjectPosesResponse::default();
         // The first rejected message in stream order, whichever outcome arrives first.
         let mut first: Option<(u64, String)> = None;
-        let mut tally = |k: u64, r: Result<f64, Status>, out: &mut pb::StreamObjectPosesResponse| match r {
+        let mut tally = |k: u64, r: Result<f64, ServiceError>, out: &mut pb::StreamObjectPosesResponse| match r {
             Ok(_) => out.applied += 1,
-            Err(s) => {
+            Err(e) => {
                 out.rejected += 1;
                 if first.as_ref().is_none_or(|(j, _)| k < *j) {
-                    first = Some((k, s.message().to_string()));
+                    first = Some((k, e.to_string()));
                 }
             }
         };
-        let gone = || Status::internal("the scene stopped before applying the pose");
-        let mut scene: Option<(String, super::registry::SceneRef)> = None;
+        let mut scene: Option<(String, SceneRef)> = None;
         let mut k = 0u64;
         while let Some(m) = stream.message().await? {
             // A bad pose is counted as rejected; the stream goes on.
@@ -187,7 +174,7 @@ impl pb::simulation_server::Simulation for SimulationService {
                 let motion = pose(&m.pose)?;
                 let (tx, rx) = oneshot::channel();
                 scene.as_ref().expect("set above").1.send(Command::Move(m.object_id, motion, tx))?;
-                Ok::<_, Status>(rx)
+                Ok::<_, ServiceError>(rx)
             })();
             match queued {
                 Ok(rx) => pending.push((k, rx)),
@@ -201,14 +188,15 @@ impl pb::simulation_server::Simulation for SimulationService {
                     match rx.try_recv() {
                         Err(oneshot::error::TryRecvError::Empty) => still.push((j, rx)),
                         Ok(r) => tally(j, r, &mut out),
-                        Err(oneshot::error::TryRecvError::Closed) => tally(j, Err(gone()), &mut out),
+                        Err(oneshot::error::TryRecvError::Closed) => tally(j, Err(gone(&m.scene_id)), &mut out),
                     }
                 }
                 pending = still;
             }
         }
+        let id = scene.as_ref().map_or(String::new(), |(id, _)| id.clone());
         for (j, rx) in pending {
-            tally(j, rx.await.unwrap_or_else(|_| Err(gone())), &mut out);
+            tally(j, rx.await.unwrap_or_else(|_| Err(gone(&id))), &mut out);
         }
         out.first_error = first.map(|(_, m)| m).unwrap_or_default();
         Ok(Response::new(out))
@@ -219,30 +207,23 @@ impl pb::simulation_server::Simulation for SimulationService {
         let r = request.into_inner();
         let scene = self.registry.get(&r.scene_id)?;
         let mode = run_mode(r.mode, "mode")?;
-        if let Some(f) = r.real_time_factor {
-            if !(f.is_finite() && f > 0.0 && f <= 1e6) {
-                return Err(invalid("real_time_factor", format!("must be in (0, 1e6], got {f}")));
-            }
-        }
-        let (mode, factor, time) = scene.ask(|reply| Command::Control(mode, r.real_time_factor, reply)).await?;
-        Ok(Response::new(pb::ControlResponse { mode: mode.message() as i32, real_time_factor: factor, time }))
+        let factor = r.real_time_factor.map(request::real_time_factor).transpose()?;
+        let c = scene.ask(|reply| Command::Control(mode, factor, reply)).await?;
+        let mode = convert::mode_message(c.mode) as i32;
+        Ok(Response::new(pb::ControlResponse { mode, real_time_factor: c.factor, time: c.time }))
     }
 
     async fn step(&self, request: Request<pb::StepRequest>) -> Result<Response<pb::StepResponse>, Status> {
         let r = request.into_inner();
         let scene = self.registry.get(&r.scene_id)?;
         let amount = match r.amount {
-            Some(pb::step_request::Amount::Steps(n)) if (1..=MAX_STEP_STEPS).contains(&n) => Amount::Steps(n),
-            Some(pb::step_request::Amount::Steps(n)) => {
-                return Err(invalid("steps", format!("must be in 1..={MAX_STEP_STEPS}, got {n}")))
-            }
-            Some(pb::step_request::Amount::Seconds(s)) if s > 0.0 && s <= MAX_STEP_SECONDS => Amount::Seconds(s),
-            Some(pb::step_request::Amount::Seconds(s)) => {
-                return Err(invalid("seconds", format!("must be in (0, {MAX_STEP_SECONDS}], got {s}")))
-            }
-            None => return Err(invalid("amount", "give steps or seconds")),
+            Some(pb::step_request::Amount::Steps(n)) => Amount::Steps(n),
+            Some(pb::step_request::Amount::Seconds(s)) => Amount::Seconds(s),
+            None => return Err(ServiceError::bad("amount", "give steps or seconds").into()),
         };
-        Ok(Response::new(scene.ask(|reply| Command::Step(amount, reply)).await?))
+        let amount = request::amount(amount)?;
+        let s = scene.ask(|reply| Command::Step(amount, reply)).await?;
+        Ok(Response::new(pb::StepResponse { time: s.time, steps: s.steps, total_steps: s.total_steps }))
     }
 
     type StreamHeightFieldStream = FrameStream;
@@ -253,13 +234,10 @@ impl pb::simulation_server::Simulation for SimulationService {
         request: Request<pb::StreamHeightFieldRequest>,
     ) -> Result<Response<FrameStream>, Status> {
         let r = request.into_inner();
-        let scene_ref = self.registry.get(&r.scene_id)?;
-        let spec = self.frame_spec(&r, &scene_ref.scene)?;
-        let limit = self.registry.config().limits.max_streams;
-        let permit = self.registry.streams.acquire(limit).ok_or_else(|| {
-            Status::resource_exhausted(format!("the daemon serves limits.max_streams = {limit} streams already"))
-        })?;
-        let slot = scene_ref.ask(|reply| Command::Subscribe(spec, reply)).await?;
+        let scene = self.registry.get(&r.scene_id)?;
+        let spec = request::frame_spec(&convert::stream_request(&r)?, &scene.scene, &self.registry.config().limits)?;
+        let permit = self.registry.stream_permit()?;
+        let slot = scene.ask(|reply| Command::Subscribe(spec, reply)).await?;
         Ok(Response::new(Box::pin(frames(slot, permit))))
     }
 
@@ -269,23 +247,12 @@ impl pb::simulation_server::Simulation for SimulationService {
     ) -> Result<Response<pb::SampleHeightsResponse>, Status> {
         let r = request.into_inner();
         let scene = self.registry.get(&r.scene_id)?;
-        let limit = self.registry.config().limits.max_sample_points;
-        if r.points.len() > limit {
-            return Err(Status::resource_exhausted(format!(
-                "points: {} points, more than limits.max_sample_points = {limit}",
-                r.points.len()
-            )));
-        }
-        let (lo, hi) = domain(&scene.scene);
-        let inside = |(i, p): (usize, &pb::Vec2)| {
-            let field = format!("points[{i}]");
-            let x = point(p, &field)?;
-            if x.cmplt(lo).any() || x.cmpgt(hi).any() {
-                return Err(invalid(&field, format!("({}, {}) is outside the domain {lo}..{hi}", x.x, x.y)));
-            }
-            Ok(x)
-        };
-        let points: Vec<DVec2> = r.points.iter().enumerate().map(inside).collect::<Result<_, _>>()?;
+        let limits = &self.registry.config().limits;
+        // Counted before anything is decoded: a huge request costs no more than its check.
+        request::sample_count(r.points.len(), limits).map_err(ServiceError::from)?;
+        let points: Vec<DVec2> =
+            r.points.iter().enumerate().map(|(i, p)| point(p, &format!("points[{i}]"))).collect::<Result<_, _>>()?;
+        let points = request::sample_points(points, &scene.scene, limits)?;
         let (time, samples) = scene.ask(|reply| Command::Sample(points, reply)).await?;
         let samples = samples
             .into_iter()
@@ -299,7 +266,7 @@ impl pb::simulation_server::Simulation for SimulationService {
 
     async fn get_stats(&self, request: Request<pb::GetStatsRequest>) -> Result<Response<pb::SceneStats>, Status> {
         let scene = self.registry.get(&request.get_ref().scene_id)?;
-        Ok(Response::new(scene.ask(Command::Stats).await?))
+        Ok(Response::new(convert::stats_message(scene.ask(Command::Stats).await?)))
     }
 
     #[tracing::instrument(skip_all, fields(scene = %request.get_ref().scene_id))]
@@ -310,9 +277,10 @@ impl pb::simulation_server::Simulation for SimulationService {
         let r = request.into_inner();
         let scene = self.registry.get(&r.scene_id)?;
         self.registry.check_shm_enabled("")?;
-        let rate = positive_rate(r.rate)?;
-        let spec = self.raster_spec(r.region.as_ref(), r.cell, r.raster, &scene.scene)?;
-        Ok(Response::new(scene.ask(|reply| Command::EnableShm(spec, rate, reply)).await?))
+        let rate = request::rate(r.rate)?;
+        let raster = convert::raster_request(r.region.as_ref(), r.cell, r.raster)?;
+        let spec = request::raster_spec(&raster, &scene.scene, &self.registry.config().limits)?;
+        Ok(Response::new(convert::shm_message(scene.ask(|reply| Command::EnableShm(spec, rate, reply)).await?)))
     }
 
     #[tracing::instrument(skip_all, fields(scene = %request.get_ref().scene_id))]
@@ -326,69 +294,17 @@ impl pb::simulation_server::Simulation for SimulationService {
     }
 }
 
-impl SimulationService {
-    /// Checks a stream request against the scene and the limits.
-    fn frame_spec(&self, r: &pb::StreamHeightFieldRequest, scene: &Scene) -> Result<FrameSpec, Status> {
-        let rate = positive_rate(r.rate)?;
-        let raster = self.raster_spec(r.region.as_ref(), r.cell, r.raster, scene)?;
-        let encoding = match pb::Codec::try_from(r.codec) {
-            Ok(pb::Codec::RawF32) => Encoding::Raw,
-            Ok(pb::Codec::Unspecified | pb::Codec::Swpz) => {
-                if !(r.max_error.is_finite() && r.max_error > 0.0) {
-                    return Err(invalid("max_error", format!("must be positive for CODEC_SWPZ, got {}", r.max_error)));
-                }
-                Encoding::Swpz(r.max_error)
-            }
-            Err(_) => return Err(invalid("codec", format!("unknown codec {}", r.codec))),
-        };
-        Ok(FrameSpec { raster, encoding, rate })
-    }
-
-    /// The cells a stream or the shared-memory path asks for: `region` (the domain if unset)
-    /// in cells of `cell` (the scene's output cell if 0), within the frame limits.
-    fn raster_spec(
-        &self,
-        region: Option<&pb::Rect>,
-        cell: f64,
-        raster: i32,
-        scene: &Scene,
-    ) -> Result<RasterSpec, Status> {
-        let requested = cell;
-        let cell = if cell == 0.0 { scene.output_cell() } else { cell };
-        if !(cell.is_finite() && cell > 0.0) {
-            return Err(invalid("cell", format!("must be positive, got {requested}")));
-        }
-        let (lo, hi) = match region {
-            Some(region) => {
-                let lo = point(region.min.as_ref().ok_or_else(|| invalid("region.min", "is required"))?, "region.min")?;
-                let hi = point(region.max.as_ref().ok_or_else(|| invalid("region.max", "is required"))?, "region.max")?;
-                let (dmin, dmax) = domain(scene);
-                if !(lo.cmplt(hi).all() && lo.cmpge(dmin).all() && hi.cmple(dmax).all()) {
-                    return Err(invalid(
-                        "region",
-                        format!("must be a non-empty rectangle inside the domain {dmin}..{dmax}, got {lo}..{hi}"),
-                    ));
-                }
-                (lo, hi)
-            }
-            None => domain(scene),
-        };
-        let mode = match pb::RasterMode::try_from(raster) {
-            Ok(pb::RasterMode::Unspecified | pb::RasterMode::Sum) => RasterMode::Sum,
-            Ok(pb::RasterMode::Normalized) => RasterMode::Normalized,
-            Err(_) => return Err(invalid("raster", format!("unknown raster mode {raster}"))),
-        };
-        let spec = RasterSpec::covering(lo, hi, cell, mode);
-        self.registry.check_frame(&spec, "cell")?;
-        Ok(spec)
-    }
+/// What a pose stream reports for a pose whose scene stopped before applying it.
+fn gone(scene_id: &str) -> ServiceError {
+    ServiceError::Stopped(scene_id.to_string())
 }
 
-/// A frame rate, checked.
-fn positive_rate(rate: f64) -> Result<f64, Status> {
-    if rate.is_finite() && rate > 0.0 {
-        Ok(rate)
-    } else {
-        Err(invalid("rate", format!("must be a positive number of frames per simulated second, got {rate}")))
-    }
+/// The response stream of `StreamHeightField`: frames from `slot` until it closes. Dropping it
+/// (the client went away) drops the last reference but the worker's, which then forgets it;
+/// the permit goes back to the daemon's stream count with it.
+fn frames(slot: Arc<Slot>, permit: StreamPermit) -> impl Stream<Item = Result<pb::HeightFrame, Status>> {
+    futures_util::stream::unfold((slot, permit), |(slot, permit)| async move {
+        let frame = slot.next().await?.map(convert::frame_message).map_err(|e| ServiceError::from(e).into());
+        Some((frame, (slot, permit)))
+    })
 }

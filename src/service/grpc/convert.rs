@@ -1,27 +1,32 @@
-//! Wire messages to and from the scene model. A proto scene, body or object is turned into the
+//! Wire messages to and from the domain. A proto scene, body or object is turned into the
 //! same TOML tables the scene file uses and read by the same deserializer and validation, so
 //! the defaults and the error messages (which name the key) are those of the scene file.
+//! Decoding checks only what the wire allows and the domain cannot express (a missing
+//! message, an unknown enum value, a non-finite coordinate); what a value may be is checked
+//! in [`crate::service::request`].
 
 use glam::DVec2;
 use serde::de::DeserializeOwned;
 use toml::{Table, Value};
-use tonic::Status;
 
 use super::proto as pb;
-use crate::scene::{Boundary, ObjectSpec, Scene, SceneError, WaterBody};
+use crate::scene::{Boundary, ObjectSpec, RasterMode, Scene, WaterBody};
+use crate::service::error::ServiceError;
+use crate::service::frames::{Encoding, Frame};
+use crate::service::request::{CodecRequest, RasterRequest, StreamRequest};
+use crate::service::worker::{Mode, SceneInfo, SceneStats, ShmOpened, Summary};
 use crate::solver::ObjectMotion;
 
-/// A request that is missing a field or gives a bad value; becomes INVALID_ARGUMENT.
-pub fn invalid(field: &str, what: impl std::fmt::Display) -> Status {
-    Status::invalid_argument(format!("{field}: {what}"))
+fn invalid(field: &str, what: impl std::fmt::Display) -> ServiceError {
+    ServiceError::bad(field, what)
 }
 
-fn required<'a, T>(v: &'a Option<T>, field: &str) -> Result<&'a T, Status> {
+fn required<'a, T>(v: &'a Option<T>, field: &str) -> Result<&'a T, ServiceError> {
     v.as_ref().ok_or_else(|| invalid(field, "is required"))
 }
 
 /// A finite point; `field` names it in the error.
-pub fn point(v: &pb::Vec2, field: &str) -> Result<DVec2, Status> {
+pub fn point(v: &pb::Vec2, field: &str) -> Result<DVec2, ServiceError> {
     let p = DVec2::new(v.x, v.y);
     if !p.is_finite() {
         return Err(invalid(field, format!("must be finite, got ({}, {})", v.x, v.y)));
@@ -33,7 +38,7 @@ fn pair(v: &pb::Vec2) -> Value {
     Value::Array(vec![Value::Float(v.x), Value::Float(v.y)])
 }
 
-fn opt_pair(v: &Option<pb::Vec2>, field: &str) -> Result<Value, Status> {
+fn opt_pair(v: &Option<pb::Vec2>, field: &str) -> Result<Value, ServiceError> {
     Ok(pair(required(v, field)?))
 }
 
@@ -42,7 +47,7 @@ fn table<const N: usize>(entries: [(&str, Value); N]) -> Table {
 }
 
 /// The shape keys of a body or object (`rect`, `box`, `circle` or `polygon`).
-fn shape_keys(shape: &Option<pb::Shape>, field: &str, into: &mut Table) -> Result<(), Status> {
+fn shape_keys(shape: &Option<pb::Shape>, field: &str, into: &mut Table) -> Result<(), ServiceError> {
     use pb::shape::Kind;
     let kind = required(shape, field)?.kind.as_ref().ok_or_else(|| invalid(field, "names no shape"))?;
     let (key, value) = match kind {
@@ -77,7 +82,7 @@ fn shape_keys(shape: &Option<pb::Shape>, field: &str, into: &mut Table) -> Resul
     Ok(())
 }
 
-fn body_table(b: &pb::WaterBody, field: &str) -> Result<Table, Status> {
+fn body_table(b: &pb::WaterBody, field: &str) -> Result<Table, ServiceError> {
     let mut t = table([("depth", Value::Float(b.depth))]);
     if let Some(v) = &b.velocity {
         t.insert("velocity".into(), pair(v));
@@ -86,7 +91,7 @@ fn body_table(b: &pb::WaterBody, field: &str) -> Result<Table, Status> {
     Ok(t)
 }
 
-fn object_table(o: &pb::ObjectSpec, field: &str) -> Result<Table, Status> {
+fn object_table(o: &pb::ObjectSpec, field: &str) -> Result<Table, ServiceError> {
     let mut t = table([("angular_velocity", Value::Float(o.angular_velocity))]);
     if let Some(v) = &o.velocity {
         t.insert("velocity".into(), pair(v));
@@ -98,21 +103,21 @@ fn object_table(o: &pb::ObjectSpec, field: &str) -> Result<Table, Status> {
     Ok(t)
 }
 
-fn read<T: DeserializeOwned>(t: Table, field: &str) -> Result<T, Status> {
+fn read<T: DeserializeOwned>(t: Table, field: &str) -> Result<T, ServiceError> {
     Value::Table(t).try_into().map_err(|e: toml::de::Error| invalid(field, e.message().trim()))
 }
 
 /// A water body from the wire (validated when spawned).
-pub fn water_body(b: &Option<pb::WaterBody>) -> Result<WaterBody, Status> {
+pub fn water_body(b: &Option<pb::WaterBody>) -> Result<WaterBody, ServiceError> {
     read(body_table(required(b, "body")?, "body")?, "body")
 }
 
 /// An object from the wire (validated when added).
-pub fn object_spec(o: &Option<pb::ObjectSpec>) -> Result<ObjectSpec, Status> {
+pub fn object_spec(o: &Option<pb::ObjectSpec>) -> Result<ObjectSpec, ServiceError> {
     read(object_table(required(o, "spec")?, "spec")?, "spec")
 }
 
-fn boundary(b: i32, field: &str) -> Result<Value, Status> {
+fn boundary(b: i32, field: &str) -> Result<Value, ServiceError> {
     let name = match pb::Boundary::try_from(b) {
         Ok(pb::Boundary::Unspecified | pb::Boundary::Wall) => "wall",
         Ok(pb::Boundary::Periodic) => "periodic",
@@ -123,7 +128,7 @@ fn boundary(b: i32, field: &str) -> Result<Value, Status> {
 }
 
 /// A scene from a `SceneSpec`, validated like a scene file.
-pub fn scene_spec(s: &pb::SceneSpec) -> Result<Scene, Status> {
+pub fn scene_spec(s: &pb::SceneSpec) -> Result<Scene, ServiceError> {
     let d = required(&s.domain, "spec.domain")?;
     let domain = table([
         ("min", opt_pair(&d.min, "spec.domain.min")?),
@@ -181,16 +186,8 @@ pub fn scene_spec(s: &pb::SceneSpec) -> Result<Scene, Status> {
         t.insert("output".into(), Value::Table(table([("cell", Value::Float(c))])));
     }
     let scene: Scene = read(t, "spec")?;
-    scene.validate().map_err(scene_error)?;
+    scene.validate()?;
     Ok(scene)
-}
-
-/// A scene error as a status: limits are RESOURCE_EXHAUSTED, the rest INVALID_ARGUMENT.
-pub fn scene_error(e: SceneError) -> Status {
-    match e {
-        SceneError::TooManyParticles { .. } => Status::resource_exhausted(e.to_string()),
-        e => Status::invalid_argument(e.to_string()),
-    }
 }
 
 fn vec2(p: [f64; 2]) -> Option<pb::Vec2> {
@@ -262,7 +259,7 @@ pub fn pose_message(m: &ObjectMotion) -> pb::ObjectPose {
 }
 
 /// A pose from the wire; position is required, velocity defaults to zero.
-pub fn pose(p: &Option<pb::ObjectPose>) -> Result<ObjectMotion, Status> {
+pub fn pose(p: &Option<pb::ObjectPose>) -> Result<ObjectMotion, ServiceError> {
     let p = required(p, "pose")?;
     let position = point(required(&p.position, "pose.position")?, "pose.position")?;
     let velocity = match &p.velocity {
@@ -275,6 +272,155 @@ pub fn pose(p: &Option<pb::ObjectPose>) -> Result<ObjectMotion, Status> {
         }
     }
     Ok(ObjectMotion { position, angle: p.angle, velocity, angular_velocity: p.angular_velocity })
+}
+
+/// A run mode from the wire; `None` for unspecified.
+pub fn run_mode(m: i32, field: &str) -> Result<Option<Mode>, ServiceError> {
+    match pb::RunMode::try_from(m) {
+        Ok(pb::RunMode::Unspecified) => Ok(None),
+        Ok(pb::RunMode::Paused) => Ok(Some(Mode::Paused)),
+        Ok(pb::RunMode::RealTime) => Ok(Some(Mode::RealTime)),
+        Ok(pb::RunMode::LockStep) => Ok(Some(Mode::LockStep)),
+        Err(_) => Err(invalid(field, format!("unknown run mode {m}"))),
+    }
+}
+
+/// A run mode for the wire.
+pub fn mode_message(m: Mode) -> pb::RunMode {
+    match m {
+        Mode::Paused => pb::RunMode::Paused,
+        Mode::RealTime => pb::RunMode::RealTime,
+        Mode::LockStep => pb::RunMode::LockStep,
+    }
+}
+
+/// The cells a stream or the shared-memory path asks for, decoded.
+pub fn raster_request(region: Option<&pb::Rect>, cell: f64, raster: i32) -> Result<RasterRequest, ServiceError> {
+    let region = match region {
+        Some(r) => {
+            let lo = point(required(&r.min, "region.min")?, "region.min")?;
+            let hi = point(required(&r.max, "region.max")?, "region.max")?;
+            Some((lo, hi))
+        }
+        None => None,
+    };
+    let mode = match pb::RasterMode::try_from(raster) {
+        Ok(pb::RasterMode::Unspecified | pb::RasterMode::Sum) => RasterMode::Sum,
+        Ok(pb::RasterMode::Normalized) => RasterMode::Normalized,
+        Err(_) => return Err(invalid("raster", format!("unknown raster mode {raster}"))),
+    };
+    Ok(RasterRequest { region, cell, mode })
+}
+
+/// A stream request, decoded.
+pub fn stream_request(r: &pb::StreamHeightFieldRequest) -> Result<StreamRequest, ServiceError> {
+    let codec = match pb::Codec::try_from(r.codec) {
+        Ok(pb::Codec::RawF32) => CodecRequest::Raw,
+        Ok(pb::Codec::Unspecified | pb::Codec::Swpz) => CodecRequest::Swpz,
+        Err(_) => return Err(invalid("codec", format!("unknown codec {}", r.codec))),
+    };
+    let raster = raster_request(r.region.as_ref(), r.cell, r.raster)?;
+    Ok(StreamRequest { raster, codec, max_error: r.max_error, rate: r.rate })
+}
+
+/// A frame for the wire.
+pub fn frame_message(f: Frame) -> pb::HeightFrame {
+    let (codec, max_error) = match f.encoding {
+        Encoding::Raw => (pb::Codec::RawF32, 0.0),
+        Encoding::Swpz(e) => (pb::Codec::Swpz, e),
+    };
+    pb::HeightFrame {
+        scene_id: f.scene_id.to_string(),
+        sequence: f.sequence,
+        time: f.time,
+        origin: vec2(f.origin),
+        cell: f.cell,
+        nx: f.nx as u32,
+        ny: f.ny as u32,
+        codec: codec as i32,
+        max_error,
+        data: f.data,
+        dropped: f.dropped,
+        published_unix_micros: f.published_unix_micros,
+    }
+}
+
+/// A summary for the wire.
+pub fn summary_message(s: &Summary) -> pb::SceneSummary {
+    pb::SceneSummary {
+        scene_id: s.id.clone(),
+        name: s.name.clone(),
+        mode: mode_message(s.mode) as i32,
+        time: s.time,
+        particles: s.particles,
+    }
+}
+
+/// A scene's description for the wire.
+pub fn info_message(i: &SceneInfo) -> pb::SceneInfo {
+    pb::SceneInfo {
+        summary: Some(summary_message(&i.summary)),
+        domain: Some(domain_message(&i.scene)),
+        water: i.water.iter().map(|(id, b)| pb::IdentifiedBody { body_id: *id, body: Some(body_message(b)) }).collect(),
+        objects: i
+            .objects
+            .iter()
+            .map(|(id, spec, pose)| pb::IdentifiedObject {
+                object_id: *id,
+                spec: Some(object_message(spec)),
+                pose: pose.as_ref().map(pose_message),
+            })
+            .collect(),
+        real_time_factor: i.real_time_factor,
+        toml: i.scene.to_toml(),
+    }
+}
+
+/// A scene's counters for the wire.
+pub fn stats_message(s: SceneStats) -> pb::SceneStats {
+    let shm = s.shm.as_ref();
+    pb::SceneStats {
+        scene_id: s.scene_id,
+        particles: s.particles,
+        steps: s.steps,
+        time: s.time,
+        backend: s.backend,
+        adapter: s.adapter,
+        passes: s
+            .passes
+            .into_iter()
+            .map(|p| pb::PassStats { name: p.name.to_string(), runs: p.runs, seconds: p.seconds })
+            .collect(),
+        step_seconds: s.step_seconds,
+        steps_per_second: s.steps_per_second,
+        frames_sent: s.frames_sent,
+        frames_dropped: s.frames_dropped,
+        streams: s.streams,
+        volume: s.volume,
+        outflow_volume: s.outflow_volume,
+        dt_min: s.dt_min,
+        dt_max: s.dt_max,
+        lag_dropped: s.lag_dropped,
+        error: s.error,
+        mode: mode_message(s.mode) as i32,
+        shared_memory_service: shm.map_or(String::new(), |p| p.service_name.clone()),
+        shared_memory_frames: shm.map_or(0, |p| p.frames),
+        shared_memory_failed: shm.map_or(0, |p| p.failed),
+        shared_memory_subscribers: shm.map_or(0, |p| p.subscribers),
+    }
+}
+
+/// What `EnableSharedMemory` answers, for the wire.
+pub fn shm_message(o: ShmOpened) -> pb::EnableSharedMemoryResponse {
+    pb::EnableSharedMemoryResponse {
+        service_name: o.service_name,
+        objects_service_name: o.objects_service_name,
+        origin: Some(pb::Vec2 { x: o.spec.origin.x, y: o.spec.origin.y }),
+        cell: o.spec.cell,
+        nx: o.spec.nx as u32,
+        ny: o.spec.ny as u32,
+        shared_memory_bytes: o.shared_memory_bytes,
+    }
 }
 
 #[cfg(test)]
@@ -300,7 +446,7 @@ mod tests {
             solver: Some(pb::SolverSettings { quality: Some("best".into()), ..Default::default() }),
             ..spec
         };
-        let e = scene_spec(&bad).unwrap_err();
+        let e = tonic::Status::from(scene_spec(&bad).unwrap_err());
         assert_eq!(e.code(), tonic::Code::InvalidArgument);
         assert!(e.message().contains("best"), "{}", e.message());
     }

@@ -1,0 +1,62 @@
+//! The one place a domain error becomes a gRPC status code.
+//!
+//! - INVALID_ARGUMENT: a field is missing or has a bad value (the message names it).
+//! - RESOURCE_EXHAUSTED: a configured limit would be passed, or a scene's queue is full.
+//! - NOT_FOUND: no such scene, body or object.
+//! - FAILED_PRECONDITION: the request does not fit the scene's state or the daemon's config
+//!   (`Step` in real time, a refused unstable step, shared memory off, no GPU).
+//! - INTERNAL: the daemon or its device failed (a GPU read-back, a thread that would not start).
+
+use tonic::{Code, Status};
+
+use crate::scene::SceneError;
+use crate::service::error::ServiceError;
+use crate::solver::{SolverError, StepError};
+use crate::world::WorldError;
+
+impl From<ServiceError> for Status {
+    fn from(e: ServiceError) -> Status {
+        Status::new(code(&e), e.to_string())
+    }
+}
+
+fn code(e: &ServiceError) -> Code {
+    use ServiceError as E;
+    match e {
+        E::BadRequest { .. } => Code::InvalidArgument,
+        E::Scene(s) => scene_code(s),
+        E::Limit(_) | E::QueueFull(_) => Code::ResourceExhausted,
+        E::NoScene(_) | E::Deleted(_) => Code::NotFound,
+        E::World(w) => world_code(w),
+        E::Step(s) => step_code(s),
+        E::RealTimeStep | E::TooManySteps { .. } | E::ShmOff { .. } | E::NoGpu(_) => Code::FailedPrecondition,
+        E::Stopped(_) | E::Device(_) | E::Shm(_) | E::Internal { .. } => Code::Internal,
+    }
+}
+
+fn scene_code(e: &SceneError) -> Code {
+    match e {
+        SceneError::TooManyParticles { .. } => Code::ResourceExhausted,
+        _ => Code::InvalidArgument,
+    }
+}
+
+fn world_code(e: &WorldError) -> Code {
+    match e {
+        WorldError::Scene(s) => scene_code(s),
+        WorldError::OutOfIds { .. } => Code::ResourceExhausted,
+        WorldError::Solver(SolverError::BadMotion(_)) | WorldError::Solver(SolverError::Scene(_)) => {
+            Code::InvalidArgument
+        }
+        WorldError::UnknownBody(_) | WorldError::UnknownObject(_) | WorldError::Solver(_) => Code::NotFound,
+        WorldError::Step(s) => step_code(s),
+        WorldError::Backend(_) => Code::FailedPrecondition,
+    }
+}
+
+fn step_code(e: &StepError) -> Code {
+    match e {
+        StepError::Unstable { .. } | StepError::Stalled { .. } => Code::FailedPrecondition,
+        StepError::Device(_) | StepError::NonFinite { .. } => Code::Internal,
+    }
+}

@@ -1,0 +1,167 @@
+//! Every check of what a client asks for, in one place: a request arrives here decoded from
+//! the wire but unchecked, and leaves as the spec a scene worker runs (or as an error that
+//! names the field). The gRPC edge only decodes; the registry and the workers only run what
+//! passed.
+
+use glam::DVec2;
+
+use super::budget::LimitError;
+use super::config::Limits;
+use super::error::ServiceError;
+use super::frames::{Encoding, FrameSpec};
+use crate::field::RasterSpec;
+use crate::scene::{RasterMode, Scene};
+
+/// Most steps one `Step` request may ask for.
+pub const MAX_STEP_STEPS: u64 = 1_000_000;
+/// Most simulated seconds one `Step` request may ask for.
+pub const MAX_STEP_SECONDS: f64 = 3600.0;
+/// Most cells along one side of a frame: what one GPU raster dispatch covers (65,535
+/// workgroups of 8).
+pub const MAX_FRAME_SIDE: usize = 65_535 * 8;
+
+/// The cells a stream or the shared-memory path asks for, as sent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RasterRequest {
+    /// Corners of the region; the whole domain if `None`.
+    pub region: Option<(DVec2, DVec2)>,
+    /// Cell size, m; 0 for the scene's output cell.
+    pub cell: f64,
+    /// Raster mode.
+    pub mode: RasterMode,
+}
+
+/// How a stream asks for its frames to be encoded, as sent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CodecRequest {
+    /// Little-endian f32.
+    Raw,
+    /// SWPZ, which needs a positive `max_error`.
+    Swpz,
+}
+
+/// A height-field stream, as sent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StreamRequest {
+    /// The cells.
+    pub raster: RasterRequest,
+    /// The codec.
+    pub codec: CodecRequest,
+    /// SWPZ's bound, m.
+    pub max_error: f64,
+    /// Frames per simulated second.
+    pub rate: f64,
+}
+
+/// How far a `Step` goes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Amount {
+    /// This many steps.
+    Steps(u64),
+    /// This much simulated time.
+    Seconds(f64),
+}
+
+/// A stream request checked against its scene and the daemon's limits.
+pub fn frame_spec(r: &StreamRequest, scene: &Scene, limits: &Limits) -> Result<FrameSpec, ServiceError> {
+    let rate = rate(r.rate)?;
+    let raster = raster_spec(&r.raster, scene, limits)?;
+    let encoding = match r.codec {
+        CodecRequest::Raw => Encoding::Raw,
+        CodecRequest::Swpz if r.max_error.is_finite() && r.max_error > 0.0 => Encoding::Swpz(r.max_error),
+        CodecRequest::Swpz => {
+            return Err(ServiceError::bad("max_error", format!("must be positive for CODEC_SWPZ, got {}", r.max_error)))
+        }
+    };
+    Ok(FrameSpec { raster, encoding, rate })
+}
+
+/// The cells of `r` over `scene`: its region (the domain if unset) in cells of its size (the
+/// scene's output cell if 0), within the frame limits.
+pub fn raster_spec(r: &RasterRequest, scene: &Scene, limits: &Limits) -> Result<RasterSpec, ServiceError> {
+    let cell = if r.cell == 0.0 { scene.output_cell() } else { r.cell };
+    if !(cell.is_finite() && cell > 0.0) {
+        return Err(ServiceError::bad("cell", format!("must be positive, got {}", r.cell)));
+    }
+    let (dmin, dmax) = domain(scene);
+    let (lo, hi) = r.region.unwrap_or((dmin, dmax));
+    if !(lo.cmplt(hi).all() && lo.cmpge(dmin).all() && hi.cmple(dmax).all()) {
+        return Err(ServiceError::bad(
+            "region",
+            format!("must be a non-empty rectangle inside the domain {dmin}..{dmax}, got {lo}..{hi}"),
+        ));
+    }
+    let spec = RasterSpec::covering(lo, hi, cell, r.mode);
+    check_frame(&spec, "cell", limits)?;
+    Ok(spec)
+}
+
+/// Refuses a frame wider than one GPU raster dispatch or with more cells than
+/// `limits.max_frame_cells`, naming `field`: the one check for streams, the shared-memory path
+/// and scenes that publish from their `[output]`.
+pub fn check_frame(spec: &RasterSpec, field: &'static str, limits: &Limits) -> Result<(), LimitError> {
+    let (nx, ny, limit) = (spec.nx, spec.ny, limits.max_frame_cells);
+    if nx.max(ny) > MAX_FRAME_SIDE {
+        return Err(LimitError::FrameSide { field, nx, ny, max: MAX_FRAME_SIDE });
+    }
+    // In f64: the product of two huge sides must not overflow.
+    if nx as f64 * ny as f64 > limit as f64 {
+        return Err(LimitError::FrameCells { field, nx, ny, limit });
+    }
+    Ok(())
+}
+
+/// A frame rate, checked.
+pub fn rate(rate: f64) -> Result<f64, ServiceError> {
+    if rate.is_finite() && rate > 0.0 {
+        Ok(rate)
+    } else {
+        Err(ServiceError::bad("rate", format!("must be a positive number of frames per simulated second, got {rate}")))
+    }
+}
+
+/// A `Step`'s amount, checked: `field` is `steps` or `seconds`.
+pub fn amount(a: Amount) -> Result<Amount, ServiceError> {
+    match a {
+        Amount::Steps(n) if (1..=MAX_STEP_STEPS).contains(&n) => Ok(a),
+        Amount::Steps(n) => Err(ServiceError::bad("steps", format!("must be in 1..={MAX_STEP_STEPS}, got {n}"))),
+        Amount::Seconds(s) if s > 0.0 && s <= MAX_STEP_SECONDS => Ok(a),
+        Amount::Seconds(s) => Err(ServiceError::bad("seconds", format!("must be in (0, {MAX_STEP_SECONDS}], got {s}"))),
+    }
+}
+
+/// A real-time factor, checked.
+pub fn real_time_factor(f: f64) -> Result<f64, ServiceError> {
+    if f.is_finite() && f > 0.0 && f <= 1e6 {
+        Ok(f)
+    } else {
+        Err(ServiceError::bad("real_time_factor", format!("must be in (0, 1e6], got {f}")))
+    }
+}
+
+/// Refuses more points than `limits.max_sample_points`.
+pub fn sample_count(n: usize, limits: &Limits) -> Result<(), LimitError> {
+    let limit = limits.max_sample_points;
+    match n > limit {
+        true => Err(LimitError::SamplePoints { n, limit }),
+        false => Ok(()),
+    }
+}
+
+/// Sample points, checked: within `limits.max_sample_points` and each inside the domain.
+pub fn sample_points(points: Vec<DVec2>, scene: &Scene, limits: &Limits) -> Result<Vec<DVec2>, ServiceError> {
+    sample_count(points.len(), limits)?;
+    let (lo, hi) = domain(scene);
+    if let Some((i, x)) = points.iter().enumerate().find(|(_, x)| x.cmplt(lo).any() || x.cmpgt(hi).any()) {
+        return Err(ServiceError::bad(
+            format!("points[{i}]"),
+            format!("({}, {}) is outside the domain {lo}..{hi}", x.x, x.y),
+        ));
+    }
+    Ok(points)
+}
+
+/// The domain's corners.
+fn domain(scene: &Scene) -> (DVec2, DVec2) {
+    (scene.domain.min.into(), scene.domain.max.into())
+}

@@ -1,0 +1,151 @@
+//! How a worker answers each [`Command`]: the edits and queries of its world, the budget
+//! accounting that goes with spawning and removing water, and `Step`.
+
+use std::sync::Arc;
+
+use super::{Command, Controlled, Mode, Stepped, Worker};
+use crate::field::next_due;
+use crate::service::error::ServiceError;
+use crate::service::frames::{Slot, Subscription};
+use crate::service::request::{Amount, MAX_STEP_STEPS};
+use crate::solver::StepError;
+
+impl Worker {
+    pub(super) fn handle(&mut self, command: Command) {
+        match command {
+            Command::Spawn(body, reply) => {
+                let _ = reply.send(self.spawn(body));
+            }
+            Command::RemoveBody(id, reply) => {
+                let r = self.world.remove_body(id).map_err(ServiceError::from).map(|n| {
+                    let n = (n as u64).min(self.reserved);
+                    self.budget.release(n);
+                    self.reserved -= n;
+                    n
+                });
+                let _ = reply.send(r);
+            }
+            Command::AddObject(spec, reply) => {
+                let _ = reply.send(self.world.add_object(spec).map_err(ServiceError::from));
+            }
+            Command::RemoveObject(id, reply) => {
+                let _ = reply.send(self.world.remove_object(id).map_err(ServiceError::from));
+            }
+            Command::Move(id, motion, reply) => {
+                let r = self.world.move_object(id, motion).map(|()| self.world.solver().time());
+                let _ = reply.send(r.map_err(ServiceError::from));
+            }
+            Command::Control(mode, factor, reply) => {
+                if let Some(f) = factor {
+                    self.factor = f;
+                }
+                if let Some(m) = mode {
+                    if m == Mode::RealTime {
+                        self.error.clear();
+                    }
+                    self.mode = m;
+                }
+                self.reanchor();
+                let time = self.world.solver().time();
+                let _ = reply.send(Ok(Controlled { mode: self.mode, factor: self.factor, time }));
+            }
+            Command::Step(amount, reply) => {
+                let _ = reply.send(self.step_request(amount));
+            }
+            Command::Subscribe(spec, reply) => {
+                let slot = Arc::new(Slot::default());
+                let time = self.world.solver().time();
+                // The first frame at once (a late joiner needs no other), then on the rate's grid.
+                let mut first = [Subscription { spec, slot: slot.clone(), sequence: 0, due: time }];
+                let solver = self.world.solver_mut();
+                self.encoder.publish_due(&mut first, time, |spec| solver.raster_later(spec));
+                let [mut sub] = first;
+                sub.due = next_due(time, spec.rate);
+                self.subs.push(sub);
+                let _ = reply.send(Ok(slot));
+            }
+            Command::Sample(points, reply) => {
+                let time = self.world.solver().time();
+                let r = match self.world.solver_mut().sample(&points) {
+                    Ok(s) => Ok((time, s)),
+                    Err(StepError::Device(e)) => Err(self.device_failed(e)),
+                    Err(e) => Err(e.into()),
+                };
+                let _ = reply.send(r);
+            }
+            Command::Info(reply) => {
+                let _ = reply.send(Ok(self.info()));
+            }
+            Command::Stats(reply) => {
+                let r = self.stats().map_err(|e| self.device_failed(e));
+                let _ = reply.send(r);
+            }
+            Command::EnableShm(spec, rate, reply) => {
+                let _ = reply.send(self.enable_shm(spec, rate));
+            }
+            Command::DisableShm(reply) => {
+                let r = self.shm.close().map_err(|e| self.device_failed(e));
+                let _ = reply.send(r);
+            }
+            Command::Shutdown => unreachable!("handled by the loop"),
+        }
+    }
+
+    /// Spawns a body, reserving its particles in the daemon's budget; over the budget, the
+    /// spawn is undone exactly.
+    fn spawn(&mut self, body: crate::scene::WaterBody) -> Result<(u64, u64), ServiceError> {
+        // Particles that left through open boundaries give their budget back first. What the
+        // device holds must be read for that: a failed read leaves the reservation as it is.
+        let live = self.world.solver().diagnostics().map_err(|e| self.device_failed(e))?.particles as u64;
+        if live < self.reserved {
+            self.budget.release(self.reserved - live);
+            self.reserved = live;
+        }
+        let (id, added) = self.world.spawn_body(body)?;
+        let added = added as u64;
+        if let Err(e) = self.budget.reserve(added) {
+            self.world.remove_body(id)?;
+            return Err(e.into());
+        }
+        self.reserved += added;
+        Ok((id, added))
+    }
+
+    fn step_request(&mut self, amount: Amount) -> Result<Stepped, ServiceError> {
+        if self.mode == Mode::RealTime {
+            return Err(ServiceError::RealTimeStep);
+        }
+        let before = self.world.stats().steps;
+        let result = match amount {
+            Amount::Steps(n) => (0..n).try_for_each(|_| self.step_once(f64::INFINITY)),
+            Amount::Seconds(s) => {
+                let until = self.requested.max(self.world.solver().time()) + s;
+                self.requested = until;
+                let mut r = Ok(());
+                let mut taken = 0u64;
+                while r.is_ok() && self.world.solver().time() < until - 5e-10 {
+                    r = self.step_once(until);
+                    taken += 1;
+                    // Steps so small that a request would take unboundedly many: refuse, the
+                    // state stays as far as it got (a step of no time is StepError::Stalled).
+                    if r.is_ok() && taken >= MAX_STEP_STEPS {
+                        return Err(ServiceError::TooManySteps { time: self.world.solver().time(), steps: taken });
+                    }
+                }
+                r
+            }
+        };
+        // The last frame is out when the Step returns, read-back or not.
+        let flushed = self.shm.flush();
+        match result.and(flushed.map_err(StepError::from)) {
+            Ok(()) => {}
+            Err(StepError::Device(e)) => return Err(self.device_failed(e)),
+            Err(e) => return Err(e.into()),
+        }
+        if let Amount::Steps(_) = amount {
+            self.requested = self.world.solver().time();
+        }
+        let total = self.world.stats().steps;
+        Ok(Stepped { time: self.world.solver().time(), steps: total - before, total_steps: total })
+    }
+}

@@ -1,0 +1,399 @@
+//! The scene worker: one OS thread per scene owns its [`World`] and does everything that
+//! touches it — steps, edits, rasters, encodes — in the order commands arrive.
+//!
+//! Handlers never touch a solver: they send a [`Command`] with a oneshot reply and await it.
+//! In real time the worker steps to `anchor_time + elapsed · factor` on the [`Clock`] it was
+//! handed, handing the commands that arrived a turn at least every [`TURN`]; when it cannot
+//! keep up it gives up the backlog (counted as `lag_dropped`) instead of spiralling. Paused
+//! and lock-step scenes block on the command queue and cost nothing (with the shared-memory
+//! path on, they wake every [`TEND_EVERY`] to connect new renderers).
+//!
+//! This file is the loop; [`commands`] answers each command, [`shm`] is the shared-memory
+//! frame path and [`report`] what `GetScene` and `GetStats` show.
+
+mod commands;
+mod report;
+mod shm;
+
+use std::collections::VecDeque;
+use std::sync::mpsc::{Receiver, RecvTimeoutError, TryRecvError};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use glam::DVec2;
+use tokio::sync::oneshot;
+
+pub use self::report::{SceneInfo, SceneStats, ShmStats};
+pub use self::shm::ShmOpened;
+use self::shm::ShmPath;
+use super::budget::Budget;
+use super::clock::Clock;
+use super::error::ServiceError;
+use super::frames::{Encoder, FrameSpec, Slot, Subscription};
+use super::request::Amount;
+use crate::field::{PointSample, RasterSpec};
+use crate::scene::{ObjectSpec, WaterBody};
+use crate::shm::{ShmSettings, TEND_EVERY};
+use crate::solver::{DeviceError, ObjectMotion, StepError};
+use crate::world::World;
+
+/// Longest the worker steps before it looks at its queue again.
+const TURN: Duration = Duration::from_millis(20);
+
+/// A reply to a handler.
+pub type Reply<T> = oneshot::Sender<Result<T, ServiceError>>;
+
+/// How a scene advances.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Time stands still.
+    Paused,
+    /// Advances with the clock times the real-time factor.
+    RealTime,
+    /// Advances only on `Step`.
+    LockStep,
+}
+
+/// What `ListScenes` shows; kept current by the worker so listing needs no round trip.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    /// Scene id.
+    pub id: String,
+    /// Name given at creation.
+    pub name: String,
+    /// Run mode.
+    pub mode: Mode,
+    /// Simulated time, s.
+    pub time: f64,
+    /// Water particles.
+    pub particles: u64,
+}
+
+/// What a `Step` did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stepped {
+    /// Simulated time reached, s.
+    pub time: f64,
+    /// Steps this request took.
+    pub steps: u64,
+    /// Steps since the scene was created.
+    pub total_steps: u64,
+}
+
+/// What `Control` left the scene at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Controlled {
+    /// Run mode.
+    pub mode: Mode,
+    /// Real-time factor.
+    pub factor: f64,
+    /// Simulated time, s.
+    pub time: f64,
+}
+
+/// Requests to a scene worker.
+#[derive(Debug)]
+pub enum Command {
+    /// Add water; replies with the body's id and its particles.
+    Spawn(WaterBody, Reply<(u64, u64)>),
+    /// Remove a body's particles.
+    RemoveBody(u64, Reply<u64>),
+    /// Add an object.
+    AddObject(ObjectSpec, Reply<u64>),
+    /// Remove an object.
+    RemoveObject(u64, Reply<()>),
+    /// Set an object's pose; replies with the time it took effect at.
+    Move(u64, ObjectMotion, Reply<f64>),
+    /// Change mode and factor.
+    Control(Option<Mode>, Option<f64>, Reply<Controlled>),
+    /// Advance a lock-step or paused scene (the amount was checked).
+    Step(Amount, Reply<Stepped>),
+    /// Open a height-field stream.
+    Subscribe(FrameSpec, Reply<Arc<Slot>>),
+    /// Heights and velocities at points (checked to be inside the domain).
+    Sample(Vec<DVec2>, Reply<(f64, Vec<PointSample>)>),
+    /// The scene's description.
+    Info(Reply<SceneInfo>),
+    /// Counters.
+    Stats(Reply<SceneStats>),
+    /// Turn the shared-memory path on (or change it): cells and frames per simulated second.
+    EnableShm(RasterSpec, f64, Reply<ShmOpened>),
+    /// Turn the shared-memory path off; replies whether it was on.
+    DisableShm(Reply<bool>),
+    /// Stop: streams end, the thread exits.
+    Shutdown,
+}
+
+/// What a worker starts with besides its world.
+#[derive(Debug)]
+pub struct Setup {
+    /// Its commands.
+    pub rx: Receiver<Command>,
+    /// How it starts.
+    pub mode: Mode,
+    /// Where it keeps what `ListScenes` shows.
+    pub summary: Arc<Mutex<Summary>>,
+    /// The daemon's particle budget, of which `reserved` is this scene's.
+    pub budget: Arc<Budget>,
+    /// Particles already reserved for the world.
+    pub reserved: u64,
+    /// Its frame encoder.
+    pub encoder: Encoder,
+    /// The daemon's shared-memory settings.
+    pub shm: ShmSettings,
+    /// The clock real time follows.
+    pub clock: Arc<dyn Clock>,
+}
+
+/// One scene's thread.
+pub struct Worker {
+    id: String,
+    world: World,
+    rx: Receiver<Command>,
+    clock: Arc<dyn Clock>,
+    mode: Mode,
+    factor: f64,
+    /// Clock and simulated time when real time last (re)started.
+    anchor: (Instant, f64),
+    /// Where `Step { seconds }` requests have taken the scene, exactly: steps are f32 and
+    /// land within 0.5 ns of a target, so targets are summed here rather than from the
+    /// reached time, and a run of 1/60 s Steps stays on the 1/60 s grid frames are due on.
+    requested: f64,
+    subs: Vec<Subscription>,
+    encoder: Encoder,
+    shm: ShmPath,
+    lag_dropped: f64,
+    /// Wall time spent stepping (measured, not scheduled: always the real clock).
+    step_wall: Duration,
+    /// (when, total steps) over the last wall second of stepping, for the step rate.
+    recent: VecDeque<(Instant, u64)>,
+    /// Why the scene was paused by a failure; empty otherwise.
+    error: String,
+    summary: Arc<Mutex<Summary>>,
+    budget: Arc<Budget>,
+    /// Particles this scene holds in the budget.
+    reserved: u64,
+    /// A command that arrived while stepping in real time, handled next.
+    pending: Option<Command>,
+}
+
+impl std::fmt::Debug for Worker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Worker").field("id", &self.id).field("mode", &self.mode).finish_non_exhaustive()
+    }
+}
+
+impl Worker {
+    /// A worker for `world`.
+    pub fn new(world: World, setup: Setup) -> Worker {
+        let Setup { rx, mode, summary, budget, reserved, encoder, shm, clock } = setup;
+        let id = summary.lock().expect("summary lock").id.clone();
+        let time = world.solver().time();
+        Worker {
+            id,
+            world,
+            rx,
+            anchor: (clock.now(), time),
+            clock,
+            mode,
+            factor: 1.0,
+            requested: time,
+            subs: Vec::new(),
+            encoder,
+            shm: ShmPath::new(shm),
+            lag_dropped: 0.0,
+            step_wall: Duration::ZERO,
+            recent: VecDeque::new(),
+            error: String::new(),
+            summary,
+            budget,
+            reserved,
+            pending: None,
+        }
+    }
+
+    /// Turns the shared-memory path on: what `EnableSharedMemory` does, and what creation does
+    /// for a scene whose `[output]` asks for it. A renderer sees the field at once (a paused
+    /// scene's too).
+    pub fn enable_shm(&mut self, spec: RasterSpec, rate: f64) -> Result<ShmOpened, ServiceError> {
+        let opened = self.shm.open(&self.id, spec, rate)?;
+        self.shm.publish(&mut self.world).map_err(|e| self.device_failed(e))?;
+        Ok(opened)
+    }
+
+    /// Runs until shut down or every sender is gone.
+    pub fn run(mut self) {
+        let span = tracing::info_span!("scene", id = %self.id);
+        let _enter = span.enter();
+        loop {
+            let mut command = match self.pending.take() {
+                Some(c) => Some(c),
+                None => match self.next_command() {
+                    Some(Ok(c)) => Some(c),
+                    Some(Err(())) => break,
+                    None => None,
+                },
+            };
+            // Everything queued gets its turn before the next stretch of stepping.
+            while let Some(c) = command.take() {
+                if matches!(c, Command::Shutdown) {
+                    self.finish();
+                    return;
+                }
+                self.handle(c);
+                command = match self.rx.try_recv() {
+                    Ok(c) => Some(c),
+                    Err(TryRecvError::Empty) => None,
+                    Err(TryRecvError::Disconnected) => Some(Command::Shutdown),
+                };
+            }
+            if self.mode == Mode::RealTime {
+                self.real_time();
+            }
+            self.subs.retain(|s| !s.abandoned());
+            self.check_encoder();
+            if let Err(e) = self.shm.flush() {
+                self.device_failed(e);
+            }
+            self.shm.tend();
+            self.update_summary();
+        }
+        self.finish();
+    }
+
+    /// The next command: waits until the next step is due in real time, until the
+    /// shared-memory path needs tending when it is on, for ever otherwise. `Some(Err(()))`
+    /// when every sender is gone.
+    fn next_command(&mut self) -> Option<Result<Command, ()>> {
+        let timeout = match self.mode {
+            Mode::RealTime => Some(self.until_next_step()),
+            Mode::Paused | Mode::LockStep => self.shm.is_on().then_some(TEND_EVERY),
+        };
+        let Some(timeout) = timeout else { return Some(self.rx.recv().map_err(|_| ())) };
+        match self.rx.recv_timeout(timeout) {
+            Ok(c) => Some(Ok(c)),
+            Err(RecvTimeoutError::Timeout) => None,
+            Err(RecvTimeoutError::Disconnected) => Some(Err(())),
+        }
+    }
+
+    /// Ends the streams and gives the budget back; runs once, also when the thread unwinds.
+    fn finish(&mut self) {
+        // Frames still being encoded go out before the streams end.
+        self.encoder.finish();
+        let _ = self.shm.close();
+        for s in &self.subs {
+            s.slot.close();
+        }
+        self.subs.clear();
+        self.budget.release(std::mem::take(&mut self.reserved));
+        tracing::info!("scene stopped");
+    }
+
+    fn until_next_step(&self) -> Duration {
+        let target = self.target_time();
+        let ahead = (self.world.solver().time() - target).max(0.0) / self.factor;
+        Duration::from_secs_f64(ahead.min(TURN.as_secs_f64()))
+    }
+
+    fn target_time(&self) -> f64 {
+        self.anchor.1 + (self.clock.now() - self.anchor.0).as_secs_f64() * self.factor
+    }
+
+    /// Real time starts again from now.
+    fn reanchor(&mut self) {
+        self.anchor = (self.clock.now(), self.world.solver().time());
+    }
+
+    /// Steps towards the clock's target for at most one turn.
+    fn real_time(&mut self) {
+        let started = self.clock.now();
+        let target = self.target_time();
+        while self.mode == Mode::RealTime && self.world.solver().time() < target && self.clock.now() - started < TURN {
+            if let Err(e) = self.step_once(f64::INFINITY) {
+                tracing::warn!(%e, "step failed; the scene is paused");
+                self.pause(e.to_string());
+                return;
+            }
+            // A command waiting gets its turn after this step, not after the turn: a MoveObject
+            // waits at most one step.
+            if let Ok(c) = self.rx.try_recv() {
+                self.pending = Some(c);
+                break;
+            }
+        }
+        // More than a quarter second (of the clock's time) behind: give up the backlog.
+        let behind = target - self.world.solver().time();
+        if self.mode == Mode::RealTime && behind > 0.25 * self.factor {
+            self.lag_dropped += behind;
+            self.reanchor();
+        }
+    }
+
+    /// One step towards `until`, then the frames that fell due.
+    fn step_once(&mut self, until: f64) -> Result<(), StepError> {
+        let started = Instant::now();
+        self.world.solver_mut().step_toward(until)?;
+        let now = Instant::now();
+        self.step_wall += now - started;
+        let steps = self.world.stats().steps;
+        self.recent.push_back((now, steps));
+        while self.recent.front().is_some_and(|(t, _)| now.duration_since(*t) > Duration::from_secs(1)) {
+            self.recent.pop_front();
+        }
+        self.publish()?;
+        Ok(())
+    }
+
+    /// The frames that fell due: streams' and the shared-memory path's. Nothing is rastered
+    /// for a path that is off. A stream frame the device failed to deliver (found by the
+    /// encoder, a frame or two later) ended its streams with the error and pauses the scene;
+    /// the step that found it stands.
+    fn publish(&mut self) -> Result<(), DeviceError> {
+        if !self.subs.is_empty() {
+            let time = self.world.solver().time();
+            let solver = self.world.solver_mut();
+            self.encoder.publish_due(&mut self.subs, time, |spec| solver.raster_later(spec));
+        }
+        self.check_encoder();
+        self.shm.publish(&mut self.world)
+    }
+
+    /// Pauses the scene if the encoder met a device failure.
+    fn check_encoder(&mut self) {
+        if let Some(e) = self.encoder.counters.take_failure() {
+            self.device_failed(e);
+        }
+    }
+
+    /// Pauses the scene with `reason`, which `GetStats` shows until real time is resumed.
+    fn pause(&mut self, reason: String) {
+        self.error = reason;
+        self.mode = Mode::Paused;
+    }
+
+    /// A device that failed to hand back state pauses the scene (stepping on would build on
+    /// state nobody can read) and becomes the request's error.
+    fn device_failed(&mut self, e: DeviceError) -> ServiceError {
+        tracing::error!(%e, "the device failed; the scene is paused");
+        self.pause(e.to_string());
+        ServiceError::Device(e)
+    }
+
+    fn update_summary(&self) {
+        let mut s = self.summary.lock().expect("summary lock");
+        s.mode = self.mode;
+        s.time = self.world.solver().time();
+        s.particles = self.reserved;
+    }
+}
+
+impl Drop for Worker {
+    /// Should the worker thread panic (a bug, never input: requests are checked before they
+    /// reach it), its streams still end and its particles go back to the daemon's budget.
+    fn drop(&mut self) {
+        if !self.subs.is_empty() || self.reserved > 0 {
+            self.finish();
+        }
+    }
+}

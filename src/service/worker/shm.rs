@@ -1,0 +1,142 @@
+//! A scene's shared-memory path: its publisher, opened in one place (at creation for a scene
+//! that asks in its `[output]`, and by `EnableSharedMemory`), and the frame whose GPU
+//! read-back is in flight.
+
+use crate::field::RasterSpec;
+use crate::shm::{FrameHeader, HeightPublisher, ObjectOutline, ShmError, ShmSettings, OUTLINE_VERTICES};
+use crate::solver::{DeviceError, LaterField};
+use crate::world::World;
+
+/// What `EnableSharedMemory` answers for an open publisher.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShmOpened {
+    /// The height service.
+    pub service_name: String,
+    /// The object-outline service.
+    pub objects_service_name: String,
+    /// The cells each frame covers.
+    pub spec: RasterSpec,
+    /// Shared memory the publisher holds, bytes.
+    pub shared_memory_bytes: u64,
+}
+
+/// The path's counters, while it is on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShmStats {
+    /// The height service.
+    pub service_name: String,
+    /// Frames sent.
+    pub frames: u64,
+    /// Frames that failed.
+    pub failed: u64,
+    /// Renderers connected.
+    pub subscribers: u64,
+}
+
+/// A claimed shared-memory frame waiting for its field.
+#[derive(Debug)]
+struct PendingFrame {
+    header: FrameHeader,
+    field: LaterField,
+    outlines: Vec<ObjectOutline>,
+}
+
+/// The shared-memory path of one scene: off until [`open`](ShmPath::open)ed.
+#[derive(Debug)]
+pub struct ShmPath {
+    settings: ShmSettings,
+    publisher: Option<HeightPublisher>,
+    /// A frame whose GPU read-back is in flight, sent after the next step.
+    pending: Option<PendingFrame>,
+}
+
+impl ShmPath {
+    /// A path that is off, which opens publishers with the daemon's `settings`.
+    pub fn new(settings: ShmSettings) -> ShmPath {
+        ShmPath { settings, publisher: None, pending: None }
+    }
+
+    /// Whether the path is on.
+    pub fn is_on(&self) -> bool {
+        self.publisher.is_some()
+    }
+
+    /// Opens (or reopens with new cells and rate) the publisher of the scene `id`. The old
+    /// publisher goes first, its last frame sent: a service has one publisher place.
+    pub fn open(&mut self, id: &str, spec: RasterSpec, rate: f64) -> Result<ShmOpened, ShmError> {
+        // The old publisher's last frame: a failure to deliver it does not stop the new one.
+        let _ = self.flush();
+        self.publisher = None;
+        let p = HeightPublisher::open(&self.settings, id, spec, rate)?;
+        let opened = ShmOpened {
+            service_name: p.service_name().to_string(),
+            objects_service_name: p.objects_service_name().to_string(),
+            spec: *p.spec(),
+            shared_memory_bytes: p.shared_memory_bytes(),
+        };
+        self.publisher = Some(p);
+        Ok(opened)
+    }
+
+    /// Turns the path off after sending the frame in flight; says whether it was on.
+    pub fn close(&mut self) -> Result<bool, DeviceError> {
+        let flushed = self.flush();
+        let was_on = self.publisher.take().is_some();
+        flushed.map(|()| was_on)
+    }
+
+    /// The frame, if one is due at the world's time: rastered straight into the loaned sample,
+    /// or, where the raster is a device read-back, sent after the next step (or when the
+    /// worker next looks at its queue) so the read-back never stalls the steps.
+    pub fn publish(&mut self, world: &mut World) -> Result<(), DeviceError> {
+        self.flush()?;
+        let time = world.solver().time();
+        let Some(p) = self.publisher.as_mut().filter(|p| p.is_due(time)) else { return Ok(()) };
+        let outlines: Vec<ObjectOutline> =
+            world.object_outlines(OUTLINE_VERTICES).iter().map(|(id, pts)| ObjectOutline::new(*id, pts)).collect();
+        let solver = world.solver_mut();
+        if solver.defers_raster() {
+            let header = p.claim(time, outlines.len());
+            let field = solver.raster_later(p.spec());
+            self.pending = Some(PendingFrame { header, field, outlines });
+            return Ok(());
+        }
+        delivered(p.publish(time, |spec, out| solver.raster_into(spec, out), &outlines))
+    }
+
+    /// Sends the frame whose read-back was in flight, if there is one.
+    pub fn flush(&mut self) -> Result<(), DeviceError> {
+        let (Some(f), Some(p)) = (self.pending.take(), self.publisher.as_mut()) else { return Ok(()) };
+        delivered(p.send(f.header, |_, out| f.field.wait_into(out), &f.outlines))
+    }
+
+    /// Connects new renderers and cleans up after dead ones.
+    pub fn tend(&mut self) {
+        if let Some(p) = &mut self.publisher {
+            p.tend();
+        }
+    }
+
+    /// The counters, while the path is on.
+    pub fn stats(&self) -> Option<ShmStats> {
+        self.publisher.as_ref().map(|p| ShmStats {
+            service_name: p.service_name().to_string(),
+            frames: p.sent,
+            failed: p.failed,
+            subscribers: p.subscribers() as u64,
+        })
+    }
+}
+
+/// A frame the transport could not deliver is counted and logged (a renderer may have gone);
+/// a field the device could not deliver is the scene's failure.
+fn delivered(r: Result<(), ShmError>) -> Result<(), DeviceError> {
+    match r {
+        Err(ShmError::Raster(e)) => Err(e),
+        Err(e) => {
+            tracing::debug!(%e, "shared-memory frame not sent");
+            Ok(())
+        }
+        Ok(()) => Ok(()),
+    }
+}
