@@ -111,7 +111,14 @@ backend_tests! {
 }
 
 backend_tests! {
-    fn hundred_thousand_steps_at_rest_keep_energy_bounded(b) {
+    /// A lake at rest never gains energy: 10⁵ steps on the CPU and on a hardware GPU; 10⁴ on
+    /// a software one (lavapipe in CI), where each step costs milliseconds of dispatch
+    /// overhead. The total (kinetic + potential) is checked after every 100 steps against its
+    /// start, allowing only the resolution of the float32 state it is summed from: each
+    /// height carries a rounding of at most half an f32 ulp, so the sum can read up to
+    /// `f32::EPSILON / 2` relative off without any energy having been gained. (Measured: the
+    /// Wendland pair's maximum sits 2.5e-8 relative above the start, the paper pair's at it.)
+    fn a_lake_at_rest_never_gains_energy_over_a_long_run(b) {
         for kernel in KERNELS {
             let scene = basin([0.5, 0.5], 0.3, settings(0.05, 2.0, kernel, Integrator::SymplecticEuler));
             let mut solver = b.solver(&scene);
@@ -121,16 +128,19 @@ backend_tests! {
             };
             let e0 = energy(solver.as_ref());
             let mut e_max = e0;
-            // On a software GPU (lavapipe in CI) each step costs milliseconds of dispatch
-            // overhead, so it runs a tenth of the steps; the CPU and hardware GPUs run all.
             let batches = if b.software { 100 } else { 1000 };
             for _ in 0..batches {
                 solver.run_steps(100).unwrap();
                 e_max = e_max.max(energy(solver.as_ref()));
             }
-            println!("{} {kernel:?}: {} steps, energy {e0:.6} -> max {e_max:.6}", b.name, batches * 100);
-            assert!(e_max <= e0 * (1.0 + 1e-4), "{kernel:?}: energy grew from {e0} to {e_max}");
-            assert_sane(solver.as_ref(), &scene, "10^5 steps");
+            let steps = batches * 100;
+            println!("{} {kernel:?}: {steps} steps, energy {e0:.9e} -> max {e_max:.9e}", b.name);
+            let resolution = f32::EPSILON as f64 / 2.0;
+            assert!(
+                e_max <= e0 * (1.0 + resolution),
+                "{kernel:?}: energy grew from {e0} to {e_max} within {steps} steps, beyond float32 rounding"
+            );
+            assert_sane(solver.as_ref(), &scene, &format!("{steps} steps at rest"));
         }
     }
 }

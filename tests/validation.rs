@@ -45,7 +45,11 @@ backend_tests! {
                     b.name
                 );
                 assert!(fine < 0.06, "{kernel:?} {integrator:?}: L1 {fine}");
-                assert!(fine < coarse * 1.02, "{kernel:?} {integrator:?}: refining does not help: {coarse} -> {fine}");
+                // Measured: halving the spacing cuts L1 by 20–33 % for every pair and integrator.
+                assert!(
+                    fine < 0.9 * coarse,
+                    "{kernel:?} {integrator:?}: halving the spacing cut L1 by less than 10 %: {coarse} -> {fine}"
+                );
                 // SPH fronts lag: the leading particles become isolated and coast.
                 assert!(lag > 0.0 && lag < 1.5, "{kernel:?} {integrator:?}: front lag {lag}");
             }
