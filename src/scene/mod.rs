@@ -93,12 +93,22 @@ pub enum Integrator {
 }
 
 impl Integrator {
-    /// The name used in scene files.
+    /// Every integrator, in the order help texts and the accuracy study list them.
+    pub const ALL: [Integrator; 2] = [Integrator::SymplecticEuler, Integrator::Leapfrog];
+
+    /// The name used in scene files and flags (the serde name; `velocity-verlet` is only an
+    /// alias that scene files may use).
     pub fn name(self) -> &'static str {
         match self {
             Integrator::SymplecticEuler => "symplectic-euler",
             Integrator::Leapfrog => "leapfrog",
         }
+    }
+}
+
+impl std::fmt::Display for Integrator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -606,6 +616,13 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_integrator_name_is_its_serde_name() {
+        for i in Integrator::ALL {
+            assert_eq!(serde_json::to_value(i).unwrap(), i.name());
+        }
+    }
 
     #[test]
     fn a_quality_preset_fills_the_keys_the_scene_leaves_out() {

@@ -32,12 +32,21 @@ pub enum KernelChoice {
 }
 
 impl KernelChoice {
-    /// The name used in scene files and statistics.
+    /// Every kernel set, in the order help texts and the accuracy study list them.
+    pub const ALL: [KernelChoice; 2] = [KernelChoice::Paper, KernelChoice::Consistent];
+
+    /// The name used in scene files, statistics and flags (the serde name).
     pub fn name(self) -> &'static str {
         match self {
             KernelChoice::Paper => "paper",
             KernelChoice::Consistent => "consistent",
         }
+    }
+}
+
+impl std::fmt::Display for KernelChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -318,6 +327,13 @@ impl KernelSet {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_kernel_name_is_its_serde_name() {
+        for k in KernelChoice::ALL {
+            assert_eq!(serde_json::to_value(k).unwrap(), k.name());
+        }
+    }
 
     /// `∫ f(r) d²r = 2π ∫₀^H f(r) r dr` by composite Simpson with `n` intervals, in f64.
     fn radial_integral(f: impl Fn(f32) -> f32, h: f32, n: usize) -> f64 {
