@@ -17,6 +17,8 @@
 //! - [`accuracy`]: the cases of the accuracy-against-cost study behind `swp bench accuracy`.
 //! - [`bench`]: the scenes and runners behind `swp bench`.
 //! - [`output`]: what `swp simulate` writes, written all-or-nothing.
+//! - [`input`]: whose fault an error is (the input's or the machine's), and the error for an
+//!   argument out of range, named by its flag.
 //! - [`par`]: how parallel passes split into tasks, so a pool thread that is descheduled
 //!   holds up little of a pass.
 //! - [`threads`]: the name of every thread the library starts.
@@ -32,6 +34,7 @@ pub mod accuracy;
 pub mod analytic;
 pub mod bench;
 pub mod field;
+pub mod input;
 pub mod output;
 pub mod par;
 pub mod scene;
