@@ -14,8 +14,9 @@
 //!   kinematic objects; [`solver::cpu`] is the reference backend.
 //! - [`field`]: height-field raster by gather, and `.npy` output.
 //! - [`analytic`]: exact solutions the validation compares against (Ritter, Stoker, seiche).
-//! - [`accuracy`]: the cases of the accuracy-against-cost study behind `swp bench accuracy`.
-//! - [`bench`]: the scenes and runners behind `swp bench`.
+//! - [`bench`]: every `swp bench …` (step, effects, codec, accuracy, load, shm, the per-thread
+//!   CPU split), each with checked arguments, a run, and a report that prints its table and
+//!   serialises to its `--json` form.
 //! - [`output`]: what `swp simulate` writes, written all-or-nothing.
 //! - [`input`]: whose fault an error is (the input's or the machine's), and the error for an
 //!   argument out of range, named by its flag.
@@ -30,7 +31,6 @@
 //! The physics core (scene, sph, solver, field, world) imports no network or IPC crate: only
 //! [`service`] and [`shm`] do.
 
-pub mod accuracy;
 pub mod analytic;
 pub mod bench;
 pub mod field;

@@ -8,18 +8,39 @@
 //! received and decoded for SWPZ. Throughput is the frames the reader got per second; the
 //! raster is the same for every path and its time is reported beside it.
 
+use std::fmt;
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use serde::Serialize;
-use swp::field::codec;
-use swp::service::proto::simulation_client::SimulationClient;
-use swp::service::proto::{self as pb};
-use swp::service::{Background, Config};
-use swp::shm::{unix_micros, HeightSubscriber, ShmSettings};
-use tonic::transport::Channel;
 
-use crate::load::Latency;
+use super::daemon::Pond;
+use super::{wire_name, BenchError, Latency};
+use crate::field::codec;
+use crate::input::{self, ArgError};
+use crate::service::proto::simulation_client::SimulationClient;
+use crate::service::proto::{self as pb};
+use crate::service::Config;
+use crate::shm::{unix_micros, HeightSubscriber, ShmSettings};
+
+/// The largest frame side measured (a raw 4096² frame is 64 MiB).
+const MAX_SIZE: usize = 4096;
+
+/// What to measure.
+#[derive(Debug, Clone)]
+pub struct ShmArgs {
+    /// Frame sizes (square), cells.
+    pub sizes: Vec<usize>,
+    /// Seconds each path is measured for.
+    pub seconds: f64,
+}
+
+impl ShmArgs {
+    /// Refuses a duration that is not positive and sizes outside `1..=4096`.
+    pub fn check(&self) -> Result<(), ArgError> {
+        input::positive("--seconds", self.seconds)?;
+        input::sizes("--sizes", &self.sizes, MAX_SIZE)
+    }
+}
 
 /// A transport under test.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -66,38 +87,35 @@ fn dev_shm() -> u64 {
 /// looks this often (it adds up to this much to the latency).
 const POLL: Duration = Duration::from_micros(100);
 
-/// Runs every path at every size for `seconds` each.
-pub async fn run(sizes: &[usize], seconds: f64) -> anyhow::Result<Vec<IpcRow>> {
-    let mut rows = Vec::new();
-    for &size in sizes {
-        for path in [Path::Shm, Path::GrpcRaw, Path::GrpcSwpz] {
-            rows.push(one(size, path, seconds).await.with_context(|| format!("{path:?} at {size}²"))?);
+/// Every path at every size, in the order asked for.
+#[derive(Debug, Clone, Serialize)]
+#[serde(transparent)]
+pub struct ShmReport(pub Vec<IpcRow>);
+
+/// Checks `args` and measures every path at every size for `seconds` each.
+pub fn run(args: &ShmArgs) -> Result<ShmReport, BenchError> {
+    args.check()?;
+    let runtime = tokio::runtime::Runtime::new().map_err(BenchError::Runtime)?;
+    runtime.block_on(async {
+        let mut rows = Vec::new();
+        for &size in &args.sizes {
+            for path in [Path::Shm, Path::GrpcRaw, Path::GrpcSwpz] {
+                let row = one(size, path, args.seconds).await;
+                rows.push(row.map_err(|e| BenchError::OnPath { path, size, source: Box::new(e) })?);
+            }
         }
-    }
-    Ok(rows)
+        Ok(ShmReport(rows))
+    })
 }
 
-async fn one(size: usize, path: Path, seconds: f64) -> anyhow::Result<IpcRow> {
+async fn one(size: usize, path: Path, seconds: f64) -> Result<IpcRow, BenchError> {
     let shm = ShmSettings { prefix: format!("swp-bench-{}", std::process::id()), ..ShmSettings::default() };
-    let listen = "127.0.0.1:0".parse().expect("an address");
-    let config =
-        Config { listen, backend: swp::solver::BackendChoice::Cpu, demo: String::new(), shm, ..Config::default() };
-    let server = Background::start(config).await?;
-    let channel = Channel::from_shared(format!("http://{}", server.addr))?.connect().await?;
-    let mut c = SimulationClient::new(channel.clone());
-    let scene = swp::scene::preset("pond-boat").context("preset")?.scene()?;
-    let cell = (scene.domain.max[0] - scene.domain.min[0]) / size as f64;
-    let id = c
-        .create_scene(pb::CreateSceneRequest {
-            source: Some(pb::create_scene_request::Source::Toml(scene.to_toml())),
-            start: pb::RunMode::RealTime as i32,
-            ..Default::default()
-        })
-        .await?
-        .into_inner()
-        .scene_id;
+    let mut pond = Pond::start(Config { shm, ..Config::default() }).await?;
     // Flat out, and a frame due at every step.
-    c.control(pb::ControlRequest { scene_id: id.clone(), mode: 0, real_time_factor: Some(1e6) }).await?;
+    pond.flat_out().await?;
+    let (id, channel) = (pond.id.clone(), pond.channel.clone());
+    let domain = &pond.scene.domain;
+    let cell = (domain.max[0] - domain.min[0]) / size as f64;
     let rate = 1e6;
     let warmup = Duration::from_millis(500);
     let window = Duration::from_secs_f64(seconds);
@@ -108,12 +126,12 @@ async fn one(size: usize, path: Path, seconds: f64) -> anyhow::Result<IpcRow> {
         Path::Shm => {
             let on = pb::EnableSharedMemoryRequest { scene_id: id.clone(), cell, rate, ..Default::default() };
             let shm_before = dev_shm();
-            let on = c.enable_shared_memory(on).await?.into_inner();
+            let on = pond.client.enable_shared_memory(on).await?.into_inner();
             dev_shm_bytes = dev_shm().saturating_sub(shm_before);
             shared_memory_bytes = on.shared_memory_bytes;
             let service = on.service_name.clone();
-            before = raster_stats(&mut c, &id).await?;
-            let (l, w) = tokio::task::spawn_blocking(move || -> anyhow::Result<(Vec<f64>, Duration)> {
+            before = raster_stats(&mut pond).await?;
+            let (l, w) = tokio::task::spawn_blocking(move || -> Result<(Vec<f64>, Duration), BenchError> {
                 let sub = HeightSubscriber::open(&service, None)?;
                 let (mut l, t0) = (Vec::new(), Instant::now());
                 let mut measuring = None;
@@ -157,7 +175,7 @@ async fn one(size: usize, path: Path, seconds: f64) -> anyhow::Result<IpcRow> {
             while t_warm.elapsed() < warmup {
                 s.message().await?;
             }
-            before = raster_stats(&mut c, &id).await?;
+            before = raster_stats(&mut pond).await?;
             let t0 = Instant::now();
             while t0.elapsed() < window {
                 let Some(f) = s.message().await? else { break };
@@ -170,8 +188,8 @@ async fn one(size: usize, path: Path, seconds: f64) -> anyhow::Result<IpcRow> {
             wall = t0.elapsed();
         }
     }
-    let after = raster_stats(&mut c, &id).await?;
-    server.stop().await?;
+    let after = raster_stats(&mut pond).await?;
+    pond.stop().await?;
     let frames = latencies.len() as u64;
     let rasters = (after.0 - before.0).max(1) as f64;
     Ok(IpcRow {
@@ -188,7 +206,35 @@ async fn one(size: usize, path: Path, seconds: f64) -> anyhow::Result<IpcRow> {
 }
 
 /// The daemon's raster pass so far: (runs, seconds).
-async fn raster_stats(c: &mut SimulationClient<Channel>, id: &str) -> anyhow::Result<(u64, f64)> {
-    let s = c.get_stats(pb::GetStatsRequest { scene_id: id.into() }).await?.into_inner();
+async fn raster_stats(pond: &mut Pond) -> Result<(u64, f64), BenchError> {
+    let s = pond.stats().await?;
     Ok(s.passes.iter().find(|p| p.name == "raster").map_or((0, 0.0), |p| (p.runs, p.seconds)))
+}
+
+/// A table, one row per size and path, with the shared memory a path holds.
+impl fmt::Display for ShmReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "frame  path        frames/s  latency p50 / p99 ms  bytes/frame  raster ms  shared memory")?;
+        let mib = |b: u64| b as f64 / 1048576.0;
+        for r in &self.0 {
+            let held = if r.shared_memory_bytes > 0 {
+                format!("{:.2} MiB ({:.2} MiB in /dev/shm)", mib(r.shared_memory_bytes), mib(r.dev_shm_bytes))
+            } else {
+                "-".into()
+            };
+            writeln!(
+                f,
+                "{:>5}² {:<10} {:>9.1}  {:>8.3} / {:>8.3}     {:>11.0}  {:>9.2}  {}",
+                r.size,
+                wire_name(r.path),
+                r.frames_per_s,
+                r.latency_ms.p50,
+                r.latency_ms.p99,
+                r.bytes_per_frame,
+                r.raster_ms,
+                held
+            )?;
+        }
+        Ok(())
+    }
 }

@@ -17,24 +17,26 @@
 //! cores, so its CPU counts against the scene as well; a game server on another machine
 //! would not.
 
+use std::fmt;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use serde::Serialize;
-use swp::bench::median;
-use swp::service::proto::simulation_client::SimulationClient;
-use swp::service::proto::{self as pb};
-use swp::service::{Background, Config, Limits};
-use swp::shm::unix_micros;
-
-use crate::cpu::{sample, Split};
 use tonic::transport::Channel;
+
+use super::cpu::{sample, Split};
+use super::daemon::{connect, Pond};
+use super::{median, BenchError, Latency};
+use crate::input::{self, ArgError};
+use crate::service::proto::simulation_client::SimulationClient;
+use crate::service::proto::{self as pb};
+use crate::service::{Config, Limits};
+use crate::shm::unix_micros;
 
 /// What the load benchmark asks of the daemon.
 #[derive(Debug, Clone, Copy)]
-pub struct Load {
+pub struct LoadArgs {
     /// Height-field streams.
     pub streams: usize,
     /// Frames per wall second each stream asks for.
@@ -45,32 +47,32 @@ pub struct Load {
     pub seconds: f64,
     /// Rounds of a phase alone and a phase under load.
     pub rounds: usize,
+    /// Threads serving gRPC, as swpd's `network_threads` (0: its default).
+    pub network_threads: usize,
     /// Ticks per second of the game loop that sends the MoveObject calls.
     pub tick_hz: f64,
 }
 
-/// Latency percentiles, ms.
-#[derive(Debug, Clone, Serialize)]
-pub struct Latency {
-    /// Median.
-    pub p50: f64,
-    /// 90th percentile.
-    pub p90: f64,
-    /// 99th percentile.
-    pub p99: f64,
-    /// Largest.
-    pub max: f64,
-}
-
-impl Latency {
-    /// The percentiles of `samples`, ms (NaN for none).
-    pub fn of(mut samples: Vec<f64>) -> Latency {
-        samples.sort_by(f64::total_cmp);
-        let pick = |q: f64| match samples.len() {
-            0 => f64::NAN,
-            n => samples[((n - 1) as f64 * q).round() as usize],
-        };
-        Latency { p50: pick(0.5), p90: pick(0.9), p99: pick(0.99), max: pick(1.0) }
+impl LoadArgs {
+    /// Refuses rates the generator cannot keep: every rate and duration positive and finite,
+    /// at least one round, at least one tick in a phase and at least one call a tick (a
+    /// fraction of a call per tick would make the game loop's rate a lie).
+    pub fn check(&self) -> Result<(), ArgError> {
+        input::positive("--stream-rate", self.stream_rate)?;
+        input::positive("--moves", self.moves)?;
+        input::positive("--seconds", self.seconds)?;
+        input::positive("--tick-hz", self.tick_hz)?;
+        input::at_least_one("--rounds", self.rounds)?;
+        if !(self.tick_hz * self.seconds >= 1.0 && self.tick_hz <= self.moves) {
+            let reason = format!(
+                "{} must be at least 1 / --seconds ({}) and at most --moves ({})",
+                self.tick_hz,
+                1.0 / self.seconds,
+                self.moves
+            );
+            return Err(ArgError::new("--tick-hz", reason));
+        }
+        Ok(())
     }
 }
 
@@ -125,10 +127,10 @@ pub struct LoadReport {
     pub moves: u64,
     /// MoveObject calls per wall second achieved.
     pub moves_per_s: f64,
-}
-
-async fn stats(c: &mut SimulationClient<Channel>, id: &str) -> anyhow::Result<pb::SceneStats> {
-    Ok(c.get_stats(pb::GetStatsRequest { scene_id: id.into() }).await?.into_inner())
+    /// MoveObject calls per second asked for (in the summary's warning, not in the JSON
+    /// object).
+    #[serde(skip)]
+    pub moves_asked: f64,
 }
 
 /// What one phase measured.
@@ -146,10 +148,10 @@ struct Phase {
 }
 
 /// Measures one phase of `seconds`.
-async fn phase(c: &mut SimulationClient<Channel>, id: &str, seconds: f64) -> anyhow::Result<Phase> {
-    let (a, cpu0, t0) = (stats(c, id).await?, sample(), Instant::now());
+async fn phase(pond: &mut Pond, seconds: f64) -> Result<Phase, BenchError> {
+    let (a, cpu0, t0) = (pond.stats().await?, sample(), Instant::now());
     tokio::time::sleep(Duration::from_secs_f64(seconds)).await;
-    let (b, cpu1) = (stats(c, id).await?, sample());
+    let (b, cpu1) = (pond.stats().await?, sample());
     let wall = t0.elapsed().as_secs_f64();
     let steps = (b.steps - a.steps) as f64;
     Ok(Phase {
@@ -157,7 +159,7 @@ async fn phase(c: &mut SimulationClient<Channel>, id: &str, seconds: f64) -> any
         sim_speed: (b.time - a.time) / wall,
         step_ms: 1e3 * (b.step_seconds - a.step_seconds) / steps.max(1.0),
         wall,
-        cpu: cpu0.zip(cpu1).map(|(x, y)| Split::between(&x, &y, id)),
+        cpu: cpu0.zip(cpu1).map(|(x, y)| Split::between(&x, &y, &pond.id)),
     })
 }
 
@@ -186,16 +188,16 @@ struct GeneratorRuntime(Option<tokio::runtime::Runtime>);
 
 impl GeneratorRuntime {
     /// One thread, `swp-load`, with a connection of its own to the daemon at `addr`.
-    async fn start(addr: &str) -> anyhow::Result<(GeneratorRuntime, Channel)> {
+    async fn start(addr: &str) -> Result<(GeneratorRuntime, Channel), BenchError> {
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
-            .thread_name(swp::threads::LOAD_GENERATOR)
+            .thread_name(crate::threads::LOAD_GENERATOR)
             .enable_all()
             .build()
-            .context("starting the load generator's runtime")?;
+            .map_err(BenchError::Runtime)?;
         let runtime = GeneratorRuntime(Some(runtime));
-        let endpoint = Channel::from_shared(addr.to_string())?;
-        let channel = runtime.handle().spawn(async move { endpoint.connect().await }).await??;
+        let addr = addr.to_string();
+        let channel = runtime.handle().spawn(async move { connect(&addr).await }).await??;
         Ok((runtime, channel))
     }
 
@@ -223,12 +225,12 @@ struct Counts {
 impl Generator {
     /// Opens the streams and starts the MoveObject calls.
     async fn start(
-        load: &Load,
+        load: &LoadArgs,
         channel: &Channel,
         stream: &pb::StreamHeightFieldRequest,
         park: &pb::MoveObjectRequest,
         counts: &Arc<Counts>,
-    ) -> anyhow::Result<Generator> {
+    ) -> Result<Generator, BenchError> {
         let mut tasks = Vec::new();
         for _ in 0..load.streams {
             let mut s = SimulationClient::new(channel.clone()).stream_height_field(stream.clone()).await?.into_inner();
@@ -273,34 +275,25 @@ impl Generator {
     }
 }
 
-/// Runs the benchmark on a daemon configured as `base` (its runtime's threads), on loopback:
+/// Checks `args` and runs the benchmark on a daemon on loopback, on a runtime made as swpd
+/// makes its own (the load generator has another).
+pub fn run(args: &LoadArgs) -> Result<LoadReport, BenchError> {
+    args.check()?;
+    let config = Config { network_threads: args.network_threads, ..Default::default() };
+    config.runtime().map_err(BenchError::Runtime)?.block_on(measure(*args, config))
+}
+
 /// `load.rounds` rounds of a phase alone and a phase under load, so that the machine's drift
 /// over the run touches both alike; each round's cost compares its two adjacent phases.
-pub async fn run(load: Load, base: Config) -> anyhow::Result<LoadReport> {
+async fn measure(load: LoadArgs, base: Config) -> Result<LoadReport, BenchError> {
     let limits = Limits { max_streams: load.streams.max(1), ..Limits::default() };
-    let listen = "127.0.0.1:0".parse().expect("an address");
-    let config = Config { listen, backend: swp::solver::BackendChoice::Cpu, demo: String::new(), limits, ..base };
-    let network_threads = config.network_thread_count();
-    let server = Background::start(config).await?;
-    let addr = format!("http://{}", server.addr);
-    let mut c = SimulationClient::new(Channel::from_shared(addr.clone())?.connect().await?);
-    let (generator_rt, channel) = GeneratorRuntime::start(&addr).await?;
-
-    let scene = swp::scene::preset("pond-boat").context("preset")?.scene()?;
-    let created = c
-        .create_scene(pb::CreateSceneRequest {
-            source: Some(pb::create_scene_request::Source::Toml(scene.to_toml())),
-            start: pb::RunMode::RealTime as i32,
-            ..Default::default()
-        })
-        .await?
-        .into_inner();
-    let id = created.scene_id;
+    let network_threads = base.network_thread_count();
+    let mut pond = Pond::start(Config { limits, ..base }).await?;
+    let (generator_rt, channel) = GeneratorRuntime::start(&pond.addr).await?;
+    let id = pond.id.clone();
     let park = pb::MoveObjectRequest { scene_id: id.clone(), object_id: BOAT, pose: Some(parked()) };
-    c.move_object(park.clone()).await?;
-    // A factor no machine keeps up with: the scene steps flat out and its step rate is the
-    // daemon's capacity for it.
-    c.control(pb::ControlRequest { scene_id: id.clone(), mode: 0, real_time_factor: Some(1e6) }).await?;
+    pond.client.move_object(park.clone()).await?;
+    pond.flat_out().await?;
     let settle = Duration::from_millis(300);
     tokio::time::sleep(settle).await;
 
@@ -308,7 +301,7 @@ pub async fn run(load: Load, base: Config) -> anyhow::Result<LoadReport> {
     let (mut alone, mut under) = (Vec::new(), Vec::new());
     let (mut frames_received, mut frames_due, mut moves, mut wall, mut latencies) = (0, 0.0, 0, 0.0, Vec::new());
     for _ in 0..load.rounds.max(1) {
-        let quiet = phase(&mut c, &id, load.seconds).await?;
+        let quiet = phase(&mut pond, load.seconds).await?;
         // Streams at `stream_rate` wall Hz: the rate is per simulated second, so scale by the
         // simulated seconds the scene covers per wall second.
         let stream = pb::StreamHeightFieldRequest {
@@ -324,7 +317,7 @@ pub async fn run(load: Load, base: Config) -> anyhow::Result<LoadReport> {
         tokio::time::sleep(settle).await;
         counts.latencies.lock().expect("latency lock").clear();
         let (received0, moved0) = (counts.received.load(Ordering::Relaxed), counts.moved.load(Ordering::Relaxed));
-        let busy = phase(&mut c, &id, load.seconds).await?;
+        let busy = phase(&mut pond, load.seconds).await?;
         wall += busy.wall;
         frames_received += counts.received.load(Ordering::Relaxed) - received0;
         frames_due += load.streams as f64 * stream.rate * busy.sim_speed * busy.wall;
@@ -335,16 +328,17 @@ pub async fn run(load: Load, base: Config) -> anyhow::Result<LoadReport> {
         alone.push(quiet);
         under.push(busy);
     }
-    let dropped = stats(&mut c, &id).await?.frames_dropped;
+    let dropped = pond.stats().await?.frames_dropped;
     drop(generator_rt);
-    server.stop().await?;
+    let particles = pond.particles;
+    pond.stop().await?;
 
     let column = |phases: &[Phase], f: fn(&Phase) -> f64| median(phases.iter().map(f).collect());
     let costs: Vec<f64> = alone.iter().zip(&under).map(|(a, u)| 1.0 - u.steps_per_s / a.steps_per_s).collect();
     let cpu = |phases: &[Phase]| phases.iter().map(|p| p.cpu).collect::<Option<Vec<_>>>().map(|s| Split::mean(&s));
     let moves_per_s = moves as f64 / wall;
     Ok(LoadReport {
-        particles: created.particles,
+        particles,
         seconds: load.seconds,
         rounds: alone.len(),
         idle_steps_per_s: column(&alone, |p| p.steps_per_s),
@@ -366,5 +360,77 @@ pub async fn run(load: Load, base: Config) -> anyhow::Result<LoadReport> {
         latency_ms: Latency::of(latencies),
         moves,
         moves_per_s,
+        moves_asked: load.moves,
     })
+}
+
+/// The step rates and their cost, the frames and their latency, where the CPU went, and a
+/// warning when the generator fell behind.
+impl fmt::Display for LoadReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "{} particles: {:.0} steps/s alone, {:.0} steps/s under {} streams at {} Hz and {:.0} MoveObject/s in {} ticks/s: {:.1} % slower (median of {} rounds)",
+            self.particles,
+            self.idle_steps_per_s,
+            self.loaded_steps_per_s,
+            self.streams,
+            self.stream_rate,
+            self.moves_per_s,
+            self.tick_hz,
+            100.0 * self.load_cost,
+            self.rounds
+        )?;
+        let l = &self.latency_ms;
+        writeln!(
+            f,
+            "frames: {} received, {} dropped; latency p50 {:.2} ms, p90 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+            self.frames_received, self.frames_dropped, l.p50, l.p90, l.p99, l.max
+        )?;
+        if let Some(cpu) = self.cpu_loaded {
+            writeln!(
+                f,
+                "CPU cores under load: solver {:.2}, scene {:.3}, encoder {:.3}, network {:.3}, generator {:.3}",
+                cpu.solver, cpu.scene, cpu.encoder, cpu.network, cpu.generator
+            )?;
+        }
+        if !self.generator_kept_up {
+            writeln!(
+                f,
+                "warning: the load generator fell behind ({:.0} of {} MoveObject/s, {} of {:.0} frames): the cost is of a lighter load",
+                self.moves_per_s, self.moves_asked, self.frames_received, self.frames_due
+            )?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::input::IsInput;
+
+    fn args() -> LoadArgs {
+        LoadArgs {
+            streams: 2,
+            stream_rate: 30.0,
+            moves: 40.0,
+            seconds: 0.5,
+            rounds: 1,
+            network_threads: 0,
+            tick_hz: 20.0,
+        }
+    }
+
+    #[test]
+    fn rates_it_cannot_keep_are_refused_by_flag() {
+        assert_eq!(args().check(), Ok(()));
+        let refused = |a: LoadArgs| a.check().expect_err("refused").flag;
+        assert_eq!(refused(LoadArgs { tick_hz: 41.0, ..args() }), "--tick-hz");
+        assert_eq!(refused(LoadArgs { tick_hz: 1.0, ..args() }), "--tick-hz", "less than a tick a phase");
+        assert_eq!(refused(LoadArgs { moves: f64::INFINITY, ..args() }), "--moves");
+        assert_eq!(refused(LoadArgs { stream_rate: f64::NAN, ..args() }), "--stream-rate");
+        assert_eq!(refused(LoadArgs { rounds: 0, ..args() }), "--rounds");
+        assert!(BenchError::from(LoadArgs { rounds: 0, ..args() }.check().unwrap_err()).is_input());
+    }
 }

@@ -6,7 +6,8 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 use serde::Serialize;
-use swp::threads;
+
+use crate::threads;
 
 /// Nanoseconds on a CPU so far of each thread, by thread id, with its name.
 #[derive(Debug, Clone)]

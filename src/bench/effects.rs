@@ -4,13 +4,42 @@
 //! that ran and their time per step (from the step statistics), so the cost of an effect is
 //! the passes it adds. Outputs are taken once per step, the most a scene can ask for.
 
+use std::fmt;
 use std::time::Instant;
 
 use serde::Serialize;
-use swp::field::{codec, RasterSpec};
-use swp::scene::{Boundary, Domain, ObjectSpec, OutputSettings, Scene, SolverSettings, WaterBody};
-use swp::shm::{HeightPublisher, ShmSettings};
-use swp::solver::{Device, Solver};
+
+use super::{median, passes_since, wire_name, BenchError};
+use crate::field::{codec, RasterSpec};
+use crate::input::{at_least_one, ArgError};
+use crate::scene::{Boundary, Domain, ObjectSpec, OutputSettings, RasterMode, Scene, SolverSettings, WaterBody};
+use crate::shm::{HeightPublisher, ShmSettings};
+use crate::solver::{BackendChoice, Device, Solver};
+
+/// Untimed steps before the timed blocks of each variant.
+const WARMUP: usize = 5;
+
+/// What to time.
+#[derive(Debug, Clone)]
+pub struct EffectsArgs {
+    /// Approximate number of water particles.
+    pub particles: usize,
+    /// Steps per timed block.
+    pub steps: u64,
+    /// Timed blocks (the median is reported).
+    pub reps: usize,
+    /// Backend.
+    pub backend: BackendChoice,
+}
+
+impl EffectsArgs {
+    /// Refuses an empty pond, block or repetition count.
+    pub fn check(&self) -> Result<(), ArgError> {
+        at_least_one("--particles", self.particles)?;
+        at_least_one("--steps", self.steps)?;
+        at_least_one("--reps", self.reps).map(drop)
+    }
+}
 
 /// One effect on top of the bare step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -77,8 +106,17 @@ pub struct EffectRow {
     pub output_ms_per_step: f64,
 }
 
-/// Runs every variant: `reps` timed blocks of `steps` steps each after 5 untimed steps.
-pub fn run(particles: usize, steps: u64, reps: usize, device: &Device) -> anyhow::Result<Vec<EffectRow>> {
+/// Every variant, bare first (the others are relative to it).
+#[derive(Debug, Clone, Serialize)]
+#[serde(transparent)]
+pub struct EffectsReport(pub Vec<EffectRow>);
+
+/// Checks `args` and runs every variant: `reps` timed blocks of `steps` steps each after a few
+/// untimed steps.
+pub fn run(args: &EffectsArgs) -> Result<EffectsReport, BenchError> {
+    args.check()?;
+    let &EffectsArgs { particles, steps, reps, backend } = args;
+    let device = Device::choose(backend)?;
     let mut rows: Vec<EffectRow> = Vec::new();
     for variant in Variant::ALL {
         let scene = scene(particles, variant);
@@ -87,7 +125,7 @@ pub fn run(particles: usize, steps: u64, reps: usize, device: &Device) -> anyhow
             scene.domain.min.into(),
             scene.domain.max.into(),
             scene.solver.spacing,
-            swp::scene::RasterMode::Sum,
+            RasterMode::Sum,
         );
         let mut shm = if variant.has(Variant::SharedMemory) {
             let settings =
@@ -97,7 +135,7 @@ pub fn run(particles: usize, steps: u64, reps: usize, device: &Device) -> anyhow
             None
         };
         let mut output = 0.0;
-        let mut once = |solver: &mut dyn Solver, output: &mut f64| -> anyhow::Result<()> {
+        let mut once = |solver: &mut dyn Solver, output: &mut f64| -> Result<(), BenchError> {
             solver.step(f64::INFINITY)?;
             if variant.has(Variant::HeightField) {
                 std::hint::black_box(solver.raster(&spec));
@@ -117,7 +155,7 @@ pub fn run(particles: usize, steps: u64, reps: usize, device: &Device) -> anyhow
             }
             Ok(())
         };
-        for _ in 0..5 {
+        for _ in 0..WARMUP {
             once(solver.as_mut(), &mut output)?;
         }
         output = 0.0;
@@ -131,16 +169,11 @@ pub fn run(particles: usize, steps: u64, reps: usize, device: &Device) -> anyhow
             per_step.push(t.elapsed().as_secs_f64() * 1e3 / steps as f64);
         }
         let total = (steps * reps as u64) as f64;
-        let passes = solver
-            .stats()
-            .passes()
+        let passes = passes_since(&before, solver.stats().passes())
             .into_iter()
-            .filter_map(|p| {
-                let b = before.iter().find(|q| q.name == p.name).map_or((0, 0.0), |q| (q.runs, q.seconds));
-                (p.runs > b.0).then(|| PassTime { name: p.name, ms_per_step: (p.seconds - b.1) * 1e3 / total })
-            })
+            .map(|p| PassTime { name: p.name, ms_per_step: p.seconds * 1e3 / total })
             .collect();
-        let ms = swp::bench::median(per_step);
+        let ms = median(per_step);
         let bare = rows.first().map_or(ms, |r| r.ms_per_step);
         rows.push(EffectRow {
             variant,
@@ -151,7 +184,26 @@ pub fn run(particles: usize, steps: u64, reps: usize, device: &Device) -> anyhow
             output_ms_per_step: output * 1e3 / total,
         });
     }
-    Ok(rows)
+    Ok(EffectsReport(rows))
+}
+
+/// One line per variant: its time per step, relative to bare, and its passes.
+impl fmt::Display for EffectsReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for r in &self.0 {
+            let passes: Vec<String> = r.passes.iter().map(|p| format!("{} {:.2}", p.name, p.ms_per_step)).collect();
+            writeln!(
+                f,
+                "{:<14} {:>8.2} ms/step ({:.2}×)  output {:.2} ms  passes: {}",
+                wire_name(r.variant),
+                r.ms_per_step,
+                r.relative,
+                r.output_ms_per_step,
+                passes.join(", ")
+            )?;
+        }
+        Ok(())
+    }
 }
 
 /// Seconds the solver has spent rastering.

@@ -1,6 +1,5 @@
-//! What accuracy costs in time: the analytic cases of the study behind `swp bench accuracy`,
-//! run for a choice of knobs, measured against their exact solutions next to the wall time
-//! that bought the result.
+//! The analytic cases of the study behind `swp bench accuracy`, run for a choice of knobs,
+//! measured against their exact solutions next to the wall time that bought the result.
 //!
 //! Cases (all on a flat bed, gravity 9.81):
 //! - [`Case::Ritter`]: dry-bed dam break, 1 m of water in the left half of a 10 m channel, at
@@ -22,6 +21,7 @@ use serde::Serialize;
 
 use crate::analytic::{Ritter, Seiche, Stoker};
 use crate::field::RasterSpec;
+use crate::input::IsInput;
 use crate::scene::{
     Boundary, CircleKeys, Domain, Integrator, OutputSettings, RasterMode, Scene, SolverSettings, WaterBody,
 };
@@ -58,7 +58,7 @@ impl Case {
         }
     }
 
-    /// The case called `name`.
+    /// The case called `name` (as reference files spell it).
     pub fn from_name(name: &str) -> Option<Case> {
         Case::ALL.into_iter().find(|c| c.name() == name)
     }
@@ -82,7 +82,7 @@ impl Case {
             dt: None,
             ..SolverSettings::default()
         };
-        let (rect, channel) = (WaterBody::rect, crate::bench::channel);
+        let (rect, channel) = (WaterBody::rect, super::super::channel);
         // The channel makes each body span its width.
         let width = 16.0 * knobs.spacing;
         match self {
@@ -125,6 +125,12 @@ impl Case {
             Case::StandingWave => 3.25 * SEICHE.period(),
             Case::CircularDamBreak => 0.15,
         }
+    }
+}
+
+impl std::fmt::Display for Case {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -197,7 +203,7 @@ pub struct Measurement {
 #[derive(Debug, thiserror::Error)]
 pub enum AccuracyError {
     /// The knobs make an invalid scene.
-    #[error("{case}: {source}")]
+    #[error("{case}")]
     Scene {
         /// The case.
         case: &'static str,
@@ -205,7 +211,7 @@ pub enum AccuracyError {
         source: crate::scene::SceneError,
     },
     /// The backend could not run it.
-    #[error("{case}: {source}")]
+    #[error("{case}")]
     Backend {
         /// The case.
         case: &'static str,
@@ -213,13 +219,23 @@ pub enum AccuracyError {
         source: BackendError,
     },
     /// A step failed.
-    #[error("{case}: {source}")]
+    #[error("{case}")]
     Step {
         /// The case.
         case: &'static str,
         /// Why.
         source: StepError,
     },
+}
+
+impl IsInput for AccuracyError {
+    fn is_input(&self) -> bool {
+        match self {
+            AccuracyError::Scene { .. } => true,
+            AccuracyError::Backend { source, .. } => source.is_input(),
+            AccuracyError::Step { source, .. } => source.is_input(),
+        }
+    }
 }
 
 /// Relative L1, L2 and L∞ errors of `sim` against `exact`.
@@ -367,20 +383,6 @@ fn front_radius(s: &dyn Solver, centre: [f64; 2]) -> (f64, f64) {
     (mean, (hi - lo) / mean)
 }
 
-/// Indices of the runs on the Pareto front of (cost, error): no other run is both cheaper and
-/// more accurate. Runs without a finite error are never on it.
-pub fn pareto(points: &[(f64, f64)]) -> Vec<usize> {
-    let ok = |p: &(f64, f64)| p.0.is_finite() && p.1.is_finite();
-    (0..points.len())
-        .filter(|&i| {
-            ok(&points[i])
-                && !points.iter().any(|q| {
-                    ok(q) && q.0 <= points[i].0 && q.1 <= points[i].1 && (q.0 < points[i].0 || q.1 < points[i].1)
-                })
-        })
-        .collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -391,12 +393,6 @@ mod tests {
         assert!((l1 - 1.0 / 6.0).abs() < 1e-12);
         assert!((l2 - (1.0f64 / 14.0).sqrt()).abs() < 1e-12);
         assert!((linf - 1.0 / 3.0).abs() < 1e-12);
-    }
-
-    #[test]
-    fn the_pareto_front_keeps_only_undominated_runs() {
-        let pts = [(1.0, 0.5), (2.0, 0.2), (3.0, 0.3), (4.0, 0.1), (1.5, f64::NAN), (1.0, 0.6)];
-        assert_eq!(pareto(&pts), vec![0, 1, 3]);
     }
 
     #[test]
@@ -426,5 +422,8 @@ mod tests {
             assert_eq!(Case::from_name(c.name()), Some(c));
         }
         assert_eq!(Case::from_name("nope"), None);
+        for c in Case::ALL {
+            assert_eq!(serde_json::to_value(c).unwrap(), c.name(), "the JSON name is the name");
+        }
     }
 }

@@ -1,0 +1,164 @@
+//! `swp bench step`: particle-steps per second of the dam-break-like scene, with the time of
+//! each pass, for one choice of backend and solver knobs.
+
+use std::fmt;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::{dam_break_scene, passes_since, BenchError};
+use crate::scene::{Integrator, SolverSettings};
+use crate::solver::{make_solver, BackendChoice, PassStat};
+use crate::sph::KernelChoice;
+
+/// Untimed steps before the timed ones: the first steps settle the lattice and, on a GPU,
+/// compile and warm the pipelines.
+const WARMUP: u64 = 5;
+
+/// What to time. The knobs left `None` keep the scene defaults; the scene's own validation
+/// checks the ones given (a refused value names its `solver.` key).
+#[derive(Debug, Clone)]
+pub struct StepArgs {
+    /// Approximate number of water particles.
+    pub particles: usize,
+    /// Timed steps.
+    pub steps: u64,
+    /// Backend.
+    pub backend: BackendChoice,
+    /// Smoothing ratio H / spacing.
+    pub smoothing_ratio: Option<f64>,
+    /// Kernel set.
+    pub kernel: Option<KernelChoice>,
+    /// Integrator.
+    pub integrator: Option<Integrator>,
+    /// Artificial viscosity α.
+    pub artificial_viscosity: Option<f64>,
+}
+
+impl StepArgs {
+    /// The scene defaults with the knobs given, and room for the particles asked for.
+    fn settings(&self) -> SolverSettings {
+        let d = SolverSettings::default();
+        SolverSettings {
+            smoothing_ratio: self.smoothing_ratio.unwrap_or(d.smoothing_ratio),
+            kernel: self.kernel.unwrap_or(d.kernel),
+            integrator: self.integrator.unwrap_or(d.integrator),
+            artificial_viscosity: self.artificial_viscosity.unwrap_or(d.artificial_viscosity),
+            max_particles: d.max_particles.max(self.particles as u64 * 2),
+            ..d
+        }
+    }
+}
+
+/// What `swp bench step` reports (`--json` prints this object).
+#[derive(Debug, Clone, Serialize)]
+pub struct StepBench {
+    /// `"cpu"` or `"gpu"`.
+    pub backend: &'static str,
+    /// Device description.
+    pub adapter: String,
+    /// Water particles.
+    pub particles: usize,
+    /// Steps timed.
+    pub steps: u64,
+    /// Wall seconds for the timed steps.
+    pub seconds: f64,
+    /// `particles · steps / seconds`.
+    pub particle_steps_per_s: f64,
+    /// Simulated seconds covered by the timed steps.
+    pub simulated_seconds: f64,
+    /// Per-pass totals over the timed steps.
+    pub passes: Vec<PassStat>,
+    /// Kernel set of the run (in the table, not in the JSON object).
+    #[serde(skip)]
+    pub kernel: KernelChoice,
+    /// Smoothing ratio of the run (in the table, not in the JSON object).
+    #[serde(skip)]
+    pub smoothing_ratio: f64,
+}
+
+/// Times `args.steps` steps of the dam-break scene after a few untimed ones.
+pub fn run(args: &StepArgs) -> Result<StepBench, BenchError> {
+    let settings = args.settings();
+    let scene = dam_break_scene(args.particles, settings.clone());
+    let mut solver = make_solver(args.backend, &scene)?;
+    solver.run_steps(WARMUP)?;
+    let before = solver.stats().passes();
+    let (t0, sim0) = (Instant::now(), solver.time());
+    solver.run_steps(args.steps)?;
+    let seconds = t0.elapsed().as_secs_f64();
+    let passes = passes_since(&before, solver.stats().passes());
+    let info = solver.backend();
+    let particles = solver.diagnostics().particles;
+    Ok(StepBench {
+        backend: info.backend,
+        adapter: info.adapter,
+        particles,
+        steps: args.steps,
+        seconds,
+        particle_steps_per_s: particles as f64 * args.steps as f64 / seconds,
+        simulated_seconds: solver.time() - sim0,
+        passes,
+        kernel: settings.kernel,
+        smoothing_ratio: settings.smoothing_ratio,
+    })
+}
+
+/// The summary line, then one line per pass with its time per step.
+impl fmt::Display for StepBench {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "{} ({}), {} particles, kernel {}, smoothing ratio {}: {} steps in {:.3} s = {:.2} M particle-steps/s",
+            self.backend,
+            self.adapter,
+            self.particles,
+            self.kernel,
+            self.smoothing_ratio,
+            self.steps,
+            self.seconds,
+            self.particle_steps_per_s / 1e6
+        )?;
+        for p in &self.passes {
+            writeln!(f, "  {:<14} {:>9.3} ms/step", p.name, 1e3 * p.seconds / p.runs as f64)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_json_object_keeps_its_contract_fields_and_the_table_names_the_knobs() {
+        let r = StepBench {
+            backend: "cpu",
+            adapter: "test".into(),
+            particles: 100,
+            steps: 2,
+            seconds: 0.5,
+            particle_steps_per_s: 400.0,
+            simulated_seconds: 0.01,
+            passes: vec![PassStat { name: "height", runs: 2, seconds: 0.002 }],
+            kernel: KernelChoice::Paper,
+            smoothing_ratio: 3.0,
+        };
+        let json = serde_json::to_value(&r).unwrap();
+        let keys: Vec<&str> = json.as_object().unwrap().keys().map(String::as_str).collect();
+        let want = [
+            "adapter",
+            "backend",
+            "particle_steps_per_s",
+            "particles",
+            "passes",
+            "seconds",
+            "simulated_seconds",
+            "steps",
+        ];
+        assert_eq!(keys, want);
+        let table = r.to_string();
+        assert!(table.starts_with("cpu (test), 100 particles, kernel paper, smoothing ratio 3: 2 steps"), "{table}");
+        assert!(table.contains("  height             1.000 ms/step\n"), "{table}");
+    }
+}
