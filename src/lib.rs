@@ -17,6 +17,7 @@
 //! - [`bench`]: every `swp bench …` (step, effects, codec, accuracy, load, shm, the per-thread
 //!   CPU split), each with checked arguments, a run, and a report that prints its table and
 //!   serialises to its `--json` form.
+//! - [`simulate`]: `swp simulate`: a scene file or preset run to a time, its outputs written.
 //! - [`output`]: what `swp simulate` writes, written all-or-nothing.
 //! - [`input`]: whose fault an error is (the input's or the machine's), and the error for an
 //!   argument out of range, named by its flag.
@@ -40,6 +41,7 @@ pub mod par;
 pub mod scene;
 pub mod service;
 pub mod shm;
+pub mod simulate;
 pub mod solver;
 pub mod sph;
 pub mod threads;

@@ -19,7 +19,7 @@ pub enum OutputError {
     #[error("output path {0} exists and is not a directory")]
     NotADirectory(PathBuf),
     /// A file system operation failed.
-    #[error("writing {path}: {source}")]
+    #[error("writing {path}")]
     Io {
         /// What was being written.
         path: PathBuf,

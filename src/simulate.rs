@@ -1,0 +1,228 @@
+//! `swp simulate`: a scene file or a built-in preset run on a backend to a time, and its
+//! height field, particles and `meta.json` written all or nothing ([`crate::output`]).
+//!
+//! Everything that can be refused is refused first — the scene read and validated, the time
+//! and the output folder checked — so that bad input costs no simulation and writes nothing.
+
+use std::fmt;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use crate::field::RasterSpec;
+use crate::input::{ArgError, IsInput};
+use crate::output::{check_out_dir, write_outputs, Meta, OutputError};
+use crate::scene::{preset, Scene, SceneError, PRESETS};
+use crate::solver::{make_solver, BackendChoice, BackendError, StepError};
+
+/// What to simulate, as the command line gives it.
+#[derive(Debug, Clone)]
+pub struct SimulateArgs {
+    /// Scene file (TOML); give this or `preset`.
+    pub scene: Option<PathBuf>,
+    /// Built-in scene instead of a file.
+    pub preset: Option<String>,
+    /// Simulated time to stop at, s (default for presets: the preset's own).
+    pub until: Option<f64>,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Backend.
+    pub backend: BackendChoice,
+    /// Override of `solver.max_particles`.
+    pub max_particles: Option<u64>,
+}
+
+/// Why a simulation did not run or its outputs were not written.
+#[derive(Debug, thiserror::Error)]
+pub enum SimulateError {
+    /// Neither a scene file nor a preset was given.
+    #[error("give a scene file or --preset NAME")]
+    NoScene,
+    /// No preset of that name.
+    #[error("no preset `{name}`; presets are: {}", PRESETS.iter().map(|p| p.name).collect::<Vec<_>>().join(", "))]
+    UnknownPreset {
+        /// The name asked for.
+        name: String,
+    },
+    /// An argument is out of range (`--until`).
+    #[error(transparent)]
+    Arg(#[from] ArgError),
+    /// The scene file could not be read.
+    #[error("reading {path}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The scene file is refused.
+    #[error("in {path}")]
+    InFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it (it names the key).
+        #[source]
+        source: SceneError,
+    },
+    /// The scene is refused (a preset with `max_particles` overridden, say).
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    /// No solver on the backend asked for.
+    #[error(transparent)]
+    Backend(#[from] BackendError),
+    /// A step failed.
+    #[error(transparent)]
+    Step(#[from] StepError),
+    /// The outputs could not be written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+impl IsInput for SimulateError {
+    fn is_input(&self) -> bool {
+        match self {
+            SimulateError::NoScene
+            | SimulateError::UnknownPreset { .. }
+            | SimulateError::Arg(_)
+            | SimulateError::InFile { .. }
+            | SimulateError::Scene(_) => true,
+            SimulateError::Backend(e) => e.is_input(),
+            SimulateError::Step(e) => e.is_input(),
+            SimulateError::Read { .. } | SimulateError::Output(_) => false,
+        }
+    }
+}
+
+/// A checked simulation: the scene read and valid, the time finite, the folder usable.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    scene: Scene,
+    until: f64,
+    out: PathBuf,
+    backend: BackendChoice,
+}
+
+impl SimulateArgs {
+    /// Reads the scene and checks everything that can be checked before simulating.
+    pub fn load(&self) -> Result<Simulation, SimulateError> {
+        let (mut scene, default_until) = match (&self.scene, &self.preset) {
+            (Some(path), None) => {
+                let text = std::fs::read_to_string(path)
+                    .map_err(|source| SimulateError::Read { path: path.clone(), source })?;
+                let scene =
+                    Scene::from_toml(&text).map_err(|source| SimulateError::InFile { path: path.clone(), source })?;
+                (scene, None)
+            }
+            (None, Some(name)) => {
+                let p = preset(name).ok_or_else(|| SimulateError::UnknownPreset { name: name.clone() })?;
+                (p.scene()?, Some(p.until))
+            }
+            _ => return Err(SimulateError::NoScene),
+        };
+        let until =
+            self.until.or(default_until).ok_or_else(|| ArgError::new("--until", "is required for scene files"))?;
+        if !(until.is_finite() && until >= 0.0) {
+            return Err(ArgError::new("--until", format!("must be a finite time of at least 0, got {until}")).into());
+        }
+        if let Some(limit) = self.max_particles {
+            scene.solver.max_particles = limit;
+        }
+        check_out_dir(&self.out)?;
+        Ok(Simulation { scene, until, out: self.out.clone(), backend: self.backend })
+    }
+}
+
+/// What a simulation did and where it went.
+#[derive(Debug, Clone)]
+pub struct Simulated {
+    /// `meta.json`, as written.
+    pub meta: Meta,
+    /// The output folder.
+    pub out: PathBuf,
+}
+
+/// One line: the time reached, the steps, the wall time, the particles, the folder.
+impl fmt::Display for Simulated {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let m = &self.meta;
+        writeln!(
+            f,
+            "simulated {:.4} s in {} steps ({:.2} s wall), {} particles; wrote {}",
+            m.time,
+            m.steps,
+            m.wall_seconds,
+            m.particles,
+            self.out.display()
+        )
+    }
+}
+
+impl Simulation {
+    /// Simulated time to stop at, s.
+    pub fn until(&self) -> f64 {
+        self.until
+    }
+
+    /// Runs the scene to the time, `progress` hearing the simulated time now and then, and
+    /// writes the outputs.
+    pub fn run(&self, progress: &mut dyn FnMut(f64)) -> Result<Simulated, SimulateError> {
+        let started = Instant::now();
+        let mut solver = make_solver(self.backend, &self.scene)?;
+        tracing::info!(particles = solver.diagnostics().particles, until = self.until, "simulating");
+        solver.advance_to(self.until, progress)?;
+        let heights = solver.raster(&RasterSpec::of_scene(&self.scene));
+        let particles = solver.particles();
+        let (d, stats, info) = (solver.diagnostics(), solver.stats(), solver.backend());
+        let meta = Meta {
+            origin: heights.origin,
+            cell: heights.cell,
+            nx: heights.nx,
+            ny: heights.ny,
+            time: solver.time(),
+            steps: stats.steps,
+            particles: d.particles,
+            total_volume: d.volume,
+            outflow_volume: d.outflow_volume,
+            wall_seconds: started.elapsed().as_secs_f64(),
+            passes: stats.passes(),
+            backend: info.backend,
+            adapter: info.adapter,
+            dt_min: stats.dt_min,
+            dt_max: stats.dt_max,
+            particle_columns: ["x", "y", "h", "u", "v"],
+            diagnostics: d,
+        };
+        write_outputs(&self.out, &heights, &particles, &meta)?;
+        Ok(Simulated { meta, out: self.out.clone() })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(scene: Option<&str>, preset: Option<&str>, until: Option<f64>) -> SimulateArgs {
+        SimulateArgs {
+            scene: scene.map(PathBuf::from),
+            preset: preset.map(String::from),
+            until,
+            out: PathBuf::from("/nonexistent/out"),
+            backend: BackendChoice::Cpu,
+            max_particles: None,
+        }
+    }
+
+    #[test]
+    fn bad_arguments_are_the_input_and_a_missing_file_is_not() {
+        let refused = |a: SimulateArgs| a.load().expect_err("refused");
+        let e = refused(args(None, Some("nope"), None));
+        assert!(e.is_input() && e.to_string().contains("pond-boat"), "{e}");
+        assert!(matches!(refused(args(None, None, None)), SimulateError::NoScene));
+        let e = refused(args(None, Some("pond-boat"), Some(f64::NAN)));
+        assert!(e.is_input() && e.to_string().starts_with("--until"), "{e}");
+        let e = refused(args(Some("/nonexistent/scene.toml"), None, Some(1.0)));
+        assert!(matches!(e, SimulateError::Read { .. }) && !e.is_input());
+        let ok = args(None, Some("pond-boat"), None).load().unwrap();
+        assert_eq!(ok.until(), preset("pond-boat").unwrap().until);
+    }
+}
