@@ -14,7 +14,7 @@
 //!   kinematic objects; [`solver::cpu`] is the reference backend.
 //! - [`field`]: height-field raster by gather, and `.npy` output.
 //! - [`analytic`]: exact solutions the validation compares against (Ritter, Stoker, seiche).
-//! - [`bench`]: every `swp bench …` (step, effects, codec, accuracy, load, shm, the per-thread
+//! - [`bench`](mod@bench): every `swp bench …` (step, effects, codec, accuracy, load, shm, the per-thread
 //!   CPU split), each with checked arguments, a run, and a report that prints its table and
 //!   serialises to its `--json` form.
 //! - [`simulate`]: `swp simulate`: a scene file or preset run to a time, its outputs written.

@@ -29,7 +29,8 @@ pub mod step;
 
 pub use error::BenchError;
 pub use scenes::{channel, dam_break_scene};
-pub use stats::{median, passes_since, Latency};
+use stats::passes_since;
+pub use stats::{median, Latency};
 
 /// The name a unit enum has in `--json` output, for the tables: serde's, so the two cannot
 /// differ.
