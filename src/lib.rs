@@ -11,8 +11,10 @@
 //! - [`sph`]: kernels (eqs. 26–27 and Wendland C2), the seeding lattice and volume
 //!   calibration, the neighbour grid with its counting sort, particle storage, wall images.
 //! - [`solver`]: the `Solver` trait, the effects a step is assembled from, step statistics,
-//!   kinematic objects; [`solver::cpu`] is the reference backend.
-//! - [`field`]: height-field raster by gather, and `.npy` output.
+//!   kinematic objects, the typed device error every read of a solver's state can return;
+//!   [`solver::cpu`] is the reference backend, [`solver::gpu`] its wgpu twin.
+//! - [`field`]: height-field raster by gather, point samples, the SWPZ codec, and `.npy`
+//!   output.
 //! - [`analytic`]: exact solutions the validation compares against (Ritter, Stoker, seiche).
 //! - [`bench`](mod@bench): every `swp bench …` (step, effects, codec, accuracy, load, shm, the per-thread
 //!   CPU split), each with checked arguments, a run, and a report that prints its table and
@@ -25,7 +27,9 @@
 //!   holds up little of a pass.
 //! - [`threads`]: the name of every thread the library starts.
 //! - [`world`]: a scene edited while it runs (bodies and objects added and removed by id).
-//! - [`service`]: the gRPC daemon `swpd`: scene registry, scene workers, frame streams.
+//! - [`service`]: the daemon `swpd`: limits, request checks, the scene registry and workers,
+//!   frame streams, the demo scene; [`service::grpc`] is the gRPC edge, the only module that
+//!   knows `tonic::Status` and the generated wire types.
 //! - [`shm`]: shared-memory height maps for local renderers (iceoryx2): the frame header,
 //!   the publisher a scene worker owns, the subscriber renderers use.
 //!

@@ -1,0 +1,100 @@
+//! The command protocol between the gRPC edge and a scene worker: what a handler can ask,
+//! and the domain types the worker answers with (the edge converts them to wire messages).
+
+use std::sync::Arc;
+
+use glam::DVec2;
+use tokio::sync::oneshot;
+
+use super::report::{SceneInfo, SceneStats};
+use super::shm::ShmOpened;
+use crate::field::{PointSample, RasterSpec};
+use crate::scene::{ObjectSpec, WaterBody};
+use crate::service::error::ServiceError;
+use crate::service::frames::{FrameSpec, Slot};
+use crate::service::request::Amount;
+use crate::solver::ObjectMotion;
+
+/// A reply to a handler.
+pub type Reply<T> = oneshot::Sender<Result<T, ServiceError>>;
+
+/// How a scene advances.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Time stands still.
+    Paused,
+    /// Advances with the clock times the real-time factor.
+    RealTime,
+    /// Advances only on `Step`.
+    LockStep,
+}
+
+/// What `ListScenes` shows; kept current by the worker so listing needs no round trip.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    /// Scene id.
+    pub id: String,
+    /// Name given at creation.
+    pub name: String,
+    /// Run mode.
+    pub mode: Mode,
+    /// Simulated time, s.
+    pub time: f64,
+    /// Water particles.
+    pub particles: u64,
+}
+
+/// What a `Step` did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stepped {
+    /// Simulated time reached, s.
+    pub time: f64,
+    /// Steps this request took.
+    pub steps: u64,
+    /// Steps since the scene was created.
+    pub total_steps: u64,
+}
+
+/// What `Control` left the scene at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Controlled {
+    /// Run mode.
+    pub mode: Mode,
+    /// Real-time factor.
+    pub factor: f64,
+    /// Simulated time, s.
+    pub time: f64,
+}
+
+/// Requests to a scene worker.
+#[derive(Debug)]
+pub enum Command {
+    /// Add water; replies with the body's id and its particles.
+    Spawn(WaterBody, Reply<(u64, u64)>),
+    /// Remove a body's particles.
+    RemoveBody(u64, Reply<u64>),
+    /// Add an object.
+    AddObject(ObjectSpec, Reply<u64>),
+    /// Remove an object.
+    RemoveObject(u64, Reply<()>),
+    /// Set an object's pose; replies with the time it took effect at.
+    Move(u64, ObjectMotion, Reply<f64>),
+    /// Change mode and factor.
+    Control(Option<Mode>, Option<f64>, Reply<Controlled>),
+    /// Advance a lock-step or paused scene (the amount was checked).
+    Step(Amount, Reply<Stepped>),
+    /// Open a height-field stream.
+    Subscribe(FrameSpec, Reply<Arc<Slot>>),
+    /// Heights and velocities at points (checked to be inside the domain).
+    Sample(Vec<DVec2>, Reply<(f64, Vec<PointSample>)>),
+    /// The scene's description.
+    Info(Reply<SceneInfo>),
+    /// Counters.
+    Stats(Reply<SceneStats>),
+    /// Turn the shared-memory path on (or change it): cells and frames per simulated second.
+    EnableShm(RasterSpec, f64, Reply<ShmOpened>),
+    /// Turn the shared-memory path off; replies whether it was on.
+    DisableShm(Reply<bool>),
+    /// Stop: streams end, the thread exits.
+    Shutdown,
+}
