@@ -91,7 +91,8 @@ impl World {
         scene.validate()?;
         let (particles, ranges) = scene.seed_water(0, 0)?;
         let next_particle = particles.len() as u32;
-        let seeding = Seeding { particles, objects: scene.seed_objects()?, time: 0.0, outflow_volume: 0.0 };
+        let objects = scene.seed_objects(particles.len())?;
+        let seeding = Seeding { particles, objects, time: 0.0, outflow_volume: 0.0 };
         let solver = device.solver(&scene, seeding, fallback)?;
         let bodies = scene
             .water
@@ -209,8 +210,10 @@ impl World {
         probe.object = vec![spec.clone()];
         let fix = |e| rename(e, "object[0]", "object");
         probe.validate().map_err(fix)?;
-        let seed = probe.seed_objects().map_err(fix)?.remove(0);
         let mut seeding = self.solver.snapshot()?;
+        // Water and the virtual particles of the objects already there count with the new ones.
+        let present = seeding.particles.len() + seeding.objects.iter().map(|o| o.points.len()).sum::<usize>();
+        let seed = probe.seed_objects(present).map_err(fix)?.remove(0);
         seeding.objects.push(seed);
         let mut scene = self.scene.clone();
         scene.object.push(spec);
@@ -312,6 +315,10 @@ fn rename(e: SceneError, from: &str, to: &str) -> SceneError {
             Some(rest) => SceneError::Invalid { key: format!("{to}{rest}"), reason },
             None => SceneError::Invalid { key, reason },
         },
+        SceneError::TooManyVirtualParticles { key, count, present, limit } => {
+            let key = key.strip_prefix(from).map_or(key.clone(), |rest| format!("{to}{rest}"));
+            SceneError::TooManyVirtualParticles { key, count, present, limit }
+        }
         e => e,
     }
 }

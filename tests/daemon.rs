@@ -477,6 +477,44 @@ async fn a_token_is_required_when_configured_and_health_and_reflection_answer() 
     d.stop().await;
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_object_over_the_particle_limit_is_refused_before_it_is_seeded() {
+    let limits = Limits { max_particles_per_scene: 2000, ..Limits::default() };
+    let mut d = Daemon::start(Config { limits, ..cpu_config() }).await;
+    let c = &mut d.client;
+    // A 200 m square domain with a square metre of water in it: 100 particles.
+    let lake = r#"
+[domain]
+min = [0.0, 0.0]
+max = [200.0, 200.0]
+[solver]
+spacing = 0.1
+[output]
+cell = 1.0
+[[water]]
+rect = { min = [0.0, 0.0], max = [1.0, 1.0] }
+depth = 0.2
+"#;
+    let id = create(c, lake, pb::RunMode::LockStep).await;
+    let add = |shape| pb::AddObjectRequest {
+        scene_id: id.clone(),
+        spec: Some(pb::ObjectSpec { shape, ..Default::default() }),
+    };
+    // A request of a hundred bytes for an object over the whole domain: 4·10⁶ virtual
+    // particles, refused from its bounding box before one is allocated.
+    let e = c.add_object(add(rect_shape([0.0, 0.0], [200.0, 200.0]))).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+    assert!(e.message().contains("object") && e.message().contains("`solver.max_particles` = 2000"), "{e:?}");
+    // The water leaves room for 1900: a 5 m square (2500, within four times the room, so
+    // walked site by site) does not fit.
+    let e = c.add_object(add(rect_shape([10.0, 10.0], [15.0, 15.0]))).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+    // One that fits is added, and the scene steps on.
+    c.add_object(add(rect_shape([0.2, 0.2], [0.6, 0.6]))).await.unwrap();
+    step(c, &id, 2).await;
+    d.stop().await;
+}
+
 /// A daemon whose real time is a clock the test moves by hand.
 async fn on_manual_clock(config: Config) -> (Daemon, Arc<ManualClock>, Arc<Registry>) {
     let clock = Arc::new(ManualClock::default());

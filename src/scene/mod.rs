@@ -61,6 +61,23 @@ pub enum SceneError {
         /// The limit in force.
         limit: u64,
     },
+    /// An object would seed more virtual particles than the limit leaves room for: they
+    /// count against `solver.max_particles` with the water, since they cost the same memory
+    /// and the same work per step.
+    #[error(
+        "{key} seeds {count} or more virtual particles; with the {present} particles already there that \
+         passes `solver.max_particles` = {limit}"
+    )]
+    TooManyVirtualParticles {
+        /// The object, as the scene file or request names it (`object[2]`).
+        key: String,
+        /// Virtual particles it would seed, at least (an estimate when far over the limit).
+        count: u64,
+        /// Particles (water and virtual) there before it.
+        present: u64,
+        /// The limit in force.
+        limit: u64,
+    },
 }
 
 fn invalid(key: impl Into<String>, reason: impl Into<String>) -> SceneError {

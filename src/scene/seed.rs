@@ -65,11 +65,12 @@ impl Scene {
     }
 
     /// Seeds water and objects. Validates first; refuses scenes over `solver.max_particles`
-    /// before allocating anything for them.
+    /// (water and virtual particles together) before allocating anything for them.
     pub fn seed(&self) -> Result<Seeding, SceneError> {
         self.validate()?;
         let (particles, _) = self.seed_water(0, 0)?;
-        Ok(Seeding { particles, objects: self.seed_objects()?, time: 0.0, outflow_volume: 0.0 })
+        let objects = self.seed_objects(particles.len())?;
+        Ok(Seeding { particles, objects, time: 0.0, outflow_volume: 0.0 })
     }
 
     /// Particles of every water body of a validated scene, with ids from `first_id` on, and
@@ -126,16 +127,30 @@ impl Scene {
         Ok((particles, ranges))
     }
 
-    /// Virtual particles of every object of a validated scene.
-    pub fn seed_objects(&self) -> Result<Vec<ObjectSeed>, SceneError> {
+    /// Virtual particles of every object of a validated scene. `present` particles (water,
+    /// and virtual ones of objects already in the world) count against
+    /// `solver.max_particles` with them; an object that would pass it is refused before its
+    /// points are allocated.
+    pub fn seed_objects(&self, present: usize) -> Result<Vec<ObjectSeed>, SceneError> {
         let deepest = self.water.iter().map(|w| w.depth).fold(0.0, f64::max);
+        let mut used = present as u64;
         self.object
             .iter()
             .enumerate()
             .map(|(i, o)| {
                 let shape = o.shape().expect("validated");
                 let depth = o.depth.unwrap_or(if deepest > 0.0 { 2.0 * deepest } else { 1.0 });
-                let seed = object_seed(self, shape, depth, o.velocity.into(), o.angular_velocity);
+                let room = self.solver.max_particles.saturating_sub(used);
+                let seed =
+                    object_seed(self, shape, depth, o.velocity.into(), o.angular_velocity, room).map_err(|count| {
+                        SceneError::TooManyVirtualParticles {
+                            key: format!("object[{i}]"),
+                            count,
+                            present: used,
+                            limit: self.solver.max_particles,
+                        }
+                    })?;
+                used += seed.points.len() as u64;
                 if seed.points.is_empty() {
                     return Err(invalid(
                         format!("object[{i}]"),
@@ -152,29 +167,104 @@ fn water_shape(w: &super::WaterBody) -> Result<Shape, (&'static str, String)> {
     Shape::from_keys(w.rect.as_ref(), w.rotated.as_ref(), w.circle.as_ref(), w.polygon.as_ref())
 }
 
-/// Virtual particles on a square lattice of the scene's spacing, centred on the centroid.
-pub fn object_seed(scene: &Scene, shape: Shape, depth: f64, velocity: DVec2, angular_velocity: f64) -> ObjectSeed {
+/// Virtual particles on a square lattice of the scene's spacing, centred on the centroid, or
+/// `Err(at least how many)` if that would be more than `room`. The bound is checked before
+/// anything is allocated or walked: from the bounding box first (a shape whose box holds more
+/// than four times `room` sites is refused at once, so a huge shape costs nothing), then
+/// site by site, so the points never outgrow `room`.
+pub fn object_seed(
+    scene: &Scene,
+    shape: Shape,
+    depth: f64,
+    velocity: DVec2,
+    angular_velocity: f64,
+    room: u64,
+) -> Result<ObjectSeed, u64> {
     let s = scene.solver.spacing;
     let c = shape.centroid();
     let (lo, hi) = shape.bbox();
     let (i0, i1) = (((lo.x - c.x) / s).floor() as i64, ((hi.x - c.x) / s).ceil() as i64);
     let (j0, j1) = (((lo.y - c.y) / s).floor() as i64, ((hi.y - c.y) / s).ceil() as i64);
+    // In f64: the box of a huge shape has more sites than an integer holds.
+    let sites = (i1 - i0 + 1) as f64 * (j1 - j0 + 1) as f64;
+    if sites > 4.0 * room as f64 {
+        // The shape fills at least a quarter of its box unless it is a thin rotated one; the
+        // estimate only sizes the message.
+        return Err((sites / 4.0).min(u64::MAX as f64) as u64);
+    }
     let mut points = Vec::new();
     for j in j0..=j1 {
         for i in i0..=i1 {
             let d = DVec2::new(i as f64 * s, j as f64 * s);
             if shape.contains(c + d) {
+                if points.len() as u64 >= room {
+                    return Err(room + 1);
+                }
                 points.push(d.as_vec2());
             }
         }
     }
     let volume = (depth / kernel_sum(&scene.kernels(), DVec2::splat(s))) as f32;
-    ObjectSeed { position: c, angle: 0.0, velocity, angular_velocity, points, volume, depth: depth as f32, shape }
+    Ok(ObjectSeed { position: c, angle: 0.0, velocity, angular_velocity, points, volume, depth: depth as f32, shape })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Virtual particles count against `solver.max_particles` with the water, and a huge
+    /// object is refused before its points exist: unbounded, an object over a domain at the
+    /// neighbour grid's limit (3 km square at 0.1 m spacing and `H/s = 8`) asks for 9·10⁸
+    /// points, 7 GB.
+    #[test]
+    fn objects_count_against_the_particle_limit_before_allocating() {
+        let text = r#"
+[domain]
+min = [0.0, 0.0]
+max = [1.0, 1.0]
+[solver]
+spacing = 0.1
+max_particles = 130
+[[water]]
+rect = { min = [0.0, 0.0], max = [1.0, 1.0] }
+depth = 0.5
+[[object]]
+rect = { min = [0.2, 0.2], max = [0.6, 0.6] }
+"#;
+        let s = Scene::from_toml(text).unwrap();
+        let seed = s.seed().unwrap();
+        let virtuals: usize = seed.objects.iter().map(|o| o.points.len()).sum();
+        assert_eq!((seed.particles.len(), virtuals), (100, 16), "fits: 116 of 130");
+        let mut tight = s.clone();
+        tight.solver.max_particles = 115;
+        match tight.seed() {
+            Err(SceneError::TooManyVirtualParticles { key, present: 100, limit: 115, .. }) => {
+                assert_eq!(key, "object[0]")
+            }
+            other => panic!("water and objects together pass the limit: {other:?}"),
+        }
+        let huge = Scene::from_toml(
+            r#"
+[domain]
+min = [0.0, 0.0]
+max = [3000.0, 3000.0]
+[solver]
+spacing = 0.1
+smoothing_ratio = 8.0
+[output]
+cell = 10.0
+[[water]]
+rect = { min = [0.0, 0.0], max = [1.0, 1.0] }
+depth = 0.5
+[[object]]
+rect = { min = [0.0, 0.0], max = [3000.0, 3000.0] }
+"#,
+        )
+        .unwrap();
+        let e = huge.seed().unwrap_err();
+        assert!(matches!(e, SceneError::TooManyVirtualParticles { .. }), "{e}");
+        assert!(e.to_string().contains("solver.max_particles"), "{e}");
+    }
 
     #[test]
     fn overlapping_bodies_seed_each_site_once_and_limits_hold() {

@@ -36,7 +36,7 @@ fn code(e: &ServiceError) -> Code {
 
 fn scene_code(e: &SceneError) -> Code {
     match e {
-        SceneError::TooManyParticles { .. } => Code::ResourceExhausted,
+        SceneError::TooManyParticles { .. } | SceneError::TooManyVirtualParticles { .. } => Code::ResourceExhausted,
         _ => Code::InvalidArgument,
     }
 }

@@ -264,6 +264,8 @@ impl Worker {
     /// encoder, a frame or two later) ended its streams with the error and pauses the scene;
     /// the step that found it stands.
     fn publish(&mut self) -> Result<(), DeviceError> {
+        // A reader gone since the last step gets no raster: nothing is rastered nobody reads.
+        self.subs.retain(|s| !s.abandoned());
         if !self.subs.is_empty() {
             let time = self.world.solver().time();
             let solver = self.world.solver_mut();
