@@ -158,7 +158,7 @@ impl World {
         probe.validate().map_err(|e| rename(e, "water[0]", "body"))?;
         let mut seeding = self.solver.snapshot()?;
         let (mut fresh, mut ranges) =
-            probe.seed_water(0, seeding.particles.len()).map_err(|e| rename(e, "water[0]", "body"))?;
+            probe.seed_water(0, seeding.present()).map_err(|e| rename(e, "water[0]", "body"))?;
         let added = fresh.len() as u64;
         let (mut first, mut renumbered) = (self.next_particle as u64, None);
         if first + added > self.id_limit as u64 {
@@ -212,8 +212,7 @@ impl World {
         probe.validate().map_err(fix)?;
         let mut seeding = self.solver.snapshot()?;
         // Water and the virtual particles of the objects already there count with the new ones.
-        let present = seeding.particles.len() + seeding.objects.iter().map(|o| o.points.len()).sum::<usize>();
-        let seed = probe.seed_objects(present).map_err(fix)?.remove(0);
+        let seed = probe.seed_objects(seeding.present()).map_err(fix)?.remove(0);
         seeding.objects.push(seed);
         let mut scene = self.scene.clone();
         scene.object.push(spec);
@@ -447,5 +446,45 @@ depth = 0.2
         ));
         assert_eq!(w.solver().particles().unwrap(), before);
         assert_eq!(w.bodies().len(), 1);
+    }
+
+    /// Objects' virtual particles count with the water against `solver.max_particles`, for
+    /// edits in either order.
+    #[test]
+    fn water_and_objects_share_the_particle_limit() {
+        let object = ObjectSpec {
+            rect: Some(crate::scene::RectKeys { min: [1.2, 0.2], max: [1.4, 0.4] }),
+            rotated: None,
+            circle: None,
+            polygon: None,
+            velocity: [0.0, 0.0],
+            angular_velocity: 0.0,
+            depth: None,
+        };
+        let small = body([1.5, 0.0], [1.6, 1.0], 0.2);
+        // What each seeds, unlimited.
+        let mut w = World::new(pond(), Device::Cpu, false).unwrap();
+        let water = w.solver().particles().unwrap().len();
+        w.add_object(object.clone()).unwrap();
+        let virtuals = w.solver().snapshot().unwrap().objects[0].points.len();
+        let added = w.spawn_body(small.clone()).unwrap().1;
+        assert!(virtuals > 0 && added > 0);
+        // Room for either edit, not for both.
+        let mut scene = pond();
+        scene.solver.max_particles = (water + virtuals + added - 1) as u64;
+        let mut w = World::new(scene.clone(), Device::Cpu, false).unwrap();
+        w.add_object(object.clone()).unwrap();
+        assert!(
+            matches!(w.spawn_body(small.clone()), Err(WorldError::Scene(SceneError::TooManyParticles { .. }))),
+            "the spawn counts the object's virtual particles"
+        );
+        let mut w = World::new(scene, Device::Cpu, false).unwrap();
+        w.spawn_body(small).unwrap();
+        match w.add_object(object) {
+            Err(WorldError::Scene(SceneError::TooManyVirtualParticles { key, present, .. })) => {
+                assert_eq!((key.as_str(), present as usize), ("object", water + added), "the object counts the water")
+            }
+            other => panic!("{other:?}"),
+        }
     }
 }

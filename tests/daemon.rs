@@ -501,12 +501,12 @@ depth = 0.2
         spec: Some(pb::ObjectSpec { shape, ..Default::default() }),
     };
     // A request of a hundred bytes for an object over the whole domain: 4·10⁶ virtual
-    // particles, refused from its bounding box before one is allocated.
+    // particles, refused from its area before one is allocated.
     let e = c.add_object(add(rect_shape([0.0, 0.0], [200.0, 200.0]))).await.unwrap_err();
     assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
     assert!(e.message().contains("object") && e.message().contains("`solver.max_particles` = 2000"), "{e:?}");
-    // The water leaves room for 1900: a 5 m square (2500, within four times the room, so
-    // walked site by site) does not fit.
+    // The water leaves room for 1900: a 5 m square (2500, within twice the room, so walked
+    // site by site) does not fit.
     let e = c.add_object(add(rect_shape([10.0, 10.0], [15.0, 15.0]))).await.unwrap_err();
     assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
     // One that fits is added, and the scene steps on.
@@ -631,8 +631,19 @@ async fn a_failed_gpu_read_back_is_an_error_and_pauses_the_scene() {
     failed(frames.message().await.unwrap_err());
     let s = c.get_stats(pb::GetStatsRequest { scene_id: id.clone() }).await.unwrap().into_inner();
     assert!(s.frames_dropped >= 1, "the frame that could not be read counts as dropped");
-    // With the device answering again, the scene runs on from where it stood.
+    // The next step reports it: the Step took place, its reply is the device's failure.
+    failed(c.step(one.clone()).await.unwrap_err());
+    // With the device answering again, the scene runs on.
     c.step(one).await.unwrap();
+    // An edit reads the device first: its failure pauses the scene too.
+    let resume =
+        pb::ControlRequest { scene_id: id.clone(), mode: pb::RunMode::LockStep as i32, real_time_factor: None };
+    c.control(resume).await.unwrap();
+    ctx.fail_readbacks(1);
+    let object = pb::ObjectSpec { shape: rect_shape([0.8, 0.4], [1.0, 0.6]), ..Default::default() };
+    failed(c.add_object(pb::AddObjectRequest { scene_id: id.clone(), spec: Some(object) }).await.unwrap_err());
+    let s = c.get_stats(pb::GetStatsRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+    assert_eq!(s.mode, pb::RunMode::Paused as i32, "a failed edit pauses the scene");
     d.stop().await;
 }
 

@@ -65,13 +65,14 @@ pub enum SceneError {
     /// count against `solver.max_particles` with the water, since they cost the same memory
     /// and the same work per step.
     #[error(
-        "{key} seeds {count} or more virtual particles; with the {present} particles already there that \
+        "{key} would seed about {count} virtual particles; with the {present} particles already there that \
          passes `solver.max_particles` = {limit}"
     )]
     TooManyVirtualParticles {
         /// The object, as the scene file or request names it (`object[2]`).
         key: String,
-        /// Virtual particles it would seed, at least (an estimate when far over the limit).
+        /// Virtual particles it would seed: from its area when far over the limit, else the
+        /// count that passed it.
         count: u64,
         /// Particles (water and virtual) there before it.
         present: u64,

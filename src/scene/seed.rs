@@ -22,6 +22,14 @@ pub struct Seeding {
     pub outflow_volume: f64,
 }
 
+impl Seeding {
+    /// Particles this state holds against `solver.max_particles`: water and the objects'
+    /// virtual particles.
+    pub fn present(&self) -> usize {
+        self.particles.len() + self.objects.iter().map(|o| o.points.len()).sum::<usize>()
+    }
+}
+
 /// An object ready for the solver: virtual particles in its own frame plus its initial motion.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObjectSeed {
@@ -168,10 +176,11 @@ fn water_shape(w: &super::WaterBody) -> Result<Shape, (&'static str, String)> {
 }
 
 /// Virtual particles on a square lattice of the scene's spacing, centred on the centroid, or
-/// `Err(at least how many)` if that would be more than `room`. The bound is checked before
-/// anything is allocated or walked: from the bounding box first (a shape whose box holds more
-/// than four times `room` sites is refused at once, so a huge shape costs nothing), then
-/// site by site, so the points never outgrow `room`.
+/// `Err(about how many)` if that would be more than `room`. The bound is checked before
+/// anything is allocated: from the area first (a shape of more than twice `room` sites' worth,
+/// `area / s²`, is refused at once, so a huge shape costs nothing; the sites inside a shape
+/// differ from that by its perimeter over `s`), then site by site, so the points never outgrow
+/// `room`.
 pub fn object_seed(
     scene: &Scene,
     shape: Shape,
@@ -185,12 +194,9 @@ pub fn object_seed(
     let (lo, hi) = shape.bbox();
     let (i0, i1) = (((lo.x - c.x) / s).floor() as i64, ((hi.x - c.x) / s).ceil() as i64);
     let (j0, j1) = (((lo.y - c.y) / s).floor() as i64, ((hi.y - c.y) / s).ceil() as i64);
-    // In f64: the box of a huge shape has more sites than an integer holds.
-    let sites = (i1 - i0 + 1) as f64 * (j1 - j0 + 1) as f64;
-    if sites > 4.0 * room as f64 {
-        // The shape fills at least a quarter of its box unless it is a thin rotated one; the
-        // estimate only sizes the message.
-        return Err((sites / 4.0).min(u64::MAX as f64) as u64);
+    let estimate = shape.area() / (s * s);
+    if estimate > 2.0 * room as f64 {
+        return Err(estimate.min(u64::MAX as f64) as u64);
     }
     let mut points = Vec::new();
     for j in j0..=j1 {
@@ -264,6 +270,25 @@ rect = { min = [0.0, 0.0], max = [3000.0, 3000.0] }
         let e = huge.seed().unwrap_err();
         assert!(matches!(e, SceneError::TooManyVirtualParticles { .. }), "{e}");
         assert!(e.to_string().contains("solver.max_particles"), "{e}");
+    }
+
+    /// A thin rotated object fills a small part of its bounding box: the quick refusal goes by
+    /// its area, so one that fits is seeded, and one that does not is refused site by site.
+    #[test]
+    fn a_thin_rotated_object_is_judged_by_its_area_not_its_box() {
+        let scene = Scene::from_toml(
+            "[domain]\nmin = [0.0, 0.0]\nmax = [20.0, 20.0]\n[solver]\nspacing = 0.04\n[output]\ncell = 0.1\n",
+        )
+        .unwrap();
+        let keys =
+            crate::scene::BoxKeys { center: [10.0, 10.0], size: [10.0, 0.1], angle: std::f64::consts::FRAC_PI_4 };
+        let shape = || Shape::from_keys(None, Some(&keys), None, None).unwrap();
+        // About 250 × 2.5 sites inside, in a box of 180² = 32,000.
+        let seed = object_seed(&scene, shape(), 1.0, DVec2::ZERO, 0.0, 1000).unwrap();
+        assert!((500..=800).contains(&seed.points.len()), "{} points", seed.points.len());
+        let n = seed.points.len() as u64;
+        assert_eq!(object_seed(&scene, shape(), 1.0, DVec2::ZERO, 0.0, n).map(|s| s.points.len() as u64), Ok(n));
+        assert_eq!(object_seed(&scene, shape(), 1.0, DVec2::ZERO, 0.0, n - 1).map(|_| ()), Err(n));
     }
 
     #[test]

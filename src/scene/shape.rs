@@ -140,6 +140,15 @@ impl Shape {
         }
     }
 
+    /// Area, m².
+    pub fn area(&self) -> f64 {
+        match self {
+            Shape::Rect { min, max } => (*max - *min).element_product(),
+            Shape::Circle { radius, .. } => std::f64::consts::PI * radius * radius,
+            Shape::Polygon(v) => signed_area(v).abs(),
+        }
+    }
+
     /// Area centroid: the reference point an object's pose moves.
     pub fn centroid(&self) -> DVec2 {
         match self {

@@ -61,8 +61,12 @@ async fn steer(scene: SceneRef, circles: Vec<(u64, Circle)>) {
         // velocity along the circle covers.
         let time = scene.summary().time;
         for (id, circle) in &circles {
-            if scene.ask(|reply| Command::Move(*id, circle.at(time), reply)).await.is_err() {
-                return;
+            match scene.ask(|reply| Command::Move(*id, circle.at(time), reply)).await {
+                // The scene is gone (deleted, or the daemon is stopping): so is its demo.
+                Err(ServiceError::Deleted(_) | ServiceError::Stopped(_)) => return,
+                // A full queue or an object a client removed: the next tick tries again.
+                Err(e) => tracing::debug!(%e, object = id, "demo pose not applied"),
+                Ok(_) => {}
             }
         }
     }

@@ -351,12 +351,13 @@ impl Job {
         let field = match self.field.wait() {
             Ok(field) => field,
             Err(e) => {
+                // Kept for the worker first: a reader that sees the error finds it known.
+                *c.failure.lock().expect("failure lock") = Some(e.clone());
+                c.dropped.fetch_add(self.targets.len() as u64, Ordering::Relaxed);
                 for (slot, _) in &self.targets {
                     slot.dropped.fetch_add(1, Ordering::Relaxed);
                     slot.fail(e.clone());
                 }
-                c.dropped.fetch_add(self.targets.len() as u64, Ordering::Relaxed);
-                *c.failure.lock().expect("failure lock") = Some(e);
                 return;
             }
         };

@@ -9,6 +9,7 @@ use crate::service::error::ServiceError;
 use crate::service::frames::{Slot, Subscription};
 use crate::service::request::{Amount, MAX_STEP_STEPS};
 use crate::solver::StepError;
+use crate::world::WorldError;
 
 impl Worker {
     pub(super) fn handle(&mut self, command: Command) {
@@ -17,7 +18,8 @@ impl Worker {
                 let _ = reply.send(self.spawn(body));
             }
             Command::RemoveBody(id, reply) => {
-                let r = self.world.remove_body(id).map_err(ServiceError::from).map(|n| {
+                let r = self.world.remove_body(id);
+                let r = self.edited(r).map(|n| {
                     let n = (n as u64).min(self.reserved);
                     self.budget.release(n);
                     self.reserved -= n;
@@ -26,10 +28,12 @@ impl Worker {
                 let _ = reply.send(r);
             }
             Command::AddObject(spec, reply) => {
-                let _ = reply.send(self.world.add_object(spec).map_err(ServiceError::from));
+                let r = self.world.add_object(spec);
+                let _ = reply.send(self.edited(r));
             }
             Command::RemoveObject(id, reply) => {
-                let _ = reply.send(self.world.remove_object(id).map_err(ServiceError::from));
+                let r = self.world.remove_object(id);
+                let _ = reply.send(self.edited(r));
             }
             Command::Move(id, motion, reply) => {
                 let r = self.world.move_object(id, motion).map(|()| self.world.solver().time());
@@ -101,14 +105,25 @@ impl Worker {
             self.budget.release(self.reserved - live);
             self.reserved = live;
         }
-        let (id, added) = self.world.spawn_body(body)?;
+        let r = self.world.spawn_body(body);
+        let (id, added) = self.edited(r)?;
         let added = added as u64;
         if let Err(e) = self.budget.reserve(added) {
-            self.world.remove_body(id)?;
+            let undone = self.world.remove_body(id);
+            self.edited(undone)?;
             return Err(e.into());
         }
         self.reserved += added;
         Ok((id, added))
+    }
+
+    /// The outcome of an edit of the world: an edit reads the device's state first, and a
+    /// read that failed pauses the scene like any other device failure.
+    fn edited<T>(&mut self, r: Result<T, WorldError>) -> Result<T, ServiceError> {
+        match r {
+            Err(WorldError::Step(StepError::Device(e))) => Err(self.device_failed(e)),
+            r => r.map_err(ServiceError::from),
+        }
     }
 
     fn step_request(&mut self, amount: Amount) -> Result<Stepped, ServiceError> {

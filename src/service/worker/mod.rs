@@ -165,7 +165,6 @@ impl Worker {
                 self.real_time();
             }
             self.subs.retain(|s| !s.abandoned());
-            self.check_encoder();
             if let Err(e) = self.shm.flush() {
                 self.device_failed(e);
             }
@@ -261,8 +260,8 @@ impl Worker {
 
     /// The frames that fell due: streams' and the shared-memory path's. Nothing is rastered
     /// for a path that is off. A stream frame the device failed to deliver (found by the
-    /// encoder, a frame or two later) ended its streams with the error and pauses the scene;
-    /// the step that found it stands.
+    /// encoder, a frame or two later) has ended its streams with the error; the next step
+    /// reports it (the step itself stands), so a `Step` gets it and real time pauses.
     fn publish(&mut self) -> Result<(), DeviceError> {
         // A reader gone since the last step gets no raster: nothing is rastered nobody reads.
         self.subs.retain(|s| !s.abandoned());
@@ -271,15 +270,10 @@ impl Worker {
             let solver = self.world.solver_mut();
             self.encoder.publish_due(&mut self.subs, time, |spec| solver.raster_later(spec));
         }
-        self.check_encoder();
-        self.shm.publish(&mut self.world)
-    }
-
-    /// Pauses the scene if the encoder met a device failure.
-    fn check_encoder(&mut self) {
         if let Some(e) = self.encoder.counters.take_failure() {
-            self.device_failed(e);
+            return Err(e);
         }
+        self.shm.publish(&mut self.world)
     }
 
     /// Pauses the scene with `reason`, which `GetStats` shows until real time is resumed.

@@ -727,7 +727,8 @@ impl Solver for GpuSolver {
         let pending = self.read_later::<f32>(&field, cells);
         // The pass's time here is its recording and submission; the GPU runs it meanwhile.
         self.stats.record(Pass::Raster, started.elapsed());
-        self.stats.record_commands(Pass::Raster, 1, 1);
+        // The dispatch, and the copy into the read-back buffer `read_later` records.
+        self.stats.record_commands(Pass::Raster, 1, 2);
         LaterField::new(*spec, move |out| pending.wait_into(out))
     }
 
