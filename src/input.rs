@@ -92,6 +92,15 @@ pub fn at_least_one<T: Copy + Default + PartialOrd>(flag: &'static str, count: T
     }
 }
 
+/// `count` if it is within `1..=max`.
+pub fn within(flag: &'static str, count: usize, max: usize) -> Result<usize, ArgError> {
+    match count {
+        0 => Err(ArgError::new(flag, "must be at least 1")),
+        n if n > max => Err(ArgError::new(flag, format!("must be at most {max} on this machine, got {n}"))),
+        n => Ok(n),
+    }
+}
+
 /// Checks that every size is within `1..=max` (square frames, cells along a side).
 pub fn sizes(flag: &'static str, sizes: &[usize], max: usize) -> Result<(), ArgError> {
     match sizes.iter().find(|&&n| n == 0 || n > max) {

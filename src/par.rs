@@ -27,6 +27,13 @@ pub trait Leaves: IndexedParallelIterator {
 
 impl<I: IndexedParallelIterator> Leaves for I {}
 
+/// Most threads the solver's pool may be asked for: four per core (at least 16). Beyond the
+/// cores a thread only adds switches; a few times over lets a run oversubscribe on purpose,
+/// and a bound keeps `--threads 100000` from starting a hundred thousand threads.
+pub fn max_threads() -> usize {
+    (4 * std::thread::available_parallelism().map_or(1, |n| n.get())).max(16)
+}
+
 /// The solver's pool, its threads named `swp-solver-N` so that logs, profilers and the load
 /// benchmark's CPU split tell them from the runtime's (unnamed, they would take the name of
 /// whichever thread first used the pool).

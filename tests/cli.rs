@@ -81,6 +81,17 @@ fn presets_are_listed() {
     }
 }
 
+/// A thread count beyond what the machine can use is refused before any thread starts.
+#[test]
+fn an_absurd_thread_count_is_refused() {
+    for n in ["0", "100000"] {
+        let o = swp(&["--threads", n, "presets"]);
+        assert_eq!(o.status.code(), Some(2), "--threads {n}: {}", stderr(&o));
+        assert!(stderr(&o).contains("--threads"), "{}", stderr(&o));
+    }
+    assert!(swp(&["--threads", "2", "presets"]).status.success());
+}
+
 const DOMAIN: &str = "[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n[solver]\nspacing = 0.05\n";
 
 #[test]

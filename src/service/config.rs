@@ -88,8 +88,8 @@ pub enum ConfigError {
         "config `listen` = {0} is not a loopback address: set `token` (or --token) so that clients must authenticate"
     )]
     OpenWithoutToken(SocketAddr),
-    /// An empty token authenticates nobody.
-    #[error("config `token` must not be empty")]
+    /// An empty or blank token authenticates nobody (and is easily guessed).
+    #[error("config `token` must not be empty or only whitespace")]
     EmptyToken,
     /// A `[shm]` value is out of range.
     #[error("config {0}")]
@@ -132,7 +132,7 @@ impl Config {
 
     /// Refuses an open address without a token, an empty token and an unknown demo preset.
     pub fn check(&self) -> Result<(), ConfigError> {
-        if self.token.as_deref() == Some("") {
+        if self.token.as_deref().is_some_and(|t| t.trim().is_empty()) {
             return Err(ConfigError::EmptyToken);
         }
         if !self.listen.ip().is_loopback() && self.token.is_none() {
@@ -157,6 +157,11 @@ mod tests {
         assert!(matches!(Config::from_toml("listen = \"0.0.0.0:50051\""), Err(ConfigError::OpenWithoutToken(_))));
         assert!(Config::from_toml("listen = \"0.0.0.0:50051\"\ntoken = \"s3cret\"").is_ok());
         assert_eq!(Config::from_toml("token = \"\""), Err(ConfigError::EmptyToken));
+        assert_eq!(
+            Config::from_toml("listen = \"0.0.0.0:50051\"\ntoken = \" \\t \""),
+            Err(ConfigError::EmptyToken),
+            "a blank token protects an open address no better than none"
+        );
         assert!(matches!(Config::from_toml("demo = \"nope\""), Err(ConfigError::UnknownDemo(_))));
         assert!(matches!(Config::from_toml("[shm]\nmax_subscribers = 0"), Err(ConfigError::Shm(_))));
         assert_eq!(

@@ -22,7 +22,7 @@ use swp::bench::load::LoadArgs;
 use swp::bench::shm::ShmArgs;
 use swp::bench::step::StepArgs;
 use swp::bench::{accuracy, codec, effects, load, shm, step};
-use swp::input::{at_least_one, IsInput};
+use swp::input::{within, IsInput};
 use swp::scene::PRESETS;
 use swp::simulate::SimulateArgs;
 
@@ -61,7 +61,7 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> Result<(), Failure> {
-    let threads = cli.threads.map(|n| at_least_one("--threads", n)).transpose()?;
+    let threads = cli.threads.map(|n| within("--threads", n, swp::par::max_threads())).transpose()?;
     swp::par::pool()
         .num_threads(threads.unwrap_or(0))
         .build_global()

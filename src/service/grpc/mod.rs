@@ -90,11 +90,18 @@ impl tonic::service::Interceptor for Auth {
         let Some(token) = &self.0 else { return Ok(request) };
         let given = request.metadata().get("authorization").and_then(|v| v.to_str().ok());
         match given.and_then(|v| v.strip_prefix("Bearer ")) {
-            Some(t) if t == &**token => Ok(request),
+            Some(t) if same_secret(t.as_bytes(), token.as_bytes()) => Ok(request),
             Some(_) => Err(Status::unauthenticated("authorization: wrong token")),
             None => Err(Status::unauthenticated("authorization: send `authorization: Bearer TOKEN` metadata")),
         }
     }
+}
+
+/// Whether `given` equals `secret`, in time that depends on their lengths only: comparing
+/// byte by byte and stopping at the first difference would tell a client, by how long a refusal
+/// takes, how much of a guess was right.
+fn same_secret(given: &[u8], secret: &[u8]) -> bool {
+    given.len() == secret.len() && given.iter().zip(secret).fold(0u8, |d, (a, b)| d | (a ^ b)) == 0
 }
 
 /// The connections `listener` accepts, with Nagle's algorithm off. Frames and replies are
@@ -149,6 +156,14 @@ pub async fn serve(
 #[cfg(test)]
 mod tests {
     use futures_util::StreamExt;
+
+    #[test]
+    fn secrets_compare_whole() {
+        assert!(super::same_secret(b"s3cret", b"s3cret"));
+        for wrong in [&b"s3creT"[..], b"s3cre", b"s3cret!", b"", b"x3cret"] {
+            assert!(!super::same_secret(wrong, b"s3cret"), "{wrong:?}");
+        }
+    }
 
     #[tokio::test]
     async fn accepted_connections_have_nagle_off() {
