@@ -515,6 +515,31 @@ depth = 0.2
     d.stop().await;
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn long_strings_are_bounded_and_quoted_short() {
+    let mut d = Daemon::cpu().await;
+    let c = &mut d.client;
+    let r = |name: String, backend: &str| pb::CreateSceneRequest {
+        source: Some(pb::create_scene_request::Source::Toml(POND.into())),
+        name,
+        backend: backend.into(),
+        ..Default::default()
+    };
+    let e = c.create_scene(r("n".repeat(257), "")).await.unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument);
+    assert!(e.message().starts_with("name: at most 256 bytes, got 257"), "{}", e.message());
+    c.create_scene(r("n".repeat(256), "")).await.unwrap();
+    // A 16 KB id or backend is quoted in a few dozen bytes, so every client can read the status.
+    let huge = "x".repeat(16 * 1024);
+    let e = c.get_scene(pb::GetSceneRequest { scene_id: huge.clone() }).await.unwrap_err();
+    assert_eq!(e.code(), Code::NotFound);
+    assert!(e.message().len() < 200 && e.message().contains("16384 bytes"), "{}", e.message());
+    let e = c.create_scene(r(String::new(), &huge)).await.unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument);
+    assert!(e.message().len() < 200 && e.message().starts_with("backend:"), "{}", e.message());
+    d.stop().await;
+}
+
 /// A daemon whose real time is a clock the test moves by hand.
 async fn on_manual_clock(config: Config) -> (Daemon, Arc<ManualClock>, Arc<Registry>) {
     let clock = Arc::new(ManualClock::default());

@@ -27,8 +27,8 @@ pub enum ServiceError {
     /// A configured limit would be passed.
     #[error(transparent)]
     Limit(#[from] LimitError),
-    /// No scene with this id.
-    #[error("scene_id: no scene {0:?}")]
+    /// No scene with this id (the id as asked for, [`quoted`]).
+    #[error("scene_id: no scene {0}")]
     NoScene(String),
     /// The scene was deleted while the request was on its way.
     #[error("scene {0} was deleted")]
@@ -81,7 +81,30 @@ pub enum ServiceError {
     },
 }
 
+/// Most bytes of a client's value an error message quotes: a status message must stay small
+/// enough for every client (grpc-core refuses metadata past a few kilobytes, and would report a
+/// 16 KB id as its own RESOURCE_EXHAUSTED instead of our NOT_FOUND).
+pub const QUOTE_BYTES: usize = 64;
+
+/// `value` quoted for an error message, cut at [`QUOTE_BYTES`] (on a character boundary) with
+/// the length it had.
+pub fn quoted(value: &str) -> String {
+    if value.len() <= QUOTE_BYTES {
+        return format!("{value:?}");
+    }
+    let mut end = QUOTE_BYTES;
+    while !value.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{:?}… ({} bytes)", &value[..end], value.len())
+}
+
 impl ServiceError {
+    /// No scene called `id`.
+    pub fn no_scene(id: &str) -> ServiceError {
+        ServiceError::NoScene(quoted(id))
+    }
+
     /// A bad value of the request field `field`.
     pub fn bad(field: impl Into<String>, reason: impl std::fmt::Display) -> ServiceError {
         ServiceError::BadRequest { field: field.into(), reason: reason.to_string() }

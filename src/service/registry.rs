@@ -245,18 +245,13 @@ impl Registry {
     /// The scene with this id.
     pub fn get(&self, id: &str) -> Result<SceneRef, ServiceError> {
         let scenes = self.scenes.lock().expect("registry lock");
-        let h = scenes.get(id).ok_or_else(|| ServiceError::NoScene(id.to_string()))?;
+        let h = scenes.get(id).ok_or_else(|| ServiceError::no_scene(id))?;
         Ok(SceneRef { id: id.to_string(), tx: h.tx.clone(), summary: h.summary.clone(), scene: h.scene.clone() })
     }
 
     /// Stops and removes a scene; its streams end.
     pub async fn delete(&self, id: &str) -> Result<(), ServiceError> {
-        let handle = self
-            .scenes
-            .lock()
-            .expect("registry lock")
-            .remove(id)
-            .ok_or_else(|| ServiceError::NoScene(id.to_string()))?;
+        let handle = self.scenes.lock().expect("registry lock").remove(id).ok_or_else(|| ServiceError::no_scene(id))?;
         // The scene is gone for clients now, so its slot is free; its particles go back to the
         // budget when its worker has wound down.
         self.slots.release(1);

@@ -53,6 +53,18 @@ pub struct StreamRequest {
     pub rate: f64,
 }
 
+/// Most bytes of a scene's name: names are listed by every `ListScenes`, so a few long ones
+/// must not push the listing past a client's message limit.
+pub const MAX_NAME_BYTES: usize = 256;
+
+/// A scene name, checked.
+pub fn name(name: String) -> Result<String, ServiceError> {
+    match name.len() {
+        n if n > MAX_NAME_BYTES => Err(ServiceError::bad("name", format!("at most {MAX_NAME_BYTES} bytes, got {n}"))),
+        _ => Ok(name),
+    }
+}
+
 /// How far a `Step` goes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Amount {

@@ -14,7 +14,7 @@ use tonic::{Request, Response, Status, Streaming};
 use super::convert::{self, object_spec, point, pose, run_mode, scene_spec, water_body};
 use super::proto as pb;
 use crate::scene::Scene;
-use crate::service::error::ServiceError;
+use crate::service::error::{quoted, ServiceError};
 use crate::service::frames::{Slot, StreamPermit};
 use crate::service::registry::{Registry, SceneRef};
 use crate::service::request::{self, Amount};
@@ -52,9 +52,12 @@ impl pb::simulation_server::Simulation for SimulationService {
         let mode = run_mode(r.start, "start")?.unwrap_or(Mode::Paused);
         let backend = match r.backend.as_str() {
             "" => BackendChoice::Auto,
-            name => name.parse().map_err(|e: crate::solver::UnknownBackend| ServiceError::bad("backend", e))?,
+            name => name.parse().map_err(|_: crate::solver::UnknownBackend| {
+                ServiceError::bad("backend", format!("expected \"auto\", \"cpu\" or \"gpu\", got {}", quoted(name)))
+            })?,
         };
-        let c = self.registry.create(scene, r.name, backend, mode).await?;
+        let name = request::name(r.name)?;
+        let c = self.registry.create(scene, name, backend, mode).await?;
         Ok(Response::new(pb::CreateSceneResponse {
             scene_id: c.id,
             particles: c.particles,
