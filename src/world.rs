@@ -308,18 +308,13 @@ fn renumber(p: &mut Particles, bodies: &[Body]) -> (Vec<Range<u32>>, u64) {
 }
 
 /// The error with the key prefix `from` (the probe scene's) replaced by `to` (the request's).
-fn rename(e: SceneError, from: &str, to: &str) -> SceneError {
-    match e {
-        SceneError::Invalid { key, reason } => match key.strip_prefix(from) {
-            Some(rest) => SceneError::Invalid { key: format!("{to}{rest}"), reason },
-            None => SceneError::Invalid { key, reason },
-        },
-        SceneError::TooManyVirtualParticles { key, count, present, limit } => {
-            let key = key.strip_prefix(from).map_or(key.clone(), |rest| format!("{to}{rest}"));
-            SceneError::TooManyVirtualParticles { key, count, present, limit }
+fn rename(mut e: SceneError, from: &str, to: &str) -> SceneError {
+    if let SceneError::Invalid { key, .. } | SceneError::TooManyVirtualParticles { key, .. } = &mut e {
+        if let Some(rest) = key.strip_prefix(from) {
+            *key = format!("{to}{rest}");
         }
-        e => e,
     }
+    e
 }
 
 #[cfg(test)]

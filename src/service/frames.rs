@@ -345,8 +345,8 @@ impl Job {
     /// Waits for the field (a GPU read-back may still be in flight), encodes it once and puts
     /// a frame into every target slot.
     /// A field the device failed to deliver sends nothing: its frames count as dropped, its
-    /// streams end with the error, and the failure is kept for the worker, which pauses the
-    /// scene with it.
+    /// streams end with the error, and the failure is kept for the worker, whose next step
+    /// reports it.
     fn publish(self, scene_id: &Arc<str>, c: &Counters) {
         let field = match self.field.wait() {
             Ok(field) => field,

@@ -70,12 +70,8 @@ impl Worker {
             }
             Command::Sample(points, reply) => {
                 let time = self.world.solver().time();
-                let r = match self.world.solver_mut().sample(&points) {
-                    Ok(s) => Ok((time, s)),
-                    Err(StepError::Device(e)) => Err(self.device_failed(e)),
-                    Err(e) => Err(e.into()),
-                };
-                let _ = reply.send(r);
+                let r = self.world.solver_mut().sample(&points);
+                let _ = reply.send(self.stepped(r).map(|s| (time, s)));
             }
             Command::Info(reply) => {
                 let _ = reply.send(Ok(self.info()));
@@ -117,11 +113,19 @@ impl Worker {
         Ok((id, added))
     }
 
+    /// The outcome of stepping or of a read of the solver: a device failure pauses the scene.
+    fn stepped<T>(&mut self, r: Result<T, StepError>) -> Result<T, ServiceError> {
+        match r {
+            Err(StepError::Device(e)) => Err(self.device_failed(e)),
+            r => r.map_err(ServiceError::from),
+        }
+    }
+
     /// The outcome of an edit of the world: an edit reads the device's state first, and a
     /// read that failed pauses the scene like any other device failure.
     fn edited<T>(&mut self, r: Result<T, WorldError>) -> Result<T, ServiceError> {
         match r {
-            Err(WorldError::Step(StepError::Device(e))) => Err(self.device_failed(e)),
+            Err(WorldError::Step(e)) => self.stepped(Err(e)),
             r => r.map_err(ServiceError::from),
         }
     }
@@ -152,11 +156,8 @@ impl Worker {
         };
         // The last frame is out when the Step returns, read-back or not.
         let flushed = self.shm.flush();
-        match result.and(flushed.map_err(StepError::from)) {
-            Ok(()) => {}
-            Err(StepError::Device(e)) => return Err(self.device_failed(e)),
-            Err(e) => return Err(e.into()),
-        }
+        let result = result.and(flushed.map_err(StepError::from));
+        self.stepped(result)?;
         if let Amount::Steps(_) = amount {
             self.requested = self.world.solver().time();
         }

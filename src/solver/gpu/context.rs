@@ -19,9 +19,6 @@ pub enum GpuError {
     /// The scene is not acceptable.
     #[error(transparent)]
     Scene(#[from] crate::scene::SceneError),
-    /// Reading a result back failed.
-    #[error(transparent)]
-    Readback(#[from] crate::solver::DeviceError),
 }
 
 /// Which adapters may be used.

@@ -305,9 +305,7 @@ impl GpuSolver {
         let mut enc = s.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("prime") });
         for pass in s.plan.clone() {
             if !matches!(pass, Pass::Integrate | Pass::Kick) {
-                let mut r = Recorder::new(&mut enc, pass);
-                s.record(&mut r);
-                let (dispatches, commands) = (r.dispatches, r.commands);
+                let (dispatches, commands) = s.record(&mut enc, pass);
                 s.stats.record_commands(pass, dispatches, commands);
             }
         }
@@ -422,7 +420,15 @@ fn pose_of(m: &ObjectMotion, origin: DVec2) -> GpuPose {
 
 impl GpuSolver {
     /// Records one pass of the plan (and its part of the step) into `enc`.
-    fn record(&self, r: &mut Recorder) {
+    /// Records `pass` into `enc`; returns the dispatches and commands it recorded, for the
+    /// statistics.
+    fn record(&self, enc: &mut wgpu::CommandEncoder, pass: Pass) -> (u64, u64) {
+        let mut r = Recorder::new(enc, pass);
+        self.record_into(&mut r);
+        (r.dispatches, r.commands)
+    }
+
+    fn record_into(&self, r: &mut Recorder) {
         let ctx = &*self.ctx;
         let pl = &ctx.pipelines;
         let b = &self.physics;
@@ -552,9 +558,7 @@ impl GpuSolver {
                 if let Some(t) = &self.timer {
                     enc.write_timestamp(&t.queries, query);
                 }
-                let mut r = Recorder::new(&mut enc, pass);
-                self.record(&mut r);
-                let (dispatches, commands) = (r.dispatches, r.commands);
+                let (dispatches, commands) = self.record(&mut enc, pass);
                 self.stats.record_commands(pass, dispatches, commands);
                 if let Some(t) = &self.timer {
                     enc.write_timestamp(&t.queries, query + 1);
