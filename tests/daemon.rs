@@ -540,6 +540,172 @@ async fn long_strings_are_bounded_and_quoted_short() {
     d.stop().await;
 }
 
+/// A lock-step dam break heavy enough that a million steps take minutes.
+const LONG_DAM: &str = r#"
+[domain]
+min = [0.0, 0.0]
+max = [4.0, 1.0]
+boundary_y = "periodic"
+[solver]
+spacing = 0.02
+[[water]]
+rect = { min = [0.0, 0.0], max = [2.0, 1.0] }
+depth = 0.3
+[[water]]
+rect = { min = [2.0, 0.0], max = [4.0, 1.0] }
+depth = 0.1
+"#;
+
+fn million_steps(id: &str) -> pb::StepRequest {
+    pb::StepRequest { scene_id: id.into(), amount: Some(pb::step_request::Amount::Steps(1_000_000)) }
+}
+
+async fn total_steps(c: &mut SimulationClient<Channel>, id: &str) -> u64 {
+    c.get_stats(pb::GetStatsRequest { scene_id: id.into() }).await.unwrap().into_inner().steps
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_step_stops_at_limits_max_step_seconds_and_keeps_what_it_simulated() {
+    let limits = Limits { max_step_seconds: 0.3, ..Limits::default() };
+    let mut d = Daemon::start(Config { limits, ..cpu_config() }).await;
+    let c = &mut d.client;
+    let id = create(c, LONG_DAM, pb::RunMode::LockStep).await;
+    let e = c.step(million_steps(&id)).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+    assert!(e.message().contains("limits.max_step_seconds = 0.3 s"), "{}", e.message());
+    let taken = total_steps(c, &id).await;
+    assert!(taken > 0 && taken < 1_000_000, "the scene keeps the {taken} steps it took");
+    assert!(e.message().contains(&format!("after {taken} steps")), "{}", e.message());
+    // The scene goes on from there.
+    assert_eq!(step(c, &id, 3).await.total_steps, taken + 3);
+    d.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_step_stops_when_its_caller_gives_up_and_a_delete_interrupts_it() {
+    let limits = Limits { max_step_seconds: 600.0, ..Limits::default() };
+    let mut d = Daemon::start(Config { limits, ..cpu_config() }).await;
+    let c = &mut d.client;
+    let id = create(c, LONG_DAM, pb::RunMode::LockStep).await;
+    // A deadline the Step cannot meet: the client gives up and so does the scene.
+    let mut r = Request::new(million_steps(&id));
+    r.set_timeout(Duration::from_millis(200));
+    let e = c.step(r).await.unwrap_err();
+    assert!(matches!(e.code(), Code::DeadlineExceeded | Code::Cancelled), "{e:?}");
+    let answered = tokio::time::timeout(Duration::from_secs(20), total_steps(c, &id)).await;
+    let taken = answered.expect("the scene answers once its caller is gone, not after a million steps");
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    assert_eq!(total_steps(c, &id).await, taken, "nobody waits for those steps: none are taken");
+    // A Step in progress answers ABORTED when its scene is deleted, and the delete is prompt.
+    let mut stepper = c.clone();
+    let request = million_steps(&id);
+    let stepping = tokio::spawn(async move { stepper.step(request).await });
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let deleted =
+        tokio::time::timeout(Duration::from_secs(20), c.delete_scene(pb::DeleteSceneRequest { scene_id: id }));
+    deleted.await.expect("a delete interrupts the Step").unwrap();
+    let e = stepping.await.unwrap().unwrap_err();
+    assert_eq!(e.code(), Code::Aborted, "{e:?}");
+    assert!(e.message().contains("deleted"), "{}", e.message());
+    d.stop().await;
+}
+
+/// A child process, killed and reaped when the test is done with it (also when it fails).
+struct Reaped(std::process::Child);
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Live scene threads of the process `pid`: threads named `scene-N`.
+fn scene_threads(pid: u32) -> usize {
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).unwrap();
+    let names = tasks.filter_map(|t| std::fs::read_to_string(t.ok()?.path().join("comm")).ok());
+    names
+        .filter(|n| {
+            n.trim().strip_prefix("scene-").is_some_and(|k| !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()))
+        })
+        .count()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_deleted_scene_keeps_its_slot_until_its_thread_is_gone_and_sigterm_interrupts_a_step() {
+    use std::io::{BufRead, BufReader};
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("swpd.toml");
+    let toml = "listen = \"127.0.0.1:0\"\ndemo = \"\"\nbackend = \"cpu\"\n[limits]\nmax_scenes = 2\nmax_step_seconds = 600.0\n";
+    std::fs::write(&config, toml).unwrap();
+    let spawned = std::process::Command::new(env!("CARGO_BIN_EXE_swpd"))
+        .arg("--config")
+        .arg(&config)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn();
+    let mut child = Reaped(spawned.unwrap());
+    let pid = child.0.id();
+    let first = BufReader::new(child.0.stdout.take().unwrap()).lines().next().unwrap().unwrap();
+    let addr = first.split_whitespace().find(|w| w.starts_with("127.0.0.1:")).expect(&first).to_string();
+    let channel = Channel::from_shared(format!("http://{addr}")).unwrap().connect().await.unwrap();
+    let mut c = SimulationClient::new(channel);
+    // Each round starts a long Step and deletes its scene with a deadline too short to wait
+    // for a Step to end: the scene's slot must stay taken for as long as its thread lives.
+    for round in 0..5 {
+        let r = pb::CreateSceneRequest {
+            source: Some(pb::create_scene_request::Source::Toml(LONG_DAM.into())),
+            start: pb::RunMode::LockStep as i32,
+            ..Default::default()
+        };
+        match c.create_scene(r).await {
+            Ok(created) => {
+                let id = created.into_inner().scene_id;
+                let mut stepper = c.clone();
+                let request = million_steps(&id);
+                tokio::spawn(async move { stepper.step(request).await });
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                let mut r = Request::new(pb::DeleteSceneRequest { scene_id: id });
+                r.set_timeout(Duration::from_millis(50));
+                let _ = c.delete_scene(r).await;
+            }
+            Err(e) => assert_eq!(e.code(), Code::ResourceExhausted, "round {round}: {e:?}"),
+        }
+        let live = scene_threads(pid);
+        assert!(live <= 2, "round {round}: {live} scene threads live with limits.max_scenes = 2");
+    }
+    // SIGTERM with a long Step in progress: the daemon stops it and exits.
+    let r = pb::CreateSceneRequest {
+        source: Some(pb::create_scene_request::Source::Toml(LONG_DAM.into())),
+        start: pb::RunMode::LockStep as i32,
+        ..Default::default()
+    };
+    let created = loop {
+        match c.create_scene(r.clone()).await {
+            Ok(created) => break created.into_inner().scene_id,
+            Err(_) => tokio::time::sleep(Duration::from_millis(20)).await,
+        }
+    };
+    let stepping = tokio::spawn(async move { c.step(million_steps(&created)).await });
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let kill = std::process::Command::new("kill").args(["-TERM", &pid.to_string()]).status().unwrap();
+    assert!(kill.success());
+    let exited = tokio::task::spawn_blocking(move || {
+        let until = std::time::Instant::now() + Duration::from_secs(20);
+        while std::time::Instant::now() < until {
+            if let Some(status) = child.0.try_wait().unwrap() {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
+    });
+    let status = exited.await.unwrap().expect("SIGTERM stops a Step in progress and the daemon exits");
+    assert!(status.success(), "{status}");
+    let e = stepping.await.unwrap().unwrap_err();
+    assert!(matches!(e.code(), Code::Aborted | Code::Unavailable), "{e:?}");
+}
+
 /// A daemon whose real time is a clock the test moves by hand.
 async fn on_manual_clock(config: Config) -> (Daemon, Arc<ManualClock>, Arc<Registry>) {
     let clock = Arc::new(ManualClock::default());

@@ -25,6 +25,10 @@ pub struct Limits {
     pub max_sample_points: usize,
     /// Commands queued for one scene before further ones are refused.
     pub command_queue: usize,
+    /// Wall seconds one `Step` may run: a longer one stops between steps and is answered
+    /// RESOURCE_EXHAUSTED with the time it reached, so one request cannot hold its scene (and
+    /// the `DeleteScene` or shutdown behind it) for longer.
+    pub max_step_seconds: f64,
 }
 
 impl Default for Limits {
@@ -37,7 +41,25 @@ impl Default for Limits {
             max_frame_cells: 4096 * 4096,
             max_sample_points: 65_536,
             command_queue: 4096,
+            max_step_seconds: 10.0,
         }
+    }
+}
+
+impl Limits {
+    /// Refuses a limit no request could live under.
+    pub fn check(&self) -> Result<(), ConfigError> {
+        let s = self.max_step_seconds;
+        if !(s.is_finite() && s > 0.0) {
+            let reason = format!("must be a positive number of seconds, got {s}");
+            return Err(ConfigError::Limit { key: "max_step_seconds", reason });
+        }
+        Ok(())
+    }
+
+    /// [`max_step_seconds`](Self::max_step_seconds) as a duration.
+    pub fn max_step(&self) -> std::time::Duration {
+        std::time::Duration::try_from_secs_f64(self.max_step_seconds).unwrap_or(std::time::Duration::MAX)
     }
 }
 
@@ -91,6 +113,14 @@ pub enum ConfigError {
     /// An empty or blank token authenticates nobody (and is easily guessed).
     #[error("config `token` must not be empty or only whitespace")]
     EmptyToken,
+    /// A `[limits]` value is out of range.
+    #[error("config `limits.{key}` {reason}")]
+    Limit {
+        /// The key under `[limits]`.
+        key: &'static str,
+        /// What is wrong with its value.
+        reason: String,
+    },
     /// A `[shm]` value is out of range.
     #[error("config {0}")]
     Shm(String),
@@ -139,6 +169,7 @@ impl Config {
             return Err(ConfigError::OpenWithoutToken(self.listen));
         }
         self.shm.check().map_err(|e| ConfigError::Shm(e.to_string()))?;
+        self.limits.check()?;
         if !self.demo.is_empty() && crate::scene::preset(&self.demo).is_none() {
             return Err(ConfigError::UnknownDemo(self.demo.clone()));
         }
@@ -164,6 +195,10 @@ mod tests {
         );
         assert!(matches!(Config::from_toml("demo = \"nope\""), Err(ConfigError::UnknownDemo(_))));
         assert!(matches!(Config::from_toml("[shm]\nmax_subscribers = 0"), Err(ConfigError::Shm(_))));
+        for bad in ["0.0", "-1.0", "nan", "inf"] {
+            let e = Config::from_toml(&format!("[limits]\nmax_step_seconds = {bad}")).unwrap_err();
+            assert!(e.to_string().starts_with("config `limits.max_step_seconds` must be a positive"), "{e}");
+        }
         assert_eq!(
             Config::from_toml("[shm]\nprefix = \"p\"").unwrap().shm.height_service("scene-2"),
             "p/scene-2/height"

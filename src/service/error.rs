@@ -59,6 +59,17 @@ pub enum ServiceError {
         /// Steps taken.
         steps: u64,
     },
+    /// A `Step` stopped between two steps before it was done; the scene keeps what it
+    /// simulated.
+    #[error("Step: stopped at t = {time} s after {steps} steps: {why}")]
+    StepStopped {
+        /// Why it stopped.
+        why: Halt,
+        /// Simulated time reached.
+        time: f64,
+        /// Steps taken.
+        steps: u64,
+    },
     /// The daemon's config turns the shared-memory path off.
     #[error("{prefix}shared memory is off in this daemon's config (shm.enabled)")]
     ShmOff {
@@ -79,6 +90,20 @@ pub enum ServiceError {
         /// Why it failed.
         reason: String,
     },
+}
+
+/// Why a `Step` stopped before it was done.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum Halt {
+    /// `DeleteScene` or the daemon's shutdown is waiting for the scene's thread.
+    #[error("the scene was deleted or the daemon is shutting down")]
+    Stopping,
+    /// Nobody waits for the answer: the caller cancelled or its deadline passed.
+    #[error("the caller cancelled or its deadline passed")]
+    CallerGone,
+    /// It ran longer than `limits.max_step_seconds` of wall time.
+    #[error("it ran past limits.max_step_seconds = {0} s of wall time; ask for less per Step")]
+    TooLong(f64),
 }
 
 /// Most bytes of a client's value an error message quotes: a status message must stay small

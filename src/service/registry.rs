@@ -1,7 +1,7 @@
 //! The scenes of one daemon: ids, worker threads, limits, and the devices they run on.
 
 use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::JoinHandle;
@@ -26,6 +26,8 @@ struct Handle {
     /// The scene as created: its domain and output settings never change.
     scene: Arc<Scene>,
     summary: Arc<Mutex<Summary>>,
+    /// Tells the worker to stop at its next step (see [`Setup::stop`]).
+    stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
 }
 
@@ -35,6 +37,7 @@ pub struct SceneRef {
     id: String,
     tx: SyncSender<Command>,
     summary: Arc<Mutex<Summary>>,
+    stop: Arc<AtomicBool>,
     /// The scene as created (domain, solver and output settings).
     pub scene: Arc<Scene>,
 }
@@ -57,7 +60,11 @@ impl SceneRef {
     pub async fn ask<T>(&self, make: impl FnOnce(Reply<T>) -> Command) -> Result<T, ServiceError> {
         let (tx, rx) = oneshot::channel();
         self.send(make(tx))?;
-        rx.await.map_err(|_| ServiceError::Stopped(self.id.clone()))?
+        // A worker told to stop drops what is still queued unanswered.
+        rx.await.map_err(|_| match self.stop.load(Ordering::Acquire) {
+            true => ServiceError::Deleted(self.id.clone()),
+            false => ServiceError::Stopped(self.id.clone()),
+        })?
     }
 }
 
@@ -204,6 +211,7 @@ impl Registry {
         // From here the worker owns the particles' reservation and gives it back when dropped,
         // even if its thread never starts.
         held.keep();
+        let stop = Arc::new(AtomicBool::new(false));
         let setup = Setup {
             rx,
             mode,
@@ -213,22 +221,27 @@ impl Registry {
             encoder,
             shm: self.config.shm.clone(),
             clock: self.clock.clone(),
+            stop: stop.clone(),
+            max_step: limits.max_step(),
         };
         let mut worker = Worker::new(world, setup);
         let shm_service = match shm {
             Some((spec, rate)) => worker.enable_shm(spec, rate)?.service_name,
             None => String::new(),
         };
+        // The slot is the thread's: it is free again only when the thread is gone (a deleted
+        // scene whose thread still runs holds it), and also when the thread unwinds.
         let thread = std::thread::Builder::new()
             .name(crate::threads::scene(&id))
-            .spawn(move || worker.run())
+            .spawn(move || {
+                worker.run();
+                drop(slot);
+            })
             .map_err(|e| ServiceError::Internal { what: "starting the scene thread", reason: e.to_string() })?;
         self.scenes
             .lock()
             .expect("registry lock")
-            .insert(id.clone(), Handle { tx, scene: base, summary, thread: Some(thread) });
-        // The slot is the scene's until it is deleted.
-        slot.keep();
+            .insert(id.clone(), Handle { tx, scene: base, summary, stop, thread: Some(thread) });
         tracing::info!(scene = %id, particles, backend, "scene created");
         Ok(Created { id, particles, backend, shm_service })
     }
@@ -246,15 +259,20 @@ impl Registry {
     pub fn get(&self, id: &str) -> Result<SceneRef, ServiceError> {
         let scenes = self.scenes.lock().expect("registry lock");
         let h = scenes.get(id).ok_or_else(|| ServiceError::no_scene(id))?;
-        Ok(SceneRef { id: id.to_string(), tx: h.tx.clone(), summary: h.summary.clone(), scene: h.scene.clone() })
+        Ok(SceneRef {
+            id: id.to_string(),
+            tx: h.tx.clone(),
+            summary: h.summary.clone(),
+            stop: h.stop.clone(),
+            scene: h.scene.clone(),
+        })
     }
 
-    /// Stops and removes a scene; its streams end.
+    /// Stops and removes a scene; its streams end. A `Step` in progress stops at its next step;
+    /// the scene's slot and particles are free once its thread has wound down, which this
+    /// waits for.
     pub async fn delete(&self, id: &str) -> Result<(), ServiceError> {
         let handle = self.scenes.lock().expect("registry lock").remove(id).ok_or_else(|| ServiceError::no_scene(id))?;
-        // The scene is gone for clients now, so its slot is free; its particles go back to the
-        // budget when its worker has wound down.
-        self.slots.release(1);
         stop(handle).await;
         tracing::info!(scene = %id, "scene deleted");
         Ok(())
@@ -270,21 +288,30 @@ impl Registry {
             .collect()
     }
 
-    /// Stops every scene (at shutdown).
+    /// Stops every scene (at shutdown): each is told at once, so `Step`s in progress stop
+    /// together.
     pub async fn shutdown(&self) {
         let all: Vec<Handle> = std::mem::take(&mut *self.scenes.lock().expect("registry lock")).into_values().collect();
+        for h in &all {
+            h.stop.store(true, Ordering::Release);
+        }
         for h in all {
             stop(h).await;
         }
     }
 }
 
+/// Tells a scene's worker to stop and waits for its thread. The wait runs on a blocking
+/// thread that finishes even when the request that started it is cancelled.
 async fn stop(mut h: Handle) {
-    // The worker drains its queue first; a blocking send is fine off the async threads.
+    h.stop.store(true, Ordering::Release);
     let tx = h.tx.clone();
     let thread = h.thread.take();
     let _ = tokio::task::spawn_blocking(move || {
-        let _ = tx.send(Command::Shutdown);
+        // Wakes a worker that waits on its queue; a full queue means it is busy and sees the
+        // flag at its next command or step.
+        let _ = tx.try_send(Command::Shutdown);
+        drop(tx);
         if let Some(t) = thread {
             let _ = t.join();
         }

@@ -1,7 +1,10 @@
 //! The one place a domain error becomes a gRPC status code.
 //!
 //! - INVALID_ARGUMENT: a field is missing or has a bad value (the message names it).
-//! - RESOURCE_EXHAUSTED: a configured limit would be passed, or a scene's queue is full.
+//! - RESOURCE_EXHAUSTED: a configured limit would be passed (a `Step` ran past
+//!   `limits.max_step_seconds`), or a scene's queue is full.
+//! - ABORTED: a `Step` stopped because its scene was deleted or the daemon is shutting down.
+//! - CANCELLED: a `Step` stopped because its caller went away (nobody reads this one).
 //! - NOT_FOUND: no such scene, body or object.
 //! - FAILED_PRECONDITION: the request does not fit the scene's state or the daemon's config
 //!   (`Step` in real time, a refused unstable step, shared memory off, no GPU).
@@ -10,7 +13,7 @@
 use tonic::{Code, Status};
 
 use crate::scene::SceneError;
-use crate::service::error::ServiceError;
+use crate::service::error::{Halt, ServiceError};
 use crate::solver::{SolverError, StepError};
 use crate::world::WorldError;
 
@@ -30,6 +33,11 @@ fn code(e: &ServiceError) -> Code {
         E::World(w) => world_code(w),
         E::Step(s) => step_code(s),
         E::RealTimeStep | E::TooManySteps { .. } | E::ShmOff { .. } | E::NoGpu(_) => Code::FailedPrecondition,
+        E::StepStopped { why, .. } => match why {
+            Halt::Stopping => Code::Aborted,
+            Halt::CallerGone => Code::Cancelled,
+            Halt::TooLong(_) => Code::ResourceExhausted,
+        },
         E::Stopped(_) | E::Device(_) | E::Shm(_) | E::Internal { .. } => Code::Internal,
     }
 }

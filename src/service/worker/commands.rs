@@ -2,10 +2,11 @@
 //! accounting that goes with spawning and removing water, and `Step`.
 
 use std::sync::Arc;
+use std::time::Instant;
 
-use super::{Command, Controlled, Mode, Stepped, Worker};
+use super::{Command, Controlled, Mode, Reply, Stepped, Worker};
 use crate::field::next_due;
-use crate::service::error::ServiceError;
+use crate::service::error::{Halt, ServiceError};
 use crate::service::frames::{Slot, Subscription};
 use crate::service::request::{Amount, MAX_STEP_STEPS};
 use crate::solver::StepError;
@@ -54,7 +55,8 @@ impl Worker {
                 let _ = reply.send(Ok(Controlled { mode: self.mode, factor: self.factor, time }));
             }
             Command::Step(amount, reply) => {
-                let _ = reply.send(self.step_request(amount));
+                let r = self.step_request(amount, &reply);
+                let _ = reply.send(r);
             }
             Command::Subscribe(spec, reply) => {
                 let slot = Arc::new(Slot::default());
@@ -130,38 +132,68 @@ impl Worker {
         }
     }
 
-    fn step_request(&mut self, amount: Amount) -> Result<Stepped, ServiceError> {
+    /// Why a `Step` begun at `started` for `caller` should stop before its next step, if it
+    /// should: checked between steps, so a step in progress always completes.
+    fn halt(&self, caller: &Reply<Stepped>, started: Instant) -> Option<Halt> {
+        if self.stopping() {
+            Some(Halt::Stopping)
+        } else if caller.is_closed() {
+            Some(Halt::CallerGone)
+        } else if started.elapsed() > self.max_step {
+            Some(Halt::TooLong(self.max_step.as_secs_f64()))
+        } else {
+            None
+        }
+    }
+
+    fn step_request(&mut self, amount: Amount, caller: &Reply<Stepped>) -> Result<Stepped, ServiceError> {
         if self.mode == Mode::RealTime {
             return Err(ServiceError::RealTimeStep);
         }
         let before = self.world.stats().steps;
-        let result = match amount {
-            Amount::Steps(n) => (0..n).try_for_each(|_| self.step_once(f64::INFINITY)),
+        let started = Instant::now();
+        // `Steps(n)`: n steps; `Seconds(s)`: to the requested target, in at most
+        // MAX_STEP_STEPS steps (steps so small that a request would take unboundedly many are
+        // refused; a step of no time is StepError::Stalled).
+        let (until, most) = match amount {
+            Amount::Steps(n) => (f64::INFINITY, n),
             Amount::Seconds(s) => {
                 let until = self.requested.max(self.world.solver().time()) + s;
                 self.requested = until;
-                let mut r = Ok(());
-                let mut taken = 0u64;
-                while r.is_ok() && self.world.solver().time() < until - 5e-10 {
-                    r = self.step_once(until);
-                    taken += 1;
-                    // Steps so small that a request would take unboundedly many: refuse, the
-                    // state stays as far as it got (a step of no time is StepError::Stalled).
-                    if r.is_ok() && taken >= MAX_STEP_STEPS {
-                        return Err(ServiceError::TooManySteps { time: self.world.solver().time(), steps: taken });
-                    }
-                }
-                r
+                (until, MAX_STEP_STEPS)
             }
         };
+        let reached = |w: &Self| w.world.solver().time() >= until - 5e-10;
+        let (mut taken, mut halted, mut result) = (0u64, None, Ok(()));
+        while taken < most && !reached(self) {
+            halted = self.halt(caller, started);
+            if halted.is_some() {
+                break;
+            }
+            result = self.step_once(until);
+            if result.is_err() {
+                break;
+            }
+            taken += 1;
+        }
         // The last frame is out when the Step returns, read-back or not.
         let flushed = self.shm.flush();
-        let result = result.and(flushed.map_err(StepError::from));
-        self.stepped(result)?;
-        if let Amount::Steps(_) = amount {
-            self.requested = self.world.solver().time();
+        self.stepped(result.and(flushed.map_err(StepError::from)))?;
+        let time = self.world.solver().time();
+        let short = match (halted, amount) {
+            (Some(why), _) => Some(ServiceError::StepStopped { why, time, steps: taken }),
+            (None, Amount::Seconds(_)) if !reached(self) => Some(ServiceError::TooManySteps { time, steps: taken }),
+            _ => None,
+        };
+        // A Step that stopped short leaves the state as far as it got; the next `Step
+        // { seconds }` goes on from there, as after `Step { steps }`.
+        if short.is_some() || matches!(amount, Amount::Steps(_)) {
+            self.requested = time;
+        }
+        if let Some(e) = short {
+            return Err(e);
         }
         let total = self.world.stats().steps;
-        Ok(Stepped { time: self.world.solver().time(), steps: total - before, total_steps: total })
+        Ok(Stepped { time, steps: total - before, total_steps: total })
     }
 }

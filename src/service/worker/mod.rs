@@ -18,6 +18,7 @@ mod report;
 mod shm;
 
 use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, TryRecvError};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -57,6 +58,11 @@ pub struct Setup {
     pub shm: ShmSettings,
     /// The clock real time follows.
     pub clock: Arc<dyn Clock>,
+    /// Set when the scene is deleted or the daemon shuts down: a `Step` stops at the next step
+    /// and the worker winds down without answering what is still queued.
+    pub stop: Arc<AtomicBool>,
+    /// Wall time one `Step` may take (`limits.max_step_seconds`).
+    pub max_step: Duration,
 }
 
 /// One scene's thread.
@@ -89,6 +95,8 @@ pub struct Worker {
     reserved: u64,
     /// A command that arrived while stepping in real time, handled next.
     pending: Option<Command>,
+    stop: Arc<AtomicBool>,
+    max_step: Duration,
 }
 
 impl std::fmt::Debug for Worker {
@@ -100,7 +108,7 @@ impl std::fmt::Debug for Worker {
 impl Worker {
     /// A worker for `world`.
     pub fn new(world: World, setup: Setup) -> Worker {
-        let Setup { rx, mode, summary, budget, reserved, encoder, shm, clock } = setup;
+        let Setup { rx, mode, summary, budget, reserved, encoder, shm, clock, stop, max_step } = setup;
         let id = summary.lock().expect("summary lock").id.clone();
         let time = world.solver().time();
         Worker {
@@ -123,7 +131,14 @@ impl Worker {
             budget,
             reserved,
             pending: None,
+            stop,
+            max_step,
         }
+    }
+
+    /// Whether the scene is being deleted or the daemon shut down.
+    fn stopping(&self) -> bool {
+        self.stop.load(Ordering::Acquire)
     }
 
     /// Turns the shared-memory path on: what `EnableSharedMemory` does, and what creation does
@@ -139,7 +154,7 @@ impl Worker {
     pub fn run(mut self) {
         let span = tracing::info_span!("scene", id = %self.id);
         let _enter = span.enter();
-        loop {
+        while !self.stopping() {
             let mut command = match self.pending.take() {
                 Some(c) => Some(c),
                 None => match self.next_command() {
@@ -150,7 +165,7 @@ impl Worker {
             };
             // Everything queued gets its turn before the next stretch of stepping.
             while let Some(c) = command.take() {
-                if matches!(c, Command::Shutdown) {
+                if matches!(c, Command::Shutdown) || self.stopping() {
                     self.finish();
                     return;
                 }
