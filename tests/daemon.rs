@@ -620,6 +620,35 @@ impl Drop for Reaped {
     }
 }
 
+/// A `swpd` process on a free loopback port with `[limits]` and the rest of `toml` (CPU, no
+/// demo), and a client on a connection of its own to it.
+async fn swpd(toml: &str) -> (Reaped, impl AsyncFn() -> SimulationClient<Channel>) {
+    use std::io::{BufRead, BufReader};
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("swpd.toml");
+    std::fs::write(&config, format!("listen = \"127.0.0.1:0\"\ndemo = \"\"\nbackend = \"cpu\"\n{toml}")).unwrap();
+    let spawned = std::process::Command::new(env!("CARGO_BIN_EXE_swpd"))
+        .arg("--config")
+        .arg(&config)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn();
+    let mut child = Reaped(spawned.unwrap());
+    let first = BufReader::new(child.0.stdout.take().unwrap()).lines().next().unwrap().unwrap();
+    let addr = first.split_whitespace().find(|w| w.starts_with("127.0.0.1:")).expect(&first).to_string();
+    let connect = async move || {
+        SimulationClient::new(Channel::from_shared(format!("http://{addr}")).unwrap().connect().await.unwrap())
+    };
+    (child, connect)
+}
+
+/// Resident memory of the process `pid`, bytes.
+fn rss(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let line = status.lines().find(|l| l.starts_with("VmRSS:")).unwrap();
+    line.split_whitespace().nth(1).unwrap().parse::<u64>().unwrap() * 1024
+}
+
 /// Live scene threads of the process `pid`: threads named `scene-N`.
 fn scene_threads(pid: u32) -> usize {
     let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).unwrap();
@@ -633,23 +662,10 @@ fn scene_threads(pid: u32) -> usize {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_deleted_scene_keeps_its_slot_until_its_thread_is_gone_and_sigterm_interrupts_a_step() {
-    use std::io::{BufRead, BufReader};
-    let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("swpd.toml");
-    let toml = "listen = \"127.0.0.1:0\"\ndemo = \"\"\nbackend = \"cpu\"\n[limits]\nmax_scenes = 2\nmax_step_seconds = 600.0\n";
-    std::fs::write(&config, toml).unwrap();
-    let spawned = std::process::Command::new(env!("CARGO_BIN_EXE_swpd"))
-        .arg("--config")
-        .arg(&config)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn();
-    let mut child = Reaped(spawned.unwrap());
+    let toml = "[limits]\nmax_scenes = 2\nmax_step_seconds = 600.0\n";
+    let (mut child, connect) = swpd(toml).await;
     let pid = child.0.id();
-    let first = BufReader::new(child.0.stdout.take().unwrap()).lines().next().unwrap().unwrap();
-    let addr = first.split_whitespace().find(|w| w.starts_with("127.0.0.1:")).expect(&first).to_string();
-    let channel = Channel::from_shared(format!("http://{addr}")).unwrap().connect().await.unwrap();
-    let mut c = SimulationClient::new(channel);
+    let mut c = connect().await;
     // Each round starts a long Step and deletes its scene with a deadline too short to wait
     // for a Step to end: the scene's slot must stay taken for as long as its thread lives.
     for round in 0..5 {
@@ -704,6 +720,74 @@ async fn a_deleted_scene_keeps_its_slot_until_its_thread_is_gone_and_sigterm_int
     assert!(status.success(), "{status}");
     let e = stepping.await.unwrap().unwrap_err();
     assert!(matches!(e.code(), Code::Aborted | Code::Unavailable), "{e:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn streams_nobody_reads_hold_no_more_than_limits_max_stream_bytes() {
+    // 4 MiB RAW_F32 frames: each stream is charged HELD_FRAMES of them; eight fit.
+    const SIDE: usize = 1024;
+    let charge = 6 * (4 * SIDE * SIDE + 256) as u64;
+    let toml = format!("[limits]\nmax_stream_bytes = {}\n", 8 * charge + charge / 2);
+    let (child, connect) = swpd(&toml).await;
+    let pid = child.0.id();
+    let mut c = connect().await;
+    let lake = r#"
+[domain]
+min = [0.0, 0.0]
+max = [10.0, 10.0]
+[solver]
+spacing = 0.1
+[[water]]
+rect = { min = [0.0, 0.0], max = [10.0, 10.0] }
+depth = 0.3
+[[water]]
+rect = { min = [4.0, 4.0], max = [6.0, 6.0] }
+depth = 0.3
+"#;
+    let id = create(&mut c, lake, pb::RunMode::LockStep).await;
+    let frames = |c: &mut SimulationClient<Channel>, n: usize| {
+        let (mut c, id) = (c.clone(), id.clone());
+        async move {
+            for _ in 0..n {
+                let r = pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Seconds(0.05)) };
+                c.step(r).await.unwrap();
+            }
+        }
+    };
+    frames(&mut c, 5).await;
+    let before = rss(pid);
+    // Eight streams of distinct cells (so none shares another's raster or bytes), never read,
+    // on a connection of their own: unread, they fill its HTTP/2 window, which would hold up
+    // anything else sent on it.
+    let mut hostile = connect().await;
+    let request = |k: usize| pb::StreamHeightFieldRequest {
+        scene_id: id.clone(),
+        cell: 10.0 / SIDE as f64 + k as f64 * 1e-9,
+        codec: pb::Codec::RawF32 as i32,
+        rate: 20.0,
+        ..Default::default()
+    };
+    let mut unread = Vec::new();
+    for k in 0..8 {
+        unread.push(hostile.stream_height_field(request(k)).await.unwrap().into_inner());
+    }
+    let e = hostile.stream_height_field(request(8)).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+    assert!(e.message().contains("limits.max_stream_bytes"), "{}", e.message());
+    frames(&mut c, 40).await;
+    let grown = rss(pid).saturating_sub(before);
+    println!(
+        "8 unread streams of {SIDE}² RAW_F32: RSS grew {:.1} MiB, charged {:.1} MiB",
+        grown as f64 / 1048576.0,
+        8.0 * charge as f64 / 1048576.0
+    );
+    assert!(grown <= 8 * charge, "RSS grew {grown} bytes, more than the {} the streams are charged", 8 * charge);
+    // A stream that ends gives its bytes back.
+    drop(unread.pop());
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    frames(&mut c, 1).await;
+    hostile.stream_height_field(request(8)).await.expect("the place an ended stream left");
+    drop(unread);
 }
 
 /// A daemon whose real time is a clock the test moves by hand.

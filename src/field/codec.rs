@@ -91,6 +91,14 @@ pub enum CodecError {
     Zstd(String),
 }
 
+/// The most bytes a frame of `cells` values can take, whatever the values: every cell escaped
+/// (a quarter byte of symbol, a code byte and four payload bytes) and zstd's worst-case
+/// expansion of that. What the daemon charges a stream against `limits.max_stream_bytes`.
+pub fn max_encoded_len(cells: usize) -> usize {
+    let sections = cells.div_ceil(4) + 5 * cells;
+    HEADER + zstd::zstd_safe::compress_bound(sections)
+}
+
 /// Encodes `data` (`ny` rows of `nx`) so that each value decodes within `max_error`.
 pub fn encode(data: &[f32], nx: usize, ny: usize, max_error: f64) -> Result<Vec<u8>, CodecError> {
     if !(max_error.is_finite() && max_error > 0.0) {
@@ -746,6 +754,21 @@ mod tests {
         #[test]
         fn random_fields_round_trip_within_the_bound((nx, ny, data) in field(), e in prop::sample::select(vec![1e-7, 1e-4, 1e-3, 0.5])) {
             round_trip(&data, nx, ny, e);
+            let frame = encode(&data, nx, ny, e).unwrap();
+            prop_assert!(frame.len() <= max_encoded_len(nx * ny));
+        }
+
+        #[test]
+        fn a_frame_of_noise_or_escapes_stays_within_max_encoded_len(n in 1usize..5000, seed in any::<u32>(), nan in any::<bool>()) {
+            // Values that predict badly (white noise) or must all be escaped (NaN, and
+            // magnitudes whose q passes an i32) are the largest frames there are.
+            let mut x = seed | 1;
+            let data: Vec<f32> = (0..n).map(|_| {
+                x ^= x << 13; x ^= x >> 17; x ^= x << 5;
+                if nan { f32::from_bits(0x7fc0_0000 | (x & 0x3f_ffff)) } else { f32::from_bits(x & 0x7f7f_ffff) }
+            }).collect();
+            let frame = encode(&data, n, 1, 1e-7).unwrap();
+            prop_assert!(frame.len() <= max_encoded_len(n), "{} bytes for {n} cells, bound {}", frame.len(), max_encoded_len(n));
         }
 
         #[test]

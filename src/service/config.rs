@@ -19,6 +19,9 @@ pub struct Limits {
     pub max_particles: u64,
     /// Height-field streams at once, over all scenes.
     pub max_streams: usize,
+    /// Bytes all height-field streams together may hold, each charged for the frames it can
+    /// hold when its reader never reads (`frames::HELD_FRAMES` of its largest frame).
+    pub max_stream_bytes: u64,
     /// Cells in one height-field frame.
     pub max_frame_cells: usize,
     /// Points in one `SampleHeights` request.
@@ -38,6 +41,7 @@ impl Default for Limits {
             max_particles_per_scene: 4_000_000,
             max_particles: 16_000_000,
             max_streams: 256,
+            max_stream_bytes: 1 << 30,
             max_frame_cells: 4096 * 4096,
             max_sample_points: 65_536,
             command_queue: 4096,

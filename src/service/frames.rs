@@ -16,6 +16,7 @@ use std::sync::{Arc, Mutex};
 use bytes::Bytes;
 use tokio::sync::Notify;
 
+use super::budget::Held;
 use crate::field::{codec, next_due, HeightField, RasterSpec};
 use crate::scene::RasterMode;
 use crate::shm::unix_micros;
@@ -148,21 +149,46 @@ impl Slot {
     }
 }
 
+/// Frames of its largest size one stream is charged for against `limits.max_stream_bytes`:
+/// what it can hold at once when its reader never reads. One waits in its slot; one is on
+/// its way, in tonic's encoding buffer and HTTP/2's send queue, whose allocation may be up
+/// to twice the frame (the buffer grows by doubling); and its scene's encoder holds up to
+/// [`QUEUED`] rastered fields for it and encodes one more. The memory test in
+/// `tests/daemon.rs` checks the daemon's RSS against this charge.
+pub const HELD_FRAMES: u64 = 3 + QUEUED as u64 + 1;
+
+/// The most bytes one frame of `spec` takes on the wire, whatever the heights: a stream's
+/// charge is [`HELD_FRAMES`] of these.
+pub fn max_frame_bytes(spec: &FrameSpec) -> u64 {
+    // The message around the data: ids, shape, times, field tags.
+    const ENVELOPE: u64 = 256;
+    let cells = spec.raster.nx as u64 * spec.raster.ny as u64;
+    let data = match spec.encoding {
+        Encoding::Raw => 4 * cells,
+        Encoding::Swpz(_) => codec::max_encoded_len(cells as usize) as u64,
+    };
+    ENVELOPE + data
+}
+
 /// Counts a daemon's open streams; a stream gives its place back when dropped.
 #[derive(Debug, Default)]
 pub struct StreamCount(AtomicUsize);
 
-/// A place among the daemon's streams.
+/// A place among the daemon's streams, and the bytes reserved for it; both go back when it
+/// is dropped.
 #[derive(Debug)]
-pub struct StreamPermit(Arc<StreamCount>);
+pub struct StreamPermit {
+    count: Arc<StreamCount>,
+    _bytes: Held,
+}
 
 impl StreamCount {
-    /// A place if fewer than `limit` streams are open.
-    pub fn acquire(self: &Arc<Self>, limit: usize) -> Option<StreamPermit> {
+    /// A place if fewer than `limit` streams are open, holding `bytes` with it.
+    pub fn acquire(self: &Arc<Self>, limit: usize, bytes: Held) -> Option<StreamPermit> {
         self.0
             .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| (n < limit).then_some(n + 1))
             .ok()
-            .map(|_| StreamPermit(self.clone()))
+            .map(|_| StreamPermit { count: self.clone(), _bytes: bytes })
     }
 
     /// Streams open now.
@@ -173,7 +199,7 @@ impl StreamCount {
 
 impl Drop for StreamPermit {
     fn drop(&mut self) {
-        self.0 .0.fetch_sub(1, Ordering::AcqRel);
+        self.count.0.fetch_sub(1, Ordering::AcqRel);
     }
 }
 

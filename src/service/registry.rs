@@ -12,7 +12,7 @@ use super::budget::{Budget, LimitError};
 use super::clock::{Clock, SystemClock};
 use super::config::Config;
 use super::error::ServiceError;
-use super::frames::{Encoder, StreamCount, StreamPermit};
+use super::frames::{max_frame_bytes, Encoder, FrameSpec, StreamCount, StreamPermit, HELD_FRAMES};
 use super::request;
 use super::worker::{Command, Mode, Reply, Setup, Summary, Worker};
 use crate::field::RasterSpec;
@@ -99,6 +99,8 @@ pub struct Registry {
     slots: Arc<Budget>,
     /// Open height-field streams.
     streams: Arc<StreamCount>,
+    /// What open streams may hold, against `limits.max_stream_bytes`.
+    stream_bytes: Arc<Budget>,
 }
 
 impl Registry {
@@ -118,6 +120,7 @@ impl Registry {
             let _ = gpu.set(Ok(auto.clone()));
         }
         let budget = Arc::new(Budget::new(config.limits.max_particles, "limits.max_particles", "particles"));
+        let stream_bytes = Arc::new(Budget::new(config.limits.max_stream_bytes, "limits.max_stream_bytes", "bytes"));
         let slots = Arc::new(Budget::new(config.limits.max_scenes as u64, "limits.max_scenes", "scenes"));
         Registry {
             scenes: Mutex::new(BTreeMap::new()),
@@ -129,6 +132,7 @@ impl Registry {
             budget,
             slots,
             streams: Arc::new(StreamCount::default()),
+            stream_bytes,
         }
     }
 
@@ -158,10 +162,12 @@ impl Registry {
         }
     }
 
-    /// A place among the daemon's `limits.max_streams` streams.
-    pub fn stream_permit(&self) -> Result<StreamPermit, ServiceError> {
+    /// A place among the daemon's `limits.max_streams` streams for a stream of `spec`, with
+    /// what it may hold reserved in `limits.max_stream_bytes`.
+    pub fn stream_permit(&self, spec: &FrameSpec) -> Result<StreamPermit, ServiceError> {
+        let bytes = self.stream_bytes.hold(HELD_FRAMES * max_frame_bytes(spec))?;
         let limit = self.config.limits.max_streams;
-        Ok(self.streams.acquire(limit).ok_or(LimitError::Streams { limit })?)
+        Ok(self.streams.acquire(limit, bytes).ok_or(LimitError::Streams { limit })?)
     }
 
     /// Streams open now.

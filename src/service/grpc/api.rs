@@ -239,7 +239,7 @@ impl pb::simulation_server::Simulation for SimulationService {
         let r = request.into_inner();
         let scene = self.registry.get(&r.scene_id)?;
         let spec = request::frame_spec(&convert::stream_request(&r)?, &scene.scene, &self.registry.config().limits)?;
-        let permit = self.registry.stream_permit()?;
+        let permit = self.registry.stream_permit(&spec)?;
         let slot = scene.ask(|reply| Command::Subscribe(spec, reply)).await?;
         Ok(Response::new(Box::pin(frames(slot, permit))))
     }
