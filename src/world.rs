@@ -7,6 +7,7 @@
 //! was. Step statistics carry over.
 
 use std::ops::Range;
+use std::sync::atomic::AtomicBool;
 
 use glam::DVec2;
 
@@ -68,6 +69,8 @@ pub struct World {
     bodies: Vec<Body>,
     /// Object ids in solver (and `scene.object`) order.
     objects: Vec<u64>,
+    /// Each object's virtual particles, in the same order.
+    virtuals: Vec<usize>,
     next_id: u64,
     /// The id the next seeded particle gets. Ids are not reused while there are fresh ones:
     /// when `id_limit` would be passed, the live particles are renumbered (see
@@ -88,10 +91,17 @@ impl std::fmt::Debug for World {
 impl World {
     /// Seeds `scene` on `device`; with `fallback`, a GPU that cannot run it hands it to the CPU.
     pub fn new(scene: Scene, device: Device, fallback: bool) -> Result<World, WorldError> {
+        World::seeded(scene, device, fallback, &AtomicBool::new(false))
+    }
+
+    /// [`World::new`], giving up with [`SceneError::Cancelled`] once `cancel` is set: what the
+    /// daemon seeds a scene with, so a client that cancels its create stops the seeding.
+    pub fn seeded(scene: Scene, device: Device, fallback: bool, cancel: &AtomicBool) -> Result<World, WorldError> {
         scene.validate()?;
-        let (particles, ranges) = scene.seed_water(0, 0)?;
+        let (particles, ranges) = scene.seed_water(0, 0, cancel)?;
         let next_particle = particles.len() as u32;
         let objects = scene.seed_objects(particles.len())?;
+        let virtuals = objects.iter().map(|o| o.points.len()).collect();
         let seeding = Seeding { particles, objects, time: 0.0, outflow_volume: 0.0 };
         let solver = device.solver(&scene, seeding, fallback)?;
         let bodies = scene
@@ -110,6 +120,7 @@ impl World {
             solver,
             bodies,
             objects,
+            virtuals,
             next_id,
             next_particle,
             id_limit: u32::MAX,
@@ -137,7 +148,13 @@ impl World {
         &self.bodies
     }
 
-    /// Object ids with their specs, in solver order.
+    /// The objects' virtual particles: they cost what water particles cost, and count with
+    /// them against the particle limits.
+    pub fn virtual_particles(&self) -> usize {
+        self.virtuals.iter().sum()
+    }
+
+    /// Ids and specs of the objects, in solver order.
     pub fn objects(&self) -> impl Iterator<Item = (u64, &ObjectSpec)> {
         self.objects.iter().copied().zip(&self.scene.object)
     }
@@ -152,13 +169,33 @@ impl World {
     /// Adds water; returns the body's id and how many particles it seeded. Errors name the
     /// field as `body.…`.
     pub fn spawn_body(&mut self, spec: WaterBody) -> Result<(u64, usize), WorldError> {
-        let mut probe = self.scene.clone();
+        let fresh = World::seed_body(&self.scene, &spec, &AtomicBool::new(false))?;
+        self.join_body(spec, fresh)
+    }
+
+    /// The particles the water body `spec` seeds in a world of `scene` (any state of it: only
+    /// its domain and solver settings matter), ids from 0, checked against
+    /// `solver.max_particles` on its own; [`World::join_body`] adds them. Apart, so that the
+    /// seeding, which takes time in proportion to the body, can run off the thread that steps
+    /// the world. Errors name the field as `body.…`; `cancel` as in [`World::seeded`].
+    pub fn seed_body(scene: &Scene, spec: &WaterBody, cancel: &AtomicBool) -> Result<Particles, WorldError> {
+        let mut probe = scene.clone();
         probe.water = vec![spec.clone()];
         probe.object.clear();
         probe.validate().map_err(|e| rename(e, "water[0]", "body"))?;
+        let (fresh, _) = probe.seed_water(0, 0, cancel).map_err(|e| rename(e, "water[0]", "body"))?;
+        Ok(fresh)
+    }
+
+    /// Adds the particles [`World::seed_body`] seeded for `spec` as a new body; returns its id
+    /// and its particles. Refused if they and the particles there pass `solver.max_particles`.
+    pub fn join_body(&mut self, spec: WaterBody, mut fresh: Particles) -> Result<(u64, usize), WorldError> {
         let mut seeding = self.solver.snapshot()?;
-        let (mut fresh, mut ranges) =
-            probe.seed_water(0, seeding.present()).map_err(|e| rename(e, "water[0]", "body"))?;
+        let limit = self.scene.solver.max_particles;
+        let count = (seeding.present() + fresh.len()) as u64;
+        if count > limit {
+            return Err(SceneError::TooManyParticles { count, limit }.into());
+        }
         let added = fresh.len() as u64;
         let (mut first, mut renumbered) = (self.next_particle as u64, None);
         if first + added > self.id_limit as u64 {
@@ -171,8 +208,7 @@ impl World {
         // Fits: `first + added` is at most `id_limit`.
         let first = first as u32;
         fresh.id.iter_mut().for_each(|id| *id += first);
-        let range = ranges.remove(0);
-        let range = range.start + first..range.end + first;
+        let range = first..first + added as u32;
         seeding.particles.append(fresh);
         let mut scene = self.scene.clone();
         scene.water.push(spec.clone());
@@ -213,12 +249,14 @@ impl World {
         let mut seeding = self.solver.snapshot()?;
         // Water and the virtual particles of the objects already there count with the new ones.
         let seed = probe.seed_objects(seeding.present()).map_err(fix)?.remove(0);
+        let points = seed.points.len();
         seeding.objects.push(seed);
         let mut scene = self.scene.clone();
         scene.object.push(spec);
         self.replace(scene, seeding)?;
         let id = self.take_id();
         self.objects.push(id);
+        self.virtuals.push(points);
         Ok(id)
     }
 
@@ -231,6 +269,7 @@ impl World {
         scene.object.remove(k);
         self.replace(scene, seeding)?;
         self.objects.remove(k);
+        self.virtuals.remove(k);
         Ok(())
     }
 

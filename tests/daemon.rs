@@ -790,6 +790,74 @@ depth = 0.3
     drop(unread);
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn polygons_and_bodies_past_their_limits_are_refused_naming_them() {
+    let limits = Limits { max_shape_vertices: 8, max_bodies: 3, ..Limits::default() };
+    let mut d = Daemon::start(Config { limits, ..cpu_config() }).await;
+    let c = &mut d.client;
+    // A nine-gon and an octagon inside the 2 × 1 m pond.
+    let gon = |n: usize| -> Vec<[f64; 2]> {
+        (0..n)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / n as f64;
+                [1.0 + 0.3 * a.cos(), 0.5 + 0.3 * a.sin()]
+            })
+            .collect()
+    };
+    let toml = |bodies: &[Vec<[f64; 2]>]| {
+        let mut t = POND.to_string();
+        for b in bodies {
+            t += &format!("[[water]]\npolygon = {b:?}\ndepth = 0.1\n");
+        }
+        t
+    };
+    let create_toml = |t: String| pb::CreateSceneRequest {
+        source: Some(pb::create_scene_request::Source::Toml(t)),
+        start: pb::RunMode::LockStep as i32,
+        ..Default::default()
+    };
+    let e = c.create_scene(create_toml(toml(&[gon(9)]))).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+    assert_eq!(e.message(), "water[1].polygon: 9 vertices, more than limits.max_shape_vertices = 8");
+    let e = c.create_scene(create_toml(toml(&[gon(8), gon(8), gon(8)]))).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+    assert!(
+        e.message().contains("4 water bodies and objects") && e.message().contains("limits.max_bodies = 3"),
+        "{}",
+        e.message()
+    );
+    let id = c.create_scene(create_toml(toml(&[gon(8)]))).await.unwrap().into_inner().scene_id;
+    let polygon = |n| {
+        Some(pb::Shape {
+            kind: Some(Kind::Polygon(pb::Polygon {
+                vertices: gon(n).iter().map(|p| pb::Vec2 { x: p[0], y: p[1] }).collect(),
+            })),
+        })
+    };
+    let spawn = |shape| pb::SpawnWaterBodyRequest {
+        scene_id: id.clone(),
+        body: Some(pb::WaterBody { shape, depth: 0.1, velocity: None }),
+    };
+    let e = c.spawn_water_body(spawn(polygon(9))).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+    assert!(e.message().starts_with("body.shape.polygon: 9 vertices"), "{}", e.message());
+    let add = |shape| pb::AddObjectRequest {
+        scene_id: id.clone(),
+        spec: Some(pb::ObjectSpec { shape, ..Default::default() }),
+    };
+    let e = c.add_object(add(polygon(9))).await.unwrap_err();
+    assert!(e.message().starts_with("spec.shape.polygon: 9 vertices"), "{}", e.message());
+    // The third body fits; a fourth, water or object, does not.
+    c.spawn_water_body(spawn(polygon(8))).await.unwrap();
+    let e = c.add_object(add(polygon(8))).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+    assert!(e.message().contains("limits.max_bodies = 3"), "{}", e.message());
+    let e = c.spawn_water_body(spawn(polygon(8))).await.unwrap_err();
+    assert!(e.message().contains("limits.max_bodies = 3"), "{}", e.message());
+    step(c, &id, 2).await;
+    d.stop().await;
+}
+
 /// A daemon whose real time is a clock the test moves by hand.
 async fn on_manual_clock(config: Config) -> (Daemon, Arc<ManualClock>, Arc<Registry>) {
     let clock = Arc::new(ManualClock::default());
@@ -837,9 +905,13 @@ async fn the_demo_boat_circles_the_pond_and_keeps_the_water_moving() {
     let created = swp::service::demo::start(&registry).await.unwrap().expect("a demo scene");
     let c = &mut d.client;
     // Eight seconds: a boat going on at its preset's 1 m/s would have left the 4 m pond at 3.2 s.
+    // The demo steers every 33 ms of wall time: a pause after each stretch lets it steer
+    // once per stretch however slowly the machine steps, so the boat's path does not depend
+    // on the machine's load.
     for k in 1..=40 {
         clock.advance(Duration::from_millis(200));
         until_time(c, &created.id, 0.2 * k as f64).await;
+        tokio::time::sleep(Duration::from_millis(40)).await;
     }
     let info = c.get_scene(pb::GetSceneRequest { scene_id: created.id.clone() }).await.unwrap().into_inner();
     let pose = info.objects[0].pose.unwrap();

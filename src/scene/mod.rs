@@ -79,6 +79,9 @@ pub enum SceneError {
         /// The limit in force.
         limit: u64,
     },
+    /// Whoever asked for the seeding gave up (a client that cancelled its `CreateScene`).
+    #[error("seeding was cancelled")]
+    Cancelled,
 }
 
 fn invalid(key: impl Into<String>, reason: impl Into<String>) -> SceneError {
@@ -391,6 +394,11 @@ impl WaterBody {
             depth,
             velocity: [0.0, 0.0],
         }
+    }
+
+    /// The body's shape. `Err` names the bad key for a body that was not validated.
+    pub fn shape(&self) -> Result<Shape, (&'static str, shape::ShapeProblem)> {
+        Shape::from_keys(self.rect.as_ref(), self.rotated.as_ref(), self.circle.as_ref(), self.polygon.as_ref())
     }
 }
 

@@ -1,7 +1,9 @@
 //! Seeding: water bodies become particles on the domain lattice with calibrated volumes,
 //! objects become sets of virtual particles.
 
+use std::collections::HashSet;
 use std::ops::Range;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use glam::{DVec2, Vec2};
 
@@ -76,19 +78,48 @@ impl Scene {
     /// (water and virtual particles together) before allocating anything for them.
     pub fn seed(&self) -> Result<Seeding, SceneError> {
         self.validate()?;
-        let (particles, _) = self.seed_water(0, 0)?;
+        let (particles, _) = self.seed_water(0, 0, &AtomicBool::new(false))?;
         let objects = self.seed_objects(particles.len())?;
         Ok(Seeding { particles, objects, time: 0.0, outflow_volume: 0.0 })
     }
 
+    /// At most how many particles seeding this scene makes, water and virtual, known before
+    /// anything is seeded so that the daemon can reserve them first: per body, the sites of its
+    /// bounding box (exact for a rectangle) or, for a shape that fills its box poorly,
+    /// [`Shape::max_sites`].
+    pub fn max_particles_seeded(&self) -> u64 {
+        let water = self.water.iter().filter_map(|w| w.shape().ok()).map(|s| self.water_sites(&s));
+        let objects = self.object.iter().filter_map(|o| o.shape().ok()).map(|s| object_sites(&s, self.solver.spacing));
+        water.chain(objects).sum::<f64>().ceil().min(u64::MAX as f64) as u64
+    }
+
+    /// At most how many particles the water body `shape` seeds in this scene.
+    pub fn water_sites(&self, shape: &Shape) -> f64 {
+        let lattice = self.lattice();
+        let origin = DVec2::from(self.domain.min);
+        let (lo, hi) = shape.bbox();
+        let [rx, ry] = lattice.index_box(lo - origin, hi - origin);
+        ((rx.end - rx.start) as f64 * (ry.end - ry.start) as f64).min(shape.max_sites(lattice.step))
+    }
+
     /// Particles of every water body of a validated scene, with ids from `first_id` on, and
     /// the id range each body got (in body order). `present` particles already exist, and
-    /// count against `solver.max_particles`.
-    pub fn seed_water(&self, first_id: u32, present: usize) -> Result<(Particles, Vec<Range<u32>>), SceneError> {
+    /// count against `solver.max_particles`. Stops with [`SceneError::Cancelled`] at the next
+    /// lattice row once `cancel` is set.
+    ///
+    /// The cost is linear in the sites of the bodies' bounding boxes (plus a polygon's
+    /// vertices per row): a site inside several bodies belongs to the first that lists it,
+    /// which a set of the sites taken so far answers in O(1), not by asking every earlier body.
+    pub fn seed_water(
+        &self,
+        first_id: u32,
+        present: usize,
+        cancel: &AtomicBool,
+    ) -> Result<(Particles, Vec<Range<u32>>), SceneError> {
         let lattice = self.lattice();
         let origin = DVec2::from(self.domain.min);
         let limit = self.solver.max_particles;
-        let shapes: Vec<Shape> = self.water.iter().map(|w| water_shape(w).expect("validated")).collect();
+        let shapes: Vec<Shape> = self.water.iter().map(|w| w.shape().expect("validated")).collect();
 
         // Upper bound from the bounding boxes: refuses absurd scenes without walking them.
         let cell_area = lattice.step.x * lattice.step.y;
@@ -106,18 +137,33 @@ impl Scene {
 
         let mut particles = Particles::default();
         let mut ranges = Vec::with_capacity(shapes.len());
+        // Sites of the bodies seeded so far; only kept when a later body could ask.
+        let mut taken: HashSet<(u64, u64), rustc_hash::FxBuildHasher> = HashSet::default();
         for (k, (body, shape)) in self.water.iter().zip(&shapes).enumerate() {
             let vol = self.particle_volume(body.depth, &lattice);
             let vel = DVec2::from(body.velocity).as_vec2();
             let (lo, hi) = shape.bbox();
             let [rx, ry] = lattice.index_box(lo - origin, hi - origin);
             let first = first_id + particles.len() as u32;
+            let (earlier, later) = (k > 0, k + 1 < shapes.len());
             for j in ry {
+                if cancel.load(Ordering::Relaxed) {
+                    return Err(SceneError::Cancelled);
+                }
+                let row = shape.row(lattice.site(0, j).y + origin.y);
                 for i in rx.clone() {
                     let local = lattice.site(i, j);
                     let world = local + origin;
+                    if !row.contains(world.x) {
+                        continue;
+                    }
                     // A site inside several bodies belongs to the first that lists it.
-                    if !shape.contains(world) || shapes[..k].iter().any(|s| s.contains(world)) {
+                    let first_claim = match (earlier, later) {
+                        (_, true) => taken.insert((i, j)),
+                        (true, false) => !taken.contains(&(i, j)),
+                        (false, false) => true,
+                    };
+                    if !first_claim {
                         continue;
                     }
                     if (present + particles.len()) as u64 >= limit {
@@ -171,10 +217,6 @@ impl Scene {
     }
 }
 
-fn water_shape(w: &super::WaterBody) -> Result<Shape, (&'static str, String)> {
-    Shape::from_keys(w.rect.as_ref(), w.rotated.as_ref(), w.circle.as_ref(), w.polygon.as_ref())
-}
-
 /// Virtual particles on a square lattice of the scene's spacing, centred on the centroid, or
 /// `Err(about how many)` if that would be more than `room`. The bound is checked before
 /// anything is allocated: from the area first (a shape of more than twice `room` sites' worth,
@@ -191,18 +233,17 @@ pub fn object_seed(
 ) -> Result<ObjectSeed, u64> {
     let s = scene.solver.spacing;
     let c = shape.centroid();
-    let (lo, hi) = shape.bbox();
-    let (i0, i1) = (((lo.x - c.x) / s).floor() as i64, ((hi.x - c.x) / s).ceil() as i64);
-    let (j0, j1) = (((lo.y - c.y) / s).floor() as i64, ((hi.y - c.y) / s).ceil() as i64);
+    let [(i0, i1), (j0, j1)] = object_box(&shape, s);
     let estimate = shape.area() / (s * s);
     if estimate > 2.0 * room as f64 {
         return Err(estimate.min(u64::MAX as f64) as u64);
     }
     let mut points = Vec::new();
     for j in j0..=j1 {
+        let row = shape.row(c.y + j as f64 * s);
         for i in i0..=i1 {
             let d = DVec2::new(i as f64 * s, j as f64 * s);
-            if shape.contains(c + d) {
+            if row.contains(c.x + d.x) {
                 if points.len() as u64 >= room {
                     return Err(room + 1);
                 }
@@ -212,6 +253,23 @@ pub fn object_seed(
     }
     let volume = (depth / kernel_sum(&scene.kernels(), DVec2::splat(s))) as f32;
     Ok(ObjectSeed { position: c, angle: 0.0, velocity, angular_velocity, points, volume, depth: depth as f32, shape })
+}
+
+/// The index ranges (inclusive) of an object's lattice, spacing `s` centred on its
+/// centroid, over its bounding box.
+fn object_box(shape: &Shape, s: f64) -> [(i64, i64); 2] {
+    let c = shape.centroid();
+    let (lo, hi) = shape.bbox();
+    [
+        (((lo.x - c.x) / s).floor() as i64, ((hi.x - c.x) / s).ceil() as i64),
+        (((lo.y - c.y) / s).floor() as i64, ((hi.y - c.y) / s).ceil() as i64),
+    ]
+}
+
+/// At most how many virtual particles the object `shape` seeds at spacing `s`.
+fn object_sites(shape: &Shape, s: f64) -> f64 {
+    let [(i0, i1), (j0, j1)] = object_box(shape, s);
+    ((i1 - i0 + 1) as f64 * (j1 - j0 + 1) as f64).min(shape.max_sites(DVec2::splat(s)))
 }
 
 #[cfg(test)]
@@ -318,5 +376,73 @@ depth = 2.0
         huge.solver.spacing = 2e-4;
         huge.output.cell = Some(0.1);
         assert!(matches!(huge.seed(), Err(SceneError::TooManyParticles { .. })));
+    }
+
+    /// Seeding decides which body a shared site belongs to with a set of the sites taken: the
+    /// answer must be the first body that contains it, as asking every earlier body would say;
+    /// and what the daemon reserves before seeding must bound what is seeded.
+    #[test]
+    fn shared_sites_go_to_the_first_body_and_the_bound_holds() {
+        let text = r#"
+[domain]
+min = [0.0, 0.0]
+max = [2.0, 2.0]
+[solver]
+spacing = 0.05
+[[water]]
+circle = { center = [1.0, 1.0], radius = 0.6 }
+depth = 0.1
+[[water]]
+rect = { min = [0.3, 0.3], max = [1.2, 1.1] }
+depth = 0.2
+[[water]]
+polygon = [[0.0, 0.0], [2.0, 0.2], [1.0, 1.9], [0.9, 0.8]]
+depth = 0.3
+[[water]]
+box = { center = [1.0, 1.0], size = [1.5, 0.2], angle = 0.7 }
+depth = 0.4
+[[object]]
+circle = { center = [1.5, 1.5], radius = 0.2 }
+"#;
+        let scene = Scene::from_toml(text).unwrap();
+        let seeding = scene.seed().unwrap();
+        let shapes: Vec<Shape> = scene.water.iter().map(|w| w.shape().unwrap()).collect();
+        let (lattice, origin) = (scene.lattice(), DVec2::from(scene.domain.min));
+        let mut want = Vec::new();
+        for (k, shape) in shapes.iter().enumerate() {
+            for j in 0..lattice.counts[1] {
+                for i in 0..lattice.counts[0] {
+                    let p = lattice.site(i, j) + origin;
+                    if shape.contains(p) && !shapes[..k].iter().any(|s| s.contains(p)) {
+                        want.push((k, lattice.site(i, j).as_vec2()));
+                    }
+                }
+            }
+        }
+        let depth_of = |v: f32| (0..4).find(|&k| v == scene.particle_volume(scene.water[k].depth, &lattice)).unwrap();
+        let got: Vec<(usize, Vec2)> = (0..seeding.particles.len())
+            .map(|n| (depth_of(seeding.particles.vol[n]), seeding.particles.pos[n]))
+            .collect();
+        assert_eq!(got, want);
+        assert!(seeding.present() as u64 <= scene.max_particles_seeded(), "{} seeded", seeding.present());
+        for p in crate::scene::PRESETS {
+            let scene = p.scene().unwrap();
+            let (seeded, bound) = (scene.seed().unwrap().present() as u64, scene.max_particles_seeded());
+            assert!(
+                seeded <= bound && bound as f64 <= 1.5 * seeded as f64 + 100.0,
+                "{}: {seeded} seeded, bound {bound}",
+                p.name
+            );
+        }
+    }
+
+    #[test]
+    fn a_cancelled_seeding_stops() {
+        let scene = Scene::from_toml(
+            "[domain]\nmin = [0.0, 0.0]\nmax = [10.0, 10.0]\n[[water]]\nrect = { min = [0.0, 0.0], max = [10.0, 10.0] }\ndepth = 0.1\n",
+        )
+        .unwrap();
+        assert!(matches!(scene.seed_water(0, 0, &AtomicBool::new(true)), Err(SceneError::Cancelled)));
+        assert!(scene.seed_water(0, 0, &AtomicBool::new(false)).is_ok());
     }
 }

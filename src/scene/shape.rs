@@ -131,6 +131,53 @@ impl Shape {
         }
     }
 
+    /// The points of the line at height `y` inside the shape, to be asked of many points of
+    /// that line: what seeding asks of a lattice's rows. A polygon's crossings with the line
+    /// are found once (O(vertices)) and each point then costs a binary search, so seeding a
+    /// polygon costs its vertices times its rows plus its sites, not vertices times sites.
+    /// Point for point the same answer as [`Shape::contains`].
+    pub fn row(&self, y: f64) -> Row<'_> {
+        match self {
+            Shape::Polygon(v) => {
+                let mut crossings: Vec<f64> = v
+                    .iter()
+                    .zip(v.iter().cycle().skip(1))
+                    .filter(|(a, b)| (a.y > y) != (b.y > y))
+                    .map(|(a, b)| crossing(*a, *b, y))
+                    .collect();
+                crossings.sort_by(f64::total_cmp);
+                Row::Crossings(crossings)
+            }
+            shape => Row::Direct(shape, y),
+        }
+    }
+
+    /// The length of the boundary, m.
+    pub fn perimeter(&self) -> f64 {
+        match self {
+            Shape::Rect { min, max } => 2.0 * (*max - *min).element_sum(),
+            Shape::Circle { radius, .. } => std::f64::consts::TAU * radius,
+            Shape::Polygon(v) => v.iter().zip(v.iter().cycle().skip(1)).map(|(a, b)| a.distance(*b)).sum(),
+        }
+    }
+
+    /// At most how many sites of any lattice of cells `step` lie inside. Each site inside
+    /// owns the cell centred on it, which lies wholly inside (the area counts those) or is
+    /// crossed by the boundary; a straight edge crosses at most `(|dx| + |dy|) / s + 2` cells,
+    /// at most `√2 · length / s + 2`, and a circle `8r / s + 4`, under `√2` of its perimeter
+    /// plus four. Holds for any shape whose boundary does not cross itself; what the daemon
+    /// reserves a body's particles by before it is seeded (a polygon that crosses itself
+    /// may seed more, which is then reserved after).
+    pub fn max_sites(&self, step: DVec2) -> f64 {
+        let vertices = match self {
+            Shape::Rect { .. } => 4,
+            Shape::Circle { .. } => 0,
+            Shape::Polygon(v) => v.len(),
+        };
+        let boundary = std::f64::consts::SQRT_2 * self.perimeter() / step.min_element() + 2.0 * vertices as f64 + 4.0;
+        self.area() / step.element_product() + boundary
+    }
+
     /// Bounding box `(min, max)`.
     pub fn bbox(&self) -> (DVec2, DVec2) {
         match self {
@@ -207,17 +254,40 @@ fn bbox_of(v: &[DVec2]) -> (DVec2, DVec2) {
 }
 
 /// Even-odd rule by ray casting: works for any simple polygon.
+/// Where the edge `a`–`b` crosses the line at height `y` (which it crosses).
+fn crossing(a: DVec2, b: DVec2, y: f64) -> f64 {
+    a.x + (y - a.y) / (b.y - a.y) * (b.x - a.x)
+}
+
+/// Even-odd rule: inside when a ray to +x crosses the boundary an odd number of times.
 fn polygon_contains(v: &[DVec2], p: DVec2) -> bool {
     let mut inside = false;
     for (a, b) in v.iter().zip(v.iter().cycle().skip(1)) {
-        if (a.y > p.y) != (b.y > p.y) {
-            let x = a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x);
-            if p.x < x {
-                inside = !inside;
-            }
+        if (a.y > p.y) != (b.y > p.y) && p.x < crossing(*a, *b, p.y) {
+            inside = !inside;
         }
     }
     inside
+}
+
+/// One line of a shape, from [`Shape::row`].
+#[derive(Debug, Clone)]
+pub enum Row<'a> {
+    /// A rectangle or disc, asked point by point (each costs O(1)).
+    Direct(&'a Shape, f64),
+    /// A polygon's crossings with the line, sorted.
+    Crossings(Vec<f64>),
+}
+
+impl Row<'_> {
+    /// Whether the point at `x` of this line is inside.
+    pub fn contains(&self, x: f64) -> bool {
+        match self {
+            Row::Direct(shape, y) => shape.contains(DVec2::new(x, *y)),
+            // The crossings right of x, as `polygon_contains` counts them.
+            Row::Crossings(c) => (c.len() - c.partition_point(|&cx| cx <= x)) % 2 == 1,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -256,5 +326,41 @@ mod tests {
         assert_eq!(Shape::from_keys(Some(&bad), None, None, None).unwrap_err().0, "rect");
         let line = vec![[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]];
         assert!(Shape::from_keys(None, None, None, Some(&line)).is_err());
+    }
+
+    proptest::proptest! {
+        /// Seeding asks rows; everything else asks points: the two must agree everywhere,
+        /// on vertices and edges too (points on the lattice of the vertices).
+        #[test]
+        fn a_row_answers_as_contains(
+            v in proptest::collection::vec((0i32..8, 0i32..8), 3..12),
+            points in proptest::collection::vec((0i32..16, 0i32..16), 1..64),
+        ) {
+            let v: Vec<[f64; 2]> = v.iter().map(|&(x, y)| [x as f64, y as f64]).collect();
+            let Ok(shape) = Shape::from_keys(None, None, None, Some(&v)) else { return Ok(()) };
+            for (x, y) in points {
+                let p = DVec2::new(x as f64 * 0.5, y as f64 * 0.5);
+                proptest::prop_assert_eq!(shape.row(p.y).contains(p.x), shape.contains(p), "{:?}", p);
+            }
+        }
+
+        #[test]
+        fn max_sites_bounds_the_sites_inside(
+            radii in proptest::collection::vec(0.05f64..2.0, 3..10),
+            step in 0.05f64..1.0,
+        ) {
+            // Star-shaped about (2, 2), so simple.
+            let n = radii.len() as f64;
+            let v: Vec<[f64; 2]> = radii.iter().enumerate().map(|(k, r)| {
+                let a = std::f64::consts::TAU * k as f64 / n;
+                [2.0 + r * a.cos(), 2.0 + r * a.sin()]
+            }).collect();
+            let Ok(shape) = Shape::from_keys(None, None, None, Some(&v)) else { return Ok(()) };
+            let n = (4.0 / step).ceil() as i64 + 1;
+            let inside = (0..n).flat_map(|j| (0..n).map(move |i| (i, j)))
+                .filter(|&(i, j)| shape.contains(DVec2::new(i as f64 * step, j as f64 * step)))
+                .count();
+            proptest::prop_assert!(inside as f64 <= shape.max_sites(DVec2::splat(step)), "{inside} sites");
+        }
     }
 }

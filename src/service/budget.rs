@@ -28,6 +28,24 @@ pub enum LimitError {
         /// `limits.max_streams`.
         limit: usize,
     },
+    /// A polygon with more vertices than `limits.max_shape_vertices`.
+    #[error("{field}: {n} vertices, more than limits.max_shape_vertices = {limit}")]
+    ShapeVertices {
+        /// The shape's field (`water[3].polygon`, `body.polygon`).
+        field: String,
+        /// Its vertices.
+        n: usize,
+        /// `limits.max_shape_vertices`.
+        limit: usize,
+    },
+    /// A scene with more water bodies and objects than `limits.max_bodies`.
+    #[error("{n} water bodies and objects in one scene would exceed limits.max_bodies = {limit}")]
+    Bodies {
+        /// Bodies and objects it would have.
+        n: usize,
+        /// `limits.max_bodies`.
+        limit: usize,
+    },
     /// Too many points in one `SampleHeights`.
     #[error("points: {n} points, more than limits.max_sample_points = {limit}")]
     SamplePoints {
@@ -118,6 +136,18 @@ impl Held {
     pub fn keep(mut self) {
         self.budget = None;
     }
+
+    /// Holds `n` instead: gives back what an estimate reserved beyond `n`, or reserves what
+    /// it fell short by (and fails as [`Budget::reserve`] does, holding what it held).
+    pub fn resize(&mut self, n: u64) -> Result<(), LimitError> {
+        let Some(b) = &self.budget else { return Ok(()) };
+        match n.checked_sub(self.n) {
+            Some(more) => b.reserve(more)?,
+            None => b.release(self.n - n),
+        }
+        self.n = n;
+        Ok(())
+    }
 }
 
 impl Drop for Held {
@@ -145,5 +175,15 @@ mod tests {
         assert_eq!(b.used(), 6, "a dropped hold gives its reservation back");
         b.hold(4).unwrap().keep();
         assert_eq!(b.used(), 10, "a kept hold stays reserved");
+        b.release(10);
+        let mut estimate = b.hold(8).unwrap();
+        estimate.resize(5).unwrap();
+        assert_eq!(b.used(), 5, "an estimate shrinks to what was used");
+        b.reserve(4).unwrap();
+        assert!(estimate.resize(7).is_err(), "growing past the limit fails");
+        assert_eq!(b.used(), 9, "a failed resize holds what it held");
+        estimate.resize(6).unwrap();
+        drop(estimate);
+        assert_eq!(b.used(), 4);
     }
 }

@@ -26,6 +26,11 @@ pub struct Limits {
     pub max_frame_cells: usize,
     /// Points in one `SampleHeights` request.
     pub max_sample_points: usize,
+    /// Vertices of one polygon (a water body's or an object's): seeding asks each lattice row
+    /// about every vertex.
+    pub max_shape_vertices: usize,
+    /// Water bodies and objects in one scene, those it is created with and those added later.
+    pub max_bodies: usize,
     /// Commands queued for one scene before further ones are refused.
     pub command_queue: usize,
     /// Wall seconds one `Step` may run: a longer one stops between steps and is answered
@@ -44,6 +49,8 @@ impl Default for Limits {
             max_stream_bytes: 1 << 30,
             max_frame_cells: 4096 * 4096,
             max_sample_points: 65_536,
+            max_shape_vertices: 1024,
+            max_bodies: 4096,
             command_queue: 4096,
             max_step_seconds: 10.0,
         }

@@ -16,7 +16,7 @@ use super::frames::{max_frame_bytes, Encoder, FrameSpec, StreamCount, StreamPerm
 use super::request;
 use super::worker::{Command, Mode, Reply, Setup, Summary, Worker};
 use crate::field::RasterSpec;
-use crate::scene::Scene;
+use crate::scene::{Scene, WaterBody};
 use crate::solver::{BackendChoice, BackendError, Device};
 use crate::world::World;
 /// A live scene as handlers see it.
@@ -194,20 +194,30 @@ impl Registry {
                 Some((spec, scene.output.shared_memory_rate()))
             }
         };
+        request::scene_shapes(&scene, limits)?;
         // Taken before seeding, which awaits: concurrent creates each hold a slot meanwhile.
         // The slot goes with the seeding to its blocking thread and comes back with the world:
         // a client that gives up mid-seeding cannot start more seedings than there are slots.
         let slot = self.slots.hold(1)?;
         scene.solver.max_particles = scene.solver.max_particles.min(limits.max_particles_per_scene);
+        // The particles too are reserved before they exist, by a bound known from the shapes,
+        // so concurrent creates cannot seed more than the budget between them.
+        let estimate = scene.max_particles_seeded().min(scene.solver.max_particles);
+        let mut held = self.budget.hold(estimate)?;
         let (device, fallback) = self.device(backend)?;
         let base = Arc::new(scene.clone());
-        // Seeding and (on a GPU) buffer creation block: keep them off the async threads.
-        let (world, slot) = tokio::task::spawn_blocking(move || (World::new(scene, device, fallback), slot))
+        // Seeding and (on a GPU) buffer creation block: keep them off the async threads. A
+        // client that gives up stops the seeding at its next row.
+        let cancel = CancelOnDrop::default();
+        let flag = cancel.0.clone();
+        let seeding = move || (World::seeded(scene, device, fallback, &flag), slot, held);
+        let (world, slot, held_back) = tokio::task::spawn_blocking(seeding)
             .await
             .map_err(|e| ServiceError::Internal { what: "seeding the scene", reason: e.to_string() })?;
+        held = held_back;
         let world = world?;
-        let particles = world.solver().particles()?.len() as u64;
-        let held = self.budget.hold(particles)?;
+        let particles = (world.solver().particles()?.len() + world.virtual_particles()) as u64;
+        held.resize(particles)?;
         let backend = world.solver().backend().backend.to_string();
         let id = format!("scene-{}", self.next_id.fetch_add(1, Ordering::Relaxed));
         let summary = Arc::new(Mutex::new(Summary { id: id.clone(), name, mode, time: 0.0, particles }));
@@ -229,6 +239,7 @@ impl Registry {
             clock: self.clock.clone(),
             stop: stop.clone(),
             max_step: limits.max_step(),
+            max_bodies: limits.max_bodies,
         };
         let mut worker = Worker::new(world, setup);
         let shm_service = match shm {
@@ -250,6 +261,25 @@ impl Registry {
             .insert(id.clone(), Handle { tx, scene: base, summary, stop, thread: Some(thread) });
         tracing::info!(scene = %id, particles, backend, "scene created");
         Ok(Created { id, particles, backend, shm_service })
+    }
+
+    /// Spawns `body` into `scene`: its particles are reserved by their bound and seeded on a
+    /// blocking thread (a large body never holds up the scene's steps, and a client that gives
+    /// up stops the seeding), then the scene's worker adds them.
+    pub async fn spawn(&self, scene: &SceneRef, body: WaterBody) -> Result<(u64, u64), ServiceError> {
+        let limits = &self.config.limits;
+        request::shape_vertices(|| "body.shape.polygon".into(), body.polygon.as_ref(), limits)?;
+        let settings = scene.scene.clone();
+        let bound = body.shape().map_or(0.0, |s| settings.water_sites(&s)).ceil() as u64;
+        let held = self.budget.hold(bound.min(settings.solver.max_particles))?;
+        let cancel = CancelOnDrop::default();
+        let flag = cancel.0.clone();
+        let seeding = move || (World::seed_body(&settings, &body, &flag), body);
+        let (fresh, body) = tokio::task::spawn_blocking(seeding)
+            .await
+            .map_err(|e| ServiceError::Internal { what: "seeding the body", reason: e.to_string() })?;
+        let fresh = fresh?;
+        scene.ask(|reply| Command::Spawn(body, fresh, held, reply)).await
     }
 
     /// Refuses (naming the field that asked, after `prefix`) when the daemon's config turns
@@ -304,6 +334,17 @@ impl Registry {
         for h in all {
             stop(h).await;
         }
+    }
+}
+
+/// Set when dropped: a request's future that is dropped (its client gave up) tells the
+/// blocking work it started to stop.
+#[derive(Debug, Default)]
+struct CancelOnDrop(Arc<AtomicBool>);
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Release);
     }
 }
 

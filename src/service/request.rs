@@ -65,6 +65,37 @@ pub fn name(name: String) -> Result<String, ServiceError> {
     }
 }
 
+/// Refuses a polygon (`polygon` at `field`, if given) with more than
+/// `limits.max_shape_vertices` vertices.
+pub fn shape_vertices(
+    field: impl FnOnce() -> String,
+    polygon: Option<&Vec<[f64; 2]>>,
+    limits: &Limits,
+) -> Result<(), LimitError> {
+    let (n, limit) = (polygon.map_or(0, Vec::len), limits.max_shape_vertices);
+    match n > limit {
+        true => Err(LimitError::ShapeVertices { field: field(), n, limit }),
+        false => Ok(()),
+    }
+}
+
+/// A scene as a client sent it, against the limits on its shapes: at most
+/// `limits.max_bodies` bodies and objects, each polygon within `limits.max_shape_vertices`.
+/// Checked before the scene is seeded, which costs in proportion to both.
+pub fn scene_shapes(scene: &Scene, limits: &Limits) -> Result<(), LimitError> {
+    let n = scene.water.len() + scene.object.len();
+    if n > limits.max_bodies {
+        return Err(LimitError::Bodies { n, limit: limits.max_bodies });
+    }
+    for (k, w) in scene.water.iter().enumerate() {
+        shape_vertices(|| format!("water[{k}].polygon"), w.polygon.as_ref(), limits)?;
+    }
+    for (k, o) in scene.object.iter().enumerate() {
+        shape_vertices(|| format!("object[{k}].polygon"), o.polygon.as_ref(), limits)?;
+    }
+    Ok(())
+}
+
 /// How far a `Step` goes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Amount {

@@ -96,7 +96,7 @@ impl pb::simulation_server::Simulation for SimulationService {
         let r = request.into_inner();
         let scene = self.registry.get(&r.scene_id)?;
         let body = water_body(&r.body)?;
-        let (body_id, particles) = scene.ask(|reply| Command::Spawn(body, reply)).await?;
+        let (body_id, particles) = self.registry.spawn(&scene, body).await?;
         Ok(Response::new(pb::SpawnWaterBodyResponse { body_id, particles }))
     }
 
@@ -119,6 +119,9 @@ impl pb::simulation_server::Simulation for SimulationService {
         let r = request.into_inner();
         let scene = self.registry.get(&r.scene_id)?;
         let spec = object_spec(&r.spec)?;
+        let limits = &self.registry.config().limits;
+        request::shape_vertices(|| "spec.shape.polygon".into(), spec.polygon.as_ref(), limits)
+            .map_err(ServiceError::from)?;
         let object_id = scene.ask(|reply| Command::AddObject(spec, reply)).await?;
         Ok(Response::new(pb::AddObjectResponse { object_id }))
     }

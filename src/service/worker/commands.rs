@@ -6,35 +6,37 @@ use std::time::Instant;
 
 use super::{Command, Controlled, Mode, Reply, Stepped, Worker};
 use crate::field::next_due;
+use crate::scene::{ObjectSpec, WaterBody};
+use crate::service::budget::{Held, LimitError};
 use crate::service::error::{Halt, ServiceError};
 use crate::service::frames::{Slot, Subscription};
 use crate::service::request::{Amount, MAX_STEP_STEPS};
 use crate::solver::StepError;
+use crate::sph::Particles;
 use crate::world::WorldError;
 
 impl Worker {
     pub(super) fn handle(&mut self, command: Command) {
         match command {
-            Command::Spawn(body, reply) => {
-                let _ = reply.send(self.spawn(body));
+            Command::Spawn(body, fresh, held, reply) => {
+                let _ = reply.send(self.spawn(body, fresh, held));
             }
             Command::RemoveBody(id, reply) => {
                 let r = self.world.remove_body(id);
                 let r = self.edited(r).map(|n| {
-                    let n = (n as u64).min(self.reserved);
-                    self.budget.release(n);
-                    self.reserved -= n;
-                    n
+                    self.give_back(n as u64);
+                    n as u64
                 });
                 let _ = reply.send(r);
             }
             Command::AddObject(spec, reply) => {
-                let r = self.world.add_object(spec);
-                let _ = reply.send(self.edited(r));
+                let _ = reply.send(self.add_object(spec));
             }
             Command::RemoveObject(id, reply) => {
+                let before = self.world.virtual_particles();
                 let r = self.world.remove_object(id);
-                let _ = reply.send(self.edited(r));
+                let r = self.edited(r).map(|()| self.give_back((before - self.world.virtual_particles()) as u64));
+                let _ = reply.send(r);
             }
             Command::Move(id, motion, reply) => {
                 let r = self.world.move_object(id, motion).map(|()| self.world.solver().time());
@@ -93,26 +95,62 @@ impl Worker {
         }
     }
 
-    /// Spawns a body, reserving its particles in the daemon's budget; over the budget, the
-    /// spawn is undone exactly.
-    fn spawn(&mut self, body: crate::scene::WaterBody) -> Result<(u64, u64), ServiceError> {
+    /// Gives `n` of the scene's particles back to the daemon's budget.
+    fn give_back(&mut self, n: u64) {
+        let n = n.min(self.reserved);
+        self.budget.release(n);
+        self.reserved -= n;
+    }
+
+    /// Refuses one more body or object past `limits.max_bodies`.
+    fn room_for_a_body(&self) -> Result<(), ServiceError> {
+        let n = self.world.bodies().len() + self.world.objects().count() + 1;
+        match n > self.max_bodies {
+            true => Err(LimitError::Bodies { n, limit: self.max_bodies }.into()),
+            false => Ok(()),
+        }
+    }
+
+    /// Adds a body seeded off this thread, whose estimated particles `held` reserves in the
+    /// daemon's budget: the reservation is trimmed to what joined (or grown, should a polygon
+    /// that crosses itself have seeded more); over the budget, the spawn is undone exactly.
+    fn spawn(&mut self, body: WaterBody, fresh: Particles, mut held: Held) -> Result<(u64, u64), ServiceError> {
+        self.room_for_a_body()?;
         // Particles that left through open boundaries give their budget back first. What the
         // device holds must be read for that: a failed read leaves the reservation as it is.
-        let live = self.world.solver().diagnostics().map_err(|e| self.device_failed(e))?.particles as u64;
+        let water = self.world.solver().diagnostics().map_err(|e| self.device_failed(e))?.particles;
+        let live = (water + self.world.virtual_particles()) as u64;
         if live < self.reserved {
-            self.budget.release(self.reserved - live);
-            self.reserved = live;
+            self.give_back(self.reserved - live);
         }
-        let r = self.world.spawn_body(body);
+        let r = self.world.join_body(body, fresh);
         let (id, added) = self.edited(r)?;
         let added = added as u64;
-        if let Err(e) = self.budget.reserve(added) {
+        if let Err(e) = held.resize(added) {
             let undone = self.world.remove_body(id);
             self.edited(undone)?;
             return Err(e.into());
         }
+        held.keep();
         self.reserved += added;
         Ok((id, added))
+    }
+
+    /// Adds an object, reserving its virtual particles in the daemon's budget; over the
+    /// budget, it is removed again.
+    fn add_object(&mut self, spec: ObjectSpec) -> Result<u64, ServiceError> {
+        self.room_for_a_body()?;
+        let before = self.world.virtual_particles();
+        let r = self.world.add_object(spec);
+        let id = self.edited(r)?;
+        let points = (self.world.virtual_particles() - before) as u64;
+        if let Err(e) = self.budget.reserve(points) {
+            let undone = self.world.remove_object(id);
+            self.edited(undone)?;
+            return Err(e.into());
+        }
+        self.reserved += points;
+        Ok(id)
     }
 
     /// The outcome of stepping or of a read of the solver: a device failure pauses the scene.

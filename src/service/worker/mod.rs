@@ -63,6 +63,8 @@ pub struct Setup {
     pub stop: Arc<AtomicBool>,
     /// Wall time one `Step` may take (`limits.max_step_seconds`).
     pub max_step: Duration,
+    /// Water bodies and objects the scene may hold (`limits.max_bodies`).
+    pub max_bodies: usize,
 }
 
 /// One scene's thread.
@@ -91,12 +93,13 @@ pub struct Worker {
     error: String,
     summary: Arc<Mutex<Summary>>,
     budget: Arc<Budget>,
-    /// Particles this scene holds in the budget.
+    /// Particles this scene holds in the budget: water and objects' virtual particles.
     reserved: u64,
     /// A command that arrived while stepping in real time, handled next.
     pending: Option<Command>,
     stop: Arc<AtomicBool>,
     max_step: Duration,
+    max_bodies: usize,
 }
 
 impl std::fmt::Debug for Worker {
@@ -108,7 +111,7 @@ impl std::fmt::Debug for Worker {
 impl Worker {
     /// A worker for `world`.
     pub fn new(world: World, setup: Setup) -> Worker {
-        let Setup { rx, mode, summary, budget, reserved, encoder, shm, clock, stop, max_step } = setup;
+        let Setup { rx, mode, summary, budget, reserved, encoder, shm, clock, stop, max_step, max_bodies } = setup;
         let id = summary.lock().expect("summary lock").id.clone();
         let time = world.solver().time();
         Worker {
@@ -133,6 +136,7 @@ impl Worker {
             pending: None,
             stop,
             max_step,
+            max_bodies,
         }
     }
 

@@ -10,10 +10,12 @@ use super::report::{SceneInfo, SceneStats};
 use super::shm::ShmOpened;
 use crate::field::{PointSample, RasterSpec};
 use crate::scene::{ObjectSpec, WaterBody};
+use crate::service::budget::Held;
 use crate::service::error::ServiceError;
 use crate::service::frames::{FrameSpec, Slot};
 use crate::service::request::Amount;
 use crate::solver::ObjectMotion;
+use crate::sph::Particles;
 
 /// A reply to a handler.
 pub type Reply<T> = oneshot::Sender<Result<T, ServiceError>>;
@@ -69,8 +71,9 @@ pub struct Controlled {
 /// Requests to a scene worker.
 #[derive(Debug)]
 pub enum Command {
-    /// Add water; replies with the body's id and its particles.
-    Spawn(WaterBody, Reply<(u64, u64)>),
+    /// Add water seeded off the worker's thread, with an estimate of its particles held in
+    /// the daemon's budget; replies with the body's id and its particles.
+    Spawn(WaterBody, Particles, Held, Reply<(u64, u64)>),
     /// Remove a body's particles.
     RemoveBody(u64, Reply<u64>),
     /// Add an object.
