@@ -634,7 +634,11 @@ async fn swpd(toml: &str) -> (Reaped, impl AsyncFn() -> SimulationClient<Channel
         .stderr(std::process::Stdio::null())
         .spawn();
     let mut child = Reaped(spawned.unwrap());
-    let first = BufReader::new(child.0.stdout.take().unwrap()).lines().next().unwrap().unwrap();
+    let mut lines = BufReader::new(child.0.stdout.take().unwrap()).lines();
+    let first = lines.next().unwrap().unwrap();
+    // The rest of what it prints is read too: with the pipe closed, its next `println!` would
+    // panic (broken pipe) and the daemon would be gone before the test talks to it.
+    std::thread::spawn(move || lines.for_each(drop));
     let addr = first.split_whitespace().find(|w| w.starts_with("127.0.0.1:")).expect(&first).to_string();
     let connect = async move || {
         SimulationClient::new(Channel::from_shared(format!("http://{addr}")).unwrap().connect().await.unwrap())
