@@ -103,6 +103,9 @@ fn bad_input_exits_2_names_the_key_and_writes_nothing() {
         ("[[water]]\ncircle = { center = [0.9, 0.5], radius = 0.3 }\ndepth = 1.0\n", &[], "water[0]"),
         ("[[object]]\ncircle = { center = [1.2, 0.5], radius = 0.1 }\n", &[], "object[0]"),
         ("[solver]\nsmoothing_ratio = 1.0\n", &[], "solver.smoothing_ratio"),
+        // Finite but absurd: refused up front, not a run that diverges (exit 1).
+        ("[[water]]\nrect = { min = [0.0, 0.0], max = [0.5, 0.5] }\ndepth = 1e308\n", &[], "water[0].depth"),
+        ("[solver]\ngravity = 1e308\n", &[], "solver.gravity"),
         (
             "[[water]]\nrect = { min = [0.0, 0.0], max = [1.0, 1.0] }\ndepth = 1.0\n",
             &["--max-particles", "10"],

@@ -16,6 +16,7 @@
 //!
 //! Every key and its default is documented on the struct that holds it and in the README.
 
+pub mod bounds;
 mod presets;
 mod seed;
 mod shape;
@@ -28,6 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::sph::grid::MAX_GRID_CELLS;
 use crate::sph::{GridGeometry, KernelChoice};
+use bounds::{components_at_most, non_negative_at_most, positive_at_most, size_at_most};
 
 /// Largest number of water particles a scene may seed unless it says otherwise.
 pub const DEFAULT_MAX_PARTICLES: u64 = 4_000_000;
@@ -473,9 +475,8 @@ impl Scene {
     pub fn validate(&self) -> Result<(), SceneError> {
         let d = &self.domain;
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        if !finite(&d.min) || !finite(&d.max) {
-            return Err(invalid("domain", "min and max must be finite"));
-        }
+        components_at_most("domain.min", &d.min, bounds::MAX_COORDINATE, " m")?;
+        components_at_most("domain.max", &d.max, bounds::MAX_COORDINATE, " m")?;
         if d.max[0] <= d.min[0] || d.max[1] <= d.min[1] {
             return Err(invalid("domain.max", format!("{:?} must exceed domain.min {:?} on both axes", d.max, d.min)));
         }
@@ -490,9 +491,14 @@ impl Scene {
         if s.smoothing_ratio > 8.0 {
             return Err(invalid("solver.smoothing_ratio", format!("must be at most 8, got {}", s.smoothing_ratio)));
         }
-        positive("solver.gravity", s.gravity)?;
-        non_negative("solver.viscosity", s.viscosity)?;
-        non_negative("solver.artificial_viscosity", s.artificial_viscosity)?;
+        positive_at_most("solver.gravity", s.gravity, bounds::MAX_GRAVITY, " m/s²")?;
+        non_negative_at_most("solver.viscosity", s.viscosity, bounds::MAX_VISCOSITY, " m²/s")?;
+        non_negative_at_most(
+            "solver.artificial_viscosity",
+            s.artificial_viscosity,
+            bounds::MAX_ARTIFICIAL_VISCOSITY,
+            "",
+        )?;
         positive("solver.max_dt", s.max_dt)?;
         positive("solver.max_cfl", s.max_cfl)?;
         match (s.cfl, s.dt) {
@@ -537,10 +543,8 @@ impl Scene {
             let shape = Shape::from_keys(w.rect.as_ref(), w.rotated.as_ref(), w.circle.as_ref(), w.polygon.as_ref())
                 .map_err(|e| shape_error(&key, e))?;
             self.inside_domain(&key, &shape)?;
-            positive(&format!("{key}.depth"), w.depth)?;
-            if !finite(&w.velocity) {
-                return Err(invalid(format!("{key}.velocity"), "must be finite"));
-            }
+            positive_at_most(&format!("{key}.depth"), w.depth, bounds::MAX_DEPTH, " m")?;
+            components_at_most(&format!("{key}.velocity"), &w.velocity, bounds::MAX_SPEED, " m/s")?;
         }
         for (i, o) in self.object.iter().enumerate() {
             let key = format!("object[{i}]");
@@ -549,11 +553,10 @@ impl Scene {
                 return Err(invalid(format!("{key}.polygon"), "must be convex"));
             }
             self.inside_domain(&key, &shape)?;
-            if !finite(&o.velocity) || !o.angular_velocity.is_finite() {
-                return Err(invalid(format!("{key}.velocity"), "velocity and angular_velocity must be finite"));
-            }
+            components_at_most(&format!("{key}.velocity"), &o.velocity, bounds::MAX_SPEED, " m/s")?;
+            size_at_most(&format!("{key}.angular_velocity"), o.angular_velocity, bounds::MAX_ANGULAR_SPEED, " rad/s")?;
             if let Some(depth) = o.depth {
-                positive(&format!("{key}.depth"), depth)?;
+                positive_at_most(&format!("{key}.depth"), depth, bounds::MAX_DEPTH, " m")?;
             }
         }
         if let Some(rate) = self.output.shared_memory_rate {
@@ -612,14 +615,6 @@ fn positive(key: &str, v: f64) -> Result<(), SceneError> {
         Ok(())
     } else {
         Err(invalid(key, format!("must be positive and finite, got {v}")))
-    }
-}
-
-fn non_negative(key: &str, v: f64) -> Result<(), SceneError> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(key, format!("must be zero or positive and finite, got {v}")))
     }
 }
 
@@ -734,6 +729,51 @@ cell = 0.02
                 e => panic!("{tail}: {e}"),
             }
         }
+    }
+
+    #[test]
+    fn finite_but_absurd_physical_values_are_refused_naming_the_key() {
+        let water = "[[water]]\nrect = { min = [0.0, 0.0], max = [0.5, 0.5] }\n";
+        let object = "[[object]]\ncircle = { center = [0.5, 0.5], radius = 0.1 }\n";
+        // A scene with one value set to `v`, and the key it is.
+        let scenes = |v: &str| {
+            [
+                (format!("{MINIMAL}[solver]\ngravity = {v}\n"), "solver.gravity"),
+                (format!("{MINIMAL}[solver]\nviscosity = {v}\n"), "solver.viscosity"),
+                (format!("{MINIMAL}[solver]\nartificial_viscosity = {v}\n"), "solver.artificial_viscosity"),
+                (format!("{MINIMAL}{water}depth = {v}\n"), "water[0].depth"),
+                (format!("{MINIMAL}{water}depth = 1.0\nvelocity = [0.0, -{v}]\n"), "water[0].velocity"),
+                (format!("{MINIMAL}{object}velocity = [{v}, 0.0]\n"), "object[0].velocity"),
+                (format!("{MINIMAL}{object}angular_velocity = -{v}\n"), "object[0].angular_velocity"),
+                (format!("{MINIMAL}{object}depth = {v}\n"), "object[0].depth"),
+            ]
+        };
+        for (text, key) in scenes("1e308") {
+            match err(&text) {
+                SceneError::Invalid { key: k, reason } => {
+                    assert_eq!(k, key, "{text}");
+                    assert!(reason.contains("1e308") && reason.len() < 100, "{key}: {reason}");
+                }
+                e => panic!("{text}: {e}"),
+            }
+        }
+        // Each at its bound is accepted.
+        let at_bound = |key: &str| match key {
+            "solver.gravity" => bounds::MAX_GRAVITY,
+            "solver.viscosity" => bounds::MAX_VISCOSITY,
+            "solver.artificial_viscosity" => bounds::MAX_ARTIFICIAL_VISCOSITY,
+            "water[0].depth" | "object[0].depth" => bounds::MAX_DEPTH,
+            "object[0].angular_velocity" => bounds::MAX_ANGULAR_SPEED,
+            _ => bounds::MAX_SPEED,
+        };
+        for (i, (_, key)) in scenes("0").iter().enumerate() {
+            let text = &scenes(&format!("{:?}", at_bound(key)))[i].0;
+            Scene::from_toml(text).unwrap_or_else(|e| panic!("{key} at its bound: {e}"));
+        }
+        let far = "[domain]\nmin = [-1e8, 0.0]\nmax = [0.0, 1.0]\n";
+        assert!(matches!(err(far), SceneError::Invalid { key, .. } if key == "domain.min"));
+        let wide = "[domain]\nmin = [-1e7, 0.0]\nmax = [1e7, 2e5]\n[solver]\nspacing = 1e5\n";
+        Scene::from_toml(wide).expect("a domain at the coordinate bound");
     }
 
     #[test]

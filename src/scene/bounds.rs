@@ -1,0 +1,66 @@
+//! The physical ranges a scene's values must lie in, beyond being finite.
+//!
+//! A finite but absurd value (a depth of 1e308 m) passes a finiteness check, seeds, and then
+//! overflows the first step's arithmetic (`g·h`, `|u|²`, in `f32` on the GPU): every step fails
+//! as a divergence, which reads as the daemon's fault rather than the scene's. Each bound is far
+//! beyond what a real scene needs and far below overflow: at the bounds the products a step
+//! forms from them (`g·h` up to 1e7 m²/s², `|u|²` up to 2e8 m²/s²) are small even in `f32`.
+//! The scene key out of range is named, so the scene is refused when it is given.
+
+use super::{invalid, SceneError};
+
+/// Deepest water, and deepest an object may stand for, m: ten kilometres, about the ocean's
+/// deepest point.
+pub const MAX_DEPTH: f64 = 1e4;
+/// Largest component of a water body's or an object's velocity, m/s: ten kilometres a
+/// second, thirty times the speed of sound in air.
+pub const MAX_SPEED: f64 = 1e4;
+/// Largest angular velocity of an object, rad/s: more than 1,500 turns a second.
+pub const MAX_ANGULAR_SPEED: f64 = 1e4;
+/// Strongest gravity, m/s²: a hundred times the Earth's.
+pub const MAX_GRAVITY: f64 = 1e3;
+/// Largest kinematic viscosity, m²/s: a trillion times water's, several times pitch's.
+pub const MAX_VISCOSITY: f64 = 1e6;
+/// Largest artificial viscosity α: Monaghan's is of order 0.1 to 1.
+pub const MAX_ARTIFICIAL_VISCOSITY: f64 = 1e3;
+/// Largest distance of the domain's corners from the origin along either axis, m: ten
+/// thousand kilometres, a quarter of the Earth's circumference.
+pub const MAX_COORDINATE: f64 = 1e7;
+
+// Values are quoted with `{:?}`, which writes 1e308 as `1e308` where `{}` writes 309 digits.
+
+/// `v` in `(0, max]`.
+pub(super) fn positive_at_most(key: &str, v: f64, max: f64, unit: &str) -> Result<(), SceneError> {
+    if v.is_finite() && v > 0.0 && v <= max {
+        Ok(())
+    } else {
+        Err(invalid(key, format!("must be positive and at most {max:e}{unit}, got {v:?}")))
+    }
+}
+
+/// `v` in `[0, max]`.
+pub(super) fn non_negative_at_most(key: &str, v: f64, max: f64, unit: &str) -> Result<(), SceneError> {
+    if v.is_finite() && v >= 0.0 && v <= max {
+        Ok(())
+    } else {
+        Err(invalid(key, format!("must be zero or positive and at most {max:e}{unit}, got {v:?}")))
+    }
+}
+
+/// Every component of `v` in `[-max, max]`.
+pub(super) fn components_at_most(key: &str, v: &[f64], max: f64, unit: &str) -> Result<(), SceneError> {
+    if v.iter().all(|x| x.is_finite() && x.abs() <= max) {
+        Ok(())
+    } else {
+        Err(invalid(key, format!("must be finite and at most {max:e}{unit} in size, got {v:?}")))
+    }
+}
+
+/// `|v|` at most `max`.
+pub(super) fn size_at_most(key: &str, v: f64, max: f64, unit: &str) -> Result<(), SceneError> {
+    if v.is_finite() && v.abs() <= max {
+        Ok(())
+    } else {
+        Err(invalid(key, format!("must be finite and at most {max:e}{unit} in size, got {v:?}")))
+    }
+}
