@@ -55,6 +55,18 @@ pub enum SimulateError {
         #[source]
         source: std::io::Error,
     },
+    /// The scene file is not UTF-8 text, as TOML must be: the file's fault, not the machine's,
+    /// so bad input like a scene that does not parse.
+    #[error("{path} is not UTF-8 text (line {line})")]
+    NotUtf8 {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line of the first byte that is not.
+        line: usize,
+        /// Where it is.
+        #[source]
+        source: std::str::Utf8Error,
+    },
     /// The scene file is refused.
     #[error("in {path}")]
     InFile {
@@ -88,6 +100,7 @@ impl IsInput for SimulateError {
             SimulateError::NoScene
             | SimulateError::UnknownPreset { .. }
             | SimulateError::Arg(_)
+            | SimulateError::NotUtf8 { .. }
             | SimulateError::InFile { .. }
             | SimulateError::Scene(_) => true,
             SimulateError::Backend(e) => e.is_input(),
@@ -111,10 +124,14 @@ impl SimulateArgs {
     pub fn load(&self) -> Result<Simulation, SimulateError> {
         let (mut scene, default_until) = match (&self.scene, &self.preset) {
             (Some(path), None) => {
-                let text = std::fs::read_to_string(path)
-                    .map_err(|source| SimulateError::Read { path: path.clone(), source })?;
+                let bytes = std::fs::read(path).map_err(|source| SimulateError::Read { path: path.clone(), source })?;
+                let text = std::str::from_utf8(&bytes).map_err(|source| SimulateError::NotUtf8 {
+                    path: path.clone(),
+                    line: bytes[..source.valid_up_to()].iter().filter(|&&b| b == b'\n').count() + 1,
+                    source,
+                })?;
                 let scene =
-                    Scene::from_toml(&text).map_err(|source| SimulateError::InFile { path: path.clone(), source })?;
+                    Scene::from_toml(text).map_err(|source| SimulateError::InFile { path: path.clone(), source })?;
                 (scene, None)
             }
             (None, Some(name)) => {

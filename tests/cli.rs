@@ -146,6 +146,22 @@ fn bad_input_exits_2_names_the_key_and_writes_nothing() {
 }
 
 #[test]
+fn a_scene_file_that_is_not_utf8_is_bad_input_naming_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("latin1.toml");
+    // `# café` in Latin-1 on the sixth line.
+    let mut text = DOMAIN.as_bytes().to_vec();
+    text.extend_from_slice(b"# caf\xe9\n");
+    std::fs::write(&file, text).unwrap();
+    let out = tmp.path().join("out");
+    let o = swp(&["simulate", file.to_str().unwrap(), "--until", "0.1", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("latin1.toml") && e.contains("not UTF-8") && e.contains("line 6"), "{e}");
+    assert!(!out.exists());
+}
+
+#[test]
 fn bench_step_json_has_the_contract_fields() {
     let o = swp(&["bench", "step", "--particles", "2000", "--steps", "5", "--backend", "cpu", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
