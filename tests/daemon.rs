@@ -540,6 +540,87 @@ async fn long_strings_are_bounded_and_quoted_short() {
     d.stop().await;
 }
 
+/// `GetSceneRequest` with its `string` field as `bytes`, so a test can send what is not UTF-8.
+#[derive(Clone, PartialEq, prost::Message)]
+struct RawGetScene {
+    #[prost(bytes = "vec", tag = "1")]
+    scene_id: Vec<u8>,
+}
+
+/// `MoveObjectRequest`'s `scene_id` (field 1) as `bytes`.
+#[derive(Clone, PartialEq, prost::Message)]
+struct RawMove {
+    #[prost(bytes = "vec", tag = "1")]
+    scene_id: Vec<u8>,
+}
+
+/// Sends `request` to `method` of the Simulation service as its wire bytes are, past the
+/// generated client's types.
+async fn raw_unary<M: prost::Message + Default + Send + 'static>(
+    channel: &Channel,
+    method: &'static str,
+    request: M,
+) -> tonic::Status {
+    let mut grpc = tonic::client::Grpc::new(channel.clone());
+    grpc.ready().await.unwrap();
+    let path = tonic::codegen::http::uri::PathAndQuery::from_static(method);
+    let codec = tonic_prost::ProstCodec::<M, pb::SceneInfo>::default();
+    grpc.unary(Request::new(request), path, codec).await.expect_err("refused")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn undecodable_and_oversized_requests_are_the_clients_fault() {
+    let mut d = Daemon::cpu().await;
+    // A `string` field that is not UTF-8: INVALID_ARGUMENT naming the field, not INTERNAL.
+    let bad = RawGetScene { scene_id: b"scene-\xff\xfe".to_vec() };
+    let e = raw_unary(&d.channel, "/swp.v1.Simulation/GetScene", bad).await;
+    assert_eq!(e.code(), Code::InvalidArgument, "{}", e.message());
+    assert!(e.message().contains("GetSceneRequest.scene_id") && e.message().contains("UTF-8"), "{}", e.message());
+
+    // The same in a client stream's second message: the stream ends with INVALID_ARGUMENT.
+    let id = create(&mut d.client, POND, pb::RunMode::Paused).await;
+    let messages = vec![RawMove { scene_id: id.into_bytes() }, RawMove { scene_id: b"\xc3(".to_vec() }];
+    let mut grpc = tonic::client::Grpc::new(d.channel.clone());
+    grpc.ready().await.unwrap();
+    let path = tonic::codegen::http::uri::PathAndQuery::from_static("/swp.v1.Simulation/StreamObjectPoses");
+    let codec = tonic_prost::ProstCodec::<RawMove, pb::StreamObjectPosesResponse>::default();
+    let e = grpc.client_streaming(Request::new(tokio_stream::iter(messages)), path, codec).await.unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{}", e.message());
+    assert!(e.message().contains("MoveObjectRequest.scene_id"), "{}", e.message());
+
+    // A request over the server's 4 MiB decoding limit: RESOURCE_EXHAUSTED, not OUT_OF_RANGE.
+    // (The client's own encoding limit is unbounded, so the request is sent.)
+    let huge = format!("{POND}\n# {}\n", "x".repeat(5 << 20));
+    let r = pb::CreateSceneRequest { source: Some(pb::create_scene_request::Source::Toml(huge)), ..Default::default() };
+    let e = d.client.create_scene(r).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{}", e.message());
+    assert!(e.message().contains("too large"), "{}", e.message());
+
+    // The daemon's own statuses keep their codes.
+    let e = d.client.get_scene(pb::GetSceneRequest { scene_id: "scene-99".into() }).await.unwrap_err();
+    assert_eq!(e.code(), Code::NotFound);
+    d.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn absurd_physical_values_are_refused_when_the_scene_is_created() {
+    let mut d = Daemon::cpu().await;
+    let deep = POND.replace("depth = 0.2", "depth = 1e308");
+    let r = pb::CreateSceneRequest { source: Some(pb::create_scene_request::Source::Toml(deep)), ..Default::default() };
+    let e = d.client.create_scene(r).await.unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{}", e.message());
+    assert!(e.message().contains("water[0].depth"), "{}", e.message());
+    let id = create(&mut d.client, POND, pb::RunMode::Paused).await;
+    let fast = pb::SpawnWaterBodyRequest {
+        scene_id: id.clone(),
+        body: Some(pb::WaterBody { shape: rect_shape([0.1, 0.1], [0.3, 0.3]), depth: 0.1, velocity: v(1e308, 0.0) }),
+    };
+    let e = d.client.spawn_water_body(fast).await.unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{}", e.message());
+    assert!(e.message().contains("body.velocity"), "{}", e.message());
+    d.stop().await;
+}
+
 /// A lock-step dam break heavy enough that a million steps take minutes.
 const LONG_DAM: &str = r#"
 [domain]

@@ -1,8 +1,9 @@
 //! The gRPC edge: the server, its interceptor, and the translation between wire messages
-//! and the domain ([`convert`], [`status`]). Nothing outside this module sees a
+//! and the domain ([`convert`], [`status`], and [`codes`] for the statuses tonic gives itself). Nothing outside this module sees a
 //! `tonic::Status` or a generated type.
 
 mod api;
+mod codes;
 mod convert;
 pub mod proto;
 mod status;
@@ -136,7 +137,7 @@ pub async fn serve(
     let simulation = SimulationServer::new(SimulationService::new(registry.clone()))
         .accept_compressed(tonic::codec::CompressionEncoding::Zstd)
         .accept_compressed(tonic::codec::CompressionEncoding::Gzip);
-    let simulation = tonic::service::interceptor::InterceptedService::new(simulation, auth);
+    let simulation = codes::Codes(tonic::service::interceptor::InterceptedService::new(simulation, auth));
     // Scenes stop first: that ends their streams, so the server's graceful shutdown (which
     // waits for open requests) does not wait for streams that would never end.
     let stop_scenes = async {
