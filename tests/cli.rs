@@ -103,6 +103,9 @@ fn bad_input_exits_2_names_the_key_and_writes_nothing() {
         ("[[water]]\ncircle = { center = [0.9, 0.5], radius = 0.3 }\ndepth = 1.0\n", &[], "water[0]"),
         ("[[object]]\ncircle = { center = [1.2, 0.5], radius = 0.1 }\n", &[], "object[0]"),
         ("[solver]\nsmoothing_ratio = 1.0\n", &[], "solver.smoothing_ratio"),
+        // Finite but absurd: refused up front, not a run that diverges (exit 1).
+        ("[[water]]\nrect = { min = [0.0, 0.0], max = [0.5, 0.5] }\ndepth = 1e308\n", &[], "water[0].depth"),
+        ("[solver]\ngravity = 1e308\n", &[], "solver.gravity"),
         (
             "[[water]]\nrect = { min = [0.0, 0.0], max = [1.0, 1.0] }\ndepth = 1.0\n",
             &["--max-particles", "10"],
@@ -140,6 +143,22 @@ fn bad_input_exits_2_names_the_key_and_writes_nothing() {
         swp(&["simulate", file.to_str().unwrap(), "--until", "0.1", "--out", tmp.path().join("o").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("line 6"), "a parse error gives its line: {}", stderr(&o));
+}
+
+#[test]
+fn a_scene_file_that_is_not_utf8_is_bad_input_naming_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("latin1.toml");
+    // `# café` in Latin-1 on the sixth line.
+    let mut text = DOMAIN.as_bytes().to_vec();
+    text.extend_from_slice(b"# caf\xe9\n");
+    std::fs::write(&file, text).unwrap();
+    let out = tmp.path().join("out");
+    let o = swp(&["simulate", file.to_str().unwrap(), "--until", "0.1", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("latin1.toml") && e.contains("not UTF-8") && e.contains("line 6"), "{e}");
+    assert!(!out.exists());
 }
 
 #[test]
