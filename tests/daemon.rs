@@ -943,6 +943,107 @@ async fn polygons_and_bodies_past_their_limits_are_refused_naming_them() {
     d.stop().await;
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn health_watches_are_capped_and_end_at_shutdown() {
+    use tonic_health::pb::{health_client::HealthClient, HealthCheckRequest};
+    let limits = Limits { max_health_watches: 2, ..Limits::default() };
+    let d = Daemon::start(Config { limits, ..cpu_config() }).await;
+    let mut health = HealthClient::new(d.channel.clone());
+    let ask = || HealthCheckRequest { service: "swp.v1.Simulation".into() };
+    let mut open = Vec::new();
+    for _ in 0..2 {
+        let mut w = health.watch(ask()).await.unwrap().into_inner();
+        w.message().await.unwrap().expect("the status now");
+        open.push(w);
+    }
+    let e = health.watch(ask()).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+    assert!(e.message().contains("limits.max_health_watches = 2"), "{}", e.message());
+    // A watch that ends gives its place back.
+    drop(open.pop());
+    let again = async {
+        loop {
+            match health.watch(ask()).await {
+                Ok(w) => return w.into_inner(),
+                Err(_) => tokio::time::sleep(Duration::from_millis(10)).await,
+            }
+        }
+    };
+    open.push(tokio::time::timeout(Duration::from_secs(10), again).await.expect("a freed place"));
+    // Open watches do not hold up a graceful shutdown (which waits for open streams).
+    d.stop().await;
+    for mut w in open {
+        let ends = async { while let Ok(Some(_)) = w.message().await {} };
+        tokio::time::timeout(Duration::from_secs(10), ends).await.expect("a watch ends with the daemon");
+    }
+}
+
+/// A game server's pose stream bursts while the daemon is too busy to read it: thousands of
+/// small messages queue unread. HTTP/2 must slow the sender, not drop the connection and with
+/// it the frame stream beside the poses.
+#[test]
+fn a_pose_burst_while_the_daemon_is_stalled_slows_the_sender_and_drops_nothing() {
+    const POSES: usize = 5000;
+    let server = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let client = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
+    let background = server.block_on(swp::service::Background::start(cpu_config())).unwrap();
+    let addr = background.addr;
+    let (id, object_id, mut c, mut frames) = client.block_on(async move {
+        let channel = Channel::from_shared(format!("http://{addr}")).unwrap().connect().await.unwrap();
+        let mut c = SimulationClient::new(channel);
+        let toml = format!("{POND}[[object]]\ncircle = {{ center = [1.0, 0.5], radius = 0.1 }}\n");
+        let id = create(&mut c, &toml, pb::RunMode::LockStep).await;
+        let info = c.get_scene(pb::GetSceneRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+        let frames =
+            c.stream_height_field(stream_request(&id, pb::Codec::Swpz, 10.0, 1e-3)).await.unwrap().into_inner();
+        (id, info.objects[0].object_id, c, frames)
+    });
+    let mut reader = c.clone();
+    let first = client.block_on(frames.message()).unwrap().expect("the first frame");
+    // Every thread of the server's runtime is busy for a second and a half: nothing is read.
+    let stall = || std::thread::sleep(Duration::from_millis(1500));
+    let stalls: Vec<_> = (0..2).map(|_| server.spawn(async move { stall() })).collect();
+    std::thread::sleep(Duration::from_millis(50));
+    let pose = |k: usize| pb::ObjectPose {
+        position: v(1.0 + 1e-4 * k as f64, 0.5),
+        angle: 0.0,
+        velocity: v(0.0, 0.0),
+        angular_velocity: 0.0,
+    };
+    let sent = client.block_on(async {
+        let (tx, rx) = tokio::sync::mpsc::channel(1);
+        let sender = tokio::spawn({
+            let id = id.clone();
+            async move {
+                // One message at a time, as a game loop sends them: each its own DATA frame.
+                for k in 0..POSES {
+                    let m = pb::MoveObjectRequest { scene_id: id.clone(), object_id, pose: Some(pose(k)) };
+                    if tx.send(m).await.is_err() {
+                        break;
+                    }
+                    tokio::task::yield_now().await;
+                }
+            }
+        });
+        let summary = c.stream_object_poses(tokio_stream::wrappers::ReceiverStream::new(rx)).await;
+        sender.await.unwrap();
+        summary
+    });
+    for s in stalls {
+        server.block_on(s).unwrap();
+    }
+    let summary = sent.expect("the pose stream's connection survives the burst").into_inner();
+    assert_eq!(summary.applied + summary.rejected, POSES as u64, "{summary:?}");
+    // The frame stream on the same connection goes on.
+    client.block_on(async {
+        let r = pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Seconds(0.2)) };
+        reader.step(r).await.unwrap();
+        let next = frames.message().await.expect("the frame stream beside the poses survives").unwrap();
+        assert!(next.sequence > first.sequence);
+    });
+    server.block_on(background.stop()).unwrap();
+}
+
 /// A daemon whose real time is a clock the test moves by hand.
 async fn on_manual_clock(config: Config) -> (Daemon, Arc<ManualClock>, Arc<Registry>) {
     let clock = Arc::new(ManualClock::default());

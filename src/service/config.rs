@@ -33,6 +33,10 @@ pub struct Limits {
     pub max_bodies: usize,
     /// Commands queued for one scene before further ones are refused.
     pub command_queue: usize,
+    /// Client connections open at once; one past it is closed as it is accepted.
+    pub max_connections: usize,
+    /// Health `Watch` streams open at once (health needs no token).
+    pub max_health_watches: usize,
     /// Wall seconds one `Step` may run: a longer one stops between steps and is answered
     /// RESOURCE_EXHAUSTED with the time it reached, so one request cannot hold its scene (and
     /// the `DeleteScene` or shutdown behind it) for longer.
@@ -52,6 +56,8 @@ impl Default for Limits {
             max_shape_vertices: 1024,
             max_bodies: 4096,
             command_queue: 4096,
+            max_connections: 1024,
+            max_health_watches: 64,
             max_step_seconds: 10.0,
         }
     }

@@ -4,7 +4,9 @@
 
 mod api;
 mod codes;
+mod connections;
 mod convert;
+mod health;
 pub mod proto;
 mod status;
 
@@ -105,15 +107,10 @@ fn same_secret(given: &[u8], secret: &[u8]) -> bool {
     given.len() == secret.len() && given.iter().zip(secret).fold(0u8, |d, (a, b)| d | (a ^ b)) == 0
 }
 
-/// The connections `listener` accepts, with Nagle's algorithm off. Frames and replies are
-/// small writes: with it on, each waits for the client to acknowledge the one before, and a
-/// client that sends nothing meanwhile acknowledges late (a delayed ACK, or its next
-/// request). Measured with `swp bench load`: frames waited for the next MoveObject call, a
-/// frame's latency p50 1.4 ms at 500 calls per second and 8.5 ms at 60 ticks per second.
-/// (tonic sets this only on listeners it binds itself.)
-pub fn incoming(listener: TcpListener) -> tonic::transport::server::TcpIncoming {
-    tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true))
-}
+/// HTTP/2 flow-control window of one request stream, bytes (see [`serve`]).
+pub const STREAM_WINDOW: u32 = 64 * 1024;
+/// HTTP/2 flow-control window of one connection, bytes.
+pub const CONNECTION_WINDOW: u32 = 8 * 1024 * 1024;
 
 /// Serves `registry` on `listener` until `shutdown` resolves, then stops every scene and
 /// finishes the requests in flight.
@@ -125,8 +122,10 @@ pub async fn serve(
     use proto::simulation_server::SimulationServer;
     let config = registry.config().clone();
     config.check()?;
-    let (health, health_service) = tonic_health::server::health_reporter();
+    let health = tonic_health::server::HealthReporter::new();
     health.set_serving::<SimulationServer<SimulationService>>().await;
+    let (stopping, watching) = tokio::sync::watch::channel(false);
+    let health_service = health::Watches::server(health, config.limits.max_health_watches, watching);
     let reflection = || {
         tonic_reflection::server::Builder::configure().register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
     };
@@ -142,37 +141,38 @@ pub async fn serve(
     // waits for open requests) does not wait for streams that would never end.
     let stop_scenes = async {
         shutdown.await;
+        let _ = stopping.send(true);
         registry.shutdown().await;
     };
     tonic::transport::Server::builder()
+        // Flow-control windows sized against h2's budget for small DATA frames, which is half
+        // the connection window: a client's burst of small messages (a pose stream while the
+        // daemon is busy) counts against it until read, and past it h2 drops the whole
+        // connection (GOAWAY ENHANCE_YOUR_CALM), streams of other calls included. A 64 KiB
+        // stream window holds at most about 1,200 unread 55-byte poses, charged about 240 KB;
+        // an 8 MiB connection window makes the budget 4 MiB, room for 17 such streams stalled
+        // at once. The windows bound what the peer may send ahead: the daemon buffers at most
+        // 8 MiB of unread requests per connection.
+        .initial_stream_window_size(STREAM_WINDOW)
+        .initial_connection_window_size(CONNECTION_WINDOW)
+        .http2_keepalive_interval(Some(std::time::Duration::from_secs(20)))
+        .http2_keepalive_timeout(Some(std::time::Duration::from_secs(10)))
         .add_service(health_service)
         .add_service(v1)
         .add_service(v1alpha)
         .add_service(simulation)
-        .serve_with_incoming_shutdown(incoming(listener), stop_scenes)
+        .serve_with_incoming_shutdown(connections::incoming(listener, config.limits.max_connections), stop_scenes)
         .await?;
     Ok(())
 }
 
 #[cfg(test)]
 mod tests {
-    use futures_util::StreamExt;
-
     #[test]
     fn secrets_compare_whole() {
         assert!(super::same_secret(b"s3cret", b"s3cret"));
         for wrong in [&b"s3creT"[..], b"s3cre", b"s3cret!", b"", b"x3cret"] {
             assert!(!super::same_secret(wrong, b"s3cret"), "{wrong:?}");
         }
-    }
-
-    #[tokio::test]
-    async fn accepted_connections_have_nagle_off() {
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let addr = listener.local_addr().unwrap();
-        let mut incoming = super::incoming(listener);
-        let _client = tokio::net::TcpStream::connect(addr).await.unwrap();
-        let accepted = incoming.next().await.unwrap().unwrap();
-        assert!(accepted.nodelay().unwrap(), "an accepted connection still waits for acknowledgements");
     }
 }
