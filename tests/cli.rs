@@ -329,3 +329,21 @@ fn bench_effects_runs_exactly_the_passes_each_effect_asks_for() {
         assert!(all.iter().any(|q| q == p), "all has {p}: {all:?}");
     }
 }
+
+/// A run that succeeds says nothing an operator would read as an error, also where no display
+/// session exists (no XDG_RUNTIME_DIR, as under a service manager or in a container), whose
+/// absence libwayland reports from inside the Vulkan loader unless swp keeps it quiet.
+#[test]
+fn a_successful_run_without_a_display_session_prints_no_error() {
+    let out = tempfile::tempdir().unwrap();
+    let dir = out.path().join("run");
+    let run = Command::new(env!("CARGO_BIN_EXE_swp"))
+        .args(["simulate", "--preset", "dam-break-wet", "--until", "0.01", "--backend", "auto", "--out"])
+        .arg(&dir)
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("NODEVICE_SELECT")
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert!(!stderr(&run).to_lowercase().contains("error"), "stderr: {}", stderr(&run));
+}

@@ -47,6 +47,7 @@ impl Failure {
 }
 
 fn main() -> ExitCode {
+    swp::solver::gpu::quiet_vulkan_loader();
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
         .with_writer(std::io::stderr)

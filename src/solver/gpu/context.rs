@@ -83,6 +83,19 @@ pub struct GpuContext {
     failures: std::sync::atomic::AtomicU32,
 }
 
+/// Keeps the Vulkan loader quiet in a process with no display: call first thing in `main`,
+/// before any thread starts (it sets an environment variable, which is only sound while the
+/// process has one thread). Mesa's device-select layer, loaded into every Vulkan instance,
+/// connects to a Wayland or X display to learn which GPU it shows, and without one prints
+/// "error: XDG_RUNTIME_DIR is invalid or not set" from libwayland though nothing failed. swp
+/// renders nothing and chooses its adapter itself, so it turns the layer off with the layer's
+/// own switch, `NODEVICE_SELECT=1`, unless the environment already says otherwise.
+pub fn quiet_vulkan_loader() {
+    if std::env::var_os("NODEVICE_SELECT").is_none() {
+        std::env::set_var("NODEVICE_SELECT", "1");
+    }
+}
+
 impl GpuContext {
     /// Makes the next `n` read-backs on this device fail with [`DeviceError::Injected`]
     /// instead of returning data, as a lost device would: the tests of every caller's failure

@@ -12,7 +12,7 @@ mod context;
 mod params;
 mod set;
 
-pub use context::{AdapterChoice, GpuContext, GpuError};
+pub use context::{quiet_vulkan_loader, AdapterChoice, GpuContext, GpuError};
 
 use std::marker::PhantomData;
 use std::sync::Arc;
