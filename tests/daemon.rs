@@ -702,8 +702,8 @@ impl Drop for Reaped {
 }
 
 /// A `swpd` process on a free loopback port with `[limits]` and the rest of `toml` (CPU, no
-/// demo), and a client on a connection of its own to it.
-async fn swpd(toml: &str) -> (Reaped, impl AsyncFn() -> SimulationClient<Channel>) {
+/// demo), and its address.
+async fn swpd(toml: &str) -> (Reaped, String) {
     use std::io::{BufRead, BufReader};
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("swpd.toml");
@@ -721,10 +721,12 @@ async fn swpd(toml: &str) -> (Reaped, impl AsyncFn() -> SimulationClient<Channel
     // panic (broken pipe) and the daemon would be gone before the test talks to it.
     std::thread::spawn(move || lines.for_each(drop));
     let addr = first.split_whitespace().find(|w| w.starts_with("127.0.0.1:")).expect(&first).to_string();
-    let connect = async move || {
-        SimulationClient::new(Channel::from_shared(format!("http://{addr}")).unwrap().connect().await.unwrap())
-    };
-    (child, connect)
+    (child, addr)
+}
+
+/// A connection of its own to the daemon at `addr`.
+async fn channel(addr: &str) -> Channel {
+    Channel::from_shared(format!("http://{addr}")).unwrap().connect().await.unwrap()
 }
 
 /// Resident memory of the process `pid`, bytes.
@@ -748,9 +750,9 @@ fn scene_threads(pid: u32) -> usize {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_deleted_scene_keeps_its_slot_until_its_thread_is_gone_and_sigterm_interrupts_a_step() {
     let toml = "[limits]\nmax_scenes = 2\nmax_step_seconds = 600.0\n";
-    let (mut child, connect) = swpd(toml).await;
+    let (mut child, addr) = swpd(toml).await;
     let pid = child.0.id();
-    let mut c = connect().await;
+    let mut c = SimulationClient::new(channel(&addr).await);
     // Each round starts a long Step and deletes its scene with a deadline too short to wait
     // for a Step to end: the scene's slot must stay taken for as long as its thread lives.
     for round in 0..5 {
@@ -813,9 +815,9 @@ async fn streams_nobody_reads_hold_no_more_than_limits_max_stream_bytes() {
     const SIDE: usize = 1024;
     let charge = 6 * (4 * SIDE * SIDE + 256) as u64;
     let toml = format!("[limits]\nmax_stream_bytes = {}\n", 8 * charge + charge / 2);
-    let (child, connect) = swpd(&toml).await;
+    let (child, addr) = swpd(&toml).await;
     let pid = child.0.id();
-    let mut c = connect().await;
+    let mut c = SimulationClient::new(channel(&addr).await);
     let lake = r#"
 [domain]
 min = [0.0, 0.0]
@@ -844,7 +846,7 @@ depth = 0.3
     // Eight streams of distinct cells (so none shares another's raster or bytes), never read,
     // on a connection of their own: unread, they fill its HTTP/2 window, which would hold up
     // anything else sent on it.
-    let mut hostile = connect().await;
+    let mut hostile = SimulationClient::new(channel(&addr).await);
     let request = |k: usize| pb::StreamHeightFieldRequest {
         scene_id: id.clone(),
         cell: 10.0 / SIDE as f64 + k as f64 * 1e-9,
@@ -1042,6 +1044,101 @@ fn a_pose_burst_while_the_daemon_is_stalled_slows_the_sender_and_drops_nothing()
         assert!(next.sequence > first.sequence);
     });
     server.block_on(background.stop()).unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn requests_past_limits_max_requests_wait_and_health_still_answers() {
+    use tonic_health::pb::{health_client::HealthClient, HealthCheckRequest};
+    let limits = Limits { max_requests: 2, ..Limits::default() };
+    let mut d = Daemon::start(Config { limits, ..cpu_config() }).await;
+    // Two pose streams left open hold both places.
+    let mut open = Vec::new();
+    let mut streams = Vec::new();
+    for _ in 0..2 {
+        let (tx, rx) = tokio::sync::mpsc::channel::<pb::MoveObjectRequest>(1);
+        let mut c = d.client.clone();
+        streams.push(tokio::spawn(async move {
+            c.stream_object_poses(tokio_stream::wrappers::ReceiverStream::new(rx)).await
+        }));
+        open.push(tx);
+    }
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let listing =
+        tokio::time::timeout(Duration::from_millis(300), d.client.list_scenes(pb::ListScenesRequest {})).await;
+    assert!(listing.is_err(), "a third request waits for a place");
+    let mut health = HealthClient::new(d.channel.clone());
+    let h = health.check(HealthCheckRequest { service: "swp.v1.Simulation".into() }).await;
+    assert!(h.is_ok(), "health answers whatever Simulation requests hold: {h:?}");
+    // A stream that ends gives its place to the waiting request.
+    drop(open.pop());
+    let listing = tokio::time::timeout(Duration::from_secs(10), d.client.list_scenes(pb::ListScenesRequest {})).await;
+    listing.expect("a freed place is taken").unwrap();
+    drop(open);
+    for s in streams {
+        s.await.unwrap().unwrap();
+    }
+    d.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_daemon_at_every_limit_at_once_stays_within_its_memory_budget() {
+    use tonic_health::pb::{health_client::HealthClient, HealthCheckRequest};
+    let limits = "[limits]\nmax_scenes = 2\nmax_particles_per_scene = 250000\nmax_particles = 500000\n\
+                  max_streams = 8\nmax_stream_bytes = 67108864\nmax_frame_cells = 1048576\nmax_connections = 8\n\
+                  max_requests = 8\nmax_health_watches = 4\n[shm]\nenabled = false\n";
+    let (child, addr) = swpd(limits).await;
+    let pid = child.0.id();
+    let budget = swp::service::MemoryBudget::of(&Config::from_toml(limits).unwrap());
+    let mut c = SimulationClient::new(channel(&addr).await);
+    // Scenes and particles: two scenes of 250,000 particles each (water and an object's).
+    let square = "[domain]\nmin = [0.0, 0.0]\nmax = [10.0, 10.0]\n[solver]\nspacing = 0.02\n\
+                  [[water]]\nrect = { min = [0.0, 0.0], max = [10.0, 9.9] }\ndepth = 0.3\n\
+                  [[object]]\ncircle = { center = [5.0, 5.0], radius = 0.2 }\n";
+    let ids =
+        [create(&mut c, square, pb::RunMode::LockStep).await, create(&mut c, square, pb::RunMode::LockStep).await];
+    // Streams: all eight places, 512² RAW_F32, never read, on a connection of their own.
+    let mut hostile = SimulationClient::new(channel(&addr).await);
+    let mut unread = Vec::new();
+    for k in 0..8 {
+        let r = pb::StreamHeightFieldRequest {
+            scene_id: ids[k % 2].clone(),
+            cell: 10.0 / 512.0 + k as f64 * 1e-9,
+            codec: pb::Codec::RawF32 as i32,
+            rate: 20.0,
+            ..Default::default()
+        };
+        unread.push(hostile.stream_height_field(r).await.unwrap().into_inner());
+    }
+    // Health watches: all four, on a third connection.
+    let mut health = HealthClient::new(channel(&addr).await);
+    let mut watches = Vec::new();
+    for _ in 0..4 {
+        watches.push(health.watch(HealthCheckRequest { service: String::new() }).await.unwrap().into_inner());
+    }
+    // Requests: six pose streams held open; two places stay for the Steps below.
+    let mut senders = Vec::new();
+    for _ in 0..6 {
+        let (tx, rx) = tokio::sync::mpsc::channel::<pb::MoveObjectRequest>(1);
+        let mut poser = c.clone();
+        tokio::spawn(async move { poser.stream_object_poses(tokio_stream::wrappers::ReceiverStream::new(rx)).await });
+        senders.push(tx);
+    }
+    // Connections: the other five of the eight, idle.
+    let mut idle = Vec::new();
+    for _ in 0..5 {
+        idle.push(tokio::net::TcpStream::connect(&addr).await.unwrap());
+    }
+    // Frames pile up in every unread stream.
+    for _ in 0..20 {
+        for id in &ids {
+            let r = pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Seconds(0.05)) };
+            c.step(r).await.unwrap();
+        }
+    }
+    let rss = rss(pid);
+    println!("RSS {:.0} MiB at every limit; budget {budget}", rss as f64 / 1048576.0);
+    assert!(rss <= budget.heap(), "RSS {rss} bytes passes the memory budget's {} for the daemon's heap", budget.heap());
+    drop((senders, idle, watches, unread));
 }
 
 /// A daemon whose real time is a clock the test moves by hand.

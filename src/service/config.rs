@@ -35,6 +35,10 @@ pub struct Limits {
     pub command_queue: usize,
     /// Client connections open at once; one past it is closed as it is accepted.
     pub max_connections: usize,
+    /// Requests being decoded or answered at once over all connections (a stream's response
+    /// counts until its first message; a pose stream for as long as it is open); one past it
+    /// waits, unread, for a place. Each holds at most one decoded request message.
+    pub max_requests: usize,
     /// Health `Watch` streams open at once (health needs no token).
     pub max_health_watches: usize,
     /// Wall seconds one `Step` may run: a longer one stops between steps and is answered
@@ -56,7 +60,8 @@ impl Default for Limits {
             max_shape_vertices: 1024,
             max_bodies: 4096,
             command_queue: 4096,
-            max_connections: 1024,
+            max_connections: 256,
+            max_requests: 256,
             max_health_watches: 64,
             max_step_seconds: 10.0,
         }

@@ -1,8 +1,8 @@
 //! `swpd`'s service: a registry of scenes, each run by its own worker thread, behind the
 //! `swp.v1.Simulation` gRPC API (plus `grpc.health.v1` and server reflection, v1 and v1alpha).
 //!
-//! - [`config`]: `swpd.toml`; [`budget`]: the limits every scene shares; [`clock`]: the time
-//!   real-time scenes follow.
+//! - [`config`]: `swpd.toml`; [`budget`]: the limits every scene shares; [`memory`]: what the
+//!   limits let the daemon hold, in bytes; [`clock`]: the time real-time scenes follow.
 //! - [`request`]: every check of what a client asks for; [`error`]: what can go wrong.
 //! - [`registry`]: the scenes, their devices and threads; [`worker`]: one scene's loop;
 //!   [`frames`]: height-field streams and their encoder; [`demo`]: the scene swpd starts with.
@@ -18,6 +18,7 @@ pub mod demo;
 pub mod error;
 pub mod frames;
 pub mod grpc;
+pub mod memory;
 pub mod registry;
 pub mod request;
 pub mod worker;
@@ -26,6 +27,7 @@ pub use clock::{Clock, ManualClock, SystemClock};
 pub use config::{Config, ConfigError, Limits};
 pub use error::ServiceError;
 pub use grpc::{proto, serve, Background, ServeError};
+pub use memory::MemoryBudget;
 pub use registry::Registry;
 pub use request::{MAX_STEP_SECONDS, MAX_STEP_STEPS};
 pub use worker::Mode;

@@ -107,6 +107,44 @@ fn same_secret(given: &[u8], secret: &[u8]) -> bool {
     given.len() == secret.len() && given.iter().zip(secret).fold(0u8, |d, (a, b)| d | (a ^ b)) == 0
 }
 
+/// A service routed under the name of `N`: tonic routes by a service's name, which a tower
+/// layer around it does not carry.
+struct Named<S, N>(S, std::marker::PhantomData<fn() -> N>);
+
+impl<S, N> Named<S, N> {
+    fn new(inner: S) -> Self {
+        Named(inner, std::marker::PhantomData)
+    }
+}
+
+impl<S: Clone, N> Clone for Named<S, N> {
+    fn clone(&self) -> Self {
+        Named::new(self.0.clone())
+    }
+}
+
+impl<S, N: tonic::server::NamedService> tonic::server::NamedService for Named<S, N> {
+    const NAME: &'static str = N::NAME;
+}
+
+impl<S: tower::Service<R>, R, N> tower::Service<R> for Named<S, N> {
+    type Response = S::Response;
+    type Error = S::Error;
+    type Future = S::Future;
+
+    fn poll_ready(&mut self, cx: &mut std::task::Context<'_>) -> std::task::Poll<Result<(), S::Error>> {
+        self.0.poll_ready(cx)
+    }
+
+    fn call(&mut self, request: R) -> S::Future {
+        self.0.call(request)
+    }
+}
+
+/// Largest request message the daemon decodes, bytes (tonic's default, set explicitly since
+/// the memory budget counts it); a larger one is RESOURCE_EXHAUSTED.
+pub const MAX_MESSAGE_BYTES: usize = 4 << 20;
+
 /// HTTP/2 flow-control window of one request stream, bytes (see [`serve`]).
 pub const STREAM_WINDOW: u32 = 64 * 1024;
 /// HTTP/2 flow-control window of one connection, bytes.
@@ -122,6 +160,7 @@ pub async fn serve(
     use proto::simulation_server::SimulationServer;
     let config = registry.config().clone();
     config.check()?;
+    tracing::info!("memory budget at the configured limits: {}", super::MemoryBudget::of(&config));
     let health = tonic_health::server::HealthReporter::new();
     health.set_serving::<SimulationServer<SimulationService>>().await;
     let (stopping, watching) = tokio::sync::watch::channel(false);
@@ -135,8 +174,15 @@ pub async fn serve(
     // Requests may come compressed; responses go plain, since frames carry their own codec.
     let simulation = SimulationServer::new(SimulationService::new(registry.clone()))
         .accept_compressed(tonic::codec::CompressionEncoding::Zstd)
-        .accept_compressed(tonic::codec::CompressionEncoding::Gzip);
-    let simulation = codes::Codes(tonic::service::interceptor::InterceptedService::new(simulation, auth));
+        .accept_compressed(tonic::codec::CompressionEncoding::Gzip)
+        .max_decoding_message_size(MAX_MESSAGE_BYTES);
+    let simulation = tonic::service::interceptor::InterceptedService::new(simulation, auth);
+    // Every Simulation request being decoded or answered holds a place: what requests hold at
+    // once is bounded by the config, not by how many a client sends. Health stays outside, so a
+    // saturated daemon still answers its orchestrator's probes.
+    let limited =
+        tower::Layer::layer(&tower::limit::GlobalConcurrencyLimitLayer::new(config.limits.max_requests), simulation);
+    let simulation = codes::Codes(Named::<_, SimulationServer<SimulationService>>::new(limited));
     // Scenes stop first: that ends their streams, so the server's graceful shutdown (which
     // waits for open requests) does not wait for streams that would never end.
     let stop_scenes = async {
