@@ -537,6 +537,22 @@ async fn long_strings_are_bounded_and_quoted_short() {
     let e = c.create_scene(r(String::new(), &huge)).await.unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
     assert!(e.message().len() < 200 && e.message().starts_with("backend:"), "{}", e.message());
+    // A parser's message that quotes a whole value is cut too.
+    let toml = POND.replace("[solver]\n", &format!("[solver]\nkernel = \"{huge}\"\n"));
+    let e = c
+        .create_scene(pb::CreateSceneRequest {
+            source: Some(pb::create_scene_request::Source::Toml(toml)),
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument);
+    assert!(
+        e.message().len() < 1100 && e.message().contains("bytes)"),
+        "{} bytes: {:.200}",
+        e.message().len(),
+        e.message()
+    );
     d.stop().await;
 }
 

@@ -17,10 +17,29 @@ use crate::service::error::{Halt, ServiceError};
 use crate::solver::{SolverError, StepError};
 use crate::world::WorldError;
 
+/// Most bytes of a status message: errors quote client values short (`error::quoted`), but a
+/// parser's message may quote a whole value (an unknown variant of 4 MB), and grpc-core clients
+/// refuse metadata past a few kilobytes, reporting their own RESOURCE_EXHAUSTED instead.
+pub const MAX_MESSAGE_BYTES: usize = 1024;
+
 impl From<ServiceError> for Status {
     fn from(e: ServiceError) -> Status {
-        Status::new(code(&e), e.to_string())
+        Status::new(code(&e), bounded(e.to_string()))
     }
+}
+
+/// `message` cut at [`MAX_MESSAGE_BYTES`] (on a character boundary), saying how long it was.
+fn bounded(mut message: String) -> String {
+    if message.len() > MAX_MESSAGE_BYTES {
+        let mut end = MAX_MESSAGE_BYTES;
+        while !message.is_char_boundary(end) {
+            end -= 1;
+        }
+        let len = message.len();
+        message.truncate(end);
+        message.push_str(&format!("… ({len} bytes)"));
+    }
+    message
 }
 
 fn code(e: &ServiceError) -> Code {
