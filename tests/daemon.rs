@@ -752,6 +752,13 @@ fn rss(pid: u32) -> u64 {
     line.split_whitespace().nth(1).unwrap().parse::<u64>().unwrap() * 1024
 }
 
+/// The most resident memory the process `pid` has had, bytes.
+fn peak_rss(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let line = status.lines().find(|l| l.starts_with("VmHWM:")).unwrap();
+    line.split_whitespace().nth(1).unwrap().parse::<u64>().unwrap() * 1024
+}
+
 /// Live scene threads of the process `pid`: threads named `scene-N`.
 fn scene_threads(pid: u32) -> usize {
     let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).unwrap();
@@ -1155,6 +1162,43 @@ async fn a_daemon_at_every_limit_at_once_stays_within_its_memory_budget() {
     println!("RSS {:.0} MiB at every limit; budget {budget}", rss as f64 / 1048576.0);
     assert!(rss <= budget.heap(), "RSS {rss} bytes passes the memory budget's {} for the daemon's heap", budget.heap());
     drop((senders, idle, watches, unread));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_creates_over_the_particle_budget_are_refused_before_they_seed() {
+    // Room for one 640,000-particle scene; eight ask at once.
+    let limits = "[limits]\nmax_particles_per_scene = 700000\nmax_particles = 700000\n";
+    let (child, addr) = swpd(limits).await;
+    let pid = child.0.id();
+    let c = SimulationClient::new(channel(&addr).await);
+    let square = "[domain]\nmin = [0.0, 0.0]\nmax = [16.0, 16.0]\n[solver]\nspacing = 0.02\n\
+                  [[water]]\nrect = { min = [0.0, 0.0], max = [16.0, 16.0] }\ndepth = 0.3\n";
+    let before = peak_rss(pid);
+    let creates = (0..8).map(|_| {
+        let mut c = c.clone();
+        let r = pb::CreateSceneRequest {
+            source: Some(pb::create_scene_request::Source::Toml(square.into())),
+            start: pb::RunMode::LockStep as i32,
+            ..Default::default()
+        };
+        tokio::spawn(async move { c.create_scene(r).await })
+    });
+    let mut created = 0;
+    for create in creates.collect::<Vec<_>>() {
+        match create.await.unwrap() {
+            Ok(_) => created += 1,
+            Err(e) => {
+                assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+                assert!(e.message().contains("limits.max_particles"), "{}", e.message());
+            }
+        }
+    }
+    assert_eq!(created, 1, "one scene fits the budget");
+    // One scene of 640,000 particles costs about 55 MB (88 B a particle measured); seven more
+    // seeding beside it before the budget refused them would have cost seven times that.
+    let grown = peak_rss(pid).saturating_sub(before);
+    println!("peak RSS grew {:.0} MiB for eight concurrent creates, one of which fits", grown as f64 / 1048576.0);
+    assert!(grown < 3 * 640_000 * 128, "peak RSS grew {grown} bytes: refused creates seeded first");
 }
 
 /// A daemon whose real time is a clock the test moves by hand.
