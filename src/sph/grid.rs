@@ -24,6 +24,12 @@ pub const REACH: i32 = 1;
 /// refuses larger grids.
 pub const MAX_GRID_CELLS: u64 = 1 << 24;
 
+/// Farthest cell coordinate [`GridGeometry::coords`] gives, 2²⁹: beyond every grid (scene
+/// validation keeps a side under 2²⁵ cells), so a point there has no neighbours, and far enough
+/// inside `i32` that a block around it (± `REACH`, a group's span, the difference of two such
+/// coordinates) cannot overflow.
+pub const FAR: f32 = (1u32 << 29) as f32;
+
 /// How the grid treats one axis at its ends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum AxisWrap {
@@ -75,11 +81,14 @@ impl GridGeometry {
         (self.dims[0] * self.dims[1]) as usize
     }
 
-    /// Unclamped integer cell coordinates of a point (may lie outside the grid).
+    /// Unclamped integer cell coordinates of a point (may lie outside the grid), held within
+    /// ±[`FAR`]: a point far off a walled axis (a raster cell centre of a 1e308 m cell, which
+    /// is infinite in f32) would otherwise saturate to `i32::MAX`, and the block around it
+    /// overflow. NaN stays 0, as the cast makes it.
     #[inline]
     pub fn coords(&self, p: Vec2) -> [i32; 2] {
         let c = p * self.inv_cell;
-        [c.x.floor() as i32, c.y.floor() as i32]
+        [c.x.clamp(-FAR, FAR).floor() as i32, c.y.clamp(-FAR, FAR).floor() as i32]
     }
 
     /// Cell coordinates of a point inside the domain, clamped into the grid so that a point
@@ -288,6 +297,23 @@ mod tests {
         let s = sorted(&all, 3);
         assert_eq!(s.start, vec![0, 0, 1001, 1001, 1001]);
         assert_eq!(s.perm, (0..1001).collect::<Vec<u32>>());
+    }
+
+    #[test]
+    fn points_far_off_the_grid_have_no_neighbours_and_overflow_nothing() {
+        let geo = GridGeometry::new(Vec2::new(1.0, 0.5), 0.1, [AxisWrap::Clamp, AxisWrap::Clamp]);
+        let start = vec![0u32; geo.cell_count() + 2];
+        for far in [f32::INFINITY, f32::NEG_INFINITY, f32::MAX, f32::MIN, 1e30, -1e30, 1e10] {
+            for p in [Vec2::new(far, 0.2), Vec2::new(0.2, far), Vec2::splat(far)] {
+                let [cx, cy] = geo.coords(p);
+                assert!(cx.abs() <= FAR as i32 && cy.abs() <= FAR as i32, "{p}: {cx}, {cy}");
+                // Before the coordinates were held within ±FAR, an infinite point's block
+                // overflowed `i32::MAX + REACH` here.
+                geo.for_each_neighbor_run(p, &start, |a, b, _| panic!("{p}: a run {a}..{b} far off the grid"));
+                geo.for_each_block_run([cx, cx + 3], [cy, cy], &start, |_, _, _| panic!("{p}: a block run"));
+            }
+        }
+        assert_eq!(geo.coords(Vec2::NAN), [0, 0], "NaN keeps the cast's 0");
     }
 
     #[test]
