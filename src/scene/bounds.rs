@@ -12,6 +12,10 @@ use super::{invalid, SceneError};
 /// Deepest water, and deepest an object may stand for, m: ten kilometres, about the ocean's
 /// deepest point.
 pub const MAX_DEPTH: f64 = 1e4;
+/// Shallowest water, and shallowest an object may stand for, m: a nanometre, a few molecules.
+/// The solver works in `f32`, where a depth of 5e-324 m (positive in f64) is 0: its particles
+/// have no volume, and the first step divides by their height of 0.
+pub const MIN_DEPTH: f64 = 1e-9;
 /// Largest component of a water body's or an object's velocity, m/s: ten kilometres a
 /// second, thirty times the speed of sound in air.
 pub const MAX_SPEED: f64 = 1e4;
@@ -36,6 +40,16 @@ pub(super) fn positive_at_most(key: &str, v: f64, max: f64, unit: &str) -> Resul
     } else {
         Err(invalid(key, format!("must be positive and at most {max:e}{unit}, got {v:?}")))
     }
+}
+
+/// `v` in `[min, max]`, `min` positive: refused as by [`positive_at_most`] outside `(0, max]`,
+/// with a message of its own in `(0, min)`.
+pub(super) fn positive_within(key: &str, v: f64, min: f64, max: f64, unit: &str) -> Result<(), SceneError> {
+    positive_at_most(key, v, max, unit)?;
+    if v < min {
+        return Err(invalid(key, format!("must be at least {min:e}{unit}, got {v:?}")));
+    }
+    Ok(())
 }
 
 /// `v` in `[0, max]`.

@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::sph::grid::MAX_GRID_CELLS;
 use crate::sph::{GridGeometry, KernelChoice};
-use bounds::{components_at_most, non_negative_at_most, positive_at_most, size_at_most};
+use bounds::{components_at_most, non_negative_at_most, positive_at_most, positive_within, size_at_most};
 
 /// Largest number of water particles a scene may seed unless it says otherwise.
 pub const DEFAULT_MAX_PARTICLES: u64 = 4_000_000;
@@ -551,7 +551,7 @@ impl Scene {
             let shape = Shape::from_keys(w.rect.as_ref(), w.rotated.as_ref(), w.circle.as_ref(), w.polygon.as_ref())
                 .map_err(|e| shape_error(&key, e))?;
             self.inside_domain(&key, &shape)?;
-            positive_at_most(&format!("{key}.depth"), w.depth, bounds::MAX_DEPTH, " m")?;
+            positive_within(&format!("{key}.depth"), w.depth, bounds::MIN_DEPTH, bounds::MAX_DEPTH, " m")?;
             components_at_most(&format!("{key}.velocity"), &w.velocity, bounds::MAX_SPEED, " m/s")?;
         }
         for (i, o) in self.object.iter().enumerate() {
@@ -564,7 +564,7 @@ impl Scene {
             components_at_most(&format!("{key}.velocity"), &o.velocity, bounds::MAX_SPEED, " m/s")?;
             size_at_most(&format!("{key}.angular_velocity"), o.angular_velocity, bounds::MAX_ANGULAR_SPEED, " rad/s")?;
             if let Some(depth) = o.depth {
-                positive_at_most(&format!("{key}.depth"), depth, bounds::MAX_DEPTH, " m")?;
+                positive_within(&format!("{key}.depth"), depth, bounds::MIN_DEPTH, bounds::MAX_DEPTH, " m")?;
             }
         }
         if let Some(rate) = self.output.shared_memory_rate {
@@ -782,6 +782,33 @@ cell = 0.02
         assert!(matches!(err(far), SceneError::Invalid { key, .. } if key == "domain.min"));
         let wide = "[domain]\nmin = [-1e7, 0.0]\nmax = [1e7, 2e5]\n[solver]\nspacing = 1e5\n";
         Scene::from_toml(wide).expect("a domain at the coordinate bound");
+    }
+
+    #[test]
+    fn depths_that_vanish_in_f32_are_refused_and_the_shallowest_allowed_steps() {
+        let water =
+            |d: &str| format!("{MINIMAL}[[water]]\nrect = {{ min = [0.0, 0.0], max = [1.0, 1.0] }}\ndepth = {d}\n");
+        let object = |d: &str| {
+            format!("{}[[object]]\ncircle = {{ center = [0.5, 0.5], radius = 0.1 }}\ndepth = {d}\n", water("0.1"))
+        };
+        // 5e-324 is positive in f64 and 0 in f32: the lake at rest it seeded diverged at step 1.
+        for (text, key) in [(water("5e-324"), "water[0].depth"), (object("1e-30"), "object[0].depth")] {
+            match err(&text) {
+                SceneError::Invalid { key: k, reason } => {
+                    assert_eq!(k, key);
+                    assert!(reason.starts_with("must be at least 1e-9 m"), "{reason}");
+                }
+                e => panic!("{text}: {e}"),
+            }
+        }
+        for text in [water("1e-9"), object("1e-9")] {
+            let scene = Scene::from_toml(&text).unwrap();
+            use crate::solver::Solver;
+            let mut s = crate::solver::CpuSolver::new(&scene).unwrap();
+            for _ in 0..3 {
+                s.step(f64::INFINITY).unwrap_or_else(|e| panic!("{text}: {e}"));
+            }
+        }
     }
 
     #[test]
