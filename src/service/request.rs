@@ -10,7 +10,9 @@ use super::config::Limits;
 use super::error::ServiceError;
 use super::frames::{Encoding, FrameSpec};
 use crate::field::RasterSpec;
+use crate::scene::bounds::{MAX_ANGULAR_SPEED, MAX_COORDINATE, MAX_SPEED};
 use crate::scene::{RasterMode, Scene};
+use crate::solver::ObjectMotion;
 
 /// Most steps one `Step` request may ask for.
 pub const MAX_STEP_STEPS: u64 = 1_000_000;
@@ -204,7 +206,66 @@ pub fn sample_points(points: Vec<DVec2>, scene: &Scene, limits: &Limits) -> Resu
     Ok(points)
 }
 
+/// An object's pose and velocity from `MoveObject` or `StreamObjectPoses`, checked against
+/// the bounds the scene file holds an object to (`scene::bounds`): a finite but absurd
+/// velocity (1e37 m/s) was taken, and the next step diverged, which read as the daemon's
+/// failure (INTERNAL) rather than the request's. The position may leave the domain (a boat
+/// sailing off) but not the coordinate range domains live in.
+pub fn motion(m: ObjectMotion) -> Result<ObjectMotion, ServiceError> {
+    let (p, v) = (m.position.to_array(), m.velocity.to_array());
+    let checks: [(&str, &[f64], f64, &str); 3] = [
+        ("pose.position", &p, MAX_COORDINATE, " m"),
+        ("pose.velocity", &v, MAX_SPEED, " m/s"),
+        ("pose.angular_velocity", &[m.angular_velocity], MAX_ANGULAR_SPEED, " rad/s"),
+    ];
+    for (field, values, max, unit) in checks {
+        if !values.iter().all(|x| x.abs() <= max) {
+            let got = match values {
+                [x] => format!("{x:?}"),
+                _ => format!("{values:?}"),
+            };
+            return Err(ServiceError::bad(field, format!("must be at most {max:e}{unit} in size, got {got}")));
+        }
+    }
+    Ok(m)
+}
+
 /// The domain's corners.
 fn domain(scene: &Scene) -> (DVec2, DVec2) {
     (scene.domain.min.into(), scene.domain.max.into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_pose_beyond_the_scene_files_bounds_is_refused_naming_the_field() {
+        let at_rest =
+            ObjectMotion { position: DVec2::new(1.0, 0.5), angle: 0.0, velocity: DVec2::ZERO, angular_velocity: 0.0 };
+        assert_eq!(motion(at_rest).unwrap(), at_rest);
+        let edge = ObjectMotion {
+            position: DVec2::splat(-MAX_COORDINATE),
+            angle: 1e300,
+            velocity: DVec2::new(0.0, MAX_SPEED),
+            angular_velocity: -MAX_ANGULAR_SPEED,
+        };
+        assert_eq!(motion(edge).unwrap(), edge, "at the bounds, and any finite angle");
+        // The fuzzed pose whose next step diverged, and its neighbours.
+        let cases = [
+            (ObjectMotion { velocity: DVec2::new(0.0, 1.8454595359113345e37), ..at_rest }, "pose.velocity"),
+            (ObjectMotion { position: DVec2::new(1e300, 0.0), ..at_rest }, "pose.position"),
+            (ObjectMotion { angular_velocity: 1e5, ..at_rest }, "pose.angular_velocity"),
+            (ObjectMotion { velocity: DVec2::new(f64::NAN, 0.0), ..at_rest }, "pose.velocity"),
+        ];
+        for (m, field) in cases {
+            match motion(m) {
+                Err(ServiceError::BadRequest { field: f, reason }) => {
+                    assert_eq!(f, field);
+                    assert!(reason.starts_with("must be at most") && reason.len() < 80, "{reason}");
+                }
+                other => panic!("{m:?}: {other:?}"),
+            }
+        }
+    }
 }

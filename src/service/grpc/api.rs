@@ -143,7 +143,7 @@ impl pb::simulation_server::Simulation for SimulationService {
     ) -> Result<Response<pb::MoveObjectResponse>, Status> {
         let r = request.into_inner();
         let scene = self.registry.get(&r.scene_id)?;
-        let motion = pose(&r.pose)?;
+        let motion = request::motion(pose(&r.pose)?)?;
         let time = scene.ask(|reply| Command::Move(r.object_id, motion, reply)).await?;
         Ok(Response::new(pb::MoveObjectResponse { time }))
     }
@@ -177,7 +177,7 @@ impl pb::simulation_server::Simulation for SimulationService {
                 if scene.as_ref().is_none_or(|(id, _)| *id != m.scene_id) {
                     scene = Some((m.scene_id.clone(), self.registry.get(&m.scene_id)?));
                 }
-                let motion = pose(&m.pose)?;
+                let motion = request::motion(pose(&m.pose)?)?;
                 let (tx, rx) = oneshot::channel();
                 scene.as_ref().expect("set above").1.send(Command::Move(m.object_id, motion, tx))?;
                 Ok::<_, ServiceError>(rx)
