@@ -119,15 +119,14 @@ async fn the_whole_api_round_trips() {
     assert_eq!(stats.steps, 5);
     // Each edit rebuilds the solver, which evaluates the forces of the state once more.
     assert!(stats.passes.iter().any(|p| p.name == "object-force" && p.runs >= 5), "{:?}", stats.passes);
-    // An object sent off at 10³⁰ m/s makes the time step vanish: Step refuses instead of
-    // spinning for ever, and the scene still answers.
+    // An object sent off at 10³⁰ m/s would make the time step vanish: the pose is refused,
+    // naming the field, and the scene steps on.
     let absurd = pb::ObjectPose { position: v(1.5, 0.5), angle: 0.0, velocity: v(1e30, 0.0), angular_velocity: 0.0 };
-    c.move_object(pb::MoveObjectRequest { scene_id: id.clone(), object_id, pose: Some(absurd) }).await.unwrap();
-    let stalled = c
-        .step(pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Seconds(1.0)) })
-        .await
-        .unwrap_err();
-    assert_eq!(stalled.code(), Code::FailedPrecondition, "{}", stalled.message());
+    let e =
+        c.move_object(pb::MoveObjectRequest { scene_id: id.clone(), object_id, pose: Some(absurd) }).await.unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    assert!(e.message().starts_with("pose.velocity"), "{}", e.message());
+    step(c, &id, 2).await;
     c.move_object(pb::MoveObjectRequest { scene_id: id.clone(), object_id, pose: Some(pose(1.4)) }).await.unwrap();
     c.remove_object(pb::RemoveObjectRequest { scene_id: id.clone(), object_id }).await.unwrap();
     let info = c.get_scene(pb::GetSceneRequest { scene_id: id.clone() }).await.unwrap().into_inner();
