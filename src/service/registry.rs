@@ -216,8 +216,10 @@ impl Registry {
             .map_err(|e| ServiceError::Internal { what: "seeding the scene", reason: e.to_string() })?;
         held = held_back;
         let world = world?;
-        let particles = (world.solver().particles()?.len() + world.virtual_particles()) as u64;
-        held.resize(particles)?;
+        // Water particles are what a client is told; water and virtual ones are what is held.
+        let particles = world.solver().particles()?.len() as u64;
+        let held_particles = particles + world.virtual_particles() as u64;
+        held.resize(held_particles)?;
         let backend = world.solver().backend().backend.to_string();
         let id = format!("scene-{}", self.next_id.fetch_add(1, Ordering::Relaxed));
         let summary = Arc::new(Mutex::new(Summary { id: id.clone(), name, mode, time: 0.0, particles }));
@@ -233,7 +235,7 @@ impl Registry {
             mode,
             summary: summary.clone(),
             budget: self.budget.clone(),
-            reserved: particles,
+            reserved: held_particles,
             encoder,
             shm: self.config.shm.clone(),
             clock: self.clock.clone(),

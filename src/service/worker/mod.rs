@@ -313,7 +313,8 @@ impl Worker {
         let mut s = self.summary.lock().expect("summary lock");
         s.mode = self.mode;
         s.time = self.world.solver().time();
-        s.particles = self.reserved;
+        // Water particles, as listed: the reservation less the objects' virtual ones.
+        s.particles = self.reserved.saturating_sub(self.world.virtual_particles() as u64);
     }
 }
 
