@@ -127,6 +127,17 @@ async fn the_whole_api_round_trips() {
     assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
     assert!(e.message().starts_with("pose.velocity"), "{}", e.message());
     step(c, &id, 2).await;
+    // A time step that vanishes (a fixed dt of 5e-324 s, 0 in f32): Step refuses instead of
+    // spinning for ever, and the scene still answers.
+    let frozen = create(c, &POND.replace("spacing = 0.04", "spacing = 0.04\ndt = 5e-324"), pb::RunMode::LockStep).await;
+    let stalled = c
+        .step(pb::StepRequest { scene_id: frozen.clone(), amount: Some(pb::step_request::Amount::Seconds(1.0)) })
+        .await
+        .unwrap_err();
+    assert_eq!(stalled.code(), Code::FailedPrecondition, "{}", stalled.message());
+    assert!(stalled.message().contains("stalled"), "{}", stalled.message());
+    c.get_stats(pb::GetStatsRequest { scene_id: frozen.clone() }).await.unwrap();
+    c.delete_scene(pb::DeleteSceneRequest { scene_id: frozen }).await.unwrap();
     c.move_object(pb::MoveObjectRequest { scene_id: id.clone(), object_id, pose: Some(pose(1.4)) }).await.unwrap();
     c.remove_object(pb::RemoveObjectRequest { scene_id: id.clone(), object_id }).await.unwrap();
     let info = c.get_scene(pb::GetSceneRequest { scene_id: id.clone() }).await.unwrap().into_inner();
