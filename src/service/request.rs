@@ -81,14 +81,20 @@ pub fn shape_vertices(
     }
 }
 
+/// Refuses a scene that would hold `n` water bodies and objects, more than `limit`
+/// (`limits.max_bodies`): at create, and at every spawn or added object.
+pub fn bodies(n: usize, limit: usize) -> Result<(), LimitError> {
+    match n > limit {
+        true => Err(LimitError::Bodies { n, limit }),
+        false => Ok(()),
+    }
+}
+
 /// A scene as a client sent it, against the limits on its shapes: at most
 /// `limits.max_bodies` bodies and objects, each polygon within `limits.max_shape_vertices`.
 /// Checked before the scene is seeded, which costs in proportion to both.
 pub fn scene_shapes(scene: &Scene, limits: &Limits) -> Result<(), LimitError> {
-    let n = scene.water.len() + scene.object.len();
-    if n > limits.max_bodies {
-        return Err(LimitError::Bodies { n, limit: limits.max_bodies });
-    }
+    bodies(scene.water.len() + scene.object.len(), limits.max_bodies)?;
     for (k, w) in scene.water.iter().enumerate() {
         shape_vertices(|| format!("water[{k}].polygon"), w.polygon.as_ref(), limits)?;
     }

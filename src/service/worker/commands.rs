@@ -7,10 +7,10 @@ use std::time::Instant;
 use super::{Command, Controlled, Mode, Reply, Stepped, Worker};
 use crate::field::next_due;
 use crate::scene::{ObjectSpec, WaterBody};
-use crate::service::budget::{Held, LimitError};
+use crate::service::budget::Held;
 use crate::service::error::{Halt, ServiceError};
 use crate::service::frames::{Slot, Subscription};
-use crate::service::request::{Amount, MAX_STEP_STEPS};
+use crate::service::request::{self, Amount, MAX_STEP_STEPS};
 use crate::solver::StepError;
 use crate::sph::Particles;
 use crate::world::WorldError;
@@ -105,10 +105,7 @@ impl Worker {
     /// Refuses one more body or object past `limits.max_bodies`.
     fn room_for_a_body(&self) -> Result<(), ServiceError> {
         let n = self.world.bodies().len() + self.world.objects().count() + 1;
-        match n > self.max_bodies {
-            true => Err(LimitError::Bodies { n, limit: self.max_bodies }.into()),
-            false => Ok(()),
-        }
+        Ok(request::bodies(n, self.max_bodies)?)
     }
 
     /// Adds a body seeded off this thread, whose estimated particles `held` reserves in the
