@@ -1,13 +1,13 @@
 // Counting sort, phase 3b: sorts each cell's slots by old particle index (insertion sort; a
-// cell holds a handful of particles), so the permutation equals the CPU's stable scatter
-// exactly and the result never depends on atomic timing.
+// live cell holds a handful of particles, a dead cell at most DEAD_BLOCK), so the permutation
+// equals the CPU's stable scatter exactly and the result never depends on atomic timing.
 @group(0) @binding(1) var<storage, read> start: array<u32>;
 @group(0) @binding(2) var<storage, read_write> perm: array<u32>;
 
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let c = gid.x;
-    if (c > params.n_cells) { return; }
+    if (c >= sort_cells()) { return; }
     let first = start[c];
     let last = start[c + 1u];
     for (var k = first + 1u; k < last; k = k + 1u) {

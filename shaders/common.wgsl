@@ -55,7 +55,21 @@ struct Pose {
 const WALL: u32 = 0u;
 const PERIODIC: u32 = 1u;
 const OPEN: u32 = 2u;
-const DEAD: u32 = 0xffffffffu;
+// The counting sort's cells after the n_cells live ones (grid_count.wgsl): one dead cell per
+// DEAD_BLOCK consecutive particle indices, then TAIL, the mark of particles dead before this
+// step, which are counted in no cell. Mirrors DEAD_BLOCK in src/solver/gpu/set.rs.
+const DEAD_BLOCK: u32 = 64u;
+const TAIL: u32 = 0xffffffffu;
+
+// The dead cell of particle i, which dies this step.
+fn dead_cell(i: u32) -> u32 {
+    return params.n_cells + i / DEAD_BLOCK;
+}
+
+// Cells the sort orders: the live ones and this set's dead ones.
+fn sort_cells() -> u32 {
+    return params.n_cells + (params.capacity + DEAD_BLOCK - 1u) / DEAD_BLOCK;
+}
 
 @group(0) @binding(0) var<uniform> params: Params;
 

@@ -1,7 +1,7 @@
 // Counting sort, phase 3a: each particle takes a slot in its cell with an atomic cursor. The
 // order within a cell is then arbitrary; cell_order.wgsl restores the CPU's stable order. The
-// dead tail (cell n_cells + 1, see grid_count.wgsl) keeps its slots: the scan ends this step's
-// dead cell where the tail begins, and the stable order puts the tail, in index order, last.
+// dead tail (TAIL, see grid_count.wgsl) keeps its slots: the scan ends this step's last dead
+// cell where the tail begins, and the stable order puts the tail, in index order, last.
 @group(0) @binding(1) var<storage, read> cell: array<u32>;
 @group(0) @binding(2) var<storage, read> start: array<u32>;
 @group(0) @binding(3) var<storage, read_write> cursor: array<atomic<u32>>;
@@ -12,7 +12,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
     if (i >= params.capacity) { return; }
     let c = cell[i];
-    if (c > params.n_cells) {
+    if (c == TAIL) {
         perm[i] = i;
         return;
     }

@@ -142,6 +142,70 @@ fn open_periodic_and_a_three_level_scan_agree() {
     assert_eq!(cpu.particles().unwrap(), gpu.particles().unwrap());
 }
 
+/// Columns of 500 particles die at once (a fast sheet leaving through a long open end) and an
+/// object sinks out through a wall, so its virtual points outside the domain die every step:
+/// the sort spreads each step's deaths over many dead cells (`grid_count.wgsl`) and must still
+/// give the CPU's stable order exactly.
+#[test]
+fn many_deaths_every_step_agree() {
+    let Some(ctx) = gpu() else { return };
+    let sheet = |object: &str| {
+        Scene::from_toml(&format!(
+            r#"
+[domain]
+min = [0.0, 0.0]
+max = [2.0, 20.0]
+boundary_x = "open"
+
+[solver]
+spacing = 0.04
+dt = 0.0015
+
+[[water]]
+rect = {{ min = [0.0, 0.0], max = [1.5, 20.0] }}
+depth = 0.3
+
+[[water]]
+rect = {{ min = [1.5, 0.0], max = [2.0, 20.0] }}
+depth = 0.1
+velocity = [20.0, 0.0]
+{object}"#
+        ))
+        .unwrap()
+    };
+    let water = sheet("");
+    let (mut cpu, mut gpu) = pair(&ctx, &water);
+    let before = cpu.diagnostics().unwrap().particles;
+    let mut most = 0;
+    for _ in 0..10 {
+        let was = cpu.diagnostics().unwrap().particles;
+        cpu.run_steps(1).unwrap();
+        gpu.run_steps(1).unwrap();
+        most = most.max(was - cpu.diagnostics().unwrap().particles);
+    }
+    let (dc, dg) = (cpu.diagnostics().unwrap(), gpu.diagnostics().unwrap());
+    println!("deaths: {} of {before} particles in 10 steps, up to {most} in one", before - dc.particles);
+    assert!(most >= 500, "a step should lose a whole column of 500: {most}");
+    assert_eq!(dc.particles, dg.particles);
+    assert_eq!(cpu.particles().unwrap(), gpu.particles().unwrap());
+
+    // The object's virtual points are placed in f32 on the GPU (see objects_agree), so its
+    // water agrees to a tolerance, not bit for bit. Its centre is off the lattice's rows: a row
+    // of points that reaches y = 0 exactly is kept or dropped by the last bit of its position.
+    let sinking = sheet("[[object]]\nbox = { center = [0.7, 0.3137], size = [0.6, 0.6] }\nvelocity = [0.0, -10.0]\n");
+    let (mut cpu, mut gpu) = pair(&ctx, &sinking);
+    let col = |p: &[[f32; 5]], k: usize| p.iter().map(|r| r[k]).collect::<Vec<f32>>();
+    cpu.run_steps(10).unwrap();
+    gpu.run_steps(10).unwrap();
+    let (c, g) = (cpu.particles().unwrap(), gpu.particles().unwrap());
+    let ex = worst(&col(&c, 0), &col(&g, 0), 1.0).max(worst(&col(&c, 1), &col(&g, 1), 1.0));
+    let eh = worst(&col(&c, 2), &col(&g, 2), 1.0);
+    let y = gpu.object_motion(0).unwrap().position.y;
+    println!("sinking object at y = {y:.3} m: position error {ex:.2e} m, height error {eh:.2e} m");
+    assert!(y < 0.2, "the object should be half out: y = {y}");
+    assert!(ex < 1e-4 && eh < 5e-4, "positions off by {ex}, heights by {eh}");
+}
+
 #[test]
 fn rasters_agree_in_both_modes() {
     let Some(ctx) = gpu() else { return };

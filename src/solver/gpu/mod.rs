@@ -250,7 +250,8 @@ impl GpuSolver {
         let n_cells = geo.cell_count() as u32;
         let p = &seeding.particles;
         let n_virtual: usize = seeding.objects.iter().map(|o| o.points.len()).sum();
-        let widest = (p.len().max(n_virtual) as u32).max(n_cells + 1);
+        let most = p.len().max(n_virtual) as u32;
+        let widest = most.max(set::sort_cells(n_cells, most));
         if widest.div_ceil(WG) > 65_535 {
             return Err(GpuError::Unsupported("more than 4,194,240 particles or grid cells in one dispatch".into()));
         }

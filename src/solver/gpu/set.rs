@@ -12,6 +12,19 @@ use crate::sph::Particles;
 /// Elements per workgroup of the prefix sum (`scan_block.wgsl`).
 const SCAN_BLOCK: u32 = 512;
 
+/// Consecutive particle indices that share one dead cell (`DEAD_BLOCK` in `common.wgsl`). A
+/// step's deaths are split over `capacity / DEAD_BLOCK` dead cells in index order, so no single
+/// counter takes them all and `cell_order.wgsl` insertion-sorts at most this many per thread:
+/// linear in the deaths, where one dead cell would be quadratic (an object's virtual points
+/// outside the domain die every step).
+const DEAD_BLOCK: u32 = 64;
+
+/// Cells the counting sort orders for `capacity` particles on `n_cells` live cells: the live
+/// cells, then the dead ones (`sort_cells` in `common.wgsl`).
+pub fn sort_cells(n_cells: u32, capacity: u32) -> u32 {
+    n_cells + capacity.div_ceil(DEAD_BLOCK)
+}
+
 /// One level of the multi-level prefix sum.
 #[derive(Debug)]
 struct ScanLevel {
@@ -26,7 +39,8 @@ pub struct SortedSet {
     /// This set's parameter block (capacity and sort rules differ between sets).
     pub params: wgpu::Buffer,
     pub capacity: u32,
-    n_cells: u32,
+    /// Live and dead cells (`sort_cells`).
+    sort_cells: u32,
     pub pos: wgpu::Buffer,
     pub vel: wgpu::Buffer,
     pub acc: wgpu::Buffer,
@@ -61,10 +75,11 @@ impl SortedSet {
         let d = &ctx.device;
         let pl = &ctx.pipelines;
         let n_cells = gp.n_cells;
+        let sort_cells = sort_cells(n_cells, gp.capacity);
         let cap = p.len().max(1) as u64;
-        let mut start = vec![0u32; n_cells as usize + 2];
-        start[n_cells as usize] = p.len() as u32;
-        start[n_cells as usize + 1] = p.len() as u32;
+        // Every particle live: the live cells start empty, every dead cell and the end at p.len().
+        let mut start = vec![0u32; sort_cells as usize + 1];
+        start[n_cells as usize..].fill(p.len() as u32);
         let name = |what: &str| format!("{label}-{what}");
         let params = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some(&name("params")),
@@ -79,14 +94,14 @@ impl SortedSet {
         let id = storage(d, &name("id"), bytemuck::cast_slice(&at_least_one(&p.id)));
         let scratch = [8, 8, 8, 4, 4, 4].map(|bytes| zeroed(d, &name("scratch"), cap * bytes));
         let cell = zeroed(d, &name("cell"), cap * 4);
-        let counts = zeroed(d, &name("counts"), (n_cells as u64 + 2) * 4);
+        let counts = zeroed(d, &name("counts"), (sort_cells as u64 + 1) * 4);
         let start = storage(d, &name("start"), bytemuck::cast_slice(&start));
-        let cursor = zeroed(d, &name("cursor"), (n_cells as u64 + 1) * 4);
+        let cursor = zeroed(d, &name("cursor"), sort_cells as u64 * 4);
         let perm = zeroed(d, &name("perm"), cap * 4);
         // Multi-level scan: level 0 scans `start` in place, level k+1 scans level k's block sums.
         let mut scan = Vec::new();
         let mut data = start.clone();
-        let mut len = n_cells + 2;
+        let mut len = sort_cells + 1;
         loop {
             let blocks = len.div_ceil(SCAN_BLOCK);
             let sums = zeroed(d, &name("scan-sums"), blocks as u64 * 4);
@@ -125,7 +140,7 @@ impl SortedSet {
             ),
             params,
             capacity: p.len() as u32,
-            n_cells,
+            sort_cells,
             pos,
             vel,
             acc,
@@ -168,7 +183,7 @@ impl SortedSet {
         let pl = &ctx.pipelines;
         r.clear(&self.cursor);
         r.dispatch("grid-scatter", &pl.grid_scatter, &self.grid_scatter, self.groups());
-        r.dispatch("cell-order", &pl.cell_order, &self.cell_order, (self.n_cells + 1).div_ceil(WG));
+        r.dispatch("cell-order", &pl.cell_order, &self.cell_order, self.sort_cells.div_ceil(WG));
         r.dispatch("reorder-vec2", &pl.reorder_vec2, &self.reorder_vec2, self.groups());
         r.dispatch("reorder-scalar", &pl.reorder_scalar, &self.reorder_scalar, self.groups());
         let targets = [&self.pos, &self.vel, &self.acc, &self.h, &self.vol, &self.id];
