@@ -347,3 +347,46 @@ fn a_successful_run_without_a_display_session_prints_no_error() {
     assert!(run.status.success(), "{}", stderr(&run));
     assert!(!stderr(&run).to_lowercase().contains("error"), "stderr: {}", stderr(&run));
 }
+
+/// Seeding is near-linear in the bodies: 200,000 one-site bodies (a site taken by a body is
+/// found in a set, not by asking every earlier body) seed in a fraction of a second, where
+/// asking each earlier body took 44 s on a 2-core VM. The run is given 30 s, far above either
+/// machine noise or the linear cost, and far below the quadratic one.
+#[test]
+fn two_hundred_thousand_bodies_seed_in_linear_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut toml = String::from(
+        "[domain]\nmin = [0.0, 0.0]\nmax = [20.0, 20.0]\n[solver]\nspacing = 0.04\n[output]\ncell = 1.0\n",
+    );
+    for k in 0..200_000 {
+        let (x, y) = ((k % 500) as f64 * 0.04 + 0.01, (k / 500) as f64 * 0.04 + 0.01);
+        toml.push_str(&format!(
+            "[[water]]\nrect = {{ min = [{x}, {y}], max = [{}, {}] }}\ndepth = 0.1\n",
+            x + 0.02,
+            y + 0.02
+        ));
+    }
+    let scene = dir.path().join("bodies.toml");
+    std::fs::write(&scene, toml).unwrap();
+    let out = dir.path().join("out");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_swp"))
+        .args(["simulate", scene.to_str().unwrap(), "--until", "0", "--backend", "cpu", "--out", out.to_str().unwrap()])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if started.elapsed() > std::time::Duration::from_secs(30) {
+            child.kill().unwrap();
+            panic!("seeding 200,000 bodies took more than 30 s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    println!("200,000 bodies seeded and written in {:.2} s", started.elapsed().as_secs_f64());
+    assert!(status.success(), "{status}");
+    let meta = std::fs::read_to_string(out.join("meta.json")).unwrap();
+    assert!(meta.contains("\"particles\": 200000") || meta.contains("\"particles\":200000"), "{meta}");
+}

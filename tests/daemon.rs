@@ -1214,6 +1214,48 @@ async fn concurrent_creates_over_the_particle_budget_are_refused_before_they_see
     assert!(grown < 3 * 640_000 * 128, "peak RSS grew {grown} bytes: refused creates seeded first");
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_create_whose_caller_gives_up_stops_seeding_and_frees_its_slot() {
+    // One slot, and room for a scene of 8 million particles: its seeding alone would hold
+    // 8e6 × 24 B of particles, and its solver several times that.
+    let limits = "[limits]\nmax_scenes = 1\nmax_particles_per_scene = 8100000\nmax_particles = 8100000\n";
+    let (child, addr) = swpd(limits).await;
+    let pid = child.0.id();
+    let mut c = SimulationClient::new(channel(&addr).await);
+    let huge = "[domain]\nmin = [0.0, 0.0]\nmax = [113.0, 113.0]\n[solver]\nspacing = 0.04\nmax_particles = 8100000\n\
+                [[water]]\nrect = { min = [0.0, 0.0], max = [113.0, 113.0] }\ndepth = 0.3\n";
+    let before = peak_rss(pid);
+    let mut r = tonic::Request::new(pb::CreateSceneRequest {
+        source: Some(pb::create_scene_request::Source::Toml(huge.into())),
+        start: pb::RunMode::LockStep as i32,
+        ..Default::default()
+    });
+    r.set_timeout(Duration::from_millis(30));
+    let gone = c.create_scene(r).await.expect_err("the caller gave up after 30 ms");
+    // tonic's client reports its own timeout as CANCELLED "Timeout expired".
+    assert!(matches!(gone.code(), Code::Cancelled | Code::DeadlineExceeded), "{gone:?}");
+    // The slot comes back once the seeding has stopped: a small create gets it.
+    let mut created = None;
+    for _ in 0..100 {
+        let small = pb::CreateSceneRequest {
+            source: Some(pb::create_scene_request::Source::Toml(POND.into())),
+            ..Default::default()
+        };
+        match c.create_scene(small).await {
+            Ok(r) => {
+                created = Some(r.into_inner());
+                break;
+            }
+            Err(e) if e.code() == Code::ResourceExhausted => tokio::time::sleep(Duration::from_millis(100)).await,
+            Err(e) => panic!("{e:?}"),
+        }
+    }
+    assert!(created.is_some(), "the abandoned create still held limits.max_scenes' one slot after 10 s");
+    let grown = peak_rss(pid).saturating_sub(before);
+    println!("peak RSS grew {:.0} MiB for a create abandoned after 30 ms", grown as f64 / 1048576.0);
+    assert!(grown < 8_000_000 * 24, "peak RSS grew {grown} bytes: the abandoned create seeded every particle");
+}
+
 /// A daemon whose real time is a clock the test moves by hand.
 async fn on_manual_clock(config: Config) -> (Daemon, Arc<ManualClock>, Arc<Registry>) {
     let clock = Arc::new(ManualClock::default());

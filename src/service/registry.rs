@@ -208,12 +208,8 @@ impl Registry {
         let base = Arc::new(scene.clone());
         // Seeding and (on a GPU) buffer creation block: keep them off the async threads. A
         // client that gives up stops the seeding at its next row.
-        let cancel = CancelOnDrop::default();
-        let flag = cancel.0.clone();
-        let seeding = move || (World::seeded(scene, device, fallback, &flag), slot, held);
-        let (world, slot, held_back) = tokio::task::spawn_blocking(seeding)
-            .await
-            .map_err(|e| ServiceError::Internal { what: "seeding the scene", reason: e.to_string() })?;
+        let seeding = move |cancel: &AtomicBool| (World::seeded(scene, device, fallback, cancel), slot, held);
+        let (world, slot, held_back) = cancellable("seeding the scene", seeding).await?;
         held = held_back;
         let world = world?;
         // Water particles are what a client is told; water and virtual ones are what is held.
@@ -274,12 +270,8 @@ impl Registry {
         let settings = scene.scene.clone();
         let bound = body.shape().map_or(0.0, |s| settings.water_sites(&s)).ceil() as u64;
         let held = self.budget.hold(bound.min(settings.solver.max_particles))?;
-        let cancel = CancelOnDrop::default();
-        let flag = cancel.0.clone();
-        let seeding = move || (World::seed_body(&settings, &body, &flag), body);
-        let (fresh, body) = tokio::task::spawn_blocking(seeding)
-            .await
-            .map_err(|e| ServiceError::Internal { what: "seeding the body", reason: e.to_string() })?;
+        let seeding = move |cancel: &AtomicBool| (World::seed_body(&settings, &body, cancel), body);
+        let (fresh, body) = cancellable("seeding the body", seeding).await?;
         let fresh = fresh?;
         scene.ask(|reply| Command::Spawn(body, fresh, held, reply)).await
     }
@@ -348,6 +340,19 @@ impl Drop for CancelOnDrop {
     fn drop(&mut self) {
         self.0.store(true, Ordering::Release);
     }
+}
+
+/// Runs `work` on a blocking thread and awaits it; `work` is asked to stop (its flag set) when
+/// this future is dropped, as tonic drops a request's future when its client goes away.
+async fn cancellable<T: Send + 'static>(
+    what: &'static str,
+    work: impl FnOnce(&AtomicBool) -> T + Send + 'static,
+) -> Result<T, ServiceError> {
+    let cancel = CancelOnDrop::default();
+    let flag = cancel.0.clone();
+    let done = tokio::task::spawn_blocking(move || work(&flag)).await;
+    drop(cancel);
+    done.map_err(|e| ServiceError::Internal { what, reason: e.to_string() })
 }
 
 /// Tells a scene's worker to stop and waits for its thread. The wait runs on a blocking
