@@ -307,7 +307,7 @@ impl Encoder {
     /// distinct spec among the subscriptions due at `time`, and queues them for encoding.
     pub fn publish_due(&self, subs: &mut [Subscription], time: f64, mut raster: impl FnMut(&RasterSpec) -> LaterField) {
         let mut jobs: HashMap<[u64; 8], Job> = HashMap::new();
-        for sub in subs.iter_mut().filter(|s| time >= s.due - 1e-9) {
+        for sub in subs.iter_mut().filter(|s| time >= s.due - crate::solver::TIME_SLACK) {
             let job = jobs.entry(sub.spec.key()).or_insert_with(|| Job {
                 field: raster(&sub.spec.raster),
                 encoding: sub.spec.encoding,

@@ -430,7 +430,7 @@ impl HeightPublisher {
 
     /// Whether a frame is due at simulated `time`.
     pub fn is_due(&self, time: f64) -> bool {
-        time >= self.due - 1e-9
+        time >= self.due - crate::solver::TIME_SLACK
     }
 
     /// Publishes the frame of simulated `time`: `raster` writes the field into the loaned

@@ -331,6 +331,12 @@ pub fn choose_dt(p: &Params, speed: f32, accel: f32, left: f64) -> Result<f32, (
     }
 }
 
+/// Simulated time within this of a target counts as having reached it. Steps are f32 and
+/// their sum f64, so a run of `max_dt` steps lands a few 1e-10 s short of a round target; one
+/// slack for every such test (a Step's end, a frame's due time, a batch's end), so the step
+/// that ends a Step to `t` is also the one that publishes the frame due at `t`.
+pub const TIME_SLACK: f64 = 5e-10;
+
 /// The largest f32 not above `x` (`x ≥ 0`).
 pub fn round_down_f32(x: f64) -> f32 {
     let f = x as f32;
@@ -423,8 +429,8 @@ pub trait Solver: Send {
     /// Steps until simulated time reaches `until` exactly (the last step is shortened),
     /// calling `progress(time)` after each step.
     fn advance_to(&mut self, until: f64, progress: &mut dyn FnMut(f64)) -> Result<(), StepError> {
-        // Half a nanosecond of slack so rounding does not leave a vanishing last step.
-        while self.time() < until - 5e-10 {
+        // The slack keeps rounding from leaving a vanishing last step.
+        while self.time() < until - TIME_SLACK {
             self.step_toward(until)?;
             progress(self.time());
         }

@@ -269,7 +269,7 @@ pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement,
     let mut wave = Vec::new();
     if case == Case::StandingWave {
         // The mode's amplitude after every step: the projection of the surface on cos(πx/L).
-        while solver.time() < end - 5e-10 {
+        while solver.time() < end - crate::solver::TIME_SLACK {
             solver.step_toward(end).map_err(step)?;
             wave.push((solver.time(), seiche_mode(solver.as_ref()).map_err(read)?));
         }
@@ -399,6 +399,8 @@ mod tests {
     #[test]
     fn every_quality_preset_is_accurate_and_stable_on_the_dam_break_and_the_wave() {
         use crate::scene::Quality;
+        // `paper` is the published method, kept as a reference and not for its accuracy: it
+        // mis-times the wave (docs/accuracy.md).
         for q in [Quality::Fast, Quality::Balanced, Quality::Accurate] {
             let s = q.settings();
             let knobs = Knobs {

@@ -198,7 +198,7 @@ impl Worker {
                 (until, MAX_STEP_STEPS)
             }
         };
-        let reached = |w: &Self| w.world.solver().time() >= until - 5e-10;
+        let reached = |w: &Self| w.world.solver().time() >= until - crate::solver::TIME_SLACK;
         let (mut taken, mut halted, mut result) = (0u64, None, Ok(()));
         while taken < most && !reached(self) {
             halted = self.halt(caller, started);

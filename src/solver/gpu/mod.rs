@@ -671,12 +671,12 @@ impl Solver for GpuSolver {
 
     /// Records many steps per submission and reads back only their sizes.
     fn advance_to(&mut self, until: f64, progress: &mut dyn FnMut(f64)) -> Result<(), StepError> {
-        while self.time < until - 5e-10 {
+        while self.time < until - super::TIME_SLACK {
             let remaining = until - self.time;
             let estimate = (remaining / self.last_dt.max(1e-9)).ceil().min(MAX_BATCH as f64) as u32;
             let taken = self.batch(remaining, estimate.max(1))?.taken;
             progress(self.time);
-            if taken.is_empty() && self.time < until - 5e-10 {
+            if taken.is_empty() && self.time < until - super::TIME_SLACK {
                 // Nothing advanced although time is left: the remaining budget rounds to zero.
                 break;
             }
