@@ -59,11 +59,11 @@ fn simulate_a_preset_writes_numpy_arrays_and_meta() {
     }
     assert!((meta["time"].as_f64().unwrap() - 0.1).abs() < 1e-9);
     assert_eq!(meta["nx"], 500);
-    assert_eq!(meta["ny"], 10);
+    assert_eq!(meta["ny"], 16);
     assert!(meta["passes"].as_array().unwrap().iter().any(|p| p["name"] == "height"));
     assert!(!meta["passes"].as_array().unwrap().iter().any(|p| p["name"] == "viscosity"));
     let n = meta["particles"].as_u64().unwrap();
-    check_with_numpy(&out, 500, 10, n);
+    check_with_numpy(&out, 500, 16, n);
     // A second run into the same folder replaces the files.
     let o = swp(&["simulate", "--preset", "dam-break-dry", "--until", "0.05", "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));

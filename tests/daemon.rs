@@ -197,7 +197,7 @@ async fn streamed_frames_decode_to_the_solvers_field_within_the_bound() {
     // (a reader that does not keep up gets the newest; it is never dropped).
     let f = newest(&mut swpz, end).await;
     let r = newest(&mut raw, end).await;
-    assert_eq!((f.nx, f.ny), (40, 8));
+    assert_eq!((f.nx, f.ny), (40, 12));
     assert_eq!(f.time, r.time);
     assert!(f.time > 0.0);
     let truth = local_field(DAM, f.time, 0.05);

@@ -124,7 +124,7 @@ fn the_python_shared_memory_reader_maps_the_daemons_frames() {
         let line = lines.next().expect("a line per frame").unwrap();
         let v: serde_json::Value = serde_json::from_str(&line).unwrap();
         assert_eq!(v["sequence"], k, "{line}");
-        assert_eq!((v["nx"].as_u64(), v["ny"].as_u64()), (Some(40), Some(8)));
+        assert_eq!((v["nx"].as_u64(), v["ny"].as_u64()), (Some(40), Some(12)));
         assert_eq!(v["scene_id"], id.as_str());
         assert_eq!(v["zero_copy"], true, "the numpy array is the shared-memory sample itself");
         frames.push(v["time"].as_f64().unwrap());

@@ -56,9 +56,9 @@ async fn frames_are_the_solvers_field_exactly_and_arrive_without_gaps() {
     let id = create(&mut d.client, &toml, pb::RunMode::LockStep).await;
     let on = d.client.enable_shared_memory(enable(&id, 50.0, 0.05)).await.unwrap().into_inner();
     assert!(on.service_name.ends_with(&format!("/{id}/height")), "{}", on.service_name);
-    assert_eq!((on.nx, on.ny), (40, 8));
+    assert_eq!((on.nx, on.ny), (40, 12));
     let samples = ShmSettings::default().samples() as u64;
-    assert_eq!(on.shared_memory_bytes, samples * (40 * 8 * 4 + 96), "every sample of the segment, counted");
+    assert_eq!(on.shared_memory_bytes, samples * (40 * 12 * 4 + 96), "every sample of the segment, counted");
 
     let sub = HeightSubscriber::open(&on.service_name, Some(&on.objects_service_name)).unwrap();
     // The first frame is the field at enable time (kept as history for late subscribers), then
@@ -73,7 +73,7 @@ async fn frames_are_the_solvers_field_exactly_and_arrive_without_gaps() {
         let h = *f.header();
         assert_eq!(h.sequence, k, "no gap: a reader that keeps up gets every frame");
         assert_eq!(h.scene_id(), id);
-        assert_eq!((h.nx, h.ny, h.cell), (40, 8, 0.05));
+        assert_eq!((h.nx, h.ny, h.cell), (40, 12, 0.05));
         assert_eq!(h.time, time, "the frame is of the time the Step reached");
         assert!(f.heights() == want.as_slice(), "frame {k} is the solver's field bit for bit");
         let (oh, outlines) = sub.latest_outlines().unwrap().expect("a scene with an object publishes its outline");
@@ -242,7 +242,7 @@ async fn bad_shared_memory_requests_get_the_right_status() {
     let created = c.create_scene(r).await.unwrap().into_inner();
     let sub = HeightSubscriber::open(&created.shared_memory_service, None).unwrap();
     let f = next_frame(&sub);
-    assert_eq!((f.header().nx, f.header().ny, f.header().time), (20, 4, 0.0));
+    assert_eq!((f.header().nx, f.header().ny, f.header().time), (20, 6, 0.0));
     assert!(f.heights() == local_field(&toml, 0.0, 0.1).as_slice());
     let bad = toml.replace("shared_memory_rate = 30", "shared_memory_rate = -1");
     let r = pb::CreateSceneRequest { source: Some(pb::create_scene_request::Source::Toml(bad)), ..Default::default() };

@@ -179,7 +179,8 @@ pub struct SolverSettings {
     pub quality: Option<Quality>,
     /// Initial particle spacing, m. Default 0.02.
     pub spacing: f64,
-    /// Smoothing length `H` over the spacing; must exceed 1. Default 2.0 (the paper's).
+    /// Smoothing length `H` over the spacing; must exceed 1. Default 4.0 (`balanced`'s; the
+    /// paper's 2.0 is the `paper` preset).
     pub smoothing_ratio: f64,
     /// Gravitational acceleration, m/s². Default 9.81.
     pub gravity: f64,
@@ -193,7 +194,7 @@ pub struct SolverSettings {
     /// `"symplectic-euler"` or `"leapfrog"`. Default `"symplectic-euler"`.
     pub integrator: Integrator,
     /// Adaptive time step: `dt = cfl · min(H / max(|u| + √(g h)), √(H / max |a|))`.
-    /// Default 0.25 unless `dt` is given.
+    /// Default 0.5 unless `dt` is given.
     pub cfl: Option<f64>,
     /// Fixed time step, s, instead of `cfl`.
     pub dt: Option<f64>,
@@ -206,16 +207,23 @@ pub struct SolverSettings {
     pub max_particles: u64,
 }
 
-/// `quality = "fast" | "balanced" | "accurate"`: smoothing ratio, kernel, integrator and CFL
-/// number together, chosen from the Pareto front of `swp bench accuracy` (see the README).
-/// The spacing is the resolution, the scene's own choice, and no preset changes it.
+/// `quality = "paper" | "fast" | "balanced" | "accurate"`: smoothing ratio, kernel, integrator
+/// and CFL number together, chosen from the Pareto front of `swp bench accuracy` (see the
+/// README); a scene that names none gets `balanced`'s. The spacing is the resolution, the
+/// scene's own choice, and no preset changes it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Quality {
-    /// H/s = 3, CFL 0.5: as cheap as the defaults per simulated second (the wider kernel
-    /// allows a step twice as long) and more accurate on every case of the study.
+    /// The published method (Lee & Han 2010): H/s = 2, the paper's kernel pair (poly6 height,
+    /// spiky gradient, eqs. 13 and 20), symplectic Euler (sect. 4.4); CFL 0.25, since at
+    /// H/s = 2 a CFL of 0.5 loses waves (docs/accuracy.md). Never on the study's Pareto front:
+    /// kept one key away as the reference the paper describes.
+    Paper,
+    /// H/s = 3, CFL 0.5: the cheapest per simulated second after `paper`, and more accurate
+    /// than it on every case of the study.
     Fast,
-    /// H/s = 4, CFL 0.5: the Pareto front's knee; beyond it only the spacing buys accuracy.
+    /// H/s = 4, CFL 0.5: the Pareto front's knee, and the defaults; beyond it only the spacing
+    /// buys accuracy.
     Balanced,
     /// H/s = 4, leapfrog, CFL 0.25: the most accurate setting of the study at about twice the
     /// cost of `balanced`.
@@ -226,19 +234,13 @@ impl Quality {
     /// The settings the preset stands for, every other key at its default.
     pub fn settings(self) -> SolverSettings {
         let d = SolverSettings::default();
-        let (smoothing_ratio, integrator, cfl) = match self {
-            Quality::Fast => (3.0, Integrator::SymplecticEuler, 0.5),
-            Quality::Balanced => (4.0, Integrator::SymplecticEuler, 0.5),
-            Quality::Accurate => (4.0, Integrator::Leapfrog, DEFAULT_CFL),
+        let (smoothing_ratio, kernel, integrator, cfl) = match self {
+            Quality::Paper => (2.0, KernelChoice::Paper, Integrator::SymplecticEuler, 0.25),
+            Quality::Fast => (3.0, KernelChoice::Consistent, Integrator::SymplecticEuler, 0.5),
+            Quality::Balanced => (4.0, KernelChoice::Consistent, Integrator::SymplecticEuler, 0.5),
+            Quality::Accurate => (4.0, KernelChoice::Consistent, Integrator::Leapfrog, 0.25),
         };
-        SolverSettings {
-            quality: Some(self),
-            smoothing_ratio,
-            kernel: KernelChoice::Consistent,
-            integrator,
-            cfl: Some(cfl),
-            ..d
-        }
+        SolverSettings { quality: Some(self), smoothing_ratio, kernel, integrator, cfl: Some(cfl), ..d }
     }
 }
 
@@ -289,7 +291,7 @@ impl Default for SolverSettings {
         SolverSettings {
             quality: None,
             spacing: 0.02,
-            smoothing_ratio: 2.0,
+            smoothing_ratio: 4.0,
             gravity: 9.81,
             viscosity: 0.0,
             artificial_viscosity: 0.1,
@@ -313,8 +315,8 @@ pub enum TimeStep {
     Fixed(f64),
 }
 
-/// Default CFL number when neither `cfl` nor `dt` is given.
-pub const DEFAULT_CFL: f64 = 0.25;
+/// Default CFL number when neither `cfl` nor `dt` is given (`balanced`'s).
+pub const DEFAULT_CFL: f64 = 0.5;
 
 impl SolverSettings {
     /// Smoothing length `H = smoothing_ratio · spacing`, m.
@@ -659,6 +661,16 @@ mod tests {
         assert_eq!(Scene::from_toml(&mixed.to_toml()).unwrap(), mixed, "round-trips through TOML");
         let fast = Scene::from_toml(&format!("{base}quality = \"fast\"\n")).unwrap();
         assert_eq!(fast.solver.cfl, Some(0.5));
+        // A scene that names no preset steps as `balanced` does; `paper` is the published method.
+        let plain = Scene::from_toml(base).unwrap().solver;
+        let balanced = Quality::Balanced.settings();
+        assert_eq!(plain.time_step(), balanced.time_step());
+        assert_eq!(SolverSettings { quality: Some(Quality::Balanced), cfl: Some(0.5), ..plain }, balanced);
+        let paper = Scene::from_toml(&format!("{base}quality = \"paper\"\n")).unwrap().solver;
+        assert_eq!(
+            (paper.smoothing_ratio, paper.kernel, paper.integrator, paper.time_step()),
+            (2.0, KernelChoice::Paper, Integrator::SymplecticEuler, TimeStep::Adaptive(0.25))
+        );
         match Scene::from_toml(&format!("{base}quality = \"best\"\n")) {
             Err(e) => assert!(e.to_string().contains("best"), "{e}"),
             Ok(_) => panic!("an unknown preset is refused"),

@@ -71,15 +71,15 @@ depth = 0.2
 pub const DAM: &str = r#"
 [domain]
 min = [0.0, 0.0]
-max = [2.0, 0.4]
+max = [2.0, 0.6]
 boundary_y = "periodic"
 [solver]
 spacing = 0.04
 [[water]]
-rect = { min = [0.0, 0.0], max = [1.0, 0.4] }
+rect = { min = [0.0, 0.0], max = [1.0, 0.6] }
 depth = 0.3
 [[water]]
-rect = { min = [1.0, 0.0], max = [2.0, 0.4] }
+rect = { min = [1.0, 0.0], max = [2.0, 0.6] }
 depth = 0.1
 "#;
 

@@ -102,8 +102,10 @@ pub fn rect(min: [f64; 2], max: [f64; 2], depth: f64) -> WaterBody {
     WaterBody::rect(min, max, depth)
 }
 
+/// The knobs given, at CFL 0.25: the suites' figures (docs/validation.md) were measured at
+/// it, and at `H/s = 2` a CFL of 0.5 (the default's) loses waves (docs/accuracy.md).
 pub fn settings(spacing: f64, ratio: f64, kernel: KernelChoice, integrator: Integrator) -> SolverSettings {
-    SolverSettings { spacing, smoothing_ratio: ratio, kernel, integrator, ..SolverSettings::default() }
+    SolverSettings { spacing, smoothing_ratio: ratio, kernel, integrator, cfl: Some(0.25), ..SolverSettings::default() }
 }
 
 /// A 10 m channel, walls at the ends, periodic across (16 spacings wide), water bodies given.
