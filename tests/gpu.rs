@@ -286,7 +286,8 @@ fn objects_agree() {
     assert!((mc.position - mg.position).length() < 1e-5 && (mc.angle - mg.angle).abs() < 1e-5, "{mc:?} vs {mg:?}");
     // Virtual particles are placed in f32 with the GPU's cos/sin (one ulp from the CPU's f64
     // placement), and the boat's strong pressure carries that into the water: measured on
-    // lavapipe 2.4e-5 m in position and 1.2e-4 m (0.04 % of the depth) in height.
+    // lavapipe 5.5e-6 m in position and 5.8e-6 m in height on the defaults (`H/s = 4`), and
+    // 2.4e-5 and 1.2e-4 m at `H/s = 2`.
     assert!(ex < 1e-4 && eh < 5e-4, "positions off by {ex}, heights by {eh}");
     // Moving an object between steps reaches the GPU.
     let mut m = gpu.object_motion(0).unwrap();

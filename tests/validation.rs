@@ -261,7 +261,7 @@ backend_tests! {
 }
 
 backend_tests! {
-    /// What picked the default smoothing ratio: the square seeding lattice at rest is stable
+    /// What rules out H/s = 3 on a square lattice: the seeding lattice at rest is stable
     /// under Wendland C2 at H/s = 2 and 4 but not at 3, while larger ratios cut the dam-break
     /// error (the lattice sum approaches the continuum integral, so calibrated volumes are closer
     /// to `depth·s²`).
@@ -346,26 +346,29 @@ backend_tests! {
     /// included; the figures for both modes go in docs/validation.md.
     fn a_still_lake_rasters_flat_at_any_cell_size_with_the_default_mode(b) {
         let depth = 0.5;
-        let scene = Scene::from_toml(
-            "[domain]\nmin = [0.0, 0.0]\nmax = [2.0, 2.0]\n[solver]\nspacing = 0.04\n\
-             [[water]]\nrect = { min = [0.0, 0.0], max = [2.0, 2.0] }\ndepth = 0.5\n",
-        )
-        .unwrap();
-        let mut solver = b.solver(&scene);
-        let mut worst_default = 0.0f64;
-        for cell in [0.01, 0.013, 0.02, 0.025, 0.03, 0.035, 0.04, 0.05, 0.06, 0.07, 0.08, 0.1, 0.13, 0.2] {
-            let mut line = format!("{} cell {cell}:", b.name);
-            for mode in [RasterMode::Sum, RasterMode::Normalized] {
-                let spec = RasterSpec::covering(DVec2::ZERO, DVec2::new(2.0, 2.0), cell, mode);
-                let f = solver.raster(&spec).unwrap();
-                let worst = f.data.iter().map(|&h| (h as f64 - depth).abs() / depth).fold(0.0, f64::max);
-                line += &format!(" {mode:?} {:.4} %", 100.0 * worst);
-                if mode == scene.output.raster {
-                    worst_default = worst_default.max(worst);
+        let lake = "[domain]\nmin = [0.0, 0.0]\nmax = [2.0, 2.0]\n[solver]\nspacing = 0.04\n\
+                    [[water]]\nrect = { min = [0.0, 0.0], max = [2.0, 2.0] }\ndepth = 0.5\n";
+        // The defaults, asserted; the paper preset, printed for comparison.
+        for (what, text) in [("defaults", lake.to_string()), ("paper", lake.replace("spacing = 0.04", "spacing = 0.04\nquality = \"paper\""))] {
+            let scene = Scene::from_toml(&text).unwrap();
+            let mut solver = b.solver(&scene);
+            let mut worst_default = 0.0f64;
+            for cell in [0.01, 0.013, 0.02, 0.025, 0.03, 0.035, 0.04, 0.05, 0.06, 0.07, 0.08, 0.1, 0.13, 0.2] {
+                let mut line = format!("{} {what}, cell {cell}:", b.name);
+                for mode in [RasterMode::Sum, RasterMode::Normalized] {
+                    let spec = RasterSpec::covering(DVec2::ZERO, DVec2::new(2.0, 2.0), cell, mode);
+                    let f = solver.raster(&spec).unwrap();
+                    let worst = f.data.iter().map(|&h| (h as f64 - depth).abs() / depth).fold(0.0, f64::max);
+                    line += &format!(" {mode:?} {:.4} %", 100.0 * worst);
+                    if mode == scene.output.raster {
+                        worst_default = worst_default.max(worst);
+                    }
                 }
+                println!("{line}");
             }
-            println!("{line}");
+            if what == "defaults" {
+                assert!(worst_default < 0.005, "the default raster is {:.3} % off a still lake", 100.0 * worst_default);
+            }
         }
-        assert!(worst_default < 0.005, "the default raster is {:.3} % off a still lake", 100.0 * worst_default);
     }
 }
