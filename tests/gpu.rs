@@ -253,7 +253,7 @@ fn a_raster_read_back_in_flight_does_not_hold_up_the_steps() {
 fn a_refused_fixed_step_leaves_the_gpu_state_untouched() {
     let Some(ctx) = gpu() else { return };
     let mut scene = basin([1.0, 1.0], 0.5, settings(0.05, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
-    scene.solver.dt = Some(scene.solver.smoothing_length() / (9.81f64 * 0.5).sqrt());
+    (scene.solver.cfl, scene.solver.dt) = (None, Some(scene.solver.smoothing_length() / (9.81f64 * 0.5).sqrt()));
     let mut gpu = GpuSolver::new(ctx, &scene).unwrap();
     let before = gpu.particles().unwrap();
     assert!(matches!(gpu.step(f64::INFINITY), Err(swp::solver::StepError::Unstable { .. })));

@@ -6,9 +6,23 @@ mod common;
 
 use common::*;
 use proptest::prelude::*;
-use swp::scene::{preset, Boundary, CircleKeys, Domain, Integrator, ObjectSpec, OutputSettings, Scene, WaterBody};
+use swp::scene::{
+    preset, Boundary, CircleKeys, Domain, Integrator, ObjectSpec, OutputSettings, Scene, SolverSettings, WaterBody,
+};
 use swp::solver::{CpuSolver, Solver, StepError};
 use swp::sph::KernelChoice;
+
+/// The settings every hard case runs on at `spacing`: both kernels at the paper's `H/s = 2`
+/// (CFL 0.25), and the defaults (`balanced`: `H/s = 4`, CFL 0.5), whose longer step is the one
+/// a scene without a preset takes.
+fn configs(spacing: f64) -> Vec<(String, SolverSettings)> {
+    let mut all: Vec<(String, SolverSettings)> = KERNELS
+        .iter()
+        .map(|&k| (format!("{k:?} H/s 2"), settings(spacing, 2.0, k, Integrator::SymplecticEuler)))
+        .collect();
+    all.push(("defaults".into(), SolverSettings { spacing, ..SolverSettings::default() }));
+    all
+}
 
 /// Runs `until` and checks the water is finite, inside, and of constant volume.
 fn run_sane(b: &Backend, scene: &Scene, until: f64, what: &str) -> Box<dyn Solver> {
@@ -23,18 +37,12 @@ fn run_sane(b: &Backend, scene: &Scene, until: f64, what: &str) -> Box<dyn Solve
 
 backend_tests! {
     fn dry_front_thins_out_and_reflects_without_blowing_up(b) {
-        for kernel in KERNELS {
-            let scene = channel(
-                settings(0.04, 2.0, kernel, Integrator::SymplecticEuler),
-                vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)],
-            );
+        for (what, solver) in configs(0.04) {
+            let scene = channel(solver, vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)]);
             // Past the front reaching the far wall at ~0.8 s and reflecting.
-            let solver = run_sane(&b, &scene, 2.0, &format!("{kernel:?} dry front"));
-            assert!(
-                solver.diagnostics().unwrap().max_speed < 20.0,
-                "{kernel:?}: max speed {}",
-                solver.diagnostics().unwrap().max_speed
-            );
+            let solver = run_sane(&b, &scene, 2.0, &format!("{what} dry front"));
+            let max_speed = solver.diagnostics().unwrap().max_speed;
+            assert!(max_speed < 20.0, "{what}: max speed {max_speed}");
         }
     }
 }
@@ -44,8 +52,8 @@ backend_tests! {
     /// at r = 0, so both kernels give zero), so they move as one particle of twice the volume.
     /// What must hold is that the doubled particle does not blow up its neighbourhood.
     fn two_particles_at_one_point_stay_stable(b) {
-        for kernel in KERNELS {
-            let scene = basin([0.5, 0.5], 0.3, settings(0.025, 2.0, kernel, Integrator::SymplecticEuler));
+        for (what, solver) in configs(0.025) {
+            let scene = basin([0.5, 0.5], 0.3, solver);
             let mut seeding = scene.seed().unwrap();
             let p = &mut seeding.particles;
             let (x, v, vol) = (p.pos[50], p.vel[50], p.vol[50]);
@@ -58,24 +66,22 @@ backend_tests! {
             let d = solver.diagnostics().unwrap();
             assert_eq!(d.volume, v0);
             let c = (9.81f64 * 0.3).sqrt();
-            assert!(d.max_speed < 0.5 * c, "{kernel:?}: the doubled particle stirred the basin to {}", d.max_speed);
+            assert!(d.max_speed < 0.5 * c, "{what}: the doubled particle stirred the basin to {}", d.max_speed);
         }
     }
 }
 
 backend_tests! {
     fn depth_ratio_of_a_thousand_to_one(b) {
-        for kernel in KERNELS {
-            let scene = channel(
-                settings(0.02, 2.0, kernel, Integrator::SymplecticEuler),
-                vec![rect([0.0, 0.0], [5.0, 1.0], 1.0), rect([5.0, 0.0], [10.0, 1.0], 0.001)],
-            );
-            run_sane(&b, &scene, 0.5, &format!("{kernel:?} 1000:1"));
+        for (what, solver) in configs(0.02) {
+            let scene = channel(solver, vec![rect([0.0, 0.0], [5.0, 1.0], 1.0), rect([5.0, 0.0], [10.0, 1.0], 0.001)]);
+            run_sane(&b, &scene, 0.5, &format!("{what} 1000:1"));
         }
     }
 }
 
 backend_tests! {
+    /// The preset runs on the defaults (`H/s = 4`), with either kernel.
     fn object_faster_than_the_waves(b) {
         for kernel in KERNELS {
             let mut scene = preset("pond-boat").unwrap().scene().unwrap();
@@ -95,7 +101,7 @@ backend_tests! {
             basin([1.0, 1.0], 0.5, settings(0.025, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
         let h = scene.solver.smoothing_length();
         let c = (9.81f64 * 0.5).sqrt();
-        scene.solver.dt = Some(h / c);
+        (scene.solver.cfl, scene.solver.dt) = (None, Some(h / c));
         let mut solver = b.solver(&scene);
         let before = solver.particles().unwrap();
         match solver.step(f64::INFINITY) {
@@ -119,8 +125,8 @@ backend_tests! {
     /// `f32::EPSILON / 2` relative off without any energy having been gained. (Measured: the
     /// Wendland pair's maximum sits 2.5e-8 relative above the start, the paper pair's at it.)
     fn a_lake_at_rest_never_gains_energy_over_a_long_run(b) {
-        for kernel in KERNELS {
-            let scene = basin([0.5, 0.5], 0.3, settings(0.05, 2.0, kernel, Integrator::SymplecticEuler));
+        for (what, solver) in configs(0.05) {
+            let scene = basin([0.5, 0.5], 0.3, solver);
             let mut solver = b.solver(&scene);
             let energy = |s: &dyn Solver| {
                 let d = s.diagnostics().unwrap();
@@ -134,11 +140,11 @@ backend_tests! {
                 e_max = e_max.max(energy(solver.as_ref()));
             }
             let steps = batches * 100;
-            println!("{} {kernel:?}: {steps} steps, energy {e0:.9e} -> max {e_max:.9e}", b.name);
+            println!("{} {what}: {steps} steps, energy {e0:.9e} -> max {e_max:.9e}", b.name);
             let resolution = f32::EPSILON as f64 / 2.0;
             assert!(
                 e_max <= e0 * (1.0 + resolution),
-                "{kernel:?}: energy grew from {e0} to {e_max} within {steps} steps, beyond float32 rounding"
+                "{what}: energy grew from {e0} to {e_max} within {steps} steps, beyond float32 rounding"
             );
             assert_sane(solver.as_ref(), &scene, &format!("{steps} steps at rest"));
         }
