@@ -7,7 +7,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::{dam_break_scene, passes_since, BenchError};
-use crate::scene::{Integrator, SolverSettings};
+use crate::scene::{Integrator, Quality, SolverSettings};
 use crate::solver::{make_solver, BackendChoice, PassStat};
 use crate::sph::KernelChoice;
 
@@ -25,6 +25,8 @@ pub struct StepArgs {
     pub steps: u64,
     /// Backend.
     pub backend: BackendChoice,
+    /// The preset the knobs start from (`None`: the defaults, `balanced`'s).
+    pub quality: Option<Quality>,
     /// Smoothing ratio H / spacing.
     pub smoothing_ratio: Option<f64>,
     /// Kernel set.
@@ -33,17 +35,21 @@ pub struct StepArgs {
     pub integrator: Option<Integrator>,
     /// Artificial viscosity α.
     pub artificial_viscosity: Option<f64>,
+    /// CFL number of the adaptive step.
+    pub cfl: Option<f64>,
 }
 
 impl StepArgs {
-    /// The scene defaults with the knobs given, and room for the particles asked for.
+    /// The preset's settings (or the defaults) with the knobs given, as a scene file's
+    /// `[solver]` combines them, and room for the particles asked for.
     fn settings(&self) -> SolverSettings {
-        let d = SolverSettings::default();
+        let d = self.quality.map_or_else(SolverSettings::default, Quality::settings);
         SolverSettings {
             smoothing_ratio: self.smoothing_ratio.unwrap_or(d.smoothing_ratio),
             kernel: self.kernel.unwrap_or(d.kernel),
             integrator: self.integrator.unwrap_or(d.integrator),
             artificial_viscosity: self.artificial_viscosity.unwrap_or(d.artificial_viscosity),
+            cfl: self.cfl.or(d.cfl),
             max_particles: d.max_particles.max(self.particles as u64 * 2),
             ..d
         }
@@ -67,6 +73,10 @@ pub struct StepBench {
     pub particle_steps_per_s: f64,
     /// Simulated seconds covered by the timed steps.
     pub simulated_seconds: f64,
+    /// `seconds / simulated_seconds`: the cost of a simulated second, which a knob that
+    /// lengthens the step (a wider kernel, a larger CFL number) lowers while the cost of a step
+    /// rises.
+    pub wall_seconds_per_simulated_second: f64,
     /// Per-pass totals over the timed steps.
     pub passes: Vec<PassStat>,
     /// Kernel set of the run (in the table, not in the JSON object).
@@ -98,6 +108,7 @@ pub fn run(args: &StepArgs) -> Result<StepBench, BenchError> {
         seconds,
         particle_steps_per_s: particles as f64 * args.steps as f64 / seconds,
         simulated_seconds: solver.time() - sim0,
+        wall_seconds_per_simulated_second: seconds / (solver.time() - sim0),
         passes,
         kernel: settings.kernel,
         smoothing_ratio: settings.smoothing_ratio,
@@ -109,7 +120,7 @@ impl fmt::Display for StepBench {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "{} ({}), {} particles, kernel {}, smoothing ratio {}: {} steps in {:.3} s = {:.2} M particle-steps/s",
+            "{} ({}), {} particles, kernel {}, smoothing ratio {}: {} steps in {:.3} s = {:.2} M particle-steps/s, {:.3} wall s per simulated s",
             self.backend,
             self.adapter,
             self.particles,
@@ -117,7 +128,8 @@ impl fmt::Display for StepBench {
             self.smoothing_ratio,
             self.steps,
             self.seconds,
-            self.particle_steps_per_s / 1e6
+            self.particle_steps_per_s / 1e6,
+            self.wall_seconds_per_simulated_second
         )?;
         for p in &self.passes {
             writeln!(f, "  {:<14} {:>9.3} ms/step", p.name, 1e3 * p.seconds / p.runs as f64)?;
@@ -140,6 +152,7 @@ mod tests {
             seconds: 0.5,
             particle_steps_per_s: 400.0,
             simulated_seconds: 0.01,
+            wall_seconds_per_simulated_second: 50.0,
             passes: vec![PassStat { name: "height", runs: 2, seconds: 0.002, dispatches: 0, commands: 0 }],
             kernel: KernelChoice::Paper,
             smoothing_ratio: 3.0,
@@ -155,10 +168,34 @@ mod tests {
             "seconds",
             "simulated_seconds",
             "steps",
+            "wall_seconds_per_simulated_second",
         ];
         assert_eq!(keys, want);
         let table = r.to_string();
         assert!(table.starts_with("cpu (test), 100 particles, kernel paper, smoothing ratio 3: 2 steps"), "{table}");
         assert!(table.contains("  height             1.000 ms/step\n"), "{table}");
+        assert!(table.contains("50.000 wall s per simulated s"), "{table}");
+    }
+
+    #[test]
+    fn a_preset_gives_the_knobs_and_the_flags_beside_it_win() {
+        let args = |quality, cfl, smoothing_ratio| StepArgs {
+            particles: 100,
+            steps: 1,
+            backend: BackendChoice::Cpu,
+            quality,
+            smoothing_ratio,
+            kernel: None,
+            integrator: None,
+            artificial_viscosity: None,
+            cfl,
+        };
+        let paper = args(Some(Quality::Paper), None, None).settings();
+        assert_eq!((paper.smoothing_ratio, paper.kernel, paper.cfl), (2.0, KernelChoice::Paper, Some(0.25)));
+        let mixed = args(Some(Quality::Paper), Some(0.4), Some(3.0)).settings();
+        assert_eq!((mixed.smoothing_ratio, mixed.kernel, mixed.cfl), (3.0, KernelChoice::Paper, Some(0.4)));
+        let plain = args(None, None, None).settings();
+        assert_eq!(plain.time_step(), Quality::Balanced.settings().time_step());
+        assert_eq!(plain.smoothing_ratio, Quality::Balanced.settings().smoothing_ratio);
     }
 }

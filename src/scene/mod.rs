@@ -231,6 +231,19 @@ pub enum Quality {
 }
 
 impl Quality {
+    /// Every preset, cheapest first.
+    pub const ALL: [Quality; 4] = [Quality::Paper, Quality::Fast, Quality::Balanced, Quality::Accurate];
+
+    /// The name used in scene files and flags (the serde name).
+    pub fn name(self) -> &'static str {
+        match self {
+            Quality::Paper => "paper",
+            Quality::Fast => "fast",
+            Quality::Balanced => "balanced",
+            Quality::Accurate => "accurate",
+        }
+    }
+
     /// The settings the preset stands for, every other key at its default.
     pub fn settings(self) -> SolverSettings {
         let d = SolverSettings::default();
@@ -641,9 +654,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn every_integrator_name_is_its_serde_name() {
+    fn every_integrator_and_quality_name_is_its_serde_name() {
         for i in Integrator::ALL {
             assert_eq!(serde_json::to_value(i).unwrap(), i.name());
+        }
+        for q in Quality::ALL {
+            assert_eq!(serde_json::to_value(q).unwrap(), q.name());
         }
     }
 

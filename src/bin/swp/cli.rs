@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Parser, Subcommand};
 use swp::bench::accuracy::Case;
-use swp::scene::Integrator;
+use swp::scene::{Integrator, Quality};
 use swp::solver::BackendChoice;
 use swp::sph::KernelChoice;
 
@@ -70,7 +70,10 @@ pub enum BenchCommand {
         /// Backend.
         #[arg(long, value_parser = backend(), default_value_t = BackendChoice::Cpu)]
         backend: BackendChoice,
-        /// Smoothing ratio H/spacing (default: the scene default).
+        /// Quality preset the knobs start from (default: none, the scene defaults).
+        #[arg(long, value_parser = one_of(&Quality::ALL, Quality::name))]
+        quality: Option<Quality>,
+        /// Smoothing ratio H/spacing (default: the preset's or the scene default).
         #[arg(long)]
         smoothing_ratio: Option<f64>,
         /// Kernel set (default: the scene default).
@@ -82,6 +85,9 @@ pub enum BenchCommand {
         /// Artificial viscosity α (default: the scene default).
         #[arg(long)]
         artificial_viscosity: Option<f64>,
+        /// CFL number of the adaptive step (default: the preset's or the scene default).
+        #[arg(long)]
+        cfl: Option<f64>,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,

@@ -97,14 +97,25 @@ fn bench(what: BenchCommand) -> Result<(), Failure> {
             particles,
             steps,
             backend,
+            quality,
             smoothing_ratio,
             kernel,
             integrator,
             artificial_viscosity,
+            cfl,
             json,
         } => {
-            let args =
-                StepArgs { particles, steps, backend, smoothing_ratio, kernel, integrator, artificial_viscosity };
+            let args = StepArgs {
+                particles,
+                steps,
+                backend,
+                quality,
+                smoothing_ratio,
+                kernel,
+                integrator,
+                artificial_viscosity,
+                cfl,
+            };
             print(&step::run(&args)?, json)
         }
         BenchCommand::Load { streams, stream_rate, moves, seconds, rounds, network_threads, tick_hz, json } => {
