@@ -61,7 +61,7 @@ const OPEN: u32 = 2u;
 const DEAD_BLOCK: u32 = 64u;
 const TAIL: u32 = 0xffffffffu;
 
-// The dead cell of particle i, which dies this step.
+// The dead cell of particle i, which dies this step: one of ceil(capacity / DEAD_BLOCK).
 fn dead_cell(i: u32) -> u32 {
     return params.n_cells + i / DEAD_BLOCK;
 }

@@ -257,6 +257,7 @@ const NASTY_LINES: &[&str] = &[
     "quality = \"accurate\"",
     "quality = \"balanced\"",
     "quality = \"fast\"",
+    "quality = \"paper\"",
     "quality = \"best\"",
     "max_particles = 0",
     "max_particles = 1",
@@ -1163,7 +1164,7 @@ fn scene_spec() -> impl Strategy<Value = pb::SceneSpec> {
         opt(float(0.0, 0.05).boxed()),
         opt(float(0.0, 1.0).boxed()),
         prop::option::weighted(0.3, prop_oneof![select(vec![0u64, 1, 100, 20_000, 20_001]), any::<u64>()]),
-        prop::option::weighted(0.3, text(&["fast", "balanced", "accurate"])),
+        prop::option::weighted(0.3, text(&["paper", "fast", "balanced", "accurate"])),
     );
     let solver = (physics, rest).prop_map(
         |(

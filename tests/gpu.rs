@@ -115,7 +115,7 @@ fn edge_sizes_agree_zero_one_and_a_full_cell() {
 #[test]
 fn open_periodic_and_a_three_level_scan_agree() {
     let Some(ctx) = gpu() else { return };
-    // 160 x 160 m at H = 0.2 m: 640,000 cells + 2, a prefix sum over three levels.
+    // 160 x 160 m at H = 0.2 m: 640,000 cells and the dead ones, a prefix sum over three levels.
     let mut wide = basin([160.0, 160.0], 0.3, settings(0.1, 2.0, KernelChoice::Paper, Integrator::Leapfrog));
     wide.water = vec![rect([10.0, 10.0], [12.3, 11.1], 0.5)];
     wide.domain.boundary_x = Boundary::Open;
@@ -288,7 +288,7 @@ fn objects_agree() {
     // placement), and the boat's strong pressure carries that into the water: measured on
     // lavapipe 5.5e-6 m in position and 5.8e-6 m in height on the defaults (`H/s = 4`), and
     // 2.4e-5 and 1.2e-4 m at `H/s = 2`.
-    assert!(ex < 1e-4 && eh < 5e-4, "positions off by {ex}, heights by {eh}");
+    assert!(ex < 3e-5 && eh < 3e-5, "positions off by {ex}, heights by {eh}");
     // Moving an object between steps reaches the GPU.
     let mut m = gpu.object_motion(0).unwrap();
     m.position.y += 0.5;

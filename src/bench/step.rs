@@ -15,7 +15,7 @@ use crate::sph::KernelChoice;
 /// compile and warm the pipelines.
 const WARMUP: u64 = 5;
 
-/// What to time. The knobs left `None` keep the scene defaults; the scene's own validation
+/// What to time. The knobs left `None` keep the preset's settings, or the scene defaults; the scene's own validation
 /// checks the ones given (a refused value names its `solver.` key).
 #[derive(Debug, Clone)]
 pub struct StepArgs {

@@ -208,8 +208,9 @@ pub struct SolverSettings {
 }
 
 /// `quality = "paper" | "fast" | "balanced" | "accurate"`: smoothing ratio, kernel, integrator
-/// and CFL number together, chosen from the Pareto front of `swp bench accuracy` (see the
-/// README); a scene that names none gets `balanced`'s. The spacing is the resolution, the
+/// and CFL number together: `fast`, `balanced` and `accurate` chosen from the Pareto front of
+/// `swp bench accuracy` (see the README), `paper` the published method; a scene that names
+/// none gets `balanced`'s. The spacing is the resolution, the
 /// scene's own choice, and no preset changes it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -219,8 +220,8 @@ pub enum Quality {
     /// H/s = 2 a CFL of 0.5 loses waves (docs/accuracy.md). Never on the study's Pareto front:
     /// kept one key away as the reference the paper describes.
     Paper,
-    /// H/s = 3, CFL 0.5: the cheapest per simulated second after `paper`, and more accurate
-    /// than it on every case of the study.
+    /// H/s = 3, CFL 0.5: cheaper per simulated second than `paper` and more accurate than it
+    /// on every case of the study.
     Fast,
     /// H/s = 4, CFL 0.5: the Pareto front's knee, and the defaults; beyond it only the spacing
     /// buys accuracy.
@@ -231,7 +232,7 @@ pub enum Quality {
 }
 
 impl Quality {
-    /// Every preset, cheapest first.
+    /// Every preset, from the published method to the most accurate.
     pub const ALL: [Quality; 4] = [Quality::Paper, Quality::Fast, Quality::Balanced, Quality::Accurate];
 
     /// The name used in scene files and flags (the serde name).

@@ -3,14 +3,14 @@
 //! drive every limit at once and hold the daemon's resident memory to it.
 //!
 //! The prices are upper bounds, some measured and rounded up (a CPU scene's particles took
-//! 76–88 bytes each, `docs/daemon.md` "Memory budget"), the others from the limits' own
+//! 76–88 bytes each at `H/s = 2`, `docs/daemon.md` "Memory budget"), the others from the limits' own
 //! definitions.
 
 use super::config::Config;
 use super::grpc::{CONNECTION_WINDOW, MAX_MESSAGE_BYTES};
 
 /// Host bytes one particle (water or virtual) costs a scene at most: its state, the sort's
-/// scratch copy and its share of the neighbour search (76–88 B measured on the CPU backend).
+/// scratch copy and its share of the neighbour search (76–88 B measured on the CPU backend at `H/s = 2`).
 pub const PARTICLE_BYTES: u64 = 128;
 /// What a scene costs before its particles: threads, encoder, solver, small buffers (about
 /// 3.6 MiB measured).

@@ -8,9 +8,10 @@
 //!
 //! Cells are at least `H/REACH` wide, so every neighbour of a point lies in the
 //! `(2·REACH+1)²` block of cells around it. `REACH = 1` (3×3 cells of `H`): a cell then holds
-//! about four particles at `H/s = 2`, which is what the lane groups of the hot passes fill
-//! (see `solver::cpu::groups`). `REACH = 2` tests ~30 % fewer candidates but leaves about one
-//! particle per cell, and measured slower once the passes ran in lanes.
+//! about four particles at `H/s = 2` and sixteen at the default `H/s = 4`, which the lane
+//! groups of the hot passes fill (see `solver::cpu::groups`). `REACH = 2` tests ~30 % fewer
+//! candidates but leaves about one particle per cell at `H/s = 2`, and measured slower there
+//! once the passes ran in lanes (not measured at `H/s = 4`).
 
 use glam::Vec2;
 
@@ -19,8 +20,9 @@ pub const REACH: i32 = 1;
 
 /// Most cells a neighbour grid may have. Its arrays take 8 bytes a cell on the CPU (counts
 /// and first slots) and are rebuilt every step, so a scene's grid must be bounded however
-/// large its domain: 2²⁴ cells (128 MB) is about 16 times what four million particles that
-/// fill their domain need at `H/s = 2` (cells of `H`, four particles each). Scene validation
+/// large its domain: 2²⁴ cells (128 MB) is about 64 times what four million particles that
+/// fill their domain need at the default `H/s = 4` (cells of `H`, sixteen particles each), 16
+/// times at `H/s = 2`. Scene validation
 /// refuses larger grids.
 pub const MAX_GRID_CELLS: u64 = 1 << 24;
 

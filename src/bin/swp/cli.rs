@@ -76,13 +76,13 @@ pub enum BenchCommand {
         /// Smoothing ratio H/spacing (default: the preset's or the scene default).
         #[arg(long)]
         smoothing_ratio: Option<f64>,
-        /// Kernel set (default: the scene default).
+        /// Kernel set (default: the preset's or the scene default).
         #[arg(long, value_parser = one_of(&KernelChoice::ALL, KernelChoice::name))]
         kernel: Option<KernelChoice>,
-        /// Integrator (default: the scene default).
+        /// Integrator (default: the preset's or the scene default).
         #[arg(long, value_parser = one_of(&Integrator::ALL, Integrator::name))]
         integrator: Option<Integrator>,
-        /// Artificial viscosity α (default: the scene default).
+        /// Artificial viscosity α (default: the preset's or the scene default).
         #[arg(long)]
         artificial_viscosity: Option<f64>,
         /// CFL number of the adaptive step (default: the preset's or the scene default).

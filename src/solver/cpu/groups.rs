@@ -13,7 +13,8 @@
 //! `.cargo/config.toml` selects) a group is eight lanes over up to two cells: at `H/s = 2` a
 //! cell holds about four particles, so a 4×3-cell block of about 48 candidates serves eight
 //! particles, six candidate loads per particle where four lanes on one cell's 3×3 block take
-//! nine. Without AVX a group is four SSE lanes on one cell.
+//! nine. At the default `H/s = 4` a cell holds about sixteen, so a group of eight lanes mostly
+//! stays in one cell and loads its 3×3 block's candidates once per eight particles. Without AVX a group is four SSE lanes on one cell.
 
 use std::ops::Range;
 

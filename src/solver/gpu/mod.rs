@@ -253,7 +253,9 @@ impl GpuSolver {
         let most = p.len().max(n_virtual) as u32;
         let widest = most.max(set::sort_cells(n_cells, most));
         if widest.div_ceil(WG) > 65_535 {
-            return Err(GpuError::Unsupported("more than 4,194,240 particles or grid cells in one dispatch".into()));
+            return Err(GpuError::Unsupported(
+                "more than 4,194,240 particles or sort cells (grid and dead cells) in one dispatch".into(),
+            ));
         }
         let mut gpu_params = GpuParams::new(&params, &geo, p.len() as u32);
         gpu_params.n_objects = seeding.objects.len() as u32;
