@@ -7,7 +7,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::{dam_break_scene, passes_since, BenchError};
-use crate::scene::{Integrator, Quality, SolverSettings};
+use crate::scene::{Integrator, Quality, SolverKeys, SolverSettings, DEFAULT_MAX_PARTICLES};
 use crate::solver::{make_solver, BackendChoice, PassStat};
 use crate::sph::KernelChoice;
 
@@ -15,8 +15,8 @@ use crate::sph::KernelChoice;
 /// compile and warm the pipelines.
 const WARMUP: u64 = 5;
 
-/// What to time. The knobs left `None` keep the preset's settings, or the scene defaults; the scene's own validation
-/// checks the ones given (a refused value names its `solver.` key).
+/// What to time. The knobs left `None` keep the preset's settings, or the scene defaults; the
+/// scene's own validation checks the ones given (a refused value names its `solver.` key).
 #[derive(Debug, Clone)]
 pub struct StepArgs {
     /// Approximate number of water particles.
@@ -43,16 +43,16 @@ impl StepArgs {
     /// The preset's settings (or the defaults) with the knobs given, as a scene file's
     /// `[solver]` combines them, and room for the particles asked for.
     fn settings(&self) -> SolverSettings {
-        let d = self.quality.map_or_else(SolverSettings::default, Quality::settings);
-        SolverSettings {
-            smoothing_ratio: self.smoothing_ratio.unwrap_or(d.smoothing_ratio),
-            kernel: self.kernel.unwrap_or(d.kernel),
-            integrator: self.integrator.unwrap_or(d.integrator),
-            artificial_viscosity: self.artificial_viscosity.unwrap_or(d.artificial_viscosity),
-            cfl: self.cfl.or(d.cfl),
-            max_particles: d.max_particles.max(self.particles as u64 * 2),
-            ..d
-        }
+        SolverSettings::from(SolverKeys {
+            quality: self.quality,
+            smoothing_ratio: self.smoothing_ratio,
+            kernel: self.kernel,
+            integrator: self.integrator,
+            artificial_viscosity: self.artificial_viscosity,
+            cfl: self.cfl,
+            max_particles: Some(DEFAULT_MAX_PARTICLES.max(self.particles as u64 * 2)),
+            ..SolverKeys::default()
+        })
     }
 }
 

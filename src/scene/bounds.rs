@@ -62,7 +62,7 @@ pub(super) fn non_negative_at_most(key: &str, v: f64, max: f64, unit: &str) -> R
 }
 
 /// Every component of `v` in `[-max, max]`.
-pub(super) fn components_at_most(key: &str, v: &[f64], max: f64, unit: &str) -> Result<(), SceneError> {
+pub(crate) fn components_at_most(key: &str, v: &[f64], max: f64, unit: &str) -> Result<(), SceneError> {
     if v.iter().all(|x| x.is_finite() && x.abs() <= max) {
         Ok(())
     } else {
@@ -71,7 +71,7 @@ pub(super) fn components_at_most(key: &str, v: &[f64], max: f64, unit: &str) -> 
 }
 
 /// `|v|` at most `max`.
-pub(super) fn size_at_most(key: &str, v: f64, max: f64, unit: &str) -> Result<(), SceneError> {
+pub(crate) fn size_at_most(key: &str, v: f64, max: f64, unit: &str) -> Result<(), SceneError> {
     if v.is_finite() && v.abs() <= max {
         Ok(())
     } else {

@@ -210,8 +210,8 @@ pub struct SolverSettings {
 /// `quality = "paper" | "fast" | "balanced" | "accurate"`: smoothing ratio, kernel, integrator
 /// and CFL number together: `fast`, `balanced` and `accurate` chosen from the Pareto front of
 /// `swp bench accuracy` (see the README), `paper` the published method; a scene that names
-/// none gets `balanced`'s. The spacing is the resolution, the
-/// scene's own choice, and no preset changes it.
+/// none gets `balanced`'s. The spacing is the resolution, the scene's own choice, and no
+/// preset changes it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Quality {
@@ -258,24 +258,24 @@ impl Quality {
     }
 }
 
-/// `[solver]` as written: every key optional, so that a `quality` preset can fill the keys the
-/// scene leaves out and the keys it gives win.
+/// `[solver]` as written (or as `swp bench step`'s flags give it): every key optional, so that
+/// a `quality` preset can fill the keys the scene leaves out and the keys it gives win.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct SolverKeys {
-    quality: Option<Quality>,
-    spacing: Option<f64>,
-    smoothing_ratio: Option<f64>,
-    gravity: Option<f64>,
-    viscosity: Option<f64>,
-    artificial_viscosity: Option<f64>,
-    kernel: Option<KernelChoice>,
-    integrator: Option<Integrator>,
-    cfl: Option<f64>,
-    dt: Option<f64>,
-    max_dt: Option<f64>,
-    max_cfl: Option<f64>,
-    max_particles: Option<u64>,
+pub(crate) struct SolverKeys {
+    pub(crate) quality: Option<Quality>,
+    pub(crate) spacing: Option<f64>,
+    pub(crate) smoothing_ratio: Option<f64>,
+    pub(crate) gravity: Option<f64>,
+    pub(crate) viscosity: Option<f64>,
+    pub(crate) artificial_viscosity: Option<f64>,
+    pub(crate) kernel: Option<KernelChoice>,
+    pub(crate) integrator: Option<Integrator>,
+    pub(crate) cfl: Option<f64>,
+    pub(crate) dt: Option<f64>,
+    pub(crate) max_dt: Option<f64>,
+    pub(crate) max_cfl: Option<f64>,
+    pub(crate) max_particles: Option<u64>,
 }
 
 impl From<SolverKeys> for SolverSettings {

@@ -10,8 +10,8 @@ use super::config::Limits;
 use super::error::ServiceError;
 use super::frames::{Encoding, FrameSpec};
 use crate::field::RasterSpec;
-use crate::scene::bounds::{MAX_ANGULAR_SPEED, MAX_COORDINATE, MAX_SPEED};
-use crate::scene::{RasterMode, Scene};
+use crate::scene::bounds::{components_at_most, size_at_most, MAX_ANGULAR_SPEED, MAX_COORDINATE, MAX_SPEED};
+use crate::scene::{RasterMode, Scene, SceneError};
 use crate::solver::ObjectMotion;
 
 /// Most steps one `Step` request may ask for.
@@ -218,22 +218,14 @@ pub fn sample_points(points: Vec<DVec2>, scene: &Scene, limits: &Limits) -> Resu
 /// failure (INTERNAL) rather than the request's. The position may leave the domain (a boat
 /// sailing off) but not the coordinate range domains live in.
 pub fn motion(m: ObjectMotion) -> Result<ObjectMotion, ServiceError> {
-    let (p, v) = (m.position.to_array(), m.velocity.to_array());
-    let checks: [(&str, &[f64], f64, &str); 3] = [
-        ("pose.position", &p, MAX_COORDINATE, " m"),
-        ("pose.velocity", &v, MAX_SPEED, " m/s"),
-        ("pose.angular_velocity", &[m.angular_velocity], MAX_ANGULAR_SPEED, " rad/s"),
-    ];
-    for (field, values, max, unit) in checks {
-        if !values.iter().all(|x| x.abs() <= max) {
-            let got = match values {
-                [x] => format!("{x:?}"),
-                _ => format!("{values:?}"),
-            };
-            return Err(ServiceError::bad(field, format!("must be at most {max:e}{unit} in size, got {got}")));
-        }
+    let checked = components_at_most("pose.position", &m.position.to_array(), MAX_COORDINATE, " m")
+        .and_then(|()| components_at_most("pose.velocity", &m.velocity.to_array(), MAX_SPEED, " m/s"))
+        .and_then(|()| size_at_most("pose.angular_velocity", m.angular_velocity, MAX_ANGULAR_SPEED, " rad/s"));
+    match checked {
+        Ok(()) => Ok(m),
+        Err(SceneError::Invalid { key, reason }) => Err(ServiceError::bad(key, reason)),
+        Err(e) => Err(ServiceError::bad("pose", e)),
     }
-    Ok(m)
 }
 
 /// The domain's corners.
@@ -268,7 +260,7 @@ mod tests {
             match motion(m) {
                 Err(ServiceError::BadRequest { field: f, reason }) => {
                     assert_eq!(f, field);
-                    assert!(reason.starts_with("must be at most") && reason.len() < 80, "{reason}");
+                    assert!(reason.starts_with("must be finite and at most") && reason.len() < 80, "{reason}");
                 }
                 other => panic!("{m:?}: {other:?}"),
             }

@@ -22,8 +22,7 @@ pub const REACH: i32 = 1;
 /// and first slots) and are rebuilt every step, so a scene's grid must be bounded however
 /// large its domain: 2²⁴ cells (128 MB) is about 64 times what four million particles that
 /// fill their domain need at the default `H/s = 4` (cells of `H`, sixteen particles each), 16
-/// times at `H/s = 2`. Scene validation
-/// refuses larger grids.
+/// times at `H/s = 2`. Scene validation refuses larger grids.
 pub const MAX_GRID_CELLS: u64 = 1 << 24;
 
 /// Farthest cell coordinate [`GridGeometry::coords`] gives, 2²⁹: beyond every grid (scene
