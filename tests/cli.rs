@@ -350,8 +350,9 @@ fn a_successful_run_without_a_display_session_prints_no_error() {
 
 /// Seeding is near-linear in the bodies: 200,000 one-site bodies (a site taken by a body is
 /// found in a set, not by asking every earlier body) run in about 1.5 s, reading their 12 MB
-/// scene file included, where asking each earlier body took 44 s on a 2-core VM. The run is given 30 s, far above either
-/// machine noise or the linear cost, and far below the quadratic one.
+/// scene file included, where asking each earlier body took 44 s on a 2-core VM. The run is
+/// given 30 s, far above either machine noise or the linear cost, and far below the quadratic
+/// one.
 #[test]
 fn two_hundred_thousand_bodies_seed_in_linear_time() {
     let dir = tempfile::tempdir().unwrap();

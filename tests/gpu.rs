@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use common::*;
 use swp::scene::{Boundary, Integrator, Scene};
-use swp::solver::{CpuSolver, GpuContext, GpuSolver, Solver};
+use swp::solver::{CpuSolver, GpuContext, GpuSolver, ParticleRecord, Solver};
 use swp::sph::KernelChoice;
 
 fn gpu() -> Option<Arc<GpuContext>> {
@@ -28,6 +28,14 @@ fn pair(ctx: &Arc<GpuContext>, scene: &Scene) -> (CpuSolver, GpuSolver) {
 fn worst(a: &[f32], b: &[f32], scale: f32) -> f32 {
     assert_eq!(a.len(), b.len());
     a.iter().zip(b).map(|(x, y)| (x - y).abs() / scale).fold(0.0, f32::max)
+}
+
+/// Largest differences of two backends' particle records (`[x, y, h, u, v]`): in position
+/// (either coordinate) and in height, m.
+fn position_and_height_errors(c: &[ParticleRecord], g: &[ParticleRecord]) -> (f32, f32) {
+    let col = |p: &[ParticleRecord], k: usize| p.iter().map(|r| r[k]).collect::<Vec<f32>>();
+    let ex = worst(&col(c, 0), &col(g, 0), 1.0).max(worst(&col(c, 1), &col(g, 1), 1.0));
+    (ex, worst(&col(c, 2), &col(g, 2), 1.0))
 }
 
 #[test]
@@ -194,12 +202,9 @@ velocity = [20.0, 0.0]
     // of points that reaches y = 0 exactly is kept or dropped by the last bit of its position.
     let sinking = sheet("[[object]]\nbox = { center = [0.7, 0.3137], size = [0.6, 0.6] }\nvelocity = [0.0, -10.0]\n");
     let (mut cpu, mut gpu) = pair(&ctx, &sinking);
-    let col = |p: &[[f32; 5]], k: usize| p.iter().map(|r| r[k]).collect::<Vec<f32>>();
     cpu.run_steps(10).unwrap();
     gpu.run_steps(10).unwrap();
-    let (c, g) = (cpu.particles().unwrap(), gpu.particles().unwrap());
-    let ex = worst(&col(&c, 0), &col(&g, 0), 1.0).max(worst(&col(&c, 1), &col(&g, 1), 1.0));
-    let eh = worst(&col(&c, 2), &col(&g, 2), 1.0);
+    let (ex, eh) = position_and_height_errors(&cpu.particles().unwrap(), &gpu.particles().unwrap());
     let y = gpu.object_motion(0).unwrap().position.y;
     println!("sinking object at y = {y:.3} m: position error {ex:.2e} m, height error {eh:.2e} m");
     assert!(y < 0.2, "the object should be half out: y = {y}");
@@ -274,10 +279,7 @@ fn objects_agree() {
     cpu.run_steps(100).unwrap();
     gpu.run_steps(100).unwrap();
     assert_eq!(cpu.time(), gpu.time());
-    let (c, g) = (cpu.particles().unwrap(), gpu.particles().unwrap());
-    let col = |p: &[[f32; 5]], k: usize| p.iter().map(|r| r[k]).collect::<Vec<f32>>();
-    let ex = worst(&col(&c, 0), &col(&g, 0), 1.0).max(worst(&col(&c, 1), &col(&g, 1), 1.0));
-    let eh = worst(&col(&c, 2), &col(&g, 2), 1.0);
+    let (ex, eh) = position_and_height_errors(&cpu.particles().unwrap(), &gpu.particles().unwrap());
     let (mc, mg) = (cpu.object_motion(0).unwrap(), gpu.object_motion(0).unwrap());
     println!(
         "objects, 100 steps: position error {ex:.2e} m, height error {eh:.2e} m, boat {:.6} vs {:.6}",

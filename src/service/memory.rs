@@ -10,7 +10,8 @@ use super::config::Config;
 use super::grpc::{CONNECTION_WINDOW, MAX_MESSAGE_BYTES};
 
 /// Host bytes one particle (water or virtual) costs a scene at most: its state, the sort's
-/// scratch copy and its share of the neighbour search (76–88 B measured on the CPU backend at `H/s = 2`).
+/// scratch copy and its share of the neighbour search (76–88 B measured on the CPU backend at
+/// `H/s = 2`).
 pub const PARTICLE_BYTES: u64 = 128;
 /// What a scene costs before its particles: threads, encoder, solver, small buffers (about
 /// 3.6 MiB measured).

@@ -13,10 +13,10 @@ use crate::sph::Particles;
 const SCAN_BLOCK: u32 = 512;
 
 /// Consecutive particle indices that share one dead cell (`DEAD_BLOCK` in `common.wgsl`). A
-/// step's deaths are split over `ceil(capacity / DEAD_BLOCK)` dead cells in index order, so no single
-/// counter takes them all and `cell_order.wgsl` insertion-sorts at most this many per thread:
-/// linear in the deaths, where one dead cell would be quadratic (an object's virtual points
-/// outside the domain die every step).
+/// step's deaths are split over `ceil(capacity / DEAD_BLOCK)` dead cells in index order, so no
+/// single counter takes them all and `cell_order.wgsl` insertion-sorts at most this many per
+/// thread: linear in the deaths, where one dead cell would be quadratic (an object's virtual
+/// points outside the domain die every step).
 const DEAD_BLOCK: u32 = 64;
 
 /// Cells the counting sort orders for `capacity` particles on `n_cells` live cells: the live
