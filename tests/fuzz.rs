@@ -1165,11 +1165,12 @@ fn scene_spec() -> impl Strategy<Value = pb::SceneSpec> {
         opt(float(0.0, 1.0).boxed()),
         prop::option::weighted(0.3, prop_oneof![select(vec![0u64, 1, 100, 20_000, 20_001]), any::<u64>()]),
         prop::option::weighted(0.3, text(&["paper", "fast", "balanced", "accurate"])),
+        prop::option::weighted(0.3, text(&["hex", "square"])),
     );
     let solver = (physics, rest).prop_map(
         |(
             (spacing, smoothing_ratio, gravity, viscosity, artificial_viscosity, cfl, dt),
-            (kernel, integrator, max_dt, max_cfl, max_particles, quality),
+            (kernel, integrator, max_dt, max_cfl, max_particles, quality, lattice),
         )| pb::SolverSettings {
             spacing,
             smoothing_ratio,
@@ -1184,6 +1185,7 @@ fn scene_spec() -> impl Strategy<Value = pb::SceneSpec> {
             max_cfl,
             max_particles,
             quality,
+            lattice,
         },
     );
     (

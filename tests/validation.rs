@@ -8,9 +8,9 @@ use common::*;
 use glam::DVec2;
 use swp::analytic::{relative_l1, Ritter, Seiche, Stoker};
 use swp::field::RasterSpec;
-use swp::scene::{Boundary, Integrator, RasterMode, Scene};
+use swp::scene::{Boundary, Integrator, RasterMode, Scene, SolverSettings};
 use swp::solver::Solver;
-use swp::sph::KernelChoice;
+use swp::sph::{KernelChoice, LatticeKind};
 
 const G: f64 = 9.81;
 
@@ -151,8 +151,8 @@ backend_tests! {
 backend_tests! {
     fn lake_at_rest_stays_at_rest_next_to_walls(b) {
         let depth = 0.4;
-        let scene =
-            basin([1.0, 1.0], depth, settings(0.025, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
+        let solver = settings(0.025, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler);
+        let scene = basin([1.0, 1.0], depth, SolverSettings { lattice: LatticeKind::Square, ..solver });
         let mut solver = b.solver(&scene);
         let initial = max_height_error(solver.as_ref(), depth);
         assert!(initial < 1e-3, "a still body must read its own depth to 0.1%, walls included: {initial}");
@@ -162,6 +162,72 @@ backend_tests! {
         println!("{}: 10^4 steps ({:.1} s): height error {initial:.2e} -> {after:.2e}, max speed {max_speed:.2e} m/s ({:.1e} c)", b.name, solver.time(), max_speed / c);
         assert!(after < 1e-3, "height error after 10^4 steps: {after}");
         assert!(max_speed < 1e-3 * c, "velocity noise {max_speed}");
+    }
+}
+
+/// A still body's scene on `lattice` at the smoothing ratio given, the domain's axes ending as
+/// `ends` says.
+fn still_body(lattice: LatticeKind, ratio: f64, ends: (Boundary, Boundary), depth: f64) -> Scene {
+    let solver =
+        SolverSettings { lattice, ..settings(0.02, ratio, KernelChoice::Consistent, Integrator::SymplecticEuler) };
+    let mut scene = basin([0.8, 0.6], depth, solver);
+    (scene.domain.boundary_x, scene.domain.boundary_y) = ends;
+    scene
+}
+
+backend_tests! {
+    /// Both lattices read a still body's depth at every particle however the domain's axes
+    /// end: at walls (where the hex lattice's sites sit on the wall with their shares of a
+    /// volume) and across periodic seams (where the lattice must tile); and the body stays at
+    /// rest, each lattice at a smoothing ratio where it is stable (docs/validation.md), except
+    /// the hex lattice between walls on both axes, which the next test records.
+    fn a_still_body_reads_its_depth_on_every_lattice_and_boundary(b) {
+        use Boundary::{Periodic, Wall};
+        let depth = 0.3;
+        let c = (G * depth).sqrt();
+        for (lattice, ratio) in [(LatticeKind::Square, 4.0), (LatticeKind::Hex, 4.5)] {
+            for ends in [(Wall, Wall), (Wall, Periodic), (Periodic, Wall), (Periodic, Periodic)] {
+                let mut solver = b.solver(&still_body(lattice, ratio, ends, depth));
+                let initial = max_height_error(solver.as_ref(), depth);
+                let max_speed = max_speed_over(solver.as_mut(), 500, 100);
+                println!("{} {lattice} H/s {ratio} {ends:?}: height error {initial:.2e}, max speed over 500 steps {:.1e} c", b.name, max_speed / c);
+                assert!(initial < 1e-5, "{lattice} {ends:?}: still water reads {initial} off its depth");
+                if (lattice, ends) != (LatticeKind::Hex, (Wall, Wall)) {
+                    assert!(max_speed < 1e-4 * c, "{lattice} {ends:?}: still water moves at {max_speed} m/s");
+                }
+            }
+        }
+    }
+}
+
+backend_tests! {
+    /// Why `square` is the default lattice, recorded so that a fix shows. At rest, in a
+    /// periodic domain (no walls to confound it), each lattice is stable at some smoothing
+    /// ratios and not at others: the hex lattice at the half ratios 2.5, 3.5, 4.5, not at the
+    /// whole ones 2, 3, 4, where its noise grows from rounding to percents of the wave speed
+    /// (the square lattice, printed beside it, is stable at 2 and 4 and not at 3, 3.5, 4.5).
+    /// And between walls on both axes the hex lattice flares up next to the corners before the
+    /// artificial viscosity damps it.
+    fn the_hex_lattice_at_rest_is_stable_at_half_ratios_and_flares_in_walled_corners(b) {
+        use Boundary::{Periodic, Wall};
+        let depth = 0.3;
+        let c = (G * depth).sqrt();
+        let noise = |lattice, ratio, ends| {
+            let mut solver = b.solver(&still_body(lattice, ratio, ends, depth));
+            max_speed_over(solver.as_mut(), 1000, 100) / c
+        };
+        for ratio in [2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0] {
+            let (hex, square) = (noise(LatticeKind::Hex, ratio, (Periodic, Periodic)), noise(LatticeKind::Square, ratio, (Periodic, Periodic)));
+            println!("{}: at rest, periodic, H/s {ratio}: max speed over 1000 steps hex {hex:.1e} c, square {square:.1e} c", b.name);
+            if ratio.fract() == 0.0 && ratio < 5.0 {
+                assert!(hex > 1e-3, "the hex lattice became stable at H/s = {ratio}: update docs/validation.md");
+            } else {
+                assert!(hex < 1e-4, "the hex lattice at H/s = {ratio} moves at {hex} c");
+            }
+        }
+        let walled = noise(LatticeKind::Hex, 4.5, (Wall, Wall));
+        println!("{}: hex at rest between walls, H/s 4.5: max speed over 1000 steps {walled:.1e} c", b.name);
+        assert!(walled > 1e-4 && walled < 0.05, "walled hex lattice: {walled} c");
     }
 }
 

@@ -9,7 +9,7 @@ use serde::Serialize;
 use super::{dam_break_scene, passes_since, BenchError};
 use crate::scene::{Integrator, Quality, SolverKeys, SolverSettings, DEFAULT_MAX_PARTICLES};
 use crate::solver::{make_solver, BackendChoice, PassStat};
-use crate::sph::KernelChoice;
+use crate::sph::{KernelChoice, LatticeKind};
 
 /// Untimed steps before the timed ones: the first steps settle the lattice and, on a GPU,
 /// compile and warm the pipelines.
@@ -37,6 +37,8 @@ pub struct StepArgs {
     pub artificial_viscosity: Option<f64>,
     /// CFL number of the adaptive step.
     pub cfl: Option<f64>,
+    /// Seeding lattice.
+    pub lattice: Option<LatticeKind>,
 }
 
 impl StepArgs {
@@ -50,6 +52,7 @@ impl StepArgs {
             integrator: self.integrator,
             artificial_viscosity: self.artificial_viscosity,
             cfl: self.cfl,
+            lattice: self.lattice,
             max_particles: Some(DEFAULT_MAX_PARTICLES.max(self.particles as u64 * 2)),
             ..SolverKeys::default()
         })
@@ -79,12 +82,18 @@ pub struct StepBench {
     pub wall_seconds_per_simulated_second: f64,
     /// Per-pass totals over the timed steps.
     pub passes: Vec<PassStat>,
-    /// Kernel set of the run (in the table, not in the JSON object).
-    #[serde(skip)]
+    /// The preset the run started from, if any.
+    pub quality: Option<&'static str>,
+    /// Kernel set of the run.
     pub kernel: KernelChoice,
-    /// Smoothing ratio of the run (in the table, not in the JSON object).
-    #[serde(skip)]
+    /// Smoothing ratio of the run.
     pub smoothing_ratio: f64,
+    /// Integrator of the run.
+    pub integrator: Integrator,
+    /// CFL number of the run's adaptive step.
+    pub cfl: f64,
+    /// Seeding lattice of the run.
+    pub lattice: LatticeKind,
 }
 
 /// Times `args.steps` steps of the dam-break scene after a few untimed ones.
@@ -110,8 +119,12 @@ pub fn run(args: &StepArgs) -> Result<StepBench, BenchError> {
         simulated_seconds: solver.time() - sim0,
         wall_seconds_per_simulated_second: seconds / (solver.time() - sim0),
         passes,
+        quality: settings.quality.map(Quality::name),
         kernel: settings.kernel,
         smoothing_ratio: settings.smoothing_ratio,
+        integrator: settings.integrator,
+        cfl: settings.cfl.unwrap_or(crate::scene::DEFAULT_CFL),
+        lattice: settings.lattice,
     })
 }
 
@@ -120,12 +133,15 @@ impl fmt::Display for StepBench {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "{} ({}), {} particles, kernel {}, smoothing ratio {}: {} steps in {:.3} s = {:.2} M particle-steps/s, {:.3} wall s per simulated s",
+            "{} ({}), {} particles, kernel {}, smoothing ratio {}, {}, CFL {}, {} lattice: {} steps in {:.3} s = {:.2} M particle-steps/s, {:.3} wall s per simulated s",
             self.backend,
             self.adapter,
             self.particles,
             self.kernel,
             self.smoothing_ratio,
+            self.integrator,
+            self.cfl,
+            self.lattice,
             self.steps,
             self.seconds,
             self.particle_steps_per_s / 1e6,
@@ -154,25 +170,42 @@ mod tests {
             simulated_seconds: 0.01,
             wall_seconds_per_simulated_second: 50.0,
             passes: vec![PassStat { name: "height", runs: 2, seconds: 0.002, dispatches: 0, commands: 0 }],
+            quality: None,
             kernel: KernelChoice::Paper,
             smoothing_ratio: 3.0,
+            integrator: Integrator::Leapfrog,
+            cfl: 0.4,
+            lattice: LatticeKind::Square,
         };
         let json = serde_json::to_value(&r).unwrap();
         let keys: Vec<&str> = json.as_object().unwrap().keys().map(String::as_str).collect();
         let want = [
             "adapter",
             "backend",
+            "cfl",
+            "integrator",
+            "kernel",
+            "lattice",
             "particle_steps_per_s",
             "particles",
             "passes",
+            "quality",
             "seconds",
             "simulated_seconds",
+            "smoothing_ratio",
             "steps",
             "wall_seconds_per_simulated_second",
         ];
         assert_eq!(keys, want);
         let table = r.to_string();
-        assert!(table.starts_with("cpu (test), 100 particles, kernel paper, smoothing ratio 3: 2 steps"), "{table}");
+        assert!(
+            table.starts_with("cpu (test), 100 particles, kernel paper, smoothing ratio 3, leapfrog, CFL 0.4, square lattice: 2 steps"),
+            "{table}"
+        );
+        assert_eq!(
+            (json["kernel"].as_str(), json["lattice"].as_str(), json["quality"].as_null()),
+            (Some("paper"), Some("square"), Some(()))
+        );
         assert!(table.contains("  height             1.000 ms/step\n"), "{table}");
         assert!(table.contains("50.000 wall s per simulated s"), "{table}");
     }
@@ -189,6 +222,7 @@ mod tests {
             integrator: None,
             artificial_viscosity: None,
             cfl,
+            lattice: None,
         };
         let paper = args(Some(Quality::Paper), None, None).settings();
         assert_eq!((paper.smoothing_ratio, paper.kernel, paper.cfl), (2.0, KernelChoice::Paper, Some(0.25)));

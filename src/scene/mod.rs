@@ -28,7 +28,7 @@ pub use shape::{BoxKeys, CircleKeys, RectKeys, Shape};
 use serde::{Deserialize, Serialize};
 
 use crate::sph::grid::MAX_GRID_CELLS;
-use crate::sph::{GridGeometry, KernelChoice};
+use crate::sph::{GridGeometry, KernelChoice, LatticeKind};
 use bounds::{components_at_most, non_negative_at_most, positive_at_most, positive_within, size_at_most};
 
 /// Largest number of water particles a scene may seed unless it says otherwise.
@@ -191,6 +191,11 @@ pub struct SolverSettings {
     pub artificial_viscosity: f64,
     /// `"paper"` or `"consistent"`. Default `"consistent"`.
     pub kernel: KernelChoice,
+    /// How water bodies are seeded: `"square"` or `"hex"` (see [`LatticeKind`]). Default
+    /// `"square"`: the hex lattice is more accurate on the study's cases, but at rest it is
+    /// unstable at whole smoothing ratios and transiently next to walled corners
+    /// (docs/validation.md).
+    pub lattice: LatticeKind,
     /// `"symplectic-euler"` or `"leapfrog"`. Default `"symplectic-euler"`.
     pub integrator: Integrator,
     /// Adaptive time step: `dt = cfl · min(H / max(|u| + √(g h)), √(H / max |a|))`.
@@ -270,6 +275,7 @@ pub(crate) struct SolverKeys {
     pub(crate) viscosity: Option<f64>,
     pub(crate) artificial_viscosity: Option<f64>,
     pub(crate) kernel: Option<KernelChoice>,
+    pub(crate) lattice: Option<LatticeKind>,
     pub(crate) integrator: Option<Integrator>,
     pub(crate) cfl: Option<f64>,
     pub(crate) dt: Option<f64>,
@@ -289,6 +295,7 @@ impl From<SolverKeys> for SolverSettings {
             viscosity: k.viscosity.unwrap_or(base.viscosity),
             artificial_viscosity: k.artificial_viscosity.unwrap_or(base.artificial_viscosity),
             kernel: k.kernel.unwrap_or(base.kernel),
+            lattice: k.lattice.unwrap_or(base.lattice),
             integrator: k.integrator.unwrap_or(base.integrator),
             // A fixed step given beside a preset replaces the preset's CFL number.
             cfl: k.cfl.or(if k.dt.is_some() { None } else { base.cfl }),
@@ -310,6 +317,7 @@ impl Default for SolverSettings {
             viscosity: 0.0,
             artificial_viscosity: 0.1,
             kernel: KernelChoice::Consistent,
+            lattice: LatticeKind::Square,
             integrator: Integrator::SymplecticEuler,
             cfl: None,
             dt: None,

@@ -7,8 +7,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use glam::{DVec2, Vec2};
 
-use super::{invalid, Scene, SceneError, Shape};
-use crate::sph::{kernel_sum, KernelSet, Lattice, Particles};
+use super::{invalid, Boundary, Scene, SceneError, Shape};
+use crate::sph::{lattice_sum, Ends, KernelSet, Lattice, Particles};
 
 /// The state a solver starts from: a scene's initial particles, or a running solver's
 /// [`snapshot`](crate::solver::Solver::snapshot) to resume from after the scene was edited.
@@ -59,9 +59,16 @@ impl Scene {
         KernelSet::new(self.solver.kernel, self.solver.smoothing_length() as f32)
     }
 
-    /// The seeding lattice over the domain.
+    /// The seeding lattice over the domain, of the scene's `solver.lattice`, meeting the
+    /// domain's ends as its boundaries ask (see [`Lattice`]).
     pub fn lattice(&self) -> Lattice {
-        Lattice::for_domain(self.extent(), self.solver.spacing)
+        let ends = |b: Boundary| match b {
+            Boundary::Wall => Ends::Mirror,
+            Boundary::Periodic => Ends::Tile,
+            Boundary::Open => Ends::Open,
+        };
+        let ends = [ends(self.domain.boundary_x), ends(self.domain.boundary_y)];
+        Lattice::for_domain(self.solver.lattice, self.extent(), self.solver.spacing, ends)
     }
 
     /// Domain extent, m.
@@ -69,9 +76,10 @@ impl Scene {
         DVec2::from(self.domain.max) - DVec2::from(self.domain.min)
     }
 
-    /// Volume a particle of a still body of `depth` gets on `lattice` (see [`kernel_sum`]).
-    pub fn particle_volume(&self, depth: f64, lattice: &Lattice) -> f32 {
-        (depth / kernel_sum(&self.kernels(), lattice.step)) as f32
+    /// Volume a full particle of a still body of `depth` gets on `lattice` (see
+    /// [`Lattice::kernel_sum`]); a site on a wall carries its [`Lattice::weight`] of it.
+    pub fn particle_volume(&self, depth: f64, lattice: &Lattice) -> f64 {
+        depth / lattice.kernel_sum(&self.kernels())
     }
 
     /// Seeds water and objects. Validates first; refuses scenes over `solver.max_particles`
@@ -98,8 +106,7 @@ impl Scene {
         let lattice = self.lattice();
         let origin = DVec2::from(self.domain.min);
         let (lo, hi) = shape.bbox();
-        let [rx, ry] = lattice.index_box(lo - origin, hi - origin);
-        ((rx.end - rx.start) as f64 * (ry.end - ry.start) as f64).min(shape.max_sites(lattice.step))
+        lattice.sites_in_box(lo - origin, hi - origin).min(shape.max_sites(lattice.step))
     }
 
     /// Particles of every water body of a validated scene, with ids from `first_id` on, and
@@ -142,18 +149,17 @@ impl Scene {
         for (k, (body, shape)) in self.water.iter().zip(&shapes).enumerate() {
             let vol = self.particle_volume(body.depth, &lattice);
             let vel = DVec2::from(body.velocity).as_vec2();
-            let (lo, hi) = shape.bbox();
-            let [rx, ry] = lattice.index_box(lo - origin, hi - origin);
+            let (lo, hi) = (shape.bbox().0 - origin, shape.bbox().1 - origin);
             let first = first_id + particles.len() as u32;
             let (earlier, later) = (k > 0, k + 1 < shapes.len());
-            for j in ry {
+            for j in lattice.rows_in(lo.y, hi.y) {
                 if cancel.load(Ordering::Relaxed) {
                     return Err(SceneError::Cancelled);
                 }
                 let row = shape.row(lattice.site(0, j).y + origin.y);
-                for i in rx.clone() {
+                for i in lattice.row_range(j, lo.x, hi.x) {
                     let local = lattice.site(i, j);
-                    let world = local + origin;
+                    let world = world_site(&lattice, i, j, origin, DVec2::from(self.domain.max));
                     if !row.contains(world.x) {
                         continue;
                     }
@@ -173,7 +179,7 @@ impl Scene {
                         });
                     }
                     let id = first_id + particles.len() as u32;
-                    particles.push(local.as_vec2(), vel, vol, id);
+                    particles.push(local.as_vec2(), vel, (vol * lattice.weight(i, j)) as f32, id);
                 }
             }
             ranges.push(first..first_id + particles.len() as u32);
@@ -217,7 +223,17 @@ impl Scene {
     }
 }
 
-/// Virtual particles on a square lattice of the scene's spacing, centred on the centroid, or
+/// Site `(i, j)` of `lattice` in world coordinates, a site on a far wall exactly on it: a body
+/// that ends at the domain's edge then holds the wall's sites whatever `min + (max − min)`
+/// rounds to. (A near wall's site is `0 + min`, exact already.)
+fn world_site(lattice: &Lattice, i: u64, j: u64, min: DVec2, max: DVec2) -> DVec2 {
+    let (local, [far_x, far_y]) = (lattice.site(i, j), lattice.far_wall(i, j));
+    DVec2::new(if far_x { max.x } else { local.x + min.x }, if far_y { max.y } else { local.y + min.y })
+}
+
+/// Virtual particles on a square lattice of the scene's spacing, centred on the centroid
+/// (whatever the water's lattice: an object moves through it, so no lattice of the domain's
+/// would stay aligned with it, and its water-facing edge is what matters), or
 /// `Err(about how many)` if that would be more than `room`. The bound is checked before
 /// anything is allocated: from the area first (a shape of more than twice `room` sites' worth,
 /// `area / s²`, is refused at once, so a huge shape costs nothing; the sites inside a shape
@@ -251,7 +267,7 @@ pub fn object_seed(
             }
         }
     }
-    let volume = (depth / kernel_sum(&scene.kernels(), DVec2::splat(s))) as f32;
+    let volume = (depth / lattice_sum(&scene.kernels(), DVec2::splat(s), 0.0)) as f32;
     Ok(ObjectSeed { position: c, angle: 0.0, velocity, angular_velocity, points, volume, depth: depth as f32, shape })
 }
 
@@ -288,6 +304,7 @@ min = [0.0, 0.0]
 max = [1.0, 1.0]
 [solver]
 spacing = 0.1
+lattice = "square"
 max_particles = 130
 [[water]]
 rect = { min = [0.0, 0.0], max = [1.0, 1.0] }
@@ -295,6 +312,7 @@ depth = 0.5
 [[object]]
 rect = { min = [0.2, 0.2], max = [0.6, 0.6] }
 "#;
+        // On the square lattice, so that the counts are plain: 10 × 10 sites.
         let s = Scene::from_toml(text).unwrap();
         let seed = s.seed().unwrap();
         let virtuals: usize = seed.objects.iter().map(|o| o.points.len()).sum();
@@ -357,6 +375,7 @@ min = [0.0, 0.0]
 max = [1.0, 1.0]
 [solver]
 spacing = 0.1
+lattice = "square"
 [[water]]
 rect = { min = [0.0, 0.0], max = [1.0, 1.0] }
 depth = 0.5
@@ -410,19 +429,18 @@ circle = { center = [1.5, 1.5], radius = 0.2 }
         let (lattice, origin) = (scene.lattice(), DVec2::from(scene.domain.min));
         let mut want = Vec::new();
         for (k, shape) in shapes.iter().enumerate() {
-            for j in 0..lattice.counts[1] {
-                for i in 0..lattice.counts[0] {
+            for j in 0..lattice.rows {
+                for i in 0..lattice.row_sites(j) {
                     let p = lattice.site(i, j) + origin;
                     if shape.contains(p) && !shapes[..k].iter().any(|s| s.contains(p)) {
-                        want.push((k, lattice.site(i, j).as_vec2()));
+                        let vol = (scene.particle_volume(scene.water[k].depth, &lattice) * lattice.weight(i, j)) as f32;
+                        want.push((vol, lattice.site(i, j).as_vec2()));
                     }
                 }
             }
         }
-        let depth_of = |v: f32| (0..4).find(|&k| v == scene.particle_volume(scene.water[k].depth, &lattice)).unwrap();
-        let got: Vec<(usize, Vec2)> = (0..seeding.particles.len())
-            .map(|n| (depth_of(seeding.particles.vol[n]), seeding.particles.pos[n]))
-            .collect();
+        let got: Vec<(f32, Vec2)> =
+            (0..seeding.particles.len()).map(|n| (seeding.particles.vol[n], seeding.particles.pos[n])).collect();
         assert_eq!(got, want);
         assert!(seeding.present() as u64 <= scene.max_particles_seeded(), "{} seeded", seeding.present());
         for p in crate::scene::PRESETS {

@@ -9,7 +9,7 @@ pub mod real;
 
 pub use grid::{AxisWrap, CellSort, GridGeometry};
 pub use kernel::{KernelChoice, KernelSet, PairKernel, PaperKernels, WendlandKernels};
-pub use lattice::{kernel_sum, Lattice};
+pub use lattice::{lattice_sum, Ends, Lattice, LatticeKind};
 pub use neighbours::{Neighbourhood, Walls};
 pub use particles::{ParticleScratch, Particles};
 pub use real::{F32x4, F32x8, Real};

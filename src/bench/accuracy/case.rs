@@ -17,6 +17,7 @@
 
 use std::time::Instant;
 
+use glam::DVec2;
 use serde::Serialize;
 
 use crate::analytic::{Ritter, Seiche, Stoker};
@@ -26,7 +27,7 @@ use crate::scene::{
     Boundary, CircleKeys, Domain, Integrator, OutputSettings, RasterMode, Scene, SolverSettings, WaterBody,
 };
 use crate::solver::{BackendError, Device, Solver, StepError};
-use crate::sph::KernelChoice;
+use crate::sph::{KernelChoice, LatticeKind};
 
 const G: f64 = 9.81;
 
@@ -79,6 +80,7 @@ impl Case {
             kernel: knobs.kernel,
             integrator: knobs.integrator,
             cfl: Some(knobs.cfl),
+            lattice: knobs.lattice,
             dt: None,
             ..SolverSettings::default()
         };
@@ -150,6 +152,8 @@ pub struct Knobs {
     pub integrator: Integrator,
     /// CFL number of the adaptive step.
     pub cfl: f64,
+    /// Seeding lattice.
+    pub lattice: LatticeKind,
 }
 
 /// One run of one case: its errors and what they cost. Errors a case does not define are
@@ -197,6 +201,10 @@ pub struct Measurement {
     pub amplitude_kept: Option<f64>,
     /// Circular dam break: spread of the front radius over 16 sectors, (max − min) / mean.
     pub asymmetry: Option<f64>,
+    /// Circular dam break: the radial height profile along the lattice axes against the one
+    /// along the diagonals, `Σ_r |h_axis − h_diagonal| / Σ_r ½(h_axis + h_diagonal)`: 0 for
+    /// water that spreads as a circle, large for one that spreads as a square.
+    pub profile_asymmetry: Option<f64>,
 }
 
 /// Why a run could not be made.
@@ -299,6 +307,7 @@ pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement,
         period_error: None,
         amplitude_kept: None,
         asymmetry: None,
+        profile_asymmetry: None,
     };
     let t = solver.time();
     let exact: Box<dyn Fn(f64) -> f64> = match case {
@@ -320,6 +329,7 @@ pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement,
             let (radius, asymmetry) = front_radius(solver.as_ref(), [2.0, 2.0]).map_err(read)?;
             let exact = CIRCLE_R0 + 2.0 * (G * 1.0f64).sqrt() * t;
             (m.front_exact, m.front_error, m.asymmetry) = (Some(exact), Some(exact - radius), Some(asymmetry));
+            m.profile_asymmetry = Some(profile_asymmetry(solver.as_mut(), &scene, DVec2::splat(2.0)).map_err(read)?);
             return Ok(m);
         }
     };
@@ -368,6 +378,45 @@ fn seiche_period_and_amplitude(wave: &[(f64, f64)]) -> (Option<f64>, Option<f64>
     (measured.map(|p| (p - period) / period), (first > 0.0).then(|| last / first))
 }
 
+/// The rastered (`sum`, cell = spacing) height averaged over rings two cells wide, once over
+/// the cells within π/16 of an axis direction and once over those within π/16 of a diagonal,
+/// compared as [`Measurement::profile_asymmetry`] says.
+fn profile_asymmetry(s: &mut dyn Solver, scene: &Scene, centre: DVec2) -> Result<f64, crate::solver::DeviceError> {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+    let spec =
+        RasterSpec::covering(scene.domain.min.into(), scene.domain.max.into(), scene.solver.spacing, RasterMode::Sum);
+    let field = s.raster(&spec)?;
+    let ring = 2.0 * spec.cell;
+    let rings = (spec.nx.max(spec.ny) as f64 * spec.cell / ring).ceil() as usize;
+    // Per ring: (sum, count) along the axes, then along the diagonals.
+    let mut sums = vec![[(0.0, 0u32); 2]; rings];
+    for j in 0..spec.ny {
+        for i in 0..spec.nx {
+            let d = spec.centre(i, j) - centre;
+            // The angle folded into one quadrant: 0 and π/2 are axes, π/4 the diagonal.
+            let a = d.y.atan2(d.x).rem_euclid(FRAC_PI_2);
+            let near = |to: f64| (a - to).abs() < FRAC_PI_4 / 4.0;
+            let kind = if near(0.0) || near(FRAC_PI_2) {
+                0
+            } else if near(FRAC_PI_4) {
+                1
+            } else {
+                continue;
+            };
+            let Some(r) = sums.get_mut((d.length() / ring) as usize) else { continue };
+            r[kind].0 += field.at(i, j) as f64;
+            r[kind].1 += 1;
+        }
+    }
+    let (mut diff, mut total) = (0.0, 0.0);
+    for [(sa, na), (sd, nd)] in sums.into_iter().filter(|r| r[0].1 > 0 && r[1].1 > 0) {
+        let (axis, diagonal) = (sa / na as f64, sd / nd as f64);
+        diff += (axis - diagonal).abs();
+        total += 0.5 * (axis + diagonal);
+    }
+    Ok(if total > 0.0 { diff / total } else { 0.0 })
+}
+
 /// Mean over 16 angular sectors of the furthest particle from `centre`, and the sectors'
 /// spread (max − min) / mean.
 fn front_radius(s: &dyn Solver, centre: [f64; 2]) -> Result<(f64, f64), crate::solver::DeviceError> {
@@ -409,6 +458,7 @@ mod tests {
                 kernel: s.kernel,
                 integrator: s.integrator,
                 cfl: s.cfl.expect("a preset sets the CFL number"),
+                lattice: s.lattice,
             };
             let dam = measure(Case::Ritter, knobs, &Device::Cpu).unwrap();
             assert!(dam.l1.unwrap() < 0.05, "{q:?}: Ritter L1 {:?}", dam.l1);

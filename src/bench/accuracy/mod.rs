@@ -23,7 +23,7 @@ use super::BenchError;
 use crate::input::{self, ArgError};
 use crate::scene::Integrator;
 use crate::solver::{BackendChoice, Device};
-use crate::sph::KernelChoice;
+use crate::sph::{KernelChoice, LatticeKind};
 
 /// The matrix to run.
 #[derive(Debug, Clone)]
@@ -40,6 +40,8 @@ pub struct Matrix {
     pub integrators: Vec<Integrator>,
     /// CFL numbers.
     pub cfls: Vec<f64>,
+    /// Seeding lattices.
+    pub lattices: Vec<LatticeKind>,
 }
 
 impl Matrix {
@@ -52,7 +54,12 @@ impl Matrix {
                     for &kernel in &self.kernels {
                         for &integrator in &self.integrators {
                             for &cfl in &self.cfls {
-                                out.push((case, Knobs { spacing, smoothing_ratio, kernel, integrator, cfl }));
+                                for &lattice in &self.lattices {
+                                    out.push((
+                                        case,
+                                        Knobs { spacing, smoothing_ratio, kernel, integrator, cfl, lattice },
+                                    ));
+                                }
                             }
                         }
                     }
@@ -71,6 +78,7 @@ impl Matrix {
             kernels: vec![KernelChoice::Consistent],
             integrators: vec![Integrator::SymplecticEuler],
             cfls: vec![0.25],
+            lattices: vec![crate::scene::SolverSettings::default().lattice],
             ..self
         }
     }

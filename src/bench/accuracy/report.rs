@@ -24,6 +24,7 @@ fn columns(m: &Measurement, on_front: bool) -> Vec<(&'static str, String)> {
         ("kernel", k.kernel.name().into()),
         ("integrator", k.integrator.name().into()),
         ("cfl", k.cfl.to_string()),
+        ("lattice", k.lattice.name().into()),
         ("particles", m.particles.to_string()),
         ("steps", m.steps.to_string()),
         ("sim_seconds", format!("{:.6}", m.sim_seconds)),
@@ -41,6 +42,7 @@ fn columns(m: &Measurement, on_front: bool) -> Vec<(&'static str, String)> {
         ("period_error", opt(m.period_error)),
         ("amplitude_kept", opt(m.amplitude_kept)),
         ("asymmetry", opt(m.asymmetry)),
+        ("profile_asymmetry", opt(m.profile_asymmetry)),
         ("pareto", on_front.to_string()),
     ]
 }
@@ -87,19 +89,20 @@ pub fn markdown(rows: &[Measurement], front: &[usize], command: &str) -> String 
         }
         idx.sort_by(|&a, &b| rows[a].wall_per_sim_second.total_cmp(&rows[b].wall_per_sim_second));
         let _ = writeln!(s, "\n## {}\n", case.name());
-        s.push_str("| spacing | H/s | kernel | integrator | CFL | particles | steps | mean dt | wall s / sim s | L1 | L2 | L∞ | particle L1 | front error | period error | amplitude kept | asymmetry |\n");
-        s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        s.push_str("| spacing | H/s | kernel | integrator | CFL | lattice | particles | steps | mean dt | wall s / sim s | L1 | L2 | L∞ | particle L1 | front error | period error | amplitude kept | asymmetry | profile asymmetry |\n");
+        s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         for i in idx {
             let (m, k) = (&rows[i], &rows[i].knobs);
             let b = if front.contains(&i) { "**" } else { "" };
             let _ = writeln!(
                 s,
-                "| {b}{}{b} | {} | {} | {} | {} | {} | {} | {:.2e} s | {b}{:.3}{b} | {b}{}{b} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {b}{}{b} | {} | {} | {} | {} | {} | {} | {} | {:.2e} s | {b}{:.3}{b} | {b}{}{b} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 k.spacing,
                 k.smoothing_ratio,
                 k.kernel.name(),
                 k.integrator.name(),
                 k.cfl,
+                k.lattice.name(),
                 m.particles,
                 m.steps,
                 m.dt_mean,
@@ -112,6 +115,7 @@ pub fn markdown(rows: &[Measurement], front: &[usize], command: &str) -> String 
                 pct(m.period_error),
                 m.amplitude_kept.map_or("–".into(), |a| format!("{a:.3}")),
                 pct(m.asymmetry),
+                pct(m.profile_asymmetry),
             );
         }
     }

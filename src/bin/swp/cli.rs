@@ -9,7 +9,7 @@ use clap::{Parser, Subcommand};
 use swp::bench::accuracy::Case;
 use swp::scene::{Integrator, Quality};
 use swp::solver::BackendChoice;
-use swp::sph::KernelChoice;
+use swp::sph::{KernelChoice, LatticeKind};
 
 /// `swp`'s flags.
 #[derive(Parser)]
@@ -88,6 +88,9 @@ pub enum BenchCommand {
         /// CFL number of the adaptive step (default: the preset's or the scene default).
         #[arg(long)]
         cfl: Option<f64>,
+        /// Seeding lattice (default: the scene default).
+        #[arg(long, value_parser = one_of(&LatticeKind::ALL, LatticeKind::name))]
+        lattice: Option<LatticeKind>,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
@@ -154,6 +157,10 @@ pub enum BenchCommand {
         /// CFL numbers (smoke: 0.25).
         #[arg(long, value_delimiter = ',', default_values_t = [0.25, 0.5])]
         cfls: Vec<f64>,
+        /// Seeding lattices (smoke: the default).
+        #[arg(long, value_delimiter = ',', value_parser = one_of(&LatticeKind::ALL, LatticeKind::name),
+              default_values_t = LatticeKind::ALL)]
+        lattices: Vec<LatticeKind>,
         /// Backend.
         #[arg(long, value_parser = backend(), default_value_t = BackendChoice::Cpu)]
         backend: BackendChoice,

@@ -103,6 +103,7 @@ fn bench(what: BenchCommand) -> Result<(), Failure> {
             integrator,
             artificial_viscosity,
             cfl,
+            lattice,
             json,
         } => {
             let args = StepArgs {
@@ -115,6 +116,7 @@ fn bench(what: BenchCommand) -> Result<(), Failure> {
                 integrator,
                 artificial_viscosity,
                 cfl,
+                lattice,
             };
             print(&step::run(&args)?, json)
         }
@@ -132,16 +134,17 @@ fn bench(what: BenchCommand) -> Result<(), Failure> {
             kernels,
             integrators,
             cfls,
+            lattices,
             backend,
         } => {
-            let matrix = Matrix { cases, spacings, ratios, kernels, integrators, cfls };
+            let matrix = Matrix { cases, spacings, ratios, kernels, integrators, cfls, lattices };
             let command = std::env::args().collect::<Vec<_>>().join(" ");
             let args = AccuracyArgs { out, matrix, smoke, reference, backend, command };
             let bar = progress_bar(true, "{bar:40} {pos}/{len} {msg} eta {eta}");
             let report = accuracy::run(&args, &mut |done, total, case, k| {
                 bar.set_length(total as u64);
                 bar.set_position(done as u64);
-                bar.set_message(format!("{case} s={} H/s={} {}", k.spacing, k.smoothing_ratio, k.kernel));
+                bar.set_message(format!("{case} s={} H/s={} {} {}", k.spacing, k.smoothing_ratio, k.kernel, k.lattice));
             });
             bar.finish_and_clear();
             say(report?)

@@ -154,7 +154,9 @@ pub fn scene_spec(s: &pb::SceneSpec) -> Result<Scene, ServiceError> {
                 solver.insert(k.into(), Value::Float(x));
             }
         }
-        for (k, x) in [("kernel", &v.kernel), ("integrator", &v.integrator), ("quality", &v.quality)] {
+        for (k, x) in
+            [("kernel", &v.kernel), ("integrator", &v.integrator), ("quality", &v.quality), ("lattice", &v.lattice)]
+        {
             if let Some(x) = x {
                 solver.insert(k.into(), Value::String(x.clone()));
             }
