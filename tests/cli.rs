@@ -272,6 +272,8 @@ fn bench_accuracy_smoke_writes_its_files_and_error_falls_with_spacing() {
         "linf",
         "particle_l1",
         "front_error",
+        "lattice",
+        "profile_asymmetry",
         "pareto",
     ] {
         assert!(header.contains(&key), "runs.csv has a {key} column: {header:?}");

@@ -10,17 +10,23 @@ use swp::scene::{
     preset, Boundary, CircleKeys, Domain, Integrator, ObjectSpec, OutputSettings, Scene, SolverSettings, WaterBody,
 };
 use swp::solver::{CpuSolver, Solver, StepError};
-use swp::sph::KernelChoice;
+use swp::sph::{KernelChoice, LatticeKind};
 
 /// The settings every hard case runs on at `spacing`: both kernels at the paper's `H/s = 2`
-/// (CFL 0.25), and the defaults (`balanced`: `H/s = 4`, CFL 0.5), whose longer step is the one
-/// a scene without a preset takes.
+/// (CFL 0.25), the defaults (`balanced`: `H/s = 4`, CFL 0.5), whose longer step is the one a
+/// scene without a preset takes, and the hex lattice at the defaults but for a ratio where it
+/// is stable at rest (`H/s = 4.5`, docs/validation.md).
 fn configs(spacing: f64) -> Vec<(String, SolverSettings)> {
     let mut all: Vec<(String, SolverSettings)> = KERNELS
         .iter()
         .map(|&k| (format!("{k:?} H/s 2"), settings(spacing, 2.0, k, Integrator::SymplecticEuler)))
         .collect();
-    all.push(("defaults".into(), SolverSettings { spacing, ..SolverSettings::default() }));
+    let defaults = SolverSettings { spacing, ..SolverSettings::default() };
+    all.push((
+        "hex H/s 4.5".into(),
+        SolverSettings { lattice: LatticeKind::Hex, smoothing_ratio: 4.5, ..defaults.clone() },
+    ));
+    all.push(("defaults".into(), defaults));
     all
 }
 

@@ -157,9 +157,9 @@ pub enum BenchCommand {
         /// CFL numbers (smoke: 0.25).
         #[arg(long, value_delimiter = ',', default_values_t = [0.25, 0.5])]
         cfls: Vec<f64>,
-        /// Seeding lattices (smoke: the default).
+        /// Seeding lattices (default and smoke: the scene default, square).
         #[arg(long, value_delimiter = ',', value_parser = one_of(&LatticeKind::ALL, LatticeKind::name),
-              default_values_t = LatticeKind::ALL)]
+              default_values_t = [LatticeKind::Square])]
         lattices: Vec<LatticeKind>,
         /// Backend.
         #[arg(long, value_parser = backend(), default_value_t = BackendChoice::Cpu)]
