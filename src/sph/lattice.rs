@@ -18,8 +18,9 @@ pub enum LatticeKind {
 }
 
 impl LatticeKind {
-    /// Every lattice, in the order help texts and the accuracy study list them.
-    pub const ALL: [LatticeKind; 2] = [LatticeKind::Hex, LatticeKind::Square];
+    /// Every lattice, in the order help texts and the accuracy study list them (the default
+    /// first).
+    pub const ALL: [LatticeKind; 2] = [LatticeKind::Square, LatticeKind::Hex];
 
     /// The name used in scene files, statistics and flags (the serde name).
     pub fn name(self) -> &'static str {
@@ -63,9 +64,10 @@ pub enum Ends {
 ///   on them, and those sites carry half a particle's volume ([`weight`](Self::weight)); with
 ///   its image, which falls on the same point, a wall site is then exactly one particle of the
 ///   continued lattice. Corners get no site: where both axes have walls, the rows on the walls
-///   of y are shifted rows, whose sites keep half a step off the walls of x (a corner site, a
-///   quarter particle on three images of itself, is unstable: the four quarters fly apart).
-///   Without walls the sites keep off the ends: a quarter step along the rows (so that a
+///   of y are shifted rows, whose sites keep half a step off the walls of x, so that no
+///   particle is a quarter sitting on three images of itself. (Half particles on walls are
+///   stable at rest along one walled axis; next to the corners of a basin walled on both
+///   they flare up for a while: see docs/validation.md.) Without walls the sites keep off the ends: a quarter step along the rows (so that a
 ///   periodic row tiles and the two shifts sit symmetrically), half a step across them, with
 ///   an even number of rows on a periodic axis so that the shifts alternate across the seam.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -85,7 +87,7 @@ pub struct Lattice {
     pub row_len: [u64; 2],
     /// Rows.
     pub rows: u64,
-    /// Whether the end sites of x (even rows) and of y lie on walls.
+    /// Whether the end sites of x (in unshifted rows) and of y lie on walls.
     on_walls: [bool; 2],
     /// The domain's extent: where the far walls' sites are.
     size: DVec2,
