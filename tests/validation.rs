@@ -254,27 +254,44 @@ backend_tests! {
 backend_tests! {
     fn seam_between_bodies_reads_both_depths(b) {
         let s = 0.02;
-        let scene = channel(
-            settings(s, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
-            vec![rect([0.0, 0.0], [5.0, 1.0], 1.0), rect([5.0, 0.0], [10.0, 1.0], 0.25)],
-        );
-        let solver = b.solver(&scene);
-        let h = scene.solver.smoothing_length();
-        let mut previous = f64::INFINITY;
-        let mut by_x: Vec<[f32; 5]> = solver.particles().unwrap();
-        by_x.sort_by(|a, b| a[0].total_cmp(&b[0]));
-        for p in by_x {
-            let (x, hp) = (p[0] as f64, p[2] as f64);
-            let expect = if x < 5.0 { 1.0 } else { 0.25 };
-            if (x - 5.0).abs() > h {
-                assert!((hp - expect).abs() / expect < 1e-3, "x = {x}: h = {hp}, expected {expect}");
-            } else {
-                assert!(
-                    hp <= previous + 1e-5 && (0.25 - 1e-5..=1.0 + 1e-5).contains(&hp),
-                    "seam not monotone at x = {x}: {hp} after {previous}"
-                );
+        let bodies = vec![rect([0.0, 0.0], [5.0, 1.0], 1.0), rect([5.0, 0.0], [10.0, 1.0], 0.25)];
+        for (lattice, ratio) in [(LatticeKind::Square, 2.0), (LatticeKind::Hex, 4.5)] {
+            let solver = SolverSettings { lattice, ..settings(s, ratio, KernelChoice::Consistent, Integrator::SymplecticEuler) };
+            let scene = channel(solver.clone(), bodies.clone());
+            // One lattice under both bodies: together they hold exactly the sites one body over
+            // the whole channel holds, none missing at the seam and none doubled.
+            let whole = channel(solver, vec![rect([0.0, 0.0], [10.0, 1.0], 1.0)]);
+            let sites = |scene: &Scene| {
+                let mut p: Vec<[u32; 2]> = scene.seed().unwrap().particles.pos.iter().map(|x| [x.x.to_bits(), x.y.to_bits()]).collect();
+                p.sort_unstable();
+                p
+            };
+            assert_eq!(sites(&scene), sites(&whole), "{lattice}: the two bodies are not one lattice");
+            let solver = b.solver(&scene);
+            let h = scene.solver.smoothing_length();
+            // Row by row (a hex lattice's two kinds of row sample the seam half a step apart),
+            // the height falls monotonically across the seam.
+            let mut by_row: Vec<[f32; 5]> = solver.particles().unwrap();
+            by_row.sort_by(|a, b| a[1].total_cmp(&b[1]).then(a[0].total_cmp(&b[0])));
+            let mut previous = (f32::NAN, f64::INFINITY);
+            for p in by_row {
+                let (x, hp) = (p[0] as f64, p[2] as f64);
+                if p[1] != previous.0 {
+                    previous = (p[1], f64::INFINITY);
+                }
+                let expect = if x < 5.0 { 1.0 } else { 0.25 };
+                if (x - 5.0).abs() > h {
+                    assert!((hp - expect).abs() / expect < 1e-3, "{lattice} x = {x}: h = {hp}, expected {expect}");
+                } else {
+                    assert!(
+                        hp <= previous.1 + 1e-5 && (0.25 - 1e-5..=1.0 + 1e-5).contains(&hp),
+                        "{lattice}: seam not monotone at ({x}, {}): {hp} after {}",
+                        p[1],
+                        previous.1
+                    );
+                }
+                previous.1 = hp;
             }
-            previous = hp;
         }
     }
 }
