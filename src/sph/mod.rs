@@ -6,6 +6,7 @@ pub mod lattice;
 pub mod neighbours;
 pub mod particles;
 pub mod real;
+pub mod smoothing;
 
 pub use grid::{AxisWrap, CellSort, GridGeometry};
 pub use kernel::{KernelChoice, KernelSet, PairKernel, PaperKernels, WendlandKernels};

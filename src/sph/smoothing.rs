@@ -1,0 +1,183 @@
+//! The adaptive smoothing length's law and its solution, per particle: the building block of
+//! `smoothing = "adaptive"` (issue 16, part 3), which the solvers do not use yet.
+//!
+//! With constant `H` a particle at a thinning front whose neighbours have moved beyond `H`
+//! reads only its own kernel and coasts. SPH shallow-water codes (Rodriguez-Paz & Bonet 2005;
+//! Vacondio, Rogers & Stansby 2012) let each particle's smoothing length follow its height so
+//! that it keeps about as many neighbours as at rest, in 2D
+//!
+//! `H_i = H₀ (h⁰_i / h_i)^½`,
+//!
+//! where `h⁰_i` is the height the particle read at rest (its seeding depth) and
+//! `h_i = Σ_j V_j W(r_ij, H_i)` (eq. 13 with the particle's own `H`): an implicit equation,
+//! solved here by Newton's method from the last step's `H`. Its derivative is the grad-h factor
+//! `Ω_i = 1 − (∂H_i/∂h_i) Σ_j V_j ∂W(r_ij, H_i)/∂H` that the variational pressure force divides
+//! by (Springel & Hernquist 2002, for the SWE Vacondio et al. 2012), so the solution returns it.
+//!
+//! `H` is kept within `[H₀ / g, H₀ · g]` for `g = max_smoothing_growth`: an isolated droplet
+//! (whose `h ∝ H⁻²` makes the law unsolvable) stops at the cap instead of growing a kernel over
+//! the whole domain, and the neighbour grid's cells are bounded by `g · H₀`. Where `H` sits on a
+//! bound it does not follow `h`, so `∂H/∂h = 0` and `Ω = 1`.
+
+use super::kernel::{poly6, poly6_grad_over_r, wendland, wendland_grad_over_r, KernelChoice};
+
+/// Smallest grad-h factor used: `Ω` falls towards 0 as a particle becomes isolated (its height
+/// then barely depends on anything but its own `H`), and dividing by it would fling the
+/// particle; below this the step is damped instead.
+pub const MIN_OMEGA: f32 = 0.1;
+
+/// The height kernel `W(r, H)` of `choice` and `∂W/∂H`, at squared distance `r2`.
+///
+/// Every 2D kernel here has the form `W = H⁻² f(r/H)`, so `∂W/∂H = −(2W + r ∂W/∂r) / H`.
+#[inline]
+pub fn height_kernel_and_dh(choice: KernelChoice, r2: f32, h: f32) -> (f32, f32) {
+    let (w, grad_over_r) = match choice {
+        KernelChoice::Paper => (poly6(r2, h), poly6_grad_over_r(r2, h)),
+        KernelChoice::Consistent => (wendland(r2, h), wendland_grad_over_r(r2, h)),
+    };
+    (w, -(2.0 * w + r2 * grad_over_r) / h)
+}
+
+/// The law's constants for one scene.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdaptiveSmoothing {
+    /// Which kernels the height uses.
+    pub choice: KernelChoice,
+    /// Smoothing length at rest, `H₀ = smoothing_ratio · spacing`.
+    pub h0: f32,
+    /// Largest `H / H₀` (and smallest `H₀ / H`).
+    pub max_growth: f32,
+}
+
+/// A particle's solved smoothing length, the height it reads with it, and the grad-h factor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Solved {
+    /// `H_i`.
+    pub h: f32,
+    /// `h_i = Σ_j V_j W(r_ij, H_i)`.
+    pub height: f32,
+    /// `Ω_i`, at least [`MIN_OMEGA`]; 1 where `H_i` is on a bound.
+    pub omega: f32,
+}
+
+impl AdaptiveSmoothing {
+    /// The bounds of `H`.
+    pub fn bounds(&self) -> (f32, f32) {
+        (self.h0 / self.max_growth, self.h0 * self.max_growth)
+    }
+
+    /// Solves `H = H₀ (rest / h(H))^½` for one particle, starting from `guess` and taking at
+    /// most `iterations` Newton steps (fewer once `H` moves by less than `1e-4 H`).
+    /// `sum(H)` must return `(Σ_j V_j W(r_ij, H), Σ_j V_j ∂W(r_ij, H)/∂H)` over the particle's
+    /// neighbours within `H` (itself included): the caller's neighbour loop.
+    pub fn solve(&self, rest: f32, guess: f32, iterations: u32, mut sum: impl FnMut(f32) -> (f32, f32)) -> Solved {
+        let (lo, hi) = self.bounds();
+        let mut h = guess.clamp(lo, hi);
+        let (mut height, mut dh) = sum(h);
+        for _ in 0..iterations {
+            // f(H) = H − H₀ (rest/h)^½, f'(H) = 1 + (H_law / 2h) ∂h/∂H, the grad-h factor.
+            let law = self.h0 * (rest / height.max(f32::MIN_POSITIVE)).sqrt();
+            let slope = (1.0 + law / (2.0 * height.max(f32::MIN_POSITIVE)) * dh).max(MIN_OMEGA);
+            let next = (h - (h - law) / slope).clamp(lo, hi);
+            let moved = (next - h).abs();
+            h = next;
+            (height, dh) = sum(h);
+            if moved < 1e-4 * h {
+                break;
+            }
+        }
+        let on_bound = h <= lo || h >= hi;
+        let omega = if on_bound { 1.0 } else { (1.0 + h / (2.0 * height) * dh).max(MIN_OMEGA) };
+        Solved { h, height, omega }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sph::{lattice_sum, KernelSet};
+    use glam::DVec2;
+
+    /// `∂W/∂H` is the derivative of the height kernel in `H`, for both kernel sets.
+    #[test]
+    fn dw_dh_is_the_derivative_in_h() {
+        for choice in KernelChoice::ALL {
+            let h = 0.08f32;
+            for q in [0.0f32, 0.1, 0.3, 0.5, 0.7, 0.9] {
+                let r2 = (q * h) * (q * h);
+                let (_, dh) = height_kernel_and_dh(choice, r2, h);
+                // A central difference, to within its truncation (`~1e-5` of the scale
+                // `W(0)/H` at this step) and the f32 rounding of `W` over it (`~1e-5` too).
+                let e = 1e-2 * h;
+                let (up, _) = height_kernel_and_dh(choice, r2, h + e);
+                let (down, _) = height_kernel_and_dh(choice, r2, h - e);
+                let fd = (up - down) / (2.0 * e);
+                let scale = height_kernel_and_dh(choice, 0.0, h).0 / h;
+                assert!((dh - fd).abs() <= 1e-3 * scale, "{choice:?} q = {q}: {dh} vs {fd} (scale {scale})");
+            }
+        }
+    }
+
+    /// `(Σ V W, Σ V ∂W/∂H)` over a square lattice of `step` around one of its sites, each
+    /// site of volume `vol`.
+    fn lattice_sums(choice: KernelChoice, step: f32, vol: f32, h: f32) -> (f32, f32) {
+        let reach = (h / step).ceil() as i32 + 1;
+        let mut s = (0.0, 0.0);
+        for j in -reach..=reach {
+            for i in -reach..=reach {
+                let r2 = ((i * i + j * j) as f32) * step * step;
+                let (w, dh) = height_kernel_and_dh(choice, r2, h);
+                s = (s.0 + vol * w, s.1 + vol * dh);
+            }
+        }
+        s
+    }
+
+    /// At rest the law's solution is `H₀` itself; on the same particles spread `k` times
+    /// apart (the height `k²` times lower) it is about `k · H₀`, so the kernel holds about the
+    /// same number of particles; and an isolated particle stops at the cap with `Ω = 1`.
+    #[test]
+    fn the_solution_is_h0_at_rest_follows_a_thinning_lattice_and_stops_at_the_cap() {
+        let (s, depth) = (0.02f32, 0.5f32);
+        for choice in KernelChoice::ALL {
+            let law = AdaptiveSmoothing { choice, h0: 4.0 * s, max_growth: 3.0 };
+            let kernels = KernelSet::new(choice, law.h0);
+            let vol = (depth as f64 / lattice_sum(&kernels, DVec2::splat(s as f64), 0.0)) as f32;
+
+            let rest = law.solve(depth, law.h0, 8, |h| lattice_sums(choice, s, vol, h));
+            assert!((rest.h / law.h0 - 1.0).abs() < 1e-3, "{choice:?}: at rest H = {} (H0 {})", rest.h, law.h0);
+            assert!((rest.height / depth - 1.0).abs() < 1e-3, "{choice:?}: at rest h = {}", rest.height);
+            assert!((rest.omega - 1.0).abs() < 0.05, "{choice:?}: at rest Ω = {}", rest.omega);
+
+            for k in [1.5f32, 2.0] {
+                let thin = law.solve(depth, law.h0, 8, |h| lattice_sums(choice, k * s, vol, h));
+                let neighbours = |step: f32, h: f32| {
+                    let n = (h / step).floor() as i32;
+                    (-n..=n)
+                        .flat_map(|j| (-n..=n).map(move |i| (i, j)))
+                        .filter(|&(i, j)| ((i * i + j * j) as f32) * step * step < h * h)
+                        .count()
+                };
+                assert!(
+                    (thin.h / (k * law.h0) - 1.0).abs() < 0.05,
+                    "{choice:?} k = {k}: H = {}, want about {}",
+                    thin.h,
+                    k * law.h0
+                );
+                assert!((thin.height * k * k / depth - 1.0).abs() < 0.05, "{choice:?} k = {k}: h = {}", thin.height);
+                let (at_rest, now) = (neighbours(s, rest.h), neighbours(k * s, thin.h));
+                assert!(
+                    (now as f32 / at_rest as f32 - 1.0).abs() < 0.15,
+                    "{choice:?} k = {k}: {now} neighbours, {at_rest} at rest"
+                );
+            }
+
+            let (_, cap) = law.bounds();
+            let solved = law.solve(depth, law.h0, 8, |h| {
+                let (w, dh) = height_kernel_and_dh(choice, 0.0, h);
+                (vol * w, vol * dh)
+            });
+            assert_eq!((solved.h, solved.omega), (cap, 1.0), "{choice:?}: an isolated particle");
+        }
+    }
+}
