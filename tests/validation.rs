@@ -205,7 +205,7 @@ backend_tests! {
     /// periodic domain (no walls to confound it), each lattice is stable at some smoothing
     /// ratios and not at others: the hex lattice at the half ratios 2.5, 3.5, 4.5, not at the
     /// whole ones 2, 3, 4, where its noise grows from rounding to percents of the wave speed
-    /// (the square lattice, printed beside it, is stable at 2 and 4 and not at 3, 3.5, 4.5).
+    /// (the square lattice, printed beside it, is stable at 2, 4 and 5, not at 2.5, 3, 3.5, 4.5).
     /// And between walls on both axes the hex lattice flares up next to the corners before the
     /// artificial viscosity damps it.
     fn the_hex_lattice_at_rest_is_stable_at_half_ratios_and_flares_in_walled_corners(b) {
