@@ -158,7 +158,7 @@ pub enum BenchCommand {
         #[arg(long, value_delimiter = ',', default_values_t = [0.25, 0.5])]
         cfls: Vec<f64>,
         /// Seeding lattices (default and smoke: the scene default, square).
-        #[arg(long, value_delimiter = ',', value_parser = one_of(&LatticeKind::ALL, LatticeKind::name),
+        #[arg(long, alias = "lattice", value_delimiter = ',', value_parser = one_of(&LatticeKind::ALL, LatticeKind::name),
               default_values_t = [LatticeKind::Square])]
         lattices: Vec<LatticeKind>,
         /// Backend.
