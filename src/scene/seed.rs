@@ -423,34 +423,41 @@ depth = 0.4
 [[object]]
 circle = { center = [1.5, 1.5], radius = 0.2 }
 "#;
-        let scene = Scene::from_toml(text).unwrap();
-        let seeding = scene.seed().unwrap();
-        let shapes: Vec<Shape> = scene.water.iter().map(|w| w.shape().unwrap()).collect();
-        let (lattice, origin) = (scene.lattice(), DVec2::from(scene.domain.min));
-        let mut want = Vec::new();
-        for (k, shape) in shapes.iter().enumerate() {
-            for j in 0..lattice.rows {
-                for i in 0..lattice.row_sites(j) {
-                    let p = lattice.site(i, j) + origin;
-                    if shape.contains(p) && !shapes[..k].iter().any(|s| s.contains(p)) {
-                        let vol = (scene.particle_volume(scene.water[k].depth, &lattice) * lattice.weight(i, j)) as f32;
-                        want.push((vol, lattice.site(i, j).as_vec2()));
+        for kind in crate::sph::LatticeKind::ALL {
+            let mut scene = Scene::from_toml(text).unwrap();
+            scene.solver.lattice = kind;
+            let seeding = scene.seed().unwrap();
+            let shapes: Vec<Shape> = scene.water.iter().map(|w| w.shape().unwrap()).collect();
+            let (lattice, origin) = (scene.lattice(), DVec2::from(scene.domain.min));
+            let mut want = Vec::new();
+            for (k, shape) in shapes.iter().enumerate() {
+                for j in 0..lattice.rows {
+                    for i in 0..lattice.row_sites(j) {
+                        let p = lattice.site(i, j) + origin;
+                        if shape.contains(p) && !shapes[..k].iter().any(|s| s.contains(p)) {
+                            let share = lattice.weight(i, j);
+                            let vol = (scene.particle_volume(scene.water[k].depth, &lattice) * share) as f32;
+                            want.push((vol, lattice.site(i, j).as_vec2()));
+                        }
                     }
                 }
             }
+            let got: Vec<(f32, Vec2)> =
+                (0..seeding.particles.len()).map(|n| (seeding.particles.vol[n], seeding.particles.pos[n])).collect();
+            assert_eq!(got, want, "{kind} lattice");
+            assert!(seeding.present() as u64 <= scene.max_particles_seeded(), "{kind}: {} seeded", seeding.present());
         }
-        let got: Vec<(f32, Vec2)> =
-            (0..seeding.particles.len()).map(|n| (seeding.particles.vol[n], seeding.particles.pos[n])).collect();
-        assert_eq!(got, want);
-        assert!(seeding.present() as u64 <= scene.max_particles_seeded(), "{} seeded", seeding.present());
         for p in crate::scene::PRESETS {
-            let scene = p.scene().unwrap();
-            let (seeded, bound) = (scene.seed().unwrap().present() as u64, scene.max_particles_seeded());
-            assert!(
-                seeded <= bound && bound as f64 <= 1.5 * seeded as f64 + 100.0,
-                "{}: {seeded} seeded, bound {bound}",
-                p.name
-            );
+            for lattice in crate::sph::LatticeKind::ALL {
+                let mut scene = p.scene().unwrap();
+                scene.solver.lattice = lattice;
+                let (seeded, bound) = (scene.seed().unwrap().present() as u64, scene.max_particles_seeded());
+                assert!(
+                    seeded <= bound && bound as f64 <= 1.5 * seeded as f64 + 100.0,
+                    "{} on the {lattice} lattice: {seeded} seeded, bound {bound}",
+                    p.name
+                );
+            }
         }
     }
 
