@@ -274,6 +274,7 @@ fn bench_accuracy_smoke_writes_its_files_and_error_falls_with_spacing() {
         "front_error",
         "lattice",
         "profile_asymmetry",
+        "angular_spread",
         "pareto",
     ] {
         assert!(header.contains(&key), "runs.csv has a {key} column: {header:?}");

@@ -203,12 +203,11 @@ backend_tests! {
 backend_tests! {
     /// Why `square` is the default lattice, recorded so that a fix shows. At rest, in a
     /// periodic domain (no walls to confound it), each lattice is stable at some smoothing
-    /// ratios and not at others: the hex lattice at the half ratios 2.5, 3.5, 4.5, not at the
-    /// whole ones 2, 3, 4, where its noise grows from rounding to percents of the wave speed
-    /// (the square lattice, printed beside it, is stable at 2, 4 and 5, not at 2.5, 3, 3.5, 4.5).
-    /// And between walls on both axes the hex lattice flares up next to the corners before the
-    /// artificial viscosity damps it.
-    fn the_hex_lattice_at_rest_is_stable_at_half_ratios_and_flares_in_walled_corners(b) {
+    /// ratios and not at others: the hex lattice at 2.5, 3.5, 4.5 and 5, not at 2, 3, 4, where
+    /// its noise grows from rounding to percents of the wave speed; the square lattice at 2, 4
+    /// and 5, not at 2.5, 3, 3.5, 4.5. And between walls on both axes the hex lattice flares up
+    /// next to the corners.
+    fn the_hex_lattice_at_rest_is_unstable_at_ratios_2_3_4_and_flares_in_walled_corners(b) {
         use Boundary::{Periodic, Wall};
         let depth = 0.3;
         let c = (G * depth).sqrt();
@@ -216,13 +215,16 @@ backend_tests! {
             let mut solver = b.solver(&still_body(lattice, ratio, ends, depth));
             max_speed_over(solver.as_mut(), 1000, 100) / c
         };
+        let stable = |ratios: &[f64], ratio: f64| ratios.contains(&ratio);
         for ratio in [2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0] {
             let (hex, square) = (noise(LatticeKind::Hex, ratio, (Periodic, Periodic)), noise(LatticeKind::Square, ratio, (Periodic, Periodic)));
             println!("{}: at rest, periodic, H/s {ratio}: max speed over 1000 steps hex {hex:.1e} c, square {square:.1e} c", b.name);
-            if ratio.fract() == 0.0 && ratio < 5.0 {
-                assert!(hex > 1e-3, "the hex lattice became stable at H/s = {ratio}: update docs/validation.md");
-            } else {
-                assert!(hex < 1e-4, "the hex lattice at H/s = {ratio} moves at {hex} c");
+            for (lattice, speed, stable) in [("hex", hex, stable(&[2.5, 3.5, 4.5, 5.0], ratio)), ("square", square, stable(&[2.0, 4.0, 5.0], ratio))] {
+                if stable {
+                    assert!(speed < 1e-4, "the {lattice} lattice at H/s = {ratio} moves at {speed} c");
+                } else {
+                    assert!(speed > 1e-3, "the {lattice} lattice became stable at H/s = {ratio}: update docs/validation.md");
+                }
             }
         }
         let walled = noise(LatticeKind::Hex, 4.5, (Wall, Wall));

@@ -192,9 +192,9 @@ pub struct SolverSettings {
     /// `"paper"` or `"consistent"`. Default `"consistent"`.
     pub kernel: KernelChoice,
     /// How water bodies are seeded: `"square"` or `"hex"` (see [`LatticeKind`]). Default
-    /// `"square"`: the hex lattice is more accurate on the study's cases, but at rest it is
-    /// unstable at whole smoothing ratios and transiently next to walled corners
-    /// (docs/validation.md).
+    /// `"square"`: the hex lattice is more accurate on the study's dam breaks, but at rest it is
+    /// unstable at `H/s` = 2, 3 and 4 (the defaults' 4 among them) and flares up next to the
+    /// corners of a basin walled on both axes (docs/validation.md).
     pub lattice: LatticeKind,
     /// `"symplectic-euler"` or `"leapfrog"`. Default `"symplectic-euler"`.
     pub integrator: Integrator,

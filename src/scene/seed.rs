@@ -156,11 +156,11 @@ impl Scene {
                 if cancel.load(Ordering::Relaxed) {
                     return Err(SceneError::Cancelled);
                 }
-                let row = shape.row(lattice.site(0, j).y + origin.y);
+                let max = DVec2::from(self.domain.max);
+                let row = shape.row(test_point(&lattice, 0, j, origin, max).y);
                 for i in lattice.row_range(j, lo.x, hi.x) {
                     let local = lattice.site(i, j);
-                    let world = world_site(&lattice, i, j, origin, DVec2::from(self.domain.max));
-                    if !row.contains(world.x) {
+                    if !row.contains(test_point(&lattice, i, j, origin, max).x) {
                         continue;
                     }
                     // A site inside several bodies belongs to the first that lists it.
@@ -223,12 +223,16 @@ impl Scene {
     }
 }
 
-/// Site `(i, j)` of `lattice` in world coordinates, a site on a far wall exactly on it: a body
-/// that ends at the domain's edge then holds the wall's sites whatever `min + (max − min)`
-/// rounds to. (A near wall's site is `0 + min`, exact already.)
-fn world_site(lattice: &Lattice, i: u64, j: u64, min: DVec2, max: DVec2) -> DVec2 {
+/// Where site `(i, j)` of `lattice` is tested against the bodies' shapes, in world
+/// coordinates: at the site, except that a site on a far wall is tested a hair inside the wall.
+/// A shape's edges are not all inclusive (a polygon's right and top edges are outside it, as
+/// [`Shape::row`] counts crossings), and `min + (max − min)` may round past `max`; a body that
+/// ends at the wall must hold the wall's sites all the same. (A near wall's site is `0 + min`,
+/// which every shape that reaches the wall contains.)
+fn test_point(lattice: &Lattice, i: u64, j: u64, min: DVec2, max: DVec2) -> DVec2 {
     let (local, [far_x, far_y]) = (lattice.site(i, j), lattice.far_wall(i, j));
-    DVec2::new(if far_x { max.x } else { local.x + min.x }, if far_y { max.y } else { local.y + min.y })
+    let at = |far: bool, l: f64, lo: f64, hi: f64, step: f64| if far { hi - 1e-6 * step } else { l + lo };
+    DVec2::new(at(far_x, local.x, min.x, max.x, lattice.step.x), at(far_y, local.y, min.y, max.y, lattice.step.y))
 }
 
 /// Virtual particles on a square lattice of the scene's spacing, centred on the centroid
@@ -458,6 +462,30 @@ circle = { center = [1.5, 1.5], radius = 0.2 }
                     p.name
                 );
             }
+        }
+    }
+
+    /// A body that fills a walled domain holds every site of the hex lattice, the far walls'
+    /// included, whatever its kind of shape and wherever the domain lies: a polygon's far edges
+    /// are outside it, and `min + (max − min)` rounds past `max` for this domain
+    /// (`0.3 − (−0.7) − 0.7 = 0.30000000000000004`).
+    #[test]
+    fn a_body_filling_a_walled_domain_holds_the_far_walls_sites_on_the_hex_lattice() {
+        let domain = "[domain]\nmin = [-0.7, -0.7]\nmax = [0.3, 0.3]\n[solver]\nspacing = 0.02\nlattice = \"hex\"\n";
+        let bodies = [
+            "rect = { min = [-0.7, -0.7], max = [0.3, 0.3] }",
+            "polygon = [[-0.7, -0.7], [0.3, -0.7], [0.3, 0.3], [-0.7, 0.3]]",
+            "box = { center = [-0.2, -0.2], size = [1.0, 1.0], angle = 0.0 }",
+        ];
+        for body in bodies {
+            let scene = Scene::from_toml(&format!("{domain}[[water]]\n{body}\ndepth = 0.5\n")).unwrap();
+            let lattice = scene.lattice();
+            let all: u64 = (0..lattice.rows).map(|j| lattice.row_sites(j)).sum();
+            let seeded = scene.seed().unwrap().particles;
+            assert_eq!(seeded.len() as u64, all, "{body}");
+            let size = scene.extent().as_vec2();
+            let far = |a: usize| seeded.pos.iter().filter(|p| p[a] == size[a]).count();
+            assert!(far(0) > 10 && far(1) > 10, "{body}: {} sites on the far wall of x, {} of y", far(0), far(1));
         }
     }
 

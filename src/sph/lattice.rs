@@ -9,8 +9,8 @@ use super::kernel::KernelSet;
 #[serde(rename_all = "kebab-case")]
 pub enum LatticeKind {
     /// Rows of sites along x, every other row shifted by half a step, rows `√3/2` of a step
-    /// apart: every site has six nearest neighbours at one distance, so a disturbance sees the
-    /// same lattice in every direction, not a fast axis and a slow diagonal.
+    /// apart: every site has six nearest neighbours at one distance, a six-fold lattice where
+    /// the square one is four-fold.
     Hex,
     /// Sites on a square grid: four nearest neighbours along the axes, the next four `√2`
     /// farther on the diagonals.
@@ -66,8 +66,8 @@ pub enum Ends {
 ///   continued lattice. Corners get no site: where both axes have walls, the rows on the walls
 ///   of y are shifted rows, whose sites keep half a step off the walls of x, so that no
 ///   particle is a quarter sitting on three images of itself. (Half particles on walls are
-///   stable at rest along one walled axis; next to the corners of a basin walled on both
-///   they flare up for a while: see docs/validation.md.) Without walls the sites keep off the ends: a quarter step along the rows (so that a
+///   stable at rest along one walled axis; a basin walled on both flares up next to its
+///   corners: see docs/validation.md.) Without walls the sites keep off the ends: a quarter step along the rows (so that a
 ///   periodic row tiles and the two shifts sit symmetrically), half a step across them, with
 ///   an even number of rows on a periodic axis so that the shifts alternate across the seam.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -177,8 +177,8 @@ impl Lattice {
         ]
     }
 
-    /// The share of a full particle's volume site `(i, j)` carries: ½ on a wall, ¼ in a
-    /// corner, else 1 (see the type's documentation).
+    /// The share of a full particle's volume site `(i, j)` carries: ½ on a wall, else 1 (see
+    /// the type's documentation; no layout puts a site in a corner).
     pub fn weight(&self, i: u64, j: u64) -> f64 {
         let end_x = self.on_walls[0] && !self.shifted(j) && (i == 0 || i + 1 == self.row_len[0]);
         let end_y = self.on_walls[1] && (j == 0 || j + 1 == self.rows);
@@ -208,7 +208,8 @@ impl Lattice {
     /// the shift being exactly half a step or none).
     ///
     /// `V = depth · (area per site)` would assume this sum is one over that area; it is not
-    /// (it is off by 1–27 % depending on the kernel, the smoothing ratio and the lattice), so
+    /// (by percents, depending on the kernel, the smoothing ratio and the lattice; the unit
+    /// test below bounds it within 30 %), so
     /// particle volumes are calibrated as `V = depth / kernel_sum` and a still body reads its
     /// own depth to float rounding.
     pub fn kernel_sum(&self, kernels: &KernelSet) -> f64 {

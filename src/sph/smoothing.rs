@@ -1,5 +1,5 @@
 //! The adaptive smoothing length's law and its solution, per particle: the building block of
-//! `smoothing = "adaptive"` (issue 16, part 3), which the solvers do not use yet.
+//! an adaptive smoothing length. No solver calls it: the solvers' smoothing length is fixed.
 //!
 //! With constant `H` a particle at a thinning front whose neighbours have moved beyond `H`
 //! reads only its own kernel and coasts. SPH shallow-water codes (Rodriguez-Paz & Bonet 2005;
@@ -16,14 +16,14 @@
 //!
 //! `H` is kept within `[H₀ / g, H₀ · g]` for `g = max_smoothing_growth`: an isolated droplet
 //! (whose `h ∝ H⁻²` makes the law unsolvable) stops at the cap instead of growing a kernel over
-//! the whole domain, and the neighbour grid's cells are bounded by `g · H₀`. Where `H` sits on a
-//! bound it does not follow `h`, so `∂H/∂h = 0` and `Ω = 1`.
+//! the whole domain, and no neighbour is ever farther than `g · H₀`. Where `H` sits on a bound
+//! it does not follow `h`, so `∂H/∂h = 0` and `Ω = 1`.
 
 use super::kernel::{poly6, poly6_grad_over_r, wendland, wendland_grad_over_r, KernelChoice};
 
 /// Smallest grad-h factor used: `Ω` falls towards 0 as a particle becomes isolated (its height
 /// then barely depends on anything but its own `H`), and dividing by it would fling the
-/// particle; below this the step is damped instead.
+/// particle; it is clamped at this, in the Newton step and in the result.
 pub const MIN_OMEGA: f32 = 0.1;
 
 /// The height kernel `W(r, H)` of `choice` and `∂W/∂H`, at squared distance `r2`.
@@ -106,8 +106,9 @@ mod tests {
             for q in [0.0f32, 0.1, 0.3, 0.5, 0.7, 0.9] {
                 let r2 = (q * h) * (q * h);
                 let (_, dh) = height_kernel_and_dh(choice, r2, h);
-                // A central difference, to within its truncation (`~1e-5` of the scale
-                // `W(0)/H` at this step) and the f32 rounding of `W` over it (`~1e-5` too).
+                // A central difference at a step of 1 % of H: its truncation error is of order
+                // (1 %)² of the scale `W(0)/H` times the kernel's third derivative in H, its
+                // f32 rounding about 1e-5 of it; a wrong formula is off by the scale itself.
                 let e = 1e-2 * h;
                 let (up, _) = height_kernel_and_dh(choice, r2, h + e);
                 let (down, _) = height_kernel_and_dh(choice, r2, h - e);

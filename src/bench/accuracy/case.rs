@@ -12,8 +12,10 @@
 //!   `h − D` against [`Seiche`] at the end (relative to the wave, not to the depth, which
 //!   would make any error look small).
 //! - [`Case::CircularDamBreak`]: a 0.5 m column 1 m deep released on a dry 4 m floor, at
-//!   0.15 s: the mean front radius against `R0 + 2√(g h0) t`, and its spread over 16 angular
-//!   sectors (radial symmetry). No closed-form height: height errors are not given.
+//!   0.15 s: the mean front radius against `R0 + 2√(g h0) t`, its spread over 16 angular
+//!   sectors, and two measures of the rastered radial profile's symmetry (axes against
+//!   diagonals, and the spread over 24 sectors: see [`Measurement::angular_spread`]). No
+//!   closed-form height: height errors are not given.
 
 use std::time::Instant;
 
@@ -21,7 +23,7 @@ use glam::DVec2;
 use serde::Serialize;
 
 use crate::analytic::{Ritter, Seiche, Stoker};
-use crate::field::RasterSpec;
+use crate::field::{HeightField, RasterSpec};
 use crate::input::IsInput;
 use crate::scene::{
     Boundary, CircleKeys, Domain, Integrator, OutputSettings, RasterMode, Scene, SolverSettings, WaterBody,
@@ -201,10 +203,15 @@ pub struct Measurement {
     pub amplitude_kept: Option<f64>,
     /// Circular dam break: spread of the front radius over 16 sectors, (max − min) / mean.
     pub asymmetry: Option<f64>,
-    /// Circular dam break: the radial height profile along the lattice axes against the one
-    /// along the diagonals, `Σ_r |h_axis − h_diagonal| / Σ_r ½(h_axis + h_diagonal)`: 0 for
-    /// water that spreads as a circle, large for one that spreads as a square.
+    /// Circular dam break: the radial height profile along the axes against the one along the
+    /// diagonals, `Σ_r |h_axis − h_diagonal| / Σ_r ½(h_axis + h_diagonal)`: 0 for water that
+    /// spreads as a circle, large for one that spreads as a square (blind to a six-fold
+    /// pattern; see `angular_spread`).
     pub profile_asymmetry: Option<f64>,
+    /// Circular dam break: the radial profile's spread over 24 angular sectors,
+    /// `Σ_r mean_k |h_rk − h̄_r| / Σ_r h̄_r`: 0 for a circle, whatever the symmetry of a
+    /// departure from it.
+    pub angular_spread: Option<f64>,
 }
 
 /// Why a run could not be made.
@@ -308,6 +315,7 @@ pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement,
         amplitude_kept: None,
         asymmetry: None,
         profile_asymmetry: None,
+        angular_spread: None,
     };
     let t = solver.time();
     let exact: Box<dyn Fn(f64) -> f64> = match case {
@@ -329,7 +337,15 @@ pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement,
             let (radius, asymmetry) = front_radius(solver.as_ref(), [2.0, 2.0]).map_err(read)?;
             let exact = CIRCLE_R0 + 2.0 * (G * 1.0f64).sqrt() * t;
             (m.front_exact, m.front_error, m.asymmetry) = (Some(exact), Some(exact - radius), Some(asymmetry));
-            m.profile_asymmetry = Some(profile_asymmetry(solver.as_mut(), &scene, DVec2::splat(2.0)).map_err(read)?);
+            let spec = RasterSpec::covering(
+                scene.domain.min.into(),
+                scene.domain.max.into(),
+                scene.solver.spacing,
+                RasterMode::Sum,
+            );
+            let field = solver.raster(&spec).map_err(read)?;
+            let (asymmetry, spread) = radial_profile_measures(&field, &spec, DVec2::splat(2.0));
+            (m.profile_asymmetry, m.angular_spread) = (Some(asymmetry), Some(spread));
             return Ok(m);
         }
     };
@@ -378,23 +394,40 @@ fn seiche_period_and_amplitude(wave: &[(f64, f64)]) -> (Option<f64>, Option<f64>
     (measured.map(|p| (p - period) / period), (first > 0.0).then(|| last / first))
 }
 
-/// The rastered (`sum`, cell = spacing) height averaged over rings two cells wide, once over
-/// the cells within π/16 of an axis direction and once over those within π/16 of a diagonal,
-/// compared as [`Measurement::profile_asymmetry`] says.
-fn profile_asymmetry(s: &mut dyn Solver, scene: &Scene, centre: DVec2) -> Result<f64, crate::solver::DeviceError> {
-    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
-    let spec =
-        RasterSpec::covering(scene.domain.min.into(), scene.domain.max.into(), scene.solver.spacing, RasterMode::Sum);
-    let field = s.raster(&spec)?;
+/// Angular sectors [`angular_spread`] compares: a multiple of 4 and of 6, so that neither the
+/// square lattice's four-fold pattern nor the hex lattice's six-fold one averages out.
+const SECTORS_AROUND: usize = 24;
+
+/// The two radial-profile measures of the circular dam break, from the height field `field`
+/// (cells of `spec`) around `centre`: `(profile_asymmetry, angular_spread)`.
+///
+/// Both average the field over rings two cells wide. `profile_asymmetry` compares, ring by
+/// ring, the cells within π/16 of the lattice axes (0 and π/2) with those within π/16 of the
+/// diagonals: `Σ_r |h_axis − h_diag| / Σ_r ½(h_axis + h_diag)`, the measure of a square
+/// lattice's spokes, blind to a six-fold pattern (which is +1 on one axis, −1 on the other and
+/// 0 on the diagonal). `angular_spread` splits each ring into [`SECTORS_AROUND`] sectors and
+/// takes `Σ_r mean_k |h_rk − h̄_r| / Σ_r h̄_r` over the rings whose sectors all hold cells: any
+/// departure from a circle, of any symmetry.
+fn radial_profile_measures(field: &HeightField, spec: &RasterSpec, centre: DVec2) -> (f64, f64) {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, TAU};
     let ring = 2.0 * spec.cell;
     let rings = (spec.nx.max(spec.ny) as f64 * spec.cell / ring).ceil() as usize;
-    // Per ring: (sum, count) along the axes, then along the diagonals.
-    let mut sums = vec![[(0.0, 0u32); 2]; rings];
+    // Per ring: (sum, count) along the axes, then along the diagonals; and per sector.
+    let mut spokes = vec![[(0.0, 0u32); 2]; rings];
+    let mut sectors = vec![[(0.0, 0u32); SECTORS_AROUND]; rings];
     for j in 0..spec.ny {
         for i in 0..spec.nx {
             let d = spec.centre(i, j) - centre;
+            let r = (d.length() / ring) as usize;
+            if r >= rings {
+                continue;
+            }
+            let h = field.at(i, j) as f64;
+            let angle = d.y.atan2(d.x).rem_euclid(TAU);
+            let sector = &mut sectors[r][((angle / TAU * SECTORS_AROUND as f64) as usize).min(SECTORS_AROUND - 1)];
+            (sector.0, sector.1) = (sector.0 + h, sector.1 + 1);
             // The angle folded into one quadrant: 0 and π/2 are axes, π/4 the diagonal.
-            let a = d.y.atan2(d.x).rem_euclid(FRAC_PI_2);
+            let a = angle.rem_euclid(FRAC_PI_2);
             let near = |to: f64| (a - to).abs() < FRAC_PI_4 / 4.0;
             let kind = if near(0.0) || near(FRAC_PI_2) {
                 0
@@ -403,18 +436,25 @@ fn profile_asymmetry(s: &mut dyn Solver, scene: &Scene, centre: DVec2) -> Result
             } else {
                 continue;
             };
-            let Some(r) = sums.get_mut((d.length() / ring) as usize) else { continue };
-            r[kind].0 += field.at(i, j) as f64;
-            r[kind].1 += 1;
+            spokes[r][kind].0 += h;
+            spokes[r][kind].1 += 1;
         }
     }
     let (mut diff, mut total) = (0.0, 0.0);
-    for [(sa, na), (sd, nd)] in sums.into_iter().filter(|r| r[0].1 > 0 && r[1].1 > 0) {
+    for [(sa, na), (sd, nd)] in spokes.into_iter().filter(|r| r[0].1 > 0 && r[1].1 > 0) {
         let (axis, diagonal) = (sa / na as f64, sd / nd as f64);
         diff += (axis - diagonal).abs();
         total += 0.5 * (axis + diagonal);
     }
-    Ok(if total > 0.0 { diff / total } else { 0.0 })
+    let (mut spread, mut level) = (0.0, 0.0);
+    for ring in sectors.iter().filter(|r| r.iter().all(|s| s.1 > 0)) {
+        let means: Vec<f64> = ring.iter().map(|s| s.0 / s.1 as f64).collect();
+        let mean = means.iter().sum::<f64>() / SECTORS_AROUND as f64;
+        spread += means.iter().map(|m| (m - mean).abs()).sum::<f64>() / SECTORS_AROUND as f64;
+        level += mean;
+    }
+    let ratio = |a: f64, b: f64| if b > 0.0 { a / b } else { 0.0 };
+    (ratio(diff, total), ratio(spread, level))
 }
 
 /// Mean over 16 angular sectors of the furthest particle from `centre`, and the sectors'
@@ -467,6 +507,29 @@ mod tests {
             assert!(wave.period_error.unwrap().abs() < 0.01, "{q:?}: period error {:?}", wave.period_error);
             assert!(wave.amplitude_kept.unwrap() > 0.98, "{q:?}: amplitude kept {:?}", wave.amplitude_kept);
         }
+    }
+
+    /// The two radial measures on made-up fields: both near 0 for a cone, both large for a
+    /// four-fold pattern, and only the angular spread for a six-fold one.
+    #[test]
+    fn radial_measures_see_four_and_six_fold_patterns() {
+        let spec = RasterSpec::covering(DVec2::ZERO, DVec2::splat(4.0), 0.02, RasterMode::Sum);
+        let centre = DVec2::splat(2.0);
+        let measure = |fold: f64| {
+            let mut data = Vec::with_capacity(spec.nx * spec.ny);
+            for j in 0..spec.ny {
+                for i in 0..spec.nx {
+                    let d = spec.centre(i, j) - centre;
+                    let wave = 1.0 + 0.2 * (fold * d.y.atan2(d.x)).cos();
+                    data.push(((1.5 - d.length()).max(0.0) * wave) as f32);
+                }
+            }
+            radial_profile_measures(&HeightField::new(&spec, data), &spec, centre)
+        };
+        let (round, four, six) = (measure(0.0), measure(4.0), measure(6.0));
+        assert!(round.0 < 0.01 && round.1 < 0.01, "a cone: {round:?}");
+        assert!(four.0 > 0.2 && four.1 > 0.08, "four-fold: {four:?}");
+        assert!(six.0 < 0.02 && six.1 > 0.08, "six-fold: {six:?}");
     }
 
     #[test]

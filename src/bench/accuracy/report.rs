@@ -43,6 +43,7 @@ fn columns(m: &Measurement, on_front: bool) -> Vec<(&'static str, String)> {
         ("amplitude_kept", opt(m.amplitude_kept)),
         ("asymmetry", opt(m.asymmetry)),
         ("profile_asymmetry", opt(m.profile_asymmetry)),
+        ("angular_spread", opt(m.angular_spread)),
         ("pareto", on_front.to_string()),
     ]
 }
@@ -89,14 +90,14 @@ pub fn markdown(rows: &[Measurement], front: &[usize], command: &str) -> String 
         }
         idx.sort_by(|&a, &b| rows[a].wall_per_sim_second.total_cmp(&rows[b].wall_per_sim_second));
         let _ = writeln!(s, "\n## {}\n", case.name());
-        s.push_str("| spacing | H/s | kernel | integrator | CFL | lattice | particles | steps | mean dt | wall s / sim s | L1 | L2 | L∞ | particle L1 | front error | period error | amplitude kept | asymmetry | profile asymmetry |\n");
-        s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        s.push_str("| spacing | H/s | kernel | integrator | CFL | lattice | particles | steps | mean dt | wall s / sim s | L1 | L2 | L∞ | particle L1 | front error | period error | amplitude kept | asymmetry | profile asymmetry | angular spread |\n");
+        s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         for i in idx {
             let (m, k) = (&rows[i], &rows[i].knobs);
             let b = if front.contains(&i) { "**" } else { "" };
             let _ = writeln!(
                 s,
-                "| {b}{}{b} | {} | {} | {} | {} | {} | {} | {} | {:.2e} s | {b}{:.3}{b} | {b}{}{b} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {b}{}{b} | {} | {} | {} | {} | {} | {} | {} | {:.2e} s | {b}{:.3}{b} | {b}{}{b} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 k.spacing,
                 k.smoothing_ratio,
                 k.kernel.name(),
@@ -116,6 +117,7 @@ pub fn markdown(rows: &[Measurement], front: &[usize], command: &str) -> String 
                 m.amplitude_kept.map_or("–".into(), |a| format!("{a:.3}")),
                 pct(m.asymmetry),
                 pct(m.profile_asymmetry),
+                pct(m.angular_spread),
             );
         }
     }

@@ -159,7 +159,7 @@ pub enum BenchCommand {
         cfls: Vec<f64>,
         /// Seeding lattices (default and smoke: the scene default, square).
         #[arg(long, alias = "lattice", value_delimiter = ',', value_parser = one_of(&LatticeKind::ALL, LatticeKind::name),
-              default_values_t = [LatticeKind::Square])]
+              default_values_t = [swp::scene::SolverSettings::default().lattice])]
         lattices: Vec<LatticeKind>,
         /// Backend.
         #[arg(long, value_parser = backend(), default_value_t = BackendChoice::Cpu)]

@@ -452,4 +452,22 @@ mod tests {
         assert_eq!(e.code(), tonic::Code::InvalidArgument);
         assert!(e.message().contains("best"), "{}", e.message());
     }
+
+    #[test]
+    fn a_scene_spec_names_its_lattice() {
+        let spec = |lattice: &str| pb::SceneSpec {
+            domain: Some(pb::Domain {
+                min: Some(pb::Vec2 { x: 0.0, y: 0.0 }),
+                max: Some(pb::Vec2 { x: 1.0, y: 1.0 }),
+                ..Default::default()
+            }),
+            solver: Some(pb::SolverSettings { lattice: Some(lattice.into()), ..Default::default() }),
+            ..Default::default()
+        };
+        assert_eq!(scene_spec(&spec("hex")).unwrap().solver.lattice, crate::sph::LatticeKind::Hex);
+        assert_eq!(scene_spec(&spec("square")).unwrap().solver.lattice, crate::sph::LatticeKind::Square);
+        let e = tonic::Status::from(scene_spec(&spec("hexagonal")).unwrap_err());
+        assert_eq!(e.code(), tonic::Code::InvalidArgument);
+        assert!(e.message().contains("hexagonal"), "{}", e.message());
+    }
 }
