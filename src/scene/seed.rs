@@ -124,7 +124,7 @@ impl Scene {
         cancel: &AtomicBool,
     ) -> Result<(Particles, Vec<Range<u32>>), SceneError> {
         let lattice = self.lattice();
-        let origin = DVec2::from(self.domain.min);
+        let (origin, max) = (DVec2::from(self.domain.min), DVec2::from(self.domain.max));
         let limit = self.solver.max_particles;
         let shapes: Vec<Shape> = self.water.iter().map(|w| w.shape().expect("validated")).collect();
 
@@ -149,18 +149,18 @@ impl Scene {
         for (k, (body, shape)) in self.water.iter().zip(&shapes).enumerate() {
             let vol = self.particle_volume(body.depth, &lattice);
             let vel = DVec2::from(body.velocity).as_vec2();
-            let (lo, hi) = (shape.bbox().0 - origin, shape.bbox().1 - origin);
+            let (lo, hi) = shape.bbox();
+            let (lo, hi) = (lo - origin, hi - origin);
             let first = first_id + particles.len() as u32;
             let (earlier, later) = (k > 0, k + 1 < shapes.len());
             for j in lattice.rows_in(lo.y, hi.y) {
                 if cancel.load(Ordering::Relaxed) {
                     return Err(SceneError::Cancelled);
                 }
-                let max = DVec2::from(self.domain.max);
-                let row = shape.row(test_point(&lattice, 0, j, origin, max).y);
+                let row = shape.row(test_point(&lattice, 0, j, lattice.site(0, j), origin, max).y);
                 for i in lattice.row_range(j, lo.x, hi.x) {
                     let local = lattice.site(i, j);
-                    if !row.contains(test_point(&lattice, i, j, origin, max).x) {
+                    if !row.contains(test_point(&lattice, i, j, local, origin, max).x) {
                         continue;
                     }
                     // A site inside several bodies belongs to the first that lists it.
@@ -223,14 +223,14 @@ impl Scene {
     }
 }
 
-/// Where site `(i, j)` of `lattice` is tested against the bodies' shapes, in world
+/// Where site `(i, j)` of `lattice`, at `local`, is tested against the bodies' shapes, in world
 /// coordinates: at the site, except that a site on a far wall is tested a hair inside the wall.
 /// A shape's edges are not all inclusive (a polygon's right and top edges are outside it, as
 /// [`Shape::row`] counts crossings), and `min + (max − min)` may round past `max`; a body that
 /// ends at the wall must hold the wall's sites all the same. (A near wall's site is `0 + min`,
 /// which every shape that reaches the wall contains.)
-fn test_point(lattice: &Lattice, i: u64, j: u64, min: DVec2, max: DVec2) -> DVec2 {
-    let (local, [far_x, far_y]) = (lattice.site(i, j), lattice.far_wall(i, j));
+fn test_point(lattice: &Lattice, i: u64, j: u64, local: DVec2, min: DVec2, max: DVec2) -> DVec2 {
+    let [far_x, far_y] = lattice.far_wall(i, j);
     let at = |far: bool, l: f64, lo: f64, hi: f64, step: f64| if far { hi - 1e-6 * step } else { l + lo };
     DVec2::new(at(far_x, local.x, min.x, max.x, lattice.step.x), at(far_y, local.y, min.y, max.y, lattice.step.y))
 }

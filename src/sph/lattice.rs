@@ -67,13 +67,12 @@ pub enum Ends {
 ///   of y are shifted rows, whose sites keep half a step off the walls of x, so that no
 ///   particle is a quarter sitting on three images of itself. (Half particles on walls are
 ///   stable at rest along one walled axis; a basin walled on both flares up next to its
-///   corners: see docs/validation.md.) Without walls the sites keep off the ends: a quarter step along the rows (so that a
-///   periodic row tiles and the two shifts sit symmetrically), half a step across them, with
-///   an even number of rows on a periodic axis so that the shifts alternate across the seam.
+///   corners: see docs/validation.md.) Without walls the sites keep off the ends: a quarter
+///   step along the rows (so that a periodic row tiles and the two shifts sit symmetrically),
+///   half a step across them, with an even number of rows on a periodic axis so that the
+///   shifts alternate across the seam.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Lattice {
-    /// The arrangement.
-    pub kind: LatticeKind,
     /// Site `(0, 0)`, relative to the domain minimum.
     pub origin: DVec2,
     /// Site distance along a row (x) and between rows (y).
@@ -106,7 +105,6 @@ impl Lattice {
                 let (nx, ny) = (n(size.x, spacing), n(size.y, spacing));
                 let step = DVec2::new(size.x / nx, size.y / ny);
                 Lattice {
-                    kind,
                     origin: step * 0.5,
                     step,
                     shift: 0.0,
@@ -132,7 +130,6 @@ impl Lattice {
                 let step = DVec2::new(size.x / nx, size.y / ny);
                 let (nx, ny) = (nx as u64, ny as u64);
                 Lattice {
-                    kind,
                     origin: DVec2::new(
                         if walls[0] { 0.0 } else { 0.25 * step.x },
                         if walls[1] { 0.0 } else { 0.5 * step.y },
@@ -169,20 +166,23 @@ impl Lattice {
         self.row_len[self.shifted(j) as usize]
     }
 
+    /// Whether site `(i, j)` lies on the near and on the far wall, of x and of y:
+    /// `[[near x, far x], [near y, far y]]`. An axis with walls has at least two sites (or
+    /// rows) from wall to wall, so no site is on both walls of one axis.
+    fn on_wall(&self, i: u64, j: u64) -> [[bool; 2]; 2] {
+        let (x, y) = (self.on_walls[0] && !self.shifted(j), self.on_walls[1]);
+        [[x && i == 0, x && i + 1 == self.row_len[0]], [y && j == 0, y && j + 1 == self.rows]]
+    }
+
     /// Whether site `(i, j)` lies on the far wall of x and of y.
     pub fn far_wall(&self, i: u64, j: u64) -> [bool; 2] {
-        [
-            self.on_walls[0] && !self.shifted(j) && i + 1 == self.row_len[0] && i > 0,
-            self.on_walls[1] && j + 1 == self.rows && j > 0,
-        ]
+        self.on_wall(i, j).map(|[_, far]| far)
     }
 
     /// The share of a full particle's volume site `(i, j)` carries: ½ on a wall, else 1 (see
     /// the type's documentation; no layout puts a site in a corner).
     pub fn weight(&self, i: u64, j: u64) -> f64 {
-        let end_x = self.on_walls[0] && !self.shifted(j) && (i == 0 || i + 1 == self.row_len[0]);
-        let end_y = self.on_walls[1] && (j == 0 || j + 1 == self.rows);
-        [end_x, end_y].iter().map(|&e| if e { 0.5 } else { 1.0 }).product()
+        self.on_wall(i, j).iter().map(|&[near, far]| if near || far { 0.5 } else { 1.0 }).product()
     }
 
     /// The rows with sites inside `lo.y ..= hi.y` (relative coordinates).
