@@ -23,6 +23,7 @@
 //! - [`output`]: what `swp simulate` writes, written all-or-nothing.
 //! - [`input`]: whose fault an error is (the input's or the machine's), and the error for an
 //!   argument out of range, named by its flag.
+//! - [`keywords`]: the names of the scene file's keyword enums.
 //! - [`par`]: how parallel passes split into tasks, so a pool thread that is descheduled
 //!   holds up little of a pass.
 //! - [`threads`]: the name of every thread the library starts.
@@ -40,6 +41,7 @@ pub mod analytic;
 pub mod bench;
 pub mod field;
 pub mod input;
+pub mod keywords;
 pub mod output;
 pub mod par;
 pub mod scene;

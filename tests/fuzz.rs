@@ -263,6 +263,12 @@ const NASTY_LINES: &[&str] = &[
     "lattice = \"hex\"",
     "lattice = \"square\"",
     "lattice = \"hexagonal\"",
+    "smoothing = \"adaptive\"",
+    "smoothing = \"fixed\"",
+    "smoothing = \"variable\"",
+    "max_smoothing_growth = 2",
+    "max_smoothing_growth = 0.5",
+    "max_smoothing_growth = 1e300",
     "max_particles = 0",
     "max_particles = 1",
     "spacing = 1e-300",
@@ -1170,11 +1176,13 @@ fn scene_spec() -> impl Strategy<Value = pb::SceneSpec> {
         prop::option::weighted(0.3, prop_oneof![select(vec![0u64, 1, 100, 20_000, 20_001]), any::<u64>()]),
         prop::option::weighted(0.3, text(&["paper", "fast", "balanced", "accurate"])),
         prop::option::weighted(0.3, text(&["hex", "square"])),
+        prop::option::weighted(0.3, text(&["fixed", "adaptive"])),
+        opt(float(1.0, 4.5).boxed()),
     );
     let solver = (physics, rest).prop_map(
         |(
             (spacing, smoothing_ratio, gravity, viscosity, artificial_viscosity, cfl, dt),
-            (kernel, integrator, max_dt, max_cfl, max_particles, quality, lattice),
+            (kernel, integrator, max_dt, max_cfl, max_particles, quality, lattice, smoothing, max_smoothing_growth),
         )| pb::SolverSettings {
             spacing,
             smoothing_ratio,
@@ -1190,6 +1198,8 @@ fn scene_spec() -> impl Strategy<Value = pb::SceneSpec> {
             max_particles,
             quality,
             lattice,
+            smoothing,
+            max_smoothing_growth,
         },
     );
     (

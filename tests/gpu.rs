@@ -331,3 +331,16 @@ fn a_failed_read_back_is_an_error_at_every_read_never_data() {
     assert!(d.volume > 0.0 && d.particles > 0, "{d:?}");
     assert_eq!(gpu.particles().unwrap().len(), d.particles);
 }
+
+/// The GPU step has a fixed smoothing length: an adaptive scene is refused with an error that
+/// names the key, and `auto` hands it to the CPU, which runs it.
+#[test]
+fn an_adaptive_smoothing_length_is_refused_by_the_gpu_and_runs_on_the_cpu_under_auto() {
+    let Some(ctx) = gpu() else { return };
+    let mut scene = basin([0.5, 0.5], 0.3, settings(0.025, 4.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
+    scene.solver.smoothing = swp::sph::Smoothing::Adaptive;
+    let err = GpuSolver::new(ctx.clone(), &scene).expect_err("the GPU refuses an adaptive smoothing length");
+    assert!(err.to_string().contains("solver.smoothing"), "{err}");
+    let solver = swp::solver::Device::Gpu(ctx).solver(&scene, scene.seed().unwrap(), true).unwrap();
+    assert_eq!(solver.backend().backend, "cpu");
+}

@@ -10,13 +10,14 @@ use swp::scene::{
     preset, Boundary, CircleKeys, Domain, Integrator, ObjectSpec, OutputSettings, Scene, SolverSettings, WaterBody,
 };
 use swp::solver::{CpuSolver, Solver, StepError};
-use swp::sph::{KernelChoice, LatticeKind};
+use swp::sph::{KernelChoice, LatticeKind, Smoothing};
 
 /// The settings every hard case runs on at `spacing`: both kernels at the paper's `H/s = 2`
 /// (CFL 0.25), the defaults (`balanced`: `H/s = 4`, CFL 0.5), whose longer step is the one a
-/// scene without a preset takes, and the hex lattice at the defaults but for a ratio where it
-/// is stable at rest (`H/s = 4.5`, docs/validation.md).
-fn configs(spacing: f64) -> Vec<(String, SolverSettings)> {
+/// scene without a preset takes, the hex lattice at the defaults but for a ratio where it
+/// is stable at rest (`H/s = 4.5`, docs/validation.md), and, on a backend that runs it, the
+/// adaptive smoothing length at the defaults.
+fn configs(spacing: f64, b: &Backend) -> Vec<(String, SolverSettings)> {
     let mut all: Vec<(String, SolverSettings)> = KERNELS
         .iter()
         .map(|&k| (format!("{k:?} H/s 2"), settings(spacing, 2.0, k, Integrator::SymplecticEuler)))
@@ -26,6 +27,9 @@ fn configs(spacing: f64) -> Vec<(String, SolverSettings)> {
         "hex H/s 4.5".into(),
         SolverSettings { lattice: LatticeKind::Hex, smoothing_ratio: 4.5, ..defaults.clone() },
     ));
+    if b.adaptive {
+        all.push(("adaptive".into(), SolverSettings { smoothing: Smoothing::Adaptive, ..defaults.clone() }));
+    }
     all.push(("defaults".into(), defaults));
     all
 }
@@ -43,7 +47,7 @@ fn run_sane(b: &Backend, scene: &Scene, until: f64, what: &str) -> Box<dyn Solve
 
 backend_tests! {
     fn dry_front_thins_out_and_reflects_without_blowing_up(b) {
-        for (what, solver) in configs(0.04) {
+        for (what, solver) in configs(0.04, &b) {
             let scene = channel(solver, vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)]);
             // Past the front reaching the far wall at ~0.8 s and reflecting.
             let solver = run_sane(&b, &scene, 2.0, &format!("{what} dry front"));
@@ -58,7 +62,7 @@ backend_tests! {
     /// at r = 0, so both kernels give zero), so they move as one particle of twice the volume.
     /// What must hold is that the doubled particle does not blow up its neighbourhood.
     fn two_particles_at_one_point_stay_stable(b) {
-        for (what, solver) in configs(0.025) {
+        for (what, solver) in configs(0.025, &b) {
             let scene = basin([0.5, 0.5], 0.3, solver);
             let mut seeding = scene.seed().unwrap();
             let p = &mut seeding.particles;
@@ -79,7 +83,7 @@ backend_tests! {
 
 backend_tests! {
     fn depth_ratio_of_a_thousand_to_one(b) {
-        for (what, solver) in configs(0.02) {
+        for (what, solver) in configs(0.02, &b) {
             let scene = channel(solver, vec![rect([0.0, 0.0], [5.0, 1.0], 1.0), rect([5.0, 0.0], [10.0, 1.0], 0.001)]);
             run_sane(&b, &scene, 0.5, &format!("{what} 1000:1"));
         }
@@ -87,15 +91,17 @@ backend_tests! {
 }
 
 backend_tests! {
-    /// The preset runs on the defaults (`H/s = 4`), with either kernel.
+    /// The preset runs on the defaults (`H/s = 4`), with either kernel, and with an adaptive
+    /// smoothing length on a backend that runs it.
     fn object_faster_than_the_waves(b) {
-        for kernel in KERNELS {
+        let smoothings = if b.adaptive { &Smoothing::ALL[..] } else { &[Smoothing::Fixed] };
+        for (kernel, &smoothing) in KERNELS.into_iter().flat_map(|k| smoothings.iter().map(move |s| (k, s))) {
             let mut scene = preset("pond-boat").unwrap().scene().unwrap();
-            scene.solver.kernel = kernel;
+            (scene.solver.kernel, scene.solver.smoothing) = (kernel, smoothing);
             // sqrt(g h) is 1.7 m/s at 0.3 m: the boat runs at three times that.
             scene.object[0].velocity = [5.0, 0.0];
             scene.object[0].angular_velocity = 2.0;
-            let solver = run_sane(&b, &scene, 0.5, &format!("{kernel:?} fast object"));
+            let solver = run_sane(&b, &scene, 0.5, &format!("{kernel:?} {smoothing} fast object"));
             assert!(solver.diagnostics().unwrap().max_speed < 50.0);
         }
     }
@@ -131,7 +137,7 @@ backend_tests! {
     /// `f32::EPSILON / 2` relative off without any energy having been gained. (Measured: the
     /// Wendland pair's maximum sits 2.5e-8 relative above the start, the paper pair's at it.)
     fn a_lake_at_rest_never_gains_energy_over_a_long_run(b) {
-        for (what, solver) in configs(0.05) {
+        for (what, solver) in configs(0.05, &b) {
             let scene = basin([0.5, 0.5], 0.3, solver);
             let mut solver = b.solver(&scene);
             let energy = |s: &dyn Solver| {
@@ -173,17 +179,20 @@ fn results_do_not_depend_on_the_thread_count() {
         angular_velocity: 0.0,
         depth: None,
     });
-    let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| {
-            let mut solver = CpuSolver::from_seeding(&scene, scene.seed().unwrap());
-            solver.advance_to(0.3, &mut |_| {}).unwrap();
-            (solver.particles().unwrap(), solver.time())
-        })
-    };
-    let one = run(1);
-    assert_eq!(run(2), one);
-    assert_eq!(run(3), one);
+    for smoothing in Smoothing::ALL {
+        scene.solver.smoothing = smoothing;
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let mut solver = CpuSolver::from_seeding(&scene, scene.seed().unwrap());
+                solver.advance_to(0.3, &mut |_| {}).unwrap();
+                (solver.particles().unwrap(), solver.time())
+            })
+        };
+        let one = run(1);
+        assert_eq!(run(2), one, "{smoothing}");
+        assert_eq!(run(3), one, "{smoothing}");
+    }
 }
 
 fn arb_boundary() -> impl Strategy<Value = Boundary> {

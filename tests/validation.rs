@@ -10,7 +10,7 @@ use swp::analytic::{relative_l1, Ritter, Seiche, Stoker};
 use swp::field::RasterSpec;
 use swp::scene::{Boundary, Integrator, RasterMode, Scene, SolverSettings};
 use swp::solver::Solver;
-use swp::sph::{KernelChoice, LatticeKind};
+use swp::sph::{KernelChoice, LatticeKind, Smoothing};
 
 const G: f64 = 9.81;
 
@@ -456,4 +456,93 @@ backend_tests! {
             }
         }
     }
+}
+
+/// `scene` with an adaptive smoothing length.
+fn adaptive(mut scene: Scene) -> Scene {
+    scene.solver.smoothing = Smoothing::Adaptive;
+    scene
+}
+
+/// An adaptive smoothing length keeps a still body exactly as a fixed one does: every
+/// particle solves to `H₀` and reads its depth, at walls and across periodic seams, the body
+/// stays at rest, and it rasters flat. (CPU only: the GPU step refuses it.)
+#[test]
+fn an_adaptive_still_body_reads_its_depth_stays_at_rest_and_rasters_flat() {
+    use Boundary::{Periodic, Wall};
+    let (b, depth) = (Backend::cpu(), 0.3);
+    let c = (G * depth).sqrt();
+    for ends in [(Wall, Wall), (Wall, Periodic), (Periodic, Wall), (Periodic, Periodic)] {
+        let scene = adaptive(still_body(LatticeKind::Square, 4.0, ends, depth));
+        let mut solver = b.solver(&scene);
+        let initial = max_height_error(solver.as_ref(), depth);
+        let spec = RasterSpec::covering(DVec2::ZERO, DVec2::new(0.8, 0.6), 0.03, RasterMode::Sum);
+        let f = solver.raster(&spec).unwrap();
+        let flat = f.data.iter().map(|&h| (h as f64 - depth).abs() / depth).fold(0.0, f64::max);
+        let max_speed = max_speed_over(solver.as_mut(), 500, 100);
+        println!("adaptive {ends:?}: height error {initial:.2e}, raster at cell 0.03 {flat:.2e}, max speed over 500 steps {:.1e} c", max_speed / c);
+        assert!(initial < 1e-5, "{ends:?}: still water reads {initial} off its depth");
+        assert!(flat < 5e-3, "{ends:?}: the raster of still water is {flat} off its depth");
+        assert!(max_speed < 1e-4 * c, "{ends:?}: still water moves at {max_speed} m/s");
+    }
+}
+
+/// The adaptive pressure force is antisymmetric pair by pair, so a periodic channel keeps its
+/// momentum as with a fixed `H`, while the dam break thins its water to the cap.
+#[test]
+fn an_adaptive_smoothing_length_conserves_volume_and_momentum_when_periodic() {
+    for kernel in KERNELS {
+        let mut scene = adaptive(channel(
+            settings(0.04, 4.0, kernel, Integrator::SymplecticEuler),
+            vec![rect([0.0, 0.0], [4.0, 1.0], 1.0)],
+        ));
+        scene.domain.boundary_x = Boundary::Periodic;
+        scene.water[0].velocity = [0.5, 0.2];
+        scene.solver.viscosity = 1e-3;
+        let mut solver = Backend::cpu().solver(&scene);
+        let d0 = solver.diagnostics().unwrap();
+        solver.advance_to(1.0, &mut |_| {}).unwrap();
+        let d1 = solver.diagnostics().unwrap();
+        assert_eq!((d1.particles, d1.volume), (d0.particles, d0.volume));
+        let scale = d0.volume * 0.5;
+        for a in 0..2 {
+            let drift = (d1.momentum[a] - d0.momentum[a]).abs() / scale;
+            println!("adaptive {kernel:?}: momentum[{a}] {} -> {} (drift {drift:.2e})", d0.momentum[a], d1.momentum[a]);
+            assert!(drift < 1e-5, "{kernel:?}: momentum[{a}] drifted by {drift}");
+        }
+    }
+}
+
+/// A sheet whose particles have spread five spacings apart (a thinned front's state) is a
+/// field of dots to a fixed `H` of four spacings, which reaches only its diagonal neighbours'
+/// kernels' edges (the raster dips to a tenth of its mean between them), and a continuous
+/// film to an adaptive one, which grows to the cap of twelve (measured: 0.99 of the mean).
+#[test]
+fn a_thin_sheet_rasters_as_a_film_with_an_adaptive_smoothing_length() {
+    let (s, depth) = (0.02, 0.2);
+    let lake = still_body(LatticeKind::Square, 4.0, (Boundary::Periodic, Boundary::Periodic), depth);
+    let mut spread = lake.seed().unwrap();
+    // Keep every fifth site along each axis: the same particles, five times as far apart.
+    let p = &spread.particles;
+    let keep: Vec<usize> = (0..p.len())
+        .filter(|&i| {
+            ((p.pos[i].x as f64 / s - 0.5).round() as i64) % 5 == 0
+                && ((p.pos[i].y as f64 / s - 0.5).round() as i64) % 5 == 0
+        })
+        .collect();
+    let mut sheet = swp::sph::Particles::default();
+    for (k, &i) in keep.iter().enumerate() {
+        sheet.push(p.pos[i], p.vel[i], p.vol[i], k as u32);
+    }
+    spread.particles = sheet;
+    let spec = RasterSpec::covering(DVec2::ZERO, DVec2::new(0.8, 0.6), s, RasterMode::Sum);
+    let lowest = |scene: &Scene| {
+        let f = Backend::cpu().seeded(scene, spread.clone()).raster(&spec).unwrap();
+        let mean = f.data.iter().map(|&h| h as f64).sum::<f64>() / f.data.len() as f64;
+        f.data.iter().map(|&h| h as f64 / mean).fold(f64::MAX, f64::min)
+    };
+    let (fixed, film) = (lowest(&lake), lowest(&adaptive(lake.clone())));
+    println!("a sheet five spacings apart: lowest cell over the mean, fixed H {fixed:.3}, adaptive {film:.3}");
+    assert!(fixed < 0.2, "a fixed H of 4 spacings should leave gaps between particles 5 apart: {fixed}");
+    assert!(film > 0.9, "the adaptive film has holes: its lowest cell reads {film} of the mean");
 }

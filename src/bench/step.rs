@@ -9,7 +9,7 @@ use serde::Serialize;
 use super::{dam_break_scene, passes_since, BenchError};
 use crate::scene::{Integrator, Quality, SolverKeys, SolverSettings, DEFAULT_MAX_PARTICLES};
 use crate::solver::{make_solver, BackendChoice, PassStat};
-use crate::sph::{KernelChoice, LatticeKind};
+use crate::sph::{KernelChoice, LatticeKind, Smoothing};
 
 /// Untimed steps before the timed ones: the first steps settle the lattice and, on a GPU,
 /// compile and warm the pipelines.
@@ -39,6 +39,10 @@ pub struct StepArgs {
     pub cfl: Option<f64>,
     /// Seeding lattice.
     pub lattice: Option<LatticeKind>,
+    /// Fixed or adaptive smoothing length.
+    pub smoothing: Option<Smoothing>,
+    /// The adaptive smoothing length's cap on `H / H₀`.
+    pub max_smoothing_growth: Option<f64>,
 }
 
 impl StepArgs {
@@ -53,6 +57,8 @@ impl StepArgs {
             artificial_viscosity: self.artificial_viscosity,
             cfl: self.cfl,
             lattice: self.lattice,
+            smoothing: self.smoothing,
+            max_smoothing_growth: self.max_smoothing_growth,
             max_particles: Some(DEFAULT_MAX_PARTICLES.max(self.particles as u64 * 2)),
             ..SolverKeys::default()
         })
@@ -94,6 +100,10 @@ pub struct StepBench {
     pub cfl: f64,
     /// Seeding lattice of the run.
     pub lattice: LatticeKind,
+    /// Smoothing length of the run: fixed or adaptive.
+    pub smoothing: Smoothing,
+    /// The adaptive smoothing length's cap on `H / H₀` (the scene's, unused when fixed).
+    pub max_smoothing_growth: f64,
 }
 
 /// Times `args.steps` steps of the dam-break scene after a few untimed ones.
@@ -125,6 +135,8 @@ pub fn run(args: &StepArgs) -> Result<StepBench, BenchError> {
         integrator: settings.integrator,
         cfl: settings.cfl.unwrap_or(crate::scene::DEFAULT_CFL),
         lattice: settings.lattice,
+        smoothing: settings.smoothing,
+        max_smoothing_growth: settings.max_smoothing_growth,
     })
 }
 
@@ -133,12 +145,13 @@ impl fmt::Display for StepBench {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "{} ({}), {} particles, kernel {}, smoothing ratio {}, {}, CFL {}, {} lattice: {} steps in {:.3} s = {:.2} M particle-steps/s, {:.3} wall s per simulated s",
+            "{} ({}), {} particles, kernel {}, smoothing ratio {} {}, {}, CFL {}, {} lattice: {} steps in {:.3} s = {:.2} M particle-steps/s, {:.3} wall s per simulated s",
             self.backend,
             self.adapter,
             self.particles,
             self.kernel,
             self.smoothing_ratio,
+            self.smoothing,
             self.integrator,
             self.cfl,
             self.lattice,
@@ -176,6 +189,8 @@ mod tests {
             integrator: Integrator::Leapfrog,
             cfl: 0.4,
             lattice: LatticeKind::Square,
+            smoothing: Smoothing::Adaptive,
+            max_smoothing_growth: 3.0,
         };
         let json = serde_json::to_value(&r).unwrap();
         let keys: Vec<&str> = json.as_object().unwrap().keys().map(String::as_str).collect();
@@ -186,12 +201,14 @@ mod tests {
             "integrator",
             "kernel",
             "lattice",
+            "max_smoothing_growth",
             "particle_steps_per_s",
             "particles",
             "passes",
             "quality",
             "seconds",
             "simulated_seconds",
+            "smoothing",
             "smoothing_ratio",
             "steps",
             "wall_seconds_per_simulated_second",
@@ -199,12 +216,12 @@ mod tests {
         assert_eq!(keys, want);
         let table = r.to_string();
         assert!(
-            table.starts_with("cpu (test), 100 particles, kernel paper, smoothing ratio 3, leapfrog, CFL 0.4, square lattice: 2 steps"),
+            table.starts_with("cpu (test), 100 particles, kernel paper, smoothing ratio 3 adaptive, leapfrog, CFL 0.4, square lattice: 2 steps"),
             "{table}"
         );
         assert_eq!(
-            (json["kernel"].as_str(), json["lattice"].as_str(), json["quality"].as_null()),
-            (Some("paper"), Some("square"), Some(()))
+            (json["kernel"].as_str(), json["lattice"].as_str(), json["smoothing"].as_str(), json["quality"].as_null()),
+            (Some("paper"), Some("square"), Some("adaptive"), Some(()))
         );
         assert!(table.contains("  height             1.000 ms/step\n"), "{table}");
         assert!(table.contains("50.000 wall s per simulated s"), "{table}");
@@ -223,6 +240,8 @@ mod tests {
             artificial_viscosity: None,
             cfl,
             lattice: None,
+            smoothing: None,
+            max_smoothing_growth: None,
         };
         let paper = args(Some(Quality::Paper), None, None).settings();
         assert_eq!((paper.smoothing_ratio, paper.kernel, paper.cfl), (2.0, KernelChoice::Paper, Some(0.25)));

@@ -9,7 +9,47 @@ use rayon::prelude::*;
 
 use super::RasterSpec;
 use crate::scene::RasterMode;
-use crate::sph::{AxisWrap, KernelSet, Neighbourhood, Walls};
+use crate::sph::{AxisWrap, KernelChoice, KernelSet, Neighbourhood, Walls};
+
+/// The kernels a raster or a sample reads the particles with.
+#[derive(Debug, Clone, Copy)]
+pub enum Support<'a> {
+    /// One smoothing length for every particle.
+    Fixed(KernelSet),
+    /// Each particle's own (an adaptive smoothing length): `W(r, H_j)`, so that a thin sheet
+    /// whose particles have spread reads as the film it is rather than as one dot per particle.
+    PerParticle {
+        /// The height kernel's family.
+        choice: KernelChoice,
+        /// `H_j`, per particle in cell order.
+        smoothing: &'a [f32],
+        /// Per grid cell, the largest `H_j` whose kernel reaches into it: the radius a
+        /// point of the cell gathers within.
+        reach: &'a [f32],
+    },
+}
+
+impl Support<'_> {
+    /// Calls `f(j, r²)` for every particle `j` whose kernel may reach `q`.
+    #[inline]
+    fn for_each(&self, n: &Neighbourhood, q: Vec2, mut f: impl FnMut(usize, f32)) {
+        match self {
+            Support::Fixed(k) => n.for_each(q, k.h2, |j, _, r2| f(j, r2)),
+            Support::PerParticle { reach, .. } => {
+                n.for_each_within(q, reach[n.geo.cell_of(q) as usize], |j, _, r2| f(j, r2))
+            }
+        }
+    }
+
+    /// Particle `j`'s height kernel at squared distance `r2`.
+    #[inline]
+    fn w(&self, j: usize, r2: f32) -> f32 {
+        match self {
+            Support::Fixed(k) => k.w(r2),
+            Support::PerParticle { choice, smoothing, .. } => choice.w(r2, smoothing[j]),
+        }
+    }
+}
 
 /// Where `spec`'s cells lie relative to the domain at `origin`, in f32: the offset of cell
 /// (0, 0)'s corner and the cell size, exactly as shaders/raster.wgsl forms them.
@@ -40,7 +80,7 @@ pub fn sample(
     vol: &[f32],
     h: &[f32],
     vel: &[Vec2],
-    k: &KernelSet,
+    k: &Support,
     walls: &Walls,
     origin: DVec2,
     points: &[DVec2],
@@ -51,8 +91,8 @@ pub fn sample(
             let p = wrap(n, (x - origin).as_vec2());
             let height = height_at(n, vol, h, k, walls, p, RasterMode::Sum);
             let (mut weight, mut momentum) = (0.0f32, Vec2::ZERO);
-            n.for_each(p, k.h2, |j, _, r2| {
-                let w = vol[j] * k.w(r2);
+            k.for_each(n, p, |j, r2| {
+                let w = vol[j] * k.w(j, r2);
                 weight += w;
                 momentum += w * vel[j];
             });
@@ -82,15 +122,15 @@ pub(crate) fn height_at(
     n: &Neighbourhood,
     vol: &[f32],
     h: &[f32],
-    k: &KernelSet,
+    k: &Support,
     walls: &Walls,
     p: Vec2,
     mode: RasterMode,
 ) -> f32 {
     let (mut sum, mut weight) = (0.0f32, 0.0f32);
     let mut gather = |q: Vec2| {
-        n.for_each(q, k.h2, |j, _, r2| {
-            let w = vol[j] * k.w(r2);
+        k.for_each(n, q, |j, r2| {
+            let w = vol[j] * k.w(j, r2);
             sum += w;
             if mode == RasterMode::Normalized {
                 weight += w / h[j];

@@ -28,11 +28,19 @@ pub use shape::{BoxKeys, CircleKeys, RectKeys, Shape};
 use serde::{Deserialize, Serialize};
 
 use crate::sph::grid::MAX_GRID_CELLS;
-use crate::sph::{GridGeometry, KernelChoice, LatticeKind};
+use crate::sph::smoothing::GRID_CELLS_PER_H;
+use crate::sph::{GridGeometry, KernelChoice, LatticeKind, Smoothing};
 use bounds::{components_at_most, non_negative_at_most, positive_at_most, positive_within, size_at_most};
 
 /// Largest number of water particles a scene may seed unless it says otherwise.
 pub const DEFAULT_MAX_PARTICLES: u64 = 4_000_000;
+
+/// Default `solver.max_smoothing_growth`.
+pub const DEFAULT_MAX_SMOOTHING_GROWTH: f64 = 3.0;
+
+/// Largest `solver.max_smoothing_growth`: the neighbour grid's cells grow with it, and the
+/// candidates each particle tests with its square.
+pub const MAX_SMOOTHING_GROWTH: f64 = 4.0;
 
 /// An error in a scene: where it is and what is wrong.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -118,22 +126,10 @@ pub enum Integrator {
 impl Integrator {
     /// Every integrator, in the order help texts and the accuracy study list them.
     pub const ALL: [Integrator; 2] = [Integrator::SymplecticEuler, Integrator::Leapfrog];
-
-    /// The name used in scene files and flags (the serde name; `velocity-verlet` is only an
-    /// alias that scene files may use).
-    pub fn name(self) -> &'static str {
-        match self {
-            Integrator::SymplecticEuler => "symplectic-euler",
-            Integrator::Leapfrog => "leapfrog",
-        }
-    }
 }
 
-impl std::fmt::Display for Integrator {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+// `velocity-verlet` is only an alias that scene files may use.
+crate::keyword_names!(Integrator { SymplecticEuler => "symplectic-euler", Leapfrog => "leapfrog" });
 
 /// How the height field is rastered from particles.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -196,6 +192,15 @@ pub struct SolverSettings {
     /// unstable at `H/s` = 2, 3 and 4 (the defaults' 4 among them) and flares up next to the
     /// corners of a basin walled on both axes (docs/validation.md).
     pub lattice: LatticeKind,
+    /// `"fixed"` (one `H` for every particle) or `"adaptive"` (each particle's `H` follows
+    /// its height, so thin water keeps its neighbours; see [`crate::sph::smoothing`]).
+    pub smoothing: Smoothing,
+    /// With `smoothing = "adaptive"`, the largest `H / H₀` (and smallest `H₀ / H`): a cap so
+    /// that an isolated droplet does not grow a kernel over the domain. The neighbour grid's
+    /// cells are `max_smoothing_growth · H₀`, so a step's cost grows about with its square.
+    /// Default 3, at most 4. A periodic axis shorter than three such cells lowers the cap to
+    /// a third of its length (the grid needs three cells across it).
+    pub max_smoothing_growth: f64,
     /// `"symplectic-euler"` or `"leapfrog"`. Default `"symplectic-euler"`.
     pub integrator: Integrator,
     /// Adaptive time step: `dt = cfl · min(H / max(|u| + √(g h)), √(H / max |a|))`.
@@ -276,6 +281,8 @@ pub(crate) struct SolverKeys {
     pub(crate) artificial_viscosity: Option<f64>,
     pub(crate) kernel: Option<KernelChoice>,
     pub(crate) lattice: Option<LatticeKind>,
+    pub(crate) smoothing: Option<Smoothing>,
+    pub(crate) max_smoothing_growth: Option<f64>,
     pub(crate) integrator: Option<Integrator>,
     pub(crate) cfl: Option<f64>,
     pub(crate) dt: Option<f64>,
@@ -296,6 +303,8 @@ impl From<SolverKeys> for SolverSettings {
             artificial_viscosity: k.artificial_viscosity.unwrap_or(base.artificial_viscosity),
             kernel: k.kernel.unwrap_or(base.kernel),
             lattice: k.lattice.unwrap_or(base.lattice),
+            smoothing: k.smoothing.unwrap_or(base.smoothing),
+            max_smoothing_growth: k.max_smoothing_growth.unwrap_or(base.max_smoothing_growth),
             integrator: k.integrator.unwrap_or(base.integrator),
             // A fixed step given beside a preset replaces the preset's CFL number.
             cfl: k.cfl.or(if k.dt.is_some() { None } else { base.cfl }),
@@ -318,6 +327,8 @@ impl Default for SolverSettings {
             artificial_viscosity: 0.1,
             kernel: KernelChoice::Consistent,
             lattice: LatticeKind::Square,
+            smoothing: Smoothing::Fixed,
+            max_smoothing_growth: DEFAULT_MAX_SMOOTHING_GROWTH,
             integrator: Integrator::SymplecticEuler,
             cfl: None,
             dt: None,
@@ -546,14 +557,34 @@ impl Scene {
                 return Err(invalid("solver.cfl", format!("{c} exceeds solver.max_cfl = {}", s.max_cfl)));
             }
         }
+        if !(s.max_smoothing_growth > 1.0 && s.max_smoothing_growth <= MAX_SMOOTHING_GROWTH) {
+            return Err(invalid(
+                "solver.max_smoothing_growth",
+                format!("must be greater than 1 and at most {MAX_SMOOTHING_GROWTH}, got {}", s.max_smoothing_growth),
+            ));
+        }
+        let walled = [d.boundary_x, d.boundary_y].contains(&Boundary::Wall);
+        if s.smoothing == Smoothing::Adaptive && s.lattice == LatticeKind::Hex && walled {
+            // A hex lattice's wall sites carry half a volume (their image supplies the other
+            // half), which the adaptive law would read as half the area: their H would be √2 small.
+            return Err(invalid(
+                "solver.smoothing",
+                "\"adaptive\" with lattice = \"hex\" needs a domain without walls (the hex lattice's wall sites carry \
+                 half a volume, which the adaptive law cannot tell from half the area); use lattice = \"square\"",
+            ));
+        }
         let h = s.smoothing_length();
         let extent = [d.max[0] - d.min[0], d.max[1] - d.min[1]];
-        let cells = GridGeometry::cells_for(extent, h);
+        let cell = match s.smoothing {
+            Smoothing::Fixed => h,
+            Smoothing::Adaptive => h / GRID_CELLS_PER_H,
+        };
+        let cells = GridGeometry::cells_for(extent, cell);
         if cells > MAX_GRID_CELLS as f64 {
             return Err(invalid(
                 "domain",
                 format!(
-                    "{} × {} m needs a neighbour grid of {cells:.3e} cells of the smoothing length ({h} m), more than \
+                    "{} × {} m needs a neighbour grid of {cells:.3e} cells of {cell} m, more than \
                      {MAX_GRID_CELLS}: make the domain smaller or solver.spacing larger",
                     extent[0], extent[1]
                 ),
@@ -868,5 +899,29 @@ cell = 0.02
         let text =
             "[domain]\nmin = [0.0, 0.0]\nmax = [0.1, 1.0]\nboundary_x = \"periodic\"\n[solver]\nspacing = 0.02\n";
         assert!(matches!(err(text), SceneError::Invalid { key, .. } if key == "domain.boundary_x"));
+    }
+
+    #[test]
+    fn the_smoothing_keys_parse_and_are_checked() {
+        let scene = |domain: &str, solver: &str| {
+            format!("[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n{domain}[solver]\nspacing = 0.02\n{solver}")
+        };
+        let ok = Scene::from_toml(&scene("", "smoothing = \"adaptive\"\nmax_smoothing_growth = 2.5\n")).unwrap();
+        assert_eq!((ok.solver.smoothing, ok.solver.max_smoothing_growth), (Smoothing::Adaptive, 2.5));
+        let plain = Scene::from_toml(&scene("", "")).unwrap().solver;
+        assert_eq!((plain.smoothing, plain.max_smoothing_growth), (Smoothing::Fixed, DEFAULT_MAX_SMOOTHING_GROWTH));
+        for growth in ["1.0", "4.5", "nan"] {
+            let text = scene("", &format!("smoothing = \"adaptive\"\nmax_smoothing_growth = {growth}\n"));
+            assert!(
+                matches!(err(&text), SceneError::Invalid { key, .. } if key == "solver.max_smoothing_growth"),
+                "growth {growth}"
+            );
+        }
+        assert!(matches!(err(&scene("", "smoothing = \"variable\"\n")), SceneError::Parse { .. }));
+        // Hex wall sites carry half a volume, which the law would read as half the area.
+        let hex = "smoothing = \"adaptive\"\nlattice = \"hex\"\n";
+        assert!(matches!(err(&scene("", hex)), SceneError::Invalid { key, .. } if key == "solver.smoothing"));
+        let periodic = "boundary_x = \"periodic\"\nboundary_y = \"periodic\"\n";
+        assert_eq!(Scene::from_toml(&scene(periodic, hex)).unwrap().solver.lattice, LatticeKind::Hex);
     }
 }

@@ -19,7 +19,8 @@ use serde::Serialize;
 
 use crate::field::{HeightField, PointSample, RasterSpec};
 use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding, TimeStep};
-use crate::sph::{AxisWrap, GridGeometry, KernelSet, Walls};
+use crate::sph::smoothing::GRID_CELLS_PER_H;
+use crate::sph::{AdaptiveSmoothing, AxisWrap, GridGeometry, KernelSet, Smoothing, Walls};
 
 /// Why a step was not taken or went wrong.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -191,6 +192,10 @@ pub struct Effects {
     pub artificial_viscosity: bool,
     /// The scene has objects: virtual-particle passes.
     pub objects: bool,
+    /// `solver.smoothing = "adaptive"`: each particle's smoothing length is solved with its
+    /// height, and the height and pressure passes gather the wall images themselves (a
+    /// particle's `H` depends on them), so there are no separate wall passes.
+    pub adaptive_smoothing: bool,
 }
 
 impl Effects {
@@ -204,6 +209,7 @@ impl Effects {
             viscosity: s.viscosity > 0.0,
             artificial_viscosity: s.artificial_viscosity > 0.0,
             objects: !scene.object.is_empty(),
+            adaptive_smoothing: s.smoothing == Smoothing::Adaptive,
         }
     }
 
@@ -214,11 +220,12 @@ impl Effects {
             plan.push(Pass::ObjectMove);
         }
         plan.extend([Pass::GridCount, Pass::GridScan, Pass::GridScatter, Pass::Height]);
-        if self.walls {
+        let wall_passes = self.walls && !self.adaptive_smoothing;
+        if wall_passes {
             plan.push(Pass::WallHeight);
         }
         plan.push(Pass::Pressure);
-        if self.walls {
+        if wall_passes {
             plan.push(Pass::WallPressure);
         }
         if self.viscosity {
@@ -260,12 +267,37 @@ pub struct Params {
     pub size: Vec2,
     /// Boundary per axis.
     pub boundary: [Boundary; 2],
+    /// The adaptive smoothing length's law and calibration, or `None` where `H` is fixed.
+    pub adaptive: Option<AdaptiveParams>,
 }
+
+/// What the adaptive smoothing length needs besides its law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdaptiveParams {
+    /// `H_i = H₀ (h⁰_i / h_i)^½` and its bounds.
+    pub law: AdaptiveSmoothing,
+    /// The lattice's kernel sum at `H₀` for unit volumes ([`crate::sph::Lattice::kernel_sum`]):
+    /// seeding gives a particle of a still body of depth `d` the volume `d / rest_sum`, so
+    /// the height it stands for at rest is `h⁰_i = V_i · rest_sum`, and a still body keeps
+    /// `H = H₀` exactly.
+    pub rest_sum: f32,
+    /// Newton steps per time step, from the last step's `H` (see [`AdaptiveSmoothing::solve`]).
+    pub iterations: u32,
+}
+
+/// Newton steps of the adaptive smoothing length per time step: from the last step's `H` the
+/// solve moves little, and two steps bring it within 1e-4 H (measured on the study's cases).
+pub const SMOOTHING_ITERATIONS: u32 = 1;
+
+/// Newton steps of the first solve, from `H₀`: a snapshot of thinned water resumes far from it.
+pub const FIRST_SMOOTHING_ITERATIONS: u32 = 30;
 
 impl Params {
     /// Parameters of a validated scene.
     pub fn of(scene: &Scene) -> Params {
         let s = &scene.solver;
+        let boundary = [scene.domain.boundary_x, scene.domain.boundary_y];
+        let (size, wrap) = (scene.extent().as_vec2(), Self::wrap_of(boundary));
         Params {
             kernels: scene.kernels(),
             gravity: s.gravity as f32,
@@ -276,19 +308,57 @@ impl Params {
             max_dt: s.max_dt,
             max_cfl: s.max_cfl,
             origin: DVec2::from(scene.domain.min),
-            size: scene.extent().as_vec2(),
-            boundary: [scene.domain.boundary_x, scene.domain.boundary_y],
+            size,
+            boundary,
+            adaptive: (s.smoothing == Smoothing::Adaptive).then(|| AdaptiveParams {
+                law: AdaptiveSmoothing {
+                    choice: s.kernel,
+                    h0: s.smoothing_length() as f32,
+                    max_growth: Self::smoothing_growth(scene, size, wrap) as f32,
+                },
+                rest_sum: scene.lattice().kernel_sum(&scene.kernels()) as f32,
+                iterations: SMOOTHING_ITERATIONS,
+            }),
         }
+    }
+
+    /// The adaptive smoothing length's cap on `H / H₀`: `solver.max_smoothing_growth`, or less
+    /// where a periodic axis is too short for a block of cells that wide not to wrap onto
+    /// itself (at most `⌊(n − 1)/2⌋` cells each side on an axis of `n`, see
+    /// [`crate::sph::Neighbourhood::for_each_within`]); validation keeps periodic axes at
+    /// least `3 H₀` long (six cells of `H₀ / 2`), so the cap stays at least 1.
+    fn smoothing_growth(scene: &Scene, size: Vec2, wrap: [AxisWrap; 2]) -> f64 {
+        let s = &scene.solver;
+        let h0 = s.smoothing_length();
+        let geo = GridGeometry::new(size, (h0 / GRID_CELLS_PER_H) as f32, wrap);
+        // A hair under the bound, so that ⌈radius / cell⌉ cannot round past it.
+        let most = |axis: usize| ((geo.dims[axis] - 1) / 2) as f64 * geo.cell[axis] as f64 * (1.0 - 1e-6) / h0;
+        let periodic = (0..2).filter(|&a| wrap[a] == AxisWrap::Periodic).map(most);
+        periodic.fold(s.max_smoothing_growth, f64::min).max(1.0)
+    }
+
+    /// The largest support of any particle's kernel: `H`, or the adaptive law's cap.
+    pub fn support(&self) -> f32 {
+        self.adaptive.map_or(self.kernels.h, |a| a.law.bounds().1)
     }
 
     /// How the neighbour grid wraps each axis.
     pub fn wrap(&self) -> [AxisWrap; 2] {
-        self.boundary.map(|b| if b == Boundary::Periodic { AxisWrap::Periodic } else { AxisWrap::Clamp })
+        Self::wrap_of(self.boundary)
     }
 
-    /// The neighbour grid over the domain.
+    fn wrap_of(boundary: [Boundary; 2]) -> [AxisWrap; 2] {
+        boundary.map(|b| if b == Boundary::Periodic { AxisWrap::Periodic } else { AxisWrap::Clamp })
+    }
+
+    /// The neighbour grid over the domain: cells of `H`, or of `H₀ / 2` with an adaptive
+    /// smoothing length, whose queries span as many cells as each particle's reach needs.
     pub fn grid(&self) -> GridGeometry {
-        GridGeometry::new(self.size, self.kernels.h, self.wrap())
+        let cell = match self.adaptive {
+            Some(a) => a.law.h0 / GRID_CELLS_PER_H as f32,
+            None => self.kernels.h,
+        };
+        GridGeometry::new(self.size, cell, self.wrap())
     }
 
     /// The walls whose mirror images the passes gather.
@@ -297,7 +367,7 @@ impl Params {
             x: self.boundary[0] == Boundary::Wall,
             y: self.boundary[1] == Boundary::Wall,
             size: self.size,
-            reach: self.kernels.h,
+            reach: self.support(),
         }
     }
 }
@@ -307,9 +377,9 @@ impl Params {
 /// `dt = cfl · min(H / speed, √(H / accel))` capped by `max_dt`; a fixed `dt` whose stability
 /// number `max(dt·speed/H, dt·√(accel/H))` exceeds `max_cfl` is refused (`Err((dt, number))`).
 /// `speed` is `max |u| + √(g h)` (and the objects' fastest point), `accel` is `max |a|`; `left`
-/// is the time still allowed, rounded down to f32 so a step never overshoots it.
-pub fn choose_dt(p: &Params, speed: f32, accel: f32, left: f64) -> Result<f32, (f32, f32)> {
-    let h = p.kernels.h;
+/// is the time still allowed, rounded down to f32 so a step never overshoots it. `h` is the
+/// smoothing length: `H`, or with an adaptive one the smallest `H_i`.
+pub fn choose_dt(p: &Params, h: f32, speed: f32, accel: f32, left: f64) -> Result<f32, (f32, f32)> {
     let left = round_down_f32(left.max(0.0));
     match p.time_step {
         TimeStep::Adaptive(cfl) => {

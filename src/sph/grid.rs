@@ -107,6 +107,14 @@ impl GridGeometry {
         (cy * self.dims[0] + cx) as u32
     }
 
+    /// Cells on each side of a point's own cell that hold every point within `radius` of it:
+    /// `⌈radius / cell⌉` per axis, at least 1 (the block of [`REACH`]).
+    #[inline]
+    pub fn cells_within(&self, radius: f32) -> [i32; 2] {
+        let k = |inv: f32| ((radius * inv).clamp(1.0, FAR).ceil()) as i32;
+        [k(self.inv_cell.x), k(self.inv_cell.y)]
+    }
+
     /// How many adjacent cells of one row a block may be centred on: the block is then
     /// `span + 2·REACH` cells wide, which a periodic x axis must not wrap onto itself.
     pub fn max_span(&self, span: i32) -> i32 {

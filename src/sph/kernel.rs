@@ -35,20 +35,60 @@ impl KernelChoice {
     /// Every kernel set, in the order help texts and the accuracy study list them.
     pub const ALL: [KernelChoice; 2] = [KernelChoice::Paper, KernelChoice::Consistent];
 
-    /// The name used in scene files, statistics and flags (the serde name).
-    pub fn name(self) -> &'static str {
+    /// Height kernel `W(r, H)` of eq. (13) at smoothing length `h`: what a particle with a
+    /// smoothing length of its own (an adaptive smoothing length) reads with.
+    #[inline]
+    pub fn w(self, r2: f32, h: f32) -> f32 {
         match self {
-            KernelChoice::Paper => "paper",
-            KernelChoice::Consistent => "consistent",
+            KernelChoice::Paper => poly6(r2, h),
+            KernelChoice::Consistent => wendland(r2, h),
+        }
+    }
+
+    /// `F(r)/r` of the pressure-gradient kernel of eq. (20) at smoothing length `h`.
+    #[inline]
+    pub fn grad_over_r(self, r2: f32, h: f32) -> f32 {
+        match self {
+            KernelChoice::Paper => spiky_grad_over_r(r2, h),
+            KernelChoice::Consistent => wendland_grad_over_r(r2, h),
+        }
+    }
+
+    /// The factor of [`grad_over_r`](Self::grad_over_r) that depends on `H` alone:
+    /// `F(r)/r = grad_scale(H) · grad_shape(r, 1/H)`, so that a pass over particles with
+    /// smoothing lengths of their own computes it once per particle, not once per pair.
+    #[inline]
+    pub fn grad_scale(self, h: f32) -> f32 {
+        match self {
+            KernelChoice::Paper => -30.0 / (PI * h * h * h),
+            KernelChoice::Consistent => -140.0 / (PI * h * h * h * h),
+        }
+    }
+
+    /// The factor of [`grad_over_r`](Self::grad_over_r) that depends on `r`: `(1 − q)²/r` for
+    /// spiky (0 at `r ≤ ε H`, as [`spiky_grad_over_r`]), `(1 − q)³` for Wendland C2, with
+    /// `q = r/H` and 0 for `q ≥ 1`.
+    #[inline]
+    pub fn grad_shape(self, r: f32, inv_h: f32) -> f32 {
+        let a = (1.0 - r * inv_h).max(0.0);
+        match self {
+            KernelChoice::Paper if r * inv_h <= f32::EPSILON => 0.0,
+            KernelChoice::Paper => a * a / r,
+            KernelChoice::Consistent => a * a * a,
+        }
+    }
+
+    /// The viscous weight `L(r)` of [`KernelSet::viscosity_weight`] at smoothing length `h`.
+    #[inline]
+    pub fn viscosity_weight(self, r2: f32, h: f32) -> f32 {
+        match self {
+            KernelChoice::Paper => spiky_viscosity_weight(r2, h),
+            KernelChoice::Consistent => -2.0 * wendland_grad_over_r(r2, h),
         }
     }
 }
 
-impl std::fmt::Display for KernelChoice {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+crate::keyword_names!(KernelChoice { Paper => "paper", Consistent => "consistent" });
 
 /// 2D poly6, eq. (26): `W = 4/(πH⁸) (H² − r²)³`.
 #[inline]
@@ -328,10 +368,22 @@ impl KernelSet {
 mod tests {
     use super::*;
 
+    /// The split of `F(r)/r` into a scale of `H` and a shape of `r` is the gradient itself.
     #[test]
-    fn every_kernel_name_is_its_serde_name() {
-        for k in KernelChoice::ALL {
-            assert_eq!(serde_json::to_value(k).unwrap(), k.name());
+    fn the_gradient_is_its_scale_times_its_shape() {
+        for choice in KernelChoice::ALL {
+            for h in [0.05f32, 0.3, 2.0] {
+                for q in [0.0f32, 1e-8, 0.01, 0.2, 0.5, 0.77, 0.999, 1.0, 1.5] {
+                    let r = q * h;
+                    let want = choice.grad_over_r(r * r, h);
+                    let got = choice.grad_scale(h) * choice.grad_shape(r, 1.0 / h);
+                    // `1 − r/H` and `(H − r)/H` round differently by an ulp of 1, which is
+                    // relative to `1 − q`: near the support's edge the two agree less closely.
+                    let tolerance = 8.0 * f32::EPSILON / (1.0 - q).max(f32::EPSILON);
+                    let ok = (got - want).abs() <= tolerance * want.abs() + f32::MIN_POSITIVE;
+                    assert!(ok, "{choice:?} H {h} q {q}: {got} vs {want}");
+                }
+            }
         }
     }
 

@@ -21,21 +21,9 @@ impl LatticeKind {
     /// Every lattice, in the order help texts and the accuracy study list them (the default
     /// first).
     pub const ALL: [LatticeKind; 2] = [LatticeKind::Square, LatticeKind::Hex];
-
-    /// The name used in scene files, statistics and flags (the serde name).
-    pub fn name(self) -> &'static str {
-        match self {
-            LatticeKind::Hex => "hex",
-            LatticeKind::Square => "square",
-        }
-    }
 }
 
-impl std::fmt::Display for LatticeKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+crate::keyword_names!(LatticeKind { Hex => "hex", Square => "square" });
 
 /// What one axis of the domain does at its ends, as far as the lattice cares.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

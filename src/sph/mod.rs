@@ -14,3 +14,4 @@ pub use lattice::{lattice_sum, Ends, Lattice, LatticeKind};
 pub use neighbours::{Neighbourhood, Walls};
 pub use particles::{ParticleScratch, Particles};
 pub use real::{F32x4, F32x8, Real};
+pub use smoothing::{AdaptiveSmoothing, Smoothing};

@@ -23,17 +23,33 @@ impl Neighbourhood<'_> {
     /// sorted slots), so sums over it are deterministic.
     #[inline]
     pub fn for_each(&self, p: Vec2, support2: f32, mut f: impl FnMut(usize, Vec2, f32)) {
-        let pos = self.pos;
-        self.geo.for_each_neighbor_run(p, self.start, |first, last, shift| {
-            let q = p + shift;
-            for (j, &x) in pos[first..last].iter().enumerate() {
-                let d = q - x;
-                let r2 = d.length_squared();
-                if r2 < support2 {
-                    f(first + j, d, r2);
-                }
+        self.geo.for_each_neighbor_run(p, self.start, |a, b, shift| self.run(p, support2, a, b, shift, &mut f));
+    }
+
+    /// [`for_each`](Self::for_each) within `radius` of `p`, however many cells that spans:
+    /// the query of a particle whose smoothing length is its own. Candidates come in the same
+    /// fixed order (rows, then columns, then sorted slots). On a periodic axis the block must
+    /// not wrap onto itself: `radius` at most `⌊(n − 1)/2⌋` cells of an axis of `n` cells.
+    #[inline]
+    pub fn for_each_within(&self, p: Vec2, radius: f32, mut f: impl FnMut(usize, Vec2, f32)) {
+        let ([kx, ky], [cx, cy]) = (self.geo.cells_within(radius), self.geo.coords(p));
+        let r2max = radius * radius;
+        // The block adds REACH = 1 cell around the span it is given.
+        let (cols, rows) = ([cx - kx + 1, cx + kx - 1], [cy - ky + 1, cy + ky - 1]);
+        self.geo.for_each_block_run(cols, rows, self.start, |a, b, shift| self.run(p, r2max, a, b, shift, &mut f));
+    }
+
+    /// Calls `f(j, d, r²)` for the particles `first..last` of one run with `r² < r2max`.
+    #[inline(always)]
+    fn run(&self, p: Vec2, r2max: f32, first: usize, last: usize, shift: Vec2, f: &mut impl FnMut(usize, Vec2, f32)) {
+        let q = p + shift;
+        for (j, &x) in self.pos[first..last].iter().enumerate() {
+            let d = q - x;
+            let r2 = d.length_squared();
+            if r2 < r2max {
+                f(first + j, d, r2);
             }
-        });
+        }
     }
 }
 

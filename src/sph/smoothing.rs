@@ -1,5 +1,5 @@
-//! The adaptive smoothing length's law and its solution, per particle: the building block of
-//! an adaptive smoothing length. No solver calls it: the solvers' smoothing length is fixed.
+//! The adaptive smoothing length (`solver.smoothing = "adaptive"`): its law and its solution,
+//! per particle.
 //!
 //! With constant `H` a particle at a thinning front whose neighbours have moved beyond `H`
 //! reads only its own kernel and coasts. SPH shallow-water codes (Rodriguez-Paz & Bonet 2005;
@@ -19,7 +19,32 @@
 //! the whole domain, and no neighbour is ever farther than `g · H₀`. Where `H` sits on a bound
 //! it does not follow `h`, so `∂H/∂h = 0` and `Ω = 1`.
 
-use super::kernel::{poly6, poly6_grad_over_r, wendland, wendland_grad_over_r, KernelChoice};
+use std::f32::consts::PI;
+
+use super::kernel::{poly6_grad_over_r, wendland_grad_over_r, KernelChoice};
+
+/// Whether each particle's smoothing length follows its height: the key `solver.smoothing`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Smoothing {
+    /// One `H = smoothing_ratio · spacing` for every particle: the paper's method.
+    Fixed,
+    /// `H_i = H₀ (h⁰_i / h_i)^½`, solved with the height each step (see [`AdaptiveSmoothing`]).
+    Adaptive,
+}
+
+impl Smoothing {
+    /// Every choice, in the order help texts and the accuracy study list them.
+    pub const ALL: [Smoothing; 2] = [Smoothing::Fixed, Smoothing::Adaptive];
+}
+
+crate::keyword_names!(Smoothing { Fixed => "fixed", Adaptive => "adaptive" });
+
+/// Neighbour-grid cells per `H₀` with an adaptive smoothing length. A query of radius `R`
+/// scans `(2⌈R/c⌉ + 1)²` cells of side `c`: for a particle at rest (`R` a little over `H₀`)
+/// that is 12.25 H₀² with cells of `H₀/2` against 25 H₀² with cells of `H₀` and the
+/// fixed-`H` passes' 9 H₀².
+pub const GRID_CELLS_PER_H: f64 = 2.0;
 
 /// Smallest grad-h factor used: `Ω` falls towards 0 as a particle becomes isolated (its height
 /// then barely depends on anything but its own `H`), and dividing by it would fling the
@@ -31,11 +56,49 @@ pub const MIN_OMEGA: f32 = 0.1;
 /// Every 2D kernel here has the form `W = H⁻² f(r/H)`, so `∂W/∂H = −(2W + r ∂W/∂r) / H`.
 #[inline]
 pub fn height_kernel_and_dh(choice: KernelChoice, r2: f32, h: f32) -> (f32, f32) {
-    let (w, grad_over_r) = match choice {
-        KernelChoice::Paper => (poly6(r2, h), poly6_grad_over_r(r2, h)),
-        KernelChoice::Consistent => (wendland(r2, h), wendland_grad_over_r(r2, h)),
+    // The derivative of the *height* kernel (poly6 for `paper`, whose pressure uses spiky).
+    let grad_over_r = match choice {
+        KernelChoice::Paper => poly6_grad_over_r(r2, h),
+        KernelChoice::Consistent => wendland_grad_over_r(r2, h),
     };
+    let w = choice.w(r2, h);
     (w, -(2.0 * w + r2 * grad_over_r) / h)
+}
+
+/// `(Σ_j V_j W(r_j, H), Σ_j V_j ∂W(r_j, H)/∂H)` over candidates given as `(r_j, V_j)`: the
+/// sums [`AdaptiveSmoothing::solve`] asks for, with the kernels' `H`-dependence factored out
+/// of the loop (one division per sum, none per candidate). Equal to summing
+/// [`height_kernel_and_dh`] to rounding (tested).
+#[inline]
+pub fn height_sums(choice: KernelChoice, near: &[(f32, f32)], h: f32) -> (f32, f32) {
+    let inv_h = 1.0 / h;
+    let (mut w, mut dw) = (0.0f32, 0.0f32);
+    match choice {
+        // W = (4/π) H⁻² s³ and r ∂W/∂r = −(24/π) H⁻² q² s² with s = 1 − q².
+        KernelChoice::Paper => {
+            for &(r, v) in near {
+                let q2 = (r * inv_h) * (r * inv_h);
+                let s = (1.0 - q2).max(0.0);
+                let (k, rk) = (4.0 / PI * s * s * s, -24.0 / PI * q2 * s * s);
+                w += v * k;
+                dw += v * (2.0 * k + rk);
+            }
+        }
+        // W = (7/π) H⁻² a⁴ (1 + 4q) and r ∂W/∂r = −(140/π) H⁻² q² a³ with a = 1 − q.
+        KernelChoice::Consistent => {
+            for &(r, v) in near {
+                let q = r * inv_h;
+                let a = (1.0 - q).max(0.0);
+                let a3 = a * a * a;
+                let (k, rk) = (7.0 / PI * a3 * a * (1.0 + 4.0 * q), -140.0 / PI * q * q * a3);
+                w += v * k;
+                dw += v * (2.0 * k + rk);
+            }
+        }
+    }
+    // ∂W/∂H = −(2W + r ∂W/∂r)/H, both terms carrying H⁻².
+    let h2 = inv_h * inv_h;
+    (w * h2, -dw * h2 * inv_h)
 }
 
 /// The law's constants for one scene.
@@ -70,8 +133,21 @@ impl AdaptiveSmoothing {
     /// most `iterations` Newton steps (fewer once `H` moves by less than `1e-4 H`).
     /// `sum(H)` must return `(Σ_j V_j W(r_ij, H), Σ_j V_j ∂W(r_ij, H)/∂H)` over the particle's
     /// neighbours within `H` (itself included): the caller's neighbour loop.
-    pub fn solve(&self, rest: f32, guess: f32, iterations: u32, mut sum: impl FnMut(f32) -> (f32, f32)) -> Solved {
-        let (lo, hi) = self.bounds();
+    pub fn solve(&self, rest: f32, guess: f32, iterations: u32, sum: impl FnMut(f32) -> (f32, f32)) -> Solved {
+        self.solve_within(rest, guess, iterations, self.bounds().1, sum)
+    }
+
+    /// [`solve`](Self::solve) with `H` at most `most` (itself at most the cap): a solver that
+    /// gathered the neighbours within `most` once evaluates `sum` only within it.
+    pub fn solve_within(
+        &self,
+        rest: f32,
+        guess: f32,
+        iterations: u32,
+        most: f32,
+        mut sum: impl FnMut(f32) -> (f32, f32),
+    ) -> Solved {
+        let (lo, hi) = (self.bounds().0, most.min(self.bounds().1));
         let mut h = guess.clamp(lo, hi);
         let (mut height, mut dh) = sum(h);
         for _ in 0..iterations {
@@ -115,6 +191,25 @@ mod tests {
                 let fd = (up - down) / (2.0 * e);
                 let scale = height_kernel_and_dh(choice, 0.0, h).0 / h;
                 assert!((dh - fd).abs() <= 1e-3 * scale, "{choice:?} q = {q}: {dh} vs {fd} (scale {scale})");
+            }
+        }
+    }
+
+    /// The factored sums are the kernels' sums, for both kernel sets, at distances inside and
+    /// beyond the support.
+    #[test]
+    fn height_sums_are_the_sums_of_the_kernels() {
+        for choice in KernelChoice::ALL {
+            let near: Vec<(f32, f32)> = (0..40).map(|k| (0.004 * k as f32, 0.3 + 0.01 * k as f32)).collect();
+            for h in [0.05f32, 0.1, 0.16] {
+                let (w, dw) = height_sums(choice, &near, h);
+                let (mut ww, mut wdw) = (0.0f32, 0.0f32);
+                for &(r, v) in &near {
+                    let (a, b) = height_kernel_and_dh(choice, r * r, h);
+                    (ww, wdw) = (ww + v * a, wdw + v * b);
+                }
+                assert!((w - ww).abs() <= 1e-5 * ww.abs(), "{choice:?} H {h}: Σ W {w} vs {ww}");
+                assert!((dw - wdw).abs() <= 1e-4 * wdw.abs(), "{choice:?} H {h}: Σ ∂W/∂H {dw} vs {wdw}");
             }
         }
     }

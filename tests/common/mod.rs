@@ -16,6 +16,8 @@ pub struct Backend {
     pub name: &'static str,
     /// Whether it is a software device (lavapipe), where long runs cost CI minutes.
     pub software: bool,
+    /// Whether it runs `solver.smoothing = "adaptive"` (the GPU step refuses it).
+    pub adaptive: bool,
     build: Box<Build>,
 }
 
@@ -73,6 +75,7 @@ impl Backend {
         Backend {
             name: "cpu",
             software: false,
+            adaptive: true,
             build: Box::new(|scene, seeding| Box::new(CpuSolver::from_seeding(scene, seeding))),
         }
     }
@@ -83,6 +86,7 @@ impl Backend {
         Some(Backend {
             name: "gpu",
             software: !ctx.is_hardware(),
+            adaptive: false,
             build: Box::new(move |scene, seeding| {
                 Box::new(GpuSolver::from_seeding(ctx.clone(), scene, seeding).expect("GPU solver"))
             }),

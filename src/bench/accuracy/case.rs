@@ -29,7 +29,7 @@ use crate::scene::{
     Boundary, CircleKeys, Domain, Integrator, OutputSettings, RasterMode, Scene, SolverSettings, WaterBody,
 };
 use crate::solver::{BackendError, Device, Solver, StepError};
-use crate::sph::{KernelChoice, LatticeKind};
+use crate::sph::{KernelChoice, LatticeKind, Smoothing};
 
 const G: f64 = 9.81;
 
@@ -83,6 +83,8 @@ impl Case {
             integrator: knobs.integrator,
             cfl: Some(knobs.cfl),
             lattice: knobs.lattice,
+            smoothing: knobs.smoothing,
+            max_smoothing_growth: knobs.max_smoothing_growth,
             dt: None,
             ..SolverSettings::default()
         };
@@ -156,6 +158,27 @@ pub struct Knobs {
     pub cfl: f64,
     /// Seeding lattice.
     pub lattice: LatticeKind,
+    /// Fixed or adaptive smoothing length.
+    pub smoothing: Smoothing,
+    /// The adaptive smoothing length's cap on `H / H₀`.
+    pub max_smoothing_growth: f64,
+}
+
+impl Knobs {
+    /// The knobs of solver settings (the study's runs take adaptive steps: the default CFL
+    /// number where the settings give none).
+    pub fn of(s: &SolverSettings) -> Knobs {
+        Knobs {
+            spacing: s.spacing,
+            smoothing_ratio: s.smoothing_ratio,
+            kernel: s.kernel,
+            integrator: s.integrator,
+            cfl: s.cfl.unwrap_or(crate::scene::DEFAULT_CFL),
+            lattice: s.lattice,
+            smoothing: s.smoothing,
+            max_smoothing_growth: s.max_smoothing_growth,
+        }
+    }
 }
 
 /// One run of one case: its errors and what they cost. Errors a case does not define are
@@ -492,14 +515,8 @@ mod tests {
         // mis-times the wave (docs/accuracy.md).
         for q in [Quality::Fast, Quality::Balanced, Quality::Accurate] {
             let s = q.settings();
-            let knobs = Knobs {
-                spacing: 0.04,
-                smoothing_ratio: s.smoothing_ratio,
-                kernel: s.kernel,
-                integrator: s.integrator,
-                cfl: s.cfl.expect("a preset sets the CFL number"),
-                lattice: s.lattice,
-            };
+            assert!(s.cfl.is_some(), "{q:?} sets the CFL number");
+            let knobs = Knobs { spacing: 0.04, ..Knobs::of(&s) };
             let dam = measure(Case::Ritter, knobs, &Device::Cpu).unwrap();
             assert!(dam.l1.unwrap() < 0.05, "{q:?}: Ritter L1 {:?}", dam.l1);
             // The trap the study found: the paper's H/s = 2 at CFL 0.5 loses the standing wave.

@@ -21,9 +21,9 @@ pub use svg::svg;
 
 use super::BenchError;
 use crate::input::{self, ArgError};
-use crate::scene::Integrator;
+use crate::scene::{Integrator, SolverSettings};
 use crate::solver::{BackendChoice, Device};
-use crate::sph::{KernelChoice, LatticeKind};
+use crate::sph::{KernelChoice, LatticeKind, Smoothing};
 
 /// The matrix to run.
 #[derive(Debug, Clone)]
@@ -42,31 +42,43 @@ pub struct Matrix {
     pub cfls: Vec<f64>,
     /// Seeding lattices.
     pub lattices: Vec<LatticeKind>,
+    /// Fixed or adaptive smoothing lengths.
+    pub smoothings: Vec<Smoothing>,
+    /// Caps of the adaptive smoothing length (they change nothing with a fixed one).
+    pub growths: Vec<f64>,
 }
 
 impl Matrix {
-    /// Every combination of knobs, per case.
+    /// Every combination of knobs, per case, the knobs listed first varying slowest.
     fn runs(&self) -> Vec<(Case, Knobs)> {
-        let mut out = Vec::new();
-        for &case in &self.cases {
-            for &spacing in &self.spacings {
-                for &smoothing_ratio in &self.ratios {
-                    for &kernel in &self.kernels {
-                        for &integrator in &self.integrators {
-                            for &cfl in &self.cfls {
-                                for &lattice in &self.lattices {
-                                    out.push((
-                                        case,
-                                        Knobs { spacing, smoothing_ratio, kernel, integrator, cfl, lattice },
-                                    ));
-                                }
-                            }
-                        }
-                    }
+        /// Every knob set of `sets` with each of `values` in turn.
+        fn vary<T: Copy>(sets: Vec<Knobs>, values: &[T], set: impl Fn(&mut Knobs, T)) -> Vec<Knobs> {
+            let mut out = Vec::with_capacity(sets.len() * values.len());
+            for k in sets {
+                for &v in values {
+                    let mut k = k;
+                    set(&mut k, v);
+                    out.push(k);
                 }
             }
+            out
         }
-        out
+        let knobs = vec![Knobs::of(&SolverSettings::default())];
+        let knobs = vary(knobs, &self.spacings, |k, v| k.spacing = v);
+        let knobs = vary(knobs, &self.ratios, |k, v| k.smoothing_ratio = v);
+        let knobs = vary(knobs, &self.kernels, |k, v| k.kernel = v);
+        let knobs = vary(knobs, &self.integrators, |k, v| k.integrator = v);
+        let knobs = vary(knobs, &self.cfls, |k, v| k.cfl = v);
+        let knobs = vary(knobs, &self.lattices, |k, v| k.lattice = v);
+        let knobs = vary(knobs, &self.smoothings, |k, v| k.smoothing = v);
+        // The cap means nothing to a fixed smoothing length: its runs would repeat.
+        let mut knobs = vary(knobs, &self.growths, |k, v| {
+            if k.smoothing == Smoothing::Adaptive {
+                k.max_smoothing_growth = v
+            }
+        });
+        knobs.dedup();
+        self.cases.iter().flat_map(|&case| knobs.iter().map(move |&k| (case, k))).collect()
     }
 
     /// The small matrix of `--smoke`, for CI: the cases asked for at two spacings, one setting
@@ -78,7 +90,9 @@ impl Matrix {
             kernels: vec![KernelChoice::Consistent],
             integrators: vec![Integrator::SymplecticEuler],
             cfls: vec![0.25],
-            lattices: vec![crate::scene::SolverSettings::default().lattice],
+            lattices: vec![SolverSettings::default().lattice],
+            smoothings: vec![SolverSettings::default().smoothing],
+            growths: vec![SolverSettings::default().max_smoothing_growth],
             ..self
         }
     }
@@ -116,7 +130,8 @@ impl AccuracyArgs {
         let m = self.matrix();
         input::all_positive("--spacings", &m.spacings)?;
         input::all_positive("--ratios", &m.ratios)?;
-        input::all_positive("--cfls", &m.cfls)
+        input::all_positive("--cfls", &m.cfls)?;
+        input::all_positive("--max-smoothing-growths", &m.growths)
     }
 }
 
@@ -161,4 +176,39 @@ pub fn run(
     write(out, "summary.md", &markdown(&rows, &front, &args.command))?;
     write(out, "pareto.svg", &svg(&rows, &front, &refs))?;
     Ok(AccuracyReport { runs: rows, out: out.clone() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every combination, the first-listed knobs varying slowest, and the cap on `H / H₀` only
+    /// for adaptive runs (a fixed run would repeat once per cap).
+    #[test]
+    fn the_matrix_runs_every_combination_once() {
+        let m = Matrix {
+            cases: vec![Case::Ritter, Case::StandingWave],
+            spacings: vec![0.04, 0.02],
+            ratios: vec![4.0],
+            kernels: vec![KernelChoice::Consistent],
+            integrators: vec![Integrator::SymplecticEuler],
+            cfls: vec![0.5],
+            lattices: vec![LatticeKind::Square],
+            smoothings: vec![Smoothing::Fixed, Smoothing::Adaptive],
+            growths: vec![2.0, 3.0],
+        };
+        let runs = m.runs();
+        let row = |(c, k): &(Case, Knobs)| (*c, k.spacing, k.smoothing, k.max_smoothing_growth);
+        let fixed = SolverSettings::default().max_smoothing_growth;
+        let want: Vec<_> = [Case::Ritter, Case::StandingWave]
+            .into_iter()
+            .flat_map(|c| {
+                [0.04, 0.02].into_iter().flat_map(move |s| {
+                    [(Smoothing::Fixed, fixed), (Smoothing::Adaptive, 2.0), (Smoothing::Adaptive, 3.0)]
+                        .map(|(sm, g)| (c, s, sm, g))
+                })
+            })
+            .collect();
+        assert_eq!(runs.iter().map(row).collect::<Vec<_>>(), want);
+    }
 }

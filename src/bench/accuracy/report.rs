@@ -5,11 +5,20 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::{Case, Measurement};
+use super::{Case, Knobs, Measurement};
 use crate::bench::BenchError;
+use crate::sph::Smoothing;
 
 fn opt(v: Option<f64>) -> String {
     v.map_or(String::new(), |x| format!("{x:.6e}"))
+}
+
+/// `fixed`, or `adaptive ×g` with the cap `g` on `H / H₀`.
+fn smoothing_label(k: &Knobs) -> String {
+    match k.smoothing {
+        Smoothing::Fixed => "fixed".into(),
+        Smoothing::Adaptive => format!("adaptive ×{}", k.max_smoothing_growth),
+    }
 }
 
 /// One run's `runs.csv` columns, name beside value, so the header and the rows cannot drift
@@ -25,6 +34,8 @@ fn columns(m: &Measurement, on_front: bool) -> Vec<(&'static str, String)> {
         ("integrator", k.integrator.name().into()),
         ("cfl", k.cfl.to_string()),
         ("lattice", k.lattice.name().into()),
+        ("smoothing", k.smoothing.name().into()),
+        ("max_smoothing_growth", k.max_smoothing_growth.to_string()),
         ("particles", m.particles.to_string()),
         ("steps", m.steps.to_string()),
         ("sim_seconds", format!("{:.6}", m.sim_seconds)),
@@ -90,20 +101,21 @@ pub fn markdown(rows: &[Measurement], front: &[usize], command: &str) -> String 
         }
         idx.sort_by(|&a, &b| rows[a].wall_per_sim_second.total_cmp(&rows[b].wall_per_sim_second));
         let _ = writeln!(s, "\n## {}\n", case.name());
-        s.push_str("| spacing | H/s | kernel | integrator | CFL | lattice | particles | steps | mean dt | wall s / sim s | L1 | L2 | L∞ | particle L1 | front error | period error | amplitude kept | asymmetry | profile asymmetry | angular spread |\n");
-        s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        s.push_str("| spacing | H/s | kernel | integrator | CFL | lattice | smoothing | particles | steps | mean dt | wall s / sim s | L1 | L2 | L∞ | particle L1 | front error | period error | amplitude kept | asymmetry | profile asymmetry | angular spread |\n");
+        s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         for i in idx {
             let (m, k) = (&rows[i], &rows[i].knobs);
             let b = if front.contains(&i) { "**" } else { "" };
             let _ = writeln!(
                 s,
-                "| {b}{}{b} | {} | {} | {} | {} | {} | {} | {} | {:.2e} s | {b}{:.3}{b} | {b}{}{b} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {b}{}{b} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2e} s | {b}{:.3}{b} | {b}{}{b} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 k.spacing,
                 k.smoothing_ratio,
                 k.kernel.name(),
                 k.integrator.name(),
                 k.cfl,
                 k.lattice.name(),
+                smoothing_label(k),
                 m.particles,
                 m.steps,
                 m.dt_mean,

@@ -9,7 +9,7 @@ use clap::{Parser, Subcommand};
 use swp::bench::accuracy::Case;
 use swp::scene::{Integrator, Quality};
 use swp::solver::BackendChoice;
-use swp::sph::{KernelChoice, LatticeKind};
+use swp::sph::{KernelChoice, LatticeKind, Smoothing};
 
 /// `swp`'s flags.
 #[derive(Parser)]
@@ -91,6 +91,12 @@ pub enum BenchCommand {
         /// Seeding lattice (default: the scene default).
         #[arg(long, value_parser = one_of(&LatticeKind::ALL, LatticeKind::name))]
         lattice: Option<LatticeKind>,
+        /// Smoothing length, fixed or adaptive (default: the scene default).
+        #[arg(long, value_parser = one_of(&Smoothing::ALL, Smoothing::name))]
+        smoothing: Option<Smoothing>,
+        /// The adaptive smoothing length's cap on H / H₀ (default: the scene default).
+        #[arg(long)]
+        max_smoothing_growth: Option<f64>,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
@@ -161,6 +167,14 @@ pub enum BenchCommand {
         #[arg(long, alias = "lattice", value_delimiter = ',', value_parser = one_of(&LatticeKind::ALL, LatticeKind::name),
               default_values_t = [swp::scene::SolverSettings::default().lattice])]
         lattices: Vec<LatticeKind>,
+        /// Fixed or adaptive smoothing lengths (default and smoke: the scene default).
+        #[arg(long, alias = "smoothing", value_delimiter = ',', value_parser = one_of(&Smoothing::ALL, Smoothing::name),
+              default_values_t = [swp::scene::SolverSettings::default().smoothing])]
+        smoothings: Vec<Smoothing>,
+        /// Caps on H / H₀ of the adaptive smoothing length (default and smoke: the scene default).
+        #[arg(long, alias = "max-smoothing-growth", value_delimiter = ',',
+              default_values_t = [swp::scene::SolverSettings::default().max_smoothing_growth])]
+        max_smoothing_growths: Vec<f64>,
         /// Backend.
         #[arg(long, value_parser = backend(), default_value_t = BackendChoice::Cpu)]
         backend: BackendChoice,

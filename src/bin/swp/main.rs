@@ -104,6 +104,8 @@ fn bench(what: BenchCommand) -> Result<(), Failure> {
             artificial_viscosity,
             cfl,
             lattice,
+            smoothing,
+            max_smoothing_growth,
             json,
         } => {
             let args = StepArgs {
@@ -117,6 +119,8 @@ fn bench(what: BenchCommand) -> Result<(), Failure> {
                 artificial_viscosity,
                 cfl,
                 lattice,
+                smoothing,
+                max_smoothing_growth,
             };
             print(&step::run(&args)?, json)
         }
@@ -135,16 +139,21 @@ fn bench(what: BenchCommand) -> Result<(), Failure> {
             integrators,
             cfls,
             lattices,
+            smoothings,
+            max_smoothing_growths: growths,
             backend,
         } => {
-            let matrix = Matrix { cases, spacings, ratios, kernels, integrators, cfls, lattices };
+            let matrix = Matrix { cases, spacings, ratios, kernels, integrators, cfls, lattices, smoothings, growths };
             let command = std::env::args().collect::<Vec<_>>().join(" ");
             let args = AccuracyArgs { out, matrix, smoke, reference, backend, command };
             let bar = progress_bar(true, "{bar:40} {pos}/{len} {msg} eta {eta}");
             let report = accuracy::run(&args, &mut |done, total, case, k| {
                 bar.set_length(total as u64);
                 bar.set_position(done as u64);
-                bar.set_message(format!("{case} s={} H/s={} {} {}", k.spacing, k.smoothing_ratio, k.kernel, k.lattice));
+                bar.set_message(format!(
+                    "{case} s={} H/s={} {} {} {}",
+                    k.spacing, k.smoothing_ratio, k.kernel, k.lattice, k.smoothing
+                ));
             });
             bar.finish_and_clear();
             say(report?)

@@ -148,15 +148,21 @@ pub fn scene_spec(s: &pb::SceneSpec) -> Result<Scene, ServiceError> {
             ("dt", v.dt),
             ("max_dt", v.max_dt),
             ("max_cfl", v.max_cfl),
+            ("max_smoothing_growth", v.max_smoothing_growth),
         ];
         for (k, x) in floats {
             if let Some(x) = x {
                 solver.insert(k.into(), Value::Float(x));
             }
         }
-        for (k, x) in
-            [("kernel", &v.kernel), ("integrator", &v.integrator), ("quality", &v.quality), ("lattice", &v.lattice)]
-        {
+        let words = [
+            ("kernel", &v.kernel),
+            ("integrator", &v.integrator),
+            ("quality", &v.quality),
+            ("lattice", &v.lattice),
+            ("smoothing", &v.smoothing),
+        ];
+        for (k, x) in words {
             if let Some(x) = x {
                 solver.insert(k.into(), Value::String(x.clone()));
             }
@@ -451,6 +457,28 @@ mod tests {
         let e = tonic::Status::from(scene_spec(&bad).unwrap_err());
         assert_eq!(e.code(), tonic::Code::InvalidArgument);
         assert!(e.message().contains("best"), "{}", e.message());
+    }
+
+    #[test]
+    fn a_scene_spec_names_its_smoothing() {
+        let spec = |smoothing: &str, growth| pb::SceneSpec {
+            domain: Some(pb::Domain {
+                min: Some(pb::Vec2 { x: 0.0, y: 0.0 }),
+                max: Some(pb::Vec2 { x: 1.0, y: 1.0 }),
+                ..Default::default()
+            }),
+            solver: Some(pb::SolverSettings {
+                smoothing: Some(smoothing.into()),
+                max_smoothing_growth: growth,
+                ..Default::default()
+            }),
+            ..Default::default()
+        };
+        let adaptive = scene_spec(&spec("adaptive", Some(2.5))).unwrap().solver;
+        assert_eq!((adaptive.smoothing, adaptive.max_smoothing_growth), (crate::sph::Smoothing::Adaptive, 2.5));
+        assert_eq!(scene_spec(&spec("fixed", None)).unwrap().solver.smoothing, crate::sph::Smoothing::Fixed);
+        let err = scene_spec(&spec("adaptive", Some(9.0))).unwrap_err().to_string();
+        assert!(err.contains("solver.max_smoothing_growth"), "{err}");
     }
 
     #[test]

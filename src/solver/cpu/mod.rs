@@ -1,6 +1,7 @@
 //! The reference CPU backend: every pass a parallel gather (rayon) over particles in cell
 //! order, bit-identical at any thread count.
 
+mod adaptive;
 mod forces;
 mod groups;
 mod height;
@@ -14,13 +15,15 @@ use rayon::prelude::*;
 
 use glam::{DVec2, Vec2};
 
+use self::adaptive::Lengths;
 use self::forces::{PressureParams, Sources};
 use self::integrate::Signal;
 use super::objects::Object;
 use super::{
     BackendInfo, DeviceError, Diagnostics, Effects, ObjectMotion, Params, ParticleRecord, Pass, Solver, SolverError,
-    StepError, StepStats,
+    StepError, StepStats, FIRST_SMOOTHING_ITERATIONS,
 };
+use crate::field::raster::Support;
 use crate::field::{PointSample, RasterSpec};
 use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding};
 use crate::sph::grid::permute;
@@ -79,6 +82,19 @@ pub struct CpuSolver {
     virt: Virtual,
     /// `√(g h)` of the water, refreshed by the pressure pass when the artificial viscosity is on.
     wave: Vec<f32>,
+    /// Each particle's smoothing length with an adaptive one (empty otherwise), in cell order.
+    smoothing: Vec<f32>,
+    /// The grad-h factors `Ω_i` of the last height solve.
+    omega: Vec<f32>,
+    /// `1 / H_i` and `grad_scale(H_i) / Ω_i` (see [`Lengths`]).
+    inv_h: Vec<f32>,
+    scale: Vec<f32>,
+    /// Per grid cell, the radius that finds every pair (see [`adaptive::reach`]).
+    reach: Vec<f32>,
+    /// How far the next height solve may move the smoothing lengths.
+    smoothing_solve: adaptive::Solve,
+    /// The smallest smoothing length, for the time step: `H` unless it is adaptive.
+    min_smoothing: f32,
     stats: StepStats,
     time: f64,
     outflow: f64,
@@ -98,6 +114,8 @@ impl CpuSolver {
         let params = Params::of(scene);
         let effects = Effects::of(scene);
         let (geo, walls) = (params.grid(), params.walls());
+        let adaptive = params.adaptive.is_some();
+        let n = seeding.particles.len();
         let mut s = CpuSolver {
             plan: effects.plan(params.integrator),
             params,
@@ -111,6 +129,14 @@ impl CpuSolver {
             objects: seeding.objects.into_iter().map(Object::new).collect(),
             virt: Virtual::default(),
             wave: Vec::new(),
+            smoothing: if adaptive { vec![params.kernels.h; n] } else { Vec::new() },
+            omega: Vec::new(),
+            inv_h: Vec::new(),
+            scale: Vec::new(),
+            reach: Vec::new(),
+            // The first solve starts from H₀ however far the water has thinned.
+            smoothing_solve: adaptive::Solve { iterations: FIRST_SMOOTHING_ITERATIONS, growth: f32::INFINITY },
+            min_smoothing: params.kernels.h,
             stats: StepStats::default(),
             time: seeding.time,
             outflow: seeding.outflow_volume,
@@ -143,9 +169,14 @@ impl CpuSolver {
     /// The step to take now, at most `max_dt` (see [`super::choose_dt`]).
     fn choose_dt(&self, max_dt: f64) -> Result<f64, StepError> {
         let speed = self.signal.speed.max(self.object_speed() as f32);
-        super::choose_dt(&self.params, speed, self.signal.accel, max_dt).map(f64::from).map_err(|(dt, number)| {
-            StepError::Unstable { time: self.time, dt: dt as f64, number: number as f64, max_cfl: self.params.max_cfl }
-        })
+        super::choose_dt(&self.params, self.min_smoothing, speed, self.signal.accel, max_dt).map(f64::from).map_err(
+            |(dt, number)| StepError::Unstable {
+                time: self.time,
+                dt: dt as f64,
+                number: number as f64,
+                max_cfl: self.params.max_cfl,
+            },
+        )
     }
 
     /// Runs one pass and records its time.
@@ -182,13 +213,27 @@ impl CpuSolver {
                 let live = self.sort.live();
                 self.outflow += self.sort.perm[live..].iter().map(|&i| self.p.vol[i as usize] as f64).sum::<f64>();
                 self.p.permute_state(&self.sort.perm, live, &mut self.scratch);
+                if prm.adaptive.is_some() {
+                    // The last step's H is the next solve's guess, so it moves with its particle.
+                    permute(&mut self.smoothing, &mut self.virt.scratch_f32, &self.sort.perm);
+                    self.smoothing.truncate(live);
+                }
                 if self.effects.walls {
                     self.walls.slots(&self.geo, &self.sort.start, &mut self.wall_slots);
                 }
             }
             Pass::Height => {
                 let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
-                crate::with_kernels!(k, kk => height::height(&n, &self.p.vol, &kk, &mut self.p.h));
+                if let Some(a) = &prm.adaptive {
+                    self.omega.resize(self.smoothing.len(), 1.0);
+                    let (s, o) = (&mut self.smoothing, &mut self.omega);
+                    adaptive::height(&n, &self.p.vol, &self.walls, a, self.smoothing_solve, s, &mut self.p.h, o);
+                    self.smoothing_solve = adaptive::Solve { iterations: a.iterations, growth: adaptive::STEP_GROWTH };
+                    adaptive::reach(&n, &self.smoothing, a.law.bounds().1, &mut self.reach, &mut self.virt.scratch_f32);
+                    adaptive::derive(a.law.choice, &self.smoothing, &self.omega, &mut self.inv_h, &mut self.scale);
+                } else {
+                    crate::with_kernels!(k, kk => height::height(&n, &self.p.vol, &kk, &mut self.p.h));
+                }
             }
             Pass::WallHeight => {
                 let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
@@ -199,12 +244,17 @@ impl CpuSolver {
                     let g = prm.gravity;
                     self.p.h.par_iter().map(|&h| (g * h).sqrt()).collect_into_vec(&mut self.wave);
                 }
-                let (w, acc) = self.water();
-                crate::with_kernels!(k, kk => if av {
-                    forces::pressure::<_, true>(&w, &pressure, &kk, acc)
-                } else {
-                    forces::pressure::<_, false>(&w, &pressure, &kk, acc)
-                });
+                let walls = self.walls;
+                let (w, lengths, acc) = self.water_lengths();
+                match (prm.adaptive, av) {
+                    (Some(_), true) => adaptive::pressure::<true>(&w, &lengths, &walls, &pressure, k.choice, acc),
+                    (Some(_), false) => adaptive::pressure::<false>(&w, &lengths, &walls, &pressure, k.choice, acc),
+                    (None, _) => crate::with_kernels!(k, kk => if av {
+                        forces::pressure::<_, true>(&w, &pressure, &kk, acc)
+                    } else {
+                        forces::pressure::<_, false>(&w, &pressure, &kk, acc)
+                    }),
+                }
             }
             Pass::WallPressure => {
                 let (walls, slots) = (self.walls, std::mem::take(&mut self.wall_slots));
@@ -217,8 +267,11 @@ impl CpuSolver {
                 self.wall_slots = slots;
             }
             Pass::Viscosity => {
-                let (w, acc) = self.water();
-                forces::viscosity(&w, &k, prm.viscosity, acc);
+                let (w, lengths, acc) = self.water_lengths();
+                match prm.adaptive {
+                    Some(_) => adaptive::viscosity(&w, &lengths, k.choice, prm.viscosity, acc),
+                    None => forces::viscosity(&w, &k, prm.viscosity, acc),
+                }
             }
             Pass::ObjectGrid => self.virt.sort_by_cell(&self.geo),
             Pass::ObjectForce => {
@@ -238,14 +291,29 @@ impl CpuSolver {
                     c: &self.wave,
                 };
                 let acc = &mut self.p.acc;
-                crate::with_kernels!(k, kk => if av {
-                    forces::object_force::<_, true>(&water, &virt, &pressure, &kk, acc)
-                } else {
-                    forces::object_force::<_, false>(&water, &virt, &pressure, &kk, acc)
-                });
+                let (smoothing, inv_h, scale, reach) = (&self.smoothing, &self.inv_h, &self.scale, &self.reach);
+                let lengths = Lengths { smoothing, inv_h, scale, reach, h0: k.h };
+                match (prm.adaptive, av) {
+                    (Some(_), true) => {
+                        adaptive::object_force::<true>(&water, &lengths, &virt, &pressure, k.choice, acc)
+                    }
+                    (Some(_), false) => {
+                        adaptive::object_force::<false>(&water, &lengths, &virt, &pressure, k.choice, acc)
+                    }
+                    (None, _) => crate::with_kernels!(k, kk => if av {
+                        forces::object_force::<_, true>(&water, &virt, &pressure, &kk, acc)
+                    } else {
+                        forces::object_force::<_, false>(&water, &virt, &pressure, &kk, acc)
+                    }),
+                }
             }
             Pass::Kick => integrate::kick(&mut self.p.vel, &self.p.acc, (0.5 * dt) as f32),
-            Pass::TimeStep => self.signal = integrate::signal(&self.p.vel, &self.p.acc, &self.p.h, prm.gravity),
+            Pass::TimeStep => {
+                self.signal = integrate::signal(&self.p.vel, &self.p.acc, &self.p.h, prm.gravity);
+                if prm.adaptive.is_some() {
+                    self.min_smoothing = adaptive::min_smoothing(&self.smoothing);
+                }
+            }
             Pass::Raster => unreachable!("the raster is not a step pass"),
         }
         self.stats.record(pass, started.elapsed());
@@ -253,6 +321,12 @@ impl CpuSolver {
 
     /// The water as a force source, and its accelerations to write.
     fn water(&mut self) -> (Sources<'_>, &mut [Vec2]) {
+        let (w, _, acc) = self.water_lengths();
+        (w, acc)
+    }
+
+    /// [`water`](Self::water) with its smoothing lengths (empty unless adaptive).
+    fn water_lengths(&mut self) -> (Sources<'_>, Lengths<'_>, &mut [Vec2]) {
         let p = &mut self.p;
         let w = Sources {
             n: Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &p.pos },
@@ -261,7 +335,26 @@ impl CpuSolver {
             vol: &p.vol,
             c: &self.wave,
         };
-        (w, &mut p.acc)
+        let lengths = Lengths {
+            smoothing: &self.smoothing,
+            inv_h: &self.inv_h,
+            scale: &self.scale,
+            reach: &self.reach,
+            h0: self.params.kernels.h,
+        };
+        (w, lengths, &mut p.acc)
+    }
+
+    /// The kernels the raster and samples read the particles with.
+    fn support(&self) -> Support<'_> {
+        match self.params.adaptive {
+            Some(_) => Support::PerParticle {
+                choice: self.params.kernels.choice,
+                smoothing: &self.smoothing,
+                reach: &self.reach,
+            },
+            None => Support::Fixed(self.params.kernels),
+        }
     }
 
     /// Advances kinematic objects by `dt` and lays out their virtual particles (unsorted).
@@ -333,8 +426,13 @@ impl Solver for CpuSolver {
     fn raster_into(&mut self, spec: &RasterSpec, out: &mut [f32]) -> Result<(), DeviceError> {
         let started = Instant::now();
         let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
-        let (p, k) = (&self.p, &self.params.kernels);
-        crate::with_kernels!(k, kk => raster::raster_into(&n, &p.vol, &p.h, &kk, &self.walls, self.params.origin, spec, out));
+        let (p, k, origin) = (&self.p, &self.params.kernels, self.params.origin);
+        match self.support() {
+            Support::Fixed(_) => {
+                crate::with_kernels!(k, kk => raster::raster_into(&n, &p.vol, &p.h, &kk, &self.walls, origin, spec, out))
+            }
+            support => raster::raster_per_particle(&n, &p.vol, &p.h, &support, &self.walls, origin, spec, out),
+        }
         self.stats.record(Pass::Raster, started.elapsed());
         Ok(())
     }
@@ -347,7 +445,7 @@ impl Solver for CpuSolver {
             &p.vol,
             &p.h,
             &p.vel,
-            &self.params.kernels,
+            &self.support(),
             &self.walls,
             self.params.origin,
             points,

@@ -14,7 +14,7 @@ use glam::{DVec2, Vec2};
 use rayon::prelude::*;
 
 use super::groups::{for_each_image, shifted, Lanes, LANES};
-use crate::field::raster::{cell_centre, cell_frame, normalized};
+use crate::field::raster::{cell_centre, cell_frame, height_at, normalized, Support};
 use crate::field::RasterSpec;
 use crate::par::Leaves;
 use crate::scene::RasterMode;
@@ -24,6 +24,31 @@ use crate::sph::{Neighbourhood, PairKernel, Walls};
 /// columns wide, so wider groups (cells coarser than the grid) would load more candidates
 /// than they share.
 const MAX_COLUMNS: i32 = 4;
+
+/// Rasters `spec` with each particle's own smoothing length (an adaptive one), one cell at a
+/// time through the point gather that `SampleHeights` reads, rows in parallel.
+#[allow(clippy::too_many_arguments)] // raster_into's inputs
+pub fn raster_per_particle(
+    n: &Neighbourhood,
+    vol: &[f32],
+    h: &[f32],
+    k: &Support,
+    walls: &Walls,
+    origin: DVec2,
+    spec: &RasterSpec,
+    out: &mut [f32],
+) {
+    assert_eq!(out.len(), spec.nx * spec.ny, "raster_per_particle: wrong length");
+    if spec.nx == 0 {
+        return;
+    }
+    let frame = cell_frame(spec, origin);
+    out.par_chunks_mut(spec.nx).enumerate().leaves().for_each(|(j, row)| {
+        for (i, o) in row.iter_mut().enumerate() {
+            *o = height_at(n, vol, h, k, walls, cell_centre(n, frame, i, j), spec.mode);
+        }
+    });
+}
 
 /// Rasters `spec` from the water particles (sorted into `n`) into `out` (`nx · ny`,
 /// row-major). Wall images count, so still water reads its depth up to the wall; points
@@ -112,7 +137,7 @@ fn group<K: PairKernel, const NORMALIZED: bool>(
 mod tests {
     use super::super::groups::clouds;
     use super::*;
-    use crate::field::raster::height_at;
+    use crate::field::raster::{height_at, Support};
     use crate::sph::{KernelChoice, KernelSet};
 
     #[test]
@@ -137,7 +162,7 @@ mod tests {
                         let frame = cell_frame(&spec, origin);
                         for (idx, got) in out.iter().enumerate() {
                             let p = cell_centre(&n, frame, idx % nx, idx / nx);
-                            let want = height_at(&n, &c.vol, &h, &set, &c.walls, p, mode);
+                            let want = height_at(&n, &c.vol, &h, &Support::Fixed(set), &c.walls, p, mode);
                             assert_eq!(
                                 got.to_bits(),
                                 want.to_bits(),

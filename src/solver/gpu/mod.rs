@@ -238,6 +238,9 @@ impl GpuSolver {
     pub fn from_seeding(ctx: Arc<GpuContext>, scene: &Scene, seeding: Seeding) -> Result<GpuSolver, GpuError> {
         let params = Params::of(scene);
         let effects = Effects::of(scene);
+        if params.adaptive.is_some() {
+            return Err(GpuError::Unsupported("solver.smoothing = \"adaptive\"".into()));
+        }
         let h = params.kernels.h;
         for (axis, b) in params.boundary.iter().enumerate() {
             if *b == Boundary::Wall && params.size[axis] < 2.0 * h {
@@ -747,7 +750,7 @@ impl Solver for GpuSolver {
         let geo = self.params.grid();
         let n = Neighbourhood { geo: &geo, start: &start, pos: &p.pos };
         let (k, walls, origin) = (&self.params.kernels, &self.params.walls(), self.params.origin);
-        Ok(raster::sample(&n, &p.vol, &p.h, &p.vel, k, walls, origin, points))
+        Ok(raster::sample(&n, &p.vol, &p.h, &p.vel, &raster::Support::Fixed(*k), walls, origin, points))
     }
 
     fn snapshot(&self) -> Result<Seeding, StepError> {
