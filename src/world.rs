@@ -381,24 +381,42 @@ depth = 0.2
         WaterBody::rect(min, max, depth)
     }
 
+    /// The pond with each smoothing length: an adaptive one is state a snapshot must carry.
+    fn ponds() -> impl Iterator<Item = Scene> {
+        crate::sph::Smoothing::ALL.into_iter().map(|smoothing| {
+            let mut scene = pond();
+            scene.solver.smoothing = smoothing;
+            scene
+        })
+    }
+
     #[test]
     fn edits_keep_time_and_particles_and_undo_exactly() {
-        let mut w = World::new(pond(), Device::Cpu, false).unwrap();
-        w.solver_mut().run_steps(20).unwrap();
-        let (t, before) = (w.solver().time(), w.solver().particles().unwrap());
-        let (id, added) = w.spawn_body(body([1.5, 0.0], [2.0, 0.5], 0.3)).unwrap();
-        assert!(added > 0);
-        assert_eq!(w.solver().time(), t, "an edit keeps the simulated time");
-        assert_eq!(w.solver().particles().unwrap().len(), before.len() + added);
-        assert_eq!(w.remove_body(id).unwrap(), added);
-        assert_eq!(w.solver().particles().unwrap(), before, "removing the body leaves exactly the state before it");
-        assert_eq!(w.stats().steps, 20, "counters carry over edits");
+        for pond in ponds() {
+            let mut w = World::new(pond, Device::Cpu, false).unwrap();
+            w.solver_mut().run_steps(20).unwrap();
+            let (t, before) = (w.solver().time(), w.solver().particles().unwrap());
+            let (id, added) = w.spawn_body(body([1.5, 0.0], [2.0, 0.5], 0.3)).unwrap();
+            assert!(added > 0);
+            assert_eq!(w.solver().time(), t, "an edit keeps the simulated time");
+            assert_eq!(w.solver().particles().unwrap().len(), before.len() + added);
+            assert_eq!(w.remove_body(id).unwrap(), added);
+            let smoothing = w.scene().solver.smoothing;
+            assert_eq!(w.solver().particles().unwrap(), before, "{smoothing}: removing the body restores the state");
+            assert_eq!(w.stats().steps, 20, "counters carry over edits");
+        }
     }
 
     #[test]
     fn resumed_solver_takes_the_same_steps() {
-        let mut a = World::new(pond(), Device::Cpu, false).unwrap();
-        let mut b = World::new(pond(), Device::Cpu, false).unwrap();
+        for pond in ponds() {
+            resumed_pond_takes_the_same_steps(pond);
+        }
+    }
+
+    fn resumed_pond_takes_the_same_steps(pond: Scene) {
+        let mut a = World::new(pond.clone(), Device::Cpu, false).unwrap();
+        let mut b = World::new(pond.clone(), Device::Cpu, false).unwrap();
         a.solver_mut().run_steps(10).unwrap();
         b.solver_mut().run_steps(10).unwrap();
         // An object added and removed again in `b` rebuilds its solver twice.
@@ -419,7 +437,8 @@ depth = 0.2
         assert_eq!(
             a.solver().particles().unwrap(),
             b.solver().particles().unwrap(),
-            "a rebuilt solver continues bit-identically"
+            "{}: a rebuilt solver continues bit-identically",
+            pond.solver.smoothing
         );
     }
 

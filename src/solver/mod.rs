@@ -285,12 +285,9 @@ pub struct AdaptiveParams {
     pub iterations: u32,
 }
 
-/// Newton steps of the adaptive smoothing length per time step: from the last step's `H` the
-/// solve moves little, and two steps bring it within 1e-4 H (measured on the study's cases).
+/// Newton steps of the adaptive smoothing length per time step, from the last step's `H`,
+/// which the step has moved little from the solution.
 pub const SMOOTHING_ITERATIONS: u32 = 1;
-
-/// Newton steps of the first solve, from `H₀`: a snapshot of thinned water resumes far from it.
-pub const FIRST_SMOOTHING_ITERATIONS: u32 = 30;
 
 impl Params {
     /// Parameters of a validated scene.
@@ -315,6 +312,7 @@ impl Params {
                     choice: s.kernel,
                     h0: s.smoothing_length() as f32,
                     max_growth: Self::smoothing_growth(scene, size, wrap) as f32,
+                    max_shrink: s.max_smoothing_growth as f32,
                 },
                 rest_sum: scene.lattice().kernel_sum(&scene.kernels()) as f32,
                 iterations: SMOOTHING_ITERATIONS,
@@ -323,18 +321,25 @@ impl Params {
     }
 
     /// The adaptive smoothing length's cap on `H / H₀`: `solver.max_smoothing_growth`, or less
-    /// where a periodic axis is too short for a block of cells that wide not to wrap onto
-    /// itself (at most `⌊(n − 1)/2⌋` cells each side on an axis of `n`, see
-    /// [`crate::sph::Neighbourhood::for_each_within`]); validation keeps periodic axes at
-    /// least `3 H₀` long (six cells of `H₀ / 2`), so the cap stays at least 1.
+    /// where the domain is too small for it:
+    /// - on a periodic axis a query block must not wrap onto itself: at most `⌊(n − 1)/2⌋`
+    ///   cells each side on an axis of `n` (see [`crate::sph::Neighbourhood::for_each_within`]);
+    ///   validation keeps periodic axes at least `3 H₀` long (six cells of `H₀ / 2`), which
+    ///   leaves at least `H₀`;
+    /// - on a walled axis a particle sees one image across each wall, which is every image
+    ///   while the support is at most the axis's length (an image of an image lies at least
+    ///   that far away).
     fn smoothing_growth(scene: &Scene, size: Vec2, wrap: [AxisWrap; 2]) -> f64 {
         let s = &scene.solver;
         let h0 = s.smoothing_length();
         let geo = GridGeometry::new(size, (h0 / GRID_CELLS_PER_H) as f32, wrap);
-        // A hair under the bound, so that ⌈radius / cell⌉ cannot round past it.
-        let most = |axis: usize| ((geo.dims[axis] - 1) / 2) as f64 * geo.cell[axis] as f64 * (1.0 - 1e-6) / h0;
-        let periodic = (0..2).filter(|&a| wrap[a] == AxisWrap::Periodic).map(most);
-        periodic.fold(s.max_smoothing_growth, f64::min).max(1.0)
+        let boundary = [scene.domain.boundary_x, scene.domain.boundary_y];
+        let most = |axis: usize| match boundary[axis] {
+            Boundary::Periodic => ((geo.dims[axis] - 1) / 2) as f64 * geo.cell[axis] as f64,
+            Boundary::Wall => size[axis] as f64,
+            Boundary::Open => f64::INFINITY,
+        };
+        (0..2).map(|a| most(a) / h0).fold(s.max_smoothing_growth, f64::min).max(1.0)
     }
 
     /// The largest support of any particle's kernel: `H`, or the adaptive law's cap.

@@ -108,10 +108,14 @@ impl GridGeometry {
     }
 
     /// Cells on each side of a point's own cell that hold every point within `radius` of it:
-    /// `⌈radius / cell⌉` per axis, at least 1 (the block of [`REACH`]).
+    /// `⌈radius / cell⌉` per axis, at least 1 (the block of [`REACH`]). A radius within 1e-5
+    /// of a cell above a whole number of cells counts as that number, so that one computed as
+    /// `k` cells (a cap fitted to the grid) is not rounded up to `k + 1`; what lies in that
+    /// sliver is at the last 1e-5 of every kernel's support, where each is at most 1e-10 of its
+    /// peak.
     #[inline]
     pub fn cells_within(&self, radius: f32) -> [i32; 2] {
-        let k = |inv: f32| ((radius * inv).clamp(1.0, FAR).ceil()) as i32;
+        let k = |inv: f32| ((radius * inv - 1e-5).clamp(1.0, FAR).ceil()) as i32;
         [k(self.inv_cell.x), k(self.inv_cell.y)]
     }
 

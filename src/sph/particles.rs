@@ -25,6 +25,10 @@ pub struct Particles {
     pub vol: Vec<f32>,
     /// Stable identity.
     pub id: Vec<u32>,
+    /// Each particle's own smoothing length where the scene's is adaptive, m: the state a
+    /// snapshot must carry for a resumed solver to take the same steps. 0 for a particle whose
+    /// length is not known yet (just seeded); empty where the smoothing length is fixed.
+    pub smoothing: Vec<f32>,
 }
 
 /// Scratch arrays for [`Particles::permute`], kept to avoid reallocating every step.
@@ -55,10 +59,20 @@ impl Particles {
         self.h.push(0.0);
         self.vol.push(vol);
         self.id.push(id);
+        if !self.smoothing.is_empty() {
+            self.smoothing.push(0.0);
+        }
     }
 
-    /// Appends every particle of `other`.
+    /// Appends every particle of `other` (the smoothing lengths either side does not know
+    /// are 0).
     pub fn append(&mut self, other: Particles) {
+        if !(self.smoothing.is_empty() && other.smoothing.is_empty()) {
+            self.smoothing.resize(self.len(), 0.0);
+            let mut theirs = other.smoothing;
+            theirs.resize(other.pos.len(), 0.0);
+            self.smoothing.extend(theirs);
+        }
         self.pos.extend(other.pos);
         self.vel.extend(other.vel);
         self.acc.extend(other.acc);
@@ -76,8 +90,8 @@ impl Particles {
     }
 
     /// [`permute`](Self::permute) for the neighbour sort of a step: only the state that
-    /// carries over (position, velocity, volume, identity) moves, gathered in one parallel
-    /// pass. Heights and accelerations are recomputed from it by the height and pressure
+    /// carries over (position, velocity, volume, identity, and an adaptive smoothing length,
+    /// the next solve's starting point) moves, gathered in one parallel pass. Heights and accelerations are recomputed from it by the height and pressure
     /// passes that follow the sort before anything reads them, so they are only truncated:
     /// reordering them would be a third of the sort's memory traffic for values about to be
     /// overwritten.
@@ -99,6 +113,9 @@ impl Particles {
         std::mem::swap(&mut self.vel, &mut s.vel);
         std::mem::swap(&mut self.vol, &mut s.f32s);
         std::mem::swap(&mut self.id, &mut s.u32s);
+        if !self.smoothing.is_empty() {
+            permute(&mut self.smoothing, &mut s.f32s, perm);
+        }
         self.truncate(keep);
     }
 
@@ -109,5 +126,6 @@ impl Particles {
         self.h.truncate(n);
         self.vol.truncate(n);
         self.id.truncate(n);
+        self.smoothing.truncate(n);
     }
 }

@@ -14,7 +14,8 @@
 //! `Ω_i = 1 − (∂H_i/∂h_i) Σ_j V_j ∂W(r_ij, H_i)/∂H` that the variational pressure force divides
 //! by (Springel & Hernquist 2002, for the SWE Vacondio et al. 2012), so the solution returns it.
 //!
-//! `H` is kept within `[H₀ / g, H₀ · g]` for `g = max_smoothing_growth`: an isolated droplet
+//! `H` is kept within `[H₀ / g, H₀ · g]` for `g = max_smoothing_growth` (a domain too small
+//! for `g · H₀` lowers the upper bound, see `solver::Params`): an isolated droplet
 //! (whose `h ∝ H⁻²` makes the law unsolvable) stops at the cap instead of growing a kernel over
 //! the whole domain, and no neighbour is ever farther than `g · H₀`. Where `H` sits on a bound
 //! it does not follow `h`, so `∂H/∂h = 0` and `Ω = 1`.
@@ -108,8 +109,11 @@ pub struct AdaptiveSmoothing {
     pub choice: KernelChoice,
     /// Smoothing length at rest, `H₀ = smoothing_ratio · spacing`.
     pub h0: f32,
-    /// Largest `H / H₀` (and smallest `H₀ / H`).
+    /// Largest `H / H₀`.
     pub max_growth: f32,
+    /// Largest `H₀ / H`: `max_smoothing_growth` too, but where the domain lowers the cap on
+    /// growth (see `solver::Params`) nothing lowers this one.
+    pub max_shrink: f32,
 }
 
 /// A particle's solved smoothing length, the height it reads with it, and the grad-h factor.
@@ -126,7 +130,7 @@ pub struct Solved {
 impl AdaptiveSmoothing {
     /// The bounds of `H`.
     pub fn bounds(&self) -> (f32, f32) {
-        (self.h0 / self.max_growth, self.h0 * self.max_growth)
+        (self.h0 / self.max_shrink, self.h0 * self.max_growth)
     }
 
     /// Solves `H = H₀ (rest / h(H))^½` for one particle, starting from `guess` and taking at
@@ -162,7 +166,9 @@ impl AdaptiveSmoothing {
                 break;
             }
         }
-        let on_bound = h <= lo || h >= hi;
+        // Only the law's own bounds stop `H` following `h`; one held back at `most` follows it
+        // again in the next solve.
+        let on_bound = h <= lo || h >= self.bounds().1;
         let omega = if on_bound { 1.0 } else { (1.0 + h / (2.0 * height) * dh).max(MIN_OMEGA) };
         Solved { h, height, omega }
     }
@@ -236,7 +242,7 @@ mod tests {
     fn the_solution_is_h0_at_rest_follows_a_thinning_lattice_and_stops_at_the_cap() {
         let (s, depth) = (0.02f32, 0.5f32);
         for choice in KernelChoice::ALL {
-            let law = AdaptiveSmoothing { choice, h0: 4.0 * s, max_growth: 3.0 };
+            let law = AdaptiveSmoothing { choice, h0: 4.0 * s, max_growth: 3.0, max_shrink: 3.0 };
             let kernels = KernelSet::new(choice, law.h0);
             let vol = (depth as f64 / lattice_sum(&kernels, DVec2::splat(s as f64), 0.0)) as f32;
 

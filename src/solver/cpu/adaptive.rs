@@ -53,19 +53,24 @@ fn for_each_neighbour(
     }
 }
 
-/// How far one height solve may move the smoothing lengths: Newton steps, and the most `H`
-/// may grow by (at most the cap).
+/// Newton steps for a particle whose smoothing length is not known yet (just seeded, or added
+/// to a running scene), from `H₀` and up to the cap.
+pub const FIRST_ITERATIONS: u32 = 30;
+
+/// How far one height solve may move the smoothing lengths that are known: Newton steps, and
+/// the most `H` may grow by.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Solve {
-    /// Newton steps.
+    /// Newton steps (0: the heights are only read at the lengths there are).
     pub iterations: u32,
-    /// Largest `H_new / H_old`: [`STEP_GROWTH`] in a step, unbounded in the first solve.
+    /// Largest `H_new / H_old`: [`STEP_GROWTH`] in a step.
     pub growth: f32,
 }
 
 /// Solves every particle's smoothing length with its height, from the `H` in `smoothing`
-/// (the last step's) as far as `solve` allows: writes `smoothing`, `h` and the grad-h
-/// factors `omega`. Wall images count, so a still body keeps `H₀` up to the wall.
+/// (the last step's) as far as `solve` allows, or where it is 0 (unknown) from `H₀` in
+/// [`FIRST_ITERATIONS`] steps up to the cap: writes `smoothing`, `h` and the grad-h factors
+/// `omega`. Wall images count, so a still body keeps `H₀` up to the wall.
 #[allow(clippy::too_many_arguments)] // the particles, the walls, the law and three outputs
 pub fn height(
     n: &Neighbourhood,
@@ -82,12 +87,15 @@ pub fn height(
         Vec::new,
         |near: &mut Vec<(f32, f32)>, (i, (hs, hi, om))| {
             // The candidates are gathered once; each Newton step re-evaluates only their kernels.
-            let most = (solve.growth * *hs).min(a.law.bounds().1);
+            let cap = a.law.bounds().1;
+            let (guess, most, iterations) = match *hs {
+                h if h > 0.0 => (h, (solve.growth * h).min(cap), solve.iterations),
+                _ => (a.law.h0, cap, FIRST_ITERATIONS),
+            };
             near.clear();
             for_each_neighbour(n, walls, n.pos[i], |_| most, |j, _, r2, _| near.push((r2.sqrt(), vol[j])));
-            let solved = a
-                .law
-                .solve_within(vol[i] * a.rest_sum, *hs, solve.iterations, most, |hk| height_sums(choice, near, hk));
+            let rest = vol[i] * a.rest_sum;
+            let solved = a.law.solve_within(rest, guess, iterations, most, |hk| height_sums(choice, near, hk));
             (*hs, *hi, *om) = (solved.h, solved.height, solved.omega);
         },
     );
@@ -410,7 +418,7 @@ mod tests {
         let geo = GridGeometry::new(size, 2.0 * s, [AxisWrap::Periodic, AxisWrap::Clamp]);
         let walls = Walls { x: false, y: true, size, reach: 12.0 * s };
         for choice in KernelChoice::ALL {
-            let law = AdaptiveSmoothing { choice, h0: 4.0 * s, max_growth: 3.0 };
+            let law = AdaptiveSmoothing { choice, h0: 4.0 * s, max_growth: 3.0, max_shrink: 3.0 };
             let rest_sum = lattice_sum(&KernelSet::new(choice, law.h0), glam::DVec2::splat(s as f64), 0.0) as f32;
             let a = AdaptiveParams { law, rest_sum, iterations: 30 };
             let (nx, ny) = ((size.x / s).round() as usize, (size.y / s).round() as usize);
@@ -424,13 +432,25 @@ mod tests {
             let pos: Vec<Vec2> = sort.perm.iter().map(|&k| pos[k as usize]).collect();
             let vol = vec![depth / rest_sum; pos.len()];
             let n = Neighbourhood { geo: &geo, start: &sort.start, pos: &pos };
-            // Started a long way off, as a resumed snapshot of thinned water would be.
-            let (mut hs, mut h, mut omega) =
-                (vec![2.0 * law.h0; pos.len()], vec![0.0; pos.len()], vec![0.0; pos.len()]);
-            height(&n, &vol, &walls, &a, Solve { iterations: 30, growth: f32::INFINITY }, &mut hs, &mut h, &mut omega);
-            for i in 0..pos.len() {
-                assert!((hs[i] / law.h0 - 1.0).abs() < 1e-4, "{choice:?} particle {i} at {}: H = {}", pos[i], hs[i]);
-                assert!((h[i] / depth - 1.0).abs() < 1e-4, "{choice:?} particle {i} at {}: h = {}", pos[i], h[i]);
+            // Unknown lengths (0) are solved from H₀; known ones, started a long way off, are
+            // brought back by 30 Newton steps.
+            for start in [0.0, 2.0 * law.h0] {
+                let (mut hs, mut h, mut omega) = (vec![start; pos.len()], vec![0.0; pos.len()], vec![0.0; pos.len()]);
+                let solve = Solve { iterations: 30, growth: f32::INFINITY };
+                height(&n, &vol, &walls, &a, solve, &mut hs, &mut h, &mut omega);
+                for i in 0..pos.len() {
+                    let at = pos[i];
+                    assert!(
+                        (hs[i] / law.h0 - 1.0).abs() < 1e-4,
+                        "{choice:?} from {start}, particle {i} at {at}: H = {}",
+                        hs[i]
+                    );
+                    assert!(
+                        (h[i] / depth - 1.0).abs() < 1e-4,
+                        "{choice:?} from {start}, particle {i} at {at}: h = {}",
+                        h[i]
+                    );
+                }
             }
         }
     }

@@ -21,7 +21,7 @@ use self::integrate::Signal;
 use super::objects::Object;
 use super::{
     BackendInfo, DeviceError, Diagnostics, Effects, ObjectMotion, Params, ParticleRecord, Pass, Solver, SolverError,
-    StepError, StepStats, FIRST_SMOOTHING_ITERATIONS,
+    StepError, StepStats,
 };
 use crate::field::raster::Support;
 use crate::field::{PointSample, RasterSpec};
@@ -82,8 +82,6 @@ pub struct CpuSolver {
     virt: Virtual,
     /// `√(g h)` of the water, refreshed by the pressure pass when the artificial viscosity is on.
     wave: Vec<f32>,
-    /// Each particle's smoothing length with an adaptive one (empty otherwise), in cell order.
-    smoothing: Vec<f32>,
     /// The grad-h factors `Ω_i` of the last height solve.
     omega: Vec<f32>,
     /// `1 / H_i` and `grad_scale(H_i) / Ω_i` (see [`Lengths`]).
@@ -91,7 +89,7 @@ pub struct CpuSolver {
     scale: Vec<f32>,
     /// Per grid cell, the radius that finds every pair (see [`adaptive::reach`]).
     reach: Vec<f32>,
-    /// How far the next height solve may move the smoothing lengths.
+    /// How far the next height solve may move the smoothing lengths that are known.
     smoothing_solve: adaptive::Solve,
     /// The smallest smoothing length, for the time step: `H` unless it is adaptive.
     min_smoothing: f32,
@@ -114,8 +112,13 @@ impl CpuSolver {
         let params = Params::of(scene);
         let effects = Effects::of(scene);
         let (geo, walls) = (params.grid(), params.walls());
-        let adaptive = params.adaptive.is_some();
-        let n = seeding.particles.len();
+        let mut particles = seeding.particles;
+        // An adaptive smoothing length carries over from a snapshot (0 where unknown); a fixed
+        // one has no per-particle state.
+        match params.adaptive {
+            Some(_) => particles.smoothing.resize(particles.len(), 0.0),
+            None => particles.smoothing.clear(),
+        }
         let mut s = CpuSolver {
             plan: effects.plan(params.integrator),
             params,
@@ -124,18 +127,18 @@ impl CpuSolver {
             walls,
             wall_slots: Vec::new(),
             sort: CellSort::default(),
-            p: seeding.particles,
+            p: particles,
             scratch: ParticleScratch::default(),
             objects: seeding.objects.into_iter().map(Object::new).collect(),
             virt: Virtual::default(),
             wave: Vec::new(),
-            smoothing: if adaptive { vec![params.kernels.h; n] } else { Vec::new() },
             omega: Vec::new(),
             inv_h: Vec::new(),
             scale: Vec::new(),
             reach: Vec::new(),
-            // The first solve starts from H₀ however far the water has thinned.
-            smoothing_solve: adaptive::Solve { iterations: FIRST_SMOOTHING_ITERATIONS, growth: f32::INFINITY },
+            // The first solve re-reads the heights at the lengths a snapshot carried, so that a
+            // resumed solver takes the steps this one would have (unknown lengths are solved).
+            smoothing_solve: adaptive::Solve { iterations: 0, growth: 1.0 },
             min_smoothing: params.kernels.h,
             stats: StepStats::default(),
             time: seeding.time,
@@ -213,26 +216,22 @@ impl CpuSolver {
                 let live = self.sort.live();
                 self.outflow += self.sort.perm[live..].iter().map(|&i| self.p.vol[i as usize] as f64).sum::<f64>();
                 self.p.permute_state(&self.sort.perm, live, &mut self.scratch);
-                if prm.adaptive.is_some() {
-                    // The last step's H is the next solve's guess, so it moves with its particle.
-                    permute(&mut self.smoothing, &mut self.virt.scratch_f32, &self.sort.perm);
-                    self.smoothing.truncate(live);
-                }
                 if self.effects.walls {
                     self.walls.slots(&self.geo, &self.sort.start, &mut self.wall_slots);
                 }
             }
             Pass::Height => {
-                let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos };
+                let p = &mut self.p;
+                let n = Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &p.pos };
                 if let Some(a) = &prm.adaptive {
-                    self.omega.resize(self.smoothing.len(), 1.0);
-                    let (s, o) = (&mut self.smoothing, &mut self.omega);
-                    adaptive::height(&n, &self.p.vol, &self.walls, a, self.smoothing_solve, s, &mut self.p.h, o);
+                    self.omega.resize(p.pos.len(), 1.0);
+                    let (s, o) = (&mut p.smoothing, &mut self.omega);
+                    adaptive::height(&n, &p.vol, &self.walls, a, self.smoothing_solve, s, &mut p.h, o);
                     self.smoothing_solve = adaptive::Solve { iterations: a.iterations, growth: adaptive::STEP_GROWTH };
-                    adaptive::reach(&n, &self.smoothing, a.law.bounds().1, &mut self.reach, &mut self.virt.scratch_f32);
-                    adaptive::derive(a.law.choice, &self.smoothing, &self.omega, &mut self.inv_h, &mut self.scale);
+                    adaptive::reach(&n, &p.smoothing, a.law.bounds().1, &mut self.reach, &mut self.virt.scratch_f32);
+                    adaptive::derive(a.law.choice, &p.smoothing, &self.omega, &mut self.inv_h, &mut self.scale);
                 } else {
-                    crate::with_kernels!(k, kk => height::height(&n, &self.p.vol, &kk, &mut self.p.h));
+                    crate::with_kernels!(k, kk => height::height(&n, &p.vol, &kk, &mut p.h));
                 }
             }
             Pass::WallHeight => {
@@ -291,7 +290,7 @@ impl CpuSolver {
                     c: &self.wave,
                 };
                 let acc = &mut self.p.acc;
-                let (smoothing, inv_h, scale, reach) = (&self.smoothing, &self.inv_h, &self.scale, &self.reach);
+                let (smoothing, inv_h, scale, reach) = (&self.p.smoothing, &self.inv_h, &self.scale, &self.reach);
                 let lengths = Lengths { smoothing, inv_h, scale, reach, h0: k.h };
                 match (prm.adaptive, av) {
                     (Some(_), true) => {
@@ -311,7 +310,7 @@ impl CpuSolver {
             Pass::TimeStep => {
                 self.signal = integrate::signal(&self.p.vel, &self.p.acc, &self.p.h, prm.gravity);
                 if prm.adaptive.is_some() {
-                    self.min_smoothing = adaptive::min_smoothing(&self.smoothing);
+                    self.min_smoothing = adaptive::min_smoothing(&self.p.smoothing);
                 }
             }
             Pass::Raster => unreachable!("the raster is not a step pass"),
@@ -336,7 +335,7 @@ impl CpuSolver {
             c: &self.wave,
         };
         let lengths = Lengths {
-            smoothing: &self.smoothing,
+            smoothing: &p.smoothing,
             inv_h: &self.inv_h,
             scale: &self.scale,
             reach: &self.reach,
@@ -350,7 +349,7 @@ impl CpuSolver {
         match self.params.adaptive {
             Some(_) => Support::PerParticle {
                 choice: self.params.kernels.choice,
-                smoothing: &self.smoothing,
+                smoothing: &self.p.smoothing,
                 reach: &self.reach,
             },
             None => Support::Fixed(self.params.kernels),

@@ -639,6 +639,8 @@ impl GpuSolver {
             h: self.read(&self.water.h, n)?,
             vol: self.read(&self.water.vol, n)?,
             id: self.read(&self.water.id, n)?,
+            // The GPU step's smoothing length is fixed.
+            smoothing: Vec::new(),
         })
     }
 
