@@ -38,8 +38,8 @@ pub const DEFAULT_MAX_PARTICLES: u64 = 4_000_000;
 /// Default `solver.max_smoothing_growth`.
 pub const DEFAULT_MAX_SMOOTHING_GROWTH: f64 = 3.0;
 
-/// Largest `solver.max_smoothing_growth`: the neighbour grid's cells grow with it, and the
-/// candidates each particle tests with its square.
+/// Largest `solver.max_smoothing_growth`: the neighbour search next to thin water spans up to
+/// this many `H₀`, and its candidates grow with the square.
 pub const MAX_SMOOTHING_GROWTH: f64 = 4.0;
 
 /// An error in a scene: where it is and what is wrong.
@@ -196,10 +196,11 @@ pub struct SolverSettings {
     /// its height, so thin water keeps its neighbours; see [`crate::sph::smoothing`]).
     pub smoothing: Smoothing,
     /// With `smoothing = "adaptive"`, the largest `H / H₀` (and smallest `H₀ / H`): a cap so
-    /// that an isolated droplet does not grow a kernel over the domain. The neighbour grid's
-    /// cells are `max_smoothing_growth · H₀`, so a step's cost grows about with its square.
-    /// Default 3, at most 4. A periodic axis shorter than three such cells lowers the cap to
-    /// a third of its length (the grid needs three cells across it).
+    /// that an isolated droplet does not grow a kernel over the domain. Next to thin water a
+    /// particle's neighbour search spans up to this many `H₀`, so the cost there grows about
+    /// with its square. Default 3, at most 4. A domain too small for it lowers the cap on
+    /// growth (not on shrinking): a periodic axis where a search that wide would wrap onto
+    /// itself, a walled axis shorter than the support (see `solver::Params`).
     pub max_smoothing_growth: f64,
     /// `"symplectic-euler"` or `"leapfrog"`. Default `"symplectic-euler"`.
     pub integrator: Integrator,

@@ -263,6 +263,17 @@ impl CellSort {
         }
     }
 
+    /// All three phases for `pos`, every point kept: the sorted order tests start from.
+    #[cfg(test)]
+    pub(crate) fn of(geo: &GridGeometry, pos: &[Vec2]) -> CellSort {
+        let mut sort = CellSort::default();
+        sort.assign(geo, pos, |_| true);
+        sort.count(geo.cell_count());
+        sort.scan();
+        sort.scatter();
+        sort
+    }
+
     /// Number of live (not dead) particles after the scan.
     pub fn live(&self) -> usize {
         self.start[self.start.len() - 2] as usize

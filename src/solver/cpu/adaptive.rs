@@ -9,8 +9,8 @@
 //!
 //! eq. (20) with the pair's two kernels averaged and each divided by its particle's grad-h
 //! factor `Ω`. It is antisymmetric in `i` and `j`, so `Σ V_i a_i = 0`: momentum is conserved
-//! as with a fixed `H`, and with `consistent` kernels so is the energy of the semi-discrete
-//! scheme. With fixed `H` (`Ω = 1`) it is eq. (20) again. The artificial viscosity and the
+//! as with a fixed `H`; with `consistent` kernels so is the energy of the semi-discrete
+//! scheme, as far as `H` solves its law (one Newton step a time step). With fixed `H` (`Ω = 1`) it is eq. (20) again. The artificial viscosity and the
 //! viscous term read the pair's mean smoothing length `H̄_ij = ½(H_i + H_j)`, which keeps them
 //! antisymmetric too.
 //!
@@ -329,11 +329,7 @@ mod tests {
             })
             .collect();
         let pos: Vec<Vec2> = raw.iter().map(|r| r.0).collect();
-        let mut sort = CellSort::default();
-        sort.assign(&geo, &pos, |_| true);
-        sort.count(geo.cell_count());
-        sort.scan();
-        sort.scatter();
+        let sort = CellSort::of(&geo, &pos);
         let sorted: Vec<_> = sort.perm.iter().map(|&k| raw[k as usize]).collect();
         let h: Vec<f32> = sorted.iter().map(|r| 0.3 + 0.2 * r.2).collect();
         Cloud {
@@ -424,11 +420,7 @@ mod tests {
             let (nx, ny) = ((size.x / s).round() as usize, (size.y / s).round() as usize);
             let pos: Vec<Vec2> =
                 (0..nx * ny).map(|k| Vec2::new(((k % nx) as f32 + 0.5) * s, ((k / nx) as f32 + 0.5) * s)).collect();
-            let mut sort = CellSort::default();
-            sort.assign(&geo, &pos, |_| true);
-            sort.count(geo.cell_count());
-            sort.scan();
-            sort.scatter();
+            let sort = CellSort::of(&geo, &pos);
             let pos: Vec<Vec2> = sort.perm.iter().map(|&k| pos[k as usize]).collect();
             let vol = vec![depth / rest_sum; pos.len()];
             let n = Neighbourhood { geo: &geo, start: &sort.start, pos: &pos };

@@ -241,11 +241,7 @@ pub(crate) fn clouds(n: usize, support: f32) -> Vec<Cloud> {
             let mut pos: Vec<Vec2> = (0..n).map(|_| Vec2::new(rnd() * size.x, rnd() * size.y)).collect();
             pos.extend_from_within(..n / 10);
             let vol: Vec<f32> = pos.iter().map(|_| 0.5 + rnd()).collect();
-            let mut sort = CellSort::default();
-            sort.assign(&geo, &pos, |_| true);
-            sort.count(geo.cell_count());
-            sort.scan();
-            sort.scatter();
+            let sort = CellSort::of(&geo, &pos);
             let pos = sort.perm.iter().map(|&k| pos[k as usize]).collect();
             let vol = sort.perm.iter().map(|&k| vol[k as usize]).collect();
             let walls = Walls { x: walls_x, y: true, size, reach: support };
