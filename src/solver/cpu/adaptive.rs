@@ -10,9 +10,10 @@
 //! eq. (20) with the pair's two kernels averaged and each divided by its particle's grad-h
 //! factor `Ω`. It is antisymmetric in `i` and `j`, so `Σ V_i a_i = 0`: momentum is conserved
 //! as with a fixed `H`; with `consistent` kernels so is the energy of the semi-discrete
-//! scheme, as far as `H` solves its law (one Newton step a time step). With fixed `H` (`Ω = 1`) it is eq. (20) again. The artificial viscosity and the
-//! viscous term read the pair's mean smoothing length `H̄_ij = ½(H_i + H_j)`, which keeps them
-//! antisymmetric too.
+//! scheme, as far as `H` solves its law (one Newton step a time step). With fixed `H`
+//! (`Ω = 1`) it is eq. (20) again. The artificial viscosity acts along the same mean gradient
+//! at the pair's mean smoothing length `H̄_ij = ½(H_i + H_j)`, and the viscous term at `H̄_ij`,
+//! which keeps both antisymmetric too.
 //!
 //! Wall images are gathered inside each pass (a particle near a wall needs them in its height
 //! solve, so there is no separate image pass), and the passes run one particle at a time
@@ -31,8 +32,9 @@ use crate::sph::smoothing::height_sums;
 use crate::sph::{KernelChoice, Neighbourhood, Walls};
 
 /// How much a particle's smoothing length may grow in one step: its height solve gathers the
-/// candidates within this much of its last `H` once. Fronts thin by far less per step at any
-/// stable CFL number; a growth the bound holds back is caught up in the following steps.
+/// candidates within this much of its last `H` once. A growth the bound holds back is caught
+/// up in the following steps; a bound of 2 changed no figure of the study's Ritter and
+/// circular cases at 0.02 m (measured), so this one does not hold fronts back.
 pub const STEP_GROWTH: f32 = 1.25;
 
 /// Calls `f(j, d, r², flip)` for every particle `j` within `radius(q)` of each query point
