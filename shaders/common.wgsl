@@ -37,7 +37,23 @@ struct Params {
     raster_mode: u32,   // 0 sum, 1 normalized
     drop_outside: u32,  // 1: points outside [0, size] go to the dead cell (virtual particles)
     n_objects: u32,
+    smoothing: u32,     // 0 fixed H, 1 adaptive (shaders/adaptive.wgsl)
+    h0: f32,            // adaptive: H0 and the law's bounds on H
+    h_min: f32,
+    h_cap: f32,
+    rest_sum: f32,      // the lattice's kernel sum at H0 for unit volumes
+    sum_w: f32,         // smoothing::height_sum_constants
+    sum_rk: f32,
+    solve_iterations: u32,  // Newton steps from a known H, and its growth bound
+    solve_growth: f32,
+    first_iterations: u32,  // Newton steps from H0 where H is unknown
+    min_omega: f32,
+    wall_reach: f32,    // the largest support: how far from a wall images count
+    reach_cells_x: u32, // cells the per-cell reach is dilated over (cells_within(h_cap))
+    reach_cells_y: u32,
     _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 // Pose of a kinematic object, position relative to the domain minimum (mirrors `GpuPose`).
@@ -141,6 +157,19 @@ fn neighbour_run(c: vec2<i32>, k: i32) -> Run {
     run.last = cell + 1u;
     run.shift = vec2<f32>(wx.y, wy.y);
     return run;
+}
+
+// A raster cell's value from (sum V_j W, sum V_j W / h_j) (field::raster::normalized): the
+// plain sum, or normalised, blending from the plain sum (weight <= 1/4) to the Shepard ratio
+// (>= 3/4).
+fn raster_value(sum: vec2<f32>) -> f32 {
+    var out = sum.x;
+    if (params.raster_mode == 1u) {
+        let t0 = clamp((sum.y - 0.25) * 2.0, 0.0, 1.0);
+        let t = t0 * t0 * (3.0 - 2.0 * t0);
+        if (t > 0.0) { out = t * sum.x / sum.y + (1.0 - t) * sum.x; }
+    }
+    return out;
 }
 
 // Mirror image m of p across walls: image `k` (1..3) of x, y and both; `flip` is -1 on each

@@ -9,7 +9,10 @@ struct Control {
     accel_bits: atomic<u32>,   // max |a|
     flags: atomic<u32>,        // 1: a fixed step was refused; 2: a non-finite value
     refused_number: f32,       // the stability number of the refused step
+    smoothing_bits: atomic<u32>,   // adaptive H: the smallest H_i, as f32 bits (+inf when none)
 }
 
 const FLAG_UNSTABLE: u32 = 1u;
 const FLAG_NON_FINITE: u32 = 2u;
+// The bits of +inf: the smallest-H reduction's start.
+const INFINITE_BITS: u32 = 0x7f800000u;

@@ -34,12 +34,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let img = wall_image(p, m);
         if (img.flip.x != 0.0) { sum = sum + gather(img.point); }
     }
-    var out = sum.x;
-    if (params.raster_mode == 1u) {
-        // Normalised: blend from the plain sum (weight <= 1/4) to the Shepard ratio (>= 3/4).
-        let t0 = clamp((sum.y - 0.25) * 2.0, 0.0, 1.0);
-        let t = t0 * t0 * (3.0 - 2.0 * t0);
-        if (t > 0.0) { out = t * sum.x / sum.y + (1.0 - t) * sum.x; }
-    }
-    field[gid.y * params.raster_nx + gid.x] = out;
+    field[gid.y * params.raster_nx + gid.x] = raster_value(sum);
 }

@@ -1,6 +1,7 @@
 // Chooses dt for the coming step from the signal of the last one (one thread), exactly as
 // CpuSolver::choose_dt: adaptive dt = cfl * min(H / speed, sqrt(H / accel)), capped by max_dt
-// and the batch's remaining time; a fixed dt over max_cfl is refused (dt = 0, flag set).
+// and the batch's remaining time; a fixed dt over max_cfl is refused (dt = 0, flag set). H is
+// the smallest H_i where the smoothing length is adaptive.
 @group(0) @binding(1) var<storage, read_write> control: Control;
 @group(0) @binding(2) var<storage, read_write> dt_log: array<f32>;
 
@@ -8,7 +9,8 @@
 fn main() {
     let speed = max(bitcast<f32>(atomicLoad(&control.speed_bits)), params.object_speed);
     let accel = bitcast<f32>(atomicLoad(&control.accel_bits));
-    let h = params.support;
+    var h = params.support;
+    if (params.smoothing == 1u) { h = bitcast<f32>(atomicLoad(&control.smoothing_bits)); }
     let left = max(control.remaining - control.elapsed, 0.0);
     var dt = 0.0;
     if (atomicLoad(&control.flags) == 0u) {
@@ -33,4 +35,5 @@ fn main() {
     control.elapsed = control.elapsed + dt;
     atomicStore(&control.speed_bits, 0u);
     atomicStore(&control.accel_bits, 0u);
+    atomicStore(&control.smoothing_bits, INFINITE_BITS);
 }

@@ -332,15 +332,106 @@ fn a_failed_read_back_is_an_error_at_every_read_never_data() {
     assert_eq!(gpu.particles().unwrap().len(), d.particles);
 }
 
-/// The GPU step has a fixed smoothing length: an adaptive scene is refused with an error that
-/// names the key, and `auto` hands it to the CPU, which runs it.
+/// An adaptive smoothing length on both backends: a dam break whose front thins (walls at the
+/// ends, periodic across), both kernel sets and both integrators, with and without viscosity.
+/// The GPU solves the same lengths in the same order, so sort, smoothing lengths, heights,
+/// accelerations, positions and step sizes agree bit for bit on lavapipe after the prime and
+/// after 300 steps; the one exception is the `paper` set's viscous term (the clamped spiky
+/// Laplacian), which lavapipe rounds 1 ulp off the CPU in a few pairs a step (measured: 19
+/// of 1920 accelerations in the first step; not a fused multiply-add in `3r − H`, tried; the
+/// cause is not found). The dam break's splashing front amplifies such bits (0.8 m apart
+/// after 300 steps), so that run is compared after 5 steps, to a tolerance.
 #[test]
-fn an_adaptive_smoothing_length_is_refused_by_the_gpu_and_runs_on_the_cpu_under_auto() {
+fn an_adaptive_smoothing_length_agrees_bit_for_bit() {
     let Some(ctx) = gpu() else { return };
-    let mut scene = basin([0.5, 0.5], 0.3, settings(0.025, 4.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
+    for (kernel, integrator, viscosity) in [
+        (KernelChoice::Consistent, Integrator::SymplecticEuler, 1e-3),
+        (KernelChoice::Consistent, Integrator::Leapfrog, 1e-3),
+        (KernelChoice::Paper, Integrator::Leapfrog, 0.0),
+        (KernelChoice::Paper, Integrator::SymplecticEuler, 1e-3),
+    ] {
+        let mut scene = channel(
+            settings(0.05, 4.0, kernel, integrator),
+            vec![rect([0.0, 0.0], [3.0, 0.8], 0.6), rect([3.0, 0.0], [6.0, 0.8], 0.02)],
+        );
+        scene.solver.smoothing = swp::sph::Smoothing::Adaptive;
+        scene.solver.viscosity = viscosity;
+        let exact = !(kernel == KernelChoice::Paper && viscosity > 0.0);
+        let (mut cpu, mut gpu) = pair(&ctx, &scene);
+        let what = format!("{kernel:?}, {integrator:?}, viscosity {viscosity}");
+        let agree = |cpu: &CpuSolver, gpu: &GpuSolver, when: &str| {
+            let (c, g) = (cpu.state(), gpu.state().unwrap());
+            let lengths = g.smoothing.iter().fold((f32::INFINITY, 0.0f32), |(lo, hi), &h| (lo.min(h), hi.max(h)));
+            println!("{what} {when}: {} particles, H in {:.4}..{:.4} m", g.id.len(), lengths.0, lengths.1);
+            if exact {
+                assert_eq!(c.id, g.id, "{what} {when}: the sort differs");
+                assert_eq!(c.smoothing, g.smoothing, "{what} {when}: smoothing lengths differ");
+                assert_eq!(c.h, g.h, "{what} {when}: heights differ");
+                assert_eq!(c.acc, g.acc, "{what} {when}: accelerations differ");
+                assert_eq!(c.pos, g.pos, "{what} {when}: positions differ");
+                assert_eq!(gpu.time(), cpu.time(), "{what} {when}: step sizes differ");
+            } else {
+                let (ex, eh) = position_and_height_errors(&cpu.particles().unwrap(), &gpu.particles().unwrap());
+                println!("{what} {when}: position error {ex:.2e} m, height error {eh:.2e} m");
+                assert!(ex < 1e-4 && eh < 1e-4, "{what} {when}: positions off by {ex}, heights by {eh}");
+            }
+            lengths
+        };
+        agree(&cpu, &gpu, "primed");
+        let steps = if exact { 300 } else { 5 };
+        cpu.run_steps(steps).unwrap();
+        gpu.run_steps(steps).unwrap();
+        let (_, longest) = agree(&cpu, &gpu, &format!("after {steps} steps"));
+        let h0 = scene.solver.smoothing_length() as f32;
+        assert!(longest > 1.2 * h0, "{what}: the thin water's H should have grown from {h0}: {longest}");
+    }
+}
+
+/// Objects, rasters in both modes and samples with an adaptive smoothing length: the GPU
+/// reads each particle's own kernel as the CPU does.
+#[test]
+fn adaptive_objects_rasters_and_samples_agree() {
+    let Some(ctx) = gpu() else { return };
+    let mut scene = swp::scene::preset("pond-boat").unwrap().scene().unwrap();
     scene.solver.smoothing = swp::sph::Smoothing::Adaptive;
-    let err = GpuSolver::new(ctx.clone(), &scene).expect_err("the GPU refuses an adaptive smoothing length");
-    assert!(err.to_string().contains("solver.smoothing"), "{err}");
-    let solver = swp::solver::Device::Gpu(ctx).solver(&scene, scene.seed().unwrap(), true).unwrap();
-    assert_eq!(solver.backend().backend, "cpu");
+    scene.solver.dt = Some(0.002);
+    let (mut cpu, mut gpu) = pair(&ctx, &scene);
+    cpu.run_steps(60).unwrap();
+    gpu.run_steps(60).unwrap();
+    assert_eq!(cpu.time(), gpu.time());
+    let (ex, eh) = position_and_height_errors(&cpu.particles().unwrap(), &gpu.particles().unwrap());
+    println!("adaptive objects, 60 steps: position error {ex:.2e} m, height error {eh:.2e} m");
+    // As `objects_agree`: the GPU places virtual particles in f32 with its own cos/sin.
+    assert!(ex < 3e-5 && eh < 3e-5, "positions off by {ex}, heights by {eh}");
+    let (lo, hi) = (glam::DVec2::from(scene.domain.min), glam::DVec2::from(scene.domain.max));
+    for mode in [swp::scene::RasterMode::Sum, swp::scene::RasterMode::Normalized] {
+        let spec = swp::field::RasterSpec::covering(lo - 0.2, hi + 0.2, 0.071, mode);
+        let (c, g) = (cpu.raster(&spec).unwrap(), gpu.raster(&spec).unwrap());
+        let e = worst(&c.data, &g.data, 1.0);
+        println!("adaptive raster {mode:?}: {} x {} cells, largest difference {e:.2e} m", c.nx, c.ny);
+        assert!(e < 1e-5, "{mode:?}: rasters differ by {e}");
+    }
+    let points: Vec<glam::DVec2> = (0..40).map(|k| lo + (hi - lo) * (k as f64 + 0.5) / 40.0).collect();
+    let (c, g) = (cpu.sample(&points).unwrap(), gpu.sample(&points).unwrap());
+    for (a, b) in c.iter().zip(&g) {
+        assert!((a.height - b.height).abs() < 1e-5, "samples differ: {a:?} vs {b:?}");
+    }
+}
+
+/// A still lake in a walled basin with an adaptive smoothing length: the GPU keeps its depth
+/// up to the walls (a still body keeps `H0` there too), with the CPU's lengths and heights.
+#[test]
+fn an_adaptive_still_lake_keeps_its_depth_on_the_gpu() {
+    let Some(ctx) = gpu() else { return };
+    let mut scene = basin([1.0, 0.7], 0.4, settings(0.025, 4.0, KernelChoice::Consistent, Integrator::SymplecticEuler));
+    scene.solver.smoothing = swp::sph::Smoothing::Adaptive;
+    let (mut cpu, mut gpu) = pair(&ctx, &scene);
+    cpu.run_steps(20).unwrap();
+    gpu.run_steps(20).unwrap();
+    let (c, g) = (cpu.state(), gpu.state().unwrap());
+    assert_eq!(c.smoothing, g.smoothing, "smoothing lengths differ");
+    assert_eq!(c.h, g.h, "heights differ");
+    let worst_h = g.h.iter().map(|h| (h / 0.4 - 1.0).abs()).fold(0.0f32, f32::max);
+    println!("adaptive still lake on the GPU: heights within {worst_h:.2e} of the depth");
+    assert!(worst_h < 1e-3, "a still lake should read its depth: {worst_h}");
 }

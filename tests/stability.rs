@@ -15,9 +15,9 @@ use swp::sph::{KernelChoice, LatticeKind, Smoothing};
 /// The settings every hard case runs on at `spacing`: both kernels at the paper's `H/s = 2`
 /// (CFL 0.25), the defaults (`balanced`: `H/s = 4`, CFL 0.5), whose longer step is the one a
 /// scene without a preset takes, the hex lattice at the defaults but for a ratio where it
-/// is stable at rest (`H/s = 4.5`, docs/validation.md), and, on a backend that runs it, the
-/// adaptive smoothing length at the defaults.
-fn configs(spacing: f64, b: &Backend) -> Vec<(String, SolverSettings)> {
+/// is stable at rest (`H/s = 4.5`, docs/validation.md), and the adaptive smoothing length at
+/// the defaults.
+fn configs(spacing: f64) -> Vec<(String, SolverSettings)> {
     let mut all: Vec<(String, SolverSettings)> = KERNELS
         .iter()
         .map(|&k| (format!("{k:?} H/s 2"), settings(spacing, 2.0, k, Integrator::SymplecticEuler)))
@@ -27,9 +27,7 @@ fn configs(spacing: f64, b: &Backend) -> Vec<(String, SolverSettings)> {
         "hex H/s 4.5".into(),
         SolverSettings { lattice: LatticeKind::Hex, smoothing_ratio: 4.5, ..defaults.clone() },
     ));
-    if b.adaptive {
-        all.push(("adaptive".into(), SolverSettings { smoothing: Smoothing::Adaptive, ..defaults.clone() }));
-    }
+    all.push(("adaptive".into(), SolverSettings { smoothing: Smoothing::Adaptive, ..defaults.clone() }));
     all.push(("defaults".into(), defaults));
     all
 }
@@ -47,7 +45,7 @@ fn run_sane(b: &Backend, scene: &Scene, until: f64, what: &str) -> Box<dyn Solve
 
 backend_tests! {
     fn dry_front_thins_out_and_reflects_without_blowing_up(b) {
-        for (what, solver) in configs(0.04, &b) {
+        for (what, solver) in configs(0.04) {
             let scene = channel(solver, vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)]);
             // Past the front reaching the far wall at ~0.8 s and reflecting.
             let solver = run_sane(&b, &scene, 2.0, &format!("{what} dry front"));
@@ -62,7 +60,7 @@ backend_tests! {
     /// at r = 0, so both kernels give zero), so they move as one particle of twice the volume.
     /// What must hold is that the doubled particle does not blow up its neighbourhood.
     fn two_particles_at_one_point_stay_stable(b) {
-        for (what, solver) in configs(0.025, &b) {
+        for (what, solver) in configs(0.025) {
             let scene = basin([0.5, 0.5], 0.3, solver);
             let mut seeding = scene.seed().unwrap();
             let p = &mut seeding.particles;
@@ -83,7 +81,7 @@ backend_tests! {
 
 backend_tests! {
     fn depth_ratio_of_a_thousand_to_one(b) {
-        for (what, solver) in configs(0.02, &b) {
+        for (what, solver) in configs(0.02) {
             let scene = channel(solver, vec![rect([0.0, 0.0], [5.0, 1.0], 1.0), rect([5.0, 0.0], [10.0, 1.0], 0.001)]);
             run_sane(&b, &scene, 0.5, &format!("{what} 1000:1"));
         }
@@ -91,11 +89,10 @@ backend_tests! {
 }
 
 backend_tests! {
-    /// The preset runs on the defaults (`H/s = 4`), with either kernel, and with an adaptive
-    /// smoothing length on a backend that runs it.
+    /// The preset runs on the defaults (`H/s = 4`), with either kernel and either smoothing
+    /// length.
     fn object_faster_than_the_waves(b) {
-        let smoothings = if b.adaptive { &Smoothing::ALL[..] } else { &[Smoothing::Fixed] };
-        for (kernel, &smoothing) in KERNELS.into_iter().flat_map(|k| smoothings.iter().map(move |s| (k, s))) {
+        for (kernel, smoothing) in KERNELS.into_iter().flat_map(|k| Smoothing::ALL.map(move |s| (k, s))) {
             let mut scene = preset("pond-boat").unwrap().scene().unwrap();
             (scene.solver.kernel, scene.solver.smoothing) = (kernel, smoothing);
             // sqrt(g h) is 1.7 m/s at 0.3 m: the boat runs at three times that.
@@ -142,7 +139,7 @@ backend_tests! {
     /// first 1000 steps and then stays within 4e-8 of that for 10⁵ steps (measured). So its
     /// reference is the energy after 1000 steps, and the settling itself must stay below 1e-6.
     fn a_lake_at_rest_never_gains_energy_over_a_long_run(b) {
-        for (what, solver) in configs(0.05, &b) {
+        for (what, solver) in configs(0.05) {
             let scene = basin([0.5, 0.5], 0.3, solver);
             let mut solver = b.solver(&scene);
             let energy = |s: &dyn Solver| {

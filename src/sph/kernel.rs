@@ -123,6 +123,14 @@ pub fn poly6_laplacian(r2: f32, h: f32) -> f32 {
     12.0 * c * (h2 - r2) * (3.0 * r2 - h2)
 }
 
+/// `H⁵` as explicit products, in the order `shaders/adaptive.wgsl` multiplies them: `powi`
+/// leaves the order to the compiler, and a GPU twin must round the same way.
+#[inline]
+fn pow5(h: f32) -> f32 {
+    let h2 = h * h;
+    h2 * h2 * h
+}
+
 /// 2D spiky, eq. (27): `W = 10/(πH⁵) (H − r)³`.
 #[inline]
 pub fn spiky(r2: f32, h: f32) -> f32 {
@@ -131,7 +139,7 @@ pub fn spiky(r2: f32, h: f32) -> f32 {
         return 0.0;
     }
     let d = h - r;
-    10.0 / (PI * h.powi(5)) * d * d * d
+    10.0 / (PI * pow5(h)) * d * d * d
 }
 
 /// `F(r)/r` of spiky: `∇W = −30/(πH⁵) (H − r)² r̂`.
@@ -147,7 +155,7 @@ pub fn spiky_grad_over_r(r2: f32, h: f32) -> f32 {
         return 0.0;
     }
     let d = h - r;
-    -30.0 / (PI * h.powi(5)) * d * d / r
+    -30.0 / (PI * pow5(h)) * d * d / r
 }
 
 /// Laplacian of spiky in 2D: `W'' + W'/r = 30/(πH⁵) (H − r)(3r − H)/r`.
@@ -159,7 +167,7 @@ pub fn spiky_laplacian(r2: f32, h: f32) -> f32 {
     if r >= h || r <= f32::EPSILON * h {
         return 0.0;
     }
-    30.0 / (PI * h.powi(5)) * (h - r) * (3.0 * r - h) / r
+    30.0 / (PI * pow5(h)) * (h - r) * (3.0 * r - h) / r
 }
 
 /// The Laplacian weight the `paper` set uses in the viscous term (eq. 24): the spiky Laplacian

@@ -16,8 +16,6 @@ pub struct Backend {
     pub name: &'static str,
     /// Whether it is a software device (lavapipe), where long runs cost CI minutes.
     pub software: bool,
-    /// Whether it runs `solver.smoothing = "adaptive"` (the GPU step refuses it).
-    pub adaptive: bool,
     build: Box<Build>,
 }
 
@@ -75,7 +73,6 @@ impl Backend {
         Backend {
             name: "cpu",
             software: false,
-            adaptive: true,
             build: Box::new(|scene, seeding| Box::new(CpuSolver::from_seeding(scene, seeding))),
         }
     }
@@ -86,7 +83,6 @@ impl Backend {
         Some(Backend {
             name: "gpu",
             software: !ctx.is_hardware(),
-            adaptive: false,
             build: Box::new(move |scene, seeding| {
                 Box::new(GpuSolver::from_seeding(ctx.clone(), scene, seeding).expect("GPU solver"))
             }),

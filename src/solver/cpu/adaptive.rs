@@ -31,11 +31,7 @@ use crate::solver::AdaptiveParams;
 use crate::sph::smoothing::height_sums;
 use crate::sph::{KernelChoice, Neighbourhood, Walls};
 
-/// How much a particle's smoothing length may grow in one step: its height solve gathers the
-/// candidates within this much of its last `H` once. A growth the bound holds back is caught
-/// up in the following steps; a bound of 2 changed no figure of the study's Ritter and
-/// circular cases at 0.02 m (measured), so this one does not hold fronts back.
-pub const STEP_GROWTH: f32 = 1.25;
+pub use crate::sph::smoothing::{FIRST_ITERATIONS, STEP_GROWTH};
 
 /// Calls `f(j, d, r², flip)` for every particle `j` within `radius(q)` of each query point
 /// `q`: `p` itself and, near a wall, its mirror images. `d` is the displacement from `j` (or
@@ -54,10 +50,6 @@ fn for_each_neighbour(
         walls.for_each_image(p, |m, flip| n.for_each_within(m, radius(m), |j, dm, r2| f(j, dm * flip, r2, flip)));
     }
 }
-
-/// Newton steps for a particle whose smoothing length is not known yet (just seeded, or added
-/// to a running scene), from `H₀` and up to the cap.
-pub const FIRST_ITERATIONS: u32 = 30;
 
 /// How far one height solve may move the smoothing lengths that are known: Newton steps, and
 /// the most `H` may grow by.

@@ -41,7 +41,20 @@ macro_rules! shader {
     };
 }
 
-/// Every compute pipeline, one per shader file.
+/// A shader of an adaptive smoothing length's passes: [`shader!`] with `adaptive.wgsl`.
+macro_rules! adaptive_shader {
+    ($file:literal) => {
+        concat!(
+            include_str!("../../../shaders/common.wgsl"),
+            include_str!("../../../shaders/control.wgsl"),
+            include_str!("../../../shaders/pair.wgsl"),
+            include_str!("../../../shaders/adaptive.wgsl"),
+            include_str!(concat!("../../../shaders/", $file))
+        )
+    };
+}
+
+/// Every compute pipeline, one per shader file (one per entry point of `reach_dilate.wgsl`).
 #[derive(Debug)]
 pub struct Pipelines {
     pub time_step: wgpu::ComputePipeline,
@@ -63,6 +76,15 @@ pub struct Pipelines {
     pub raster: wgpu::ComputePipeline,
     pub object_place: wgpu::ComputePipeline,
     pub object_force: wgpu::ComputePipeline,
+    pub reorder_f32: wgpu::ComputePipeline,
+    pub height_adaptive: wgpu::ComputePipeline,
+    pub reach_own: wgpu::ComputePipeline,
+    pub reach_dilate_x: wgpu::ComputePipeline,
+    pub reach_dilate_y: wgpu::ComputePipeline,
+    pub pressure_adaptive: wgpu::ComputePipeline,
+    pub viscosity_adaptive: wgpu::ComputePipeline,
+    pub object_force_adaptive: wgpu::ComputePipeline,
+    pub raster_adaptive: wgpu::ComputePipeline,
 }
 
 /// A device with its queue and compiled pipelines.
@@ -143,7 +165,7 @@ impl GpuContext {
             ..Default::default()
         }))
         .map_err(|e| GpuError::Device(e.to_string()))?;
-        let make = |label: &str, source: &'static str| {
+        let make_entry = |label: &str, source: &'static str, entry: &str| {
             let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(label),
                 source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(source)),
@@ -152,11 +174,12 @@ impl GpuContext {
                 label: Some(label),
                 layout: None,
                 module: &module,
-                entry_point: Some("main"),
+                entry_point: Some(entry),
                 compilation_options: Default::default(),
                 cache: None,
             })
         };
+        let make = |label: &str, source: &'static str| make_entry(label, source, "main");
         let scan = |label: &str, source: &'static str| make(label, source);
         let pipelines = Pipelines {
             time_step: make("time-step", shader!("time_step.wgsl")),
@@ -178,6 +201,15 @@ impl GpuContext {
             raster: make("raster", shader!("raster.wgsl")),
             object_place: make("object-place", shader!("object_place.wgsl")),
             object_force: make("object-force", shader!("object_force.wgsl")),
+            reorder_f32: make("reorder-f32", shader!("reorder_f32.wgsl")),
+            height_adaptive: make("height-adaptive", adaptive_shader!("height_adaptive.wgsl")),
+            reach_own: make("reach-own", adaptive_shader!("reach_own.wgsl")),
+            reach_dilate_x: make_entry("reach-dilate-x", adaptive_shader!("reach_dilate.wgsl"), "dilate_x"),
+            reach_dilate_y: make_entry("reach-dilate-y", adaptive_shader!("reach_dilate.wgsl"), "dilate_y"),
+            pressure_adaptive: make("pressure-adaptive", adaptive_shader!("pressure_adaptive.wgsl")),
+            viscosity_adaptive: make("viscosity-adaptive", adaptive_shader!("viscosity_adaptive.wgsl")),
+            object_force_adaptive: make("object-force-adaptive", adaptive_shader!("object_force_adaptive.wgsl")),
+            raster_adaptive: make("raster-adaptive", adaptive_shader!("raster_adaptive.wgsl")),
         };
         tracing::info!(adapter = %info.name, backend = ?info.backend, device_type = ?info.device_type, "GPU ready");
         if info.device_type == wgpu::DeviceType::Cpu {

@@ -31,7 +31,8 @@ use super::{
 };
 use crate::field::{raster, PointSample, RasterSpec};
 use crate::scene::{Boundary, Scene, Seeding};
-use crate::sph::{GridGeometry, Neighbourhood, Particles};
+use crate::sph::smoothing::STEP_GROWTH;
+use crate::sph::{Neighbourhood, Particles};
 
 /// Workgroup size of the per-particle passes (`@workgroup_size(64)` in the shaders).
 const WG: u32 = 64;
@@ -52,6 +53,25 @@ struct Physics {
     wall_pressure: wgpu::BindGroup,
     viscosity: wgpu::BindGroup,
     signal: wgpu::BindGroup,
+    /// The passes of an adaptive smoothing length, which replace the fixed-`H` ones.
+    adaptive: Option<AdaptivePasses>,
+}
+
+/// The buffers and bind groups of an adaptive smoothing length (`shaders/*_adaptive.wgsl`,
+/// CPU twin: `cpu/adaptive.rs`). Each particle's `H` is state the water set's sort carries.
+#[derive(Debug)]
+struct AdaptivePasses {
+    /// Per particle `(H, 1/H, grad_scale(H)/Ω, 0)`, written by the height solve: what the
+    /// force passes read of each side of a pair, in one load.
+    lengths: wgpu::Buffer,
+    /// Per grid cell, the radius that finds every pair (`adaptive::reach`).
+    reach: wgpu::Buffer,
+    height: wgpu::BindGroup,
+    reach_own: wgpu::BindGroup,
+    dilate_x: wgpu::BindGroup,
+    dilate_y: wgpu::BindGroup,
+    pressure: wgpu::BindGroup,
+    viscosity: wgpu::BindGroup,
 }
 
 /// The objects on the GPU: poses, the virtual particles' layout and their sorted set.
@@ -238,18 +258,16 @@ impl GpuSolver {
     pub fn from_seeding(ctx: Arc<GpuContext>, scene: &Scene, seeding: Seeding) -> Result<GpuSolver, GpuError> {
         let params = Params::of(scene);
         let effects = Effects::of(scene);
-        if params.adaptive.is_some() {
-            return Err(GpuError::Unsupported("solver.smoothing = \"adaptive\"".into()));
-        }
         let h = params.kernels.h;
+        // The fixed-`H` wall passes see one image per axis; the adaptive passes every image.
         for (axis, b) in params.boundary.iter().enumerate() {
-            if *b == Boundary::Wall && params.size[axis] < 2.0 * h {
+            if *b == Boundary::Wall && params.size[axis] < 2.0 * h && params.adaptive.is_none() {
                 return Err(GpuError::Unsupported(format!(
                     "a walled axis shorter than two smoothing lengths (axis {axis})"
                 )));
             }
         }
-        let geo = GridGeometry::new(params.size, h, params.wrap());
+        let geo = params.grid();
         let n_cells = geo.cell_count() as u32;
         let p = &seeding.particles;
         let n_virtual: usize = seeding.objects.iter().map(|o| o.points.len()).sum();
@@ -262,14 +280,14 @@ impl GpuSolver {
         }
         let mut gpu_params = GpuParams::new(&params, &geo, p.len() as u32);
         gpu_params.n_objects = seeding.objects.len() as u32;
-        let water = SortedSet::new(&ctx, "water", &gpu_params, p);
-        let physics = Self::physics(&ctx, &water);
+        let water = SortedSet::new(&ctx, "water", &gpu_params, p, params.adaptive.is_some());
+        let physics = Self::physics(&ctx, &gpu_params, &water);
         let objects = (!seeding.objects.is_empty()).then(|| {
             Self::gpu_objects(
                 &ctx,
                 &gpu_params,
                 &water,
-                &physics.control,
+                &physics,
                 seeding.objects.into_iter().map(Object::new).collect(),
                 params.origin,
             )
@@ -316,13 +334,47 @@ impl GpuSolver {
             }
         }
         s.ctx.queue.submit([enc.finish()]);
+        // The prime's solve re-read the heights at the lengths the seeding carried, so that a
+        // resumed scene takes the steps the saved one would have; from now on each step's
+        // solve moves them as the CPU's does.
+        if let Some(a) = s.params.adaptive {
+            s.gpu_params.solve_iterations = a.iterations;
+            s.gpu_params.solve_growth = STEP_GROWTH;
+            s.ctx.queue.write_buffer(&s.water.params, 0, bytemuck::bytes_of(&s.gpu_params));
+        }
         Ok(s)
     }
 
-    fn physics(ctx: &GpuContext, w: &SortedSet) -> Physics {
+    fn physics(ctx: &GpuContext, gp: &GpuParams, w: &SortedSet) -> Physics {
         let d = &ctx.device;
         let pl = &ctx.pipelines;
-        let control = storage(d, "control", bytemuck::bytes_of(&Control::default()));
+        let control = storage(d, "control", bytemuck::bytes_of(&Control::new()));
+        // The signal reads the smoothing lengths only where they are adaptive.
+        let unused = zeroed(d, "no-smoothing", 4);
+        let smoothing = w.smoothing.as_ref().map_or(&unused, |c| &c.values);
+        let adaptive = w.smoothing.as_ref().map(|c| {
+            let lengths = zeroed(d, "lengths", w.capacity.max(1) as u64 * 16);
+            let reach = zeroed(d, "reach", gp.n_cells as u64 * 4);
+            let scratch = zeroed(d, "reach-scratch", gp.n_cells as u64 * 4);
+            let forces = |p: &wgpu::ComputePipeline, label: &str| {
+                bind(d, p, label, &[&w.params, &w.pos, &w.vel, &w.h, &w.vol, &w.start, &lengths, &reach, &w.acc])
+            };
+            AdaptivePasses {
+                height: bind(
+                    d,
+                    &pl.height_adaptive,
+                    "height-adaptive",
+                    &[&w.params, &w.pos, &w.vol, &w.start, &c.values, &w.h, &lengths],
+                ),
+                reach_own: bind(d, &pl.reach_own, "reach-own", &[&w.params, &w.start, &c.values, &reach]),
+                dilate_x: bind(d, &pl.reach_dilate_x, "reach-dilate-x", &[&w.params, &reach, &scratch]),
+                dilate_y: bind(d, &pl.reach_dilate_y, "reach-dilate-y", &[&w.params, &scratch, &reach]),
+                pressure: forces(&pl.pressure_adaptive, "pressure-adaptive"),
+                viscosity: forces(&pl.viscosity_adaptive, "viscosity-adaptive"),
+                lengths,
+                reach,
+            }
+        });
         let dt_log = zeroed(d, "dt-log", MAX_BATCH as u64 * 4);
         let forces = |p: &wgpu::ComputePipeline, label: &str| {
             bind(d, p, label, &[&w.params, &w.pos, &w.vel, &w.h, &w.vol, &w.start, &w.acc])
@@ -338,9 +390,10 @@ impl GpuSolver {
             pressure: forces(&pl.pressure, "pressure"),
             wall_pressure: forces(&pl.wall_pressure, "wall-pressure"),
             viscosity: forces(&pl.viscosity, "viscosity"),
-            signal: bind(d, &pl.signal, "signal", &[&w.params, &w.vel, &w.acc, &w.h, &w.start, &control]),
+            signal: bind(d, &pl.signal, "signal", &[&w.params, &w.vel, &w.acc, &w.h, &w.start, &control, smoothing]),
             control,
             dt_log,
+            adaptive,
         }
     }
 
@@ -348,7 +401,7 @@ impl GpuSolver {
         ctx: &GpuContext,
         water_params: &GpuParams,
         w: &SortedSet,
-        control: &wgpu::Buffer,
+        physics: &Physics,
         objects: Vec<Object>,
         origin: DVec2,
     ) -> GpuObjects {
@@ -369,7 +422,8 @@ impl GpuSolver {
         for (k, &p) in local.iter().enumerate() {
             seed.push(p, Vec2::ZERO, props[k].x, k as u32);
         }
-        let set = SortedSet::new(ctx, "virtual", &vp, &seed);
+        let set = SortedSet::new(ctx, "virtual", &vp, &seed, false);
+        let control = &physics.control;
         let poses = storage(
             d,
             "poses",
@@ -397,12 +451,26 @@ impl GpuSolver {
                     control,
                 ],
             ),
-            force_group: bind(
-                d,
-                &pl.object_force,
-                "object-force",
-                &[&w.params, &w.pos, &w.vel, &w.h, &w.start, &set.start, &set.pos, &set.vel, &set.h, &set.vol, &w.acc],
-            ),
+            force_group: match &physics.adaptive {
+                None => bind(
+                    d,
+                    &pl.object_force,
+                    "object-force",
+                    &[
+                        &w.params, &w.pos, &w.vel, &w.h, &w.start, &set.start, &set.pos, &set.vel, &set.h, &set.vol,
+                        &w.acc,
+                    ],
+                ),
+                Some(a) => bind(
+                    d,
+                    &pl.object_force_adaptive,
+                    "object-force-adaptive",
+                    &[
+                        &w.params, &w.pos, &w.vel, &w.h, &w.start, &a.lengths, &set.start, &set.pos, &set.vel, &set.h,
+                        &set.vol, &w.acc,
+                    ],
+                ),
+            },
             objects,
             poses,
             set,
@@ -454,11 +522,26 @@ impl GpuSolver {
             Pass::GridCount => w.record_count(ctx, r),
             Pass::GridScan => w.record_scan(ctx, r),
             Pass::GridScatter => w.record_scatter(ctx, r),
-            Pass::Height => r.dispatch("height", &pl.height, &b.height, n),
+            Pass::Height => match &b.adaptive {
+                None => r.dispatch("height", &pl.height, &b.height, n),
+                Some(a) => {
+                    let cells = self.gpu_params.n_cells.div_ceil(WG);
+                    r.dispatch("height-adaptive", &pl.height_adaptive, &a.height, n);
+                    r.dispatch("reach-own", &pl.reach_own, &a.reach_own, cells);
+                    r.dispatch("reach-dilate-x", &pl.reach_dilate_x, &a.dilate_x, cells);
+                    r.dispatch("reach-dilate-y", &pl.reach_dilate_y, &a.dilate_y, cells);
+                }
+            },
             Pass::WallHeight => r.dispatch("wall-height", &pl.wall_height, &b.wall_height, n),
-            Pass::Pressure => r.dispatch("pressure", &pl.pressure, &b.pressure, n),
+            Pass::Pressure => match &b.adaptive {
+                None => r.dispatch("pressure", &pl.pressure, &b.pressure, n),
+                Some(a) => r.dispatch("pressure-adaptive", &pl.pressure_adaptive, &a.pressure, n),
+            },
             Pass::WallPressure => r.dispatch("wall-pressure", &pl.wall_pressure, &b.wall_pressure, n),
-            Pass::Viscosity => r.dispatch("viscosity", &pl.viscosity, &b.viscosity, n),
+            Pass::Viscosity => match &b.adaptive {
+                None => r.dispatch("viscosity", &pl.viscosity, &b.viscosity, n),
+                Some(a) => r.dispatch("viscosity-adaptive", &pl.viscosity_adaptive, &a.viscosity, n),
+            },
             Pass::ObjectGrid => {
                 let o = self.objects.as_ref().expect("the plan has objects");
                 o.set.record_count(ctx, r);
@@ -467,7 +550,10 @@ impl GpuSolver {
             }
             Pass::ObjectForce => {
                 let o = self.objects.as_ref().expect("the plan has objects");
-                r.dispatch("object-force", &pl.object_force, &o.force_group, n);
+                match b.adaptive {
+                    None => r.dispatch("object-force", &pl.object_force, &o.force_group, n),
+                    Some(_) => r.dispatch("object-force-adaptive", &pl.object_force_adaptive, &o.force_group, n),
+                }
             }
             Pass::Kick => r.dispatch("kick", &pl.kick, &b.kick, n),
             // The reduction of signal speed and acceleration the next step's dt is chosen from:
@@ -639,8 +725,10 @@ impl GpuSolver {
             h: self.read(&self.water.h, n)?,
             vol: self.read(&self.water.vol, n)?,
             id: self.read(&self.water.id, n)?,
-            // The GPU step's smoothing length is fixed.
-            smoothing: Vec::new(),
+            smoothing: match &self.water.smoothing {
+                Some(c) => self.read(&c.values, n)?,
+                None => Vec::new(),
+            },
         })
     }
 
@@ -726,12 +814,24 @@ impl Solver for GpuSolver {
             usage: wgpu::BufferUsages::UNIFORM,
         });
         let w = &self.water;
-        let group = bind(d, &self.ctx.pipelines.raster, "raster", &[&params, &w.pos, &w.vol, &w.start, &w.h, &field]);
+        let pl = &self.ctx.pipelines;
+        let (pipeline, group) = match (&self.physics.adaptive, &w.smoothing) {
+            (Some(a), Some(c)) => (
+                &pl.raster_adaptive,
+                bind(
+                    d,
+                    &pl.raster_adaptive,
+                    "raster",
+                    &[&params, &w.pos, &w.vol, &w.start, &w.h, &c.values, &a.reach, &field],
+                ),
+            ),
+            _ => (&pl.raster, bind(d, &pl.raster, "raster", &[&params, &w.pos, &w.vol, &w.start, &w.h, &field])),
+        };
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("raster") });
         {
             let mut cp =
                 enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("raster"), timestamp_writes: None });
-            cp.set_pipeline(&self.ctx.pipelines.raster);
+            cp.set_pipeline(pipeline);
             cp.set_bind_group(0, &group, &[]);
             cp.dispatch_workgroups((spec.nx as u32).div_ceil(8), (spec.ny as u32).div_ceil(8), 1);
         }
@@ -752,7 +852,15 @@ impl Solver for GpuSolver {
         let geo = self.params.grid();
         let n = Neighbourhood { geo: &geo, start: &start, pos: &p.pos };
         let (k, walls, origin) = (&self.params.kernels, &self.params.walls(), self.params.origin);
-        Ok(raster::sample(&n, &p.vol, &p.h, &p.vel, &raster::Support::Fixed(*k), walls, origin, points))
+        let reach: Vec<f32> = match &self.physics.adaptive {
+            Some(a) => self.read(&a.reach, geo.cell_count())?,
+            None => Vec::new(),
+        };
+        let support = match self.params.adaptive {
+            Some(_) => raster::Support::PerParticle { choice: k.choice, smoothing: &p.smoothing, reach: &reach },
+            None => raster::Support::Fixed(*k),
+        };
+        Ok(raster::sample(&n, &p.vol, &p.h, &p.vel, &support, walls, origin, points))
     }
 
     fn snapshot(&self) -> Result<Seeding, StepError> {

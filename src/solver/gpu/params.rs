@@ -6,6 +6,7 @@ use bytemuck::{Pod, Zeroable};
 use crate::field::RasterSpec;
 use crate::scene::{Boundary, Integrator, RasterMode, TimeStep};
 use crate::solver::Params;
+use crate::sph::smoothing::{height_sum_constants, FIRST_ITERATIONS, MIN_OMEGA};
 use crate::sph::{GridGeometry, KernelChoice};
 
 /// Scene constants, one uniform buffer per scene. Every field is a 4-byte scalar so the WGSL
@@ -48,7 +49,21 @@ pub struct GpuParams {
     pub raster_mode: u32,
     pub drop_outside: u32,
     pub n_objects: u32,
-    pub _pad: u32,
+    pub smoothing: u32,
+    pub h0: f32,
+    pub h_min: f32,
+    pub h_cap: f32,
+    pub rest_sum: f32,
+    pub sum_w: f32,
+    pub sum_rk: f32,
+    pub solve_iterations: u32,
+    pub solve_growth: f32,
+    pub first_iterations: u32,
+    pub min_omega: f32,
+    pub wall_reach: f32,
+    pub reach_cells_x: u32,
+    pub reach_cells_y: u32,
+    pub _pad: [u32; 3],
 }
 
 fn boundary_code(b: Boundary) -> u32 {
@@ -64,6 +79,11 @@ impl GpuParams {
     pub fn new(p: &Params, geo: &GridGeometry, capacity: u32) -> GpuParams {
         let k = p.kernels;
         let (c_w, c_g) = k.constants();
+        // The adaptive smoothing length's law; its first solve re-reads the heights at the
+        // lengths there are (see `GpuSolver::from_seeding`), as the CPU's does.
+        let (h_min, h_cap) = p.adaptive.map_or((k.h, k.h), |a| a.law.bounds());
+        let (sum_w, sum_rk) = height_sum_constants(k.choice);
+        let [reach_cells_x, reach_cells_y] = geo.cells_within(h_cap).map(|c| c as u32);
         let (adaptive, cfl, fixed_dt) = match p.time_step {
             TimeStep::Adaptive(c) => (1, c as f32, 0.0),
             TimeStep::Fixed(dt) => (0, 0.0, dt as f32),
@@ -104,7 +124,21 @@ impl GpuParams {
             raster_mode: 0,
             drop_outside: 0,
             n_objects: 0,
-            _pad: 0,
+            smoothing: p.adaptive.is_some() as u32,
+            h0: p.adaptive.map_or(k.h, |a| a.law.h0),
+            h_min,
+            h_cap,
+            rest_sum: p.adaptive.map_or(0.0, |a| a.rest_sum),
+            sum_w,
+            sum_rk,
+            solve_iterations: 0,
+            solve_growth: 1.0,
+            first_iterations: FIRST_ITERATIONS,
+            min_omega: MIN_OMEGA,
+            wall_reach: p.support(),
+            reach_cells_x,
+            reach_cells_y,
+            _pad: [0; 3],
         }
     }
 
@@ -147,6 +181,15 @@ pub struct Control {
     pub accel_bits: u32,
     pub flags: u32,
     pub refused_number: f32,
+    /// The smallest `H_i` of the last signal pass, as f32 bits (adaptive smoothing length).
+    pub smoothing_bits: u32,
+}
+
+impl Control {
+    /// The block a solver starts with: no signal yet, and no smoothing length seen (`+∞`).
+    pub fn new() -> Control {
+        Control { smoothing_bits: f32::INFINITY.to_bits(), ..Control::default() }
+    }
 }
 
 /// `Control::flags`: a fixed step was refused.
@@ -199,9 +242,12 @@ mod tests {
         let params = layout!(GpuParams: capacity, n_cells, dims_x, dims_y, size_x, size_y, inv_cell_x, inv_cell_y,
             boundary_x, boundary_y, kernel, support, support2, inv_h, c_w, c_g, gravity, alpha, viscosity,
             integrator, adaptive, cfl, fixed_dt, max_dt, max_cfl, object_speed, n_virtual, raster_nx, raster_ny,
-            raster_origin_x, raster_origin_y, raster_cell, raster_mode, drop_outside, n_objects);
+            raster_origin_x, raster_origin_y, raster_cell, raster_mode, drop_outside, n_objects, smoothing, h0,
+            h_min, h_cap, rest_sum, sum_w, sum_rk, solve_iterations, solve_growth, first_iterations, min_omega,
+            wall_reach, reach_cells_x, reach_cells_y);
         let pose = layout!(GpuPose: x, y, angle, vx, vy, omega);
-        let ctrl = layout!(Control: dt, elapsed, remaining, steps, speed_bits, accel_bits, flags, refused_number);
+        let ctrl = layout!(Control: dt, elapsed, remaining, steps, speed_bits, accel_bits, flags, refused_number,
+            smoothing_bits);
         for (name, source, rust, size) in [
             ("Params", common, params, std::mem::size_of::<GpuParams>()),
             ("Pose", common, pose, std::mem::size_of::<GpuPose>()),

@@ -58,6 +58,16 @@ pub struct SortedSet {
     cell_order: wgpu::BindGroup,
     reorder_vec2: wgpu::BindGroup,
     reorder_scalar: wgpu::BindGroup,
+    /// Each particle's smoothing length, where it is adaptive: state that the sort carries.
+    pub smoothing: Option<Carried>,
+}
+
+/// One more f32 per particle that the sort reorders with the state, and its scratch.
+#[derive(Debug)]
+pub struct Carried {
+    pub values: wgpu::Buffer,
+    scratch: wgpu::Buffer,
+    reorder: wgpu::BindGroup,
 }
 
 /// Pads an array so no binding is empty (wgpu refuses zero-sized bindings).
@@ -70,8 +80,9 @@ fn at_least_one<T: bytemuck::Pod + Default>(v: &[T]) -> Vec<T> {
 }
 
 impl SortedSet {
-    /// A set holding `p` (all live), under the parameter block `gp`.
-    pub fn new(ctx: &GpuContext, label: &str, gp: &GpuParams, p: &Particles) -> SortedSet {
+    /// A set holding `p` (all live), under the parameter block `gp`; with `smoothing`, it
+    /// carries `p.smoothing` too (0, unknown, where that is shorter than the set).
+    pub fn new(ctx: &GpuContext, label: &str, gp: &GpuParams, p: &Particles, smoothing: bool) -> SortedSet {
         let d = &ctx.device;
         let pl = &ctx.pipelines;
         let n_cells = gp.n_cells;
@@ -122,7 +133,16 @@ impl SortedSet {
             len = blocks;
         }
         let [ps, vs, as_, hs, ms, is] = &scratch;
+        let smoothing = smoothing.then(|| {
+            let mut lengths = p.smoothing.clone();
+            lengths.resize(p.len(), 0.0);
+            let values = storage(d, &name("smoothing"), bytemuck::cast_slice(&at_least_one(&lengths)));
+            let scratch = zeroed(d, &name("smoothing-scratch"), cap * 4);
+            let reorder = bind(d, &pl.reorder_f32, &name("reorder-smoothing"), &[&params, &perm, &values, &scratch]);
+            Carried { values, scratch, reorder }
+        });
         SortedSet {
+            smoothing,
             grid_count: bind(d, &pl.grid_count, &name("grid-count"), &[&params, &pos, &start, &cell, &counts]),
             grid_scatter: bind(d, &pl.grid_scatter, &name("grid-scatter"), &[&params, &cell, &start, &cursor, &perm]),
             cell_order: bind(d, &pl.cell_order, &name("cell-order"), &[&params, &start, &perm]),
@@ -189,6 +209,10 @@ impl SortedSet {
         let targets = [&self.pos, &self.vel, &self.acc, &self.h, &self.vol, &self.id];
         for (from, to) in self.scratch.iter().zip(targets) {
             r.copy(from, to);
+        }
+        if let Some(c) = &self.smoothing {
+            r.dispatch("reorder-smoothing", &pl.reorder_f32, &c.reorder, self.groups());
+            r.copy(&c.scratch, &c.values);
         }
     }
 }
