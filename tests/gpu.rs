@@ -435,3 +435,29 @@ fn an_adaptive_still_lake_keeps_its_depth_on_the_gpu() {
     println!("adaptive still lake on the GPU: heights within {worst_h:.2e} of the depth");
     assert!(worst_h < 1e-3, "a still lake should read its depth: {worst_h}");
 }
+
+/// A GPU snapshot of an adaptive scene carries each particle's `H`: a solver built from it
+/// (on either backend) takes the steps the running one takes, bit for bit.
+#[test]
+fn an_adaptive_snapshot_resumes_bit_for_bit() {
+    let Some(ctx) = gpu() else { return };
+    let mut scene = channel(
+        settings(0.05, 4.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
+        vec![rect([0.0, 0.0], [3.0, 0.8], 0.6)],
+    );
+    scene.solver.smoothing = swp::sph::Smoothing::Adaptive;
+    let mut running = GpuSolver::new(ctx.clone(), &scene).unwrap();
+    running.run_steps(40).unwrap();
+    let snapshot = running.snapshot().unwrap();
+    assert_eq!(snapshot.particles.smoothing.len(), snapshot.particles.len(), "the snapshot carries every H");
+    assert!(snapshot.particles.smoothing.iter().any(|&h| h != scene.solver.smoothing_length() as f32));
+    let mut resumed = GpuSolver::from_seeding(ctx.clone(), &scene, snapshot.clone()).unwrap();
+    let mut on_cpu = CpuSolver::from_seeding(&scene, snapshot);
+    for s in [&mut running as &mut dyn Solver, &mut resumed, &mut on_cpu] {
+        s.run_steps(30).unwrap();
+    }
+    let want = running.particles().unwrap();
+    assert_eq!(resumed.particles().unwrap(), want, "the resumed GPU solver continues bit-identically");
+    assert_eq!(on_cpu.particles().unwrap(), want, "and so does a CPU solver given the GPU's snapshot");
+    assert_eq!((resumed.time(), on_cpu.time()), (running.time(), running.time()));
+}
