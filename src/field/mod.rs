@@ -5,7 +5,7 @@ pub mod codec;
 mod npy;
 pub mod raster;
 
-pub use npy::{write_npy_f32, NpyError};
+pub use npy::{read_npy_f32, write_npy_f32, NpyArray, NpyError};
 pub use raster::PointSample;
 
 use glam::DVec2;

@@ -150,6 +150,43 @@ fn fill_outline(img: &mut Image, header: &FrameHeader, o: &ObjectOutline, scale:
     }
 }
 
+/// The height field of a `swp simulate` output folder: `heights.npy` (`[ny, nx]`, row `j` at
+/// world `y`) and, from `meta.json`, where its cells lie and the simulated time, as the header
+/// of a frame at sequence 0.
+pub fn read_run(dir: &Path) -> anyhow::Result<(FrameHeader, Vec<f32>)> {
+    use anyhow::Context;
+    let meta_path = dir.join("meta.json");
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&meta_path).with_context(|| format!("reading {}", meta_path.display()))?)
+            .with_context(|| format!("{} is not JSON", meta_path.display()))?;
+    let number = |key: &str| meta[key].as_f64().with_context(|| format!("{}: no number {key}", meta_path.display()));
+    let origin = |k: usize| {
+        meta["origin"][k].as_f64().with_context(|| format!("{}: origin[{k}] is not a number", meta_path.display()))
+    };
+    let heights_path = dir.join("heights.npy");
+    let array = swp::field::read_npy_f32(
+        &std::fs::read(&heights_path).with_context(|| format!("reading {}", heights_path.display()))?,
+    )
+    .with_context(|| heights_path.display().to_string())?;
+    let (nx, ny) = (number("nx")? as usize, number("ny")? as usize);
+    anyhow::ensure!(
+        array.shape == [ny, nx],
+        "{}: shape {:?}, but meta.json says [{ny}, {nx}]",
+        heights_path.display(),
+        array.shape
+    );
+    let header = FrameHeader {
+        time: number("time")?,
+        origin_x: origin(0)?,
+        origin_y: origin(1)?,
+        cell: number("cell")?,
+        nx: nx as u32,
+        ny: ny as u32,
+        ..FrameHeader::default()
+    };
+    Ok((header, array.data))
+}
+
 /// Writes `img` as an 8-bit RGB PNG, all or nothing (a temporary file renamed into place).
 pub fn write_png(img: &Image, path: &Path) -> anyhow::Result<()> {
     let tmp = path.with_extension("png.tmp");
@@ -203,6 +240,38 @@ mod tests {
         assert_eq!(img.pixel(20, 40), EDGE, "its left rim");
         assert_eq!(img.pixel(40, 20), EDGE, "its top rim");
         assert_eq!(img.pixel(59, 40), EDGE, "its right rim");
+    }
+
+    /// A real `swp simulate` folder draws as its height field, placed by its `meta.json`; a
+    /// folder whose array and `meta.json` disagree is refused with both shapes named.
+    #[test]
+    fn a_simulate_output_folder_draws_as_its_height_field() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run");
+        let args = swp::simulate::SimulateArgs {
+            scene: None,
+            preset: Some("lake-at-rest".into()),
+            until: Some(0.01),
+            out: out.clone(),
+            backend: swp::solver::BackendChoice::Cpu,
+            max_particles: None,
+        };
+        let done = args.load().unwrap().run(&mut |_| {}).unwrap();
+        let (h, heights) = read_run(&out).unwrap();
+        let m = &done.meta;
+        assert_eq!((h.nx as usize, h.ny as usize, h.cell, h.time), (m.nx, m.ny, m.cell, m.time));
+        assert_eq!([h.origin_x, h.origin_y], m.origin);
+        let img = render(&h, &heights, &[], &Style { scale: 1, ..Style::default() });
+        assert_eq!((img.width, img.height), (m.nx, m.ny));
+        let sand = SAND.map(|c| (c * 255.0).round() as u8);
+        assert_ne!(img.pixel(m.nx / 2, m.ny / 2), sand, "the lake is water");
+
+        let mut meta: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("meta.json")).unwrap()).unwrap();
+        meta["nx"] = (m.nx + 1).into();
+        std::fs::write(out.join("meta.json"), meta.to_string()).unwrap();
+        let e = read_run(&out).unwrap_err().to_string();
+        assert!(e.contains(&format!("[{}, {}]", m.ny, m.nx + 1)), "{e}");
     }
 
     #[test]

@@ -1,5 +1,6 @@
 //! `swp-viewer`: subscribes to a scene's shared-memory height service and draws the water to
-//! PNG frames (and live in a window when built with `--features window` and a display).
+//! PNG frames (and live in a window when built with `--features window` and a display), or
+//! draws the height field a `swp simulate` run wrote (`--from DIR`).
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -40,6 +41,11 @@ struct Args {
     /// Show the frames in a window (needs `--features window` and a display).
     #[arg(long)]
     window: bool,
+    /// Draw the `heights.npy` of a `swp simulate` output folder (placed by its `meta.json`)
+    /// into `--out` as `frame-000000.png`, instead of subscribing. Objects are not drawn:
+    /// the folder does not say where they are.
+    #[arg(long, conflicts_with_all = ["service", "objects", "frames", "every", "window"])]
+    from: Option<PathBuf>,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -55,9 +61,17 @@ fn main() -> anyhow::Result<()> {
         Some(root) => format!("{root}/objects"),
         None => format!("{}/objects", args.service),
     });
+    let style = Style { scale: args.scale, full_depth: args.full_depth, ..Style::default() };
+    if let Some(run) = &args.from {
+        let out = args.out.as_ref().context("--from needs --out, the folder to draw into")?;
+        let (header, heights) = swp_viewer::read_run(run)?;
+        let path = out.join("frame-000000.png");
+        write_png(&render(&header, &heights, &[], &style), &path)?;
+        println!("{} t={:.3}s {}x{} cells -> {}", run.display(), header.time, header.nx, header.ny, path.display());
+        return Ok(());
+    }
     let timeout = Duration::from_secs_f64(args.timeout);
     let sub = open(&args.service, &objects, timeout)?;
-    let style = Style { scale: args.scale, full_depth: args.full_depth, ..Style::default() };
     let mut window = Window::new(args.window)?;
     let (mut drawn, mut received) = (0u64, 0u64);
     let mut outlines = Outlines::default();
