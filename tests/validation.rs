@@ -176,6 +176,30 @@ fn still_body(lattice: LatticeKind, ratio: f64, ends: (Boundary, Boundary), dept
 }
 
 backend_tests! {
+    /// Every quality preset keeps a still body still: a preset is a setting a user picks
+    /// without reading the stability tables, so none may sit at a smoothing ratio where the
+    /// lattice is unstable at rest (docs/validation.md#seeding-lattice), walls or not. `paper`
+    /// is the published method, kept as it is: its kernel pair's lattice sums differ, so a
+    /// still body next to walls moves (5·10⁻² c, the section "Lake at rest next to walls").
+    fn every_quality_preset_keeps_a_still_body_at_rest(b) {
+        use swp::scene::Quality;
+        use Boundary::{Periodic, Wall};
+        let depth = 0.3;
+        let c = (G * depth).sqrt();
+        for q in [Quality::Fast, Quality::Balanced, Quality::Accurate] {
+            for ends in [(Wall, Wall), (Periodic, Periodic)] {
+                let mut scene = still_body(LatticeKind::Square, 4.0, ends, depth);
+                scene.solver = swp::scene::SolverSettings { spacing: 0.02, ..q.settings() };
+                let mut solver = b.solver(&scene);
+                let max_speed = max_speed_over(solver.as_mut(), 500, 100);
+                println!("{} {} {ends:?}: max speed over 500 steps {:.1e} c", b.name, q.name(), max_speed / c);
+                assert!(max_speed < 1e-4 * c, "{} {ends:?}: still water moves at {:.1e} c", q.name(), max_speed / c);
+            }
+        }
+    }
+}
+
+backend_tests! {
     /// Both lattices read a still body's depth at every particle however the domain's axes
     /// end: at walls (where the hex lattice's sites sit on the wall with their shares of a
     /// volume) and across periodic seams (where the lattice must tile); and the body stays at

@@ -231,14 +231,15 @@ pub enum Quality {
     /// H/s = 2 a CFL of 0.5 loses waves (docs/accuracy.md). Never on the study's Pareto front:
     /// kept one key away as the reference the paper describes.
     Paper,
-    /// H/s = 3, CFL 0.5: cheaper per simulated second than `paper` and more accurate than it
-    /// on every case of the study.
+    /// The cheapest setting per simulated second that keeps a still body at rest: the study
+    /// finds none cheaper than `balanced`'s (at `H/s = 4` the `max_dt` cap binds on coarse
+    /// spacings, so a shorter kernel only takes more steps, and `H/s = 3` is unstable at rest),
+    /// so it is `balanced`'s setting.
     Fast,
-    /// H/s = 4, CFL 0.5: the Pareto front's knee, and the defaults; beyond it only the spacing
-    /// buys accuracy.
+    /// H/s = 4, CFL 0.5: the Pareto front's knee, and the defaults.
     Balanced,
-    /// H/s = 4, leapfrog, CFL 0.25: the most accurate setting of the study at about twice the
-    /// cost of `balanced`.
+    /// H/s = 5, CFL 0.5: more accurate than `balanced` on the dam breaks and the circular
+    /// release at 0.02 m for 1.0–1.7× its wall time (docs/accuracy.md#quality-presets).
     Accurate,
 }
 
@@ -261,9 +262,8 @@ impl Quality {
         let d = SolverSettings::default();
         let (smoothing_ratio, kernel, integrator, cfl) = match self {
             Quality::Paper => (2.0, KernelChoice::Paper, Integrator::SymplecticEuler, 0.25),
-            Quality::Fast => (3.0, KernelChoice::Consistent, Integrator::SymplecticEuler, 0.5),
-            Quality::Balanced => (4.0, KernelChoice::Consistent, Integrator::SymplecticEuler, 0.5),
-            Quality::Accurate => (4.0, KernelChoice::Consistent, Integrator::Leapfrog, 0.25),
+            Quality::Fast | Quality::Balanced => (4.0, KernelChoice::Consistent, Integrator::SymplecticEuler, 0.5),
+            Quality::Accurate => (5.0, KernelChoice::Consistent, Integrator::SymplecticEuler, 0.5),
         };
         SolverSettings { quality: Some(self), smoothing_ratio, kernel, integrator, cfl: Some(cfl), ..d }
     }
@@ -709,11 +709,11 @@ mod tests {
         let base = "[domain]\nmin = [0.0, 0.0]\nmax = [1.0, 1.0]\n[solver]\n";
         let accurate = Scene::from_toml(&format!("{base}quality = \"accurate\"\n")).unwrap();
         assert_eq!(accurate.solver, Quality::Accurate.settings());
-        assert_eq!((accurate.solver.smoothing_ratio, accurate.solver.integrator), (4.0, Integrator::Leapfrog));
-        let mixed =
-            Scene::from_toml(&format!("{base}quality = \"accurate\"\nsmoothing_ratio = 2.5\ndt = 0.001\n")).unwrap();
-        assert_eq!(mixed.solver.smoothing_ratio, 2.5, "an explicit key wins");
-        assert_eq!(mixed.solver.integrator, Integrator::Leapfrog, "the rest comes from the preset");
+        assert_eq!(accurate.solver.smoothing_ratio, 5.0);
+        let mixed = Scene::from_toml(&format!("{base}quality = \"accurate\"\nintegrator = \"leapfrog\"\ndt = 0.001\n"))
+            .unwrap();
+        assert_eq!(mixed.solver.integrator, Integrator::Leapfrog, "an explicit key wins");
+        assert_eq!(mixed.solver.smoothing_ratio, 5.0, "the rest comes from the preset");
         assert_eq!((mixed.solver.cfl, mixed.solver.dt), (None, Some(0.001)), "a fixed step replaces the preset's CFL");
         assert_eq!(Scene::from_toml(&mixed.to_toml()).unwrap(), mixed, "round-trips through TOML");
         let fast = Scene::from_toml(&format!("{base}quality = \"fast\"\n")).unwrap();

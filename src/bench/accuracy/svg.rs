@@ -5,10 +5,11 @@
 use std::fmt::Write as _;
 
 use super::{Case, Measurement, Reference};
-use crate::sph::KernelChoice;
+use crate::sph::{KernelChoice, LatticeKind, Smoothing};
 
 /// `pareto.svg`: per case, headline error against wall seconds per simulated second, both
-/// logarithmic; kernels by colour, the Pareto front joined, reference runs as black squares.
+/// logarithmic; kernels by colour, lattices by shape, adaptive smoothing lengths hollow, the
+/// Pareto front joined, reference runs as black squares.
 pub fn svg(rows: &[Measurement], front: &[usize], refs: &[Reference]) -> String {
     let cases: Vec<Case> = Case::ALL.into_iter().filter(|c| rows.iter().any(|m| m.case == *c)).collect();
     let (pw, ph, margin) = (420.0, 300.0, 60.0);
@@ -90,22 +91,42 @@ pub fn svg(rows: &[Measurement], front: &[usize], refs: &[Reference]) -> String 
             let k = &rows[i].knobs;
             let colour = if k.kernel == KernelChoice::Paper { "#ff7f0e" } else { "#1f77b4" };
             let r = 2.0 + 8.0 * k.spacing.min(0.05) / 0.05;
+            // Lattices by shape (a circle for square, a triangle for hex), smoothing lengths by
+            // fill (solid fixed, hollow adaptive).
+            let paint = match k.smoothing {
+                Smoothing::Fixed => format!("fill=\"{colour}\" fill-opacity=\"0.6\""),
+                Smoothing::Adaptive => format!("fill=\"none\" stroke=\"{colour}\" stroke-width=\"1.5\""),
+            };
+            let (cx, cy) = (px(x), py(y));
+            let shape = match k.lattice {
+                LatticeKind::Square => format!("circle cx=\"{cx:.1}\" cy=\"{cy:.1}\" r=\"{r:.1}\""),
+                LatticeKind::Hex => format!(
+                    "polygon points=\"{:.1},{:.1} {:.1},{:.1} {:.1},{:.1}\"",
+                    cx,
+                    cy - 1.2 * r,
+                    cx - 1.04 * r,
+                    cy + 0.6 * r,
+                    cx + 1.04 * r,
+                    cy + 0.6 * r
+                ),
+            };
+            let tag = shape.split(' ').next().expect("a tag");
             let _ = writeln!(
                 s,
-                "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"{r:.1}\" fill=\"{colour}\" fill-opacity=\"0.6\"><title>s={} H/s={} {} {} cfl={}</title></circle>",
-                px(x),
-                py(y),
+                "<{shape} {paint}><title>s={} H/s={} {} {} cfl={} {} {}</title></{tag}>",
                 k.spacing,
                 k.smoothing_ratio,
                 k.kernel.name(),
                 k.integrator.name(),
-                k.cfl
+                k.cfl,
+                k.lattice.name(),
+                k.smoothing.name()
             );
         }
     }
     let _ = writeln!(
         s,
-        "<text x=\"{margin}\" y=\"{}\">blue: consistent kernel, orange: paper's pair; larger dots: coarser spacing; red line: the Pareto front; black squares: reference solver</text>\n</svg>",
+        "<text x=\"{margin}\" y=\"{}\">blue: consistent kernel, orange: paper's pair; circles: square lattice, triangles: hex; hollow: adaptive smoothing length; larger: coarser spacing; red line: the Pareto front; black squares: reference solver</text>\n</svg>",
         height - 10.0
     );
     s

@@ -150,7 +150,7 @@ pub enum BenchCommand {
         #[arg(long, value_delimiter = ',', default_values_t = [0.04, 0.02, 0.01])]
         spacings: Vec<f64>,
         /// Smoothing ratios H / spacing (smoke: 2).
-        #[arg(long, value_delimiter = ',', default_values_t = [2.0, 3.0, 4.0])]
+        #[arg(long, value_delimiter = ',', default_values_t = [2.0, 3.0, 4.0, 5.0])]
         ratios: Vec<f64>,
         /// Kernel sets (smoke: consistent).
         #[arg(long, value_delimiter = ',', value_parser = one_of(&KernelChoice::ALL, KernelChoice::name),
@@ -163,9 +163,9 @@ pub enum BenchCommand {
         /// CFL numbers (smoke: 0.25).
         #[arg(long, value_delimiter = ',', default_values_t = [0.25, 0.5])]
         cfls: Vec<f64>,
-        /// Seeding lattices (default and smoke: the scene default, square).
+        /// Seeding lattices (smoke: the scene default, square).
         #[arg(long, alias = "lattice", value_delimiter = ',', value_parser = one_of(&LatticeKind::ALL, LatticeKind::name),
-              default_values_t = [swp::scene::SolverSettings::default().lattice])]
+              default_values_t = LatticeKind::ALL)]
         lattices: Vec<LatticeKind>,
         /// Fixed or adaptive smoothing lengths (default and smoke: the scene default).
         #[arg(long, alias = "smoothing", value_delimiter = ',', value_parser = one_of(&Smoothing::ALL, Smoothing::name),
