@@ -152,7 +152,8 @@ fn viscosity_weight_at(r2: f32, h: f32) -> f32 {
 }
 
 // One side of a pair (adaptive::Side): height, wave speed (0 without artificial viscosity),
-// H, 1/H and grad_scale(H)/Omega.
+// H, 1/H and grad_scale(H)/Omega. A water particle's `lengths` (height_adaptive.wgsl) hold
+// (H, 1/H, grad_scale(H)/Omega, h): side(l.w, l).
 struct Side {
     height: f32,
     wave: f32,

@@ -3,13 +3,17 @@
 // solve_growth), or from H0 in first_iterations steps where its H is unknown (0), with
 // AdaptiveSmoothing::solve_within's rules; its candidates within the largest H it may take,
 // wall images included, are re-read for every evaluation in one fixed order. Writes H, h and
-// (H, 1/H, grad_scale(H)/Omega) for the force passes.
+// (H, 1/H, grad_scale(H)/Omega, h) for the force passes. A step that takes dt = 0 (one a batch
+// pads past its time budget, or a refused fixed step) moves nothing, so it only re-reads the
+// heights at the lengths there are, as the prime does: it leaves the state as it was, and the
+// steps a run takes do not depend on how it was cut into batches.
 @group(0) @binding(1) var<storage, read> pos: array<vec2<f32>>;
 @group(0) @binding(2) var<storage, read> vol: array<f32>;
 @group(0) @binding(3) var<storage, read> start: array<u32>;
 @group(0) @binding(4) var<storage, read_write> smoothing: array<f32>;
 @group(0) @binding(5) var<storage, read_write> h: array<f32>;
 @group(0) @binding(6) var<storage, read_write> lengths: array<vec4<f32>>;
+@group(0) @binding(7) var<storage, read_write> control: Control;
 
 // (sum V_j W(r_j, H), sum V_j dW(r_j, H)/dH) over the candidates of p within `most`:
 // smoothing::height_sums, with its constants from the parameter block.
@@ -66,9 +70,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var most = cap;
     var iterations = params.first_iterations;
     if (known > 0.0) {
+        let moves = control.dt > 0.0;
         guess = known;
-        most = min(params.solve_growth * known, cap);
-        iterations = params.solve_iterations;
+        most = min(select(1.0, params.solve_growth, moves) * known, cap);
+        iterations = select(0u, params.solve_iterations, moves);
     }
     let rest = vol[i] * params.rest_sum;
     // AdaptiveSmoothing::solve_within.
@@ -89,5 +94,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (!(hk <= lo || hk >= cap)) { omega = max(1.0 + hk / (2.0 * s.x) * s.y, params.min_omega); }
     smoothing[i] = hk;
     h[i] = s.x;
-    lengths[i] = vec4<f32>(hk, 1.0 / hk, grad_scale(hk) / omega, 0.0);
+    lengths[i] = vec4<f32>(hk, 1.0 / hk, grad_scale(hk) / omega, s.x);
 }

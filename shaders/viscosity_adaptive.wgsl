@@ -2,12 +2,11 @@
 // adaptive::viscosity): a_i += nu * sum_j V_j (u_j - u_i) 2/(h_i + h_j) L(r_ij, (H_i + H_j)/2).
 @group(0) @binding(1) var<storage, read> pos: array<vec2<f32>>;
 @group(0) @binding(2) var<storage, read> vel: array<vec2<f32>>;
-@group(0) @binding(3) var<storage, read> h: array<f32>;
-@group(0) @binding(4) var<storage, read> vol: array<f32>;
-@group(0) @binding(5) var<storage, read> start: array<u32>;
-@group(0) @binding(6) var<storage, read> lengths: array<vec4<f32>>;
-@group(0) @binding(7) var<storage, read> reach: array<f32>;
-@group(0) @binding(8) var<storage, read_write> acc: array<vec2<f32>>;
+@group(0) @binding(3) var<storage, read> vol: array<f32>;
+@group(0) @binding(4) var<storage, read> start: array<u32>;
+@group(0) @binding(5) var<storage, read> lengths: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> reach: array<f32>;
+@group(0) @binding(7) var<storage, read_write> acc: array<vec2<f32>>;
 
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -15,7 +14,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (i >= start[params.n_cells]) { return; }
     let p = pos[i];
     let u = vel[i];
-    let hi = h[i];
+    let hi = lengths[i].w;
     let si = lengths[i].x;
     let radius = reach[cell_of(p)];
     let r2max = radius * radius;
@@ -28,8 +27,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             let d = q - pos[j];
             let r2 = dot(d, d);
             if (r2 < r2max) {
-                let l = viscosity_weight_at(r2, 0.5 * (si + lengths[j].x));
-                a = a + (vel[j] - u) * (2.0 * vol[j] / (hi + h[j]) * l);
+                let lj = lengths[j];
+                let l = viscosity_weight_at(r2, 0.5 * (si + lj.x));
+                a = a + (vel[j] - u) * (2.0 * vol[j] / (hi + lj.w) * l);
             }
         }
     }

@@ -266,6 +266,39 @@ fn a_refused_fixed_step_leaves_the_gpu_state_untouched() {
     assert_eq!(gpu.particles().unwrap(), before);
 }
 
+/// A step of dt = 0 (a refused fixed step here; `advance_to` pads its last batch with them)
+/// leaves an adaptive scene's state as it was, its smoothing lengths included: the height
+/// solve only re-reads the heights at the lengths there are.
+#[test]
+fn a_step_of_no_time_leaves_the_adaptive_lengths_untouched() {
+    let Some(ctx) = gpu() else { return };
+    let mut scene = channel(
+        settings(0.05, 4.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
+        vec![rect([0.0, 0.0], [3.0, 0.8], 0.6)],
+    );
+    scene.solver.smoothing = swp::sph::Smoothing::Adaptive;
+    let mut gpu = GpuSolver::new(ctx, &scene).unwrap();
+    gpu.run_steps(40).unwrap();
+    let before = gpu.state().unwrap();
+    // The same solver with its step fixed far past the stability limit: refused, dt = 0.
+    let mut refusing = GpuSolver::from_seeding(
+        gpu_context().unwrap(),
+        &{
+            let mut s = scene.clone();
+            (s.solver.cfl, s.solver.dt) = (None, Some(1.0));
+            s
+        },
+        gpu.snapshot().unwrap(),
+    )
+    .unwrap();
+    let primed = refusing.state().unwrap();
+    assert_eq!(primed.smoothing, before.smoothing, "the resumed prime keeps the lengths");
+    assert!(matches!(refusing.step(f64::INFINITY), Err(swp::solver::StepError::Unstable { .. })));
+    let after = refusing.state().unwrap();
+    assert_eq!(after.smoothing, before.smoothing, "a step of no time moved the smoothing lengths");
+    assert_eq!((after.h, after.acc, after.pos), (before.h, before.acc, before.pos));
+}
+
 #[test]
 fn objects_agree() {
     let Some(ctx) = gpu() else { return };

@@ -61,7 +61,7 @@ struct Physics {
 /// CPU twin: `cpu/adaptive.rs`). Each particle's `H` is state the water set's sort carries.
 #[derive(Debug)]
 struct AdaptivePasses {
-    /// Per particle `(H, 1/H, grad_scale(H)/Ω, 0)`, written by the height solve: what the
+    /// Per particle `(H, 1/H, grad_scale(H)/Ω, h)`, written by the height solve: what the
     /// force passes read of each side of a pair, in one load.
     lengths: wgpu::Buffer,
     /// Per grid cell, the radius that finds every pair (`adaptive::reach`).
@@ -357,14 +357,14 @@ impl GpuSolver {
             let reach = zeroed(d, "reach", gp.n_cells as u64 * 4);
             let scratch = zeroed(d, "reach-scratch", gp.n_cells as u64 * 4);
             let forces = |p: &wgpu::ComputePipeline, label: &str| {
-                bind(d, p, label, &[&w.params, &w.pos, &w.vel, &w.h, &w.vol, &w.start, &lengths, &reach, &w.acc])
+                bind(d, p, label, &[&w.params, &w.pos, &w.vel, &w.vol, &w.start, &lengths, &reach, &w.acc])
             };
             AdaptivePasses {
                 height: bind(
                     d,
                     &pl.height_adaptive,
                     "height-adaptive",
-                    &[&w.params, &w.pos, &w.vol, &w.start, &c.values, &w.h, &lengths],
+                    &[&w.params, &w.pos, &w.vol, &w.start, &c.values, &w.h, &lengths, &control],
                 ),
                 reach_own: bind(d, &pl.reach_own, "reach-own", &[&w.params, &w.start, &c.values, &reach]),
                 dilate_x: bind(d, &pl.reach_dilate_x, "reach-dilate-x", &[&w.params, &reach, &scratch]),
@@ -466,7 +466,7 @@ impl GpuSolver {
                     &pl.object_force_adaptive,
                     "object-force-adaptive",
                     &[
-                        &w.params, &w.pos, &w.vel, &w.h, &w.start, &a.lengths, &set.start, &set.pos, &set.vel, &set.h,
+                        &w.params, &w.pos, &w.vel, &w.start, &a.lengths, &set.start, &set.pos, &set.vel, &set.h,
                         &set.vol, &w.acc,
                     ],
                 ),
