@@ -26,6 +26,8 @@
 //! - [`keywords`]: the names of the scene file's keyword enums.
 //! - [`par`]: how parallel passes split into tasks, so a pool thread that is descheduled
 //!   holds up little of a pass.
+//! - [`terrain`]: the bed elevation under the water, a heightmap and analytic layers with
+//!   exact gradients.
 //! - [`threads`]: the name of every thread the library starts.
 //! - [`world`]: a scene edited while it runs (bodies and objects added and removed by id).
 //! - [`service`]: the daemon `swpd`: limits, request checks, the scene registry and workers,
@@ -34,7 +36,7 @@
 //! - [`shm`]: shared-memory height maps for local renderers (iceoryx2): the frame header,
 //!   the publisher a scene worker owns, the subscriber renderers use.
 //!
-//! The physics core (scene, sph, solver, field, world) imports no network or IPC crate: only
+//! The physics core (scene, sph, solver, field, terrain, world) imports no network or IPC crate: only
 //! [`service`] and [`shm`] do.
 
 pub mod analytic;
@@ -50,5 +52,6 @@ pub mod shm;
 pub mod simulate;
 pub mod solver;
 pub mod sph;
+pub mod terrain;
 pub mod threads;
 pub mod world;
