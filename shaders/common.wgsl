@@ -159,6 +159,16 @@ fn neighbour_run(c: vec2<i32>, k: i32) -> Run {
     return run;
 }
 
+// The centre of raster cell `c` (field::raster::cell_centre), moved into the domain along
+// periodic axes.
+fn raster_cell_centre(c: vec2<u32>) -> vec2<f32> {
+    var p = vec2<f32>(params.raster_origin_x, params.raster_origin_y)
+        + (vec2<f32>(f32(c.x), f32(c.y)) + 0.5) * params.raster_cell;
+    if (params.boundary_x == PERIODIC) { p.x = p.x - params.size_x * floor(p.x / params.size_x); }
+    if (params.boundary_y == PERIODIC) { p.y = p.y - params.size_y * floor(p.y / params.size_y); }
+    return p;
+}
+
 // A raster cell's value from (sum V_j W, sum V_j W / h_j) (field::raster::normalized): the
 // plain sum, or normalised, blending from the plain sum (weight <= 1/4) to the Shepard ratio
 // (>= 3/4).

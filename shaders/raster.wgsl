@@ -25,10 +25,7 @@ fn gather(p: vec2<f32>) -> vec2<f32> {
 @compute @workgroup_size(8, 8)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (gid.x >= params.raster_nx || gid.y >= params.raster_ny) { return; }
-    var p = vec2<f32>(params.raster_origin_x, params.raster_origin_y)
-        + (vec2<f32>(f32(gid.x), f32(gid.y)) + 0.5) * params.raster_cell;
-    if (params.boundary_x == PERIODIC) { p.x = p.x - params.size_x * floor(p.x / params.size_x); }
-    if (params.boundary_y == PERIODIC) { p.y = p.y - params.size_y * floor(p.y / params.size_y); }
+    let p = raster_cell_centre(gid.xy);
     var sum = gather(p);
     for (var m = 1u; m <= 3u; m = m + 1u) {
         let img = wall_image(p, m);

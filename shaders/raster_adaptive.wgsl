@@ -12,10 +12,7 @@
 @compute @workgroup_size(8, 8)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (gid.x >= params.raster_nx || gid.y >= params.raster_ny) { return; }
-    var p = vec2<f32>(params.raster_origin_x, params.raster_origin_y)
-        + (vec2<f32>(f32(gid.x), f32(gid.y)) + 0.5) * params.raster_cell;
-    if (params.boundary_x == PERIODIC) { p.x = p.x - params.size_x * floor(p.x / params.size_x); }
-    if (params.boundary_y == PERIODIC) { p.y = p.y - params.size_y * floor(p.y / params.size_y); }
+    let p = raster_cell_centre(gid.xy);
     // x: sum of V_j W, y: Shepard weight sum of V_j W / h_j.
     var sum = vec2<f32>(0.0, 0.0);
     let im = images_of(p);

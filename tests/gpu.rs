@@ -266,17 +266,24 @@ fn a_refused_fixed_step_leaves_the_gpu_state_untouched() {
     assert_eq!(gpu.particles().unwrap(), before);
 }
 
+/// A 3 m column released into the channel with an adaptive smoothing length: its front thins
+/// within a few dozen steps, so lengths differ from `H₀` soon.
+fn adaptive_dam_break() -> Scene {
+    let mut scene = channel(
+        settings(0.05, 4.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
+        vec![rect([0.0, 0.0], [3.0, 0.8], 0.6)],
+    );
+    scene.solver.smoothing = swp::sph::Smoothing::Adaptive;
+    scene
+}
+
 /// A step of dt = 0 (a refused fixed step here; `advance_to` pads its last batch with them)
 /// leaves an adaptive scene's state as it was, its smoothing lengths included: the height
 /// solve only re-reads the heights at the lengths there are.
 #[test]
 fn a_step_of_no_time_leaves_the_adaptive_lengths_untouched() {
     let Some(ctx) = gpu() else { return };
-    let mut scene = channel(
-        settings(0.05, 4.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
-        vec![rect([0.0, 0.0], [3.0, 0.8], 0.6)],
-    );
-    scene.solver.smoothing = swp::sph::Smoothing::Adaptive;
+    let scene = adaptive_dam_break();
     let mut gpu = GpuSolver::new(ctx, &scene).unwrap();
     gpu.run_steps(40).unwrap();
     let before = gpu.state().unwrap();
@@ -474,11 +481,7 @@ fn an_adaptive_still_lake_keeps_its_depth_on_the_gpu() {
 #[test]
 fn an_adaptive_snapshot_resumes_bit_for_bit() {
     let Some(ctx) = gpu() else { return };
-    let mut scene = channel(
-        settings(0.05, 4.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
-        vec![rect([0.0, 0.0], [3.0, 0.8], 0.6)],
-    );
-    scene.solver.smoothing = swp::sph::Smoothing::Adaptive;
+    let scene = adaptive_dam_break();
     let mut running = GpuSolver::new(ctx.clone(), &scene).unwrap();
     running.run_steps(40).unwrap();
     let snapshot = running.snapshot().unwrap();

@@ -366,6 +366,17 @@ impl Params {
         GridGeometry::new(self.size, cell, self.wrap())
     }
 
+    /// The kernels a raster or a sample reads the particles with: this scene's fixed ones, or
+    /// with an adaptive smoothing length each particle's own `smoothing` (in cell order),
+    /// gathered within the per-cell `reach` of the last height solve.
+    pub fn raster_support<'a>(&self, smoothing: &'a [f32], reach: &'a [f32]) -> crate::field::raster::Support<'a> {
+        use crate::field::raster::Support;
+        match self.adaptive {
+            Some(_) => Support::PerParticle { choice: self.kernels.choice, smoothing, reach },
+            None => Support::Fixed(self.kernels),
+        }
+    }
+
     /// The walls whose mirror images the passes gather.
     pub fn walls(&self) -> Walls {
         Walls {

@@ -31,7 +31,7 @@ use crate::solver::AdaptiveParams;
 use crate::sph::smoothing::height_sums;
 use crate::sph::{KernelChoice, Neighbourhood, Walls};
 
-pub use crate::sph::smoothing::{FIRST_ITERATIONS, STEP_GROWTH};
+use crate::sph::smoothing::FIRST_ITERATIONS;
 
 /// Calls `f(j, d, r², flip)` for every particle `j` within `radius(q)` of each query point
 /// `q`: `p` itself and, near a wall, its mirror images. `d` is the displacement from `j` (or

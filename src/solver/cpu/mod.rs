@@ -27,6 +27,7 @@ use crate::field::raster::Support;
 use crate::field::{PointSample, RasterSpec};
 use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding};
 use crate::sph::grid::permute;
+use crate::sph::smoothing::STEP_GROWTH;
 use crate::sph::{CellSort, GridGeometry, Neighbourhood, ParticleScratch, Particles, Walls};
 
 /// Virtual particles of all objects, sorted by cell like the water.
@@ -227,7 +228,7 @@ impl CpuSolver {
                     self.omega.resize(p.pos.len(), 1.0);
                     let (s, o) = (&mut p.smoothing, &mut self.omega);
                     adaptive::height(&n, &p.vol, &self.walls, a, self.smoothing_solve, s, &mut p.h, o);
-                    self.smoothing_solve = adaptive::Solve { iterations: a.iterations, growth: adaptive::STEP_GROWTH };
+                    self.smoothing_solve = adaptive::Solve { iterations: a.iterations, growth: STEP_GROWTH };
                     adaptive::reach(&n, &p.smoothing, a.law.bounds().1, &mut self.reach, &mut self.virt.scratch_f32);
                     adaptive::derive(a.law.choice, &p.smoothing, &self.omega, &mut self.inv_h, &mut self.scale);
                 } else {
@@ -346,14 +347,7 @@ impl CpuSolver {
 
     /// The kernels the raster and samples read the particles with.
     fn support(&self) -> Support<'_> {
-        match self.params.adaptive {
-            Some(_) => Support::PerParticle {
-                choice: self.params.kernels.choice,
-                smoothing: &self.p.smoothing,
-                reach: &self.reach,
-            },
-            None => Support::Fixed(self.params.kernels),
-        }
+        self.params.raster_support(&self.p.smoothing, &self.reach)
     }
 
     /// Advances kinematic objects by `dt` and lays out their virtual particles (unsorted).

@@ -715,8 +715,10 @@ impl GpuSolver {
     }
 
     /// Raw particle state in cell order, as [`super::CpuSolver::state`] gives it: what the
-    /// agreement tests compare. Accelerations only when `with_acc` (outputs do not need them).
-    fn read_state(&self, with_acc: bool) -> Result<Particles, DeviceError> {
+    /// agreement tests compare. Accelerations only when `with_acc` (outputs do not need them),
+    /// adaptive smoothing lengths only when `with_smoothing` (snapshots and samples read them,
+    /// particle dumps and diagnostics do not).
+    fn read_state(&self, with_acc: bool, with_smoothing: bool) -> Result<Particles, DeviceError> {
         let n = self.live()?;
         Ok(Particles {
             pos: self.read(&self.water.pos, n)?,
@@ -726,15 +728,15 @@ impl GpuSolver {
             vol: self.read(&self.water.vol, n)?,
             id: self.read(&self.water.id, n)?,
             smoothing: match &self.water.smoothing {
-                Some(c) => self.read(&c.values, n)?,
-                None => Vec::new(),
+                Some(c) if with_smoothing => self.read(&c.values, n)?,
+                _ => Vec::new(),
             },
         })
     }
 
     /// The whole particle state, read back from the GPU.
     pub fn state(&self) -> Result<Particles, DeviceError> {
-        self.read_state(true)
+        self.read_state(true, true)
     }
 }
 
@@ -780,7 +782,7 @@ impl Solver for GpuSolver {
     }
 
     fn particles(&self) -> Result<Vec<ParticleRecord>, DeviceError> {
-        let p = self.read_state(false)?;
+        let p = self.read_state(false, false)?;
         let o = self.params.origin;
         let mut out: Vec<(u32, ParticleRecord)> = (0..p.len())
             .map(|i| {
@@ -847,24 +849,21 @@ impl Solver for GpuSolver {
     /// Reads the particles and cell starts back and gathers on the host: a sample is a few
     /// points, not worth a pass of its own.
     fn sample(&mut self, points: &[DVec2]) -> Result<Vec<PointSample>, StepError> {
-        let p = self.read_state(false)?;
+        let p = self.read_state(false, true)?;
         let start: Vec<u32> = self.read(&self.water.start, self.gpu_params.n_cells as usize + 1)?;
         let geo = self.params.grid();
         let n = Neighbourhood { geo: &geo, start: &start, pos: &p.pos };
-        let (k, walls, origin) = (&self.params.kernels, &self.params.walls(), self.params.origin);
+        let (walls, origin) = (&self.params.walls(), self.params.origin);
         let reach: Vec<f32> = match &self.physics.adaptive {
             Some(a) => self.read(&a.reach, geo.cell_count())?,
             None => Vec::new(),
         };
-        let support = match self.params.adaptive {
-            Some(_) => raster::Support::PerParticle { choice: k.choice, smoothing: &p.smoothing, reach: &reach },
-            None => raster::Support::Fixed(*k),
-        };
+        let support = self.params.raster_support(&p.smoothing, &reach);
         Ok(raster::sample(&n, &p.vol, &p.h, &p.vel, &support, walls, origin, points))
     }
 
     fn snapshot(&self) -> Result<Seeding, StepError> {
-        let particles = self.read_state(true)?;
+        let particles = self.read_state(true, true)?;
         let objects =
             self.objects.as_ref().map_or(Vec::new(), |o| o.objects.iter().map(Object::current_seed).collect());
         let live: f64 = particles.vol.iter().map(|&v| v as f64).sum();
@@ -872,7 +871,7 @@ impl Solver for GpuSolver {
     }
 
     fn diagnostics(&self) -> Result<Diagnostics, DeviceError> {
-        let Particles { vel, h, vol, .. } = self.read_state(false)?;
+        let Particles { vel, h, vol, .. } = self.read_state(false, false)?;
         let live: f64 = vol.iter().map(|&v| v as f64).sum();
         Ok(Diagnostics::of(&vel, &h, &vol, self.params.gravity, self.initial_volume - live))
     }
