@@ -125,6 +125,66 @@ impl Seiche {
     }
 }
 
+/// Thacker's (1981) planar oscillation in a paraboloid bowl `b = −h₀ (1 − r²/a²)` about
+/// `center`: the free surface is a plane that stays flat and tilts round the bowl, the water
+/// is a disc whose centroid circles `center` at radius `η` with period `2π a / √(2 g h₀)`, and
+/// the velocity is uniform over it (SWASHES' "planar surface in a paraboloid").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Thacker {
+    /// The bowl's depth at its centre, m.
+    pub h0: f64,
+    /// The radius at which the bowl reaches 0, m.
+    pub a: f64,
+    /// The radius of the centroid's circle, m.
+    pub eta: f64,
+    /// The bowl's centre, m.
+    pub center: [f64; 2],
+    /// Gravity, m/s².
+    pub g: f64,
+}
+
+impl Thacker {
+    /// Angular frequency `√(2 g h₀) / a`, rad/s.
+    pub fn omega(&self) -> f64 {
+        (2.0 * self.g * self.h0).sqrt() / self.a
+    }
+
+    /// Period `2π a / √(2 g h₀)`, s.
+    pub fn period(&self) -> f64 {
+        2.0 * std::f64::consts::PI / self.omega()
+    }
+
+    /// The water's centroid at `t`, m.
+    pub fn centroid(&self, t: f64) -> [f64; 2] {
+        let w = self.omega() * t;
+        [self.center[0] + self.eta * w.cos(), self.center[1] + self.eta * w.sin()]
+    }
+
+    /// The (uniform) velocity at `t`, m/s.
+    pub fn velocity(&self, t: f64) -> [f64; 2] {
+        let (w, s) = (self.omega(), self.omega() * t);
+        [-self.eta * w * s.sin(), self.eta * w * s.cos()]
+    }
+
+    /// The free surface's elevation at `p`, `t` (where there is water), m.
+    pub fn surface(&self, p: [f64; 2], t: f64) -> f64 {
+        let (x, y) = (p[0] - self.center[0], p[1] - self.center[1]);
+        let w = self.omega() * t;
+        self.eta * self.h0 / (self.a * self.a) * (2.0 * (x * w.cos() + y * w.sin()) - self.eta)
+    }
+
+    /// The bed at `p`, m.
+    pub fn bed(&self, p: [f64; 2]) -> f64 {
+        let r2 = (p[0] - self.center[0]).powi(2) + (p[1] - self.center[1]).powi(2);
+        -self.h0 * (1.0 - r2 / (self.a * self.a))
+    }
+
+    /// The depth at `p`, `t`: the surface over the bed where that is positive, else 0, m.
+    pub fn depth(&self, p: [f64; 2], t: f64) -> f64 {
+        (self.surface(p, t) - self.bed(p)).max(0.0)
+    }
+}
+
 /// Relative L1 error `Σ|a − b| / Σ|b|` of a profile against the exact one.
 pub fn relative_l1(sim: &[f64], exact: &[f64]) -> f64 {
     let num: f64 = sim.iter().zip(exact).map(|(a, b)| (a - b).abs()).sum();
@@ -164,6 +224,28 @@ mod tests {
         let dx = (b - a) / n as f64;
         let vol: f64 = (0..n).map(|i| s.height(a + (i as f64 + 0.5) * dx, t) * dx).sum();
         assert!((vol - 5.5).abs() < 1e-3, "{vol}");
+    }
+
+    /// Thacker's solution satisfies the shallow water equations over its bowl (finite
+    /// differences at a wet point): mass `h_t + ∇·(h u) = 0`, momentum `u_t = −g ∇(h + b)` (the
+    /// velocity is uniform, so there is no advection); its centroid circles at radius `η`.
+    #[test]
+    fn thacker_satisfies_the_shallow_water_equations() {
+        let s = Thacker { h0: 0.1, a: 1.0, eta: 0.5, center: [2.0, 2.0], g: 9.81 };
+        let (p, t, e) = ([2.1, 1.8], 0.7, 1e-5);
+        let h = |p: [f64; 2], t: f64| s.depth(p, t);
+        let u = s.velocity(t);
+        let h_t = (h(p, t + e) - h(p, t - e)) / (2.0 * e);
+        let dx = |f: &dyn Fn([f64; 2]) -> f64| (f([p[0] + e, p[1]]) - f([p[0] - e, p[1]])) / (2.0 * e);
+        let dy = |f: &dyn Fn([f64; 2]) -> f64| (f([p[0], p[1] + e]) - f([p[0], p[1] - e])) / (2.0 * e);
+        let div = u[0] * dx(&|q| h(q, t)) + u[1] * dy(&|q| h(q, t));
+        assert!((h_t + div).abs() < 1e-6, "mass: {h_t} + {div}");
+        let (u1, u0) = (s.velocity(t + e), s.velocity(t - e));
+        let eta = |q: [f64; 2]| s.surface(q, t);
+        assert!(((u1[0] - u0[0]) / (2.0 * e) + s.g * dx(&eta)).abs() < 1e-5);
+        assert!(((u1[1] - u0[1]) / (2.0 * e) + s.g * dy(&eta)).abs() < 1e-5);
+        let c = s.centroid(0.3 * s.period());
+        assert!(((c[0] - 2.0).hypot(c[1] - 2.0) - 0.5).abs() < 1e-12);
     }
 
     #[test]

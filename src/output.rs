@@ -1,4 +1,5 @@
-//! What `swp simulate` writes: `heights.npy`, `particles.npy` and `meta.json`, all or nothing.
+//! What `swp simulate` writes: `heights.npy`, `particles.npy`, `meta.json` and, for a scene
+//! with terrain, `terrain.npy` (the bed at the same cells), all or nothing.
 //!
 //! Files are written into a fresh sibling folder and moved into place only when all of them
 //! are complete, so a failed or interrupted run never leaves a half-written output behind.
@@ -70,6 +71,9 @@ pub struct Meta {
     pub dt_max: f64,
     /// Columns of `particles.npy`.
     pub particle_columns: [&'static str; 5],
+    /// Whether `terrain.npy` holds the bed at the height field's cells (the scene has terrain);
+    /// the free surface is `heights + terrain` where there is water.
+    pub terrain: bool,
     /// Conservation totals at the end.
     pub diagnostics: Diagnostics,
 }
@@ -82,10 +86,16 @@ pub fn check_out_dir(dir: &Path) -> Result<(), OutputError> {
     Ok(())
 }
 
-/// Writes the three outputs into `dir` (created if missing) all at once.
+/// The files [`write_outputs`] writes.
+const OUTPUTS: [&str; 4] = ["heights.npy", "particles.npy", "meta.json", "terrain.npy"];
+
+/// Writes the outputs into `dir` (created if missing) all at once: `terrain` (the bed at the
+/// height field's cells) where the scene has terrain. A `terrain.npy` of an earlier run is
+/// removed when this one has none, so the folder never pairs a run with another's ground.
 pub fn write_outputs(
     dir: &Path,
     heights: &HeightField,
+    terrain: Option<&HeightField>,
     particles: &[ParticleRecord],
     meta: &Meta,
 ) -> Result<(), OutputError> {
@@ -97,7 +107,7 @@ pub fn write_outputs(
     fs::create_dir_all(&parent).map_err(io(&parent))?;
     let name = dir.file_name().map_or("out".into(), |n| n.to_string_lossy().into_owned());
     let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
-    let result = write_into(&staging, heights, particles, meta).and_then(|()| move_into_place(&staging, dir));
+    let result = write_into(&staging, heights, terrain, particles, meta).and_then(|()| move_into_place(&staging, dir));
     if staging.exists() {
         let _ = fs::remove_dir_all(&staging);
     }
@@ -107,6 +117,7 @@ pub fn write_outputs(
 fn write_into(
     staging: &Path,
     heights: &HeightField,
+    terrain: Option<&HeightField>,
     particles: &[ParticleRecord],
     meta: &Meta,
 ) -> Result<(), OutputError> {
@@ -116,9 +127,13 @@ fn write_into(
         let f = fs::File::create(&path).map_err(io(&path))?;
         Ok((path, BufWriter::new(f)))
     };
-    let (path, mut w) = file("heights.npy")?;
-    write_npy_f32(&mut w, &[heights.ny, heights.nx], &heights.data)?;
-    w.flush().map_err(io(&path))?;
+    for (name, field) in [("heights.npy", Some(heights)), ("terrain.npy", terrain)] {
+        if let Some(field) = field {
+            let (path, mut w) = file(name)?;
+            write_npy_f32(&mut w, &[field.ny, field.nx], &field.data)?;
+            w.flush().map_err(io(&path))?;
+        }
+    }
     let (path, mut w) = file("particles.npy")?;
     let flat: Vec<f32> = particles.iter().flatten().copied().collect();
     write_npy_f32(&mut w, &[particles.len(), 5], &flat)?;
@@ -133,9 +148,13 @@ fn move_into_place(staging: &Path, dir: &Path) -> Result<(), OutputError> {
     if !dir.exists() {
         return fs::rename(staging, dir).map_err(io(dir));
     }
-    for name in ["heights.npy", "particles.npy", "meta.json"] {
-        let to = dir.join(name);
-        fs::rename(staging.join(name), &to).map_err(io(&to))?;
+    for name in OUTPUTS {
+        let (from, to) = (staging.join(name), dir.join(name));
+        match from.exists() {
+            true => fs::rename(from, &to).map_err(io(&to))?,
+            false if to.exists() => fs::remove_file(&to).map_err(io(&to))?,
+            false => {}
+        }
     }
     Ok(())
 }

@@ -130,8 +130,10 @@ impl SimulateArgs {
                     line: bytes[..source.valid_up_to()].iter().filter(|&&b| b == b'\n').count() + 1,
                     source,
                 })?;
-                let scene =
-                    Scene::from_toml(text).map_err(|source| SimulateError::InFile { path: path.clone(), source })?;
+                // A heightmap the scene names is read relative to the scene file.
+                let dir = path.parent().unwrap_or(std::path::Path::new("."));
+                let scene = Scene::from_toml_in(text, dir)
+                    .map_err(|source| SimulateError::InFile { path: path.clone(), source })?;
                 (scene, None)
             }
             (None, Some(name)) => {
@@ -191,7 +193,9 @@ impl Simulation {
         let mut solver = make_solver(self.backend, &self.scene)?;
         tracing::info!(particles = solver.diagnostics()?.particles, until = self.until, "simulating");
         solver.advance_to(self.until, progress)?;
-        let heights = solver.raster(&RasterSpec::of_scene(&self.scene))?;
+        let spec = RasterSpec::of_scene(&self.scene);
+        let heights = solver.raster(&spec)?;
+        let terrain = self.scene.bed().map(|bed| bed.raster(&spec, self.scene.domain.min.into()));
         let particles = solver.particles()?;
         let (d, stats, info) = (solver.diagnostics()?, solver.stats(), solver.backend());
         let meta = Meta {
@@ -211,9 +215,10 @@ impl Simulation {
             dt_min: stats.dt_min,
             dt_max: stats.dt_max,
             particle_columns: ["x", "y", "h", "u", "v"],
+            terrain: terrain.is_some(),
             diagnostics: d,
         };
-        write_outputs(&self.out, &heights, &particles, &meta)?;
+        write_outputs(&self.out, &heights, terrain.as_ref(), &particles, &meta)?;
         Ok(Simulated { meta, out: self.out.clone() })
     }
 }

@@ -1,17 +1,28 @@
 //! The bed elevation `b(x, y)` under the water: a heightmap sampled bilinearly between its cell
 //! centres, plus analytic layers, each with its exact gradient. The shallow water equations
-//! over a bed add one source term, `du/dt = −g ∇(h + b)`; this module is what that term and
-//! the outputs read of the ground (the `[terrain]` table of a scene file: its keys are
-//! `heightmap`, `min`, `max` and `[[terrain.layer]]` with `plane`, `bump` or `paraboloid`).
+//! over a bed add one source term, `du/dt = −g ∇(h + b)`; this module is what that term, the
+//! seeding of bodies filled to a surface and the outputs read of the ground (the `[terrain]`
+//! table of a scene file: its keys are `heightmap`, `min`, `max`, `scale`, `offset` and
+//! `[[terrain.layer]]` with `plane`, `bump` or `paraboloid`).
 //!
-//! Every elevation is in metres above the scene's datum (a flat scene's bed is 0), and every
-//! value is checked finite when the terrain is built, so a sampled bed is always finite.
+//! A scene's [`Terrain`] is in world coordinates and f64, as the scene file gives it; the
+//! solvers evaluate its [`Bed`], the same ground relative to the domain minimum in f32, with the
+//! operations of `shaders/terrain.wgsl` in the same order, so that both backends compute the same
+//! bed term to the bit. Every value is checked finite when the terrain is built, so a sampled
+//! bed is always finite.
 
-use glam::DVec2;
+use std::sync::Arc;
+
+use bytemuck::{Pod, Zeroable};
+use glam::{DVec2, Vec2};
 use serde::{Deserialize, Serialize};
 
-use crate::field::read_npy_f32;
+use crate::field::{read_npy_f32, HeightField, RasterSpec};
 use crate::scene::SceneError;
+
+/// Most cells a heightmap may have: 2¹⁴ × 2¹⁴, 1 GiB of f32. The daemon's own limit on the
+/// cells it holds (`max_terrain_cells`) is lower.
+pub const MAX_HEIGHTMAP_CELLS: u64 = 1 << 28;
 
 /// One analytic layer of the bed, added to the heightmap (or alone).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -26,8 +37,9 @@ pub enum Layer {
         /// `∂b/∂x, ∂b/∂y`.
         slope: [f64; 2],
     },
-    /// `b = height · ½ (1 + cos(π r / radius))` within `radius` of `center`, 0 beyond: a round
-    /// hill whose slope is continuous everywhere, 0 at its top and at its foot.
+    /// `b = height · (1 − r²/radius²)²` within `radius` of `center`, 0 beyond: a round hill
+    /// whose slope is continuous everywhere, 0 at its top and at its foot, and which needs no
+    /// square root or cosine, so that every device evaluates it to the same bits.
     Bump {
         /// Its top, m.
         center: [f64; 2],
@@ -49,43 +61,6 @@ pub enum Layer {
 }
 
 impl Layer {
-    /// `b` at `p`.
-    pub fn elevation(&self, p: DVec2) -> f64 {
-        match *self {
-            Layer::Plane { origin, elevation, slope } => elevation + DVec2::from(slope).dot(p - DVec2::from(origin)),
-            Layer::Bump { center, radius, height } => {
-                let r = p.distance(DVec2::from(center));
-                if r >= radius {
-                    0.0
-                } else {
-                    height * 0.5 * (1.0 + (std::f64::consts::PI * r / radius).cos())
-                }
-            }
-            Layer::Paraboloid { center, radius, depth } => {
-                -depth * (1.0 - p.distance_squared(DVec2::from(center)) / (radius * radius))
-            }
-        }
-    }
-
-    /// `∇b` at `p`, exact.
-    pub fn gradient(&self, p: DVec2) -> DVec2 {
-        match *self {
-            Layer::Plane { slope, .. } => DVec2::from(slope),
-            Layer::Bump { center, radius, height } => {
-                let d = p - DVec2::from(center);
-                let r = d.length();
-                if r >= radius || r == 0.0 {
-                    return DVec2::ZERO;
-                }
-                let k = std::f64::consts::PI / radius;
-                d * (-height * 0.5 * k * (k * r).sin() / r)
-            }
-            Layer::Paraboloid { center, radius, depth } => {
-                (p - DVec2::from(center)) * (2.0 * depth / (radius * radius))
-            }
-        }
-    }
-
     /// Refuses a layer with a non-finite value or a radius that is not positive, naming
     /// `key` (`terrain.layer[k]`).
     fn check(&self, key: &str) -> Result<(), SceneError> {
@@ -113,6 +88,27 @@ impl Layer {
             Layer::Paraboloid { center, radius, depth } => round("paraboloid", center, radius, ("depth", depth)),
         }
     }
+
+    /// The layer relative to `origin`, in the form the solvers evaluate.
+    fn local(&self, origin: DVec2) -> BedLayer {
+        let at = |p: [f64; 2]| (DVec2::from(p) - origin).as_vec2().to_array();
+        match *self {
+            Layer::Plane { origin: o, elevation, slope } => BedLayer {
+                kind: BedLayer::PLANE,
+                a: elevation as f32,
+                b: 0.0,
+                _pad: 0,
+                point: at(o),
+                slope: DVec2::from(slope).as_vec2().to_array(),
+            },
+            Layer::Bump { center, radius, height } => {
+                BedLayer::round(BedLayer::BUMP, at(center), height as f32, (1.0 / (radius * radius)) as f32)
+            }
+            Layer::Paraboloid { center, radius, depth } => {
+                BedLayer::round(BedLayer::PARABOLOID, at(center), depth as f32, (1.0 / (radius * radius)) as f32)
+            }
+        }
+    }
 }
 
 /// A bed sampled on a grid: `nx × ny` elevations whose cell centres span `[min, max]`,
@@ -128,13 +124,14 @@ pub struct Heightmap {
     /// The centre of cell (nx − 1, ny − 1), m.
     pub max: DVec2,
     /// Row-major elevations, row `j` at `y = min.y + j · (max.y − min.y)/(ny − 1)`, m.
-    pub data: Vec<f32>,
+    pub data: Arc<[f32]>,
 }
 
 impl Heightmap {
     /// A heightmap of `data` (`[ny, nx]`, row `j` along y, as `heights.npy`) spanning
-    /// `[min, max]`; `key` names it in errors. Refuses an empty or non-finite map and a span
-    /// that is not increasing along an axis of more than one cell.
+    /// `[min, max]`; `key` names it in errors. Refuses an empty or non-finite map, one of more
+    /// than [`MAX_HEIGHTMAP_CELLS`] and a span that is not increasing along an axis of more than
+    /// one cell.
     pub fn new(
         key: &str,
         nx: usize,
@@ -150,6 +147,9 @@ impl Heightmap {
                 nx * ny,
                 data.len()
             )));
+        }
+        if (nx * ny) as u64 > MAX_HEIGHTMAP_CELLS {
+            return Err(bad(format!("{nx} × {ny} cells is more than {MAX_HEIGHTMAP_CELLS}")));
         }
         if let Some(k) = data.iter().position(|v| !v.is_finite()) {
             return Err(bad(format!(
@@ -167,63 +167,89 @@ impl Heightmap {
                 )));
             }
         }
-        Ok(Heightmap { nx, ny, min, max, data })
+        Ok(Heightmap { nx, ny, min, max, data: data.into() })
     }
 
-    /// Reads a `.npy` float array `[ny, nx]` (`<f4` or `<f8`), as `swp simulate` writes
-    /// `heights.npy`.
-    pub fn from_npy(key: &str, bytes: &[u8], min: DVec2, max: DVec2) -> Result<Heightmap, SceneError> {
-        let array =
-            read_npy_f32(bytes).map_err(|e| SceneError::Invalid { key: key.to_string(), reason: e.to_string() })?;
-        match array.shape[..] {
-            [ny, nx] => Heightmap::new(key, nx, ny, min, max, array.data),
-            ref shape => Err(SceneError::Invalid {
-                key: key.to_string(),
-                reason: format!("a heightmap is a 2-D array [ny, nx], got shape {shape:?}"),
-            }),
+    /// Reads a heightmap file's bytes: a `.npy` float array `[ny, nx]` (`<f4` or `<f8`, as
+    /// `swp simulate` writes `heights.npy`), elevation `offset + scale · value`; or a greyscale
+    /// PNG of 16 (or 8) bits, as terrain tools export them, elevation `offset + scale · v / vmax`
+    /// (`vmax` = 65535 or 255: `scale` is the height of white above black). Row `j` of the map
+    /// is at `y = min.y + j · …`: a PNG's first row is its top, so it becomes the last row.
+    pub fn from_bytes(
+        key: &str,
+        bytes: &[u8],
+        (min, max): (DVec2, DVec2),
+        scale: f64,
+        offset: f64,
+    ) -> Result<Heightmap, SceneError> {
+        let bad = |reason: String| SceneError::Invalid { key: key.to_string(), reason };
+        for (name, v) in [("scale", scale), ("offset", offset)] {
+            if !v.is_finite() {
+                return Err(SceneError::Invalid {
+                    key: format!("terrain.{name}"),
+                    reason: format!("must be finite, got {v}"),
+                });
+            }
         }
+        let (nx, ny, values) = if bytes.starts_with(b"\x89PNG") {
+            read_png(bytes).map_err(bad)?
+        } else {
+            let array = read_npy_f32(bytes).map_err(|e| bad(e.to_string()))?;
+            match array.shape[..] {
+                [ny, nx] => (nx, ny, array.data.iter().map(|&v| v as f64).collect::<Vec<_>>()),
+                ref shape => return Err(bad(format!("a heightmap is a 2-D array [ny, nx], got shape {shape:?}"))),
+            }
+        };
+        let data = values.iter().map(|&v| (offset + scale * v) as f32).collect();
+        Heightmap::new(key, nx, ny, min, max, data)
     }
 
-    /// The cell whose lower-left centre is at or below `p` on one axis and the fraction of the
-    /// way to the next centre, and whether `p` lies beyond the map there (then the value is
-    /// clamped and the slope along the axis 0).
-    fn locate(&self, axis: usize, c: f64) -> (usize, f64, bool) {
-        let n = [self.nx, self.ny][axis];
-        let (lo, hi) = (self.min[axis], self.max[axis]);
-        if n == 1 {
-            return (0, 0.0, true);
+    /// The map relative to `origin`, in the form the solvers evaluate.
+    fn local(&self, origin: DVec2) -> BedMap {
+        let inv = |axis: usize, n: usize| match n {
+            1 => 0.0,
+            _ => ((n - 1) as f64 / (self.max[axis] - self.min[axis])) as f32,
+        };
+        BedMap {
+            nx: self.nx as u32,
+            ny: self.ny as u32,
+            min: (self.min - origin).as_vec2(),
+            inv_cell: Vec2::new(inv(0, self.nx), inv(1, self.ny)),
+            data: self.data.clone(),
         }
-        if c <= lo || c >= hi {
-            return if c <= lo { (0, 0.0, true) } else { (n - 2, 1.0, true) };
-        }
-        let t = (c - lo) / (hi - lo) * (n - 1) as f64;
-        let i = (t.floor() as usize).min(n - 2);
-        (i, t - i as f64, false)
-    }
-
-    fn at(&self, i: usize, j: usize) -> f64 {
-        self.data[j.min(self.ny - 1) * self.nx + i.min(self.nx - 1)] as f64
-    }
-
-    /// `b` at `p`: bilinear between the four nearest centres.
-    pub fn elevation(&self, p: DVec2) -> f64 {
-        let ((i, tx, _), (j, ty, _)) = (self.locate(0, p.x), self.locate(1, p.y));
-        let row = |j| self.at(i, j) * (1.0 - tx) + self.at(i + 1, j) * tx;
-        row(j) * (1.0 - ty) + row(j + 1) * ty
-    }
-
-    /// `∇b` at `p`: the bilinear patch's gradient (0 along an axis beyond the map).
-    pub fn gradient(&self, p: DVec2) -> DVec2 {
-        let ((i, tx, out_x), (j, ty, out_y)) = (self.locate(0, p.x), self.locate(1, p.y));
-        let cell = (self.max - self.min) / DVec2::new((self.nx.max(2) - 1) as f64, (self.ny.max(2) - 1) as f64);
-        let (b00, b10, b01, b11) = (self.at(i, j), self.at(i + 1, j), self.at(i, j + 1), self.at(i + 1, j + 1));
-        let dx = if out_x { 0.0 } else { ((b10 - b00) * (1.0 - ty) + (b11 - b01) * ty) / cell.x };
-        let dy = if out_y { 0.0 } else { ((b01 - b00) * (1.0 - tx) + (b11 - b10) * tx) / cell.y };
-        DVec2::new(dx, dy)
     }
 }
 
-/// The whole bed: an optional heightmap plus layers.
+/// A greyscale PNG's size and values, each in `[0, 1]` of its bit depth, rows flipped so that
+/// row 0 is the image's bottom.
+fn read_png(bytes: &[u8]) -> Result<(usize, usize, Vec<f64>), String> {
+    let limits = png::Limits { bytes: (MAX_HEIGHTMAP_CELLS * 2) as usize };
+    let decoder = png::Decoder::new_with_limits(std::io::Cursor::new(bytes), limits);
+    let mut reader = decoder.read_info().map_err(|e| format!("not a readable PNG: {e}"))?;
+    let info = reader.info();
+    let (nx, ny, colour, depth) = (info.width as usize, info.height as usize, info.color_type, info.bit_depth);
+    if colour != png::ColorType::Grayscale || !matches!(depth, png::BitDepth::Sixteen | png::BitDepth::Eight) {
+        return Err(format!(
+            "a PNG heightmap must be greyscale of 16 or 8 bits, got {colour:?} of {} bits",
+            depth as u8
+        ));
+    }
+    let size = reader.output_buffer_size().ok_or("the PNG is too large")?;
+    let mut buf = vec![0u8; size];
+    let frame = reader.next_frame(&mut buf).map_err(|e| format!("not a readable PNG: {e}"))?;
+    let line = frame.line_size;
+    let value = |row: &[u8], i: usize| match depth {
+        png::BitDepth::Sixteen => u16::from_be_bytes([row[2 * i], row[2 * i + 1]]) as f64 / 65535.0,
+        _ => row[i] as f64 / 255.0,
+    };
+    let values = (0..ny).rev().flat_map(|j| {
+        let row = &buf[j * line..(j + 1) * line];
+        (0..nx).map(move |i| value(row, i))
+    });
+    Ok((nx, ny, values.collect()))
+}
+
+/// The whole bed: an optional heightmap plus layers, in world coordinates.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Terrain {
     /// The sampled part, if any.
@@ -246,16 +272,168 @@ impl Terrain {
         self.heightmap.is_none() && self.layers.is_empty()
     }
 
+    /// The bed relative to `origin` (the domain minimum), as the solvers evaluate it.
+    pub fn bed(&self, origin: DVec2) -> Bed {
+        Bed {
+            map: self.heightmap.as_ref().map(|m| m.local(origin)),
+            layers: self.layers.iter().map(|l| l.local(origin)).collect(),
+        }
+    }
+}
+
+/// An analytic layer as the solvers evaluate it, relative to the domain minimum; mirrored field
+/// by field by `BedLayer` in `shaders/terrain.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct BedLayer {
+    /// [`BedLayer::PLANE`], [`BedLayer::BUMP`] or [`BedLayer::PARABOLOID`].
+    pub kind: u32,
+    /// The plane's elevation at `point`, the bump's height, the bowl's depth.
+    pub a: f32,
+    /// `1 / radius²` of a round layer.
+    pub b: f32,
+    /// Keeps `point` 8-byte aligned, as WGSL lays out a `vec2<f32>`.
+    pub _pad: u32,
+    /// The plane's origin, a round layer's centre.
+    pub point: [f32; 2],
+    /// The plane's slope.
+    pub slope: [f32; 2],
+}
+
+impl BedLayer {
+    /// A tilted plane.
+    pub const PLANE: u32 = 0;
+    /// `height · (1 − q)²` for `q = r²/radius² < 1`.
+    pub const BUMP: u32 = 1;
+    /// `−depth · (1 − q)`.
+    pub const PARABOLOID: u32 = 2;
+
+    fn round(kind: u32, center: [f32; 2], a: f32, inv_r2: f32) -> BedLayer {
+        BedLayer { kind, a, b: inv_r2, _pad: 0, point: center, slope: [0.0; 2] }
+    }
+
+    /// `b` and `∇b` at `p`: the operations of `layer_at` in `shaders/terrain.wgsl`, in order.
+    #[inline]
+    fn at(&self, p: Vec2) -> (f32, Vec2) {
+        let d = Vec2::new(p.x - self.point[0], p.y - self.point[1]);
+        match self.kind {
+            BedLayer::PLANE => (self.a + (self.slope[0] * d.x + self.slope[1] * d.y), Vec2::from(self.slope)),
+            _ => {
+                let q = (d.x * d.x + d.y * d.y) * self.b;
+                if self.kind == BedLayer::PARABOLOID {
+                    let k = 2.0 * self.a * self.b;
+                    (self.a * (q - 1.0), Vec2::new(d.x * k, d.y * k))
+                } else if q < 1.0 {
+                    let t = 1.0 - q;
+                    let k = -4.0 * self.a * t * self.b;
+                    (self.a * t * t, Vec2::new(d.x * k, d.y * k))
+                } else {
+                    (0.0, Vec2::ZERO)
+                }
+            }
+        }
+    }
+}
+
+/// A heightmap as the solvers evaluate it, relative to the domain minimum.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BedMap {
+    /// Columns and rows.
+    pub nx: u32,
+    /// Rows.
+    pub ny: u32,
+    /// The centre of cell (0, 0).
+    pub min: Vec2,
+    /// Cells per metre between centres along each axis (0 on an axis of one cell).
+    pub inv_cell: Vec2,
+    /// Row-major elevations.
+    pub data: Arc<[f32]>,
+}
+
+impl BedMap {
+    /// Along one axis: the cell at or below `c`, the weights of its centre and the next
+    /// (`(i + 1) − t` and `t − i` for `t = (c − min) · inv_cell`), and whether `c` lies beyond the
+    /// map (then the value is clamped and the slope along the axis 0): `locate` in
+    /// `shaders/terrain.wgsl`. A shader compiler may rewrite float expressions that look
+    /// algebraically simpler (lavapipe's factors `a b − a c` into `a (b − c)`, which rounds
+    /// otherwise), so the slopes are written as sums of weighted differences, which it leaves as
+    /// they are.
+    #[inline]
+    fn locate(c: f32, min: f32, inv_cell: f32, n: u32) -> (u32, [f32; 2], bool) {
+        let t = (c - min) * inv_cell;
+        let last = (n.max(2) - 1) as f32;
+        if n < 2 || t <= 0.0 {
+            return (0, [1.0, 0.0], true);
+        }
+        if t >= last {
+            return (n - 2, [0.0, 1.0], true);
+        }
+        let i = (t.floor() as u32).min(n - 2);
+        (i, [(i + 1) as f32 - t, t - i as f32], false)
+    }
+
+    #[inline]
+    fn value(&self, i: u32, j: u32) -> f32 {
+        self.data[(j.min(self.ny - 1) * self.nx + i.min(self.nx - 1)) as usize]
+    }
+
+    /// `b` and `∇b` at `p`: bilinear between the four nearest centres, and that patch's
+    /// gradient; `map_at` in `shaders/terrain.wgsl`.
+    #[inline]
+    fn at(&self, p: Vec2) -> (f32, Vec2) {
+        let (i, [x0, x1], out_x) = Self::locate(p.x, self.min.x, self.inv_cell.x, self.nx);
+        let (j, [y0, y1], out_y) = Self::locate(p.y, self.min.y, self.inv_cell.y, self.ny);
+        let (b00, b10) = (self.value(i, j), self.value(i + 1, j));
+        let (b01, b11) = (self.value(i, j + 1), self.value(i + 1, j + 1));
+        let (lower, upper) = (b00 * x0 + b10 * x1, b01 * x0 + b11 * x1);
+        let elevation = lower * y0 + upper * y1;
+        let dx = if out_x { 0.0 } else { ((b10 - b00) * y0 + (b11 - b01) * y1) * self.inv_cell.x };
+        let dy = if out_y { 0.0 } else { ((b01 - b00) * x0 + (b11 - b10) * x1) * self.inv_cell.y };
+        (elevation, Vec2::new(dx, dy))
+    }
+}
+
+/// The bed relative to the domain minimum, in f32: what both backends evaluate per particle.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Bed {
+    /// The heightmap, if any.
+    pub map: Option<BedMap>,
+    /// The analytic layers, added in order after the map.
+    pub layers: Vec<BedLayer>,
+}
+
+impl Bed {
+    /// `b` and `∇b` at `p` (relative to the domain minimum): the map first, then each layer
+    /// added in order, as `bed_at` in `shaders/terrain.wgsl` sums them.
+    #[inline]
+    pub fn at(&self, p: Vec2) -> (f32, Vec2) {
+        let (mut b, mut g) = self.map.as_ref().map_or((0.0, Vec2::ZERO), |m| m.at(p));
+        for l in &self.layers {
+            let (lb, lg) = l.at(p);
+            b += lb;
+            g = Vec2::new(g.x + lg.x, g.y + lg.y);
+        }
+        (b, g)
+    }
+
     /// `b` at `p`, m.
-    pub fn elevation(&self, p: DVec2) -> f64 {
-        self.heightmap.as_ref().map_or(0.0, |m| m.elevation(p))
-            + self.layers.iter().map(|l| l.elevation(p)).sum::<f64>()
+    pub fn elevation(&self, p: Vec2) -> f32 {
+        self.at(p).0
     }
 
     /// `∇b` at `p`.
-    pub fn gradient(&self, p: DVec2) -> DVec2 {
-        self.heightmap.as_ref().map_or(DVec2::ZERO, |m| m.gradient(p))
-            + self.layers.iter().map(|l| l.gradient(p)).sum::<DVec2>()
+    pub fn gradient(&self, p: Vec2) -> Vec2 {
+        self.at(p).1
+    }
+
+    /// The bed at the centres of `spec`'s cells, for a domain whose minimum is `origin`: what
+    /// `terrain.npy` and renderers' ground maps hold, cell for cell with the height field.
+    pub fn raster(&self, spec: &RasterSpec, origin: DVec2) -> HeightField {
+        let data = (0..spec.ny)
+            .flat_map(|j| (0..spec.nx).map(move |i| (j, i)))
+            .map(|(j, i)| self.elevation((spec.centre(i, j) - origin).as_vec2()))
+            .collect();
+        HeightField::new(spec, data)
     }
 }
 
@@ -263,12 +441,14 @@ impl Terrain {
 mod tests {
     use super::*;
 
-    /// The central difference of `b` at `p` along both axes, step `e`.
-    fn numeric_gradient(b: impl Fn(DVec2) -> f64, p: DVec2, e: f64) -> DVec2 {
-        DVec2::new(
-            (b(p + DVec2::X * e) - b(p - DVec2::X * e)) / (2.0 * e),
-            (b(p + DVec2::Y * e) - b(p - DVec2::Y * e)) / (2.0 * e),
-        )
+    /// The central difference of `b` at `p` along both axes, step `e`, in f64 of the f32 values.
+    fn numeric_gradient(b: impl Fn(Vec2) -> f32, p: Vec2, e: f32) -> DVec2 {
+        let d = |a: Vec2| (b(p + a * e) as f64 - b(p - a * e) as f64) / (2.0 * e as f64);
+        DVec2::new(d(Vec2::X), d(Vec2::Y))
+    }
+
+    fn bed_of(layers: &[Layer]) -> Bed {
+        Terrain::new(None, layers.to_vec()).unwrap().bed(DVec2::ZERO)
     }
 
     /// Each layer's gradient is the derivative of its elevation (central differences at points
@@ -282,23 +462,50 @@ mod tests {
             Layer::Paraboloid { center: [5.0, 5.0], radius: 4.0, depth: 1.0 },
         ];
         for l in &layers {
+            let bed = bed_of(&[*l]);
             for p in [[5.0, 5.0], [5.3, 4.6], [5.9, 5.2], [6.5, 5.0], [1.0, 9.0], [8.9, 5.1]] {
-                let p = DVec2::from(p);
-                let (exact, fd) = (l.gradient(p), numeric_gradient(|q| l.elevation(q), p, 1e-6));
-                assert!((exact - fd).length() < 1e-6, "{l:?} at {p}: gradient {exact} against {fd}");
+                let p = Vec2::from(p);
+                // A step of 1 cm: the f32 elevations' rounding over it stays below 1e-5, the
+                // difference's own error (the step squared times the third derivative over 6) below 2e-4.
+                let (exact, fd) = (bed.gradient(p).as_dvec2(), numeric_gradient(|q| bed.elevation(q), p, 1e-2));
+                assert!((exact - fd).length() < 5e-4, "{l:?} at {p}: gradient {exact} against {fd}");
             }
         }
-        let plane = layers[0];
-        assert!((plane.elevation(DVec2::new(1.0, 2.0)) - 0.3).abs() < 1e-15);
-        assert!((plane.elevation(DVec2::new(3.0, 2.0)) - 0.4).abs() < 1e-12);
-        let bump = layers[1];
-        assert_eq!(bump.elevation(DVec2::new(5.0, 5.0)), 0.3, "the top");
-        assert_eq!(bump.elevation(DVec2::new(6.0, 5.0)), 0.0, "the foot");
-        assert_eq!(bump.gradient(DVec2::new(5.0, 5.0)), DVec2::ZERO);
-        let bowl = layers[3];
-        assert_eq!(bowl.elevation(DVec2::new(5.0, 5.0)), -1.0, "the bottom");
-        assert!(bowl.elevation(DVec2::new(9.0, 5.0)).abs() < 1e-15, "0 at the radius");
-        assert!(bowl.elevation(DVec2::new(10.0, 5.0)) > 0.0, "rising beyond it");
+        let plane = bed_of(&layers[..1]);
+        assert!((plane.elevation(Vec2::new(1.0, 2.0)) - 0.3).abs() < 1e-7);
+        assert!((plane.elevation(Vec2::new(3.0, 2.0)) - 0.4).abs() < 1e-6);
+        let bump = bed_of(&layers[1..2]);
+        assert_eq!(bump.elevation(Vec2::new(5.0, 5.0)), 0.3, "the top");
+        assert_eq!(bump.elevation(Vec2::new(6.0, 5.0)), 0.0, "the foot");
+        assert_eq!(bump.gradient(Vec2::new(5.0, 5.0)), Vec2::ZERO, "flat on top");
+        assert!(bump.gradient(Vec2::new(5.9999, 5.0)).length() < 1e-3, "and at the foot");
+        let bowl = bed_of(&layers[3..]);
+        assert_eq!(bowl.elevation(Vec2::new(5.0, 5.0)), -1.0, "the bottom");
+        assert!(bowl.elevation(Vec2::new(9.0, 5.0)).abs() < 1e-6, "0 at the radius");
+        assert!(bowl.elevation(Vec2::new(10.0, 5.0)) > 0.0, "rising beyond it");
+        // Layers add up.
+        let all = bed_of(&layers);
+        let p = Vec2::new(5.3, 4.6);
+        let sum: f32 = layers.iter().map(|l| bed_of(&[*l]).elevation(p)).sum();
+        assert!((all.elevation(p) - sum).abs() < 1e-6);
+    }
+
+    /// The bed a solver evaluates is the terrain moved by the domain minimum.
+    #[test]
+    fn the_bed_is_the_terrain_relative_to_the_domain_minimum() {
+        let layers = vec![
+            Layer::Plane { origin: [1.0, 2.0], elevation: 0.3, slope: [0.05, -0.02] },
+            Layer::Bump { center: [5.0, 5.0], radius: 1.0, height: 0.3 },
+        ];
+        let map = Heightmap::new("m", 2, 2, DVec2::new(4.0, 4.0), DVec2::new(6.0, 6.0), vec![0.0, 0.2, 0.4, 0.6]);
+        let t = Terrain::new(Some(map.unwrap()), layers).unwrap();
+        let origin = DVec2::new(3.0, 2.5);
+        let (world, local) = (t.bed(DVec2::ZERO), t.bed(origin));
+        for p in [[5.2, 4.9], [4.5, 5.5], [0.0, 0.0], [7.0, 7.0]] {
+            let p = DVec2::from(p);
+            let (w, l) = (world.at(p.as_vec2()), local.at((p - origin).as_vec2()));
+            assert!((w.0 - l.0).abs() < 1e-6 && (w.1 - l.1).length() < 1e-5, "at {p}: {w:?} against {l:?}");
+        }
     }
 
     /// Bilinear: the map's values at its centres, linear between them, its patch gradient
@@ -306,23 +513,66 @@ mod tests {
     #[test]
     fn a_heightmap_is_bilinear_between_centres_and_flat_beyond() {
         // 3 × 2 cells over x 0..2, y 0..1: b = 0.5 x + 0.25 y + 0.1 x y exactly at the centres.
-        let f = |x: f64, y: f64| 0.5 * x + 0.25 * y + 0.1 * x * y;
-        let data: Vec<f32> = (0..2).flat_map(|j| (0..3).map(move |i| f(i as f64, j as f64) as f32)).collect();
+        let f = |x: f32, y: f32| 0.5 * x + 0.25 * y + 0.1 * x * y;
+        let data: Vec<f32> = (0..2).flat_map(|j| (0..3).map(move |i| f(i as f32, j as f32))).collect();
         let m = Heightmap::new("terrain.heightmap", 3, 2, DVec2::ZERO, DVec2::new(2.0, 1.0), data).unwrap();
+        let bed = Terrain::new(Some(m), vec![]).unwrap().bed(DVec2::ZERO);
         for (x, y) in [(0.0, 0.0), (1.0, 1.0), (2.0, 0.0), (0.5, 0.5), (1.25, 0.75), (1.9, 0.1)] {
-            let p = DVec2::new(x, y);
-            assert!((m.elevation(p) - f(x, y)).abs() < 1e-6, "at {p}: {} against {}", m.elevation(p), f(x, y));
+            let p = Vec2::new(x, y);
+            assert!((bed.elevation(p) - f(x, y)).abs() < 1e-6, "at {p}: {} against {}", bed.elevation(p), f(x, y));
             if x > 0.0 && x < 2.0 && y > 0.0 && y < 1.0 {
-                let fd = numeric_gradient(|q| m.elevation(q), p, 1e-7);
-                assert!((m.gradient(p) - fd).length() < 1e-5, "at {p}: {} against {fd}", m.gradient(p));
+                let fd = numeric_gradient(|q| bed.elevation(q), p, 1e-3);
+                assert!((bed.gradient(p).as_dvec2() - fd).length() < 1e-4, "at {p}: {} against {fd}", bed.gradient(p));
             }
         }
         // Beyond the span the edge values continue, flat along the clamped axis.
-        assert!((m.elevation(DVec2::new(-3.0, 0.5)) - f(0.0, 0.5)).abs() < 1e-6);
-        assert!((m.elevation(DVec2::new(7.0, 4.0)) - f(2.0, 1.0)).abs() < 1e-6);
-        let g = m.gradient(DVec2::new(-3.0, 0.5));
+        assert!((bed.elevation(Vec2::new(-3.0, 0.5)) - f(0.0, 0.5)).abs() < 1e-6);
+        assert!((bed.elevation(Vec2::new(7.0, 4.0)) - f(2.0, 1.0)).abs() < 1e-6);
+        let g = bed.gradient(Vec2::new(-3.0, 0.5));
         assert_eq!(g.x, 0.0);
-        assert!((g.y - (0.25 + 0.1 * 0.0)).abs() < 1e-6, "{g}");
+        assert!((g.y - 0.25).abs() < 1e-6, "{g}");
+    }
+
+    /// A 16-bit greyscale PNG reads as `offset + scale · v / 65535`, its top row at `max.y`;
+    /// a `.npy` as `offset + scale · value`.
+    #[test]
+    fn png_and_npy_heightmaps_read_with_scale_and_offset() {
+        let (w, h) = (3u32, 2u32);
+        let mut png_bytes = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut png_bytes, w, h);
+            enc.set_color(png::ColorType::Grayscale);
+            enc.set_depth(png::BitDepth::Sixteen);
+            let mut writer = enc.write_header().unwrap();
+            // Top row (y = max): 0, 32768, 65535; bottom row: all 0.
+            let rows: [[u16; 3]; 2] = [[0, 32768, 65535], [0, 0, 0]];
+            let bytes: Vec<u8> = rows.iter().flatten().flat_map(|v| v.to_be_bytes()).collect();
+            writer.write_image_data(&bytes).unwrap();
+        }
+        let span = (DVec2::ZERO, DVec2::new(2.0, 1.0));
+        let m = Heightmap::from_bytes("terrain.heightmap", &png_bytes, span, 2.0, -1.0).unwrap();
+        assert_eq!((m.nx, m.ny), (3, 2));
+        assert_eq!(&m.data[..3], &[-1.0; 3], "the image's bottom row is row 0");
+        assert_eq!(m.data[5], 1.0, "white is offset + scale");
+        assert!((m.data[4] - (-1.0 + 2.0 * 32768.0 / 65535.0) as f32).abs() < 1e-6);
+
+        let mut npy = Vec::new();
+        crate::field::write_npy_f32(&mut npy, &[2, 3], &[0.0, 0.1, 0.2, 0.3, 0.4, 0.5]).unwrap();
+        let m = Heightmap::from_bytes("terrain.heightmap", &npy, span, 10.0, 1.0).unwrap();
+        assert_eq!((m.nx, m.ny), (3, 2), "[ny, nx]: rows along y");
+        assert!((m.data[4] - 5.0).abs() < 1e-6);
+
+        let mut rgb = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut rgb, 1, 1);
+            enc.set_color(png::ColorType::Rgb);
+            enc.set_depth(png::BitDepth::Eight);
+            enc.write_header().unwrap().write_image_data(&[1, 2, 3]).unwrap();
+        }
+        let e = Heightmap::from_bytes("terrain.heightmap", &rgb, span, 1.0, 0.0).unwrap_err().to_string();
+        assert!(e.contains("terrain.heightmap") && e.contains("greyscale"), "{e}");
+        let e = Heightmap::from_bytes("terrain.heightmap", &npy, span, f64::NAN, 0.0).unwrap_err().to_string();
+        assert!(e.contains("terrain.scale"), "{e}");
     }
 
     /// Malformed maps and layers are refused with the key and what is wrong.
@@ -339,13 +589,9 @@ mod tests {
         says(Heightmap::new(key, 2, 2, hi, lo, vec![0.0; 4]), "increasing range");
         let mut npy = Vec::new();
         crate::field::write_npy_f32(&mut npy, &[4], &[0.0; 4]).unwrap();
-        says(Heightmap::from_npy(key, &npy, lo, hi), "2-D array");
-        says(Heightmap::from_npy(key, b"not numpy", lo, hi), "magic");
-        let mut grid = Vec::new();
-        crate::field::write_npy_f32(&mut grid, &[2, 3], &[0.0, 0.1, 0.2, 0.3, 0.4, 0.5]).unwrap();
-        let m = Heightmap::from_npy(key, &grid, lo, hi).unwrap();
-        assert_eq!((m.nx, m.ny), (3, 2), "[ny, nx]: rows along y");
-        assert!((m.elevation(DVec2::new(0.5, 1.0)) - 0.4).abs() < 1e-6);
+        says(Heightmap::from_bytes(key, &npy, (lo, hi), 1.0, 0.0), "2-D array");
+        says(Heightmap::from_bytes(key, b"not numpy", (lo, hi), 1.0, 0.0), "magic");
+        says(Heightmap::from_bytes(key, b"\x89PNG\r\n\x1a\nbroken", (lo, hi), 1.0, 0.0), "not a readable PNG");
 
         let e = Terrain::new(None, vec![Layer::Bump { center: [0.0, 0.0], radius: 0.0, height: 1.0 }]).unwrap_err();
         assert!(e.to_string().contains("terrain.layer[0].bump.radius"), "{e}");
@@ -371,7 +617,7 @@ mod tests {
         assert_eq!(doc.layer[1], Layer::Bump { center: [5.0, 5.0], radius: 1.0, height: 0.3 });
         let t = Terrain::new(None, doc.layer).unwrap();
         assert!(!t.is_flat() && Terrain::default().is_flat());
-        assert!((t.elevation(DVec2::new(5.0, 5.0)) - (0.25 + 0.3 - 1.0)).abs() < 1e-12);
+        assert!((t.bed(DVec2::ZERO).elevation(Vec2::new(5.0, 5.0)) - (0.25 + 0.3 - 1.0)).abs() < 1e-6);
         assert!(
             toml::from_str::<Doc>("[[layer]]\nbump = { center = [0.0, 0.0], radius = 1.0, hieght = 1.0 }\n").is_err()
         );

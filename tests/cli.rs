@@ -116,6 +116,15 @@ fn bad_input_exits_2_names_the_key_and_writes_nothing() {
             &[],
             "solver.dt",
         ),
+        // Terrain: a map that is not there, a surface below the bed everywhere, both fills.
+        ("[terrain]\nheightmap = \"none.npy\"\n[[water]]\ncircle = { center = [0.5, 0.5], radius = 0.3 }\ndepth = 0.1\n", &[], "terrain.heightmap"),
+        (
+            "[[terrain.layer]]\nplane = { origin = [0.0, 0.0], elevation = 0.5, slope = [0.1, 0.0] }\n\
+             [[water]]\nrect = { min = [0.0, 0.0], max = [1.0, 1.0] }\nsurface = 0.2\n",
+            &[],
+            "water[0].surface",
+        ),
+        ("[[water]]\nrect = { min = [0.0, 0.0], max = [1.0, 1.0] }\ndepth = 0.1\nsurface = 0.2\n", &[], "water[0].surface"),
     ];
     for (i, (tail, extra, key)) in cases.iter().enumerate() {
         let tmp = tempfile::tempdir().unwrap();
@@ -143,6 +152,53 @@ fn bad_input_exits_2_names_the_key_and_writes_nothing() {
         swp(&["simulate", file.to_str().unwrap(), "--until", "0.1", "--out", tmp.path().join("o").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("line 6"), "a parse error gives its line: {}", stderr(&o));
+}
+
+/// A scene over a heightmap file (relative to the scene) writes `terrain.npy`, the bed at the
+/// height field's cells, and says so in `meta.json`; a map with a NaN is bad input naming the
+/// key and its cell; a flat scene run into the same folder leaves no stale `terrain.npy`.
+#[test]
+fn simulate_writes_the_bed_beside_the_heights() {
+    let tmp = tempfile::tempdir().unwrap();
+    let write_map = |values: &[f32]| {
+        let mut npy = Vec::new();
+        swp::field::write_npy_f32(&mut npy, &[2, 2], values).unwrap();
+        std::fs::write(tmp.path().join("bed.npy"), npy).unwrap();
+    };
+    let file = tmp.path().join("scene.toml");
+    let body = "[[water]]\nrect = { min = [0.0, 0.0], max = [1.0, 1.0] }\nsurface = 0.3\n";
+    std::fs::write(&file, format!("{DOMAIN}[terrain]\nheightmap = \"bed.npy\"\n{body}")).unwrap();
+    let out = tmp.path().join("out");
+    let run = || swp(&["simulate", file.to_str().unwrap(), "--until", "0.05", "--out", out.to_str().unwrap()]);
+    write_map(&[0.0, 0.1, f32::NAN, 0.2]);
+    let o = run();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("terrain.heightmap") && stderr(&o).contains("row 1, column 0"), "{}", stderr(&o));
+    assert!(!out.exists());
+
+    write_map(&[0.0, 0.1, 0.1, 0.2]);
+    let o = run();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let read = |name: &str| swp::field::read_npy_f32(&std::fs::read(out.join(name)).unwrap()).unwrap();
+    let (heights, bed) = (read("heights.npy"), read("terrain.npy"));
+    assert_eq!(heights.shape, bed.shape, "the bed at the height field's cells");
+    let nx = bed.shape[1];
+    // b = 0.1 x + 0.1 y over the unit square (centres at its corners): at cell (i, j)'s centre.
+    let cell = 1.0 / nx as f32;
+    for (k, &b) in bed.data.iter().enumerate() {
+        let (x, y) = (((k % nx) as f32 + 0.5) * cell, ((k / nx) as f32 + 0.5) * cell);
+        assert!((b - 0.1 * (x + y)).abs() < 1e-6, "cell {k}: {b}");
+    }
+    let meta: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["terrain"], true);
+    assert!(meta["passes"].as_array().unwrap().iter().any(|p| p["name"] == "terrain"), "{meta}");
+
+    std::fs::write(&file, format!("{DOMAIN}{}", body.replace("surface = 0.3", "depth = 0.3"))).unwrap();
+    let o = run();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!out.join("terrain.npy").exists(), "a flat scene leaves no bed of another run");
+    let meta: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["terrain"], false);
 }
 
 #[test]

@@ -66,7 +66,7 @@ async fn the_whole_api_round_trips() {
     // Spawn a deeper body over part of the pond: the water there stands higher.
     let before = sample(c, &id, &[[0.5, 0.5]]).await[0].height;
     assert!((before - 0.2).abs() < 0.01, "the pond reads its depth, got {before}");
-    let body = pb::WaterBody { shape: rect_shape([0.2, 0.2], [0.8, 0.8]), depth: 0.3, velocity: None };
+    let body = pb::WaterBody { shape: rect_shape([0.2, 0.2], [0.8, 0.8]), depth: 0.3, velocity: None, surface: None };
     let spawned = c
         .spawn_water_body(pb::SpawnWaterBodyRequest { scene_id: id.clone(), body: Some(body) })
         .await
@@ -320,12 +320,17 @@ async fn bad_requests_get_the_right_status_and_name_the_field() {
     check(status(c.sample_heights(nan).await.map(|_| ())), Code::InvalidArgument, "points[0]");
     let deep = |depth| pb::SpawnWaterBodyRequest {
         scene_id: id.clone(),
-        body: Some(pb::WaterBody { shape: rect_shape([0.1, 0.1], [0.3, 0.3]), depth, velocity: None }),
+        body: Some(pb::WaterBody { shape: rect_shape([0.1, 0.1], [0.3, 0.3]), depth, velocity: None, surface: None }),
     };
     check(status(c.spawn_water_body(deep(-1.0)).await.map(|_| ())), Code::InvalidArgument, "body.depth");
     let outside = pb::SpawnWaterBodyRequest {
         scene_id: id.clone(),
-        body: Some(pb::WaterBody { shape: rect_shape([3.0, 0.0], [4.0, 1.0]), depth: 0.1, velocity: None }),
+        body: Some(pb::WaterBody {
+            shape: rect_shape([3.0, 0.0], [4.0, 1.0]),
+            depth: 0.1,
+            velocity: None,
+            surface: None,
+        }),
     };
     check(status(c.spawn_water_body(outside).await.map(|_| ())), Code::InvalidArgument, "body");
     let no_shape = pb::AddObjectRequest { scene_id: id.clone(), spec: Some(pb::ObjectSpec::default()) };
@@ -639,7 +644,12 @@ async fn absurd_physical_values_are_refused_when_the_scene_is_created() {
     let id = create(&mut d.client, POND, pb::RunMode::Paused).await;
     let fast = pb::SpawnWaterBodyRequest {
         scene_id: id.clone(),
-        body: Some(pb::WaterBody { shape: rect_shape([0.1, 0.1], [0.3, 0.3]), depth: 0.1, velocity: v(1e308, 0.0) }),
+        body: Some(pb::WaterBody {
+            shape: rect_shape([0.1, 0.1], [0.3, 0.3]),
+            depth: 0.1,
+            velocity: v(1e308, 0.0),
+            surface: None,
+        }),
     };
     let e = d.client.spawn_water_body(fast).await.unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument, "{}", e.message());
@@ -959,7 +969,7 @@ async fn polygons_and_bodies_past_their_limits_are_refused_naming_them() {
     };
     let spawn = |shape| pb::SpawnWaterBodyRequest {
         scene_id: id.clone(),
-        body: Some(pb::WaterBody { shape, depth: 0.1, velocity: None }),
+        body: Some(pb::WaterBody { shape, depth: 0.1, velocity: None, surface: None }),
     };
     let e = c.spawn_water_body(spawn(polygon(9))).await.unwrap_err();
     assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
@@ -1356,7 +1366,7 @@ async fn a_failed_gpu_read_back_is_an_error_and_pauses_the_scene() {
     assert_eq!(s.particles, created.particles, "and its water as it was");
     // Spawning reads the live particles first: with that read failed nothing is added or reserved.
     ctx.fail_readbacks(1);
-    let body = pb::WaterBody { shape: rect_shape([0.0, 0.0], [0.5, 0.5]), depth: 0.1, velocity: None };
+    let body = pb::WaterBody { shape: rect_shape([0.0, 0.0], [0.5, 0.5]), depth: 0.1, velocity: None, surface: None };
     let spawn = pb::SpawnWaterBodyRequest { scene_id: id.clone(), body: Some(body) };
     failed(c.spawn_water_body(spawn).await.unwrap_err());
     let listed = c.list_scenes(pb::ListScenesRequest {}).await.unwrap().into_inner().scenes;
@@ -1416,7 +1426,7 @@ async fn a_gpu_scene_serves_the_same_api() {
     let cpu = local_field(DAM, f.time, 0.05);
     let worst = decode(&f).iter().zip(&cpu).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     assert!(worst < 1e-3, "GPU frame within 1 mm of the CPU's field, worst {worst}");
-    let body = pb::WaterBody { shape: rect_shape([1.5, 0.0], [2.0, 0.4]), depth: 0.2, velocity: None };
+    let body = pb::WaterBody { shape: rect_shape([1.5, 0.0], [2.0, 0.4]), depth: 0.2, velocity: None, surface: None };
     c.spawn_water_body(pb::SpawnWaterBodyRequest { scene_id: id.clone(), body: Some(body) }).await.unwrap();
     let stats = c.get_stats(pb::GetStatsRequest { scene_id: id }).await.unwrap().into_inner();
     assert_eq!(stats.backend, "gpu", "an edit keeps the scene on its device");

@@ -7,15 +7,17 @@ use common::*;
 use swp::scene::{preset, Boundary, Integrator};
 use swp::solver::{Pass, StepStats};
 use swp::sph::KernelChoice;
+use swp::terrain::Layer;
 
-/// The step passes that only an effect turns on (walls, viscosity, objects, leapfrog).
-const OPTIONAL_PASSES: [Pass; 7] = [
+/// The step passes that only an effect turns on (walls, viscosity, objects, terrain, leapfrog).
+const OPTIONAL_PASSES: [Pass; 8] = [
     Pass::WallHeight,
     Pass::WallPressure,
     Pass::Viscosity,
     Pass::ObjectMove,
     Pass::ObjectGrid,
     Pass::ObjectForce,
+    Pass::Terrain,
     Pass::Kick,
 ];
 
@@ -72,6 +74,7 @@ backend_tests! {
         let mut scene = preset("pond-boat").unwrap().scene().unwrap();
         scene.solver.viscosity = 1e-3;
         scene.solver.integrator = Integrator::Leapfrog;
+        scene.terrain.layers = vec![Layer::Bump { center: [2.0, 2.0], radius: 0.5, height: 0.02 }];
         let mut solver = b.solver(&scene);
         for _ in 0..5 {
             solver.step(f64::INFINITY).unwrap();
@@ -83,7 +86,7 @@ backend_tests! {
         assert_eq!(work(&b, s, Pass::Raster), 0, "nobody asked for a height field");
         dispatches_match_runs(&b, s);
         let names: Vec<&str> = s.passes().iter().map(|p| p.name).collect();
-        assert!(names.contains(&"viscosity") && names.contains(&"object-force"));
+        assert!(names.contains(&"viscosity") && names.contains(&"object-force") && names.contains(&"terrain"));
     }
 }
 

@@ -1108,10 +1108,13 @@ fn shape() -> impl Strategy<Value = Option<pb::Shape>> {
 }
 
 fn water_body() -> impl Strategy<Value = pb::WaterBody> {
-    (shape(), float(0.0, 0.5), some(velocity())).prop_map(|(shape, depth, velocity)| pb::WaterBody {
+    let surface = prop::option::of((float(-1.0, 1.0), some(velocity()), some(velocity())))
+        .prop_map(|s| s.map(|(elevation, slope, origin)| pb::SurfacePlane { elevation, slope, origin }));
+    (shape(), float(0.0, 0.5), some(velocity()), surface).prop_map(|(shape, depth, velocity, surface)| pb::WaterBody {
         shape,
         depth,
         velocity,
+        surface,
     })
 }
 

@@ -10,9 +10,11 @@ mod common;
 use std::sync::Arc;
 
 use common::*;
+use glam::DVec2;
 use swp::scene::{Boundary, Integrator, Scene};
-use swp::solver::{CpuSolver, GpuContext, GpuSolver, ParticleRecord, Solver};
-use swp::sph::KernelChoice;
+use swp::solver::{CpuSolver, GpuContext, GpuSolver, ParticleRecord, Pass, Solver};
+use swp::sph::{KernelChoice, Smoothing};
+use swp::terrain::{Heightmap, Layer};
 
 fn gpu() -> Option<Arc<GpuContext>> {
     gpu_context()
@@ -84,6 +86,57 @@ fn a_thousand_dam_break_steps_agree() {
         );
         assert_eq!(gpu.time(), cpu.time(), "the step sizes differ");
         assert!(ex < 1e-3 && eh < 1e-3, "{integrator:?}: positions off by {ex}, heights by {eh}");
+    }
+}
+
+/// Every kind of ground at once: a heightmap (whose span ends inside the domain, so that some
+/// water lies beyond it, on its clamped edge), a plane, a bump, a hollow and a bowl.
+fn terrain_scene(smoothing: Smoothing) -> Scene {
+    let layers = vec![
+        Layer::Plane { origin: [0.0, 0.0], elevation: 0.05, slope: [0.03, -0.02] },
+        Layer::Bump { center: [0.7, 0.8], radius: 0.3, height: 0.08 },
+        Layer::Bump { center: [1.4, 0.5], radius: 0.25, height: -0.06 },
+        Layer::Paraboloid { center: [1.0, 0.6], radius: 1.5, depth: 0.05 },
+    ];
+    let mut s = settings(0.04, 4.0, KernelChoice::Consistent, Integrator::SymplecticEuler);
+    s.smoothing = smoothing;
+    let mut scene = lake_over([2.0, 1.2], Boundary::Wall, layers, 0.25, s);
+    let (nx, ny) = (7, 5);
+    let data = (0..nx * ny).map(|k| 0.02 * ((k * 7919) % 11) as f32 / 11.0).collect();
+    let map = Heightmap::new("terrain.heightmap", nx, ny, DVec2::new(0.3, 0.2), DVec2::new(1.6, 1.0), data);
+    scene.terrain.map = Some(map.unwrap());
+    scene.water[0].velocity = [0.3, -0.1];
+    scene
+}
+
+/// The bed's slope pass agrees bit for bit: the same accelerations after the prime, the same
+/// positions, heights and step sizes after 200 steps, with a fixed and an adaptive `H`.
+#[test]
+fn the_bed_slope_agrees_bit_for_bit() {
+    let Some(ctx) = gpu() else { return };
+    for smoothing in [Smoothing::Fixed, Smoothing::Adaptive] {
+        let scene = terrain_scene(smoothing);
+        let (mut cpu, mut gpu) = pair(&ctx, &scene);
+        assert!(cpu.plan().contains(&Pass::Terrain), "the scene has terrain");
+        let (c, g) = (cpu.state().clone(), gpu.state().unwrap());
+        let off: Vec<usize> = (0..c.len()).filter(|&i| c.acc[i] != g.acc[i]).collect();
+        let worst_acc = off.iter().map(|&i| (c.acc[i] - g.acc[i]).length()).fold(0.0, f32::max);
+        println!(
+            "{smoothing:?}: {} of {} accelerations differ after the prime, by at most {worst_acc:.2e}",
+            off.len(),
+            c.len()
+        );
+        assert!(off.is_empty(), "{smoothing:?}: accelerations after the prime");
+        cpu.run_steps(200).unwrap();
+        gpu.run_steps(200).unwrap();
+        let (c, g) = (cpu.state(), gpu.state().unwrap());
+        println!("{smoothing:?}: {} particles, {} steps to t = {:.4} s", c.len(), cpu.stats().steps, cpu.time());
+        assert_eq!(c.id, g.id, "{smoothing:?}: sort");
+        assert_eq!(c.pos, g.pos, "{smoothing:?}: positions");
+        assert_eq!(c.h, g.h, "{smoothing:?}: heights");
+        assert_eq!(gpu.time(), cpu.time(), "{smoothing:?}: step sizes");
+        let (dc, dg) = (cpu.diagnostics().unwrap(), gpu.diagnostics().unwrap());
+        assert_eq!(dc.potential_energy, dg.potential_energy, "{smoothing:?}: the bed's potential energy");
     }
 }
 

@@ -232,6 +232,7 @@ fn arb_scene() -> impl Strategy<Value = Scene> {
                 water,
                 object: vec![],
                 output: OutputSettings::default(),
+                terrain: Default::default(),
             })
         })
         .prop_filter("valid scene", |s| s.validate().is_ok())

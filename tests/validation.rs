@@ -570,3 +570,172 @@ fn a_thin_sheet_rasters_as_a_film_with_an_adaptive_smoothing_length() {
     assert!(fixed < 0.2, "a fixed H of 4 spacings should leave gaps between particles 5 apart: {fixed}");
     assert!(film > 0.9, "the adaptive film has holes: its lowest cell reads {film} of the mean");
 }
+
+// ---------------------------------------------------------------------------------------------
+// Terrain: the bed's slope, well balanced at rest, exact on an incline, Thacker's bowl.
+
+/// The bed under a particle's position (relative to the domain minimum, which these scenes put
+/// at 0) and the free surface there.
+fn surfaces(solver: &dyn Solver, scene: &Scene) -> Vec<([f64; 2], f64, f64)> {
+    let bed = scene.bed().expect("a scene with terrain");
+    let p = solver.particles().unwrap();
+    p.iter()
+        .map(|r| ([r[0] as f64, r[1] as f64], r[2] as f64, bed.elevation(glam::Vec2::new(r[0], r[1])) as f64))
+        .collect()
+}
+
+backend_tests! {
+    /// A lake at rest over a bump and a hollow, and in a bowl whose shore is a dry slope, stays
+    /// at rest: the surface flat, the water still, no volume lost, and the shore where it was
+    /// (no creeping up the dry slope). 10⁴ steps of 0.01 s on the CPU and on a hardware GPU,
+    /// 2,000 on lavapipe (CI minutes). Spacing 0.04 m, H/s 4.
+    fn a_lake_at_rest_over_uneven_ground_stays_at_rest(b) {
+        use swp::terrain::Layer;
+        let steps = if b.software { 2_000 } else { 10_000 };
+        let cases = [
+            ("bump", Layer::Bump { center: [1.0, 1.0], radius: 0.5, height: 0.1 }, 0.3),
+            ("hollow", Layer::Bump { center: [1.0, 1.0], radius: 0.5, height: -0.1 }, 0.3),
+            ("bowl", Layer::Paraboloid { center: [1.0, 1.0], radius: 0.8, depth: 0.2 }, 0.0),
+        ];
+        for (name, layer, level) in cases {
+            let solver_settings = SolverSettings { spacing: 0.04, ..SolverSettings::default() };
+            let scene = lake_over([2.0, 2.0], Boundary::Wall, vec![layer], level, solver_settings);
+            let mut solver = b.solver(&scene);
+            let reach = |s: &dyn Solver| {
+                surfaces(s, &scene).iter().map(|(p, ..)| (p[0] - 1.0).hypot(p[1] - 1.0)).fold(0.0, f64::max)
+            };
+            let (v0, shore0) = (solver.diagnostics().unwrap().volume, reach(solver.as_ref()));
+            // The fastest particle (at the shore: thin water whose particles carry little of it)
+            // and the volume-weighted root-mean-square speed, `√(2 KE / V)`.
+            let (mut fastest, mut rms, mut farthest) = (0.0f64, 0.0f64, shore0);
+            for _ in 0..steps / 500 {
+                solver.run_steps(500).unwrap();
+                let d = solver.diagnostics().unwrap();
+                fastest = fastest.max(d.max_speed);
+                rms = rms.max((2.0 * d.kinetic_energy / d.volume).sqrt());
+                farthest = farthest.max(reach(solver.as_ref()));
+            }
+            let d = solver.diagnostics().unwrap();
+            let settled = (2.0 * d.kinetic_energy / d.volume).sqrt();
+            // The surface, where the water is at least 0.05 m deep (the shore's particles read
+            // a kernel's worth of their deeper neighbours, as at every dry edge).
+            let tilt = surfaces(solver.as_ref(), &scene)
+                .iter()
+                .filter(|(_, h, _)| *h > 0.05)
+                .map(|(_, h, bed)| (h + bed - level).abs())
+                .fold(0.0, f64::max);
+            let shore = reach(solver.as_ref());
+            println!(
+                "{} {name}: {} particles, {steps} steps: max speed {fastest:.2e} m/s, rms {rms:.2e} m/s ({settled:.2e} at the end), surface within {tilt:.2e} m, \
+                 shore {shore0:.3} -> {shore:.3} m (farthest {farthest:.3}), volume change {:.1e}",
+                b.name,
+                d.particles,
+                (d.volume - v0) / v0
+            );
+            assert!(rms < 1e-2, "{name}: the lake moves at {rms} m/s (root mean square)");
+            // The seeding is near the discrete rest, not at it: the summed height smooths the
+            // depth's slope at a shore, so the bowl's shore slides about H/3 down and the lake
+            // sloshes, which the artificial viscosity damps over the run (docs/terrain.md).
+            if !b.software {
+                assert!(settled < 2e-3, "{name}: the lake still moves at {settled} m/s after {steps} steps");
+            }
+            assert!(fastest < 2.5e-2, "{name}: a particle moves at {fastest} m/s");
+            assert!(tilt < 1e-3, "{name}: the surface is {tilt} m off level");
+            assert!(((d.volume - v0) / v0).abs() < 1e-6, "{name}: volume {} -> {}", v0, d.volume);
+            if name == "bowl" {
+                assert!(farthest < shore0 + 0.01, "the water crept up the dry slope: {shore0} -> {farthest}");
+                assert!(shore > shore0 - 0.08, "the shore retreated by more than half H: {shore0} -> {shore}");
+            }
+        }
+    }
+
+    /// Water on a uniform frictionless incline (periodic both ways, so nothing holds it)
+    /// accelerates as a whole at `g · slope`: every particle feels the same bed term and the
+    /// pressure forces cancel pair by pair. The mean velocity after 1 s, against `−g s t`.
+    fn water_on_a_frictionless_incline_accelerates_at_g_slope(b) {
+        use swp::terrain::Layer;
+        let slope = [0.05, -0.02];
+        let solver_settings = SolverSettings { spacing: 0.04, ..SolverSettings::default() };
+        let mut scene = lake_over([1.0, 0.8], Boundary::Periodic, vec![], 0.0, solver_settings);
+        scene.terrain.layers = vec![Layer::Plane { origin: [0.0, 0.0], elevation: 0.0, slope }];
+        (scene.water[0].depth, scene.water[0].surface) = (Some(0.1), None);
+        let mut solver = b.solver(&scene);
+        solver.advance_to(1.0, &mut |_| {}).unwrap();
+        let d = solver.diagnostics().unwrap();
+        let t = solver.time();
+        for (axis, (momentum, slope)) in d.momentum.iter().zip(slope).enumerate() {
+            let mean = momentum / d.volume;
+            let exact = -G * slope * t;
+            let error = (mean - exact).abs() / exact.abs();
+            println!("{} axis {axis}: mean velocity {mean:.7} m/s at t = {t:.4} s, exact {exact:.7}: {error:.1e}", b.name);
+            assert!(error < 1e-5, "axis {axis}: {mean} against {exact}");
+        }
+    }
+
+    /// Thacker's planar oscillation in a paraboloid: the water's centroid circles the bowl at
+    /// radius η with period `2π a / √(2 g h₀)`, the surface stays a plane. Three periods at
+    /// spacing 0.04 m (H/s 4): the centroid's phase (as a period error), its radius (as the
+    /// amplitude) and the particles' depth against the exact depth where they are.
+    fn thackers_planar_oscillation_circles_the_bowl(b) {
+        use swp::analytic::Thacker;
+        use swp::scene::{Surface, SurfacePlane};
+        use swp::terrain::Layer;
+        let exact = Thacker { h0: 0.1, a: 1.0, eta: 0.5, center: [2.0, 2.0], g: G };
+        let solver_settings = SolverSettings { spacing: 0.04, ..SolverSettings::default() };
+        let mut scene = lake_over([4.0, 4.0], Boundary::Wall, vec![], 0.0, solver_settings);
+        scene.terrain.layers = vec![Layer::Paraboloid { center: exact.center, radius: exact.a, depth: exact.h0 }];
+        let k = exact.eta * exact.h0 / (exact.a * exact.a);
+        scene.water[0].surface =
+            Some(Surface::Plane(SurfacePlane { elevation: -k * exact.eta, slope: [2.0 * k, 0.0], origin: exact.center }));
+        scene.water[0].velocity = exact.velocity(0.0);
+        let mut solver = b.solver(&scene);
+        let period = exact.period();
+        for periods in [1.0, 3.0] {
+            solver.advance_to(periods * period, &mut |_| {}).unwrap();
+            let p = solver.particles().unwrap();
+            let d = solver.diagnostics().unwrap();
+            let t = solver.time();
+            let (vol, mut c) = (d.volume, [0.0, 0.0]);
+            let vols = solver.snapshot().unwrap().particles;
+            let by_id: std::collections::HashMap<u32, f32> = vols.id.iter().copied().zip(vols.vol.iter().copied()).collect();
+            for (i, r) in p.iter().enumerate() {
+                let v = by_id[&(i as u32)] as f64;
+                c[0] += v * r[0] as f64 / vol;
+                c[1] += v * r[1] as f64 / vol;
+            }
+            let (x, y) = (c[0] - exact.center[0], c[1] - exact.center[1]);
+            let radius = x.hypot(y);
+            let lag = -y.atan2(x);
+            let period_error = lag / (2.0 * std::f64::consts::PI * periods);
+            let depth_l1 = p.iter().map(|r| (r[2] as f64 - exact.depth([r[0] as f64, r[1] as f64], t)).abs()).sum::<f64>()
+                / (p.len() as f64 * exact.h0);
+            // The surface's flatness and the velocity's uniformity where the water is 1 cm deep.
+            let bed = scene.bed().unwrap();
+            let (u, speed) = (exact.velocity(t), exact.eta * exact.omega());
+            let wet = p.iter().filter(|r| r[2] > 0.01);
+            let (mut tilt, mut shear) = (0.0f64, 0.0f64);
+            for r in wet {
+                let eta = r[2] as f64 + bed.elevation(glam::Vec2::new(r[0], r[1])) as f64;
+                tilt = tilt.max((eta - exact.surface([r[0] as f64, r[1] as f64], t)).abs());
+                shear = shear.max((r[3] as f64 - u[0]).hypot(r[4] as f64 - u[1]) / speed);
+            }
+            println!(
+                "{} after {periods} periods ({t:.3} s, T = {period:.4} s): period error {:+.2} %, amplitude {radius:.4} m \
+                 (exact {}), depth error {:.2} % of h0, surface within {:.2} % of h0, velocity within {:.1} % of η ω",
+                b.name,
+                100.0 * period_error,
+                exact.eta,
+                100.0 * depth_l1,
+                100.0 * tilt / exact.h0,
+                100.0 * shear
+            );
+            // The centroid moves by the bed term alone (the pair forces cancel), which is linear in
+            // the position in a paraboloid, so its orbit is exact to rounding for any particles.
+            assert!(period_error.abs() < 1e-4, "period error {period_error}");
+            assert!((radius - exact.eta).abs() < 1e-4 * exact.eta, "amplitude {radius}");
+            assert!(depth_l1 < 0.01, "depth error {depth_l1} of h0");
+            assert!(tilt < 0.03 * exact.h0, "the surface is {tilt} m off the exact plane");
+            assert!(shear < 0.1, "the velocity is {shear} of η ω off uniform");
+        }
+    }
+}

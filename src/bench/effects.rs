@@ -234,5 +234,6 @@ fn scene(particles: usize, variant: Variant) -> Scene {
         water: vec![WaterBody::rect([0.0, 0.0], [side, side], 0.3)],
         object: if variant.has(Variant::Objects) { vec![boat()] } else { vec![] },
         output: OutputSettings::default(),
+        terrain: Default::default(),
     }
 }

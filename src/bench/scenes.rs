@@ -17,6 +17,7 @@ pub fn dam_break_scene(particles: usize, solver: SolverSettings) -> Scene {
         water: vec![WaterBody::rect([0.0, 0.0], [lx, ly], 1.0)],
         object: vec![],
         output: OutputSettings::default(),
+        terrain: Default::default(),
     }
 }
 
@@ -44,5 +45,6 @@ pub fn channel(length: f64, solver: SolverSettings, water: Vec<WaterBody>) -> Sc
         water,
         object: vec![],
         output: OutputSettings::default(),
+        terrain: Default::default(),
     }
 }

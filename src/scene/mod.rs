@@ -17,14 +17,17 @@
 //! Every key and its default is documented on the struct that holds it and in the README.
 
 pub mod bounds;
+mod ground;
 mod presets;
 mod seed;
 mod shape;
 
+pub use ground::{Surface, SurfacePlane, TerrainKeys};
 pub use presets::{preset, Preset, PRESETS};
 pub use seed::{ObjectSeed, Seeding};
 pub use shape::{BoxKeys, CircleKeys, RectKeys, Shape};
 
+use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use crate::sph::grid::MAX_GRID_CELLS;
@@ -383,8 +386,13 @@ pub struct WaterBody {
     /// Simple polygon, vertices `[[x, y], …]`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub polygon: Option<Vec<[f64; 2]>>,
-    /// Still-water depth, m; positive.
-    pub depth: f64,
+    /// Depth above the local bed, m; positive. Give this or `surface`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<f64>,
+    /// The free-surface elevation to fill the shape to (a level or a tilted plane): each site
+    /// gets the depth `surface − b` where that is positive, and no particle where it is not.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub surface: Option<Surface>,
     /// Initial velocity, m/s. Default `[0, 0]`.
     #[serde(default)]
     pub velocity: [f64; 2],
@@ -429,7 +437,8 @@ impl WaterBody {
             rotated: None,
             circle: None,
             polygon: None,
-            depth,
+            depth: Some(depth),
+            surface: None,
             velocity: [0.0, 0.0],
         }
     }
@@ -494,20 +503,49 @@ pub struct Scene {
     /// `[[object]]` solids.
     #[serde(default)]
     pub object: Vec<ObjectSpec>,
+    /// `[terrain]`: the bed under the water. Absent: flat at 0.
+    #[serde(default, skip_serializing_if = "TerrainKeys::is_empty")]
+    pub terrain: TerrainKeys,
     /// `[output]`.
     #[serde(default)]
     pub output: OutputSettings,
 }
 
 impl Scene {
-    /// Parses and validates a scene from TOML text.
+    /// Parses and validates a scene from TOML text. It cannot name a heightmap file
+    /// ([`Scene::from_toml_in`] reads one).
     pub fn from_toml(text: &str) -> Result<Scene, SceneError> {
-        let scene: Scene = toml::from_str(text).map_err(|e| {
-            let (line, column) = e.span().map(|s| line_col(text, s.start)).unwrap_or((0, 0));
-            SceneError::Parse { line, column, message: e.message().trim().to_string() }
-        })?;
+        let scene = Self::parse(text)?;
         scene.validate()?;
         Ok(scene)
+    }
+
+    /// Parses a scene file's text, reads the heightmap it names relative to `dir` (the file's
+    /// folder), and validates the whole.
+    pub fn from_toml_in(text: &str, dir: &std::path::Path) -> Result<Scene, SceneError> {
+        let mut scene = Self::parse(text)?;
+        scene.terrain.load_heightmap(dir, (scene.domain.min, scene.domain.max))?;
+        scene.validate()?;
+        Ok(scene)
+    }
+
+    fn parse(text: &str) -> Result<Scene, SceneError> {
+        toml::from_str(text).map_err(|e| {
+            let (line, column) = e.span().map(|s| line_col(text, s.start)).unwrap_or((0, 0));
+            SceneError::Parse { line, column, message: e.message().trim().to_string() }
+        })
+    }
+
+    /// The scene's bed in world coordinates (flat for a scene without terrain).
+    pub fn terrain(&self) -> Result<crate::terrain::Terrain, SceneError> {
+        self.terrain.terrain()
+    }
+
+    /// The bed the solvers evaluate, relative to the domain minimum, or `None` for a flat bed
+    /// (the scene runs no terrain pass). The scene must be valid.
+    pub fn bed(&self) -> Option<crate::terrain::Bed> {
+        let t = self.terrain().expect("a validated scene's terrain");
+        (!t.is_flat()).then(|| t.bed(DVec2::from(self.domain.min)))
     }
 
     /// The scene as TOML text that [`Scene::from_toml`] reads back to the same scene.
@@ -602,12 +640,27 @@ impl Scene {
                 return Err(invalid("solver.spacing", format!("{} is larger than the domain along {axis}", s.spacing)));
             }
         }
+        self.terrain()?;
         for (i, w) in self.water.iter().enumerate() {
             let key = format!("water[{i}]");
             let shape = Shape::from_keys(w.rect.as_ref(), w.rotated.as_ref(), w.circle.as_ref(), w.polygon.as_ref())
                 .map_err(|e| shape_error(&key, e))?;
             self.inside_domain(&key, &shape)?;
-            positive_within(&format!("{key}.depth"), w.depth, bounds::MIN_DEPTH, bounds::MAX_DEPTH, " m")?;
+            match (w.depth, w.surface) {
+                (Some(depth), None) => {
+                    positive_within(&format!("{key}.depth"), depth, bounds::MIN_DEPTH, bounds::MAX_DEPTH, " m")?
+                }
+                (None, Some(surface)) => surface.check(&format!("{key}.surface"), bounds::MAX_COORDINATE)?,
+                (Some(_), Some(_)) => {
+                    return Err(invalid(format!("{key}.surface"), "give depth or surface, not both"));
+                }
+                (None, None) => {
+                    return Err(invalid(
+                        format!("{key}.depth"),
+                        "is missing: give depth (m) or surface (an elevation)",
+                    ));
+                }
+            }
             components_at_most(&format!("{key}.velocity"), &w.velocity, bounds::MAX_SPEED, " m/s")?;
         }
         for (i, o) in self.object.iter().enumerate() {

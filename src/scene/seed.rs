@@ -146,8 +146,20 @@ impl Scene {
         let mut ranges = Vec::with_capacity(shapes.len());
         // Sites of the bodies seeded so far; only kept when a later body could ask.
         let mut taken: HashSet<(u64, u64), rustc_hash::FxBuildHasher> = HashSet::default();
+        let bed = self.bed();
+        let rest_sum = lattice.kernel_sum(&self.kernels());
         for (k, (body, shape)) in self.water.iter().zip(&shapes).enumerate() {
-            let vol = self.particle_volume(body.depth, &lattice);
+            // A body of a depth: the same volume at every site, that depth above the local bed.
+            // A body filled to a surface: each site's depth is the surface over the bed there.
+            let fill = |local: DVec2| match (body.depth, body.surface) {
+                (Some(depth), _) => depth,
+                (None, Some(surface)) => {
+                    let b = bed.as_ref().map_or(0.0, |b| b.elevation(local.as_vec2()) as f64);
+                    surface.at(local + origin) - b
+                }
+                (None, None) => unreachable!("validated: a body has a depth or a surface"),
+            };
+            let mut wet = 0usize;
             let vel = DVec2::from(body.velocity).as_vec2();
             let (lo, hi) = shape.bbox();
             let (lo, hi) = (lo - origin, hi - origin);
@@ -172,6 +184,11 @@ impl Scene {
                     if !first_claim {
                         continue;
                     }
+                    let depth = fill(local);
+                    if depth < super::bounds::MIN_DEPTH {
+                        continue;
+                    }
+                    wet += 1;
                     if (present + particles.len()) as u64 >= limit {
                         return Err(SceneError::TooManyParticles {
                             count: bound.max(limit as f64 + 1.0) as u64,
@@ -179,12 +196,32 @@ impl Scene {
                         });
                     }
                     let id = first_id + particles.len() as u32;
-                    particles.push(local.as_vec2(), vel, (vol * lattice.weight(i, j)) as f32, id);
+                    particles.push(local.as_vec2(), vel, (depth / rest_sum * lattice.weight(i, j)) as f32, id);
                 }
+            }
+            if wet == 0 && body.surface.is_some() {
+                return Err(invalid(
+                    format!("water[{k}].surface"),
+                    "lies at or below the bed at every site of the body: it holds no water",
+                ));
             }
             ranges.push(first..first_id + particles.len() as u32);
         }
         Ok((particles, ranges))
+    }
+
+    /// A body's depth, or for one filled to a surface the depth at its shape's centroid.
+    fn nominal_depth(&self, w: &super::WaterBody) -> f64 {
+        match (w.depth, w.surface, w.shape()) {
+            (Some(depth), _, _) => depth,
+            (None, Some(surface), Ok(shape)) => {
+                let c = shape.centroid();
+                let local = c - DVec2::from(self.domain.min);
+                let b = self.bed().map_or(0.0, |b| b.elevation(local.as_vec2()) as f64);
+                (surface.at(c) - b).max(0.0)
+            }
+            _ => 0.0,
+        }
     }
 
     /// Virtual particles of every object of a validated scene. `present` particles (water,
@@ -192,7 +229,7 @@ impl Scene {
     /// `solver.max_particles` with them; an object that would pass it is refused before its
     /// points are allocated.
     pub fn seed_objects(&self, present: usize) -> Result<Vec<ObjectSeed>, SceneError> {
-        let deepest = self.water.iter().map(|w| w.depth).fold(0.0, f64::max);
+        let deepest = self.water.iter().map(|w| self.nominal_depth(w)).fold(0.0, f64::max);
         let mut used = present as u64;
         self.object
             .iter()
@@ -440,7 +477,7 @@ circle = { center = [1.5, 1.5], radius = 0.2 }
                         let p = lattice.site(i, j) + origin;
                         if shape.contains(p) && !shapes[..k].iter().any(|s| s.contains(p)) {
                             let share = lattice.weight(i, j);
-                            let vol = (scene.particle_volume(scene.water[k].depth, &lattice) * share) as f32;
+                            let vol = (scene.particle_volume(scene.water[k].depth.unwrap(), &lattice) * share) as f32;
                             want.push((vol, lattice.site(i, j).as_vec2()));
                         }
                     }

@@ -273,7 +273,7 @@ impl Registry {
         let seeding = move |cancel: &AtomicBool| (World::seed_body(&settings, &body, cancel), body);
         let (fresh, body) = cancellable("seeding the body", seeding).await?;
         let fresh = fresh?;
-        scene.ask(|reply| Command::Spawn(body, fresh, held, reply)).await
+        scene.ask(|reply| Command::Spawn(Box::new(body), fresh, held, reply)).await
     }
 
     /// Refuses (naming the field that asked, after `prefix`) when the daemon's config turns

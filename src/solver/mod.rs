@@ -21,6 +21,7 @@ use crate::field::{HeightField, PointSample, RasterSpec};
 use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding, TimeStep};
 use crate::sph::smoothing::GRID_CELLS_PER_H;
 use crate::sph::{AdaptiveSmoothing, AxisWrap, GridGeometry, KernelSet, Smoothing, Walls};
+use crate::terrain::Bed;
 
 /// Why a step was not taken or went wrong.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -137,7 +138,8 @@ pub struct Diagnostics {
     pub momentum: [f64; 2],
     /// `Σ ½ V_j |u_j|²`, m⁵/s².
     pub kinetic_energy: f64,
-    /// `Σ ½ g V_j h_j`, m⁵/s²: the energy the consistent scheme conserves with the kinetic.
+    /// `Σ ½ g V_j h_j` (plus `Σ g V_j b(x_j)` over terrain), m⁵/s²: the energy the consistent
+    /// scheme conserves with the kinetic.
     pub potential_energy: f64,
     /// Largest particle speed, m/s.
     pub max_speed: f64,
@@ -168,6 +170,17 @@ impl Diagnostics {
             max_speed,
         }
     }
+
+    /// Adds the bed's part of the potential energy, `Σ g V_j b(x_j)`, where there is a bed
+    /// (`pos` relative to the domain minimum, in the order of `vol`).
+    pub fn with_bed(mut self, bed: Option<&Bed>, pos: &[Vec2], vol: &[f32], gravity: f32) -> Diagnostics {
+        if let Some(bed) = bed {
+            let g = gravity as f64;
+            self.potential_energy +=
+                pos.iter().zip(vol).map(|(&x, &v)| g * v as f64 * bed.elevation(x) as f64).sum::<f64>();
+        }
+        self
+    }
 }
 
 /// What a backend is and where it runs.
@@ -196,6 +209,8 @@ pub struct Effects {
     /// height, and the height and pressure passes gather the wall images themselves (a
     /// particle's `H` depends on them), so there are no separate wall passes.
     pub adaptive_smoothing: bool,
+    /// The scene has a `[terrain]`: the bed's slope pass. A flat bed runs none.
+    pub terrain: bool,
 }
 
 impl Effects {
@@ -210,6 +225,7 @@ impl Effects {
             artificial_viscosity: s.artificial_viscosity > 0.0,
             objects: !scene.object.is_empty(),
             adaptive_smoothing: s.smoothing == Smoothing::Adaptive,
+            terrain: !scene.terrain.is_empty(),
         }
     }
 
@@ -233,6 +249,9 @@ impl Effects {
         }
         if self.objects {
             plan.extend([Pass::ObjectGrid, Pass::ObjectForce]);
+        }
+        if self.terrain {
+            plan.push(Pass::Terrain);
         }
         if integrator == Integrator::Leapfrog {
             plan.push(Pass::Kick);

@@ -33,6 +33,9 @@ pub enum Pass {
     ObjectGrid,
     /// Pressure from the virtual particles of objects (sect. 4.5).
     ObjectForce,
+    /// The bed's slope, `−g ∇b` at each particle: the source term of the shallow water
+    /// equations over terrain.
+    Terrain,
     /// Leapfrog's closing half kick.
     Kick,
     /// Reduction of the signal speed and acceleration for the next time step.
@@ -43,7 +46,7 @@ pub enum Pass {
 
 impl Pass {
     /// Every pass, in pipeline order.
-    pub const ALL: [Pass; 15] = [
+    pub const ALL: [Pass; 16] = [
         Pass::Integrate,
         Pass::ObjectMove,
         Pass::GridCount,
@@ -56,6 +59,7 @@ impl Pass {
         Pass::Viscosity,
         Pass::ObjectGrid,
         Pass::ObjectForce,
+        Pass::Terrain,
         Pass::Kick,
         Pass::TimeStep,
         Pass::Raster,
@@ -76,6 +80,7 @@ impl Pass {
             Pass::Viscosity => "viscosity",
             Pass::ObjectGrid => "object-grid",
             Pass::ObjectForce => "object-force",
+            Pass::Terrain => "terrain",
             Pass::Kick => "kick",
             Pass::TimeStep => "time-step",
             Pass::Raster => "raster",

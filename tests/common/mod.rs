@@ -2,7 +2,10 @@
 #![allow(dead_code, unused_macros)]
 
 use std::sync::{Arc, OnceLock};
-use swp::scene::{Boundary, Domain, Integrator, OutputSettings, Scene, Seeding, SolverSettings, WaterBody};
+use swp::scene::{
+    Boundary, Domain, Integrator, OutputSettings, Scene, Seeding, SolverSettings, Surface, TerrainKeys, WaterBody,
+};
+use swp::terrain::Layer;
 
 use swp::solver::gpu::AdapterChoice;
 use swp::solver::{CpuSolver, GpuContext, GpuSolver, Solver};
@@ -121,6 +124,28 @@ pub fn basin(size: [f64; 2], depth: f64, solver: SolverSettings) -> Scene {
         water: vec![rect([0.0, 0.0], size, depth)],
         object: vec![],
         output: OutputSettings::default(),
+        terrain: Default::default(),
+    }
+}
+
+/// A domain of `size` with `boundary` on both axes over the bed `layers`, filled to the level
+/// `surface` (each site as deep as the surface stands above the bed there).
+pub fn lake_over(
+    size: [f64; 2],
+    boundary: Boundary,
+    layers: Vec<Layer>,
+    surface: f64,
+    solver: SolverSettings,
+) -> Scene {
+    let mut water = rect([0.0, 0.0], size, 1.0);
+    (water.depth, water.surface) = (None, Some(Surface::Level(surface)));
+    Scene {
+        domain: Domain { min: [0.0, 0.0], max: size, boundary_x: boundary, boundary_y: boundary },
+        solver,
+        water: vec![water],
+        object: vec![],
+        output: OutputSettings::default(),
+        terrain: TerrainKeys { layers, ..TerrainKeys::default() },
     }
 }
 

@@ -115,11 +115,13 @@ impl Case {
                     rotated: None,
                     circle: Some(CircleKeys { center: [2.0, 2.0], radius: CIRCLE_R0 }),
                     polygon: None,
-                    depth: 1.0,
+                    depth: Some(1.0),
+                    surface: None,
                     velocity: [0.0, 0.0],
                 }],
                 object: vec![],
                 output: OutputSettings::default(),
+                terrain: Default::default(),
             },
         }
     }

@@ -10,7 +10,7 @@ use serde::de::DeserializeOwned;
 use toml::{Table, Value};
 
 use super::proto as pb;
-use crate::scene::{Boundary, ObjectSpec, RasterMode, Scene, WaterBody};
+use crate::scene::{Boundary, ObjectSpec, RasterMode, Scene, Surface, SurfacePlane, WaterBody};
 use crate::service::error::ServiceError;
 use crate::service::frames::{Encoding, Frame};
 use crate::service::request::{CodecRequest, RasterRequest, StreamRequest};
@@ -83,7 +83,24 @@ fn shape_keys(shape: &Option<pb::Shape>, field: &str, into: &mut Table) -> Resul
 }
 
 fn body_table(b: &pb::WaterBody, field: &str) -> Result<Table, ServiceError> {
-    let mut t = table([("depth", Value::Float(b.depth))]);
+    let mut t = match &b.surface {
+        None => table([("depth", Value::Float(b.depth))]),
+        Some(_) if b.depth != 0.0 => {
+            return Err(invalid(
+                &format!("{field}.surface"),
+                format!("give depth or surface, not both (depth = {})", b.depth),
+            ))
+        }
+        Some(s) => {
+            let mut plane = table([("elevation", Value::Float(s.elevation))]);
+            for (key, v) in [("slope", &s.slope), ("origin", &s.origin)] {
+                if let Some(v) = v {
+                    plane.insert(key.into(), pair(v));
+                }
+            }
+            table([("surface", Value::Table(plane))])
+        }
+    };
     if let Some(v) = &b.velocity {
         t.insert("velocity".into(), pair(v));
     }
@@ -226,8 +243,15 @@ fn shape_of(
 pub fn body_message(b: &WaterBody) -> pb::WaterBody {
     pb::WaterBody {
         shape: shape_of(&b.rect, &b.rotated, &b.circle, &b.polygon),
-        depth: b.depth,
+        depth: b.depth.unwrap_or(0.0),
         velocity: vec2(b.velocity),
+        surface: b.surface.map(|s| {
+            let plane = match s {
+                Surface::Level(elevation) => SurfacePlane { elevation, slope: [0.0; 2], origin: [0.0; 2] },
+                Surface::Plane(p) => p,
+            };
+            pb::SurfacePlane { elevation: plane.elevation, slope: vec2(plane.slope), origin: vec2(plane.origin) }
+        }),
     }
 }
 

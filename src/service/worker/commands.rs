@@ -19,7 +19,7 @@ impl Worker {
     pub(super) fn handle(&mut self, command: Command) {
         match command {
             Command::Spawn(body, fresh, held, reply) => {
-                let _ = reply.send(self.spawn(body, fresh, held));
+                let _ = reply.send(self.spawn(*body, fresh, held));
             }
             Command::RemoveBody(id, reply) => {
                 let r = self.world.remove_body(id);

@@ -73,7 +73,7 @@ pub struct Controlled {
 pub enum Command {
     /// Add water seeded off the worker's thread, with an estimate of its particles held in
     /// the daemon's budget; replies with the body's id and its particles.
-    Spawn(WaterBody, Particles, Held, Reply<(u64, u64)>),
+    Spawn(Box<WaterBody>, Particles, Held, Reply<(u64, u64)>),
     /// Remove a body's particles.
     RemoveBody(u64, Reply<u64>),
     /// Add an object.

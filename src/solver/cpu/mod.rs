@@ -7,6 +7,7 @@ mod groups;
 mod height;
 mod integrate;
 mod raster;
+mod terrain;
 
 use std::ops::Range;
 use std::time::Instant;
@@ -29,6 +30,7 @@ use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding};
 use crate::sph::grid::permute;
 use crate::sph::smoothing::STEP_GROWTH;
 use crate::sph::{CellSort, GridGeometry, Neighbourhood, ParticleScratch, Particles, Walls};
+use crate::terrain::Bed;
 
 /// Virtual particles of all objects, sorted by cell like the water.
 #[derive(Debug, Default, Clone)]
@@ -72,6 +74,8 @@ pub struct CpuSolver {
     params: Params,
     effects: Effects,
     plan: Vec<Pass>,
+    /// The bed relative to the domain minimum, where the scene has terrain.
+    bed: Option<Bed>,
     geo: GridGeometry,
     walls: Walls,
     /// Slot ranges of the cells next to walls, refreshed by each sort when there are walls.
@@ -122,6 +126,7 @@ impl CpuSolver {
         }
         let mut s = CpuSolver {
             plan: effects.plan(params.integrator),
+            bed: scene.bed(),
             params,
             effects,
             geo,
@@ -307,6 +312,10 @@ impl CpuSolver {
                     }),
                 }
             }
+            Pass::Terrain => {
+                let bed = self.bed.as_ref().expect("the plan has terrain");
+                terrain::bed_slope(bed, &self.p.pos, prm.gravity, &mut self.p.acc);
+            }
             Pass::Kick => integrate::kick(&mut self.p.vel, &self.p.acc, (0.5 * dt) as f32),
             Pass::TimeStep => {
                 self.signal = integrate::signal(&self.p.vel, &self.p.acc, &self.p.h, prm.gravity);
@@ -455,7 +464,9 @@ impl Solver for CpuSolver {
     }
 
     fn diagnostics(&self) -> Result<Diagnostics, DeviceError> {
-        Ok(Diagnostics::of(&self.p.vel, &self.p.h, &self.p.vol, self.params.gravity, self.outflow))
+        let p = &self.p;
+        let d = Diagnostics::of(&p.vel, &p.h, &p.vol, self.params.gravity, self.outflow);
+        Ok(d.with_bed(self.bed.as_ref(), &p.pos, &p.vol, self.params.gravity))
     }
 
     fn stats(&self) -> &StepStats {

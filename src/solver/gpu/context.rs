@@ -85,6 +85,7 @@ pub struct Pipelines {
     pub viscosity_adaptive: wgpu::ComputePipeline,
     pub object_force_adaptive: wgpu::ComputePipeline,
     pub raster_adaptive: wgpu::ComputePipeline,
+    pub terrain: wgpu::ComputePipeline,
 }
 
 /// A device with its queue and compiled pipelines.
@@ -210,6 +211,7 @@ impl GpuContext {
             viscosity_adaptive: make("viscosity-adaptive", adaptive_shader!("viscosity_adaptive.wgsl")),
             object_force_adaptive: make("object-force-adaptive", adaptive_shader!("object_force_adaptive.wgsl")),
             raster_adaptive: make("raster-adaptive", adaptive_shader!("raster_adaptive.wgsl")),
+            terrain: make("terrain", shader!("terrain.wgsl")),
         };
         tracing::info!(adapter = %info.name, backend = ?info.backend, device_type = ?info.device_type, "GPU ready");
         if info.device_type == wgpu::DeviceType::Cpu {

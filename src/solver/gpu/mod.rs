@@ -22,7 +22,7 @@ use bytemuck::Pod;
 use glam::{DVec2, Vec2};
 use wgpu::util::DeviceExt;
 
-use self::params::{Control, GpuParams, GpuPose, FLAG_NON_FINITE, FLAG_UNSTABLE};
+use self::params::{Control, GpuBed, GpuParams, GpuPose, FLAG_NON_FINITE, FLAG_UNSTABLE};
 use self::set::SortedSet;
 use super::objects::Object;
 use super::{
@@ -33,6 +33,7 @@ use crate::field::{raster, PointSample, RasterSpec};
 use crate::scene::{Boundary, Scene, Seeding};
 use crate::sph::smoothing::STEP_GROWTH;
 use crate::sph::{Neighbourhood, Particles};
+use crate::terrain::{Bed, BedLayer};
 
 /// Workgroup size of the per-particle passes (`@workgroup_size(64)` in the shaders).
 const WG: u32 = 64;
@@ -55,6 +56,34 @@ struct Physics {
     signal: wgpu::BindGroup,
     /// The passes of an adaptive smoothing length, which replace the fixed-`H` ones.
     adaptive: Option<AdaptivePasses>,
+    /// The bed's slope pass, where the scene has terrain.
+    terrain: Option<TerrainPass>,
+}
+
+/// The bed on the GPU (`shaders/terrain.wgsl`, CPU twin: `cpu/terrain.rs`): its header, layers
+/// and heightmap, bound with the water's positions and accelerations.
+#[derive(Debug)]
+struct TerrainPass {
+    group: wgpu::BindGroup,
+}
+
+impl TerrainPass {
+    fn new(ctx: &GpuContext, w: &SortedSet, bed: &Bed) -> TerrainPass {
+        let d = &ctx.device;
+        let header = storage(d, "bed", bytemuck::bytes_of(&GpuBed::of(bed)));
+        // Bindings cannot be empty: a bed without layers or a map binds one unused element.
+        let layers = match bed.layers.is_empty() {
+            true => zeroed(d, "bed-layers", std::mem::size_of::<BedLayer>() as u64),
+            false => storage(d, "bed-layers", bytemuck::cast_slice(&bed.layers)),
+        };
+        let map = match &bed.map {
+            Some(m) => storage(d, "bed-map", bytemuck::cast_slice(&m.data)),
+            None => zeroed(d, "bed-map", 4),
+        };
+        let group =
+            bind(d, &ctx.pipelines.terrain, "terrain", &[&w.params, &w.pos, &w.start, &w.acc, &header, &layers, &map]);
+        TerrainPass { group }
+    }
 }
 
 /// The buffers and bind groups of an adaptive smoothing length (`shaders/*_adaptive.wgsl`,
@@ -168,6 +197,8 @@ pub struct GpuSolver {
     time: f64,
     initial_volume: f64,
     last_dt: f64,
+    /// The bed relative to the domain minimum, where the scene has terrain.
+    bed: Option<Bed>,
 }
 
 fn storage(device: &wgpu::Device, label: &str, bytes: &[u8]) -> wgpu::Buffer {
@@ -281,7 +312,9 @@ impl GpuSolver {
         let mut gpu_params = GpuParams::new(&params, &geo, p.len() as u32);
         gpu_params.n_objects = seeding.objects.len() as u32;
         let water = SortedSet::new(&ctx, "water", &gpu_params, p, params.adaptive.is_some());
-        let physics = Self::physics(&ctx, &gpu_params, &water);
+        let bed = scene.bed();
+        let mut physics = Self::physics(&ctx, &gpu_params, &water);
+        physics.terrain = bed.as_ref().map(|bed| TerrainPass::new(&ctx, &water, bed));
         let objects = (!seeding.objects.is_empty()).then(|| {
             Self::gpu_objects(
                 &ctx,
@@ -296,6 +329,7 @@ impl GpuSolver {
             plan: effects.plan(params.integrator),
             initial_volume: p.vol.iter().map(|&v| v as f64).sum::<f64>() + seeding.outflow_volume,
             last_dt: params.max_dt,
+            bed,
             ctx,
             params,
             gpu_params,
@@ -394,6 +428,7 @@ impl GpuSolver {
             control,
             dt_log,
             adaptive,
+            terrain: None,
         }
     }
 
@@ -554,6 +589,10 @@ impl GpuSolver {
                     None => r.dispatch("object-force", &pl.object_force, &o.force_group, n),
                     Some(_) => r.dispatch("object-force-adaptive", &pl.object_force_adaptive, &o.force_group, n),
                 }
+            }
+            Pass::Terrain => {
+                let t = b.terrain.as_ref().expect("the plan has terrain");
+                r.dispatch("terrain", &pl.terrain, &t.group, n);
             }
             Pass::Kick => r.dispatch("kick", &pl.kick, &b.kick, n),
             // The reduction of signal speed and acceleration the next step's dt is chosen from:
@@ -871,9 +910,10 @@ impl Solver for GpuSolver {
     }
 
     fn diagnostics(&self) -> Result<Diagnostics, DeviceError> {
-        let Particles { vel, h, vol, .. } = self.read_state(false, false)?;
+        let Particles { pos, vel, h, vol, .. } = self.read_state(false, false)?;
         let live: f64 = vol.iter().map(|&v| v as f64).sum();
-        Ok(Diagnostics::of(&vel, &h, &vol, self.params.gravity, self.initial_volume - live))
+        let d = Diagnostics::of(&vel, &h, &vol, self.params.gravity, self.initial_volume - live);
+        Ok(d.with_bed(self.bed.as_ref(), &pos, &vol, self.params.gravity))
     }
 
     fn stats(&self) -> &StepStats {

@@ -8,6 +8,7 @@ use crate::scene::{Boundary, Integrator, RasterMode, TimeStep};
 use crate::solver::Params;
 use crate::sph::smoothing::{height_sum_constants, FIRST_ITERATIONS, MIN_OMEGA};
 use crate::sph::{GridGeometry, KernelChoice};
+use crate::terrain::Bed;
 
 /// Scene constants, one uniform buffer per scene. Every field is a 4-byte scalar so the WGSL
 /// uniform layout equals the C layout; the size is a multiple of 16 bytes.
@@ -258,5 +259,33 @@ mod tests {
             assert_eq!(size, wgsl_size, "{name}: sizes differ");
         }
         assert_eq!(std::mem::size_of::<GpuParams>() % 16, 0, "a uniform buffer is a multiple of 16 bytes");
+    }
+}
+
+/// The bed's header (`Bed` in `shaders/terrain.wgsl`); its layers and heightmap go in buffers
+/// of their own.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+pub struct GpuBed {
+    pub map_min: [f32; 2],
+    pub map_inv_cell: [f32; 2],
+    pub map_nx: u32,
+    pub map_ny: u32,
+    pub n_layers: u32,
+    pub has_map: u32,
+}
+
+impl GpuBed {
+    /// The header of `bed`.
+    pub fn of(bed: &Bed) -> GpuBed {
+        let m = bed.map.as_ref();
+        GpuBed {
+            map_min: m.map_or([0.0; 2], |m| m.min.to_array()),
+            map_inv_cell: m.map_or([0.0; 2], |m| m.inv_cell.to_array()),
+            map_nx: m.map_or(0, |m| m.nx),
+            map_ny: m.map_or(0, |m| m.ny),
+            n_layers: bed.layers.len() as u32,
+            has_map: m.is_some() as u32,
+        }
     }
 }
