@@ -17,7 +17,7 @@ use bytemuck::{Pod, Zeroable};
 use glam::{DVec2, Vec2};
 use serde::{Deserialize, Serialize};
 
-use crate::field::{read_npy_f32, HeightField, RasterSpec};
+use crate::field::{read_npy_f32, Height, HeightField, RasterSpec};
 use crate::scene::SceneError;
 
 /// Most cells a heightmap may have: 2¹⁴ × 2¹⁴, 1 GiB of f32. The daemon's own limit on the
@@ -390,6 +390,45 @@ impl BedMap {
         let dx = if out_x { 0.0 } else { ((b10 - b00) * y0 + (b11 - b01) * y1) * self.inv_cell.x };
         let dy = if out_y { 0.0 } else { ((b01 - b00) * x0 + (b11 - b10) * x1) * self.inv_cell.y };
         (elevation, Vec2::new(dx, dy))
+    }
+}
+
+/// A solver's bed and the raster of it that outputs last asked for: a surface field adds it to
+/// each frame's depths and a renderer's ground map is it, so it is computed once per set of
+/// cells (and per terrain: an edit builds a new solver, and with it a new `Ground`).
+#[derive(Debug, Clone)]
+pub struct Ground {
+    /// The bed, relative to the domain minimum.
+    pub bed: Bed,
+    /// The domain minimum, world coordinates.
+    origin: DVec2,
+    cached: Option<(RasterSpec, Arc<[f32]>)>,
+}
+
+impl Ground {
+    /// The ground of a domain whose minimum is `origin`.
+    pub fn new(bed: Bed, origin: DVec2) -> Ground {
+        Ground { bed, origin, cached: None }
+    }
+
+    /// The bed at `spec`'s cells.
+    pub fn raster(&mut self, spec: &RasterSpec) -> Arc<[f32]> {
+        match &self.cached {
+            Some((cells, data)) if cells.same_cells(spec) => data.clone(),
+            _ => {
+                let data: Arc<[f32]> = self.bed.raster(spec, self.origin).data.into();
+                self.cached = Some((*spec, data.clone()));
+                data
+            }
+        }
+    }
+
+    /// Turns the depths `out` of `spec`'s cells into the free surface where `spec` asks for it.
+    pub fn onto(&mut self, spec: &RasterSpec, out: &mut [f32]) {
+        if spec.height == Height::Surface {
+            let bed = self.raster(spec);
+            out.iter_mut().zip(bed.iter()).for_each(|(h, b)| *h += b);
+        }
     }
 }
 

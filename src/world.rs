@@ -11,9 +11,10 @@ use std::sync::atomic::AtomicBool;
 
 use glam::DVec2;
 
-use crate::scene::{ObjectSpec, Scene, SceneError, Seeding, WaterBody};
+use crate::scene::{ObjectSpec, Scene, SceneError, Seeding, Shape, TerrainKeys, WaterBody};
 use crate::solver::{BackendError, Device, ObjectMotion, Solver, SolverError, StepError, StepStats};
 use crate::sph::{CellSort, ParticleScratch, Particles};
+use crate::terrain::{Heightmap, Terrain};
 
 /// Why an edit was refused; the world is unchanged.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -273,6 +274,86 @@ impl World {
         Ok(())
     }
 
+    /// Replaces the bed (between steps): the particles keep their places and volumes, so no
+    /// water is lost; a column on raised ground stands on the new bed and flows off it. The
+    /// terrain's errors name the field as `terrain.…`.
+    pub fn set_terrain(&mut self, terrain: TerrainKeys) -> Result<(), WorldError> {
+        let mut scene = self.scene.clone();
+        scene.terrain = terrain;
+        scene.validate()?;
+        let seeding = self.solver.snapshot()?;
+        self.replace(scene, seeding)
+    }
+
+    /// Raises, lowers or sets the bed inside `shape` (its heightmap's cells whose centres lie
+    /// inside), between steps, as [`World::set_terrain`] does. A scene without a heightmap gets
+    /// one over the domain first, of cells of `cell` m (a centre on each corner), flat at 0;
+    /// refused (naming `cell`) if that map would have more than `max_cells` cells, and (naming
+    /// `shape`) if the shape holds no cell centre, so an edit never silently does nothing.
+    /// Returns the map's cells.
+    pub fn edit_terrain(
+        &mut self,
+        shape: &Shape,
+        edit: TerrainEdit,
+        amount: f64,
+        cell: f64,
+        max_cells: usize,
+    ) -> Result<usize, WorldError> {
+        let mut keys = self.scene.terrain.clone();
+        let map = match keys.map.take() {
+            Some(m) => m,
+            None => flat_map(&self.scene, cell, max_cells)?,
+        };
+        // The layers' part of the bed, at world points: `set` sets the whole bed.
+        let layers = Terrain::new(None, keys.layers.clone())?.bed(DVec2::ZERO);
+        let mut data = map.data.to_vec();
+        let step = |axis: usize, n: usize| if n > 1 { (map.max[axis] - map.min[axis]) / (n - 1) as f64 } else { 0.0 };
+        let (dx, dy) = (step(0, map.nx), step(1, map.ny));
+        let (lo, hi) = shape.bbox();
+        let range = |lo: f64, hi: f64, min: f64, d: f64, n: usize| match d > 0.0 {
+            true => {
+                (((lo - min) / d).floor().max(0.0) as usize, (((hi - min) / d).ceil().max(0.0) as usize).min(n - 1))
+            }
+            false => (0, 0),
+        };
+        let ((i0, i1), (j0, j1)) = (range(lo.x, hi.x, map.min.x, dx, map.nx), range(lo.y, hi.y, map.min.y, dy, map.ny));
+        let mut edited = 0usize;
+        for j in j0..=j1 {
+            let y = map.min.y + j as f64 * dy;
+            let row = shape.row(y);
+            for i in i0..=i1 {
+                let p = DVec2::new(map.min.x + i as f64 * dx, y);
+                if !row.contains(p.x) {
+                    continue;
+                }
+                edited += 1;
+                let v = &mut data[j * map.nx + i];
+                *v = match edit {
+                    TerrainEdit::Raise => (*v as f64 + amount) as f32,
+                    TerrainEdit::Lower => (*v as f64 - amount) as f32,
+                    TerrainEdit::Set => (amount - layers.elevation(p.as_vec2()) as f64) as f32,
+                };
+            }
+        }
+        if edited == 0 {
+            return Err(SceneError::Invalid {
+                key: "shape".into(),
+                reason: format!(
+                    "holds no cell centre of the {} × {} heightmap (cells of {dx:.3} × {dy:.3} m): make it larger, \
+                     or set a finer map first",
+                    map.nx, map.ny
+                ),
+            }
+            .into());
+        }
+        let cells = map.nx * map.ny;
+        keys.map = Some(Heightmap::new("terrain.heightmap", map.nx, map.ny, map.min, map.max, data)?);
+        // The map is data now, not the file the scene may have named.
+        (keys.heightmap, keys.min, keys.max, keys.scale, keys.offset) = (None, None, None, None, None);
+        self.set_terrain(keys)?;
+        Ok(cells)
+    }
+
     /// Where object `id` is now.
     pub fn object_motion(&self, id: u64) -> Result<ObjectMotion, WorldError> {
         Ok(self.solver.object_motion(self.object_index(id)?)?)
@@ -315,6 +396,43 @@ impl World {
         self.scene = scene;
         Ok(())
     }
+}
+
+/// What [`World::edit_terrain`] does to the bed inside its shape.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TerrainEdit {
+    /// `b += amount`.
+    Raise,
+    /// `b −= amount`.
+    Lower,
+    /// `b = amount`, the layers included.
+    Set,
+}
+
+/// The columns and rows of the heightmap [`World::edit_terrain`] gives a scene without one:
+/// cells of about `cell` m over the domain, a centre on each corner.
+pub fn flat_map_size(scene: &Scene, cell: f64) -> (f64, f64) {
+    let n = |axis: usize| ((scene.domain.max[axis] - scene.domain.min[axis]) / cell).round() + 1.0;
+    (n(0), n(1))
+}
+
+/// A heightmap flat at 0 of [`flat_map_size`], or an error naming `cell` where it would pass
+/// `max_cells`.
+fn flat_map(scene: &Scene, cell: f64, max_cells: usize) -> Result<Heightmap, WorldError> {
+    let (min, max) = (DVec2::from(scene.domain.min), DVec2::from(scene.domain.max));
+    let bad = |reason: String| SceneError::Invalid { key: "cell".into(), reason };
+    if !(cell.is_finite() && cell > 0.0) {
+        return Err(bad(format!("must be a positive length, got {cell}")).into());
+    }
+    let (nx, ny) = flat_map_size(scene, cell);
+    if nx * ny > max_cells as f64 {
+        return Err(bad(format!(
+            "{cell} m makes a heightmap of {nx} × {ny} cells over the domain, more than {max_cells}"
+        ))
+        .into());
+    }
+    let (nx, ny) = (nx as usize, ny as usize);
+    Ok(Heightmap::new("terrain.heightmap", nx, ny, min, max, vec![0.0; nx * ny])?)
 }
 
 /// Gives the particles `p` new ids from 0: body by body in spawn order, each body's in the

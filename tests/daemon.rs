@@ -39,6 +39,7 @@ fn stream_request(id: &str, codec: pb::Codec, rate: f64, max_error: f64) -> pb::
         max_error,
         codec: codec as i32,
         raster: pb::RasterMode::Sum as i32,
+        height: pb::HeightKind::Depth as i32,
     }
 }
 
@@ -1453,4 +1454,191 @@ fn swpd_starts_prints_how_to_connect_and_stops_on_sigterm() {
         std::process::Command::new(env!("CARGO_BIN_EXE_swpd")).args(["--listen", "0.0.0.0:0"]).output().unwrap();
     assert_eq!(refused.status.code(), Some(2), "an open address without a token is refused");
     assert!(String::from_utf8_lossy(&refused.stderr).contains("token"));
+}
+
+/// A pond over a bump: what the terrain tests create.
+const HILL_POND: &str = r#"
+[domain]
+min = [0.0, 0.0]
+max = [2.0, 1.0]
+[solver]
+spacing = 0.04
+[[terrain.layer]]
+bump = { center = [1.0, 0.5], radius = 0.3, height = 0.05 }
+[[water]]
+rect = { min = [0.0, 0.0], max = [2.0, 1.0] }
+surface = 0.2
+"#;
+
+fn circle(x: f64, y: f64, r: f64) -> Option<pb::Shape> {
+    Some(pb::Shape { kind: Some(Kind::Circle(pb::Circle { center: v(x, y), radius: r })) })
+}
+
+async fn volume(c: &mut SimulationClient<Channel>, id: &str) -> f64 {
+    c.get_stats(pb::GetStatsRequest { scene_id: id.into() }).await.unwrap().into_inner().volume
+}
+
+/// Terrain over gRPC: samples carry the bed and the surface; a stream of the surface is the
+/// depth stream plus the bed; SetTerrain and EditTerrain change the bed between steps and keep
+/// every particle's volume; a scene created from a message takes its terrain there.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn terrain_is_sampled_streamed_replaced_and_edited_without_losing_water() {
+    let mut d = Daemon::cpu().await;
+    let c = &mut d.client;
+    let id = create(c, HILL_POND, pb::RunMode::LockStep).await;
+    let s = sample(c, &id, &[[1.0, 0.5], [0.2, 0.2]]).await;
+    assert!((s[0].bed - 0.05).abs() < 1e-6 && s[1].bed == 0.0, "the bump's top and the flat: {s:?}");
+    for p in &s {
+        assert!((p.surface - (p.height + p.bed)).abs() < 1e-6);
+        assert!((p.surface - 0.2).abs() < 0.01, "filled to the surface: {p:?}");
+    }
+
+    // One stream of depths, one of the surface: they differ by the bed at each cell.
+    let mut depth =
+        c.stream_height_field(stream_request(&id, pb::Codec::RawF32, 10.0, 0.0)).await.unwrap().into_inner();
+    let surface = pb::StreamHeightFieldRequest {
+        height: pb::HeightKind::Surface as i32,
+        ..stream_request(&id, pb::Codec::RawF32, 10.0, 0.0)
+    };
+    let mut surface = c.stream_height_field(surface).await.unwrap().into_inner();
+    step(c, &id, 5).await;
+    let (fd, fs) = (depth.message().await.unwrap().unwrap(), surface.message().await.unwrap().unwrap());
+    assert_eq!((fd.time, fd.nx, fd.ny), (fs.time, fs.nx, fs.ny));
+    let (hd, hs) = (decode(&fd), decode(&fs));
+    let bed = swp::scene::Scene::from_toml(HILL_POND).unwrap().bed().unwrap();
+    for (k, (h, s)) in hd.iter().zip(&hs).enumerate() {
+        let (i, j) = (k % fd.nx as usize, k / fd.nx as usize);
+        let p = glam::Vec2::new((i as f32 + 0.5) * fd.cell as f32, (j as f32 + 0.5) * fd.cell as f32);
+        assert!((s - h - bed.elevation(p)).abs() < 1e-6, "cell {k}: surface {s}, depth {h}");
+    }
+    drop((depth, surface));
+
+    // SetTerrain: a heightmap of 0.1 m cells tilted up along x, b = 0.05 x, no layers.
+    let v0 = volume(c, &id).await;
+    let elevations = (0..11).flat_map(|_| (0..21).map(|i| 0.005 * i as f32)).collect();
+    let map = pb::Heightmap { nx: 21, ny: 11, elevations, ..Default::default() };
+    let r = pb::SetTerrainRequest { scene_id: id.clone(), heightmap: Some(map), layers: vec![] };
+    let set = c.set_terrain(r).await.unwrap().into_inner();
+    assert_eq!(set.cells, 21 * 11);
+    let s = sample(c, &id, &[[1.0, 0.5], [2.0, 0.5]]).await;
+    assert!((s[0].bed - 0.05).abs() < 1e-6 && (s[1].bed - 0.1).abs() < 1e-6, "{s:?}");
+    assert_eq!(volume(c, &id).await, v0, "no water lost to the new ground");
+    step(c, &id, 10).await;
+    assert!((volume(c, &id).await - v0).abs() < 1e-9 * v0);
+
+    // EditTerrain: a dam raised across the pond (under water: the columns stand on it), a crater
+    // dug, a level set; each keeps the water.
+    let edit = |shape, edit: pb::TerrainEdit, amount| pb::EditTerrainRequest {
+        scene_id: id.clone(),
+        shape,
+        edit: edit as i32,
+        amount,
+        cell: 0.0,
+    };
+    let dam = rect_shape([0.9, 0.0], [1.1, 1.0]);
+    c.edit_terrain(edit(dam, pb::TerrainEdit::Raise, 0.3)).await.unwrap();
+    let s = sample(c, &id, &[[1.0, 0.5]]).await[0];
+    assert!((s.bed - 0.35).abs() < 1e-6, "raised by 0.3: {s:?}");
+    assert_eq!(volume(c, &id).await, v0, "the water on the dam is kept");
+    c.edit_terrain(edit(circle(0.5, 0.5, 0.2), pb::TerrainEdit::Lower, 0.1)).await.unwrap();
+    c.edit_terrain(edit(circle(1.5, 0.5, 0.2), pb::TerrainEdit::Set, -0.2)).await.unwrap();
+    let s = sample(c, &id, &[[0.5, 0.5], [1.5, 0.5]]).await;
+    assert!((s[0].bed - (0.025 - 0.1)).abs() < 1e-6 && (s[1].bed + 0.2).abs() < 1e-6, "{s:?}");
+    // A shape between the map's cell centres would change nothing: it is refused.
+    let e = c.edit_terrain(edit(circle(0.55, 0.55, 0.01), pb::TerrainEdit::Raise, 0.1)).await.unwrap_err();
+    assert!(e.code() == Code::InvalidArgument && e.message().contains("shape"), "{}", e.message());
+    step(c, &id, 20).await;
+    assert!((volume(c, &id).await - v0).abs() < 1e-9 * v0, "the water flows over the new ground, none lost");
+
+    // A scene without a heightmap gets one over its domain at the cell asked for.
+    let flat = create(c, POND, pb::RunMode::LockStep).await;
+    let crater = pb::EditTerrainRequest {
+        scene_id: flat.clone(),
+        cell: 0.1,
+        ..edit(circle(1.0, 0.5, 0.25), pb::TerrainEdit::Lower, 0.1)
+    };
+    let e = c.edit_terrain(crater).await.unwrap().into_inner();
+    assert_eq!(e.cells, 21 * 11, "0.1 m cells over 2 × 1 m, a centre on each corner");
+    assert!((sample(c, &flat, &[[1.0, 0.5]]).await[0].bed + 0.1).abs() < 1e-6);
+
+    // CreateScene from a message with its terrain.
+    let spec = pb::SceneSpec {
+        domain: Some(pb::Domain { min: v(0.0, 0.0), max: v(2.0, 1.0), ..Default::default() }),
+        water: vec![pb::WaterBody {
+            shape: rect_shape([0.0, 0.0], [2.0, 1.0]),
+            depth: 0.0,
+            velocity: None,
+            surface: Some(pb::SurfacePlane { elevation: 0.2, slope: None, origin: None }),
+        }],
+        terrain: vec![pb::TerrainLayer {
+            kind: Some(pb::terrain_layer::Kind::Paraboloid(pb::ParaboloidLayer {
+                center: v(1.0, 0.5),
+                radius: 1.0,
+                depth: 0.1,
+            })),
+        }],
+        ..Default::default()
+    };
+    let r = pb::CreateSceneRequest { source: Some(pb::create_scene_request::Source::Spec(spec)), ..Default::default() };
+    let bowl = c.create_scene(r).await.unwrap().into_inner().scene_id;
+    let s = sample(c, &bowl, &[[1.0, 0.5]]).await[0];
+    assert!((s.bed + 0.1).abs() < 1e-6 && (s.surface - 0.2).abs() < 0.01, "{s:?}");
+}
+
+/// Bad terrain requests get INVALID_ARGUMENT naming the field, maps over
+/// `limits.max_terrain_cells` RESOURCE_EXHAUSTED (before they are decoded), and the scene
+/// runs on as it was.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_terrain_requests_name_the_field_and_big_maps_are_refused_before_decoding() {
+    let limits = Limits { max_terrain_cells: 100, ..Limits::default() };
+    let mut d = Daemon::start(Config { limits, ..cpu_config() }).await;
+    let c = &mut d.client;
+    let id = create(c, HILL_POND, pb::RunMode::LockStep).await;
+    let set = |heightmap, layers| pb::SetTerrainRequest { scene_id: id.clone(), heightmap, layers };
+    let bump = |radius: f64| pb::TerrainLayer {
+        kind: Some(pb::terrain_layer::Kind::Bump(pb::BumpLayer { center: v(1.0, 0.5), radius, height: 0.1 })),
+    };
+    let grid = |nx, ny, elevations: Vec<f32>| Some(pb::Heightmap { nx, ny, elevations, ..Default::default() });
+    let check = |r: Result<tonic::Response<pb::SetTerrainResponse>, tonic::Status>, code: Code, names: &str| {
+        let e = r.expect_err(names);
+        assert_eq!(e.code(), code, "{}", e.message());
+        assert!(e.message().contains(names), "the message names {names:?}: {}", e.message());
+    };
+    check(c.set_terrain(set(None, vec![bump(-1.0)])).await, Code::InvalidArgument, "layers[0].bump.radius");
+    check(c.set_terrain(set(grid(2, 2, vec![0.0; 3]), vec![])).await, Code::InvalidArgument, "heightmap.elevations");
+    check(
+        c.set_terrain(set(grid(2, 2, vec![0.0, f32::NAN, 0.0, 0.0]), vec![])).await,
+        Code::InvalidArgument,
+        "heightmap.elevations",
+    );
+    check(c.set_terrain(set(grid(11, 10, vec![0.0; 110]), vec![])).await, Code::ResourceExhausted, "max_terrain_cells");
+    // A PNG that declares 65536 × 65536 pixels in 33 bytes: refused from its header.
+    let bomb = b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR\0\x01\0\0\0\x01\0\0\x10\0\0\0\0\0\0\0\0".to_vec();
+    let file = Some(pb::Heightmap { file: bomb, ..Default::default() });
+    check(c.set_terrain(set(file, vec![])).await, Code::ResourceExhausted, "heightmap.file");
+    let junk = Some(pb::Heightmap { file: b"junk".to_vec(), ..Default::default() });
+    check(c.set_terrain(set(junk, vec![])).await, Code::InvalidArgument, "heightmap.file");
+
+    let edit = |edit: i32, amount: f64, cell: f64, shape| pb::EditTerrainRequest {
+        scene_id: id.clone(),
+        shape,
+        edit,
+        amount,
+        cell,
+    };
+    let check = |r: Result<tonic::Response<pb::EditTerrainResponse>, tonic::Status>, code: Code, names: &str| {
+        let e = r.expect_err(names);
+        assert_eq!(e.code(), code, "{}", e.message());
+        assert!(e.message().contains(names), "the message names {names:?}: {}", e.message());
+    };
+    let raise = pb::TerrainEdit::Raise as i32;
+    check(c.edit_terrain(edit(0, 0.1, 0.0, circle(1.0, 0.5, 0.2))).await, Code::InvalidArgument, "edit");
+    check(c.edit_terrain(edit(raise, f64::NAN, 0.0, circle(1.0, 0.5, 0.2))).await, Code::InvalidArgument, "amount");
+    check(c.edit_terrain(edit(raise, 0.1, -1.0, circle(1.0, 0.5, 0.2))).await, Code::InvalidArgument, "cell");
+    check(c.edit_terrain(edit(raise, 0.1, 0.0, None)).await, Code::InvalidArgument, "shape");
+    // The scene has no heightmap: one at the spacing (0.04 m) would be 51 × 26 cells.
+    check(c.edit_terrain(edit(raise, 0.1, 0.0, circle(1.0, 0.5, 0.2))).await, Code::ResourceExhausted, "cell");
+    assert!(c.edit_terrain(edit(raise, 0.1, 0.25, circle(1.0, 0.5, 0.2))).await.is_ok(), "9 × 5 cells fit");
+    // Nothing refused changed the scene: it steps on.
+    step(c, &id, 3).await;
 }

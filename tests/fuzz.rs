@@ -1211,14 +1211,48 @@ fn scene_spec() -> impl Strategy<Value = pb::SceneSpec> {
         proptest::collection::vec(water_body(), 0..3),
         proptest::collection::vec(object_spec(), 0..2),
         prop::option::weighted(0.2, float(0.01, 0.5)),
+        (prop::option::weighted(0.1, heightmap()), proptest::collection::vec(terrain_layer(), 0..2)),
     )
-        .prop_map(|(domain, solver, water, objects, output_cell)| pb::SceneSpec {
+        .prop_map(|(domain, solver, water, objects, output_cell, (heightmap, terrain))| pb::SceneSpec {
             domain,
             solver,
             water,
             objects,
             output_cell,
+            heightmap,
+            terrain,
         })
+}
+
+/// An analytic layer with hostile values.
+fn terrain_layer() -> impl Strategy<Value = pb::TerrainLayer> {
+    use pb::terrain_layer::Kind;
+    let kind = prop_oneof![
+        (some(vec2()), float(-1.0, 1.0), some(velocity()))
+            .prop_map(|(origin, elevation, slope)| Kind::Plane(pb::PlaneLayer { origin, elevation, slope })),
+        (some(vec2()), float(0.0, 1.0), float(-0.5, 0.5))
+            .prop_map(|(center, radius, height)| Kind::Bump(pb::BumpLayer { center, radius, height })),
+        (some(vec2()), float(0.0, 2.0), float(-0.5, 0.5))
+            .prop_map(|(center, radius, depth)| Kind::Paraboloid(pb::ParaboloidLayer { center, radius, depth })),
+    ];
+    some(kind).prop_map(|kind| pb::TerrainLayer { kind })
+}
+
+/// A small heightmap, its size sometimes not its data's, its values sometimes NaN; or a file's
+/// bytes that are junk, or a PNG header that declares a huge image.
+fn heightmap() -> impl Strategy<Value = pb::Heightmap> {
+    let grid = (0u32..6, 0u32..6, proptest::collection::vec(float(-0.5, 0.5), 0..40), prop::option::of(rect()))
+        .prop_map(|(nx, ny, values, span)| pb::Heightmap {
+            nx,
+            ny,
+            elevations: values.iter().map(|&v| v as f32).collect(),
+            span,
+            ..Default::default()
+        });
+    let bomb = b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR\0\x01\0\0\0\x01\0\0\x10\0\0\0\0\0\0\0\0".to_vec();
+    let file = prop_oneof![Just(bomb), proptest::collection::vec(any::<u8>(), 0..64)]
+        .prop_map(|file| pb::Heightmap { file, ..Default::default() });
+    prop_oneof![4 => grid, 1 => file]
 }
 
 fn create_request() -> impl Strategy<Value = pb::CreateSceneRequest> {
@@ -1268,6 +1302,7 @@ fn stream_request() -> impl Strategy<Value = pb::StreamHeightFieldRequest> {
         enum_value(3),
     )
         .prop_map(|(region, cell, rate, max_error, codec, raster)| pb::StreamHeightFieldRequest {
+            height: 0,
             scene_id: String::new(),
             region,
             cell,
@@ -1280,7 +1315,7 @@ fn stream_request() -> impl Strategy<Value = pb::StreamHeightFieldRequest> {
 
 fn shm_request() -> impl Strategy<Value = pb::EnableSharedMemoryRequest> {
     (prop::option::weighted(0.5, rect()), cell(), rate(), enum_value(3)).prop_map(|(region, cell, rate, raster)| {
-        pb::EnableSharedMemoryRequest { scene_id: String::new(), region, cell, rate, raster }
+        pb::EnableSharedMemoryRequest { height: 0, scene_id: String::new(), region, cell, rate, raster }
     })
 }
 
@@ -1309,6 +1344,8 @@ enum Op {
     Stats(Id),
     EnableShm(Id, pb::EnableSharedMemoryRequest),
     DisableShm(Id),
+    SetTerrain(Id, Option<pb::Heightmap>, Vec<pb::TerrainLayer>),
+    EditTerrain(Id, pb::EditTerrainRequest),
 }
 
 fn op() -> impl Strategy<Value = Op> {
@@ -1338,6 +1375,12 @@ fn op() -> impl Strategy<Value = Op> {
         1 => id().prop_map(Op::Stats),
         2 => (id(), shm_request()).prop_map(|(i, s)| Op::EnableShm(i, s)),
         1 => id().prop_map(Op::DisableShm),
+        2 => (id(), prop::option::of(heightmap()), proptest::collection::vec(terrain_layer(), 0..3))
+            .prop_map(|(i, h, l)| Op::SetTerrain(i, h, l)),
+        2 => (id(), shape(), enum_value(4), float(-0.5, 0.5), prop_oneof![3 => Just(0.0), 1 => float(0.0, 0.5)])
+            .prop_map(|(i, shape, edit, amount, cell)| {
+                Op::EditTerrain(i, pb::EditTerrainRequest { scene_id: String::new(), shape, edit, amount, cell })
+            }),
     ]
 }
 
@@ -1384,6 +1427,12 @@ impl Op {
             }
             Op::DisableShm(i) => {
                 c.disable_shared_memory(pb::DisableSharedMemoryRequest { scene_id: i.of(fixture) }).await.map(drop)
+            }
+            Op::SetTerrain(i, heightmap, layers) => {
+                c.set_terrain(pb::SetTerrainRequest { scene_id: i.of(fixture), heightmap, layers }).await.map(drop)
+            }
+            Op::EditTerrain(i, r) => {
+                c.edit_terrain(pb::EditTerrainRequest { scene_id: i.of(fixture), ..r }).await.map(drop)
             }
         }
     }

@@ -24,7 +24,14 @@ fn config(test: &str) -> Config {
 }
 
 fn enable(id: &str, rate: f64, cell: f64) -> pb::EnableSharedMemoryRequest {
-    pb::EnableSharedMemoryRequest { scene_id: id.into(), region: None, cell, rate, raster: pb::RasterMode::Sum as i32 }
+    pb::EnableSharedMemoryRequest {
+        scene_id: id.into(),
+        region: None,
+        cell,
+        rate,
+        raster: pb::RasterMode::Sum as i32,
+        height: 0,
+    }
 }
 
 /// The next frame, waiting up to 10 s for it.
@@ -300,4 +307,55 @@ async fn a_gpu_scene_publishes_the_field_its_stream_sends() {
     let s = stats(&mut d, &id).await;
     assert_eq!((s.backend.as_str(), s.shared_memory_frames, s.shared_memory_failed), ("gpu", 6, 0));
     d.stop().await;
+}
+
+/// The ground service: published when the path opens (for a renderer that connects later too,
+/// from the history) and again after every change of the terrain, cell for cell the bed at the
+/// height frames' cells; a surface height service adds it to the depths.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn renderers_get_the_ground_when_the_path_opens_and_after_every_change() {
+    let mut d = Daemon::start(config("ground")).await;
+    let toml = "[domain]\nmin = [0.0, 0.0]\nmax = [2.0, 0.6]\n[solver]\nspacing = 0.05\n\
+                [[terrain.layer]]\nbump = { center = [1.0, 0.3], radius = 0.25, height = 0.04 }\n\
+                [[water]]\nrect = { min = [0.0, 0.0], max = [2.0, 0.6] }\nsurface = 0.1\n";
+    let id = create(&mut d.client, toml, pb::RunMode::LockStep).await;
+    let r = pb::EnableSharedMemoryRequest { height: pb::HeightKind::Surface as i32, ..enable(&id, 50.0, 0.05) };
+    let on = d.client.enable_shared_memory(r).await.unwrap().into_inner();
+    assert!(on.terrain_service_name.ends_with(&format!("/{id}/terrain")), "{}", on.terrain_service_name);
+    let scene = swp::scene::Scene::from_toml(toml).unwrap();
+    let spec =
+        swp::field::RasterSpec::covering(glam::DVec2::ZERO, glam::DVec2::new(2.0, 0.6), 0.05, Default::default());
+    let bed = scene.bed().unwrap().raster(&spec, glam::DVec2::ZERO).data;
+
+    let ground = HeightSubscriber::open(&on.terrain_service_name, None).unwrap();
+    let heights = HeightSubscriber::open(&on.service_name, None).unwrap();
+    let g = next_frame(&ground);
+    assert_eq!((g.header().sequence, g.header().nx, g.header().ny), (0, 40, 12));
+    assert!(g.heights() == bed.as_slice(), "the ground is the bed at the frames' cells");
+    let h = next_frame(&heights);
+    let mut solver = swp::solver::CpuSolver::new(&scene).unwrap();
+    let depth = swp::solver::Solver::raster(&mut solver, &spec).unwrap().data;
+    for (k, (s, (d, b))) in h.heights().iter().zip(depth.iter().zip(&bed)).enumerate() {
+        assert_eq!(*s, d + b, "cell {k}: the surface is depth plus bed");
+    }
+
+    // A crater dug: the ground comes again, lowered inside the circle only.
+    let crater = pb::EditTerrainRequest {
+        scene_id: id.clone(),
+        shape: Some(pb::Shape {
+            kind: Some(pb::shape::Kind::Circle(pb::Circle { center: Some(pb::Vec2 { x: 0.5, y: 0.3 }), radius: 0.2 })),
+        }),
+        edit: pb::TerrainEdit::Lower as i32,
+        amount: 0.05,
+        cell: 0.05,
+    };
+    d.client.edit_terrain(crater).await.unwrap();
+    let g = next_frame(&ground);
+    assert_eq!(g.header().sequence, 1, "one ground per change");
+    let (lowered, same) = g.heights().iter().zip(&bed).fold((0, 0), |(l, s), (now, was)| match now < was {
+        true => (l + 1, s),
+        false => (l, s + (now == was) as usize),
+    });
+    assert!(lowered > 20 && lowered + same == bed.len(), "{lowered} cells lowered, {same} as they were");
+    assert!(ground.receive().unwrap().is_none(), "nothing else changed the ground");
 }

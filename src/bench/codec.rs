@@ -98,7 +98,14 @@ fn codec_fields(seconds: f64, sizes: &[usize]) -> Result<Vec<HeightField>, Bench
         .iter()
         .map(|&n| {
             let cell = (hi[0] - lo[0]) / n as f64;
-            let spec = RasterSpec { origin: lo.into(), cell, nx: n, ny: n, mode: RasterMode::Normalized };
+            let spec = RasterSpec {
+                origin: lo.into(),
+                cell,
+                nx: n,
+                ny: n,
+                mode: RasterMode::Normalized,
+                height: Default::default(),
+            };
             Ok(solver.raster(&spec)?)
         })
         .collect()

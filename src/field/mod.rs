@@ -26,6 +26,20 @@ pub struct RasterSpec {
     pub ny: usize,
     /// Plain sum or Shepard-normalised.
     pub mode: RasterMode,
+    /// The water's depth, or the free surface `h + b` over terrain (the bed where it is dry).
+    pub height: Height,
+}
+
+/// What a height field holds: the water's depth `h` (the default, and all there is over a flat
+/// bed) or the free-surface elevation `h + b`, which over dry ground is the ground.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Height {
+    /// `h`, m.
+    #[default]
+    Depth,
+    /// `h + b`, m above the scene's datum.
+    Surface,
 }
 
 impl RasterSpec {
@@ -33,13 +47,23 @@ impl RasterSpec {
     /// than half a cell).
     pub fn covering(min: DVec2, max: DVec2, cell: f64, mode: RasterMode) -> RasterSpec {
         let n = |len: f64| ((len / cell).round() as usize).max(1);
-        RasterSpec { origin: min, cell, nx: n(max.x - min.x), ny: n(max.y - min.y), mode }
+        RasterSpec { origin: min, cell, nx: n(max.x - min.x), ny: n(max.y - min.y), mode, height: Height::Depth }
     }
 
     /// The `[output]` raster of a validated scene.
     pub fn of_scene(scene: &Scene) -> RasterSpec {
         let (lo, hi) = scene.output_region();
         RasterSpec::covering(lo.into(), hi.into(), scene.output_cell(), scene.output.raster)
+    }
+
+    /// The same cells holding `height`.
+    pub fn with_height(self, height: Height) -> RasterSpec {
+        RasterSpec { height, ..self }
+    }
+
+    /// Whether `other` covers the same cells (whatever they hold and however rastered).
+    pub fn same_cells(&self, other: &RasterSpec) -> bool {
+        (self.origin, self.cell, self.nx, self.ny) == (other.origin, other.cell, other.nx, other.ny)
     }
 
     /// World position of the centre of cell `(i, j)`: `origin + (i + ½, j + ½) · cell`.

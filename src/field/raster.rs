@@ -4,6 +4,7 @@
 //! same sums in the same order; this is the reference it is tested against, and what
 //! `SampleHeights` reads.
 
+use crate::terrain::Bed;
 use glam::{DVec2, Vec2};
 use rayon::prelude::*;
 
@@ -71,10 +72,14 @@ pub struct PointSample {
     pub height: f32,
     /// Kernel-weighted mean velocity `Σ V_j u_j W / Σ V_j W` (0 where dry), m/s.
     pub velocity: Vec2,
+    /// The bed's elevation there (0 over a flat bed), m.
+    pub bed: f32,
+    /// The free surface `height + bed` (the bed where it is dry), m.
+    pub surface: f32,
 }
 
-/// Samples world points from water particles in cell order.
-#[allow(clippy::too_many_arguments)] // the raster's inputs plus velocities and the points
+/// Samples world points from water particles in cell order, and the bed under them.
+#[allow(clippy::too_many_arguments)] // the raster's inputs plus velocities, the bed and the points
 pub fn sample(
     n: &Neighbourhood,
     vol: &[f32],
@@ -82,6 +87,7 @@ pub fn sample(
     vel: &[Vec2],
     k: &Support,
     walls: &Walls,
+    bed: Option<&Bed>,
     origin: DVec2,
     points: &[DVec2],
 ) -> Vec<PointSample> {
@@ -97,7 +103,8 @@ pub fn sample(
                 momentum += w * vel[j];
             });
             let velocity = if weight > 0.0 { momentum / weight } else { Vec2::ZERO };
-            PointSample { height, velocity }
+            let bed = bed.map_or(0.0, |b| b.elevation(p));
+            PointSample { height, velocity, bed, surface: height + bed }
         })
         .collect()
 }

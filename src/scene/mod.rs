@@ -548,6 +548,11 @@ impl Scene {
         (!t.is_flat()).then(|| t.bed(DVec2::from(self.domain.min)))
     }
 
+    /// [`Scene::bed`] with the rasters of it outputs ask for.
+    pub fn ground(&self) -> Option<crate::terrain::Ground> {
+        self.bed().map(|bed| crate::terrain::Ground::new(bed, DVec2::from(self.domain.min)))
+    }
+
     /// The scene as TOML text that [`Scene::from_toml`] reads back to the same scene.
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("a scene always serialises")

@@ -66,6 +66,18 @@ pub enum LimitError {
         /// Most cells along a side.
         max: usize,
     },
+    /// A heightmap with more cells than `limits.max_terrain_cells`.
+    #[error("{field}: a heightmap of {nx} × {ny} cells, more than limits.max_terrain_cells = {limit}")]
+    TerrainCells {
+        /// The request field that set the size.
+        field: &'static str,
+        /// Columns.
+        nx: u64,
+        /// Rows.
+        ny: u64,
+        /// `limits.max_terrain_cells`.
+        limit: usize,
+    },
     /// A frame with more cells than `limits.max_frame_cells`.
     #[error("{field}: {nx} × {ny} cells, more than limits.max_frame_cells = {limit}")]
     FrameCells {
@@ -89,6 +101,14 @@ pub struct Budget {
     key: &'static str,
     /// What is counted, plural: `particles`.
     unit: &'static str,
+}
+
+/// Refuses a heightmap of `nx × ny` cells over `limit`, naming `field`.
+pub fn check_terrain_cells(field: &'static str, nx: u64, ny: u64, limit: usize) -> Result<(), LimitError> {
+    match nx as f64 * ny as f64 > limit as f64 {
+        true => Err(LimitError::TerrainCells { field, nx, ny, limit }),
+        false => Ok(()),
+    }
 }
 
 impl Budget {

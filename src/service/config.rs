@@ -24,6 +24,8 @@ pub struct Limits {
     pub max_stream_bytes: u64,
     /// Cells in one height-field frame.
     pub max_frame_cells: usize,
+    /// Cells of one scene's heightmap (`SetTerrain`, `EditTerrain`, a created scene's map).
+    pub max_terrain_cells: usize,
     /// Points in one `SampleHeights` request.
     pub max_sample_points: usize,
     /// Vertices of one polygon (a water body's or an object's): seeding asks each lattice row
@@ -56,6 +58,7 @@ impl Default for Limits {
             max_streams: 256,
             max_stream_bytes: 1 << 30,
             max_frame_cells: 4096 * 4096,
+            max_terrain_cells: 2048 * 2048,
             max_sample_points: 65_536,
             max_shape_vertices: 1024,
             max_bodies: 4096,

@@ -44,7 +44,7 @@ pub struct FrameSpec {
 
 impl FrameSpec {
     /// Streams with equal keys share a raster and an encoding.
-    fn key(&self) -> [u64; 8] {
+    fn key(&self) -> [u64; 9] {
         let r = &self.raster;
         let (codec, bound) = match self.encoding {
             Encoding::Raw => (0, 0.0),
@@ -59,6 +59,7 @@ impl FrameSpec {
             (r.mode == RasterMode::Normalized) as u64,
             codec,
             bound.to_bits(),
+            (r.height == crate::field::Height::Surface) as u64,
         ]
     }
 }
@@ -306,7 +307,7 @@ impl Encoder {
     /// Rasters (with `raster`, on the caller's thread: it needs the solver) one field per
     /// distinct spec among the subscriptions due at `time`, and queues them for encoding.
     pub fn publish_due(&self, subs: &mut [Subscription], time: f64, mut raster: impl FnMut(&RasterSpec) -> LaterField) {
-        let mut jobs: HashMap<[u64; 8], Job> = HashMap::new();
+        let mut jobs: HashMap<[u64; 9], Job> = HashMap::new();
         for sub in subs.iter_mut().filter(|s| time >= s.due - crate::solver::TIME_SLACK) {
             let job = jobs.entry(sub.spec.key()).or_insert_with(|| Job {
                 field: raster(&sub.spec.raster),

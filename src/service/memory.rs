@@ -21,12 +21,17 @@ pub const SCENE_BYTES: u64 = 8 << 20;
 pub const GRID_BYTES: u64 = (3 * 4) << 24;
 /// A health `Watch` stream.
 pub const WATCH_BYTES: u64 = 64 << 10;
+/// Host bytes per heightmap cell a scene holds at most: the map (shared by the scene and its
+/// solver), the copy an edit builds before it replaces it, and the GPU backend's upload.
+pub const TERRAIN_CELL_BYTES: u64 = 3 * 4;
 
 /// The most each kind of thing can hold, bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MemoryBudget {
     /// `max_scenes` scenes, each with its neighbour grid at the largest.
     pub scenes: u64,
+    /// `max_scenes` heightmaps of `max_terrain_cells` at [`TERRAIN_CELL_BYTES`].
+    pub terrain: u64,
     /// `max_particles`, water and virtual, at [`PARTICLE_BYTES`].
     pub particles: u64,
     /// `max_stream_bytes`.
@@ -53,6 +58,7 @@ impl MemoryBudget {
         let samples = (shm.max_subscribers * (shm.subscriber_buffer + shm.subscriber_borrowed) + 2) as u64;
         MemoryBudget {
             scenes: l.max_scenes as u64 * (SCENE_BYTES + GRID_BYTES),
+            terrain: l.max_scenes as u64 * l.max_terrain_cells as u64 * TERRAIN_CELL_BYTES,
             particles: l.max_particles * PARTICLE_BYTES,
             streams: l.max_stream_bytes,
             shared_memory: if shm.enabled { l.max_scenes as u64 * samples * frame } else { 0 },
@@ -64,7 +70,13 @@ impl MemoryBudget {
 
     /// The daemon's heap at most: everything but shared memory.
     pub fn heap(&self) -> u64 {
-        self.scenes + self.particles + self.streams + self.requests + self.connections + self.health_watches
+        self.scenes
+            + self.terrain
+            + self.particles
+            + self.streams
+            + self.requests
+            + self.connections
+            + self.health_watches
     }
 
     /// Everything, shared memory included.
@@ -78,10 +90,11 @@ impl std::fmt::Display for MemoryBudget {
         let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
         write!(
             f,
-            "{:.0} MiB: scenes {:.0}, particles {:.0}, streams {:.0}, requests {:.0}, connections {:.0}, \
-             health watches {:.0}, and {:.0} MiB of shared memory",
+            "{:.0} MiB: scenes {:.0}, terrain {:.0}, particles {:.0}, streams {:.0}, requests {:.0}, \
+             connections {:.0}, health watches {:.0}, and {:.0} MiB of shared memory",
             mib(self.heap()),
             mib(self.scenes),
+            mib(self.terrain),
             mib(self.particles),
             mib(self.streams),
             mib(self.requests),

@@ -238,6 +238,7 @@ impl Registry {
             stop: stop.clone(),
             max_step: limits.max_step(),
             max_bodies: limits.max_bodies,
+            max_terrain_cells: limits.max_terrain_cells,
         };
         let mut worker = Worker::new(world, setup);
         let shm_service = match shm {

@@ -9,7 +9,7 @@ use super::budget::LimitError;
 use super::config::Limits;
 use super::error::ServiceError;
 use super::frames::{Encoding, FrameSpec};
-use crate::field::RasterSpec;
+use crate::field::{Height, RasterSpec};
 use crate::scene::bounds::{components_at_most, size_at_most, MAX_ANGULAR_SPEED, MAX_COORDINATE, MAX_SPEED};
 use crate::scene::{RasterMode, Scene, SceneError};
 use crate::solver::ObjectMotion;
@@ -31,6 +31,8 @@ pub struct RasterRequest {
     pub cell: f64,
     /// Raster mode.
     pub mode: RasterMode,
+    /// Depth or free surface.
+    pub height: Height,
 }
 
 /// How a stream asks for its frames to be encoded, as sent.
@@ -142,7 +144,7 @@ pub fn raster_spec(r: &RasterRequest, scene: &Scene, limits: &Limits) -> Result<
             format!("must be a non-empty rectangle inside the domain {dmin}..{dmax}, got {lo}..{hi}"),
         ));
     }
-    let spec = RasterSpec::covering(lo, hi, cell, r.mode);
+    let spec = RasterSpec::covering(lo, hi, cell, r.mode).with_height(r.height);
     check_frame(&spec, "cell", limits)?;
     Ok(spec)
 }

@@ -7,8 +7,10 @@
 //! backend copies its mapped read-back into it): there is no other copy, and a renderer maps
 //! the sample without one.
 //!
-//! Service names: `{prefix}/{scene_id}/height` and `{prefix}/{scene_id}/objects`, with the
-//! daemon's `[shm] prefix` (default `swp`), e.g. `swp/scene-1/height`.
+//! Service names: `{prefix}/{scene_id}/height`, `{prefix}/{scene_id}/objects` and
+//! `{prefix}/{scene_id}/terrain` (the bed at the height field's cells, under the same header,
+//! published when the path opens and after every change of the terrain: what a renderer draws
+//! the ground from), with the daemon's `[shm] prefix` (default `swp`), e.g. `swp/scene-1/height`.
 //!
 //! The publisher never waits for a reader:
 //! - *safe overflow* is on: a subscriber that does not keep up loses its oldest frame, the
@@ -178,6 +180,11 @@ impl ShmSettings {
         format!("{}/{scene_id}/objects", self.prefix)
     }
 
+    /// The ground service of a scene.
+    pub fn terrain_service(&self, scene_id: &str) -> String {
+        format!("{}/{scene_id}/terrain", self.prefix)
+    }
+
     /// Samples in a publisher's data segment: every renderer's queue and borrowed frames, the
     /// history and the publisher's own loan (iceoryx2 sizes the segment exactly so).
     pub fn samples(&self) -> usize {
@@ -304,14 +311,18 @@ fn publisher<P: std::fmt::Debug + ZeroCopySend + 'static>(
         .map_err(|e| open_err(format!("the publisher of {name}"))(&e))
 }
 
-/// A scene's shared-memory publisher: the height service and the outline service.
+/// A scene's shared-memory publisher: the height, outline and ground services.
 pub struct HeightPublisher {
     node: Node<Ipc>,
     heights_service: PubSub<Ipc, [f32], FrameHeader>,
     heights: Publisher<Ipc, [f32], FrameHeader>,
     _objects_service: PubSub<Ipc, [ObjectOutline], FrameHeader>,
     objects: Publisher<Ipc, [ObjectOutline], FrameHeader>,
-    names: (String, String),
+    _terrain_service: PubSub<Ipc, [f32], FrameHeader>,
+    terrain: Publisher<Ipc, [f32], FrameHeader>,
+    /// Grounds sent: the sequence number of the next.
+    terrain_sequence: u64,
+    names: (String, String, String),
     spec: RasterSpec,
     rate: f64,
     scene_id: [u8; 32],
@@ -350,11 +361,14 @@ impl HeightPublisher {
         let node = node()?;
         // A crashed daemon's publisher would hold the service's only publisher place.
         cleanup(&node);
-        let names = (settings.height_service(scene_id), settings.objects_service(scene_id));
+        let names =
+            (settings.height_service(scene_id), settings.objects_service(scene_id), settings.terrain_service(scene_id));
         let heights_service = pubsub::<f32>(&node, &names.0, settings)?;
         let heights = publisher(&heights_service, &names.0, spec.nx * spec.ny, AllocationStrategy::Static)?;
         let objects_service = pubsub::<ObjectOutline>(&node, &names.1, settings)?;
         let objects = publisher(&objects_service, &names.1, 4, AllocationStrategy::PowerOfTwo)?;
+        let terrain_service = pubsub::<f32>(&node, &names.2, settings)?;
+        let terrain = publisher(&terrain_service, &names.2, spec.nx * spec.ny, AllocationStrategy::Static)?;
         let mut id = [0u8; 32];
         let n = scene_id.len().min(id.len());
         id[..n].copy_from_slice(&scene_id.as_bytes()[..n]);
@@ -366,6 +380,9 @@ impl HeightPublisher {
             heights,
             _objects_service: objects_service,
             objects,
+            _terrain_service: terrain_service,
+            terrain,
+            terrain_sequence: 0,
             names,
             spec,
             rate,
@@ -390,6 +407,25 @@ impl HeightPublisher {
         &self.names.1
     }
 
+    /// The ground service's name.
+    pub fn terrain_service_name(&self) -> &str {
+        &self.names.2
+    }
+
+    /// Publishes the ground of simulated `time`: `bed` at the frames' cells (zeros over a flat
+    /// bed), under a header whose sequence counts the grounds sent. The service keeps it in its
+    /// history, so a renderer that connects later gets it at once.
+    pub fn publish_terrain(&mut self, time: f64, bed: &[f32]) -> Result<(), ShmError> {
+        let mut header = self.claim_header(self.terrain_sequence, time, 0);
+        self.terrain_sequence += 1;
+        let mut sample = self.terrain.loan_slice(self.spec.nx * self.spec.ny).map_err(|e| transfer_err("loan")(&e))?;
+        sample.payload_mut().copy_from_slice(bed);
+        header.published_unix_micros = unix_micros();
+        *sample.user_header_mut() = header;
+        sample.send().map_err(|e| transfer_err("send")(&e))?;
+        Ok(())
+    }
+
     /// The cells each frame covers.
     pub fn spec(&self) -> &RasterSpec {
         &self.spec
@@ -411,9 +447,11 @@ impl HeightPublisher {
     /// the scene worker calls it at least every [`TEND_EVERY`].
     pub fn tend(&mut self) {
         self.sweep();
-        for (what, r) in
-            [("objects", self.objects.update_connections()), ("heights", self.heights.update_connections())]
-        {
+        for (what, r) in [
+            ("objects", self.objects.update_connections()),
+            ("heights", self.heights.update_connections()),
+            ("terrain", self.terrain.update_connections()),
+        ] {
             if let Err(e) = r {
                 tracing::debug!(?e, what, "shared memory: updating connections failed");
             }
@@ -453,8 +491,16 @@ impl HeightPublisher {
     /// [`send`]: HeightPublisher::send
     pub fn claim(&mut self, time: f64, objects: usize) -> FrameHeader {
         self.sweep();
-        let header = FrameHeader {
-            sequence: self.sequence,
+        let header = self.claim_header(self.sequence, time, objects);
+        self.sequence += 1;
+        self.due = crate::field::next_due(time, self.rate);
+        header
+    }
+
+    /// The header of frame `sequence` at `time` over this publisher's cells.
+    fn claim_header(&self, sequence: u64, time: f64, objects: usize) -> FrameHeader {
+        FrameHeader {
+            sequence,
             time,
             origin_x: self.spec.origin.x,
             origin_y: self.spec.origin.y,
@@ -465,10 +511,7 @@ impl HeightPublisher {
             objects: objects as u32,
             reserved: 0,
             scene_id: self.scene_id,
-        };
-        self.sequence += 1;
-        self.due = crate::field::next_due(time, self.rate);
-        header
+        }
     }
 
     /// Sends a claimed frame: the outlines, then the heights `raster` writes into the loaned

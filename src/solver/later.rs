@@ -33,6 +33,7 @@ impl LaterField {
             nx: field.nx,
             ny: field.ny,
             mode: RasterMode::Sum,
+            height: crate::field::Height::Depth,
         };
         LaterField::new(spec, move |out| {
             out.copy_from_slice(&field.data);

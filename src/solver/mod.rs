@@ -21,7 +21,7 @@ use crate::field::{HeightField, PointSample, RasterSpec};
 use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding, TimeStep};
 use crate::sph::smoothing::GRID_CELLS_PER_H;
 use crate::sph::{AdaptiveSmoothing, AxisWrap, GridGeometry, KernelSet, Smoothing, Walls};
-use crate::terrain::Bed;
+use crate::terrain::{Bed, Ground};
 
 /// Why a step was not taken or went wrong.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -511,6 +511,9 @@ pub trait Solver: Send {
     fn object_motion(&self, index: usize) -> Result<ObjectMotion, SolverError>;
     /// Moves object `index` (between steps): the caller's pose replaces the solver's.
     fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError>;
+    /// The bed and its rasters, where the scene has terrain: what surface fields add to the
+    /// depths and renderers draw as the ground.
+    fn ground(&mut self) -> Option<&mut Ground>;
 
     /// Takes `n` steps, each as long as the time-step rule allows (backends batch them).
     fn run_steps(&mut self, n: u64) -> Result<(), StepError> {

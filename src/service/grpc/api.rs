@@ -14,6 +14,7 @@ use tonic::{Request, Response, Status, Streaming};
 use super::convert::{self, object_spec, point, pose, run_mode, scene_spec, water_body};
 use super::proto as pb;
 use crate::scene::Scene;
+use crate::service::budget::LimitError;
 use crate::service::error::{quoted, ServiceError};
 use crate::service::frames::{Slot, StreamPermit};
 use crate::service::registry::{Registry, SceneRef};
@@ -45,7 +46,14 @@ impl pb::simulation_server::Simulation for SimulationService {
     ) -> Result<Response<pb::CreateSceneResponse>, Status> {
         let r = request.into_inner();
         let scene = match &r.source {
-            Some(pb::create_scene_request::Source::Spec(s)) => scene_spec(s)?,
+            Some(pb::create_scene_request::Source::Spec(s)) => {
+                let mut scene = scene_spec(s)?;
+                let max_cells = self.registry.config().limits.max_terrain_cells;
+                scene.terrain =
+                    convert::terrain_keys((&s.heightmap, &s.terrain), ("spec.", "terrain"), &scene, max_cells)?;
+                scene.validate().map_err(ServiceError::from)?;
+                scene
+            }
             Some(pb::create_scene_request::Source::Toml(t)) => Scene::from_toml(t).map_err(ServiceError::from)?,
             None => return Err(ServiceError::bad("source", "give a spec or toml").into()),
         };
@@ -265,6 +273,8 @@ impl pb::simulation_server::Simulation for SimulationService {
             .map(|s| pb::PointSample {
                 height: s.height as f64,
                 velocity: Some(pb::Vec2 { x: s.velocity.x as f64, y: s.velocity.y as f64 }),
+                bed: s.bed as f64,
+                surface: s.surface as f64,
             })
             .collect();
         Ok(Response::new(pb::SampleHeightsResponse { time, samples }))
@@ -284,7 +294,7 @@ impl pb::simulation_server::Simulation for SimulationService {
         let scene = self.registry.get(&r.scene_id)?;
         self.registry.check_shm_enabled("")?;
         let rate = request::rate(r.rate)?;
-        let raster = convert::raster_request(r.region.as_ref(), r.cell, r.raster)?;
+        let raster = convert::raster_request(r.region.as_ref(), r.cell, r.raster, r.height)?;
         let spec = request::raster_spec(&raster, &scene.scene, &self.registry.config().limits)?;
         Ok(Response::new(convert::shm_message(scene.ask(|reply| Command::EnableShm(spec, rate, reply)).await?)))
     }
@@ -297,6 +307,46 @@ impl pb::simulation_server::Simulation for SimulationService {
         let scene = self.registry.get(&request.get_ref().scene_id)?;
         let was_enabled = scene.ask(Command::DisableShm).await?;
         Ok(Response::new(pb::DisableSharedMemoryResponse { was_enabled }))
+    }
+
+    #[tracing::instrument(skip_all, fields(scene = %request.get_ref().scene_id))]
+    async fn set_terrain(
+        &self,
+        request: Request<pb::SetTerrainRequest>,
+    ) -> Result<Response<pb::SetTerrainResponse>, Status> {
+        let r = request.into_inner();
+        let scene = self.registry.get(&r.scene_id)?;
+        let max_cells = self.registry.config().limits.max_terrain_cells;
+        let keys = convert::terrain_keys((&r.heightmap, &r.layers), ("", "layers"), &scene.scene, max_cells)?;
+        let (time, cells) = scene.ask(|reply| Command::SetTerrain(Box::new(keys), reply)).await?;
+        Ok(Response::new(pb::SetTerrainResponse { time, cells }))
+    }
+
+    #[tracing::instrument(skip_all, fields(scene = %request.get_ref().scene_id))]
+    async fn edit_terrain(
+        &self,
+        request: Request<pb::EditTerrainRequest>,
+    ) -> Result<Response<pb::EditTerrainResponse>, Status> {
+        let r = request.into_inner();
+        let scene = self.registry.get(&r.scene_id)?;
+        // Counted before the shape is decoded.
+        let (n, limit) = (editing_polygon(&r).map_or(0, Vec::len), self.registry.config().limits.max_shape_vertices);
+        if n > limit {
+            return Err(
+                ServiceError::from(LimitError::ShapeVertices { field: "shape.polygon".into(), n, limit }).into()
+            );
+        }
+        let editing = convert::terrain_editing(&r)?;
+        let (time, cells) = scene.ask(|reply| Command::EditTerrain(Box::new(editing), reply)).await?;
+        Ok(Response::new(pb::EditTerrainResponse { time, cells }))
+    }
+}
+
+/// The vertices of an `EditTerrain`'s polygon, if it is one, for the vertex limit.
+fn editing_polygon(r: &pb::EditTerrainRequest) -> Option<&Vec<pb::Vec2>> {
+    match r.shape.as_ref()?.kind.as_ref()? {
+        pb::shape::Kind::Polygon(p) => Some(&p.vertices),
+        _ => None,
     }
 }
 

@@ -10,12 +10,19 @@ use serde::de::DeserializeOwned;
 use toml::{Table, Value};
 
 use super::proto as pb;
-use crate::scene::{Boundary, ObjectSpec, RasterMode, Scene, Surface, SurfacePlane, WaterBody};
+use crate::field::Height;
+use crate::scene::bounds::MAX_COORDINATE;
+use crate::scene::{
+    Boundary, ObjectSpec, RasterMode, Scene, SceneError, Shape, Surface, SurfacePlane, TerrainKeys, WaterBody,
+};
+use crate::service::budget::check_terrain_cells;
 use crate::service::error::ServiceError;
 use crate::service::frames::{Encoding, Frame};
 use crate::service::request::{CodecRequest, RasterRequest, StreamRequest};
-use crate::service::worker::{Mode, SceneInfo, SceneStats, ShmOpened, Summary};
+use crate::service::worker::{Mode, SceneInfo, SceneStats, ShmOpened, Summary, TerrainEditing};
 use crate::solver::ObjectMotion;
+use crate::terrain::{Heightmap, Layer};
+use crate::world::TerrainEdit;
 
 fn invalid(field: &str, what: impl std::fmt::Display) -> ServiceError {
     ServiceError::bad(field, what)
@@ -327,7 +334,12 @@ pub fn mode_message(m: Mode) -> pb::RunMode {
 }
 
 /// The cells a stream or the shared-memory path asks for, decoded.
-pub fn raster_request(region: Option<&pb::Rect>, cell: f64, raster: i32) -> Result<RasterRequest, ServiceError> {
+pub fn raster_request(
+    region: Option<&pb::Rect>,
+    cell: f64,
+    raster: i32,
+    height: i32,
+) -> Result<RasterRequest, ServiceError> {
     let region = match region {
         Some(r) => {
             let lo = point(required(&r.min, "region.min")?, "region.min")?;
@@ -341,7 +353,12 @@ pub fn raster_request(region: Option<&pb::Rect>, cell: f64, raster: i32) -> Resu
         Ok(pb::RasterMode::Normalized) => RasterMode::Normalized,
         Err(_) => return Err(invalid("raster", format!("unknown raster mode {raster}"))),
     };
-    Ok(RasterRequest { region, cell, mode })
+    let height = match pb::HeightKind::try_from(height) {
+        Ok(pb::HeightKind::Unspecified | pb::HeightKind::Depth) => Height::Depth,
+        Ok(pb::HeightKind::Surface) => Height::Surface,
+        Err(_) => return Err(invalid("height", format!("unknown height kind {height}"))),
+    };
+    Ok(RasterRequest { region, cell, mode, height })
 }
 
 /// A stream request, decoded.
@@ -351,7 +368,7 @@ pub fn stream_request(r: &pb::StreamHeightFieldRequest) -> Result<StreamRequest,
         Ok(pb::Codec::Unspecified | pb::Codec::Swpz) => CodecRequest::Swpz,
         Err(_) => return Err(invalid("codec", format!("unknown codec {}", r.codec))),
     };
-    let raster = raster_request(r.region.as_ref(), r.cell, r.raster)?;
+    let raster = raster_request(r.region.as_ref(), r.cell, r.raster, r.height)?;
     Ok(StreamRequest { raster, codec, max_error: r.max_error, rate: r.rate })
 }
 
@@ -447,12 +464,149 @@ pub fn shm_message(o: ShmOpened) -> pb::EnableSharedMemoryResponse {
     pb::EnableSharedMemoryResponse {
         service_name: o.service_name,
         objects_service_name: o.objects_service_name,
+        terrain_service_name: o.terrain_service_name,
         origin: Some(pb::Vec2 { x: o.spec.origin.x, y: o.spec.origin.y }),
         cell: o.spec.cell,
         nx: o.spec.nx as u32,
         ny: o.spec.ny as u32,
         shared_memory_bytes: o.shared_memory_bytes,
     }
+}
+
+/// A shape from the wire, checked; `field` names it in errors.
+fn shape(shape: &Option<pb::Shape>, field: &str) -> Result<Shape, ServiceError> {
+    // The shape keys of a body, read as the scene format reads them.
+    let mut t = table([("depth", Value::Float(1.0))]);
+    shape_keys(shape, field, &mut t)?;
+    let body: WaterBody = read(t, field)?;
+    body.shape().map_err(|(sub, reason)| {
+        invalid(&if sub.is_empty() { field.to_string() } else { format!("{field}.{sub}") }, reason)
+    })
+}
+
+fn vec_or_zero(v: &Option<pb::Vec2>) -> [f64; 2] {
+    v.as_ref().map_or([0.0; 2], |v| [v.x, v.y])
+}
+
+/// One analytic layer from the wire (checked with the others by [`terrain_keys`]).
+fn layer(l: &pb::TerrainLayer, field: &str) -> Result<Layer, ServiceError> {
+    use pb::terrain_layer::Kind;
+    match l.kind.as_ref().ok_or_else(|| invalid(field, "names no layer"))? {
+        Kind::Plane(p) => {
+            Ok(Layer::Plane { origin: vec_or_zero(&p.origin), elevation: p.elevation, slope: vec_or_zero(&p.slope) })
+        }
+        Kind::Bump(b) => {
+            let c = point(required(&b.center, &format!("{field}.bump.center"))?, &format!("{field}.bump.center"))?;
+            Ok(Layer::Bump { center: c.to_array(), radius: b.radius, height: b.height })
+        }
+        Kind::Paraboloid(b) => {
+            let key = format!("{field}.paraboloid.center");
+            let c = point(required(&b.center, &key)?, &key)?;
+            Ok(Layer::Paraboloid { center: c.to_array(), radius: b.radius, depth: b.depth })
+        }
+    }
+}
+
+/// The rows and columns a heightmap file's header declares (PNG or .npy), without decoding it.
+fn declared_cells(bytes: &[u8]) -> Option<(u64, u64)> {
+    if bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() >= 24 && &bytes[12..16] == b"IHDR" {
+        let be = |k: usize| u32::from_be_bytes([bytes[k], bytes[k + 1], bytes[k + 2], bytes[k + 3]]) as u64;
+        return Some((be(16), be(20)));
+    }
+    let a = crate::field::read_npy_f32(bytes).ok()?;
+    Some((a.shape.get(1).copied().unwrap_or(1) as u64, a.shape.first().copied().unwrap_or(0) as u64))
+}
+
+/// The bed of a `heightmap` and `layers` over `scene`'s domain (a `SetTerrain`, or a
+/// `SceneSpec`'s with `prefix` = `spec.` and the layers called `terrain`): the map's cells counted
+/// against `max_cells` before the map is decoded (RESOURCE_EXHAUSTED over it), every value
+/// checked, errors naming the request's fields (`heightmap.elevations`, `layers[1].bump.radius`).
+pub fn terrain_keys(
+    (heightmap, layers): (&Option<pb::Heightmap>, &[pb::TerrainLayer]),
+    (prefix, layers_field): (&str, &str),
+    scene: &Scene,
+    max_cells: usize,
+) -> Result<TerrainKeys, ServiceError> {
+    let name = |key: &str| match key.strip_prefix("layers") {
+        Some(rest) => format!("{prefix}{layers_field}{rest}"),
+        None => format!("{prefix}{key}"),
+    };
+    terrain_from_wire(heightmap, layers, scene, max_cells).map_err(|e| match e {
+        ServiceError::Scene(SceneError::Invalid { key, reason }) => {
+            ServiceError::Scene(SceneError::Invalid { key: name(&key), reason })
+        }
+        ServiceError::BadRequest { field, reason } => ServiceError::BadRequest { field: name(&field), reason },
+        e => e,
+    })
+}
+
+fn terrain_from_wire(
+    heightmap: &Option<pb::Heightmap>,
+    layers: &[pb::TerrainLayer],
+    scene: &Scene,
+    max_cells: usize,
+) -> Result<TerrainKeys, ServiceError> {
+    let layers =
+        layers.iter().enumerate().map(|(k, l)| layer(l, &format!("layers[{k}]"))).collect::<Result<Vec<_>, _>>()?;
+    let map = match heightmap {
+        None => None,
+        Some(h) => {
+            let span = match &h.span {
+                Some(s) => (
+                    point(required(&s.min, "heightmap.span.min")?, "heightmap.span.min")?,
+                    point(required(&s.max, "heightmap.span.max")?, "heightmap.span.max")?,
+                ),
+                None => (DVec2::from(scene.domain.min), DVec2::from(scene.domain.max)),
+            };
+            let (scale, offset) = (h.scale.unwrap_or(1.0), h.offset);
+            let map = if h.file.is_empty() {
+                check_terrain_cells("heightmap", h.nx as u64, h.ny as u64, max_cells)?;
+                let data = h.elevations.iter().map(|&v| (offset + scale * v as f64) as f32).collect();
+                for (name, v) in [("heightmap.scale", scale), ("heightmap.offset", offset)] {
+                    if !v.is_finite() {
+                        return Err(invalid(name, format!("must be finite, got {v}")));
+                    }
+                }
+                Heightmap::new("heightmap.elevations", h.nx as usize, h.ny as usize, span.0, span.1, data)
+            } else {
+                let (nx, ny) = declared_cells(&h.file).unwrap_or((0, 0));
+                check_terrain_cells("heightmap.file", nx, ny, max_cells)?;
+                Heightmap::from_bytes("heightmap.file", &h.file, span, scale, offset)
+            };
+            Some(map.map_err(|e| rename_key(e, "terrain.", "heightmap."))?)
+        }
+    };
+    let keys = TerrainKeys { layers, map, ..TerrainKeys::default() };
+    keys.terrain().map_err(|e| rename_key(e, "terrain.layer", "layers"))?;
+    Ok(keys)
+}
+
+/// `e` with its key's prefix `from` replaced by `to`.
+fn rename_key(mut e: SceneError, from: &str, to: &str) -> SceneError {
+    if let SceneError::Invalid { key, .. } = &mut e {
+        if let Some(rest) = key.strip_prefix(from) {
+            *key = format!("{to}{rest}");
+        }
+    }
+    e
+}
+
+/// An `EditTerrain`, checked; errors name the request's fields.
+pub fn terrain_editing(r: &pb::EditTerrainRequest) -> Result<TerrainEditing, ServiceError> {
+    let edit = match pb::TerrainEdit::try_from(r.edit) {
+        Ok(pb::TerrainEdit::Raise) => TerrainEdit::Raise,
+        Ok(pb::TerrainEdit::Lower) => TerrainEdit::Lower,
+        Ok(pb::TerrainEdit::Set) => TerrainEdit::Set,
+        Ok(pb::TerrainEdit::Unspecified) => return Err(invalid("edit", "is required: raise, lower or set")),
+        Err(_) => return Err(invalid("edit", format!("unknown edit {}", r.edit))),
+    };
+    if !(r.amount.is_finite() && r.amount.abs() <= MAX_COORDINATE) {
+        return Err(invalid("amount", format!("must be finite and within ±{MAX_COORDINATE:e} m, got {}", r.amount)));
+    }
+    if !(r.cell.is_finite() && r.cell >= 0.0) {
+        return Err(invalid("cell", format!("must be 0 (the particle spacing) or a positive length, got {}", r.cell)));
+    }
+    Ok(TerrainEditing { shape: shape(&r.shape, "shape")?, edit, amount: r.amount, cell: r.cell })
 }
 
 #[cfg(test)]

@@ -4,10 +4,10 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use super::{Command, Controlled, Mode, Reply, Stepped, Worker};
+use super::{Command, Controlled, Mode, Reply, Stepped, TerrainEditing, Worker};
 use crate::field::next_due;
 use crate::scene::{ObjectSpec, WaterBody};
-use crate::service::budget::Held;
+use crate::service::budget::{check_terrain_cells, Held};
 use crate::service::error::{Halt, ServiceError};
 use crate::service::frames::{Slot, Subscription};
 use crate::service::request::{self, Amount, MAX_STEP_STEPS};
@@ -91,6 +91,13 @@ impl Worker {
                 let r = self.shm.close().map_err(|e| self.device_failed(e));
                 let _ = reply.send(r);
             }
+            Command::SetTerrain(keys, reply) => {
+                let r = self.world.set_terrain(*keys);
+                let _ = reply.send(self.terrain_changed(r));
+            }
+            Command::EditTerrain(e, reply) => {
+                let _ = reply.send(self.edit_terrain(*e));
+            }
             Command::Shutdown => unreachable!("handled by the loop"),
         }
     }
@@ -148,6 +155,28 @@ impl Worker {
         }
         self.reserved += points;
         Ok(id)
+    }
+
+    /// Edits the bed inside a shape; a scene without a heightmap gets one of `cell` m cells,
+    /// counted against `limits.max_terrain_cells` first.
+    fn edit_terrain(&mut self, e: TerrainEditing) -> Result<(f64, u64), ServiceError> {
+        let cell = if e.cell == 0.0 { self.world.scene().solver.spacing } else { e.cell };
+        let limit = self.max_terrain_cells;
+        if self.world.scene().terrain.map.is_none() && cell.is_finite() && cell > 0.0 {
+            let (nx, ny) = crate::world::flat_map_size(self.world.scene(), cell);
+            check_terrain_cells("cell", nx as u64, ny as u64, limit)?;
+        }
+        let r = self.world.edit_terrain(&e.shape, e.edit, e.amount, cell, limit);
+        self.terrain_changed(r.map(|_| ()))
+    }
+
+    /// After a terrain edit: renderers get the new ground; replies with the time and the
+    /// heightmap's cells.
+    fn terrain_changed(&mut self, r: Result<(), WorldError>) -> Result<(f64, u64), ServiceError> {
+        self.edited(r)?;
+        self.shm.publish_terrain(&mut self.world);
+        let cells = self.world.scene().terrain.map.as_ref().map_or(0, |m| (m.nx * m.ny) as u64);
+        Ok((self.world.solver().time(), cells))
     }
 
     /// The outcome of stepping or of a read of the solver: a device failure pauses the scene.

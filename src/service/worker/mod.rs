@@ -23,7 +23,7 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, TryRecvError};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-pub use self::protocol::{Command, Controlled, Mode, Reply, Stepped, Summary};
+pub use self::protocol::{Command, Controlled, Mode, Reply, Stepped, Summary, TerrainEditing};
 pub use self::report::{SceneInfo, SceneStats, ShmStats};
 pub use self::shm::ShmOpened;
 use self::shm::ShmPath;
@@ -65,6 +65,8 @@ pub struct Setup {
     pub max_step: Duration,
     /// Water bodies and objects the scene may hold (`limits.max_bodies`).
     pub max_bodies: usize,
+    /// Cells of the scene's heightmap (`limits.max_terrain_cells`).
+    pub max_terrain_cells: usize,
 }
 
 /// One scene's thread.
@@ -100,6 +102,7 @@ pub struct Worker {
     stop: Arc<AtomicBool>,
     max_step: Duration,
     max_bodies: usize,
+    max_terrain_cells: usize,
 }
 
 impl std::fmt::Debug for Worker {
@@ -111,7 +114,20 @@ impl std::fmt::Debug for Worker {
 impl Worker {
     /// A worker for `world`.
     pub fn new(world: World, setup: Setup) -> Worker {
-        let Setup { rx, mode, summary, budget, reserved, encoder, shm, clock, stop, max_step, max_bodies } = setup;
+        let Setup {
+            rx,
+            mode,
+            summary,
+            budget,
+            reserved,
+            encoder,
+            shm,
+            clock,
+            stop,
+            max_step,
+            max_bodies,
+            max_terrain_cells,
+        } = setup;
         let id = summary.lock().expect("summary lock").id.clone();
         let time = world.solver().time();
         Worker {
@@ -137,6 +153,7 @@ impl Worker {
             stop,
             max_step,
             max_bodies,
+            max_terrain_cells,
         }
     }
 
@@ -150,6 +167,7 @@ impl Worker {
     /// scene's too).
     pub fn enable_shm(&mut self, spec: RasterSpec, rate: f64) -> Result<ShmOpened, ServiceError> {
         let opened = self.shm.open(&self.id, spec, rate)?;
+        self.shm.publish_terrain(&mut self.world);
         self.shm.publish(&mut self.world).map_err(|e| self.device_failed(e))?;
         Ok(opened)
     }

@@ -9,13 +9,14 @@ use tokio::sync::oneshot;
 use super::report::{SceneInfo, SceneStats};
 use super::shm::ShmOpened;
 use crate::field::{PointSample, RasterSpec};
-use crate::scene::{ObjectSpec, WaterBody};
+use crate::scene::{ObjectSpec, Shape, TerrainKeys, WaterBody};
 use crate::service::budget::Held;
 use crate::service::error::ServiceError;
 use crate::service::frames::{FrameSpec, Slot};
 use crate::service::request::Amount;
 use crate::solver::ObjectMotion;
 use crate::sph::Particles;
+use crate::world::TerrainEdit;
 
 /// A reply to a handler.
 pub type Reply<T> = oneshot::Sender<Result<T, ServiceError>>;
@@ -68,6 +69,19 @@ pub struct Controlled {
     pub time: f64,
 }
 
+/// An `EditTerrain`, checked.
+#[derive(Debug, Clone)]
+pub struct TerrainEditing {
+    /// Where.
+    pub shape: Shape,
+    /// What.
+    pub edit: TerrainEdit,
+    /// By (or to) how much, m.
+    pub amount: f64,
+    /// Cell size of a heightmap made for a scene without one, m (0: the particle spacing).
+    pub cell: f64,
+}
+
 /// Requests to a scene worker.
 #[derive(Debug)]
 pub enum Command {
@@ -98,6 +112,10 @@ pub enum Command {
     EnableShm(RasterSpec, f64, Reply<ShmOpened>),
     /// Turn the shared-memory path off; replies whether it was on.
     DisableShm(Reply<bool>),
+    /// Replace the bed; replies with the time and the heightmap's cells.
+    SetTerrain(Box<TerrainKeys>, Reply<(f64, u64)>),
+    /// Edit the bed inside a shape; replies with the time and the heightmap's cells.
+    EditTerrain(Box<TerrainEditing>, Reply<(f64, u64)>),
     /// Stop: streams end, the thread exits.
     Shutdown,
 }

@@ -14,6 +14,8 @@ pub struct ShmOpened {
     pub service_name: String,
     /// The object-outline service.
     pub objects_service_name: String,
+    /// The ground service.
+    pub terrain_service_name: String,
     /// The cells each frame covers.
     pub spec: RasterSpec,
     /// Shared memory the publisher holds, bytes.
@@ -71,6 +73,7 @@ impl ShmPath {
         let opened = ShmOpened {
             service_name: p.service_name().to_string(),
             objects_service_name: p.objects_service_name().to_string(),
+            terrain_service_name: p.terrain_service_name().to_string(),
             spec: *p.spec(),
             shared_memory_bytes: p.shared_memory_bytes(),
         };
@@ -102,6 +105,22 @@ impl ShmPath {
             return Ok(());
         }
         delivered(p.publish(time, |spec, out| solver.raster_into(spec, out), &outlines))
+    }
+
+    /// Publishes the world's ground at the path's cells, if the path is on: when it opens and
+    /// after every change of the terrain. A flat bed is published as zeros, so a renderer that
+    /// waits for the ground always gets one.
+    pub fn publish_terrain(&mut self, world: &mut World) {
+        let Some(p) = self.publisher.as_mut() else { return };
+        let spec = *p.spec();
+        let time = world.solver().time();
+        let bed = match world.solver_mut().ground() {
+            Some(g) => g.raster(&spec),
+            None => vec![0.0; spec.nx * spec.ny].into(),
+        };
+        if let Err(e) = p.publish_terrain(time, &bed) {
+            tracing::debug!(%e, "shared-memory ground not sent");
+        }
     }
 
     /// Sends the frame whose read-back was in flight, if there is one.

@@ -30,7 +30,7 @@ use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding};
 use crate::sph::grid::permute;
 use crate::sph::smoothing::STEP_GROWTH;
 use crate::sph::{CellSort, GridGeometry, Neighbourhood, ParticleScratch, Particles, Walls};
-use crate::terrain::Bed;
+use crate::terrain::Ground;
 
 /// Virtual particles of all objects, sorted by cell like the water.
 #[derive(Debug, Default, Clone)]
@@ -75,7 +75,7 @@ pub struct CpuSolver {
     effects: Effects,
     plan: Vec<Pass>,
     /// The bed relative to the domain minimum, where the scene has terrain.
-    bed: Option<Bed>,
+    ground: Option<Ground>,
     geo: GridGeometry,
     walls: Walls,
     /// Slot ranges of the cells next to walls, refreshed by each sort when there are walls.
@@ -126,7 +126,7 @@ impl CpuSolver {
         }
         let mut s = CpuSolver {
             plan: effects.plan(params.integrator),
-            bed: scene.bed(),
+            ground: scene.ground(),
             params,
             effects,
             geo,
@@ -313,8 +313,8 @@ impl CpuSolver {
                 }
             }
             Pass::Terrain => {
-                let bed = self.bed.as_ref().expect("the plan has terrain");
-                terrain::bed_slope(bed, &self.p.pos, prm.gravity, &mut self.p.acc);
+                let ground = self.ground.as_ref().expect("the plan has terrain");
+                terrain::bed_slope(&ground.bed, &self.p.pos, prm.gravity, &mut self.p.acc);
             }
             Pass::Kick => integrate::kick(&mut self.p.vel, &self.p.acc, (0.5 * dt) as f32),
             Pass::TimeStep => {
@@ -435,6 +435,9 @@ impl Solver for CpuSolver {
             }
             support => raster::raster_per_particle(&n, &p.vol, &p.h, &support, &self.walls, origin, spec, out),
         }
+        if let Some(g) = &mut self.ground {
+            g.onto(spec, out);
+        }
         self.stats.record(Pass::Raster, started.elapsed());
         Ok(())
     }
@@ -449,6 +452,7 @@ impl Solver for CpuSolver {
             &p.vel,
             &self.support(),
             &self.walls,
+            self.ground.as_ref().map(|g| &g.bed),
             self.params.origin,
             points,
         ))
@@ -466,7 +470,7 @@ impl Solver for CpuSolver {
     fn diagnostics(&self) -> Result<Diagnostics, DeviceError> {
         let p = &self.p;
         let d = Diagnostics::of(&p.vel, &p.h, &p.vol, self.params.gravity, self.outflow);
-        Ok(d.with_bed(self.bed.as_ref(), &p.pos, &p.vol, self.params.gravity))
+        Ok(d.with_bed(self.ground.as_ref().map(|g| &g.bed), &p.pos, &p.vol, self.params.gravity))
     }
 
     fn stats(&self) -> &StepStats {
@@ -487,5 +491,9 @@ impl Solver for CpuSolver {
 
     fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError> {
         super::objects::set_motion(&mut self.objects, index, motion)
+    }
+
+    fn ground(&mut self) -> Option<&mut Ground> {
+        self.ground.as_mut()
     }
 }

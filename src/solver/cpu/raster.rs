@@ -156,7 +156,7 @@ mod tests {
                 for (cell, at, nx, ny) in specs {
                     for mode in [RasterMode::Sum, RasterMode::Normalized] {
                         let origin = DVec2::new(10.0, -3.0);
-                        let spec = RasterSpec { origin: origin + at, cell, nx, ny, mode };
+                        let spec = RasterSpec { origin: origin + at, cell, nx, ny, mode, height: Default::default() };
                         let mut out = vec![f32::NAN; nx * ny];
                         crate::with_kernels!(set, k => raster_into(&n, &c.vol, &h, &k, &c.walls, origin, &spec, &mut out));
                         let frame = cell_frame(&spec, origin);

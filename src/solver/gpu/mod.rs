@@ -29,11 +29,11 @@ use super::{
     BackendInfo, DeviceError, Diagnostics, Effects, LaterField, ObjectMotion, Params, ParticleRecord, Pass, Solver,
     SolverError, StepError, StepStats,
 };
-use crate::field::{raster, PointSample, RasterSpec};
+use crate::field::{raster, Height, PointSample, RasterSpec};
 use crate::scene::{Boundary, Scene, Seeding};
 use crate::sph::smoothing::STEP_GROWTH;
 use crate::sph::{Neighbourhood, Particles};
-use crate::terrain::{Bed, BedLayer};
+use crate::terrain::{Bed, BedLayer, Ground};
 
 /// Workgroup size of the per-particle passes (`@workgroup_size(64)` in the shaders).
 const WG: u32 = 64;
@@ -198,7 +198,7 @@ pub struct GpuSolver {
     initial_volume: f64,
     last_dt: f64,
     /// The bed relative to the domain minimum, where the scene has terrain.
-    bed: Option<Bed>,
+    ground: Option<Ground>,
 }
 
 fn storage(device: &wgpu::Device, label: &str, bytes: &[u8]) -> wgpu::Buffer {
@@ -312,9 +312,9 @@ impl GpuSolver {
         let mut gpu_params = GpuParams::new(&params, &geo, p.len() as u32);
         gpu_params.n_objects = seeding.objects.len() as u32;
         let water = SortedSet::new(&ctx, "water", &gpu_params, p, params.adaptive.is_some());
-        let bed = scene.bed();
+        let ground = scene.ground();
         let mut physics = Self::physics(&ctx, &gpu_params, &water);
-        physics.terrain = bed.as_ref().map(|bed| TerrainPass::new(&ctx, &water, bed));
+        physics.terrain = ground.as_ref().map(|g| TerrainPass::new(&ctx, &water, &g.bed));
         let objects = (!seeding.objects.is_empty()).then(|| {
             Self::gpu_objects(
                 &ctx,
@@ -329,7 +329,7 @@ impl GpuSolver {
             plan: effects.plan(params.integrator),
             initial_volume: p.vol.iter().map(|&v| v as f64).sum::<f64>() + seeding.outflow_volume,
             last_dt: params.max_dt,
-            bed,
+            ground,
             ctx,
             params,
             gpu_params,
@@ -882,7 +882,22 @@ impl Solver for GpuSolver {
         self.stats.record(Pass::Raster, started.elapsed());
         // The dispatch, and the copy into the read-back buffer `read_later` records.
         self.stats.record_commands(Pass::Raster, 1, 2);
-        LaterField::new(*spec, move |out| pending.wait_into(out))
+        // A surface field adds the bed on the host, from a raster of it kept across frames.
+        let mut ground = match (&mut self.ground, spec.height) {
+            (Some(g), Height::Surface) => {
+                g.raster(spec);
+                Some(g.clone())
+            }
+            _ => None,
+        };
+        let spec = *spec;
+        LaterField::new(spec, move |out| {
+            pending.wait_into(out)?;
+            if let Some(g) = &mut ground {
+                g.onto(&spec, out);
+            }
+            Ok(())
+        })
     }
 
     /// Reads the particles and cell starts back and gathers on the host: a sample is a few
@@ -898,7 +913,8 @@ impl Solver for GpuSolver {
             None => Vec::new(),
         };
         let support = self.params.raster_support(&p.smoothing, &reach);
-        Ok(raster::sample(&n, &p.vol, &p.h, &p.vel, &support, walls, origin, points))
+        let bed = self.ground.as_ref().map(|g| &g.bed);
+        Ok(raster::sample(&n, &p.vol, &p.h, &p.vel, &support, walls, bed, origin, points))
     }
 
     fn snapshot(&self) -> Result<Seeding, StepError> {
@@ -913,7 +929,7 @@ impl Solver for GpuSolver {
         let Particles { pos, vel, h, vol, .. } = self.read_state(false, false)?;
         let live: f64 = vol.iter().map(|&v| v as f64).sum();
         let d = Diagnostics::of(&vel, &h, &vol, self.params.gravity, self.initial_volume - live);
-        Ok(d.with_bed(self.bed.as_ref(), &pos, &vol, self.params.gravity))
+        Ok(d.with_bed(self.ground.as_ref().map(|g| &g.bed), &pos, &vol, self.params.gravity))
     }
 
     fn stats(&self) -> &StepStats {
@@ -933,6 +949,10 @@ impl Solver for GpuSolver {
     }
 
     /// Takes effect from the next step: the pose is uploaded when the next batch starts.
+    fn ground(&mut self) -> Option<&mut Ground> {
+        self.ground.as_mut()
+    }
+
     fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError> {
         super::objects::set_motion(self.objects.as_mut().map_or(&mut [], |o| &mut o.objects), index, motion)
     }
