@@ -10,6 +10,10 @@ struct Bed {
     map_ny: u32,
     n_layers: u32,
     has_map: u32,
+    n_stencil: u32,     // points of the kernel's half-stencil (BedSlope::Kernel)
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 // Mirrors `BedLayer` in src/terrain.rs.
@@ -28,6 +32,10 @@ struct BedLayer {
 @group(0) @binding(4) var<storage, read> bed: Bed;
 @group(0) @binding(5) var<storage, read> layers: array<BedLayer>;
 @group(0) @binding(6) var<storage, read> map: array<f32>;
+// main_kernel only: the half-stencil [y_x, y_y, G_x, G_y] in units of H (`bed_stencil`) and,
+// with an adaptive smoothing length, each particle's H.
+@group(0) @binding(7) var<storage, read> stencil: array<vec4<f32>>;
+@group(0) @binding(8) var<storage, read> smoothing: array<f32>;
 
 // b and grad b of one evaluation, (b, db/dx, db/dy).
 struct Slope {
@@ -96,6 +104,22 @@ fn layer_at(l: BedLayer, p: vec2<f32>) -> Slope {
     return Slope(0.0, vec2<f32>(0.0, 0.0));
 }
 
+// b less the planes' constants a, which cancel in the kernel slope's differences; left in, the
+// compiler may reassociate a + (x + y), which rounds otherwise (`Bed::relief`).
+fn bed_relief(p: vec2<f32>) -> f32 {
+    var b = 0.0;
+    if (bed.has_map != 0u) { b = map_at(p).b; }
+    for (var k = 0u; k < bed.n_layers; k = k + 1u) {
+        let l = layers[k];
+        if (l.kind == 0u) {
+            b = b + (l.slope.x * (p.x - l.point.x) + l.slope.y * (p.y - l.point.y));
+        } else {
+            b = b + layer_at(l, p).b;
+        }
+    }
+    return b;
+}
+
 // The map first, then each layer added in order (`Bed::at`).
 fn bed_at(p: vec2<f32>) -> Slope {
     var s = Slope(0.0, vec2<f32>(0.0, 0.0));
@@ -108,11 +132,60 @@ fn bed_at(p: vec2<f32>) -> Slope {
     return s;
 }
 
+fn push(i: u32, g: vec2<f32>) {
+    let a = acc[i];
+    acc[i] = vec2<f32>(a.x - params.gravity * g.x, a.y - params.gravity * g.y);
+}
+
+// BedSlope::Point: the exact gradient at the particle.
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
     if (i >= start[params.n_cells]) { return; }
-    let g = bed_at(pos[i]).g;
-    let a = acc[i];
-    acc[i] = vec2<f32>(a.x - params.gravity * g.x, a.y - params.gravity * g.y);
+    push(i, bed_at(pos[i]).g);
+}
+
+// c reflected into [0, len] across a wall at either end (`mirror`).
+fn mirror(c: f32, len: f32, wall: bool) -> f32 {
+    if (!wall) { return c; }
+    var m = c;
+    if (c < 0.0) { m = -c; } else if (c > len) { m = 2.0 * len - c; }
+    return clamp(m, 0.0, len);
+}
+
+fn mirrored(x: f32, y: f32) -> vec2<f32> {
+    return vec2<f32>(mirror(x, params.size_x, params.boundary_x == WALL), mirror(y, params.size_y, params.boundary_y == WALL));
+}
+
+// Most points of the kernel's half-stencil: smoothing_ratio <= 8 gives at most 98.
+const MAX_STENCIL: u32 = 128u;
+
+// BedSlope::Kernel: the gradient of the kernel-smoothed bed (`Bed::kernel_gradient`). Every
+// elevation is computed and stored first and the differences taken after: a shader compiler
+// may reassociate `(x + y) - z` into `x + (y - z)` where it sees the whole expression, which
+// rounds otherwise (lavapipe's does); across the array it cannot.
+@compute @workgroup_size(64)
+fn main_kernel(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= start[params.n_cells]) { return; }
+    var h = params.support;
+    if (params.smoothing == 1u) { h = smoothing[i]; }
+    let p = pos[i];
+    let n = min(bed.n_stencil, MAX_STENCIL);
+    var behind: array<f32, MAX_STENCIL>;
+    var ahead: array<f32, MAX_STENCIL>;
+    for (var k = 0u; k < n; k = k + 1u) {
+        let q = stencil[k];
+        let dx = q.x * h;
+        let dy = q.y * h;
+        behind[k] = bed_relief(mirrored(p.x - dx, p.y - dy));
+        ahead[k] = bed_relief(mirrored(p.x + dx, p.y + dy));
+    }
+    var g = vec2<f32>(0.0, 0.0);
+    for (var k = 0u; k < n; k = k + 1u) {
+        let q = stencil[k];
+        let diff = behind[k] - ahead[k];
+        g = vec2<f32>(g.x + diff * q.z, g.y + diff * q.w);
+    }
+    push(i, vec2<f32>(g.x / h, g.y / h));
 }

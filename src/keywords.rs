@@ -1,4 +1,5 @@
-//! The keyword enums of the scene file (`kernel`, `lattice`, `integrator`, `smoothing`): each
+//! The keyword enums of the scene file (`kernel`, `lattice`, `integrator`, `smoothing`,
+//! `bed_slope`): each
 //! one's name is its serde name, and [`keyword_names!`](crate::keyword_names) writes the
 //! `name()` and `Display` that statistics, flags and help texts print it with.
 
@@ -42,5 +43,6 @@ mod tests {
         check(&LatticeKind::ALL, LatticeKind::name);
         check(&Integrator::ALL, Integrator::name);
         check(&Smoothing::ALL, Smoothing::name);
+        check(&crate::terrain::BedSlope::ALL, crate::terrain::BedSlope::name);
     }
 }

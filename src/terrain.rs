@@ -312,6 +312,17 @@ impl BedLayer {
         BedLayer { kind, a, b: inv_r2, _pad: 0, point: center, slope: [0.0; 2] }
     }
 
+    /// `b` at `p` less a plane's constant `a` (`layer_relief` in `shaders/terrain.wgsl`): what
+    /// the kernel slope differences, in which the constant cancels. Left in, a shader compiler
+    /// may reassociate `a + (x + y)` and round otherwise (lavapipe's does).
+    #[inline]
+    fn relief(&self, p: Vec2) -> f32 {
+        match self.kind {
+            BedLayer::PLANE => self.slope[0] * (p.x - self.point[0]) + self.slope[1] * (p.y - self.point[1]),
+            _ => self.at(p).0,
+        }
+    }
+
     /// `b` and `∇b` at `p`: the operations of `layer_at` in `shaders/terrain.wgsl`, in order.
     #[inline]
     fn at(&self, p: Vec2) -> (f32, Vec2) {
@@ -400,15 +411,26 @@ impl BedMap {
 pub struct Ground {
     /// The bed, relative to the domain minimum.
     pub bed: Bed,
+    /// How the step reads its slope.
+    pub slope: Slope,
     /// The domain minimum, world coordinates.
     origin: DVec2,
     cached: Option<(RasterSpec, Arc<[f32]>)>,
 }
 
+/// [`BedSlope`] with what it needs.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Slope {
+    /// The exact gradient at the particle.
+    Point,
+    /// The kernel-smoothed gradient on this [`bed_stencil`].
+    Kernel(Arc<[[f32; 4]]>),
+}
+
 impl Ground {
-    /// The ground of a domain whose minimum is `origin`.
-    pub fn new(bed: Bed, origin: DVec2) -> Ground {
-        Ground { bed, origin, cached: None }
+    /// The ground of a domain whose minimum is `origin`, its slope read as `slope` says.
+    pub fn new(bed: Bed, origin: DVec2, slope: Slope) -> Ground {
+        Ground { bed, slope, origin, cached: None }
     }
 
     /// The bed at `spec`'s cells.
@@ -430,6 +452,75 @@ impl Ground {
             out.iter_mut().zip(bed.iter()).for_each(|(h, b)| *h += b);
         }
     }
+}
+
+/// How the bed term reads the ground's slope at a particle: the key `solver.bed_slope`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BedSlope {
+    /// `∇b(x_i)`: the exact gradient at the particle (the layers' own, the heightmap's bilinear
+    /// patch's). With eq. (20) it is the force of the energy `Σ g V_i (h_i/2 + b(x_i))`. The
+    /// default: it costs a few flops per particle.
+    #[default]
+    Point,
+    /// `∇(W ∗ b)(x_i)`: the gradient of the bed smoothed by the kernel the summed height (13)
+    /// smooths the depth with, on a stencil of the seeding lattice's spacing, mirrored at walls
+    /// as the wall images mirror the water. A lake at rest then balances to the particle sum's
+    /// own accuracy, at walls too, 10–100× stiller than `Point`, for two evaluations of the bed
+    /// per stencil point (about 2.4× the step of a bare pond on the CPU; docs/terrain.md).
+    Kernel,
+}
+
+impl BedSlope {
+    /// Every choice, in the order help texts list them.
+    pub const ALL: [BedSlope; 2] = [BedSlope::Point, BedSlope::Kernel];
+}
+
+crate::keyword_names!(BedSlope { Point => "point", Kernel => "kernel" });
+
+/// The stencil of [`BedSlope::Kernel`] in units of `H`: per point `ŷ` of the half-disc `|ŷ| < 1`
+/// on the lattice of step `1 / smoothing_ratio` (`ŷ_y > 0`, or `ŷ_y = 0` and `ŷ_x > 0`), the
+/// weight `Ĝ = κ ∇W(ŷ)` of `∇b ≈ Σ (b(x − ŷH) − b(x + ŷH)) Ĝ / H`. `κ` makes a plane's slope exact
+/// (`Σ −2 ŷ_x Ĝ_x = 1`); pairing `±ŷ` makes a level bed's an exact zero. `[ŷ_x, ŷ_y, Ĝ_x, Ĝ_y]`.
+pub fn bed_stencil(choice: crate::sph::KernelChoice, smoothing_ratio: f64) -> Vec<[f32; 4]> {
+    let unit = crate::sph::KernelSet::new(choice, 1.0);
+    let n = smoothing_ratio.ceil() as i64;
+    let mut points = Vec::new();
+    for j in 0..=n {
+        for i in -n..=n {
+            if j == 0 && i <= 0 {
+                continue;
+            }
+            let y = DVec2::new(i as f64, j as f64) / smoothing_ratio;
+            if y.length_squared() >= 1.0 {
+                continue;
+            }
+            points.push((y, unit.grad_over_r(y.length_squared() as f32) as f64));
+        }
+    }
+    let moment: f64 = points.iter().map(|(y, f)| -2.0 * f * y.x * y.x).sum();
+    points.iter().map(|(y, f)| [y.x as f32, y.y as f32, (f * y.x / moment) as f32, (f * y.y / moment) as f32]).collect()
+}
+
+/// Most points of a [`bed_stencil`]: `smoothing_ratio ≤ 8` gives at most 98 (`MAX_STENCIL` in
+/// `shaders/terrain.wgsl`, which holds the stencil's elevations in arrays of this size).
+pub const MAX_STENCIL: usize = 128;
+
+/// `c` reflected into `[0, len]` across a wall at either end (the stencil's points beyond a
+/// wall read the bed of their mirror image, as the wall images carry the water's height).
+#[inline]
+fn mirror(c: f32, len: f32, wall: bool) -> f32 {
+    if !wall {
+        return c;
+    }
+    let c = if c < 0.0 {
+        -c
+    } else if c > len {
+        2.0 * len - c
+    } else {
+        c
+    };
+    c.clamp(0.0, len)
 }
 
 /// The bed relative to the domain minimum, in f32: what both backends evaluate per particle.
@@ -460,9 +551,33 @@ impl Bed {
         self.at(p).0
     }
 
+    /// `b` at `p` less the planes' constants, which cancel in the kernel slope's differences
+    /// (`bed_relief` in `shaders/terrain.wgsl`).
+    fn relief(&self, p: Vec2) -> f32 {
+        let mut b = self.map.as_ref().map_or(0.0, |m| m.at(p).0);
+        for l in &self.layers {
+            b += l.relief(p);
+        }
+        b
+    }
+
     /// `∇b` at `p`.
     pub fn gradient(&self, p: Vec2) -> Vec2 {
         self.at(p).1
+    }
+
+    /// `∇(W ∗ b)` at `p` for the smoothing length `h` ([`BedSlope::Kernel`]) on `stencil`
+    /// ([`bed_stencil`]), in a domain of `size` with walls on the axes `walls` says; the
+    /// operations of `kernel_slope` in `shaders/terrain.wgsl`, in order.
+    pub fn kernel_gradient(&self, p: Vec2, h: f32, stencil: &[[f32; 4]], size: Vec2, walls: [bool; 2]) -> Vec2 {
+        let at = |x: f32, y: f32| self.relief(Vec2::new(mirror(x, size.x, walls[0]), mirror(y, size.y, walls[1])));
+        let mut g = Vec2::ZERO;
+        for q in &stencil[..stencil.len().min(MAX_STENCIL)] {
+            let (dx, dy) = (q[0] * h, q[1] * h);
+            let diff = at(p.x - dx, p.y - dy) - at(p.x + dx, p.y + dy);
+            g = Vec2::new(g.x + diff * q[2], g.y + diff * q[3]);
+        }
+        Vec2::new(g.x / h, g.y / h)
     }
 
     /// The bed at the centres of `spec`'s cells, for a domain whose minimum is `origin`: what

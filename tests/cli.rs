@@ -380,11 +380,13 @@ fn bench_effects_runs_exactly_the_passes_each_effect_asks_for() {
     assert_eq!(extra("walls"), ["wall-height", "wall-pressure"]);
     assert_eq!(extra("viscosity"), ["viscosity"]);
     assert_eq!(extra("objects"), ["object-move", "object-grid", "object-force"]);
+    assert_eq!(extra("terrain"), ["terrain"]);
+    assert_eq!(extra("terrain-kernel"), ["terrain"]);
     for output in ["height-field", "shared-memory", "streaming"] {
         assert_eq!(extra(output), ["raster"], "{output}");
     }
     let all = extra("all");
-    for p in ["wall-height", "viscosity", "object-force", "raster"] {
+    for p in ["wall-height", "viscosity", "object-force", "terrain", "raster"] {
         assert!(all.iter().any(|q| q == p), "all has {p}: {all:?}");
     }
 }

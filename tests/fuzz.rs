@@ -763,7 +763,7 @@ fn judge<T>(
 }
 
 /// Every RPC of the service, as the proto declares them.
-const RPCS: [(&str, Shape); 17] = [
+const RPCS: [(&str, Shape); 19] = [
     ("CreateScene", Shape::Unary),
     ("DeleteScene", Shape::Unary),
     ("ListScenes", Shape::Unary),
@@ -781,6 +781,8 @@ const RPCS: [(&str, Shape); 17] = [
     ("GetStats", Shape::Unary),
     ("EnableSharedMemory", Shape::Unary),
     ("DisableSharedMemory", Shape::Unary),
+    ("SetTerrain", Shape::Unary),
+    ("EditTerrain", Shape::Unary),
 ];
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -1182,10 +1184,12 @@ fn scene_spec() -> impl Strategy<Value = pb::SceneSpec> {
         prop::option::weighted(0.3, text(&["fixed", "adaptive"])),
         opt(float(1.0, 4.5).boxed()),
     );
-    let solver = (physics, rest).prop_map(
+    let bed_slope = prop::option::weighted(0.3, text(&["point", "kernel"]));
+    let solver = (physics, rest, bed_slope).prop_map(
         |(
             (spacing, smoothing_ratio, gravity, viscosity, artificial_viscosity, cfl, dt),
             (kernel, integrator, max_dt, max_cfl, max_particles, quality, lattice, smoothing, max_smoothing_growth),
+            bed_slope,
         )| pb::SolverSettings {
             spacing,
             smoothing_ratio,
@@ -1203,6 +1207,7 @@ fn scene_spec() -> impl Strategy<Value = pb::SceneSpec> {
             lattice,
             smoothing,
             max_smoothing_growth,
+            bed_slope,
         },
     );
     (

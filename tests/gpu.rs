@@ -14,7 +14,7 @@ use glam::DVec2;
 use swp::scene::{Boundary, Integrator, Scene};
 use swp::solver::{CpuSolver, GpuContext, GpuSolver, ParticleRecord, Pass, Solver};
 use swp::sph::{KernelChoice, Smoothing};
-use swp::terrain::{Heightmap, Layer};
+use swp::terrain::{BedSlope, Heightmap, Layer};
 
 fn gpu() -> Option<Arc<GpuContext>> {
     gpu_context()
@@ -91,7 +91,7 @@ fn a_thousand_dam_break_steps_agree() {
 
 /// Every kind of ground at once: a heightmap (whose span ends inside the domain, so that some
 /// water lies beyond it, on its clamped edge), a plane, a bump, a hollow and a bowl.
-fn terrain_scene(smoothing: Smoothing) -> Scene {
+fn terrain_scene(smoothing: Smoothing, bed_slope: BedSlope) -> Scene {
     let layers = vec![
         Layer::Plane { origin: [0.0, 0.0], elevation: 0.05, slope: [0.03, -0.02] },
         Layer::Bump { center: [0.7, 0.8], radius: 0.3, height: 0.08 },
@@ -99,7 +99,7 @@ fn terrain_scene(smoothing: Smoothing) -> Scene {
         Layer::Paraboloid { center: [1.0, 0.6], radius: 1.5, depth: 0.05 },
     ];
     let mut s = settings(0.04, 4.0, KernelChoice::Consistent, Integrator::SymplecticEuler);
-    s.smoothing = smoothing;
+    (s.smoothing, s.bed_slope) = (smoothing, bed_slope);
     let mut scene = lake_over([2.0, 1.2], Boundary::Wall, layers, 0.25, s);
     let (nx, ny) = (7, 5);
     let data = (0..nx * ny).map(|k| 0.02 * ((k * 7919) % 11) as f32 / 11.0).collect();
@@ -109,24 +109,18 @@ fn terrain_scene(smoothing: Smoothing) -> Scene {
     scene
 }
 
-/// The bed's slope pass agrees bit for bit: the same accelerations after the prime, the same
-/// positions, heights and step sizes after 200 steps, with a fixed and an adaptive `H`.
+/// The bed's slope pass read at the point agrees bit for bit: the same accelerations after
+/// the prime, the same positions, heights and step sizes after 200 steps, with a fixed and an
+/// adaptive `H`.
 #[test]
-fn the_bed_slope_agrees_bit_for_bit() {
+fn the_point_bed_slope_agrees_bit_for_bit() {
     let Some(ctx) = gpu() else { return };
     for smoothing in [Smoothing::Fixed, Smoothing::Adaptive] {
-        let scene = terrain_scene(smoothing);
+        let scene = terrain_scene(smoothing, BedSlope::Point);
         let (mut cpu, mut gpu) = pair(&ctx, &scene);
         assert!(cpu.plan().contains(&Pass::Terrain), "the scene has terrain");
         let (c, g) = (cpu.state().clone(), gpu.state().unwrap());
-        let off: Vec<usize> = (0..c.len()).filter(|&i| c.acc[i] != g.acc[i]).collect();
-        let worst_acc = off.iter().map(|&i| (c.acc[i] - g.acc[i]).length()).fold(0.0, f32::max);
-        println!(
-            "{smoothing:?}: {} of {} accelerations differ after the prime, by at most {worst_acc:.2e}",
-            off.len(),
-            c.len()
-        );
-        assert!(off.is_empty(), "{smoothing:?}: accelerations after the prime");
+        assert_eq!(c.acc, g.acc, "{smoothing:?}: accelerations after the prime");
         cpu.run_steps(200).unwrap();
         gpu.run_steps(200).unwrap();
         let (c, g) = (cpu.state(), gpu.state().unwrap());
@@ -137,6 +131,37 @@ fn the_bed_slope_agrees_bit_for_bit() {
         assert_eq!(gpu.time(), cpu.time(), "{smoothing:?}: step sizes");
         let (dc, dg) = (cpu.diagnostics().unwrap(), gpu.diagnostics().unwrap());
         assert_eq!(dc.potential_energy, dg.potential_energy, "{smoothing:?}: the bed's potential energy");
+    }
+}
+
+/// The kernel slope sums a few hundred bed values per particle, and lavapipe's compiler
+/// reassociates sums it sees whole, so the two agree within that rounding rather than to the
+/// bit: after the prime each acceleration within `g · 4ε · max|b| · Σ|Ĝ| / H` (every value off
+/// by at most 2 ulps, each difference weighted), positions and heights after 100 steps within
+/// 1e-5 m; the measured differences are printed.
+#[test]
+fn the_kernel_bed_slope_agrees_within_its_rounding() {
+    let Some(ctx) = gpu() else { return };
+    for smoothing in [Smoothing::Fixed, Smoothing::Adaptive] {
+        let scene = terrain_scene(smoothing, BedSlope::Kernel);
+        let (mut cpu, mut gpu) = pair(&ctx, &scene);
+        let (c, g) = (cpu.state().clone(), gpu.state().unwrap());
+        assert_eq!(c.id, g.id, "{smoothing:?}: sort");
+        let stencil = swp::terrain::bed_stencil(scene.solver.kernel, scene.solver.smoothing_ratio);
+        let weights: f32 = stencil.iter().map(|q| q[2].abs() + q[3].abs()).sum();
+        let (bed, h_min) = (scene.bed().unwrap(), scene.solver.smoothing_length() as f32 / 3.0);
+        let most_b = c.pos.iter().map(|&p| bed.elevation(p).abs()).fold(0.1f32, f32::max);
+        let bound = 9.81 * 4.0 * f32::EPSILON * most_b * weights / h_min;
+        let worst_acc = (0..c.len()).map(|i| (c.acc[i] - g.acc[i]).length()).fold(0.0, f32::max);
+        cpu.run_steps(100).unwrap();
+        gpu.run_steps(100).unwrap();
+        let (ex, eh) = position_and_height_errors(&cpu.particles().unwrap(), &gpu.particles().unwrap());
+        println!(
+            "{smoothing:?}: accelerations after the prime within {worst_acc:.2e} (bound {bound:.2e}); after 100 steps \
+             positions within {ex:.2e} m, heights within {eh:.2e} m"
+        );
+        assert!(worst_acc <= bound, "{smoothing:?}: accelerations differ by {worst_acc}, more than {bound}");
+        assert!(ex < 1e-5 && eh < 1e-5, "{smoothing:?}: positions off by {ex}, heights by {eh}");
     }
 }
 

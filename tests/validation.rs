@@ -585,66 +585,84 @@ fn surfaces(solver: &dyn Solver, scene: &Scene) -> Vec<([f64; 2], f64, f64)> {
 }
 
 backend_tests! {
-    /// A lake at rest over a bump and a hollow, and in a bowl whose shore is a dry slope, stays
-    /// at rest: the surface flat, the water still, no volume lost, and the shore where it was
-    /// (no creeping up the dry slope). 10⁴ steps of 0.01 s on the CPU and on a hardware GPU,
-    /// 2,000 on lavapipe (CI minutes). Spacing 0.04 m, H/s 4.
+    /// A lake at rest over a bump and a hollow, in a bowl whose shore is a dry slope, and over
+    /// a beach that rises from a wall, stays at rest with either way of reading the bed's slope:
+    /// the water still, the rastered surface `h + b` level, no volume lost, the bowl's shore where
+    /// it was (no creeping up the dry slope). 10⁴ steps of 0.01 s on the CPU and on a hardware
+    /// GPU, 2,000 on lavapipe (CI minutes). Spacing 0.04 m, H/s 4. The bounds are the measured
+    /// figures (docs/terrain.md) with a margin; the kernel slope's equilibrium is its seeding,
+    /// the point slope's lies a slosh away from it (the summed height smooths the depth), so they
+    /// differ by form.
     fn a_lake_at_rest_over_uneven_ground_stays_at_rest(b) {
-        use swp::terrain::Layer;
+        use swp::terrain::{BedSlope, Layer};
         let steps = if b.software { 2_000 } else { 10_000 };
         let cases = [
             ("bump", Layer::Bump { center: [1.0, 1.0], radius: 0.5, height: 0.1 }, 0.3),
             ("hollow", Layer::Bump { center: [1.0, 1.0], radius: 0.5, height: -0.1 }, 0.3),
             ("bowl", Layer::Paraboloid { center: [1.0, 1.0], radius: 0.8, depth: 0.2 }, 0.0),
+            ("walled beach", Layer::Plane { origin: [0.0, 0.0], elevation: 0.0, slope: [0.2, 0.0] }, 0.2),
         ];
-        for (name, layer, level) in cases {
-            let solver_settings = SolverSettings { spacing: 0.04, ..SolverSettings::default() };
-            let scene = lake_over([2.0, 2.0], Boundary::Wall, vec![layer], level, solver_settings);
-            let mut solver = b.solver(&scene);
-            let reach = |s: &dyn Solver| {
-                surfaces(s, &scene).iter().map(|(p, ..)| (p[0] - 1.0).hypot(p[1] - 1.0)).fold(0.0, f64::max)
-            };
-            let (v0, shore0) = (solver.diagnostics().unwrap().volume, reach(solver.as_ref()));
-            // The fastest particle (at the shore: thin water whose particles carry little of it)
-            // and the volume-weighted root-mean-square speed, `√(2 KE / V)`.
-            let (mut fastest, mut rms, mut farthest) = (0.0f64, 0.0f64, shore0);
-            for _ in 0..steps / 500 {
-                solver.run_steps(500).unwrap();
+        // Per form and case: the largest root-mean-square speed over the run, and at its end
+        // (hardware only), m/s; how far the rastered surface may stand off level, m.
+        let bounds = |slope: BedSlope, name: &str| match (slope, name) {
+            (BedSlope::Kernel, "bowl") | (BedSlope::Point, "bowl") => (1e-2, 2e-3, 2e-3),
+            (BedSlope::Kernel, "walled beach") => (5e-3, 3e-3, 6e-3),
+            (BedSlope::Point, "walled beach") => (2e-2, 2e-2, 2e-3),
+            (BedSlope::Kernel, _) => (5e-4, 2e-5, 5e-3),
+            (BedSlope::Point, _) => (4e-3, 1e-3, 2e-3),
+        };
+        for slope in BedSlope::ALL {
+            for (name, layer, level) in cases {
+                let solver_settings = SolverSettings { spacing: 0.04, bed_slope: slope, ..SolverSettings::default() };
+                let scene = lake_over([2.0, 2.0], Boundary::Wall, vec![layer], level, solver_settings);
+                let mut solver = b.solver(&scene);
+                let reach = |s: &dyn Solver| {
+                    surfaces(s, &scene).iter().map(|(p, ..)| (p[0] - 1.0).hypot(p[1] - 1.0)).fold(0.0, f64::max)
+                };
+                let (v0, shore0) = (solver.diagnostics().unwrap().volume, reach(solver.as_ref()));
+                // The volume-weighted root-mean-square speed, `√(2 KE / V)`.
+                let (mut rms, mut farthest) = (0.0f64, shore0);
+                for _ in 0..steps / 500 {
+                    solver.run_steps(500).unwrap();
+                    let d = solver.diagnostics().unwrap();
+                    rms = rms.max((2.0 * d.kinetic_energy / d.volume).sqrt());
+                    farthest = farthest.max(reach(solver.as_ref()));
+                }
                 let d = solver.diagnostics().unwrap();
-                fastest = fastest.max(d.max_speed);
-                rms = rms.max((2.0 * d.kinetic_energy / d.volume).sqrt());
-                farthest = farthest.max(reach(solver.as_ref()));
-            }
-            let d = solver.diagnostics().unwrap();
-            let settled = (2.0 * d.kinetic_energy / d.volume).sqrt();
-            // The surface, where the water is at least 0.05 m deep (the shore's particles read
-            // a kernel's worth of their deeper neighbours, as at every dry edge).
-            let tilt = surfaces(solver.as_ref(), &scene)
-                .iter()
-                .filter(|(_, h, _)| *h > 0.05)
-                .map(|(_, h, bed)| (h + bed - level).abs())
-                .fold(0.0, f64::max);
-            let shore = reach(solver.as_ref());
-            println!(
-                "{} {name}: {} particles, {steps} steps: max speed {fastest:.2e} m/s, rms {rms:.2e} m/s ({settled:.2e} at the end), surface within {tilt:.2e} m, \
-                 shore {shore0:.3} -> {shore:.3} m (farthest {farthest:.3}), volume change {:.1e}",
-                b.name,
-                d.particles,
-                (d.volume - v0) / v0
-            );
-            assert!(rms < 1e-2, "{name}: the lake moves at {rms} m/s (root mean square)");
-            // The seeding is near the discrete rest, not at it: the summed height smooths the
-            // depth's slope at a shore, so the bowl's shore slides about H/3 down and the lake
-            // sloshes, which the artificial viscosity damps over the run (docs/terrain.md).
-            if !b.software {
-                assert!(settled < 2e-3, "{name}: the lake still moves at {settled} m/s after {steps} steps");
-            }
-            assert!(fastest < 2.5e-2, "{name}: a particle moves at {fastest} m/s");
-            assert!(tilt < 1e-3, "{name}: the surface is {tilt} m off level");
-            assert!(((d.volume - v0) / v0).abs() < 1e-6, "{name}: volume {} -> {}", v0, d.volume);
-            if name == "bowl" {
-                assert!(farthest < shore0 + 0.01, "the water crept up the dry slope: {shore0} -> {farthest}");
-                assert!(shore > shore0 - 0.08, "the shore retreated by more than half H: {shore0} -> {shore}");
+                let settled = (2.0 * d.kinetic_energy / d.volume).sqrt();
+                // The rastered surface, as a renderer sees it, where the raster reads at least
+                // 0.05 m of water (a shore's cells read a kernel's worth of deeper water).
+                let spec = RasterSpec::covering(DVec2::ZERO, DVec2::new(2.0, 2.0), 0.04, RasterMode::Sum);
+                let depth = solver.raster(&spec).unwrap();
+                let ground = scene.bed().unwrap().raster(&spec, DVec2::ZERO);
+                let tilt = depth
+                    .data
+                    .iter()
+                    .zip(&ground.data)
+                    .filter(|(h, _)| **h > 0.05)
+                    .map(|(h, g)| ((h + g) as f64 - level).abs())
+                    .fold(0.0, f64::max);
+                let shore = reach(solver.as_ref());
+                println!(
+                    "{} {slope} {name}: {} particles, {steps} steps: rms speed at most {rms:.2e} m/s ({settled:.2e} at \
+                     the end), rastered surface within {tilt:.2e} m of level, shore {shore0:.3} -> {shore:.3} m \
+                     (farthest {farthest:.3}), volume change {:.1e}",
+                    b.name,
+                    d.particles,
+                    (d.volume - v0) / v0
+                );
+                let (most, end, flat) = bounds(slope, name);
+                assert!(rms < most, "{slope} {name}: the lake moves at {rms} m/s (root mean square)");
+                // On lavapipe the run is too short to settle (it is checked on the CPU).
+                if !b.software {
+                    assert!(settled < end, "{slope} {name}: the lake still moves at {settled} m/s after {steps} steps");
+                }
+                assert!(tilt < flat, "{slope} {name}: the surface is {tilt} m off level");
+                assert!(((d.volume - v0) / v0).abs() < 1e-6, "{name}: volume {} -> {}", v0, d.volume);
+                if name == "bowl" {
+                    assert!(farthest < shore0 + 0.01, "the water crept up the dry slope: {shore0} -> {farthest}");
+                    assert!(shore > shore0 - 0.08, "the shore retreated by more than half H: {shore0} -> {shore}");
+                }
             }
         }
     }

@@ -12,9 +12,12 @@ use serde::Serialize;
 use super::{median, passes_since, wire_name, BenchError};
 use crate::field::{codec, RasterSpec};
 use crate::input::{at_least_one, ArgError};
-use crate::scene::{Boundary, Domain, ObjectSpec, OutputSettings, RasterMode, Scene, SolverSettings, WaterBody};
+use crate::scene::{
+    Boundary, Domain, ObjectSpec, OutputSettings, RasterMode, Scene, SolverSettings, TerrainKeys, WaterBody,
+};
 use crate::shm::{HeightPublisher, ShmSettings};
 use crate::solver::{BackendChoice, Device, Solver};
+use crate::terrain::{BedSlope, Layer};
 
 /// Untimed steps before the timed blocks of each variant.
 const WARMUP: usize = 5;
@@ -53,6 +56,10 @@ pub enum Variant {
     Viscosity,
     /// A boat of virtual particles.
     Objects,
+    /// Terrain (a plane and a bump), the slope read at the point (the default).
+    Terrain,
+    /// The same terrain with the kernel-smoothed slope (`bed_slope = "kernel"`).
+    TerrainKernel,
     /// A height-field raster of the whole domain every step.
     HeightField,
     /// The raster written into a shared-memory sample every step.
@@ -64,11 +71,13 @@ pub enum Variant {
 }
 
 impl Variant {
-    const ALL: [Variant; 8] = [
+    const ALL: [Variant; 10] = [
         Variant::Bare,
         Variant::Walls,
         Variant::Viscosity,
         Variant::Objects,
+        Variant::Terrain,
+        Variant::TerrainKernel,
         Variant::HeightField,
         Variant::SharedMemory,
         Variant::Streaming,
@@ -76,7 +85,7 @@ impl Variant {
     ];
 
     fn has(self, v: Variant) -> bool {
-        self == v || (self == Variant::All && v != Variant::Bare)
+        self == v || (self == Variant::All && !matches!(v, Variant::Bare | Variant::TerrainKernel))
     }
 }
 
@@ -216,6 +225,7 @@ fn scene(particles: usize, variant: Variant) -> Scene {
     let solver = SolverSettings {
         spacing: 0.02,
         viscosity: if variant.has(Variant::Viscosity) { 1e-3 } else { 0.0 },
+        bed_slope: if variant == Variant::TerrainKernel { BedSlope::Kernel } else { BedSlope::Point },
         max_particles: (particles as u64 * 2).max(1000),
         ..SolverSettings::default()
     };
@@ -234,6 +244,15 @@ fn scene(particles: usize, variant: Variant) -> Scene {
         water: vec![WaterBody::rect([0.0, 0.0], [side, side], 0.3)],
         object: if variant.has(Variant::Objects) { vec![boat()] } else { vec![] },
         output: OutputSettings::default(),
-        terrain: Default::default(),
+        terrain: match variant.has(Variant::Terrain) || variant == Variant::TerrainKernel {
+            true => TerrainKeys {
+                layers: vec![
+                    Layer::Plane { origin: [0.0, 0.0], elevation: 0.0, slope: [0.01, 0.0] },
+                    Layer::Bump { center: [side / 2.0, side / 2.0], radius: side / 4.0, height: 0.1 },
+                ],
+                ..TerrainKeys::default()
+            },
+            false => TerrainKeys::default(),
+        },
     }
 }

@@ -33,6 +33,7 @@ use serde::{Deserialize, Serialize};
 use crate::sph::grid::MAX_GRID_CELLS;
 use crate::sph::smoothing::GRID_CELLS_PER_H;
 use crate::sph::{GridGeometry, KernelChoice, LatticeKind, Smoothing};
+use crate::terrain::{BedSlope, Slope};
 use bounds::{components_at_most, non_negative_at_most, positive_at_most, positive_within, size_at_most};
 
 /// Largest number of water particles a scene may seed unless it says otherwise.
@@ -207,6 +208,10 @@ pub struct SolverSettings {
     pub max_smoothing_growth: f64,
     /// `"symplectic-euler"` or `"leapfrog"`. Default `"symplectic-euler"`.
     pub integrator: Integrator,
+    /// Over terrain, how each particle reads the bed's slope: `"point"` (the exact gradient at
+    /// the particle) or `"kernel"` (the gradient of the bed smoothed by the height's kernel:
+    /// stiller water at rest, dearer steps). Default `"point"` (docs/terrain.md measures both).
+    pub bed_slope: BedSlope,
     /// Adaptive time step: `dt = cfl · min(H / max(|u| + √(g h)), √(H / max |a|))`.
     /// Default 0.5 unless `dt` is given.
     pub cfl: Option<f64>,
@@ -288,6 +293,7 @@ pub(crate) struct SolverKeys {
     pub(crate) smoothing: Option<Smoothing>,
     pub(crate) max_smoothing_growth: Option<f64>,
     pub(crate) integrator: Option<Integrator>,
+    pub(crate) bed_slope: Option<BedSlope>,
     pub(crate) cfl: Option<f64>,
     pub(crate) dt: Option<f64>,
     pub(crate) max_dt: Option<f64>,
@@ -310,6 +316,7 @@ impl From<SolverKeys> for SolverSettings {
             smoothing: k.smoothing.unwrap_or(base.smoothing),
             max_smoothing_growth: k.max_smoothing_growth.unwrap_or(base.max_smoothing_growth),
             integrator: k.integrator.unwrap_or(base.integrator),
+            bed_slope: k.bed_slope.unwrap_or(base.bed_slope),
             // A fixed step given beside a preset replaces the preset's CFL number.
             cfl: k.cfl.or(if k.dt.is_some() { None } else { base.cfl }),
             dt: k.dt.or(base.dt),
@@ -334,6 +341,7 @@ impl Default for SolverSettings {
             smoothing: Smoothing::Fixed,
             max_smoothing_growth: DEFAULT_MAX_SMOOTHING_GROWTH,
             integrator: Integrator::SymplecticEuler,
+            bed_slope: BedSlope::default(),
             cfl: None,
             dt: None,
             max_dt: 0.01,
@@ -548,9 +556,15 @@ impl Scene {
         (!t.is_flat()).then(|| t.bed(DVec2::from(self.domain.min)))
     }
 
-    /// [`Scene::bed`] with the rasters of it outputs ask for.
+    /// [`Scene::bed`] with the rasters of it outputs ask for and the way the step reads its
+    /// slope.
     pub fn ground(&self) -> Option<crate::terrain::Ground> {
-        self.bed().map(|bed| crate::terrain::Ground::new(bed, DVec2::from(self.domain.min)))
+        let s = &self.solver;
+        let slope = match s.bed_slope {
+            BedSlope::Point => Slope::Point,
+            BedSlope::Kernel => Slope::Kernel(crate::terrain::bed_stencil(s.kernel, s.smoothing_ratio).into()),
+        };
+        self.bed().map(|bed| crate::terrain::Ground::new(bed, DVec2::from(self.domain.min), slope))
     }
 
     /// The scene as TOML text that [`Scene::from_toml`] reads back to the same scene.

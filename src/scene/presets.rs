@@ -50,6 +50,12 @@ pub const PRESETS: &[Preset] = &[
         toml: include_str!("presets/lake-at-rest.toml"),
     },
     Preset {
+        name: "terrain",
+        summary: "a valley floods: a reservoir runs down a slope past a hill into a lake where a boat crosses",
+        until: 2.0,
+        toml: include_str!("presets/terrain.toml"),
+    },
+    Preset {
         name: "circular-dam-break",
         summary: "a round column of water spreading on a dry floor",
         until: 0.3,

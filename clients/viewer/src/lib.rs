@@ -1,7 +1,8 @@
 //! # swp-viewer
 //!
 //! Draws what `swpd` publishes to shared memory: the height map shaded like water (colour by
-//! depth, light from the surface normal, dry ground as sand) with the objects' outlines filled
+//! depth, light from the surface normal, dry ground as sand, hill-shaded by the ground's slope
+//! and tinted by its elevation where the scene has terrain) with the objects' outlines filled
 //! on top. [`render`] turns one frame into an RGB image; [`write_png`] saves it; the binary
 //! subscribes and writes PNG frames (and, built with `--features window`, shows them live).
 
@@ -48,6 +49,10 @@ impl Default for Style {
 }
 
 const SAND: [f32; 3] = [0.76, 0.70, 0.55];
+/// High dry ground is tinted towards this (grass).
+const GRASS: [f32; 3] = [0.42, 0.55, 0.30];
+/// Ground this far above the lowest cell is drawn as grass, m.
+const GRASS_ABOVE: f32 = 0.3;
 const SHALLOW: [f32; 3] = [0.45, 0.80, 0.90];
 const DEEP: [f32; 3] = [0.02, 0.18, 0.42];
 /// Objects are filled with this colour.
@@ -56,31 +61,49 @@ pub const HULL: [u8; 3] = [0x6b, 0x3e, 0x26];
 pub const EDGE: [u8; 3] = [0xf2, 0xe8, 0xd5];
 
 /// Draws one frame: `heights` row-major (`nx · ny`, row 0 at the bottom: world y grows up,
-/// image rows grow down, so the image is flipped), objects filled over the water.
-pub fn render(header: &FrameHeader, heights: &[f32], outlines: &[ObjectOutline], style: &Style) -> Image {
+/// image rows grow down, so the image is flipped), objects filled over the water. `ground`,
+/// the bed at the same cells (the daemon's `terrain` service, a run's `terrain.npy`), shades
+/// dry land by its slope and tints it by its elevation; without it dry land is flat sand.
+pub fn render(
+    header: &FrameHeader,
+    heights: &[f32],
+    ground: Option<&[f32]>,
+    outlines: &[ObjectOutline],
+    style: &Style,
+) -> Image {
     let (nx, ny, s) = (header.nx as usize, header.ny as usize, style.scale.max(1));
     assert_eq!(heights.len(), nx * ny, "a frame holds nx·ny heights");
+    let ground = ground.filter(|g| g.len() == nx * ny);
     let (width, height) = (nx * s, ny * s);
     let mut img = Image { width, height, rgb: vec![0; width * height * 3] };
-    let at = |i: isize, j: isize| {
-        heights[(j.clamp(0, ny as isize - 1) as usize) * nx + i.clamp(0, nx as isize - 1) as usize]
+    let slope = |field: &[f32], i: usize, j: usize| {
+        let at = |i: isize, j: isize| {
+            field[(j.clamp(0, ny as isize - 1) as usize) * nx + i.clamp(0, nx as isize - 1) as usize]
+        };
+        let (ii, jj) = (i as isize, j as isize);
+        let dx = (at(ii + 1, jj) - at(ii - 1, jj)) / (2.0 * header.cell as f32);
+        let dy = (at(ii, jj + 1) - at(ii, jj - 1)) / (2.0 * header.cell as f32);
+        glam::Vec3::new(-style.relief * dx, -style.relief * dy, 1.0).normalize()
     };
+    let lowest = ground.map_or(0.0, |g| g.iter().copied().fold(f32::INFINITY, f32::min));
     // Light from the upper left, a little above the horizon of the surface.
     let light = glam::Vec3::new(-0.5, 0.5, 0.7).normalize();
     for j in 0..ny {
         for i in 0..nx {
             let h = heights[j * nx + i];
             let colour = if h.is_nan() || h <= style.dry {
-                SAND
+                match ground {
+                    None => SAND,
+                    Some(g) => {
+                        let lit = 0.45 + 0.55 * slope(g, i, j).dot(light).max(0.0);
+                        let t = ((g[j * nx + i] - lowest) / GRASS_ABOVE).clamp(0.0, 1.0);
+                        [0, 1, 2].map(|k| (SAND[k] + (GRASS[k] - SAND[k]) * t) * lit)
+                    }
+                }
             } else {
-                let (ii, jj) = (i as isize, j as isize);
-                let dx = (at(ii + 1, jj) - at(ii - 1, jj)) / (2.0 * header.cell as f32);
-                let dy = (at(ii, jj + 1) - at(ii, jj - 1)) / (2.0 * header.cell as f32);
-                let normal = glam::Vec3::new(-style.relief * dx, -style.relief * dy, 1.0).normalize();
-                let lit = 0.55 + 0.45 * normal.dot(light).max(0.0);
+                let lit = 0.55 + 0.45 * slope(heights, i, j).dot(light).max(0.0);
                 let t = (h / style.full_depth).clamp(0.0, 1.0).sqrt();
-                let c = [0, 1, 2].map(|k| (SHALLOW[k] + (DEEP[k] - SHALLOW[k]) * t) * lit);
-                [c[0], c[1], c[2]]
+                [0, 1, 2].map(|k| (SHALLOW[k] + (DEEP[k] - SHALLOW[k]) * t) * lit)
             };
             let rgb = colour.map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8);
             for py in 0..s {
@@ -152,8 +175,8 @@ fn fill_outline(img: &mut Image, header: &FrameHeader, o: &ObjectOutline, scale:
 
 /// The height field of a `swp simulate` output folder: `heights.npy` (`[ny, nx]`, row `j` at
 /// world `y`) and, from `meta.json`, where its cells lie and the simulated time, as the header
-/// of a frame at sequence 0.
-pub fn read_run(dir: &Path) -> anyhow::Result<(FrameHeader, Vec<f32>)> {
+/// of a frame at sequence 0; and `terrain.npy`, the bed at the same cells, if the run has one.
+pub fn read_run(dir: &Path) -> anyhow::Result<(FrameHeader, Vec<f32>, Option<Vec<f32>>)> {
     use anyhow::Context;
     let meta_path = dir.join("meta.json");
     let meta: serde_json::Value =
@@ -175,6 +198,18 @@ pub fn read_run(dir: &Path) -> anyhow::Result<(FrameHeader, Vec<f32>)> {
         heights_path.display(),
         array.shape
     );
+    let terrain_path = dir.join("terrain.npy");
+    let terrain = match terrain_path.exists() {
+        false => None,
+        true => {
+            let t = swp::field::read_npy_f32(
+                &std::fs::read(&terrain_path).with_context(|| format!("reading {}", terrain_path.display()))?,
+            )
+            .with_context(|| terrain_path.display().to_string())?;
+            anyhow::ensure!(t.shape == [ny, nx], "{}: shape {:?}, not [{ny}, {nx}]", terrain_path.display(), t.shape);
+            Some(t.data)
+        }
+    };
     let header = FrameHeader {
         time: number("time")?,
         origin_x: origin(0)?,
@@ -184,7 +219,7 @@ pub fn read_run(dir: &Path) -> anyhow::Result<(FrameHeader, Vec<f32>)> {
         ny: ny as u32,
         ..FrameHeader::default()
     };
-    Ok((header, array.data))
+    Ok((header, array.data, terrain))
 }
 
 /// Writes `img` as an 8-bit RGB PNG, all or nothing (a temporary file renamed into place).
@@ -217,12 +252,30 @@ mod tests {
         let (nx, ny) = (4, 2);
         // Bottom row dry, top row deep.
         let heights = [0.0, 0.0, 0.0, 0.0, 0.4, 0.4, 0.4, 0.4];
-        let img = render(&header(nx, ny), &heights, &[], &Style { scale: 1, relief: 0.0, ..Style::default() });
+        let img = render(&header(nx, ny), &heights, None, &[], &Style { scale: 1, relief: 0.0, ..Style::default() });
         assert_eq!((img.width, img.height), (4, 2));
         let sand = SAND.map(|c| (c * 255.0).round() as u8);
         assert_eq!(img.pixel(0, 1), sand, "world row 0 is the image's bottom row");
         let deep = img.pixel(0, 0);
         assert!(deep[2] > deep[0] && deep[2] < 200, "deep water is a dark blue: {deep:?}");
+    }
+
+    /// Dry ground is shaded by its slope and tinted by its elevation: a ridge's two faces are
+    /// lit differently, and high ground is greener than low.
+    #[test]
+    fn dry_ground_is_hill_shaded_and_tinted_by_elevation() {
+        let (nx, ny) = (6, 1);
+        let heights = vec![0.0; nx];
+        // A ridge: up from x = 0 to x = 3, down after.
+        let ground = vec![0.0, 0.1, 0.2, 0.3, 0.2, 0.1];
+        let style = Style { scale: 1, ..Style::default() };
+        let img = render(&header(nx as u32, ny as u32), &heights, Some(&ground), &[], &style);
+        let (west, east) = (img.pixel(1, 0), img.pixel(4, 0));
+        assert_ne!(west, east, "the faces of the ridge are lit differently");
+        let green = |p: [u8; 3]| p[1] as i32 - p[0] as i32;
+        assert!(green(img.pixel(3, 0)) > green(img.pixel(0, 0)), "the top is greener than the foot");
+        let flat = render(&header(nx as u32, ny as u32), &heights, None, &[], &style);
+        assert_eq!(flat.pixel(1, 0), flat.pixel(4, 0), "without ground, dry land is one sand");
     }
 
     #[test]
@@ -232,7 +285,7 @@ mod tests {
         // A square from (0.5, 0.5) to (1.5, 1.5) m in a 2 m frame: pixels 20..60 at scale 4.
         let square = [[0.5, 0.5], [1.5, 0.5], [1.5, 1.5], [0.5, 1.5]].map(|p| DVec2::new(p[0], p[1]));
         let o = ObjectOutline::new(1, &square);
-        let img = render(&header(nx as u32, ny as u32), &heights, &[o], &Style::default());
+        let img = render(&header(nx as u32, ny as u32), &heights, None, &[o], &Style::default());
         assert_eq!((img.width, img.height), (80, 80));
         assert_eq!(img.pixel(40, 40), HULL, "inside the square");
         assert_ne!(img.pixel(10, 10), HULL, "outside it");
@@ -257,11 +310,12 @@ mod tests {
             max_particles: None,
         };
         let done = args.load().unwrap().run(&mut |_| {}).unwrap();
-        let (h, heights) = read_run(&out).unwrap();
+        let (h, heights, ground) = read_run(&out).unwrap();
+        assert!(ground.is_none(), "a flat scene writes no terrain.npy");
         let m = &done.meta;
         assert_eq!((h.nx as usize, h.ny as usize, h.cell, h.time), (m.nx, m.ny, m.cell, m.time));
         assert_eq!([h.origin_x, h.origin_y], m.origin);
-        let img = render(&h, &heights, &[], &Style { scale: 1, ..Style::default() });
+        let img = render(&h, &heights, None, &[], &Style { scale: 1, ..Style::default() });
         assert_eq!((img.width, img.height), (m.nx, m.ny));
         let sand = SAND.map(|c| (c * 255.0).round() as u8);
         assert_ne!(img.pixel(m.nx / 2, m.ny / 2), sand, "the lake is water");
@@ -276,7 +330,8 @@ mod tests {
 
     #[test]
     fn a_png_reads_back_as_the_image() {
-        let img = render(&header(3, 2), &[0.1, 0.2, 0.3, 0.0, 0.5, 0.1], &[], &Style { scale: 2, ..Style::default() });
+        let img =
+            render(&header(3, 2), &[0.1, 0.2, 0.3, 0.0, 0.5, 0.1], None, &[], &Style { scale: 2, ..Style::default() });
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("f.png");
         write_png(&img, &path).unwrap();

@@ -64,14 +64,20 @@ fn main() -> anyhow::Result<()> {
     let style = Style { scale: args.scale, full_depth: args.full_depth, ..Style::default() };
     if let Some(run) = &args.from {
         let out = args.out.as_ref().context("--from needs --out, the folder to draw into")?;
-        let (header, heights) = swp_viewer::read_run(run)?;
+        let (header, heights, ground) = swp_viewer::read_run(run)?;
         let path = out.join("frame-000000.png");
-        write_png(&render(&header, &heights, &[], &style), &path)?;
+        write_png(&render(&header, &heights, ground.as_deref(), &[], &style), &path)?;
         println!("{} t={:.3}s {}x{} cells -> {}", run.display(), header.time, header.nx, header.ny, path.display());
         return Ok(());
     }
     let timeout = Duration::from_secs_f64(args.timeout);
     let sub = open(&args.service, &objects, timeout)?;
+    // The ground, where the daemon publishes it beside the heights (the newest one is kept).
+    let ground_sub = args
+        .service
+        .strip_suffix("/height")
+        .and_then(|root| HeightSubscriber::open(&format!("{root}/terrain"), None).ok());
+    let mut ground: Option<Vec<f32>> = None;
     let mut window = Window::new(args.window)?;
     let (mut drawn, mut received) = (0u64, 0u64);
     let mut outlines = Outlines::default();
@@ -93,7 +99,10 @@ fn main() -> anyhow::Result<()> {
             continue;
         }
         let h = *frame.header();
-        let img = render(&h, frame.heights(), outlines.of(&sub, &h)?, &style);
+        while let Some(g) = ground_sub.as_ref().map(|s| s.receive()).transpose()?.flatten() {
+            ground = Some(g.heights().to_vec());
+        }
+        let img = render(&h, frame.heights(), ground.as_deref(), outlines.of(&sub, &h)?, &style);
         drop(frame); // the sample goes back to the publisher before the PNG is compressed
         if let Some(dir) = &args.out {
             let path = dir.join(format!("frame-{:06}.png", h.sequence));

@@ -185,6 +185,7 @@ pub fn scene_spec(s: &pb::SceneSpec) -> Result<Scene, ServiceError> {
             ("quality", &v.quality),
             ("lattice", &v.lattice),
             ("smoothing", &v.smoothing),
+            ("bed_slope", &v.bed_slope),
         ];
         for (k, x) in words {
             if let Some(x) = x {

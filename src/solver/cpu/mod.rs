@@ -314,7 +314,9 @@ impl CpuSolver {
             }
             Pass::Terrain => {
                 let ground = self.ground.as_ref().expect("the plan has terrain");
-                terrain::bed_slope(&ground.bed, &self.p.pos, prm.gravity, &mut self.p.acc);
+                let walls = prm.boundary.map(|b| b == Boundary::Wall);
+                let reach = terrain::Reach { h: k.h, smoothing: &self.p.smoothing, size: prm.size, walls };
+                terrain::bed_slope(ground, &self.p.pos, reach, prm.gravity, &mut self.p.acc);
             }
             Pass::Kick => integrate::kick(&mut self.p.vel, &self.p.acc, (0.5 * dt) as f32),
             Pass::TimeStep => {

@@ -86,6 +86,7 @@ pub struct Pipelines {
     pub object_force_adaptive: wgpu::ComputePipeline,
     pub raster_adaptive: wgpu::ComputePipeline,
     pub terrain: wgpu::ComputePipeline,
+    pub terrain_kernel: wgpu::ComputePipeline,
 }
 
 /// A device with its queue and compiled pipelines.
@@ -212,6 +213,7 @@ impl GpuContext {
             object_force_adaptive: make("object-force-adaptive", adaptive_shader!("object_force_adaptive.wgsl")),
             raster_adaptive: make("raster-adaptive", adaptive_shader!("raster_adaptive.wgsl")),
             terrain: make("terrain", shader!("terrain.wgsl")),
+            terrain_kernel: make_entry("terrain-kernel", shader!("terrain.wgsl"), "main_kernel"),
         };
         tracing::info!(adapter = %info.name, backend = ?info.backend, device_type = ?info.device_type, "GPU ready");
         if info.device_type == wgpu::DeviceType::Cpu {

@@ -33,7 +33,7 @@ use crate::field::{raster, Height, PointSample, RasterSpec};
 use crate::scene::{Boundary, Scene, Seeding};
 use crate::sph::smoothing::STEP_GROWTH;
 use crate::sph::{Neighbourhood, Particles};
-use crate::terrain::{Bed, BedLayer, Ground};
+use crate::terrain::{BedLayer, Ground, Slope};
 
 /// Workgroup size of the per-particle passes (`@workgroup_size(64)` in the shaders).
 const WG: u32 = 64;
@@ -60,17 +60,24 @@ struct Physics {
     terrain: Option<TerrainPass>,
 }
 
-/// The bed on the GPU (`shaders/terrain.wgsl`, CPU twin: `cpu/terrain.rs`): its header, layers
-/// and heightmap, bound with the water's positions and accelerations.
+/// The bed on the GPU (`shaders/terrain.wgsl`, CPU twin: `cpu/terrain.rs`): its header, layers,
+/// heightmap and, for the kernel slope, its stencil, bound with the water's positions and
+/// accelerations (and smoothing lengths, where they are adaptive).
 #[derive(Debug)]
 struct TerrainPass {
+    pipeline: wgpu::ComputePipeline,
     group: wgpu::BindGroup,
 }
 
 impl TerrainPass {
-    fn new(ctx: &GpuContext, w: &SortedSet, bed: &Bed) -> TerrainPass {
+    fn new(ctx: &GpuContext, w: &SortedSet, ground: &Ground) -> TerrainPass {
         let d = &ctx.device;
-        let header = storage(d, "bed", bytemuck::bytes_of(&GpuBed::of(bed)));
+        let bed = &ground.bed;
+        let stencil = match &ground.slope {
+            Slope::Point => None,
+            Slope::Kernel(s) => Some(s),
+        };
+        let header = storage(d, "bed", bytemuck::bytes_of(&GpuBed::of(bed, stencil.map_or(0, |s| s.len()))));
         // Bindings cannot be empty: a bed without layers or a map binds one unused element.
         let layers = match bed.layers.is_empty() {
             true => zeroed(d, "bed-layers", std::mem::size_of::<BedLayer>() as u64),
@@ -80,9 +87,19 @@ impl TerrainPass {
             Some(m) => storage(d, "bed-map", bytemuck::cast_slice(&m.data)),
             None => zeroed(d, "bed-map", 4),
         };
-        let group =
-            bind(d, &ctx.pipelines.terrain, "terrain", &[&w.params, &w.pos, &w.start, &w.acc, &header, &layers, &map]);
-        TerrainPass { group }
+        let pl = &ctx.pipelines;
+        let common: [&wgpu::Buffer; 7] = [&w.params, &w.pos, &w.start, &w.acc, &header, &layers, &map];
+        let (pipeline, group) = match stencil {
+            None => (pl.terrain.clone(), bind(d, &pl.terrain, "terrain", &common)),
+            Some(s) => {
+                let points = storage(d, "bed-stencil", bytemuck::cast_slice(s.as_ref()));
+                let unused = zeroed(d, "no-smoothing", 4);
+                let smoothing = w.smoothing.as_ref().map_or(&unused, |c| &c.values);
+                let buffers: Vec<&wgpu::Buffer> = common.iter().copied().chain([&points, smoothing]).collect();
+                (pl.terrain_kernel.clone(), bind(d, &pl.terrain_kernel, "terrain-kernel", &buffers))
+            }
+        };
+        TerrainPass { pipeline, group }
     }
 }
 
@@ -314,7 +331,7 @@ impl GpuSolver {
         let water = SortedSet::new(&ctx, "water", &gpu_params, p, params.adaptive.is_some());
         let ground = scene.ground();
         let mut physics = Self::physics(&ctx, &gpu_params, &water);
-        physics.terrain = ground.as_ref().map(|g| TerrainPass::new(&ctx, &water, &g.bed));
+        physics.terrain = ground.as_ref().map(|g| TerrainPass::new(&ctx, &water, g));
         let objects = (!seeding.objects.is_empty()).then(|| {
             Self::gpu_objects(
                 &ctx,
@@ -592,7 +609,7 @@ impl GpuSolver {
             }
             Pass::Terrain => {
                 let t = b.terrain.as_ref().expect("the plan has terrain");
-                r.dispatch("terrain", &pl.terrain, &t.group, n);
+                r.dispatch("terrain", &t.pipeline, &t.group, n);
             }
             Pass::Kick => r.dispatch("kick", &pl.kick, &b.kick, n),
             // The reduction of signal speed and acceleration the next step's dt is chosen from:

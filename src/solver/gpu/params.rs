@@ -273,11 +273,13 @@ pub struct GpuBed {
     pub map_ny: u32,
     pub n_layers: u32,
     pub has_map: u32,
+    pub n_stencil: u32,
+    pub _pad: [u32; 3],
 }
 
 impl GpuBed {
-    /// The header of `bed`.
-    pub fn of(bed: &Bed) -> GpuBed {
+    /// The header of `bed` with a kernel stencil of `n_stencil` points (0 for the point slope).
+    pub fn of(bed: &Bed, n_stencil: usize) -> GpuBed {
         let m = bed.map.as_ref();
         GpuBed {
             map_min: m.map_or([0.0; 2], |m| m.min.to_array()),
@@ -286,6 +288,8 @@ impl GpuBed {
             map_ny: m.map_or(0, |m| m.ny),
             n_layers: bed.layers.len() as u32,
             has_map: m.is_some() as u32,
+            n_stencil: n_stencil as u32,
+            _pad: [0; 3],
         }
     }
 }
