@@ -589,13 +589,14 @@ backend_tests! {
     /// a beach that rises from a wall, stays at rest with either way of reading the bed's slope:
     /// the water still, the rastered surface `h + b` level, no volume lost, the bowl's shore where
     /// it was (no creeping up the dry slope). 10⁴ steps of 0.01 s on the CPU and on a hardware
-    /// GPU, 2,000 on lavapipe (CI minutes). Spacing 0.04 m, H/s 4. The bounds are the measured
+    /// GPU, 500 on lavapipe (CI minutes: the twin tests in `tests/gpu.rs` hold the GPU to the
+    /// CPU step by step). Spacing 0.04 m, H/s 4. The bounds are the measured
     /// figures (docs/terrain.md) with a margin; the kernel slope's equilibrium is its seeding,
     /// the point slope's lies a slosh away from it (the summed height smooths the depth), so they
     /// differ by form.
     fn a_lake_at_rest_over_uneven_ground_stays_at_rest(b) {
         use swp::terrain::{BedSlope, Layer};
-        let steps = if b.software { 2_000 } else { 10_000 };
+        let steps = if b.software { 500 } else { 10_000 };
         let cases = [
             ("bump", Layer::Bump { center: [1.0, 1.0], radius: 0.5, height: 0.1 }, 0.3),
             ("hollow", Layer::Bump { center: [1.0, 1.0], radius: 0.5, height: -0.1 }, 0.3),
@@ -653,17 +654,49 @@ backend_tests! {
                 );
                 let (most, end, flat) = bounds(slope, name);
                 assert!(rms < most, "{slope} {name}: the lake moves at {rms} m/s (root mean square)");
-                // On lavapipe the run is too short to settle (it is checked on the CPU).
+                // On lavapipe the run is too short to settle (the settled state is checked on the
+                // CPU, and the twin tests hold the GPU to it).
                 if !b.software {
                     assert!(settled < end, "{slope} {name}: the lake still moves at {settled} m/s after {steps} steps");
+                    assert!(tilt < flat, "{slope} {name}: the surface is {tilt} m off level");
                 }
-                assert!(tilt < flat, "{slope} {name}: the surface is {tilt} m off level");
                 assert!(((d.volume - v0) / v0).abs() < 1e-6, "{name}: volume {} -> {}", v0, d.volume);
                 if name == "bowl" {
                     assert!(farthest < shore0 + 0.01, "the water crept up the dry slope: {shore0} -> {farthest}");
                     assert!(shore > shore0 - 0.08, "the shore retreated by more than half H: {shore0} -> {shore}");
                 }
             }
+        }
+    }
+
+    /// A dam break runs into a ridge thinner than the kernel (0.1 m at its foot against H = 0.16 m)
+    /// and higher than the water can climb: it piles up and falls back, and no water passes it
+    /// (the kernel reaches across the ridge, but there is no water beyond it to push on), with
+    /// either form of the bed's slope (on lavapipe the default's only, for CI minutes).
+    fn water_does_not_leak_through_a_thin_ridge(b) {
+        use swp::terrain::{BedSlope, Heightmap};
+        let forms: &[BedSlope] = if b.software { &[BedSlope::Point] } else { &BedSlope::ALL };
+        for &slope in forms {
+            let solver_settings = SolverSettings { spacing: 0.04, bed_slope: slope, ..SolverSettings::default() };
+            let mut scene = lake_over([2.0, 0.48], Boundary::Wall, vec![], 0.0, solver_settings);
+            (scene.water[0].depth, scene.water[0].surface) = (Some(0.2), None);
+            scene.water[0].rect.as_mut().unwrap().max[0] = 0.6;
+            // Cells of 0.05 m along x: zero but one column of 0.5 m at x = 1.0.
+            let (nx, ny) = (41, 2);
+            let data = (0..ny).flat_map(|_| (0..nx).map(|i| if i == 20 { 0.5 } else { 0.0 })).collect();
+            let map = Heightmap::new("terrain.heightmap", nx, ny, DVec2::ZERO, DVec2::new(2.0, 0.48), data).unwrap();
+            scene.terrain.map = Some(map);
+            let mut solver = b.solver(&scene);
+            let v0 = solver.diagnostics().unwrap().volume;
+            let mut farthest = 0.0f32;
+            for _ in 0..10 {
+                solver.advance_to(solver.time() + 0.1, &mut |_| {}).unwrap();
+                farthest = solver.particles().unwrap().iter().map(|p| p[0]).fold(farthest, f32::max);
+            }
+            let d = solver.diagnostics().unwrap();
+            println!("{} {slope}: farthest particle at x = {farthest:.3} m after 1 s, volume change {:.1e}", b.name, (d.volume - v0) / v0);
+            assert!(farthest < 1.05, "{slope}: water passed the ridge at x = 1: a particle at {farthest}");
+            assert!(((d.volume - v0) / v0).abs() < 1e-6);
         }
     }
 
