@@ -183,14 +183,6 @@ impl Heightmap {
         offset: f64,
     ) -> Result<Heightmap, SceneError> {
         let bad = |reason: String| SceneError::Invalid { key: key.to_string(), reason };
-        for (name, v) in [("scale", scale), ("offset", offset)] {
-            if !v.is_finite() {
-                return Err(SceneError::Invalid {
-                    key: format!("terrain.{name}"),
-                    reason: format!("must be finite, got {v}"),
-                });
-            }
-        }
         let (nx, ny, values) = if bytes.starts_with(b"\x89PNG") {
             read_png(bytes).map_err(bad)?
         } else {
@@ -200,7 +192,7 @@ impl Heightmap {
                 ref shape => return Err(bad(format!("a heightmap is a 2-D array [ny, nx], got shape {shape:?}"))),
             }
         };
-        let data = values.iter().map(|&v| (offset + scale * v) as f32).collect();
+        let data = scaled("terrain.", values.into_iter(), scale, offset)?;
         Heightmap::new(key, nx, ny, min, max, data)
     }
 
@@ -218,6 +210,36 @@ impl Heightmap {
             data: self.data.clone(),
         }
     }
+}
+
+/// `offset + scale · v` of each value, once `scale` and `offset` are found finite (refused naming
+/// `{prefix}scale` or `{prefix}offset`): how a heightmap's values become elevations, from a file
+/// or from a request's list.
+pub fn scaled(
+    prefix: &str,
+    values: impl Iterator<Item = f64>,
+    scale: f64,
+    offset: f64,
+) -> Result<Vec<f32>, SceneError> {
+    for (name, v) in [("scale", scale), ("offset", offset)] {
+        if !v.is_finite() {
+            return Err(SceneError::Invalid {
+                key: format!("{prefix}{name}"),
+                reason: format!("must be finite, got {v}"),
+            });
+        }
+    }
+    Ok(values.map(|v| (offset + scale * v) as f32).collect())
+}
+
+/// The columns and rows a PNG's header declares, read without decoding it (`None` for bytes
+/// that are not a PNG with a header): what a request's map is counted by before it is decoded.
+pub fn png_size(bytes: &[u8]) -> Option<(u64, u64)> {
+    if !(bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() >= 24 && &bytes[12..16] == b"IHDR") {
+        return None;
+    }
+    let be = |k: usize| u32::from_be_bytes([bytes[k], bytes[k + 1], bytes[k + 2], bytes[k + 3]]) as u64;
+    Some((be(16), be(20)))
 }
 
 /// A greyscale PNG's size and values, each in `[0, 1]` of its bit depth, rows flipped so that

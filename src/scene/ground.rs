@@ -83,11 +83,6 @@ impl TerrainKeys {
                  the daemon takes a heightmap through SetTerrain",
             ));
         }
-        for (name, v) in [("scale", self.scale), ("offset", self.offset)] {
-            if let Some(v) = v.filter(|v| !v.is_finite()) {
-                return Err(invalid(format!("terrain.{name}"), format!("must be finite, got {v}")));
-            }
-        }
         if (self.min.is_some() || self.max.is_some() || self.scale.is_some() || self.offset.is_some())
             && self.heightmap.is_none()
             && self.map.is_none()

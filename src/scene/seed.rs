@@ -210,14 +210,15 @@ impl Scene {
         Ok((particles, ranges))
     }
 
-    /// A body's depth, or for one filled to a surface the depth at its shape's centroid.
-    fn nominal_depth(&self, w: &super::WaterBody) -> f64 {
+    /// A body's depth, or for one filled to a surface the depth over `bed` at its shape's
+    /// centroid.
+    fn nominal_depth(&self, w: &super::WaterBody, bed: Option<&crate::terrain::Bed>) -> f64 {
         match (w.depth, w.surface, w.shape()) {
             (Some(depth), _, _) => depth,
             (None, Some(surface), Ok(shape)) => {
                 let c = shape.centroid();
                 let local = c - DVec2::from(self.domain.min);
-                let b = self.bed().map_or(0.0, |b| b.elevation(local.as_vec2()) as f64);
+                let b = bed.map_or(0.0, |b| b.elevation(local.as_vec2()) as f64);
                 (surface.at(c) - b).max(0.0)
             }
             _ => 0.0,
@@ -229,7 +230,8 @@ impl Scene {
     /// `solver.max_particles` with them; an object that would pass it is refused before its
     /// points are allocated.
     pub fn seed_objects(&self, present: usize) -> Result<Vec<ObjectSeed>, SceneError> {
-        let deepest = self.water.iter().map(|w| self.nominal_depth(w)).fold(0.0, f64::max);
+        let bed = self.bed();
+        let deepest = self.water.iter().map(|w| self.nominal_depth(w, bed.as_ref())).fold(0.0, f64::max);
         let mut used = present as u64;
         self.object
             .iter()

@@ -21,7 +21,7 @@ use crate::service::frames::{Encoding, Frame};
 use crate::service::request::{CodecRequest, RasterRequest, StreamRequest};
 use crate::service::worker::{Mode, SceneInfo, SceneStats, ShmOpened, Summary, TerrainEditing};
 use crate::solver::ObjectMotion;
-use crate::terrain::{Heightmap, Layer};
+use crate::terrain::{png_size, scaled, Heightmap, Layer};
 use crate::world::TerrainEdit;
 
 fn invalid(field: &str, what: impl std::fmt::Display) -> ServiceError {
@@ -508,16 +508,6 @@ fn layer(l: &pb::TerrainLayer, field: &str) -> Result<Layer, ServiceError> {
     }
 }
 
-/// The rows and columns a heightmap file's header declares (PNG or .npy), without decoding it.
-fn declared_cells(bytes: &[u8]) -> Option<(u64, u64)> {
-    if bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() >= 24 && &bytes[12..16] == b"IHDR" {
-        let be = |k: usize| u32::from_be_bytes([bytes[k], bytes[k + 1], bytes[k + 2], bytes[k + 3]]) as u64;
-        return Some((be(16), be(20)));
-    }
-    let a = crate::field::read_npy_f32(bytes).ok()?;
-    Some((a.shape.get(1).copied().unwrap_or(1) as u64, a.shape.first().copied().unwrap_or(0) as u64))
-}
-
 /// The bed of a `heightmap` and `layers` over `scene`'s domain (a `SetTerrain`, or a
 /// `SceneSpec`'s with `prefix` = `spec.` and the layers called `terrain`): the map's cells counted
 /// against `max_cells` before the map is decoded (RESOURCE_EXHAUSTED over it), every value
@@ -562,19 +552,21 @@ fn terrain_from_wire(
             let (scale, offset) = (h.scale.unwrap_or(1.0), h.offset);
             let map = if h.file.is_empty() {
                 check_terrain_cells("heightmap", h.nx as u64, h.ny as u64, max_cells)?;
-                let data = h.elevations.iter().map(|&v| (offset + scale * v as f64) as f32).collect();
-                for (name, v) in [("heightmap.scale", scale), ("heightmap.offset", offset)] {
-                    if !v.is_finite() {
-                        return Err(invalid(name, format!("must be finite, got {v}")));
-                    }
-                }
-                Heightmap::new("heightmap.elevations", h.nx as usize, h.ny as usize, span.0, span.1, data)
+                let values = h.elevations.iter().map(|&v| v as f64);
+                let data = scaled("heightmap.", values, scale, offset)?;
+                Heightmap::new("heightmap.elevations", h.nx as usize, h.ny as usize, span.0, span.1, data)?
             } else {
-                let (nx, ny) = declared_cells(&h.file).unwrap_or((0, 0));
-                check_terrain_cells("heightmap.file", nx, ny, max_cells)?;
-                Heightmap::from_bytes("heightmap.file", &h.file, span, scale, offset)
+                // A PNG is counted from its header before it is decoded; a .npy holds its values
+                // in the message already (within its size limit), so it is counted decoded.
+                if let Some((nx, ny)) = png_size(&h.file) {
+                    check_terrain_cells("heightmap.file", nx, ny, max_cells)?;
+                }
+                let map = Heightmap::from_bytes("heightmap.file", &h.file, span, scale, offset)
+                    .map_err(|e| rename_key(e, "terrain.", "heightmap."))?;
+                check_terrain_cells("heightmap.file", map.nx as u64, map.ny as u64, max_cells)?;
+                map
             };
-            Some(map.map_err(|e| rename_key(e, "terrain.", "heightmap."))?)
+            Some(map)
         }
     };
     let keys = TerrainKeys { layers, map, ..TerrainKeys::default() };
