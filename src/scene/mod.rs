@@ -14,7 +14,7 @@
 //! depth = 1.0
 //! ```
 //!
-//! Every key and its default is documented on the struct that holds it and in the README.
+//! Every key and its default is documented on the struct that holds it and in docs/scene.md.
 
 pub mod bounds;
 mod ground;
@@ -170,7 +170,7 @@ fn wall() -> Boundary {
 }
 
 /// `[solver]`: the method's knobs. Every key has a default chosen by the validation study
-/// (see the README); `quality` sets several at once and keys given beside it override it.
+/// (see docs/scene.md); `quality` sets several at once and keys given beside it override it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(from = "SolverKeys")]
 pub struct SolverSettings {
@@ -228,7 +228,7 @@ pub struct SolverSettings {
 
 /// `quality = "paper" | "fast" | "balanced" | "accurate"`: smoothing ratio, kernel, integrator
 /// and CFL number together: `fast`, `balanced` and `accurate` chosen from the Pareto front of
-/// `swp bench accuracy` (see the README), `paper` the published method; a scene that names
+/// `swp bench accuracy` (docs/scene.md, docs/accuracy.md), `paper` the published method; a scene that names
 /// none gets `balanced`'s. The spacing is the resolution, the scene's own choice, and no
 /// preset changes it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
