@@ -331,22 +331,28 @@ fn bench_accuracy_smoke_writes_its_files_and_error_falls_with_spacing() {
         "lattice",
         "profile_asymmetry",
         "angular_spread",
+        "bed_slope",
+        "speed_rms",
         "pareto",
     ] {
         assert!(header.contains(&key), "runs.csv has a {key} column: {header:?}");
     }
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
     let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(String::from).collect()).collect();
-    assert_eq!(rows.len(), 8, "four cases at two spacings");
+    assert_eq!(rows.len(), 12, "six cases at two spacings");
     let value = |case: &str, spacing: &str, name: &str| -> f64 {
         let r = rows.iter().find(|r| r[col("case")] == case && r[col("spacing")] == spacing).unwrap();
         r[col(name)].parse().unwrap_or_else(|_| panic!("{case} {spacing}: {name} = {:?}", r[col(name)]))
     };
-    // Halving the spacing buys accuracy on the dam breaks (height) and the circular release
-    // (front radius), and costs time.
-    for (case, metric) in
-        [("ritter", "l1"), ("stoker", "l1"), ("ritter", "front_error"), ("circular-dam-break", "front_error")]
-    {
+    // Halving the spacing buys accuracy on the dam breaks (height), the circular release
+    // (front radius) and Thacker's bowl (depth), and costs time.
+    for (case, metric) in [
+        ("ritter", "l1"),
+        ("stoker", "l1"),
+        ("ritter", "front_error"),
+        ("circular-dam-break", "front_error"),
+        ("thacker", "l1"),
+    ] {
         let (coarse, fine) = (value(case, "0.04", metric), value(case, "0.02", metric));
         assert!(fine.abs() < coarse.abs(), "{case}: {metric} {coarse} at 0.04 m, {fine} at 0.02 m");
         assert!(value(case, "0.02", "wall_per_sim_second") > value(case, "0.04", "wall_per_sim_second"));
@@ -354,10 +360,19 @@ fn bench_accuracy_smoke_writes_its_files_and_error_falls_with_spacing() {
     // The standing wave keeps its amplitude and its period to a few percent.
     assert!(value("standing-wave", "0.02", "amplitude_kept") > 0.95);
     assert!(value("standing-wave", "0.02", "period_error").abs() < 0.03);
+    // Thacker's water circles its bowl at the exact period and radius: the bed term moves the
+    // centroid alone, and exactly, in a paraboloid (tests/validation.rs).
+    assert!(value("thacker", "0.02", "period_error").abs() < 1e-4);
+    assert!((value("thacker", "0.02", "amplitude_kept") - 1.0).abs() < 1e-4);
+    // The lake stays still to a fraction of its wave speed (1.7 m/s; measured 4e-3 m/s at the
+    // smoke's H/s = 2, whose lattice is not quite at rest: docs/terrain.md).
+    for spacing in ["0.04", "0.02"] {
+        assert!(value("lake-at-rest", spacing, "speed_rms") < 1e-2, "lake at rest at {spacing} m");
+    }
     let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(md.contains("## circular-dam-break") && md.contains("**"), "tables with the Pareto front marked");
     let svg = std::fs::read_to_string(out.join("pareto.svg")).unwrap();
-    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>") && svg.matches("<circle").count() == 8);
+    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>") && svg.matches("<circle").count() == 12);
     assert!(svg.contains("<title>other 1.0 dx=0.02</title>"), "the reference run is drawn");
     assert!(!std::fs::read_dir(&out).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().ends_with(".tmp")));
 }

@@ -790,3 +790,68 @@ backend_tests! {
         }
     }
 }
+
+/// ANUGA's y-averaged depth profiles of the hump dam break (`scripts/anuga_hump.py`, its finest
+/// mesh), per output time: columns of 0.04 m along the 38 m channel.
+fn anuga_hump_profiles() -> Vec<(f64, Vec<f64>)> {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/terrain/anuga-hump.csv");
+    let text = std::fs::read_to_string(path).expect("docs/terrain/anuga-hump.csv");
+    let rows: Vec<(f64, f64, f64)> = text
+        .lines()
+        .skip(1)
+        .map(|line| {
+            let f: Vec<&str> = line.split(',').collect();
+            (f[1].parse().unwrap(), f[2].parse().unwrap(), f[4].parse().unwrap())
+        })
+        .collect();
+    let finest = rows.iter().map(|r| r.0).fold(f64::INFINITY, f64::min);
+    let mut out: Vec<(f64, Vec<f64>)> = Vec::new();
+    for &(dx, t, depth) in &rows {
+        if dx != finest {
+            continue;
+        }
+        match out.last_mut() {
+            Some((last, profile)) if *last == t => profile.push(depth),
+            _ => out.push((t, vec![depth])),
+        }
+    }
+    out
+}
+
+backend_tests! {
+    /// A dam break over a triangular hump (docs/terrain/hump.toml, the CADAM benchmark's
+    /// geometry closed by walls) against ANUGA on the same bed, with either way of reading the
+    /// bed's slope: the relative L1 difference of the y-averaged depth profile at 2, 5 and 10 s
+    /// (the bore reaching the hump, overtopping it, and reflected by it and by the far wall).
+    /// The bounds are the measured differences (1.7, 2.4 and 4.3–4.7 %, docs/terrain.md) with a
+    /// margin; no volume is lost.
+    fn a_dam_break_over_a_hump_follows_anuga(b) {
+        use swp::terrain::BedSlope;
+        let dir = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/terrain"));
+        let text = std::fs::read_to_string(dir.join("hump.toml")).unwrap();
+        let reference = anuga_hump_profiles();
+        assert_eq!(reference.iter().map(|r| r.0).collect::<Vec<_>>(), [2.0, 5.0, 10.0]);
+        // Lavapipe runs the default form only (CI minutes; the twin tests tie the kernel form's
+        // GPU pass to the CPU's).
+        let slopes: &[BedSlope] = if b.software { &[BedSlope::Point] } else { &BedSlope::ALL };
+        for &slope in slopes {
+            let mut scene = Scene::from_toml_in(&text, dir).unwrap();
+            scene.solver.bed_slope = slope;
+            let mut solver = b.solver(&scene);
+            let volume = solver.diagnostics().unwrap().volume;
+            let spec = RasterSpec::covering(scene.domain.min.into(), scene.domain.max.into(), 0.04, RasterMode::Sum);
+            for (t, anuga) in &reference {
+                solver.advance_to(*t, &mut |_| {}).unwrap();
+                let profile = solver.raster(&spec).unwrap().column_means();
+                assert_eq!(profile.len(), anuga.len());
+                let l1 = relative_l1(&profile, anuga);
+                println!("{} {slope:?} at {t} s: L1 against ANUGA {:.2} %", b.name, 100.0 * l1);
+                let bound = match *t as u32 { 2 => 0.025, 5 => 0.035, _ => 0.06 };
+                assert!(l1 < bound, "{slope:?} at {t} s: {l1} against ANUGA");
+            }
+            let lost = 1.0 - solver.diagnostics().unwrap().volume / volume;
+            assert!(lost.abs() < 1e-6, "{slope:?}: {lost} of the volume lost");
+            assert_sane(solver.as_ref(), &scene, "hump");
+        }
+    }
+}

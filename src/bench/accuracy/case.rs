@@ -16,20 +16,31 @@
 //!   sectors, and two measures of the rastered radial profile's symmetry (axes against
 //!   diagonals, and the spread over 24 sectors: see [`Measurement::angular_spread`]). No
 //!   closed-form height: height errors are not given.
+//!
+//! Over terrain (the knob `bed_slope` matters only here):
+//! - [`Case::Thacker`]: Thacker's planar oscillation in a paraboloid 0.1 m deep and 1 m in
+//!   radius, the water's centroid circling 0.5 m off its centre, for one period (4.49 s): the
+//!   rastered depth over the basin against [`Thacker`]'s, the particles' heights, the period
+//!   error from the centroid's phase and the orbit's radius kept (as the amplitude).
+//! - [`Case::LakeAtRest`]: a lake 0.3 m deep over a bump 0.1 m high in a 2 m walled basin,
+//!   for 5 s: how fast the water that should be still moves (root-mean-square speed at the
+//!   end, over the wave speed, ranks the runs), and the rastered depth against `0.3 − b`.
 
 use std::time::Instant;
 
 use glam::DVec2;
 use serde::Serialize;
 
-use crate::analytic::{Ritter, Seiche, Stoker};
+use crate::analytic::{Ritter, Seiche, Stoker, Thacker};
 use crate::field::{HeightField, RasterSpec};
 use crate::input::IsInput;
 use crate::scene::{
-    Boundary, CircleKeys, Domain, Integrator, OutputSettings, RasterMode, Scene, SolverSettings, WaterBody,
+    Boundary, CircleKeys, Domain, Integrator, OutputSettings, RasterMode, Scene, SolverSettings, Surface, SurfacePlane,
+    TerrainKeys, WaterBody,
 };
 use crate::solver::{BackendError, Device, Solver, StepError};
 use crate::sph::{KernelChoice, LatticeKind, Smoothing};
+use crate::terrain::{BedSlope, Layer};
 
 const G: f64 = 9.81;
 
@@ -45,11 +56,16 @@ pub enum Case {
     StandingWave,
     /// Circular dam break on a dry floor.
     CircularDamBreak,
+    /// Thacker's planar oscillation in a paraboloid bowl.
+    Thacker,
+    /// A lake at rest over a bump.
+    LakeAtRest,
 }
 
 impl Case {
     /// Every case, in the study's order.
-    pub const ALL: [Case; 4] = [Case::Ritter, Case::Stoker, Case::StandingWave, Case::CircularDamBreak];
+    pub const ALL: [Case; 6] =
+        [Case::Ritter, Case::Stoker, Case::StandingWave, Case::CircularDamBreak, Case::Thacker, Case::LakeAtRest];
 
     /// The name on the command line and in the outputs.
     pub fn name(self) -> &'static str {
@@ -58,7 +74,14 @@ impl Case {
             Case::Stoker => "stoker",
             Case::StandingWave => "standing-wave",
             Case::CircularDamBreak => "circular-dam-break",
+            Case::Thacker => "thacker",
+            Case::LakeAtRest => "lake-at-rest",
         }
+    }
+
+    /// Whether the case runs over terrain (where the knob `bed_slope` means something).
+    pub fn has_terrain(self) -> bool {
+        matches!(self, Case::Thacker | Case::LakeAtRest)
     }
 
     /// The case called `name` (as reference files spell it).
@@ -66,12 +89,25 @@ impl Case {
         Case::ALL.into_iter().find(|c| c.name() == name)
     }
 
-    /// The error that ranks runs of this case: relative L1 of the height profile, or for the
-    /// circular dam break the relative front-radius error.
+    /// The error that ranks runs of this case: relative L1 of the height profile (of the depth
+    /// field for Thacker's bowl), for the circular dam break the relative front-radius error,
+    /// for the lake at rest the root-mean-square speed over the wave speed `√(g D)` (the
+    /// water should be still).
     pub fn headline(self, m: &Measurement) -> f64 {
         match self {
             Case::CircularDamBreak => m.front_error.map_or(f64::NAN, |e| e.abs() / m.front_exact.unwrap_or(1.0)),
+            Case::LakeAtRest => m.speed_rms.map_or(f64::NAN, |v| v / (G * LAKE_LEVEL).sqrt()),
             _ => m.l1.unwrap_or(f64::NAN),
+        }
+    }
+
+    /// What [`Case::headline`] measures, for the plot's axis.
+    pub fn headline_label(self) -> &'static str {
+        match self {
+            Case::CircularDamBreak => "front radius error",
+            Case::LakeAtRest => "rms speed / wave speed",
+            Case::Thacker => "relative L1 depth error",
+            _ => "relative L1 height error",
         }
     }
 
@@ -85,6 +121,7 @@ impl Case {
             lattice: knobs.lattice,
             smoothing: knobs.smoothing,
             max_smoothing_growth: knobs.max_smoothing_growth,
+            bed_slope: knobs.bed_slope,
             dt: None,
             ..SolverSettings::default()
         };
@@ -123,6 +160,14 @@ impl Case {
                 output: OutputSettings::default(),
                 terrain: Default::default(),
             },
+            Case::Thacker => {
+                let k = THACKER.eta * THACKER.h0 / (THACKER.a * THACKER.a);
+                let surface =
+                    SurfacePlane { elevation: -k * THACKER.eta, slope: [2.0 * k, 0.0], origin: THACKER.center };
+                let bowl = Layer::Paraboloid { center: THACKER.center, radius: THACKER.a, depth: THACKER.h0 };
+                basin([4.0, 4.0], solver, bowl, Surface::Plane(surface), THACKER.velocity(0.0))
+            }
+            Case::LakeAtRest => basin([2.0, 2.0], solver, LAKE_BUMP, Surface::Level(LAKE_LEVEL), [0.0, 0.0]),
         }
     }
 
@@ -132,7 +177,26 @@ impl Case {
             Case::Ritter | Case::Stoker => 0.4,
             Case::StandingWave => 3.25 * SEICHE.period(),
             Case::CircularDamBreak => 0.15,
+            Case::Thacker => THACKER.period(),
+            Case::LakeAtRest => 5.0,
         }
+    }
+}
+
+/// A walled basin of `size` over `layer`, filled to `surface` and moving at `velocity`.
+fn basin(size: [f64; 2], solver: SolverSettings, layer: Layer, surface: Surface, velocity: [f64; 2]) -> Scene {
+    Scene {
+        domain: Domain { min: [0.0, 0.0], max: size, boundary_x: Boundary::Wall, boundary_y: Boundary::Wall },
+        solver,
+        water: vec![WaterBody {
+            depth: None,
+            surface: Some(surface),
+            velocity,
+            ..WaterBody::rect([0.0, 0.0], size, 0.0)
+        }],
+        object: vec![],
+        output: OutputSettings::default(),
+        terrain: TerrainKeys { layers: vec![layer], ..TerrainKeys::default() },
     }
 }
 
@@ -144,6 +208,9 @@ impl std::fmt::Display for Case {
 
 const SEICHE: Seiche = Seiche { length: 2.0, depth: 0.5, amplitude: 0.01, g: G };
 const CIRCLE_R0: f64 = 0.5;
+const THACKER: Thacker = Thacker { h0: 0.1, a: 1.0, eta: 0.5, center: [2.0, 2.0], g: G };
+const LAKE_BUMP: Layer = Layer::Bump { center: [1.0, 1.0], radius: 0.5, height: 0.1 };
+const LAKE_LEVEL: f64 = 0.3;
 
 /// The knobs a run is made with.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -164,6 +231,8 @@ pub struct Knobs {
     pub smoothing: Smoothing,
     /// The adaptive smoothing length's cap on `H / H₀`.
     pub max_smoothing_growth: f64,
+    /// How the bed term reads the ground's slope (terrain cases only).
+    pub bed_slope: BedSlope,
 }
 
 impl Knobs {
@@ -179,6 +248,7 @@ impl Knobs {
             lattice: s.lattice,
             smoothing: s.smoothing,
             max_smoothing_growth: s.max_smoothing_growth,
+            bed_slope: s.bed_slope,
         }
     }
 }
@@ -237,6 +307,8 @@ pub struct Measurement {
     /// `Σ_r mean_k |h_rk − h̄_r| / Σ_r h̄_r`: 0 for a circle, whatever the symmetry of a
     /// departure from it.
     pub angular_spread: Option<f64>,
+    /// Lake at rest: the water's root-mean-square speed at the end, m/s (exact: 0).
+    pub speed_rms: Option<f64>,
 }
 
 /// Why a run could not be made.
@@ -341,6 +413,7 @@ pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement,
         asymmetry: None,
         profile_asymmetry: None,
         angular_spread: None,
+        speed_rms: None,
     };
     let t = solver.time();
     let exact: Box<dyn Fn(f64) -> f64> = match case {
@@ -373,6 +446,10 @@ pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement,
             (m.profile_asymmetry, m.angular_spread) = (Some(asymmetry), Some(spread));
             return Ok(m);
         }
+        Case::Thacker | Case::LakeAtRest => {
+            measure_over_terrain(case, solver.as_mut(), &scene, &mut m).map_err(step)?;
+            return Ok(m);
+        }
     };
     // The profile along x, y-averaged over the channel, at the spacing.
     // A centimetre wave on half a metre of water is smaller than the plain sum's ripple where
@@ -390,6 +467,50 @@ pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement,
     let (pl1, pl2, plinf) = norms(&sim, &want);
     (m.particle_l1, m.particle_l2, m.particle_linf) = (Some(pl1), Some(pl2), Some(plinf));
     Ok(m)
+}
+
+/// The terrain cases' measures: the rastered depth over the whole basin and the particles'
+/// heights against the exact depth, and Thacker's phase and orbit or the lake's stillness.
+fn measure_over_terrain(case: Case, s: &mut dyn Solver, scene: &Scene, m: &mut Measurement) -> Result<(), StepError> {
+    let t = s.time();
+    // (The basins' minimum corner is the origin: the bed's local coordinates are the scene's.)
+    let bed = scene.bed().expect("a terrain case has a bed");
+    let exact = |p: DVec2| match case {
+        Case::Thacker => THACKER.depth(p.to_array(), t),
+        _ => (LAKE_LEVEL - bed.elevation(p.as_vec2()) as f64).max(0.0),
+    };
+    let spec =
+        RasterSpec::covering(scene.domain.min.into(), scene.domain.max.into(), scene.solver.spacing, RasterMode::Sum);
+    let field = s.raster(&spec)?;
+    let cells = (0..spec.ny).flat_map(|j| (0..spec.nx).map(move |i| (i, j)));
+    let (sim, want): (Vec<f64>, Vec<f64>) =
+        cells.map(|(i, j)| (field.at(i, j) as f64, exact(spec.centre(i, j)))).unzip();
+    let (l1, l2, linf) = norms(&sim, &want);
+    (m.l1, m.l2, m.linf) = (Some(l1), Some(l2), Some(linf));
+    let p = s.particles()?;
+    let (sim, want): (Vec<f64>, Vec<f64>) =
+        p.iter().map(|r| (r[2] as f64, exact(DVec2::new(r[0] as f64, r[1] as f64)))).unzip();
+    let (pl1, pl2, plinf) = norms(&sim, &want);
+    (m.particle_l1, m.particle_l2, m.particle_linf) = (Some(pl1), Some(pl2), Some(plinf));
+    if case == Case::LakeAtRest {
+        let squares: f64 = p.iter().map(|r| (r[3] as f64).powi(2) + (r[4] as f64).powi(2)).sum();
+        m.speed_rms = Some((squares / p.len() as f64).sqrt());
+        return Ok(());
+    }
+    // The centroid (volume-weighted) against the exact orbit: its phase lag over the time run
+    // as a period error, its radius over η.
+    let water = s.snapshot()?.particles;
+    let (mut volume, mut c) = (0.0, DVec2::ZERO);
+    for (x, v) in water.pos.iter().zip(&water.vol) {
+        volume += *v as f64;
+        c += *v as f64 * x.as_dvec2();
+    }
+    let d = c / volume - DVec2::from(THACKER.center);
+    let lag = (THACKER.omega() * t - d.y.atan2(d.x) + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+        - std::f64::consts::PI;
+    m.period_error = Some(lag / (THACKER.omega() * t));
+    m.amplitude_kept = Some(d.length() / THACKER.eta);
+    Ok(())
 }
 
 fn seiche_mode(s: &dyn Solver) -> Result<f64, crate::solver::DeviceError> {

@@ -24,6 +24,7 @@ use crate::input::{self, ArgError};
 use crate::scene::{Integrator, SolverSettings};
 use crate::solver::{BackendChoice, Device};
 use crate::sph::{KernelChoice, LatticeKind, Smoothing};
+use crate::terrain::BedSlope;
 
 /// The matrix to run.
 #[derive(Debug, Clone)]
@@ -46,6 +47,8 @@ pub struct Matrix {
     pub smoothings: Vec<Smoothing>,
     /// Caps of the adaptive smoothing length (they change nothing with a fixed one).
     pub growths: Vec<f64>,
+    /// Ways of reading the bed's slope (they change nothing on a flat bed).
+    pub bed_slopes: Vec<BedSlope>,
 }
 
 impl Matrix {
@@ -78,7 +81,15 @@ impl Matrix {
             }
         });
         knobs.dedup();
-        self.cases.iter().flat_map(|&case| knobs.iter().map(move |&k| (case, k))).collect()
+        let knobs = vary(knobs, &self.bed_slopes, |k, v| k.bed_slope = v);
+        // A flat case runs each set of the other knobs once, with the default bed slope (the
+        // slope varies fastest, so its repeats are neighbours).
+        let mut flat: Vec<Knobs> = knobs.iter().map(|&k| Knobs { bed_slope: BedSlope::default(), ..k }).collect();
+        flat.dedup();
+        self.cases
+            .iter()
+            .flat_map(|&case| if case.has_terrain() { &knobs } else { &flat }.iter().map(move |&k| (case, k)))
+            .collect()
     }
 
     /// The small matrix of `--smoke`, for CI: the cases asked for at two spacings, one setting
@@ -93,6 +104,7 @@ impl Matrix {
             lattices: vec![SolverSettings::default().lattice],
             smoothings: vec![SolverSettings::default().smoothing],
             growths: vec![SolverSettings::default().max_smoothing_growth],
+            bed_slopes: vec![BedSlope::default()],
             ..self
         }
     }
@@ -182,20 +194,30 @@ pub fn run(
 mod tests {
     use super::*;
 
-    /// Every combination, the first-listed knobs varying slowest, and the cap on `H / H₀` only
-    /// for adaptive runs (a fixed run would repeat once per cap).
-    #[test]
-    fn the_matrix_runs_every_combination_once() {
-        let m = Matrix {
-            cases: vec![Case::Ritter, Case::StandingWave],
+    /// `cases` at spacings 0.04 and 0.02 m, one setting of every other knob.
+    fn two_spacings(cases: Vec<Case>) -> Matrix {
+        Matrix {
+            cases,
             spacings: vec![0.04, 0.02],
             ratios: vec![4.0],
             kernels: vec![KernelChoice::Consistent],
             integrators: vec![Integrator::SymplecticEuler],
             cfls: vec![0.5],
             lattices: vec![LatticeKind::Square],
+            smoothings: vec![Smoothing::Fixed],
+            growths: vec![2.0],
+            bed_slopes: vec![BedSlope::Point],
+        }
+    }
+
+    /// Every combination, the first-listed knobs varying slowest, and the cap on `H / H₀` only
+    /// for adaptive runs (a fixed run would repeat once per cap).
+    #[test]
+    fn the_matrix_runs_every_combination_once() {
+        let m = Matrix {
             smoothings: vec![Smoothing::Fixed, Smoothing::Adaptive],
             growths: vec![2.0, 3.0],
+            ..two_spacings(vec![Case::Ritter, Case::StandingWave])
         };
         let runs = m.runs();
         let row = |(c, k): &(Case, Knobs)| (*c, k.spacing, k.smoothing, k.max_smoothing_growth);
@@ -210,5 +232,18 @@ mod tests {
             })
             .collect();
         assert_eq!(runs.iter().map(row).collect::<Vec<_>>(), want);
+    }
+
+    /// The bed slope varies for the terrain cases only: a flat case runs each other set of
+    /// knobs once, whichever bed slopes are asked for.
+    #[test]
+    fn the_bed_slope_varies_over_terrain_only() {
+        for slopes in [vec![BedSlope::Point, BedSlope::Kernel], vec![BedSlope::Kernel]] {
+            let m = Matrix { bed_slopes: slopes.clone(), ..two_spacings(vec![Case::Ritter, Case::Thacker]) };
+            let runs: Vec<_> = m.runs().iter().map(|(c, k)| (*c, k.spacing, k.bed_slope)).collect();
+            let mut want: Vec<_> = [0.04, 0.02].map(|s| (Case::Ritter, s, BedSlope::default())).to_vec();
+            want.extend([0.04, 0.02].into_iter().flat_map(|s| slopes.iter().map(move |&b| (Case::Thacker, s, b))));
+            assert_eq!(runs, want, "bed slopes {slopes:?}");
+        }
     }
 }

@@ -36,6 +36,7 @@ fn columns(m: &Measurement, on_front: bool) -> Vec<(&'static str, String)> {
         ("lattice", k.lattice.name().into()),
         ("smoothing", k.smoothing.name().into()),
         ("max_smoothing_growth", k.max_smoothing_growth.to_string()),
+        ("bed_slope", k.bed_slope.name().into()),
         ("particles", m.particles.to_string()),
         ("steps", m.steps.to_string()),
         ("sim_seconds", format!("{:.6}", m.sim_seconds)),
@@ -55,6 +56,7 @@ fn columns(m: &Measurement, on_front: bool) -> Vec<(&'static str, String)> {
         ("asymmetry", opt(m.asymmetry)),
         ("profile_asymmetry", opt(m.profile_asymmetry)),
         ("angular_spread", opt(m.angular_spread)),
+        ("speed_rms", opt(m.speed_rms)),
         ("pareto", on_front.to_string()),
     ]
 }
@@ -100,15 +102,15 @@ pub fn markdown(rows: &[Measurement], front: &[usize], command: &str) -> String 
             continue;
         }
         idx.sort_by(|&a, &b| rows[a].wall_per_sim_second.total_cmp(&rows[b].wall_per_sim_second));
-        let _ = writeln!(s, "\n## {}\n", case.name());
-        s.push_str("| spacing | H/s | kernel | integrator | CFL | lattice | smoothing | particles | steps | mean dt | wall s / sim s | L1 | L2 | L∞ | particle L1 | front error | period error | amplitude kept | asymmetry | profile asymmetry | angular spread |\n");
-        s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        let _ = writeln!(s, "\n## {}\n\nRanked by the {}.\n", case.name(), case.headline_label());
+        s.push_str("| spacing | H/s | kernel | integrator | CFL | lattice | smoothing | bed slope | particles | steps | mean dt | wall s / sim s | L1 | L2 | L∞ | particle L1 | front error | period error | amplitude kept | asymmetry | profile asymmetry | angular spread | rms speed |\n");
+        s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         for i in idx {
             let (m, k) = (&rows[i], &rows[i].knobs);
             let b = if front.contains(&i) { "**" } else { "" };
             let _ = writeln!(
                 s,
-                "| {b}{}{b} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2e} s | {b}{:.3}{b} | {b}{}{b} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {b}{}{b} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.2e} s | {b}{:.3}{b} | {b}{}{b} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 k.spacing,
                 k.smoothing_ratio,
                 k.kernel.name(),
@@ -116,6 +118,7 @@ pub fn markdown(rows: &[Measurement], front: &[usize], command: &str) -> String 
                 k.cfl,
                 k.lattice.name(),
                 smoothing_label(k),
+                if m.case.has_terrain() { k.bed_slope.name() } else { "–" },
                 m.particles,
                 m.steps,
                 m.dt_mean,
@@ -130,6 +133,7 @@ pub fn markdown(rows: &[Measurement], front: &[usize], command: &str) -> String 
                 pct(m.asymmetry),
                 pct(m.profile_asymmetry),
                 pct(m.angular_spread),
+                m.speed_rms.map_or("–".into(), |v| format!("{v:.1e} m/s")),
             );
         }
     }

@@ -30,7 +30,7 @@ pub fn svg(rows: &[Measurement], front: &[usize], refs: &[Reference]) -> String 
         let y0 = margin;
         let _ =
             writeln!(s, "<rect x=\"{x0}\" y=\"{y0}\" width=\"{pw}\" height=\"{ph}\" fill=\"none\" stroke=\"#444\"/>");
-        let label = if *case == Case::CircularDamBreak { "front radius error" } else { "relative L1 height error" };
+        let label = case.headline_label();
         let _ = writeln!(
             s,
             "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\" font-weight=\"bold\">{}</text>",

@@ -10,6 +10,7 @@ use swp::bench::accuracy::Case;
 use swp::scene::{Integrator, Quality};
 use swp::solver::BackendChoice;
 use swp::sph::{KernelChoice, LatticeKind, Smoothing};
+use swp::terrain::BedSlope;
 
 /// `swp`'s flags.
 #[derive(Parser)]
@@ -132,53 +133,7 @@ pub enum BenchCommand {
     },
     /// Error against analytic solutions and the wall time it costs, over a matrix of knobs:
     /// writes runs.csv, summary.md and pareto.svg.
-    Accuracy {
-        /// Output folder (created; the three files are replaced whole).
-        #[arg(long)]
-        out: PathBuf,
-        /// A small matrix for CI: two spacings, one setting of every other knob.
-        #[arg(long)]
-        smoke: bool,
-        /// Another solver's runs to draw on the plot (CSV: case, solver, dx, wall_per_sim_second,
-        /// l1; `scripts/anuga_dambreak.py` writes one).
-        #[arg(long)]
-        reference: Option<PathBuf>,
-        /// Cases.
-        #[arg(long, value_delimiter = ',', value_parser = one_of(&Case::ALL, Case::name), default_values_t = Case::ALL)]
-        cases: Vec<Case>,
-        /// Particle spacings, m (smoke: 0.04,0.02).
-        #[arg(long, value_delimiter = ',', default_values_t = [0.04, 0.02, 0.01])]
-        spacings: Vec<f64>,
-        /// Smoothing ratios H / spacing (smoke: 2).
-        #[arg(long, value_delimiter = ',', default_values_t = [2.0, 3.0, 4.0, 5.0])]
-        ratios: Vec<f64>,
-        /// Kernel sets (smoke: consistent).
-        #[arg(long, value_delimiter = ',', value_parser = one_of(&KernelChoice::ALL, KernelChoice::name),
-              default_values_t = KernelChoice::ALL)]
-        kernels: Vec<KernelChoice>,
-        /// Integrators (smoke: symplectic-euler).
-        #[arg(long, value_delimiter = ',', value_parser = one_of(&Integrator::ALL, Integrator::name),
-              default_values_t = Integrator::ALL)]
-        integrators: Vec<Integrator>,
-        /// CFL numbers (smoke: 0.25).
-        #[arg(long, value_delimiter = ',', default_values_t = [0.25, 0.5])]
-        cfls: Vec<f64>,
-        /// Seeding lattices (smoke: the scene default, square).
-        #[arg(long, alias = "lattice", value_delimiter = ',', value_parser = one_of(&LatticeKind::ALL, LatticeKind::name),
-              default_values_t = LatticeKind::ALL)]
-        lattices: Vec<LatticeKind>,
-        /// Fixed or adaptive smoothing lengths (default and smoke: the scene default).
-        #[arg(long, alias = "smoothing", value_delimiter = ',', value_parser = one_of(&Smoothing::ALL, Smoothing::name),
-              default_values_t = [swp::scene::SolverSettings::default().smoothing])]
-        smoothings: Vec<Smoothing>,
-        /// Caps on H / H₀ of the adaptive smoothing length (default and smoke: the scene default).
-        #[arg(long, alias = "max-smoothing-growth", value_delimiter = ',',
-              default_values_t = [swp::scene::SolverSettings::default().max_smoothing_growth])]
-        max_smoothing_growths: Vec<f64>,
-        /// Backend.
-        #[arg(long, value_parser = backend(), default_value_t = BackendChoice::Cpu)]
-        backend: BackendChoice,
-    },
+    Accuracy(Box<AccuracyFlags>),
     /// What each effect costs: a pond bare and with walls, viscosity, objects, height-field
     /// output, shared memory, streaming, and all of them; per-pass times per step.
     Effects {
@@ -244,4 +199,59 @@ fn one_of<T: Copy + Send + Sync + 'static>(
 /// `--backend`'s parser.
 fn backend() -> impl TypedValueParser<Value = BackendChoice> {
     one_of(&BackendChoice::ALL, BackendChoice::name)
+}
+
+/// `swp bench accuracy`'s flags (boxed in [`BenchCommand`]: the matrix is by far its largest
+/// variant).
+#[derive(clap::Args)]
+pub struct AccuracyFlags {
+    /// Output folder (created; the three files are replaced whole).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// A small matrix for CI: two spacings, one setting of every other knob.
+    #[arg(long)]
+    pub smoke: bool,
+    /// Another solver's runs to draw on the plot (CSV: case, solver, dx, wall_per_sim_second,
+    /// l1; `scripts/anuga_dambreak.py` writes one).
+    #[arg(long)]
+    pub reference: Option<PathBuf>,
+    /// Cases.
+    #[arg(long, value_delimiter = ',', value_parser = one_of(&Case::ALL, Case::name), default_values_t = Case::ALL)]
+    pub cases: Vec<Case>,
+    /// Particle spacings, m (smoke: 0.04,0.02).
+    #[arg(long, value_delimiter = ',', default_values_t = [0.04, 0.02, 0.01])]
+    pub spacings: Vec<f64>,
+    /// Smoothing ratios H / spacing (smoke: 2).
+    #[arg(long, value_delimiter = ',', default_values_t = [2.0, 3.0, 4.0, 5.0])]
+    pub ratios: Vec<f64>,
+    /// Kernel sets (smoke: consistent).
+    #[arg(long, value_delimiter = ',', value_parser = one_of(&KernelChoice::ALL, KernelChoice::name),
+          default_values_t = KernelChoice::ALL)]
+    pub kernels: Vec<KernelChoice>,
+    /// Integrators (smoke: symplectic-euler).
+    #[arg(long, value_delimiter = ',', value_parser = one_of(&Integrator::ALL, Integrator::name),
+          default_values_t = Integrator::ALL)]
+    pub integrators: Vec<Integrator>,
+    /// CFL numbers (smoke: 0.25).
+    #[arg(long, value_delimiter = ',', default_values_t = [0.25, 0.5])]
+    pub cfls: Vec<f64>,
+    /// Seeding lattices (smoke: the scene default, square).
+    #[arg(long, alias = "lattice", value_delimiter = ',', value_parser = one_of(&LatticeKind::ALL, LatticeKind::name),
+          default_values_t = LatticeKind::ALL)]
+    pub lattices: Vec<LatticeKind>,
+    /// Fixed or adaptive smoothing lengths (default and smoke: the scene default).
+    #[arg(long, alias = "smoothing", value_delimiter = ',', value_parser = one_of(&Smoothing::ALL, Smoothing::name),
+          default_values_t = [swp::scene::SolverSettings::default().smoothing])]
+    pub smoothings: Vec<Smoothing>,
+    /// Caps on H / H₀ of the adaptive smoothing length (default and smoke: the scene default).
+    #[arg(long, alias = "max-smoothing-growth", value_delimiter = ',',
+          default_values_t = [swp::scene::SolverSettings::default().max_smoothing_growth])]
+    pub max_smoothing_growths: Vec<f64>,
+    /// Ways of reading the bed's slope, for the terrain cases (smoke: point).
+    #[arg(long, value_delimiter = ',', value_parser = one_of(&BedSlope::ALL, BedSlope::name),
+          default_values_t = BedSlope::ALL)]
+    pub bed_slopes: Vec<BedSlope>,
+    /// Backend.
+    #[arg(long, value_parser = backend(), default_value_t = BackendChoice::Cpu)]
+    pub backend: BackendChoice,
 }

@@ -128,24 +128,29 @@ fn bench(what: BenchCommand) -> Result<(), Failure> {
             let args = LoadArgs { streams, stream_rate, moves, seconds, rounds, network_threads, tick_hz };
             print(&load::run(&args)?, json)
         }
-        BenchCommand::Accuracy {
-            out,
-            smoke,
-            reference,
-            cases,
-            spacings,
-            ratios,
-            kernels,
-            integrators,
-            cfls,
-            lattices,
-            smoothings,
-            max_smoothing_growths: growths,
-            backend,
-        } => {
-            let matrix = Matrix { cases, spacings, ratios, kernels, integrators, cfls, lattices, smoothings, growths };
+        BenchCommand::Accuracy(flags) => {
+            let f = *flags;
+            let matrix = Matrix {
+                cases: f.cases,
+                spacings: f.spacings,
+                ratios: f.ratios,
+                kernels: f.kernels,
+                integrators: f.integrators,
+                cfls: f.cfls,
+                lattices: f.lattices,
+                smoothings: f.smoothings,
+                growths: f.max_smoothing_growths,
+                bed_slopes: f.bed_slopes,
+            };
             let command = std::env::args().collect::<Vec<_>>().join(" ");
-            let args = AccuracyArgs { out, matrix, smoke, reference, backend, command };
+            let args = AccuracyArgs {
+                out: f.out,
+                matrix,
+                smoke: f.smoke,
+                reference: f.reference,
+                backend: f.backend,
+                command,
+            };
             let bar = progress_bar(true, "{bar:40} {pos}/{len} {msg} eta {eta}");
             let report = accuracy::run(&args, &mut |done, total, case, k| {
                 bar.set_length(total as u64);
