@@ -24,6 +24,13 @@ use crate::scene::SceneError;
 /// cells it holds (`max_terrain_cells`) is lower.
 pub const MAX_HEIGHTMAP_CELLS: u64 = 1 << 28;
 
+/// Largest size of an elevation a layer or a heightmap gives, m: ten kilometres, as deep as
+/// water may be ([`crate::scene::bounds::MAX_DEPTH`]).
+pub const MAX_ELEVATION: f64 = 1e4;
+/// Steepest a layer may be, `|∇b|`: a rise of a kilometre per metre, a cliff. The bed term
+/// accelerates water by `g |∇b|`, so this bounds it as gravity's bound bounds `g`.
+pub const MAX_SLOPE: f64 = 1e3;
+
 /// One analytic layer of the bed, added to the heightmap (or alone).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", deny_unknown_fields)]
@@ -61,31 +68,41 @@ pub enum Layer {
 }
 
 impl Layer {
-    /// Refuses a layer with a non-finite value or a radius that is not positive, naming
-    /// `key` (`terrain.layer[k]`).
+    /// Refuses a layer with a value out of range, naming `key` (`terrain.layer[k]`): a centre
+    /// or origin beyond [`MAX_COORDINATE`], an elevation, height or depth beyond
+    /// [`MAX_ELEVATION`], a radius that is not positive, and a layer steeper than
+    /// [`MAX_SLOPE`] anywhere (a plane's slope; a bump's `1.54 · height / radius`, a
+    /// paraboloid's `2 · depth / radius` at their steepest). Finite but absurd values
+    /// (an elevation of 1e308 m) would otherwise overflow the first step in `f32`.
     fn check(&self, key: &str) -> Result<(), SceneError> {
+        use crate::scene::bounds::{components_at_most, size_at_most, MAX_COORDINATE};
         let bad = |what: &str, reason: String| SceneError::Invalid { key: format!("{key}.{what}"), reason };
-        let finite = |what: &str, v: &[f64]| match v.iter().all(|x| x.is_finite()) {
-            true => Ok(()),
-            false => Err(bad(what, format!("must be finite, got {v:?}"))),
-        };
-        // A round layer: a finite centre and value, and a positive radius.
-        let round = |kind: &str, center: [f64; 2], radius: f64, (name, value): (&str, f64)| {
-            finite(&format!("{kind}.center"), &center)?;
-            finite(&format!("{kind}.{name}"), &[value])?;
-            match radius.is_finite() && radius > 0.0 {
+        // A round layer: a centre in range, a value in range, a positive radius, not too steep.
+        let round = |kind: &str, center: [f64; 2], radius: f64, (name, value): (&str, f64), steepest: f64| {
+            components_at_most(&format!("{key}.{kind}.center"), &center, MAX_COORDINATE, " m")?;
+            size_at_most(&format!("{key}.{kind}.{name}"), value, MAX_ELEVATION, " m")?;
+            if !(radius.is_finite() && radius > 0.0 && radius <= 2.0 * MAX_COORDINATE) {
+                return Err(bad(
+                    &format!("{kind}.radius"),
+                    format!("must be a positive length up to {:e} m, got {radius:?}", 2.0 * MAX_COORDINATE),
+                ));
+            }
+            match steepest * value.abs() / radius <= MAX_SLOPE {
                 true => Ok(()),
-                false => Err(bad(&format!("{kind}.radius"), format!("must be a positive length, got {radius}"))),
+                false => Err(bad(
+                    &format!("{kind}.radius"),
+                    format!("makes the layer steeper than {MAX_SLOPE:e} ({name} {value:?} over radius {radius:?})"),
+                )),
             }
         };
         match *self {
             Layer::Plane { origin, elevation, slope } => {
-                finite("plane.origin", &origin)?;
-                finite("plane.elevation", &[elevation])?;
-                finite("plane.slope", &slope)
+                components_at_most(&format!("{key}.plane.origin"), &origin, MAX_COORDINATE, " m")?;
+                size_at_most(&format!("{key}.plane.elevation"), elevation, MAX_ELEVATION, " m")?;
+                components_at_most(&format!("{key}.plane.slope"), &slope, MAX_SLOPE, "")
             }
-            Layer::Bump { center, radius, height } => round("bump", center, radius, ("height", height)),
-            Layer::Paraboloid { center, radius, depth } => round("paraboloid", center, radius, ("depth", depth)),
+            Layer::Bump { center, radius, height } => round("bump", center, radius, ("height", height), 1.54),
+            Layer::Paraboloid { center, radius, depth } => round("paraboloid", center, radius, ("depth", depth), 2.0),
         }
     }
 
@@ -151,9 +168,9 @@ impl Heightmap {
         if (nx * ny) as u64 > MAX_HEIGHTMAP_CELLS {
             return Err(bad(format!("{nx} × {ny} cells is more than {MAX_HEIGHTMAP_CELLS}")));
         }
-        if let Some(k) = data.iter().position(|v| !v.is_finite()) {
+        if let Some(k) = data.iter().position(|v| !(v.is_finite() && (v.abs() as f64) <= MAX_ELEVATION)) {
             return Err(bad(format!(
-                "row {}, column {} is {}: every elevation must be finite",
+                "row {}, column {} is {:?}: every elevation must be finite and within ±{MAX_ELEVATION:e} m",
                 k / nx,
                 k % nx,
                 data[k]
@@ -165,6 +182,23 @@ impl Heightmap {
                 return Err(bad(format!(
                     "its cell centres must span an increasing range, got {lo} to {hi} along axis {axis}"
                 )));
+            }
+        }
+        // Steepest between neighbouring cells, as the bilinear patches' slopes are.
+        let step = |axis: usize, n: usize| if n > 1 { (max[axis] - min[axis]) / (n - 1) as f64 } else { f64::INFINITY };
+        let (sx, sy) = (step(0, nx), step(1, ny));
+        let steepest = |a: usize, b: usize, d: f64| (data[a] as f64 - data[b] as f64).abs() / d;
+        for j in 0..ny {
+            for i in 0..nx {
+                let k = j * nx + i;
+                let along_x = if i + 1 < nx { steepest(k, k + 1, sx) } else { 0.0 };
+                let along_y = if j + 1 < ny { steepest(k, k + nx, sy) } else { 0.0 };
+                let rise = along_x.max(along_y);
+                if rise > MAX_SLOPE {
+                    return Err(bad(format!(
+                        "rises {rise:.3e} per metre from row {j}, column {i}: steeper than {MAX_SLOPE:e} (cells {sx:e} × {sy:e} m apart)"
+                    )));
+                }
             }
         }
         Ok(Heightmap { nx, ny, min, max, data: data.into() })
@@ -774,6 +808,21 @@ mod tests {
         let e = Terrain::new(None, vec![Layer::Plane { origin: [0.0, f64::NAN], elevation: 0.0, slope: [0.0; 2] }])
             .unwrap_err();
         assert!(e.to_string().contains("terrain.layer[0].plane.origin"), "{e}");
+        // Finite but absurd values, which would overflow the first step in f32 (the fuzzer's
+        // find: an elevation of −1e308), are refused too.
+        says(Heightmap::new(key, 2, 1, lo, hi, vec![0.0, -1e30]), "within ±1e4 m");
+        says(Heightmap::new(key, 2, 1, lo, DVec2::new(1e-6, 1.0), vec![0.0, 1.0]), "steeper than 1e3");
+        let refused = |layer: Layer, key: &str| {
+            let e = Terrain::new(None, vec![layer]).unwrap_err().to_string();
+            assert!(e.contains(key), "{e:?} should name {key}");
+        };
+        let plane = |elevation: f64, slope: f64| Layer::Plane { origin: [0.0; 2], elevation, slope: [slope, 0.0] };
+        refused(plane(-1e308, 0.0), "terrain.layer[0].plane.elevation");
+        refused(plane(0.0, 1e308), "terrain.layer[0].plane.slope");
+        refused(Layer::Bump { center: [0.0; 2], radius: 1e-300, height: 0.15 }, "terrain.layer[0].bump.radius");
+        refused(Layer::Bump { center: [1e308, 0.0], radius: 1.0, height: 0.15 }, "terrain.layer[0].bump.center");
+        refused(Layer::Paraboloid { center: [0.0; 2], radius: 1.0, depth: 1e5 }, "terrain.layer[0].paraboloid.depth");
+        assert!(Terrain::new(None, vec![plane(1e4, 1e3)]).is_ok(), "the bounds themselves are allowed");
     }
 
     /// The layers' scene-file spelling: `plane = { … }`, `bump = { … }`, `paraboloid = { … }`,

@@ -205,6 +205,9 @@ mod tests {
         refused(&format!("[terrain]\nheightmap = \"bed.npy\"\n{body}depth = 0.1\n"), "terrain.heightmap");
         refused(&format!("[terrain]\nscale = 2.0\n{body}depth = 0.1\n"), "terrain.scale");
         refused(&format!("{bowl}{body}depth = 0.1\n"), "terrain.layer[0].paraboloid.radius");
+        // A surface 10 km above a bed that falls away: deeper than any water may be.
+        let cliff = "[[terrain.layer]]\nplane = { origin = [0.0, 0.0], elevation = -1e4, slope = [-1e3, 0.0] }\n";
+        refused(&format!("{cliff}{body}surface = 0.0\n"), "water[0].surface");
         assert!(scene(&format!("[terrain]\nheight_map = \"x\"\n{body}depth = 0.1\n")).is_err(), "unknown keys");
     }
 

@@ -188,6 +188,18 @@ impl Scene {
                     if depth < super::bounds::MIN_DEPTH {
                         continue;
                     }
+                    if depth > super::bounds::MAX_DEPTH {
+                        let at = local + origin;
+                        return Err(invalid(
+                            format!("water[{k}].surface"),
+                            format!(
+                                "lies {depth:e} m above the bed at ({:.3}, {:.3}): deeper than {:e} m",
+                                at.x,
+                                at.y,
+                                super::bounds::MAX_DEPTH
+                            ),
+                        ));
+                    }
                     wet += 1;
                     if (present + particles.len()) as u64 >= limit {
                         return Err(SceneError::TooManyParticles {
