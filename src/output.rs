@@ -1,5 +1,5 @@
-//! What `swp simulate` writes: `heights.npy`, `particles.npy`, `meta.json` and, for a scene
-//! with terrain, `terrain.npy` (the bed at the same cells), all or nothing.
+//! What `swp simulate` writes: `heights.npy`, `particles.npy`, `objects.json`, `meta.json`
+//! and, for a scene with terrain, `terrain.npy` (the bed at the same cells), all or nothing.
 //!
 //! Files are written into a fresh sibling folder and moved into place only when all of them
 //! are complete, so a failed or interrupted run never leaves a half-written output behind.
@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::field::{write_npy_f32, HeightField, NpyError};
+use crate::solver::objects::ObjectState;
 use crate::solver::{Diagnostics, ParticleRecord, PassStat};
 
 /// Output could not be written.
@@ -87,18 +88,26 @@ pub fn check_out_dir(dir: &Path) -> Result<(), OutputError> {
 }
 
 /// The files [`write_outputs`] writes.
-const OUTPUTS: [&str; 4] = ["heights.npy", "particles.npy", "meta.json", "terrain.npy"];
+const OUTPUTS: [&str; 5] = ["heights.npy", "particles.npy", "objects.json", "meta.json", "terrain.npy"];
 
-/// Writes the outputs into `dir` (created if missing) all at once: `terrain` (the bed at the
-/// height field's cells) where the scene has terrain. A `terrain.npy` of an earlier run is
-/// removed when this one has none, so the folder never pairs a run with another's ground.
-pub fn write_outputs(
-    dir: &Path,
-    heights: &HeightField,
-    terrain: Option<&HeightField>,
-    particles: &[ParticleRecord],
-    meta: &Meta,
-) -> Result<(), OutputError> {
+/// What a run writes.
+#[derive(Debug, Clone, Copy)]
+pub struct Outputs<'a> {
+    /// The height field (`heights.npy`).
+    pub heights: &'a HeightField,
+    /// The bed at the same cells, where the scene has terrain (`terrain.npy`).
+    pub terrain: Option<&'a HeightField>,
+    /// The particles (`particles.npy`).
+    pub particles: &'a [ParticleRecord],
+    /// Every object's state, in scene order (`objects.json`, a list: empty without objects).
+    pub objects: &'a [ObjectState],
+    /// `meta.json`.
+    pub meta: &'a Meta,
+}
+
+/// Writes `out` into `dir` (created if missing) all at once. A `terrain.npy` of an earlier run
+/// is removed when this one has none, so the folder never pairs a run with another's ground.
+pub fn write_outputs(dir: &Path, out: &Outputs) -> Result<(), OutputError> {
     check_out_dir(dir)?;
     let parent = match dir.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
@@ -107,27 +116,21 @@ pub fn write_outputs(
     fs::create_dir_all(&parent).map_err(io(&parent))?;
     let name = dir.file_name().map_or("out".into(), |n| n.to_string_lossy().into_owned());
     let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
-    let result = write_into(&staging, heights, terrain, particles, meta).and_then(|()| move_into_place(&staging, dir));
+    let result = write_into(&staging, out).and_then(|()| move_into_place(&staging, dir));
     if staging.exists() {
         let _ = fs::remove_dir_all(&staging);
     }
     result
 }
 
-fn write_into(
-    staging: &Path,
-    heights: &HeightField,
-    terrain: Option<&HeightField>,
-    particles: &[ParticleRecord],
-    meta: &Meta,
-) -> Result<(), OutputError> {
+fn write_into(staging: &Path, out: &Outputs) -> Result<(), OutputError> {
     fs::create_dir_all(staging).map_err(io(staging))?;
     let file = |name: &str| -> Result<(PathBuf, BufWriter<fs::File>), OutputError> {
         let path = staging.join(name);
         let f = fs::File::create(&path).map_err(io(&path))?;
         Ok((path, BufWriter::new(f)))
     };
-    for (name, field) in [("heights.npy", Some(heights)), ("terrain.npy", terrain)] {
+    for (name, field) in [("heights.npy", Some(out.heights)), ("terrain.npy", out.terrain)] {
         if let Some(field) = field {
             let (path, mut w) = file(name)?;
             write_npy_f32(&mut w, &[field.ny, field.nx], &field.data)?;
@@ -135,13 +138,30 @@ fn write_into(
         }
     }
     let (path, mut w) = file("particles.npy")?;
-    let flat: Vec<f32> = particles.iter().flatten().copied().collect();
-    write_npy_f32(&mut w, &[particles.len(), 5], &flat)?;
+    let flat: Vec<f32> = out.particles.iter().flatten().copied().collect();
+    write_npy_f32(&mut w, &[out.particles.len(), 5], &flat)?;
     w.flush().map_err(io(&path))?;
-    let (path, mut w) = file("meta.json")?;
-    serde_json::to_writer_pretty(&mut w, meta).map_err(|e| OutputError::Io { path: path.clone(), source: e.into() })?;
-    writeln!(w).and_then(|()| w.flush()).map_err(io(&path))?;
+    let json = |name: &str, value: &dyn erased::Json| -> Result<(), OutputError> {
+        let (path, mut w) = file(name)?;
+        value.write(&mut w).map_err(|e| OutputError::Io { path: path.clone(), source: e.into() })?;
+        writeln!(w).and_then(|()| w.flush()).map_err(io(&path))
+    };
+    json("objects.json", &out.objects)?;
+    json("meta.json", out.meta)?;
     Ok(())
+}
+
+/// Pretty JSON of any serialisable value behind one `dyn` (so one closure writes both files).
+mod erased {
+    pub trait Json {
+        fn write(&self, w: &mut dyn std::io::Write) -> serde_json::Result<()>;
+    }
+
+    impl<T: serde::Serialize + ?Sized> Json for T {
+        fn write(&self, w: &mut dyn std::io::Write) -> serde_json::Result<()> {
+            serde_json::to_writer_pretty(w, self)
+        }
+    }
 }
 
 fn move_into_place(staging: &Path, dir: &Path) -> Result<(), OutputError> {

@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use crate::field::RasterSpec;
 use crate::input::{ArgError, IsInput};
-use crate::output::{check_out_dir, write_outputs, Meta, OutputError};
+use crate::output::{check_out_dir, write_outputs, Meta, OutputError, Outputs};
 use crate::scene::{preset, Scene, SceneError, PRESETS};
 use crate::solver::{make_solver, BackendChoice, BackendError, DeviceError, StepError};
 
@@ -197,6 +197,7 @@ impl Simulation {
         let heights = solver.raster(&spec)?;
         let terrain = self.scene.bed().map(|bed| bed.raster(&spec, self.scene.domain.min.into()));
         let particles = solver.particles()?;
+        let objects = crate::solver::objects::states(solver.as_mut())?;
         let (d, stats, info) = (solver.diagnostics()?, solver.stats(), solver.backend());
         let meta = Meta {
             origin: heights.origin,
@@ -218,7 +219,14 @@ impl Simulation {
             terrain: terrain.is_some(),
             diagnostics: d,
         };
-        write_outputs(&self.out, &heights, terrain.as_ref(), &particles, &meta)?;
+        let outputs = Outputs {
+            heights: &heights,
+            terrain: terrain.as_ref(),
+            particles: &particles,
+            objects: &objects,
+            meta: &meta,
+        };
+        write_outputs(&self.out, &outputs)?;
         Ok(Simulated { meta, out: self.out.clone() })
     }
 }

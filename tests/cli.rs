@@ -64,11 +64,35 @@ fn simulate_a_preset_writes_numpy_arrays_and_meta() {
     assert!(!meta["passes"].as_array().unwrap().iter().any(|p| p["name"] == "viscosity"));
     let n = meta["particles"].as_u64().unwrap();
     check_with_numpy(&out, 500, 16, n);
+    let objects: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("objects.json")).unwrap()).unwrap();
+    assert_eq!(objects, serde_json::json!([]), "a scene without objects lists none");
     // A second run into the same folder replaces the files.
     let o = swp(&["simulate", "--preset", "dam-break-dry", "--until", "0.05", "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let leftovers: Vec<_> = std::fs::read_dir(tmp.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert_eq!(leftovers.len(), 1, "staging folders left behind: {leftovers:?}");
+}
+
+/// `objects.json`: per object its id, pose, velocity and the water's force and torque on it at
+/// the final time; a boat crossing a pond at 1 m/s is held back by the water.
+#[test]
+fn simulate_writes_each_objects_state_and_load() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let o = swp(&["simulate", "--preset", "pond-boat", "--until", "0.5", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let objects: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("objects.json")).unwrap()).unwrap();
+    let list = objects.as_array().unwrap();
+    assert_eq!(list.len(), 1);
+    let boat = &list[0];
+    for key in ["id", "position", "angle", "velocity", "angular_velocity", "force", "torque"] {
+        assert!(boat.get(key).is_some(), "objects.json lacks {key}: {boat}");
+    }
+    assert_eq!(boat["id"], 0);
+    let x = |key: &str| boat[key][0].as_f64().unwrap();
+    // The boat starts at x = 0.8 m and moves at 1 m/s.
+    assert!((x("position") - 1.3).abs() < 1e-9 && x("velocity") == 1.0, "{boat}");
+    assert!(x("force") < -10.0, "the water holds the boat back: {boat}");
 }
 
 #[test]

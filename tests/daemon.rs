@@ -167,6 +167,10 @@ async fn a_moving_object_raises_the_water_in_front_of_it() {
     assert!(front > 0.2 + 0.01, "the water ahead of the boat is raised: {front}");
     assert!(front > behind + 0.02, "ahead {front} stands above behind {behind}");
     assert!(s[0].velocity.as_ref().unwrap().x > 0.05, "the water ahead is pushed forward");
+    // GetScene gives the water's load on it: the water it pushes pushes back.
+    let info = c.get_scene(pb::GetSceneRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+    let force = info.objects[0].force.as_ref().expect("the boat's force");
+    assert!(force.x < -1.0 && force.y.abs() < 0.1 * force.x.abs(), "the water holds the boat back: {force:?}");
     d.stop().await;
 }
 

@@ -409,6 +409,17 @@ fn objects_agree() {
     // lavapipe 5.5e-6 m in position and 5.8e-6 m in height on the defaults (`H/s = 4`), and
     // 2.4e-5 and 1.2e-4 m at `H/s = 2`.
     assert!(ex < 3e-5 && eh < 3e-5, "positions off by {ex}, heights by {eh}");
+    // The water's load on the boat, evaluated from each backend's state: the states' difference
+    // above carried through the boat's pressure.
+    let (lc, lg) = (cpu.object_loads().unwrap()[0], gpu.object_loads().unwrap()[0]);
+    let (df, dt) =
+        ((lc.force - lg.force).length() / lc.force.length(), (lc.torque - lg.torque).abs() / lc.torque.abs());
+    println!(
+        "boat load: {:?} N, {:.4} N·m on the CPU; relative difference {df:.1e} in force, {dt:.1e} in torque",
+        lc.force, lc.torque
+    );
+    // (measured on lavapipe: 1.7e-6 and 1.8e-6)
+    assert!(df < 2e-5 && dt < 2e-5, "loads {lc:?} against {lg:?}");
     // Moving an object between steps reaches the GPU.
     let mut m = gpu.object_motion(0).unwrap();
     m.position.y += 0.5;

@@ -855,3 +855,111 @@ backend_tests! {
         }
     }
 }
+
+/// A 4 × 2 m basin 0.3 m deep, moving at `u` along x, with a 0.4 m square box held at its
+/// centre.
+fn held_box(boundary: &str, u: f64) -> Scene {
+    Scene::from_toml(&format!(
+        r#"
+[domain]
+min = [0.0, 0.0]
+max = [4.0, 2.0]
+boundary_x = "{boundary}"
+boundary_y = "{boundary}"
+[solver]
+spacing = 0.04
+[[water]]
+rect = {{ min = [0.0, 0.0], max = [4.0, 2.0] }}
+depth = 0.3
+velocity = [{u}, 0.0]
+[[object]]
+box = {{ center = [2.0, 1.0], size = [0.4, 0.4] }}
+"#
+    ))
+    .unwrap()
+}
+
+backend_tests! {
+    /// The water's load on a box held still (`Solver::object_loads`): in a lake at rest the
+    /// thrusts on opposite faces cancel, in a current the box is pushed downstream, and the
+    /// torque on a box square to the flow stays near zero. Scale: the hydrostatic thrust on one
+    /// face, `ρ g D² L / 2` = 176.6 N.
+    fn a_held_box_feels_no_net_load_at_rest_and_is_pushed_downstream_by_a_current(b) {
+        let thrust = 1000.0 * G * 0.3 * 0.3 / 2.0 * 0.4;
+        for (boundary, u) in [("wall", 0.0), ("periodic", 0.5)] {
+            let scene = held_box(boundary, u);
+            let mut solver = b.solver(&scene);
+            solver.advance_to(1.0, &mut |_| {}).unwrap();
+            let load = solver.object_loads().unwrap()[0];
+            println!("{} {boundary}, u = {u} m/s: force {:?} N, torque {:.3e} N·m", b.name, load.force, load.torque);
+            if u == 0.0 {
+                assert!(load.force.length() < 1e-2 * thrust, "a lake at rest pushes the box: {load:?}");
+            } else {
+                assert!(load.force.x > 0.05 * thrust, "the current does not push the box: {load:?}");
+                assert!(load.force.y.abs() < 1e-2 * load.force.x, "a sideways load: {load:?}");
+            }
+            assert!(load.torque.abs() < 1e-3 * thrust * 0.4, "a torque on a square box: {load:?}");
+        }
+    }
+}
+
+/// A reservoir 0.3 m deep in a 1 m walled channel (periodic across, 0.64 m wide) held back by a
+/// gate: a kinematic box spanning the channel from x = 1.0 to 1.2 m, at `spacing`.
+fn gated_reservoir(spacing: f64) -> Scene {
+    let gate_top = 0.64 - spacing;
+    let water_end = 1.0 - spacing;
+    Scene::from_toml(&format!(
+        r#"
+[domain]
+min = [0.0, 0.0]
+max = [2.0, 0.64]
+boundary_x = "wall"
+boundary_y = "periodic"
+[solver]
+spacing = {spacing}
+[[water]]
+rect = {{ min = [0.0, 0.0], max = [{water_end}, 0.64] }}
+depth = 0.3
+[[object]]
+rect = {{ min = [1.0, 0.0], max = [1.2, {gate_top}] }}
+"#
+    ))
+    .unwrap()
+}
+
+backend_tests! {
+    /// The load's size against hydrostatics: a gate holding back still water is pushed with
+    /// the thrust `ρ g h² W / 2` of the depth `h` against it over the channel's width `W`. After
+    /// 2 s of settling, the force averaged over the next second (sampled every 0.05 s) against
+    /// the thrust of the reservoir's rastered depth (mean over 0.2 < x < 0.7 m), at two
+    /// spacings: the error and its fall with the spacing (docs/objects.md).
+    fn a_gate_holding_back_still_water_feels_its_hydrostatic_thrust(b) {
+        let mut errors = Vec::new();
+        for spacing in [0.04, 0.02] {
+            let scene = gated_reservoir(spacing);
+            let mut solver = b.solver(&scene);
+            solver.advance_to(2.0, &mut |_| {}).unwrap();
+            let (mut force, mut samples) = (glam::DVec2::ZERO, 0);
+            for k in 1..=20 {
+                solver.advance_to(2.0 + 0.05 * k as f64, &mut |_| {}).unwrap();
+                force += solver.object_loads().unwrap()[0].force;
+                samples += 1;
+            }
+            force /= samples as f64;
+            let spec = RasterSpec::covering(DVec2::new(0.2, 0.0), DVec2::new(0.7, 0.64), spacing, RasterMode::Sum);
+            let column = solver.raster(&spec).unwrap().column_means();
+            let h = column.iter().sum::<f64>() / column.len() as f64;
+            let thrust = 1000.0 * G * h * h / 2.0 * 0.64;
+            let error = force.x / thrust - 1.0;
+            println!(
+                "{} spacing {spacing}: force {:.2} N (sideways {:.2e} N) against ρ g h² W / 2 = {thrust:.2} N at h = {h:.4} m: {:+.2} %",
+                b.name, force.x, force.y, 100.0 * error
+            );
+            assert!(force.y.abs() < 1e-3 * thrust, "a sideways load on the gate: {force}");
+            errors.push(error);
+        }
+        // (measured: −1.81 % and −0.28 %)
+        assert!(errors.iter().all(|e| e.abs() < 0.03), "thrust errors {errors:?}");
+        assert!(errors[1].abs() < errors[0].abs(), "the thrust error does not fall with the spacing: {errors:?}");
+    }
+}

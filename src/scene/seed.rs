@@ -310,11 +310,16 @@ pub fn object_seed(
         return Err(estimate.min(u64::MAX as f64) as u64);
     }
     let mut points = Vec::new();
+    // A site on the shape's edge belongs to it on every side: tested a hair nearer the centroid,
+    // so that rounding (`1.0 + 5 × 0.04` is above 1.2, `1.0 − 5 × 0.04` not below 0.8) cannot
+    // keep one edge's row and drop the opposite one, which would leave a symmetric shape lopsided
+    // and a still one pushed by a lake at rest.
+    let inward = 1.0 - 1e-9;
     for j in j0..=j1 {
-        let row = shape.row(c.y + j as f64 * s);
+        let row = shape.row(c.y + j as f64 * s * inward);
         for i in i0..=i1 {
             let d = DVec2::new(i as f64 * s, j as f64 * s);
-            if row.contains(c.x + d.x) {
+            if row.contains(c.x + d.x * inward) {
                 if points.len() as u64 >= room {
                     return Err(room + 1);
                 }
@@ -371,7 +376,8 @@ rect = { min = [0.2, 0.2], max = [0.6, 0.6] }
         let s = Scene::from_toml(text).unwrap();
         let seed = s.seed().unwrap();
         let virtuals: usize = seed.objects.iter().map(|o| o.points.len()).sum();
-        assert_eq!((seed.particles.len(), virtuals), (100, 16), "fits: 116 of 130");
+        // 5 × 5 sites: 0.2 to 0.6 every 0.1 m about the centroid, both edges included.
+        assert_eq!((seed.particles.len(), virtuals), (100, 25), "fits: 125 of 130");
         let mut tight = s.clone();
         tight.solver.max_particles = 115;
         match tight.seed() {

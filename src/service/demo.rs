@@ -43,7 +43,7 @@ pub async fn start(registry: &Arc<Registry>) -> Result<Option<Created>, ServiceE
     let circles: Vec<(u64, Circle)> = info
         .objects
         .iter()
-        .filter_map(|(id, _, pose)| pose.map(|m| (*id, Circle::through(0.5 * (lo + hi), &m))))
+        .filter_map(|(id, _, pose, _)| pose.map(|m| (*id, Circle::through(0.5 * (lo + hi), &m))))
         .collect();
     if !circles.is_empty() {
         tokio::spawn(steer(scene, circles));

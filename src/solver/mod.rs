@@ -511,6 +511,11 @@ pub trait Solver: Send {
     fn object_motion(&self, index: usize) -> Result<ObjectMotion, SolverError>;
     /// Moves object `index` (between steps): the caller's pose replaces the solver's.
     fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError>;
+    /// The water's force and torque on each object in the current state, in object order: the
+    /// reactions `−ρ V_i a_ij` of the pair terms the object-force pass gives the water (so
+    /// equal and opposite to them), the torque about each centroid. Newtons, with water of
+    /// [`objects::WATER_DENSITY`]; every object has one, kinematic or not.
+    fn object_loads(&mut self) -> Result<Vec<objects::Load>, StepError>;
     /// The bed and its rasters, where the scene has terrain: what surface fields add to the
     /// depths and renderers draw as the ground.
     fn ground(&mut self) -> Option<&mut Ground>;

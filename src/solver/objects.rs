@@ -6,6 +6,62 @@ use glam::{DVec2, Vec2};
 use super::{ObjectMotion, SolverError};
 use crate::scene::ObjectSeed;
 
+/// Density of water, kg/m³: a particle of volume `V` has mass `ρ V`, so that forces on
+/// objects are in newtons.
+pub const WATER_DENSITY: f64 = 1000.0;
+
+/// The water's force and torque on an object.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct Load {
+    /// Force, N.
+    pub force: DVec2,
+    /// Torque about the object's centroid, N·m (counter-clockwise positive).
+    pub torque: f64,
+}
+
+/// An object's state as outputs report it (`objects.json`, the daemon's object streams): its
+/// motion and the water's load on it, in world coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ObjectState {
+    /// The object's place among the scene's objects.
+    pub id: u64,
+    /// Centroid, m.
+    pub position: [f64; 2],
+    /// Orientation, rad.
+    pub angle: f64,
+    /// Centroid velocity, m/s.
+    pub velocity: [f64; 2],
+    /// rad/s.
+    pub angular_velocity: f64,
+    /// The water's force on it, N.
+    pub force: [f64; 2],
+    /// The water's torque about its centroid, N·m.
+    pub torque: f64,
+}
+
+impl ObjectState {
+    /// The state of object `id` in `motion` under `load`.
+    pub fn new(id: u64, motion: &ObjectMotion, load: &Load) -> ObjectState {
+        ObjectState {
+            id,
+            position: motion.position.to_array(),
+            angle: motion.angle,
+            velocity: motion.velocity.to_array(),
+            angular_velocity: motion.angular_velocity,
+            force: load.force.to_array(),
+            torque: load.torque,
+        }
+    }
+}
+
+/// Every object's state in `solver`, in object order, its id its index.
+pub fn states(solver: &mut dyn super::Solver) -> Result<Vec<ObjectState>, super::StepError> {
+    let loads = solver.object_loads()?;
+    // (An index below the count always has a motion.)
+    let motions = (0..loads.len()).filter_map(|index| solver.object_motion(index).ok());
+    Ok(motions.zip(&loads).enumerate().map(|(index, (m, load))| ObjectState::new(index as u64, &m, load)).collect())
+}
+
 /// One object: its virtual particles in its own frame and its motion.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Object {

@@ -415,10 +415,12 @@ pub fn info_message(i: &SceneInfo) -> pb::SceneInfo {
         objects: i
             .objects
             .iter()
-            .map(|(id, spec, pose)| pb::IdentifiedObject {
+            .map(|(id, spec, pose, load)| pb::IdentifiedObject {
                 object_id: *id,
                 spec: Some(object_message(spec)),
                 pose: pose.as_ref().map(pose_message),
+                force: load.map(|l| pb::Vec2 { x: l.force.x, y: l.force.y }),
+                torque: load.map_or(0.0, |l| l.torque),
             })
             .collect(),
         real_time_factor: i.real_time_factor,

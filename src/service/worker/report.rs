@@ -4,6 +4,7 @@ use std::sync::atomic::Ordering;
 
 use super::{Mode, Summary, Worker};
 use crate::scene::{ObjectSpec, Scene, WaterBody};
+use crate::solver::objects::Load;
 use crate::solver::{DeviceError, ObjectMotion, PassStat};
 
 pub use super::shm::ShmStats;
@@ -17,8 +18,8 @@ pub struct SceneInfo {
     pub scene: Scene,
     /// Water bodies by id.
     pub water: Vec<(u64, WaterBody)>,
-    /// Objects by id, with their current pose.
-    pub objects: Vec<(u64, ObjectSpec, Option<ObjectMotion>)>,
+    /// Objects by id, with their current pose and the water's load on them.
+    pub objects: Vec<(u64, ObjectSpec, Option<ObjectMotion>, Option<Load>)>,
     /// The real-time factor.
     pub real_time_factor: f64,
 }
@@ -69,13 +70,20 @@ pub struct SceneStats {
 }
 
 impl Worker {
-    pub(super) fn info(&self) -> SceneInfo {
+    /// The scene's description; the objects' loads are evaluated for it (a device that fails
+    /// to read back leaves them out rather than failing the description).
+    pub(super) fn info(&mut self) -> SceneInfo {
+        let loads = self.world.solver_mut().object_loads().unwrap_or_default();
         let world = &self.world;
+        let objects = world
+            .objects()
+            .enumerate()
+            .map(|(k, (id, spec))| (id, spec.clone(), world.object_motion(id).ok(), loads.get(k).copied()));
         SceneInfo {
             summary: self.summary.lock().expect("summary lock").clone(),
             scene: world.scene().clone(),
             water: world.bodies().iter().map(|b| (b.id, b.spec.clone())).collect(),
-            objects: world.objects().map(|(id, spec)| (id, spec.clone(), world.object_motion(id).ok())).collect(),
+            objects: objects.collect(),
             real_time_factor: self.factor,
         }
     }

@@ -235,7 +235,7 @@ pub fn pressure<const AV: bool>(
 }
 
 /// Adds the pressure (and artificial viscosity) of objects' virtual particles, which have
-/// the scene's `H₀` (one-way, as with a fixed `H`).
+/// the scene's `H₀`, as [`super::forces::object_force`] does with a fixed `H`.
 pub fn object_force<const AV: bool>(
     water: &Sources,
     lengths: &Lengths,
@@ -247,17 +247,32 @@ pub fn object_force<const AV: bool>(
     if virt.n.pos.is_empty() {
         return;
     }
+    acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).leaves().for_each(|(i, ai)| {
+        let mut a = Vec2::ZERO;
+        object_pairs::<AV>(water, lengths, virt, c, choice, i, |_, t| a += t);
+        *ai += a;
+    });
+}
+
+/// [`super::forces::object_pairs`] with adaptive smoothing lengths: `f(j, a)` for each virtual
+/// particle `j` near water particle `i`, `a` the acceleration it gives `i`.
+#[inline(always)]
+pub fn object_pairs<const AV: bool>(
+    water: &Sources,
+    lengths: &Lengths,
+    virt: &Sources,
+    c: &PressureParams,
+    choice: KernelChoice,
+    i: usize,
+    mut f: impl FnMut(usize, Vec2),
+) {
     let h0 = lengths.h0;
     let (inv_h, scale) = (1.0 / h0, choice.grad_scale(h0));
-    acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).leaves().for_each(|(i, ai)| {
-        let (p, u, me) = (water.n.pos[i], water.vel[i], lengths.side::<AV>(water, i));
-        let mut a = Vec2::ZERO;
-        virt.n.for_each_within(p, me.smoothing.max(h0), |j, d, r2| {
-            let wave = if AV { virt.c[j] } else { 0.0 };
-            let peer = Side { height: virt.h[j], wave, smoothing: h0, inv_h, scale };
-            a += pair::<AV>(c, choice, me, peer, d, r2, u - virt.vel[j], virt.vol[j]);
-        });
-        *ai += a;
+    let (p, u, me) = (water.n.pos[i], water.vel[i], lengths.side::<AV>(water, i));
+    virt.n.for_each_within(p, me.smoothing.max(h0), |j, d, r2| {
+        let wave = if AV { virt.c[j] } else { 0.0 };
+        let peer = Side { height: virt.h[j], wave, smoothing: h0, inv_h, scale };
+        f(j, pair::<AV>(c, choice, me, peer, d, r2, u - virt.vel[j], virt.vol[j]));
     });
 }
 

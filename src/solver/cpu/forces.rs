@@ -211,7 +211,8 @@ pub fn wall_pressure<K: PairKernel, const AV: bool>(
 }
 
 /// Adds the pressure (and artificial viscosity) of objects' virtual particles on water: the
-/// same pair force as between water particles (one-way: nothing acts back on the object).
+/// same pair force as between water particles. What it gives the water, the water gives back
+/// to the objects ([`object_pairs`]).
 pub fn object_force<K: PairKernel, const AV: bool>(
     water: &Sources,
     virt: &Sources,
@@ -223,12 +224,27 @@ pub fn object_force<K: PairKernel, const AV: bool>(
         return;
     }
     acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).leaves().for_each(|(i, ai)| {
-        let (p, u, me) = (water.n.pos[i], water.vel[i], water.peer::<AV>(i));
         let mut a = Vec2::ZERO;
-        virt.n.for_each(p, c.h * c.h, |j, d, r2| {
-            a += d * c.pair1::<K, AV>(k, Offset::of(d, r2), virt.vol[j], u - virt.vel[j], me, virt.peer::<AV>(j));
-        });
+        object_pairs::<K, AV>(water, virt, c, k, i, |_, t| a += t);
         *ai += a;
+    });
+}
+
+/// Calls `f(j, a)` for each virtual particle `j` near water particle `i`, in a fixed order,
+/// with the acceleration `a` it gives `i`: the terms [`object_force`] sums, and whose
+/// reactions `−ρ V_i a` are the water's force on the objects.
+#[inline(always)]
+pub fn object_pairs<K: PairKernel, const AV: bool>(
+    water: &Sources,
+    virt: &Sources,
+    c: &PressureParams,
+    k: &K,
+    i: usize,
+    mut f: impl FnMut(usize, Vec2),
+) {
+    let (p, u, me) = (water.n.pos[i], water.vel[i], water.peer::<AV>(i));
+    virt.n.for_each(p, c.h * c.h, |j, d, r2| {
+        f(j, d * c.pair1::<K, AV>(k, Offset::of(d, r2), virt.vol[j], u - virt.vel[j], me, virt.peer::<AV>(j)));
     });
 }
 

@@ -19,7 +19,7 @@ use glam::{DVec2, Vec2};
 use self::adaptive::Lengths;
 use self::forces::{PressureParams, Sources};
 use self::integrate::Signal;
-use super::objects::Object;
+use super::objects::{Load, Object, WATER_DENSITY};
 use super::{
     BackendInfo, DeviceError, Diagnostics, Effects, ObjectMotion, Params, ParticleRecord, Pass, Solver, SolverError,
     StepError, StepStats,
@@ -41,9 +41,12 @@ struct Virtual {
     depth: Vec<f32>,
     /// `√(g · depth)`, for the artificial viscosity.
     wave: Vec<f32>,
+    /// The index of the object each belongs to.
+    object: Vec<u32>,
     sort: CellSort,
     scratch_vec2: Vec<Vec2>,
     scratch_f32: Vec<f32>,
+    scratch_u32: Vec<u32>,
 }
 
 impl Virtual {
@@ -60,11 +63,13 @@ impl Virtual {
         permute(&mut self.vol, &mut self.scratch_f32, perm);
         permute(&mut self.depth, &mut self.scratch_f32, perm);
         permute(&mut self.wave, &mut self.scratch_f32, perm);
+        permute(&mut self.object, &mut self.scratch_u32, perm);
         self.pos.truncate(live);
         self.vel.truncate(live);
         self.vol.truncate(live);
         self.depth.truncate(live);
         self.wave.truncate(live);
+        self.object.truncate(live);
     }
 }
 
@@ -102,6 +107,28 @@ pub struct CpuSolver {
     time: f64,
     outflow: f64,
     signal: Signal,
+}
+
+/// The water of `$s` (a [`CpuSolver`]) with particles `$p` as a force source and its
+/// smoothing lengths: a macro, so that the passes can borrow the accelerations beside it.
+macro_rules! water_sources {
+    ($s:expr, $p:expr) => {{
+        let w = Sources {
+            n: Neighbourhood { geo: &$s.geo, start: &$s.sort.start, pos: &$p.pos },
+            vel: &$p.vel,
+            h: &$p.h,
+            vol: &$p.vol,
+            c: &$s.wave,
+        };
+        let lengths = Lengths {
+            smoothing: &$p.smoothing,
+            inv_h: &$s.inv_h,
+            scale: &$s.scale,
+            reach: &$s.reach,
+            h0: $s.params.kernels.h,
+        };
+        (w, lengths)
+    }};
 }
 
 impl CpuSolver {
@@ -280,37 +307,9 @@ impl CpuSolver {
             }
             Pass::ObjectGrid => self.virt.sort_by_cell(&self.geo),
             Pass::ObjectForce => {
-                let v = &self.virt;
-                let virt = Sources {
-                    n: Neighbourhood { geo: &self.geo, start: &v.sort.start, pos: &v.pos },
-                    vel: &v.vel,
-                    h: &v.depth,
-                    vol: &v.vol,
-                    c: &v.wave,
-                };
-                let water = Sources {
-                    n: Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &self.p.pos },
-                    vel: &self.p.vel,
-                    h: &self.p.h,
-                    vol: &self.p.vol,
-                    c: &self.wave,
-                };
-                let acc = &mut self.p.acc;
-                let (smoothing, inv_h, scale, reach) = (&self.p.smoothing, &self.inv_h, &self.scale, &self.reach);
-                let lengths = Lengths { smoothing, inv_h, scale, reach, h0: k.h };
-                match (prm.adaptive, av) {
-                    (Some(_), true) => {
-                        adaptive::object_force::<true>(&water, &lengths, &virt, &pressure, k.choice, acc)
-                    }
-                    (Some(_), false) => {
-                        adaptive::object_force::<false>(&water, &lengths, &virt, &pressure, k.choice, acc)
-                    }
-                    (None, _) => crate::with_kernels!(k, kk => if av {
-                        forces::object_force::<_, true>(&water, &virt, &pressure, &kk, acc)
-                    } else {
-                        forces::object_force::<_, false>(&water, &virt, &pressure, &kk, acc)
-                    }),
-                }
+                let mut acc = std::mem::take(&mut self.p.acc);
+                self.object_force(&mut acc);
+                self.p.acc = acc;
             }
             Pass::Terrain => {
                 let ground = self.ground.as_ref().expect("the plan has terrain");
@@ -336,23 +335,15 @@ impl CpuSolver {
         (w, acc)
     }
 
+    /// The water as a force source and its smoothing lengths (empty unless adaptive).
+    fn water_sources(&self) -> (Sources<'_>, Lengths<'_>) {
+        water_sources!(self, self.p)
+    }
+
     /// [`water`](Self::water) with its smoothing lengths (empty unless adaptive).
     fn water_lengths(&mut self) -> (Sources<'_>, Lengths<'_>, &mut [Vec2]) {
         let p = &mut self.p;
-        let w = Sources {
-            n: Neighbourhood { geo: &self.geo, start: &self.sort.start, pos: &p.pos },
-            vel: &p.vel,
-            h: &p.h,
-            vol: &p.vol,
-            c: &self.wave,
-        };
-        let lengths = Lengths {
-            smoothing: &p.smoothing,
-            inv_h: &self.inv_h,
-            scale: &self.scale,
-            reach: &self.reach,
-            h0: self.params.kernels.h,
-        };
+        let (w, lengths) = water_sources!(self, p);
         (w, lengths, &mut p.acc)
     }
 
@@ -370,8 +361,9 @@ impl CpuSolver {
         v.vol.clear();
         v.depth.clear();
         v.wave.clear();
+        v.object.clear();
         let g = self.params.gravity;
-        for o in &mut self.objects {
+        for (index, o) in self.objects.iter_mut().enumerate() {
             o.advance(dt);
             o.for_each_point(origin, |x, u| {
                 v.pos.push(x);
@@ -379,8 +371,77 @@ impl CpuSolver {
                 v.vol.push(o.seed.volume);
                 v.depth.push(o.seed.depth);
                 v.wave.push((g * o.seed.depth).sqrt());
+                v.object.push(index as u32);
             });
         }
+    }
+
+    /// The water and the objects' virtual particles as force sources, and the smoothing
+    /// lengths: what the object-force pass and the loads read.
+    fn object_sources(&self) -> (Sources<'_>, Sources<'_>, Lengths<'_>) {
+        let v = &self.virt;
+        let virt = Sources {
+            n: Neighbourhood { geo: &self.geo, start: &v.sort.start, pos: &v.pos },
+            vel: &v.vel,
+            h: &v.depth,
+            vol: &v.vol,
+            c: &v.wave,
+        };
+        let (water, lengths) = self.water_sources();
+        (water, virt, lengths)
+    }
+
+    /// Adds the objects' pressure on the water to `acc` (the object-force pass).
+    fn object_force(&self, acc: &mut [Vec2]) {
+        let (water, virt, lengths) = self.object_sources();
+        let (k, prm) = (&self.params.kernels, &self.params);
+        let pressure = PressureParams { h: k.h, g: prm.gravity, alpha: prm.alpha };
+        match (prm.adaptive, self.effects.artificial_viscosity) {
+            (Some(_), true) => adaptive::object_force::<true>(&water, &lengths, &virt, &pressure, k.choice, acc),
+            (Some(_), false) => adaptive::object_force::<false>(&water, &lengths, &virt, &pressure, k.choice, acc),
+            (None, av) => crate::with_kernels!(k, kk => if av {
+                forces::object_force::<_, true>(&water, &virt, &pressure, &kk, acc)
+            } else {
+                forces::object_force::<_, false>(&water, &virt, &pressure, &kk, acc)
+            }),
+        }
+    }
+
+    /// The water's force and torque on each object in the current state: the reactions
+    /// `−ρ V_i a_ij` of the pair terms the object-force pass gave the water (equal and
+    /// opposite), the torque taken about the object's centroid at the virtual particle.
+    /// Summed in water order, then pair order, in f64: the same at any thread count.
+    fn loads(&self) -> Vec<Load> {
+        let mut loads = vec![Load::default(); self.objects.len()];
+        if self.virt.pos.is_empty() {
+            return loads;
+        }
+        let (water, virt, lengths) = self.object_sources();
+        let (k, prm) = (&self.params.kernels, &self.params);
+        let pressure = PressureParams { h: k.h, g: prm.gravity, alpha: prm.alpha };
+        let centres: Vec<DVec2> = self.objects.iter().map(|o| o.motion.position - prm.origin).collect();
+        let (vol, object, at) = (&self.p.vol, &self.virt.object, &self.virt.pos);
+        let mut take = |i: usize, j: usize, a: Vec2| {
+            let f = -(WATER_DENSITY * vol[i] as f64) * a.as_dvec2();
+            let o = object[j] as usize;
+            loads[o].force += f;
+            loads[o].torque += (at[j].as_dvec2() - centres[o]).perp_dot(f);
+        };
+        let n = self.p.pos.len();
+        match (prm.adaptive, self.effects.artificial_viscosity) {
+            (Some(_), true) => (0..n).for_each(|i| {
+                adaptive::object_pairs::<true>(&water, &lengths, &virt, &pressure, k.choice, i, |j, a| take(i, j, a))
+            }),
+            (Some(_), false) => (0..n).for_each(|i| {
+                adaptive::object_pairs::<false>(&water, &lengths, &virt, &pressure, k.choice, i, |j, a| take(i, j, a))
+            }),
+            (None, av) => crate::with_kernels!(k, kk => (0..n).for_each(|i| if av {
+                forces::object_pairs::<_, true>(&water, &virt, &pressure, &kk, i, |j, a| take(i, j, a))
+            } else {
+                forces::object_pairs::<_, false>(&water, &virt, &pressure, &kk, i, |j, a| take(i, j, a))
+            })),
+        }
+        loads
     }
 }
 
@@ -495,7 +556,52 @@ impl Solver for CpuSolver {
         super::objects::set_motion(&mut self.objects, index, motion)
     }
 
+    fn object_loads(&mut self) -> Result<Vec<Load>, StepError> {
+        Ok(self.loads())
+    }
+
     fn ground(&mut self) -> Option<&mut Ground> {
         self.ground.as_mut()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The loads are the water's pair forces taken back: `−Σ ρ V_i a_i` over what the
+    /// object-force pass gives the water, and the torque `−Σ (x_i − c) × ρ V_i a_i` (each pair
+    /// force lies along `x_i − x_j`, so the lever arm of the water particle and of the virtual one
+    /// give the same torque), with a fixed and an adaptive `H`, with and without the artificial
+    /// viscosity, for a boat that moves and turns. The pass sums each particle's terms in f32,
+    /// the loads in f64: they agree to that rounding, `32 ε Σ ρ V_i |a_i|`.
+    #[test]
+    fn loads_are_equal_and_opposite_to_the_forces_on_the_water() {
+        use crate::sph::Smoothing;
+        for (smoothing, alpha) in [(Smoothing::Fixed, 0.1), (Smoothing::Fixed, 0.0), (Smoothing::Adaptive, 0.1)] {
+            let mut scene = crate::scene::preset("pond-boat").unwrap().scene().unwrap();
+            scene.solver.smoothing = smoothing;
+            scene.solver.artificial_viscosity = alpha;
+            scene.object[0].angular_velocity = 1.5;
+            let mut s = CpuSolver::new(&scene).unwrap();
+            s.run_steps(20).unwrap();
+            let mut acc = vec![Vec2::ZERO; s.p.pos.len()];
+            s.object_force(&mut acc);
+            let centre = s.objects[0].motion.position - s.params.origin;
+            let (mut force, mut torque, mut scale) = (DVec2::ZERO, 0.0, 0.0);
+            for ((a, v), x) in acc.iter().zip(&s.p.vol).zip(&s.p.pos) {
+                let f = WATER_DENSITY * *v as f64 * a.as_dvec2();
+                force -= f;
+                torque -= (x.as_dvec2() - centre).perp_dot(f);
+                scale += f.length() * (1.0 + (x.as_dvec2() - centre).length());
+            }
+            let load = s.loads()[0];
+            let bound = 32.0 * f32::EPSILON as f64 * scale;
+            println!("{smoothing:?} α {alpha}: force {:?} N, torque {:.4} N·m; off by {:.1e} N, {:.1e} N·m (bound {bound:.1e})",
+                load.force, load.torque, (load.force - force).length(), (load.torque - torque).abs());
+            assert!(load.force.length() > 10.0, "a moving boat feels the water: {load:?}");
+            assert!((load.force - force).length() < bound, "{smoothing:?} α {alpha}: {load:?} against {force}");
+            assert!((load.torque - torque).abs() < bound, "{smoothing:?} α {alpha}: {load:?} against {torque}");
+        }
     }
 }

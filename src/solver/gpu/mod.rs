@@ -24,7 +24,8 @@ use wgpu::util::DeviceExt;
 
 use self::params::{Control, GpuBed, GpuParams, GpuPose, FLAG_NON_FINITE, FLAG_UNSTABLE};
 use self::set::SortedSet;
-use super::objects::Object;
+use super::objects::{Load, Object};
+use super::CpuSolver;
 use super::{
     BackendInfo, DeviceError, Diagnostics, Effects, LaterField, ObjectMotion, Params, ParticleRecord, Pass, Solver,
     SolverError, StepError, StepStats,
@@ -216,6 +217,8 @@ pub struct GpuSolver {
     last_dt: f64,
     /// The bed relative to the domain minimum, where the scene has terrain.
     ground: Option<Ground>,
+    /// The scene, for the CPU twin that evaluates objects' loads from the read-back state.
+    scene: Scene,
 }
 
 fn storage(device: &wgpu::Device, label: &str, bytes: &[u8]) -> wgpu::Buffer {
@@ -357,6 +360,7 @@ impl GpuSolver {
             timer: None,
             stats: StepStats::default(),
             time: seeding.time,
+            scene: scene.clone(),
         };
         if s.ctx.timestamps {
             let d = &s.ctx.device;
@@ -963,6 +967,16 @@ impl Solver for GpuSolver {
 
     fn object_motion(&self, index: usize) -> Result<ObjectMotion, SolverError> {
         super::objects::motion(self.objects.as_ref().map_or(&[], |o| &o.objects), index)
+    }
+
+    /// Evaluated on the host by the CPU twin from the read-back state (heights recomputed from
+    /// the positions, as the GPU's own height pass does), so only when asked: the loads of a
+    /// kinematic object are an output, not a part of the step.
+    fn object_loads(&mut self) -> Result<Vec<Load>, StepError> {
+        if self.object_count() == 0 {
+            return Ok(Vec::new());
+        }
+        CpuSolver::from_seeding(&self.scene, self.snapshot()?).object_loads()
     }
 
     /// Takes effect from the next step: the pose is uploaded when the next batch starts.
