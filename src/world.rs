@@ -359,6 +359,17 @@ impl World {
         Ok(self.solver.object_motion(self.object_index(id)?)?)
     }
 
+    /// Every object's state under its id, with the free surface under its centroid and its
+    /// gradient (central differences a particle spacing either side): an object stream's frame.
+    pub fn objects_at(&mut self) -> Result<Vec<crate::solver::objects::ObjectAt>, StepError> {
+        let delta = self.scene.solver.spacing;
+        let mut states = crate::solver::objects::states_at(self.solver.as_mut(), delta)?;
+        for (s, &id) in states.iter_mut().zip(&self.objects) {
+            s.state.id = id;
+        }
+        Ok(states)
+    }
+
     /// Every object's outline at its current pose, world coordinates, with at most `segments`
     /// vertices each: what a renderer draws over the water.
     pub fn object_outlines(&self, segments: usize) -> Vec<(u64, Vec<DVec2>)> {

@@ -174,6 +174,64 @@ async fn a_moving_object_raises_the_water_in_front_of_it() {
     d.stop().await;
 }
 
+/// `StreamObjectStates`: the first frame at once, then one per 1/rate of simulated time; per
+/// object its id, pose, the water's load and the free surface under its centroid; a rate that
+/// is not positive is refused naming it; deleting the scene ends the stream.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn object_states_stream_each_objects_pose_load_and_surface() {
+    let mut d = Daemon::cpu().await;
+    let c = &mut d.client;
+    let boat = format!(
+        "{POND}\n[[object]]\nbox = {{ center = [0.5, 0.5], size = [0.2, 0.3] }}\nvelocity = [0.8, 0.0]\ndepth = 0.4\n"
+    );
+    let id = create(c, &boat, pb::RunMode::LockStep).await;
+    let object_id =
+        c.get_scene(pb::GetSceneRequest { scene_id: id.clone() }).await.unwrap().into_inner().objects[0].object_id;
+    for rate in [0.0, -1.0, f64::NAN] {
+        let e = c.stream_object_states(pb::StreamObjectStatesRequest { scene_id: id.clone(), rate }).await.unwrap_err();
+        assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+        assert!(e.message().starts_with("rate"), "{}", e.message());
+    }
+    let request = pb::StreamObjectStatesRequest { scene_id: id.clone(), rate: 10.0 };
+    let mut s = c.stream_object_states(request).await.unwrap().into_inner();
+    let first = s.message().await.unwrap().unwrap();
+    assert_eq!((first.sequence, first.time, first.objects.len()), (0, 0.0, 1));
+    c.step(pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Seconds(0.4)) })
+        .await
+        .unwrap();
+    let mut times = Vec::new();
+    let last = loop {
+        let f = s.message().await.unwrap().unwrap();
+        assert_eq!(f.sequence as usize, times.len() + 1, "frames in order, none dropped while read");
+        times.push(f.time);
+        if (f.time - 0.4).abs() < 1e-6 {
+            break f;
+        }
+    };
+    assert_eq!(times.len(), 4, "one frame per 0.1 s: {times:?}");
+    let o = &last.objects[0];
+    assert_eq!(o.object_id, object_id);
+    let x = o.pose.as_ref().unwrap().position.as_ref().unwrap().x;
+    assert!((x - (0.5 + 0.8 * 0.4)).abs() < 1e-9, "the boat moved on at 0.8 m/s: {x}");
+    let force = o.force.as_ref().unwrap();
+    assert!(force.x < -1.0, "the water holds the boat back: {force:?}");
+    let g = o.surface_gradient.as_ref().unwrap();
+    println!(
+        "boat at {x:.3} m: force {force:?} N, torque {:.3e} N·m, surface {:.4} m, gradient {g:?}",
+        o.torque, o.surface
+    );
+    assert!(o.surface.is_finite() && o.surface >= 0.0 && g.x.is_finite() && g.y.is_finite(), "{o:?}");
+    c.delete_scene(pb::DeleteSceneRequest { scene_id: id }).await.unwrap();
+    loop {
+        match s.message().await {
+            Ok(Some(_)) => continue,
+            Ok(None) => break,
+            Err(e) => panic!("the stream should end cleanly when its scene goes: {e:?}"),
+        }
+    }
+    d.stop().await;
+}
+
 /// Frames of `s` up to the one at simulated time `end`.
 async fn newest(s: &mut tonic::Streaming<pb::HeightFrame>, end: f64) -> pb::HeightFrame {
     loop {

@@ -763,7 +763,7 @@ fn judge<T>(
 }
 
 /// Every RPC of the service, as the proto declares them.
-const RPCS: [(&str, Shape); 19] = [
+const RPCS: [(&str, Shape); 20] = [
     ("CreateScene", Shape::Unary),
     ("DeleteScene", Shape::Unary),
     ("ListScenes", Shape::Unary),
@@ -777,6 +777,7 @@ const RPCS: [(&str, Shape); 19] = [
     ("Control", Shape::Unary),
     ("Step", Shape::Unary),
     ("StreamHeightField", Shape::ServerStream),
+    ("StreamObjectStates", Shape::ServerStream),
     ("SampleHeights", Shape::Unary),
     ("GetStats", Shape::Unary),
     ("EnableSharedMemory", Shape::Unary),
@@ -1345,6 +1346,7 @@ enum Op {
     Control(Id, i32, Option<f64>),
     Step(Id, pb::StepRequest),
     Stream(Id, pb::StreamHeightFieldRequest),
+    StreamObjects(Id, f64),
     Sample(Id, Vec<pb::Vec2>),
     Stats(Id),
     EnableShm(Id, pb::EnableSharedMemoryRequest),
@@ -1376,6 +1378,7 @@ fn op() -> impl Strategy<Value = Op> {
         2 => (id(), enum_value(4), factor).prop_map(|(i, m, f)| Op::Control(i, m, f)),
         3 => (id(), step_request()).prop_map(|(i, s)| Op::Step(i, s)),
         2 => (id(), stream_request()).prop_map(|(i, s)| Op::Stream(i, s)),
+        1 => (id(), rate()).prop_map(|(i, rate)| Op::StreamObjects(i, rate)),
         2 => (id(), points).prop_map(|(i, p)| Op::Sample(i, p)),
         1 => id().prop_map(Op::Stats),
         2 => (id(), shm_request()).prop_map(|(i, s)| Op::EnableShm(i, s)),
@@ -1422,6 +1425,10 @@ impl Op {
             Op::Stream(i, r) => {
                 let r = pb::StreamHeightFieldRequest { scene_id: i.of(fixture), ..r };
                 read_some(&mut c.stream_height_field(r).await?.into_inner()).await
+            }
+            Op::StreamObjects(i, rate) => {
+                let r = pb::StreamObjectStatesRequest { scene_id: i.of(fixture), rate };
+                read_some(&mut c.stream_object_states(r).await?.into_inner()).await
             }
             Op::Sample(i, points) => {
                 c.sample_heights(pb::SampleHeightsRequest { scene_id: i.of(fixture), points }).await.map(drop)

@@ -1,5 +1,5 @@
-//! Height-field streams: what a stream asks for, the one-frame slot that decouples the
-//! simulation from a slow reader, and the encoded frames shared between streams.
+//! Height-field and object streams: what a stream asks for, the one-frame slot that decouples
+//! the simulation from a slow reader, and the encoded frames shared between streams.
 //!
 //! The scene worker never waits for a reader. Each stream owns a [`Slot`] holding at most one
 //! frame: publishing replaces a frame the reader has not taken yet and counts a drop, so a
@@ -20,6 +20,7 @@ use super::budget::Held;
 use crate::field::{codec, next_due, HeightField, RasterSpec};
 use crate::scene::RasterMode;
 use crate::shm::unix_micros;
+use crate::solver::objects::ObjectAt;
 use crate::solver::{DeviceError, LaterField};
 
 /// How a stream wants its frames encoded.
@@ -91,10 +92,23 @@ pub struct Frame {
     pub published_unix_micros: u64,
 }
 
-/// The newest unread frame of one stream.
-#[derive(Debug, Default)]
-pub struct Slot {
-    frame: Mutex<Option<Frame>>,
+/// A frame a stream delivers, which carries the count of frames its stream dropped so far.
+pub trait Counted {
+    /// Stamps the stream's dropped count on the frame.
+    fn set_dropped(&mut self, dropped: u64);
+}
+
+impl Counted for Frame {
+    fn set_dropped(&mut self, dropped: u64) {
+        self.dropped = dropped;
+    }
+}
+
+/// The newest unread frame of one stream: a height field ([`Frame`]) or the objects' states
+/// ([`ObjectFrame`]).
+#[derive(Debug)]
+pub struct Slot<T = Frame> {
+    frame: Mutex<Option<T>>,
     /// Why the stream ended, if a frame's field could not be read.
     failure: Mutex<Option<DeviceError>>,
     notify: Notify,
@@ -102,16 +116,28 @@ pub struct Slot {
     closed: AtomicBool,
 }
 
-impl Slot {
+impl<T> Default for Slot<T> {
+    fn default() -> Self {
+        Slot {
+            frame: Mutex::new(None),
+            failure: Mutex::new(None),
+            notify: Notify::new(),
+            dropped: AtomicU64::new(0),
+            closed: AtomicBool::new(false),
+        }
+    }
+}
+
+impl<T: Counted> Slot<T> {
     /// Puts `frame` in the slot, replacing (and counting as dropped) one not yet taken.
     /// Returns whether a frame was dropped.
-    pub fn publish(&self, mut frame: Frame) -> bool {
+    pub fn publish(&self, mut frame: T) -> bool {
         let mut held = self.frame.lock().expect("slot lock");
         let dropped = held.is_some();
         if dropped {
             self.dropped.fetch_add(1, Ordering::Relaxed);
         }
-        frame.dropped = self.dropped.load(Ordering::Relaxed);
+        frame.set_dropped(self.dropped.load(Ordering::Relaxed));
         *held = Some(frame);
         drop(held);
         self.notify.notify_one();
@@ -124,7 +150,7 @@ impl Slot {
         self.notify.notify_one();
     }
 
-    fn take(&self) -> Option<Frame> {
+    fn take(&self) -> Option<T> {
         self.frame.lock().expect("slot lock").take()
     }
 
@@ -137,7 +163,7 @@ impl Slot {
 
     /// The next frame: the one in the slot, or the next published; then the failure that
     /// ended the stream, if one did; `None` once the slot is closed and empty.
-    pub async fn next(&self) -> Option<Result<Frame, DeviceError>> {
+    pub async fn next(&self) -> Option<Result<T, DeviceError>> {
         loop {
             if let Some(frame) = self.take() {
                 return Some(Ok(frame));
@@ -148,6 +174,92 @@ impl Slot {
             self.notify.notified().await;
         }
     }
+}
+
+/// One frame of an object stream: every object's state at a simulated time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectFrame {
+    /// The scene's id.
+    pub scene_id: Arc<str>,
+    /// 0, 1, 2, … per stream; a gap is a frame this reader missed.
+    pub sequence: u64,
+    /// Simulated time, s.
+    pub time: f64,
+    /// Each object's state (its daemon id as `id`) and the free surface under its centroid.
+    pub objects: Arc<[ObjectAt]>,
+    /// Frames this stream has dropped so far.
+    pub dropped: u64,
+    /// Wall clock when the states were read, µs since the Unix epoch (latency).
+    pub published_unix_micros: u64,
+}
+
+impl Counted for ObjectFrame {
+    fn set_dropped(&mut self, dropped: u64) {
+        self.dropped = dropped;
+    }
+}
+
+/// One object stream, as its scene's worker keeps it.
+#[derive(Debug)]
+pub struct ObjectSubscription {
+    /// Frames per simulated second.
+    pub rate: f64,
+    /// Where its frames go.
+    pub slot: Arc<Slot<ObjectFrame>>,
+    /// The next frame's sequence number.
+    pub sequence: u64,
+    /// Simulated time of its next frame.
+    pub due: f64,
+}
+
+impl ObjectSubscription {
+    /// Whether its reader is gone (only the worker holds the slot).
+    pub fn abandoned(&self) -> bool {
+        Arc::strong_count(&self.slot) == 1
+    }
+}
+
+/// Sends the frame at `time` to each of `subs` that is due, reading the states (`read`) once
+/// for all of them and only if one is; returns how many frames went out and how many of those
+/// replaced one not yet read.
+pub fn publish_objects(
+    subs: &mut [ObjectSubscription],
+    scene_id: &str,
+    time: f64,
+    read: impl FnOnce() -> Result<Vec<ObjectAt>, crate::solver::StepError>,
+) -> Result<(u64, u64), crate::solver::StepError> {
+    let due = |s: &ObjectSubscription| time >= s.due - crate::solver::TIME_SLACK;
+    if !subs.iter().any(due) {
+        return Ok((0, 0));
+    }
+    let objects: Arc<[ObjectAt]> = read()?.into();
+    let scene_id: Arc<str> = scene_id.into();
+    let (mut sent, mut dropped) = (0, 0);
+    for sub in subs.iter_mut().filter(|s| due(s)) {
+        let frame = ObjectFrame {
+            scene_id: scene_id.clone(),
+            sequence: sub.sequence,
+            time,
+            objects: objects.clone(),
+            dropped: 0,
+            published_unix_micros: unix_micros(),
+        };
+        dropped += sub.slot.publish(frame) as u64;
+        sent += 1;
+        sub.sequence += 1;
+        sub.due = next_due(time, sub.rate);
+    }
+    Ok((sent, dropped))
+}
+
+/// The most bytes one object frame takes on the wire with `objects` objects: an object
+/// stream's charge is [`HELD_FRAMES`] of these.
+pub fn max_object_frame_bytes(objects: usize) -> u64 {
+    // The message around the states; per object its id, pose, velocity, load and surface
+    // (13 numbers and their tags, with room).
+    const ENVELOPE: u64 = 256;
+    const PER_OBJECT: u64 = 192;
+    ENVELOPE + PER_OBJECT * objects as u64
 }
 
 /// Frames of its largest size one stream is charged for against `limits.max_stream_bytes`:

@@ -12,7 +12,9 @@ use super::budget::{Budget, LimitError};
 use super::clock::{Clock, SystemClock};
 use super::config::Config;
 use super::error::ServiceError;
-use super::frames::{max_frame_bytes, Encoder, FrameSpec, StreamCount, StreamPermit, HELD_FRAMES};
+use super::frames::{
+    max_frame_bytes, max_object_frame_bytes, Encoder, FrameSpec, StreamCount, StreamPermit, HELD_FRAMES,
+};
 use super::request;
 use super::worker::{Command, Mode, Reply, Setup, Summary, Worker};
 use crate::field::RasterSpec;
@@ -165,7 +167,18 @@ impl Registry {
     /// A place among the daemon's `limits.max_streams` streams for a stream of `spec`, with
     /// what it may hold reserved in `limits.max_stream_bytes`.
     pub fn stream_permit(&self, spec: &FrameSpec) -> Result<StreamPermit, ServiceError> {
-        let bytes = self.stream_bytes.hold(HELD_FRAMES * max_frame_bytes(spec))?;
+        self.permit(max_frame_bytes(spec))
+    }
+
+    /// [`stream_permit`](Self::stream_permit) for an object stream, charged for frames of as
+    /// many objects as a scene may hold (`limits.max_bodies`).
+    pub fn object_stream_permit(&self) -> Result<StreamPermit, ServiceError> {
+        self.permit(max_object_frame_bytes(self.config.limits.max_bodies))
+    }
+
+    /// A stream's place, with [`HELD_FRAMES`] frames of `frame_bytes` reserved.
+    fn permit(&self, frame_bytes: u64) -> Result<StreamPermit, ServiceError> {
+        let bytes = self.stream_bytes.hold(HELD_FRAMES * frame_bytes)?;
         let limit = self.config.limits.max_streams;
         Ok(self.streams.acquire(limit, bytes).ok_or(LimitError::Streams { limit })?)
     }

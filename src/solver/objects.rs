@@ -62,6 +62,38 @@ pub fn states(solver: &mut dyn super::Solver) -> Result<Vec<ObjectState>, super:
     Ok(motions.zip(&loads).enumerate().map(|(index, (m, load))| ObjectState::new(index as u64, &m, load)).collect())
 }
 
+/// An object's state and the free surface under its centroid: what a renderer heaves and
+/// tilts the body by.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectAt {
+    /// Pose, velocity, force and torque.
+    pub state: ObjectState,
+    /// Free-surface elevation `h + b` at the centroid, m (the depth on a flat bed).
+    pub surface: f64,
+    /// Its gradient there, by central differences `delta` either side.
+    pub surface_gradient: [f64; 2],
+}
+
+/// [`states`] with the free surface under each centroid, its gradient by central differences
+/// `delta` either side (one gather of five points per object).
+pub fn states_at(solver: &mut dyn super::Solver, delta: f64) -> Result<Vec<ObjectAt>, super::StepError> {
+    let states = states(solver)?;
+    let mut points = Vec::with_capacity(5 * states.len());
+    for s in &states {
+        let c = DVec2::from(s.position);
+        points.extend([c, c + DVec2::X * delta, c - DVec2::X * delta, c + DVec2::Y * delta, c - DVec2::Y * delta]);
+    }
+    let samples = solver.sample(&points)?;
+    Ok(states
+        .into_iter()
+        .zip(samples.chunks(5))
+        .map(|(state, p)| {
+            let (s, ds) = (|k: usize| p[k].surface as f64, 2.0 * delta);
+            ObjectAt { state, surface: s(0), surface_gradient: [(s(1) - s(2)) / ds, (s(3) - s(4)) / ds] }
+        })
+        .collect())
+}
+
 /// One object: its virtual particles in its own frame and its motion.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Object {

@@ -16,7 +16,7 @@ use super::proto as pb;
 use crate::scene::Scene;
 use crate::service::budget::LimitError;
 use crate::service::error::{quoted, ServiceError};
-use crate::service::frames::{Slot, StreamPermit};
+use crate::service::frames::{Counted, ObjectFrame, Slot, StreamPermit};
 use crate::service::registry::{Registry, SceneRef};
 use crate::service::request::{self, Amount};
 use crate::service::worker::{Command, Mode};
@@ -36,6 +36,7 @@ impl SimulationService {
 }
 
 type FrameStream = Pin<Box<dyn Stream<Item = Result<pb::HeightFrame, Status>> + Send>>;
+type ObjectFrameStream = Pin<Box<dyn Stream<Item = Result<pb::ObjectStatesFrame, Status>> + Send>>;
 
 #[tonic::async_trait]
 impl pb::simulation_server::Simulation for SimulationService {
@@ -255,6 +256,21 @@ impl pb::simulation_server::Simulation for SimulationService {
         Ok(Response::new(Box::pin(frames(slot, permit))))
     }
 
+    type StreamObjectStatesStream = ObjectFrameStream;
+
+    #[tracing::instrument(skip_all, fields(scene = %request.get_ref().scene_id))]
+    async fn stream_object_states(
+        &self,
+        request: Request<pb::StreamObjectStatesRequest>,
+    ) -> Result<Response<ObjectFrameStream>, Status> {
+        let r = request.into_inner();
+        let scene = self.registry.get(&r.scene_id)?;
+        let rate = request::rate(r.rate)?;
+        let permit = self.registry.object_stream_permit()?;
+        let slot = scene.ask(|reply| Command::SubscribeObjects(rate, reply)).await?;
+        Ok(Response::new(Box::pin(object_frames(slot, permit))))
+    }
+
     async fn sample_heights(
         &self,
         request: Request<pb::SampleHeightsRequest>,
@@ -359,8 +375,26 @@ fn gone(scene_id: &str) -> ServiceError {
 /// (the client went away) drops the last reference but the worker's, which then forgets it;
 /// the permit goes back to the daemon's stream count with it.
 fn frames(slot: Arc<Slot>, permit: StreamPermit) -> impl Stream<Item = Result<pb::HeightFrame, Status>> {
-    futures_util::stream::unfold((slot, permit), |(slot, permit)| async move {
-        let frame = slot.next().await?.map(convert::frame_message).map_err(|e| ServiceError::from(e).into());
+    slot_stream(slot, permit, convert::frame_message)
+}
+
+/// The response stream of `StreamObjectStates`, as [`frames`].
+fn object_frames(
+    slot: Arc<Slot<ObjectFrame>>,
+    permit: StreamPermit,
+) -> impl Stream<Item = Result<pb::ObjectStatesFrame, Status>> {
+    slot_stream(slot, permit, convert::object_frame_message)
+}
+
+/// Frames from `slot`, each as `message` puts it on the wire, until the slot closes; the
+/// permit is held as long as the stream.
+fn slot_stream<T: Counted + Send + 'static, M>(
+    slot: Arc<Slot<T>>,
+    permit: StreamPermit,
+    message: fn(T) -> M,
+) -> impl Stream<Item = Result<M, Status>> {
+    futures_util::stream::unfold((slot, permit), move |(slot, permit)| async move {
+        let frame = slot.next().await?.map(message).map_err(|e| ServiceError::from(e).into());
         Some((frame, (slot, permit)))
     })
 }

@@ -17,9 +17,10 @@ use crate::scene::{
 };
 use crate::service::budget::check_terrain_cells;
 use crate::service::error::ServiceError;
-use crate::service::frames::{Encoding, Frame};
+use crate::service::frames::{Encoding, Frame, ObjectFrame};
 use crate::service::request::{CodecRequest, RasterRequest, StreamRequest};
 use crate::service::worker::{Mode, SceneInfo, SceneStats, ShmOpened, Summary, TerrainEditing};
+use crate::solver::objects::ObjectAt;
 use crate::solver::ObjectMotion;
 use crate::terrain::{png_size, scaled, Heightmap, Layer};
 use crate::world::TerrainEdit;
@@ -395,6 +396,34 @@ pub fn frame_message(f: Frame) -> pb::HeightFrame {
     }
 }
 
+/// An object stream's frame for the wire.
+pub fn object_frame_message(f: ObjectFrame) -> pb::ObjectStatesFrame {
+    let object = |o: &ObjectAt| {
+        let s = &o.state;
+        pb::ObjectState {
+            object_id: s.id,
+            pose: Some(pb::ObjectPose {
+                position: vec2(s.position),
+                angle: s.angle,
+                velocity: vec2(s.velocity),
+                angular_velocity: s.angular_velocity,
+            }),
+            force: vec2(s.force),
+            torque: s.torque,
+            surface: o.surface,
+            surface_gradient: vec2(o.surface_gradient),
+        }
+    };
+    pb::ObjectStatesFrame {
+        scene_id: f.scene_id.to_string(),
+        sequence: f.sequence,
+        time: f.time,
+        objects: f.objects.iter().map(object).collect(),
+        dropped: f.dropped,
+        published_unix_micros: f.published_unix_micros,
+    }
+}
+
 /// A summary for the wire.
 pub fn summary_message(s: &Summary) -> pb::SceneSummary {
     pb::SceneSummary {
@@ -419,7 +448,7 @@ pub fn info_message(i: &SceneInfo) -> pb::SceneInfo {
                 object_id: *id,
                 spec: Some(object_message(spec)),
                 pose: pose.as_ref().map(pose_message),
-                force: load.map(|l| pb::Vec2 { x: l.force.x, y: l.force.y }),
+                force: load.and_then(|l| vec2(l.force.to_array())),
                 torque: load.map_or(0.0, |l| l.torque),
             })
             .collect(),

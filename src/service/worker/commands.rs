@@ -9,7 +9,7 @@ use crate::field::next_due;
 use crate::scene::{ObjectSpec, WaterBody};
 use crate::service::budget::{check_terrain_cells, Held};
 use crate::service::error::{Halt, ServiceError};
-use crate::service::frames::{Slot, Subscription};
+use crate::service::frames::{self, ObjectFrame, ObjectSubscription, Slot, Subscription};
 use crate::service::request::{self, Amount, MAX_STEP_STEPS};
 use crate::solver::StepError;
 use crate::sph::Particles;
@@ -71,6 +71,20 @@ impl Worker {
                 sub.due = next_due(time, spec.rate);
                 self.subs.push(sub);
                 let _ = reply.send(Ok(slot));
+            }
+            Command::SubscribeObjects(rate, reply) => {
+                let slot = Arc::new(Slot::<ObjectFrame>::default());
+                let time = self.world.solver().time();
+                // As a height-field stream: the first frame at once, then on the rate's grid.
+                let mut first = [ObjectSubscription { rate, slot: slot.clone(), sequence: 0, due: time }];
+                let world = &mut self.world;
+                let r = frames::publish_objects(&mut first, &self.id, time, || world.objects_at());
+                let [sub] = first;
+                let answer = self.stepped(r).map(|_| slot);
+                if answer.is_ok() {
+                    self.object_subs.push(sub);
+                }
+                let _ = reply.send(answer);
             }
             Command::Sample(points, reply) => {
                 let time = self.world.solver().time();

@@ -30,7 +30,7 @@ use self::shm::ShmPath;
 use super::budget::Budget;
 use super::clock::Clock;
 use super::error::ServiceError;
-use super::frames::{Encoder, Subscription};
+use super::frames::{self, Encoder, ObjectSubscription, Subscription};
 use crate::field::RasterSpec;
 use crate::shm::{ShmSettings, TEND_EVERY};
 use crate::solver::{DeviceError, StepError};
@@ -84,6 +84,7 @@ pub struct Worker {
     /// reached time, and a run of 1/60 s Steps stays on the 1/60 s grid frames are due on.
     requested: f64,
     subs: Vec<Subscription>,
+    object_subs: Vec<ObjectSubscription>,
     encoder: Encoder,
     shm: ShmPath,
     lag_dropped: f64,
@@ -140,6 +141,7 @@ impl Worker {
             factor: 1.0,
             requested: time,
             subs: Vec::new(),
+            object_subs: Vec::new(),
             encoder,
             shm: ShmPath::new(shm),
             lag_dropped: 0.0,
@@ -202,6 +204,7 @@ impl Worker {
                 self.real_time();
             }
             self.subs.retain(|s| !s.abandoned());
+            self.object_subs.retain(|s| !s.abandoned());
             if let Err(e) = self.shm.flush() {
                 self.device_failed(e);
             }
@@ -235,7 +238,11 @@ impl Worker {
         for s in &self.subs {
             s.slot.close();
         }
+        for s in &self.object_subs {
+            s.slot.close();
+        }
         self.subs.clear();
+        self.object_subs.clear();
         self.budget.release(std::mem::take(&mut self.reserved));
         tracing::info!("scene stopped");
     }
@@ -299,7 +306,7 @@ impl Worker {
     /// for a path that is off. A stream frame the device failed to deliver (found by the
     /// encoder, a frame or two later) has ended its streams with the error; the next step
     /// reports it (the step itself stands), so a `Step` gets it and real time pauses.
-    fn publish(&mut self) -> Result<(), DeviceError> {
+    fn publish(&mut self) -> Result<(), StepError> {
         // A reader gone since the last step gets no raster: nothing is rastered nobody reads.
         self.subs.retain(|s| !s.abandoned());
         if !self.subs.is_empty() {
@@ -308,9 +315,23 @@ impl Worker {
             self.encoder.publish_due(&mut self.subs, time, |spec| solver.raster_later(spec));
         }
         if let Some(e) = self.encoder.counters.take_failure() {
-            return Err(e);
+            return Err(e.into());
         }
-        self.shm.publish(&mut self.world)
+        self.publish_objects()?;
+        Ok(self.shm.publish(&mut self.world)?)
+    }
+
+    /// The object streams' frames that fell due, the states read once for all of them; counted
+    /// with the height-field frames in the scene's frames sent and dropped.
+    fn publish_objects(&mut self) -> Result<(), StepError> {
+        self.object_subs.retain(|s| !s.abandoned());
+        let time = self.world.solver().time();
+        let world = &mut self.world;
+        let (sent, dropped) = frames::publish_objects(&mut self.object_subs, &self.id, time, || world.objects_at())?;
+        let c = &self.encoder.counters;
+        c.due.fetch_add(sent, Ordering::Relaxed);
+        c.dropped.fetch_add(dropped, Ordering::Relaxed);
+        Ok(())
     }
 
     /// Pauses the scene with `reason`, which `GetStats` shows until real time is resumed.
@@ -340,7 +361,7 @@ impl Drop for Worker {
     /// Should the worker thread panic (a bug, never input: requests are checked before they
     /// reach it), its streams still end and its particles go back to the daemon's budget.
     fn drop(&mut self) {
-        if !self.subs.is_empty() || self.reserved > 0 {
+        if !self.subs.is_empty() || !self.object_subs.is_empty() || self.reserved > 0 {
             self.finish();
         }
     }

@@ -12,7 +12,7 @@ use crate::field::{PointSample, RasterSpec};
 use crate::scene::{ObjectSpec, Shape, TerrainKeys, WaterBody};
 use crate::service::budget::Held;
 use crate::service::error::ServiceError;
-use crate::service::frames::{FrameSpec, Slot};
+use crate::service::frames::{FrameSpec, ObjectFrame, Slot};
 use crate::service::request::Amount;
 use crate::solver::ObjectMotion;
 use crate::sph::Particles;
@@ -102,6 +102,8 @@ pub enum Command {
     Step(Amount, Reply<Stepped>),
     /// Open a height-field stream.
     Subscribe(FrameSpec, Reply<Arc<Slot>>),
+    /// Open an object stream at a rate (checked), in frames per simulated second.
+    SubscribeObjects(f64, Reply<Arc<Slot<ObjectFrame>>>),
     /// Heights and velocities at points (checked to be inside the domain).
     Sample(Vec<DVec2>, Reply<(f64, Vec<PointSample>)>),
     /// The scene's description.

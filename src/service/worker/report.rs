@@ -111,7 +111,8 @@ impl Worker {
             steps_per_second: rate,
             frames_sent: due.saturating_sub(dropped),
             frames_dropped: dropped,
-            streams: self.subs.iter().filter(|s| !s.abandoned()).count() as u64,
+            streams: (self.subs.iter().filter(|s| !s.abandoned()).count()
+                + self.object_subs.iter().filter(|s| !s.abandoned()).count()) as u64,
             volume: d.volume,
             outflow_volume: d.outflow_volume,
             dt_min: s.dt_min,
