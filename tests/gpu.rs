@@ -420,6 +420,10 @@ fn objects_agree() {
     );
     // (measured on lavapipe: 1.7e-6 and 1.8e-6)
     assert!(df < 2e-5 && dt < 2e-5, "loads {lc:?} against {lg:?}");
+    // The GPU's loads come from a CPU twin of the water near the objects only: the same bits
+    // as a twin of the whole read-back state.
+    let whole = CpuSolver::from_seeding(&scene, gpu.snapshot().unwrap()).object_loads().unwrap();
+    assert_eq!(gpu.object_loads().unwrap(), whole, "the near-object twin is the whole twin");
     // Moving an object between steps reaches the GPU.
     let mut m = gpu.object_motion(0).unwrap();
     m.position.y += 0.5;
@@ -532,6 +536,9 @@ fn adaptive_objects_rasters_and_samples_agree() {
     println!("adaptive objects, 60 steps: position error {ex:.2e} m, height error {eh:.2e} m");
     // As `objects_agree`: the GPU places virtual particles in f32 with its own cos/sin.
     assert!(ex < 3e-5 && eh < 3e-5, "positions off by {ex}, heights by {eh}");
+    // The near-object twin reaches as far as the largest smoothing length needs.
+    let whole = CpuSolver::from_seeding(&scene, gpu.snapshot().unwrap()).object_loads().unwrap();
+    assert_eq!(gpu.object_loads().unwrap(), whole, "the near-object twin is the whole twin");
     let (lo, hi) = (glam::DVec2::from(scene.domain.min), glam::DVec2::from(scene.domain.max));
     for mode in [swp::scene::RasterMode::Sum, swp::scene::RasterMode::Normalized] {
         let spec = swp::field::RasterSpec::covering(lo - 0.2, hi + 0.2, 0.071, mode);

@@ -971,12 +971,40 @@ impl Solver for GpuSolver {
 
     /// Evaluated on the host by the CPU twin from the read-back state (heights recomputed from
     /// the positions, as the GPU's own height pass does), so only when asked: the loads of a
-    /// kinematic object are an output, not a part of the step.
+    /// kinematic object are an output, not a part of the step. The twin holds only the water
+    /// within reach of the objects: a particle within the pair cutoff of a virtual particle (at
+    /// most the largest smoothing length) and the particles its height reads (one more), so an
+    /// evaluation costs host memory and time for the water round the objects, not for the
+    /// scene. The particles kept keep their order, so the twin's sums are those of a twin of
+    /// the whole state, to the bit.
     fn object_loads(&mut self) -> Result<Vec<Load>, StepError> {
         if self.object_count() == 0 {
             return Ok(Vec::new());
         }
-        CpuSolver::from_seeding(&self.scene, self.snapshot()?).object_loads()
+        let mut seeding = self.snapshot()?;
+        let prm = &self.params;
+        let h_max = prm.adaptive.as_ref().map_or(prm.kernels.h, |a| a.law.bounds().1);
+        let reach = |o: &crate::scene::ObjectSeed| {
+            let radius = o.points.iter().map(|p| p.length()).fold(0.0, f32::max);
+            ((o.position - prm.origin).as_vec2(), radius + 2.0 * h_max * 1.01)
+        };
+        let discs: Vec<(Vec2, f32)> = seeding.objects.iter().map(reach).collect();
+        let periodic = prm.boundary.map(|b| b == Boundary::Periodic);
+        let near = |p: Vec2| {
+            discs.iter().any(|&(c, r)| {
+                let mut d = p - c;
+                for axis in 0..2 {
+                    if periodic[axis] {
+                        d[axis] -= prm.size[axis] * (d[axis] / prm.size[axis]).round();
+                    }
+                }
+                d.length() <= r
+            })
+        };
+        let p = &seeding.particles;
+        let keep: Vec<u32> = (0..p.len()).filter(|&i| near(p.pos[i])).map(|i| i as u32).collect();
+        seeding.particles.permute(&keep, keep.len(), &mut crate::sph::ParticleScratch::default());
+        CpuSolver::from_seeding(&self.scene, seeding).object_loads()
     }
 
     /// Takes effect from the next step: the pose is uploaded when the next batch starts.
