@@ -30,6 +30,20 @@ pub const MAX_ELEVATION: f64 = 1e4;
 /// Steepest a layer may be, `|∇b|`: a rise of a kilometre per metre, a cliff. The bed term
 /// accelerates water by `g |∇b|`, so this bounds it as gravity's bound bounds `g`.
 pub const MAX_SLOPE: f64 = 1e3;
+/// Smallest radius of a bump or a bowl, m: a micron (the `1/R²` the solvers evaluate in `f32`
+/// stays a number).
+pub const MIN_RADIUS: f64 = 1e-6;
+
+/// `slope` at most [`MAX_SLOPE`], else refused naming `key`.
+fn steep_at_most(key: &str, slope: f64) -> Result<(), SceneError> {
+    match slope <= MAX_SLOPE {
+        true => Ok(()),
+        false => Err(SceneError::Invalid {
+            key: key.to_string(),
+            reason: format!("makes the bed steeper than {MAX_SLOPE:e} (a slope of {slope:.3e})"),
+        }),
+    }
+}
 
 /// One analytic layer of the bed, added to the heightmap (or alone).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -70,28 +84,23 @@ pub enum Layer {
 impl Layer {
     /// Refuses a layer with a value out of range, naming `key` (`terrain.layer[k]`): a centre
     /// or origin beyond [`MAX_COORDINATE`], an elevation, height or depth beyond
-    /// [`MAX_ELEVATION`], a radius that is not positive, and a layer steeper than
-    /// [`MAX_SLOPE`] anywhere (a plane's slope; a bump's `1.54 · height / radius`, a
-    /// paraboloid's `2 · depth / radius` at their steepest). Finite but absurd values
-    /// (an elevation of 1e308 m) would otherwise overflow the first step in `f32`.
+    /// [`MAX_ELEVATION`], a radius below [`MIN_RADIUS`] (whose `1/R²` is no number in `f32`),
+    /// a plane steeper than [`MAX_SLOPE`] and a bump steeper than that at its steepest
+    /// (`1.54 · height / radius`); a paraboloid, which steepens without end, is held to it over
+    /// the domain by [`Layer::check_over`]. Finite but absurd values (an elevation of 1e308 m)
+    /// would otherwise overflow the first step in `f32`.
     fn check(&self, key: &str) -> Result<(), SceneError> {
         use crate::scene::bounds::{components_at_most, size_at_most, MAX_COORDINATE};
         let bad = |what: &str, reason: String| SceneError::Invalid { key: format!("{key}.{what}"), reason };
-        // A round layer: a centre in range, a value in range, a positive radius, not too steep.
-        let round = |kind: &str, center: [f64; 2], radius: f64, (name, value): (&str, f64), steepest: f64| {
+        // A round layer: a centre in range, a value in range, a radius in range.
+        let round = |kind: &str, center: [f64; 2], radius: f64, (name, value): (&str, f64)| {
             components_at_most(&format!("{key}.{kind}.center"), &center, MAX_COORDINATE, " m")?;
             size_at_most(&format!("{key}.{kind}.{name}"), value, MAX_ELEVATION, " m")?;
-            if !(radius.is_finite() && radius > 0.0 && radius <= 2.0 * MAX_COORDINATE) {
-                return Err(bad(
-                    &format!("{kind}.radius"),
-                    format!("must be a positive length up to {:e} m, got {radius:?}", 2.0 * MAX_COORDINATE),
-                ));
-            }
-            match steepest * value.abs() / radius <= MAX_SLOPE {
+            match radius.is_finite() && (MIN_RADIUS..=2.0 * MAX_COORDINATE).contains(&radius) {
                 true => Ok(()),
                 false => Err(bad(
                     &format!("{kind}.radius"),
-                    format!("makes the layer steeper than {MAX_SLOPE:e} ({name} {value:?} over radius {radius:?})"),
+                    format!("must be a length from {MIN_RADIUS:e} to {:e} m, got {radius:?}", 2.0 * MAX_COORDINATE),
                 )),
             }
         };
@@ -99,10 +108,39 @@ impl Layer {
             Layer::Plane { origin, elevation, slope } => {
                 components_at_most(&format!("{key}.plane.origin"), &origin, MAX_COORDINATE, " m")?;
                 size_at_most(&format!("{key}.plane.elevation"), elevation, MAX_ELEVATION, " m")?;
-                components_at_most(&format!("{key}.plane.slope"), &slope, MAX_SLOPE, "")
+                components_at_most(&format!("{key}.plane.slope"), &slope, MAX_SLOPE, "")?;
+                steep_at_most(&format!("{key}.plane.slope"), DVec2::from(slope).length())
             }
-            Layer::Bump { center, radius, height } => round("bump", center, radius, ("height", height), 1.54),
-            Layer::Paraboloid { center, radius, depth } => round("paraboloid", center, radius, ("depth", depth), 2.0),
+            Layer::Bump { center, radius, height } => {
+                round("bump", center, radius, ("height", height))?;
+                steep_at_most(&format!("{key}.bump.radius"), 1.54 * height.abs() / radius)
+            }
+            Layer::Paraboloid { center, radius, depth } => round("paraboloid", center, radius, ("depth", depth)),
+        }
+    }
+
+    /// Refuses a paraboloid that grows steeper than [`MAX_SLOPE`] or higher than
+    /// [`MAX_ELEVATION`] within the domain `[min, max]`: beyond its radius it rises on (as
+    /// Thacker's bowl does, whose water reaches past the rim), its slope `2 · depth · r / R²`
+    /// largest at the domain's corner farthest from its centre.
+    pub fn check_over(&self, key: &str, min: DVec2, max: DVec2) -> Result<(), SceneError> {
+        let Layer::Paraboloid { center, radius, depth } = *self else { return Ok(()) };
+        let c = DVec2::from(center);
+        let far = [min, max, DVec2::new(min.x, max.y), DVec2::new(max.x, min.y)]
+            .map(|corner| corner.distance(c))
+            .into_iter()
+            .fold(0.0, f64::max);
+        let q = far * far / (radius * radius);
+        steep_at_most(&format!("{key}.paraboloid.radius"), 2.0 * depth.abs() * far / (radius * radius))?;
+        let highest = depth.abs() * (q - 1.0).abs().max(1.0);
+        match highest <= MAX_ELEVATION {
+            true => Ok(()),
+            false => Err(SceneError::Invalid {
+                key: format!("{key}.paraboloid.radius"),
+                reason: format!(
+                    "makes the bowl {highest:.3e} m high at the domain's corner {far:.3e} m from its centre: more than {MAX_ELEVATION:e} m"
+                ),
+            }),
         }
     }
 
@@ -822,7 +860,16 @@ mod tests {
         refused(Layer::Bump { center: [0.0; 2], radius: 1e-300, height: 0.15 }, "terrain.layer[0].bump.radius");
         refused(Layer::Bump { center: [1e308, 0.0], radius: 1.0, height: 0.15 }, "terrain.layer[0].bump.center");
         refused(Layer::Paraboloid { center: [0.0; 2], radius: 1.0, depth: 1e5 }, "terrain.layer[0].paraboloid.depth");
+        refused(
+            Layer::Paraboloid { center: [0.0; 2], radius: 1e-20, depth: 0.0 },
+            "terrain.layer[0].paraboloid.radius",
+        );
         assert!(Terrain::new(None, vec![plane(1e4, 1e3)]).is_ok(), "the bounds themselves are allowed");
+        // A bowl steepens without end beyond its rim: held to the bounds over the domain.
+        let bowl = Layer::Paraboloid { center: [0.0; 2], radius: 1.0, depth: 10.0 };
+        assert!(bowl.check_over("terrain.layer[0]", DVec2::ZERO, DVec2::splat(20.0)).is_ok(), "slope 2·10·28/1 < 1e3");
+        let e = bowl.check_over("terrain.layer[0]", DVec2::ZERO, DVec2::splat(100.0)).unwrap_err().to_string();
+        assert!(e.contains("terrain.layer[0].paraboloid.radius") && e.contains("steeper"), "{e}");
     }
 
     /// The layers' scene-file spelling: `plane = { … }`, `bump = { … }`, `paraboloid = { … }`,

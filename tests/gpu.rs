@@ -430,6 +430,11 @@ fn objects_agree() {
     m.velocity = glam::DVec2::ZERO;
     m.angular_velocity = 0.0;
     gpu.set_object_motion(0, m).unwrap();
+    cpu.set_object_motion(0, m).unwrap();
+    // The loads between steps are those of the pose just set, on both backends.
+    let (lc, lg) = (cpu.object_loads().unwrap()[0], gpu.object_loads().unwrap()[0]);
+    println!("moved boat load: {:?} N on the CPU, {:?} N on the GPU", lc.force, lg.force);
+    assert!((lc.force - lg.force).length() < 2e-5 * lc.force.length(), "loads after a move: {lc:?} against {lg:?}");
     gpu.run_steps(3).unwrap();
     assert_eq!(gpu.object_motion(0).unwrap().position, m.position);
 }

@@ -660,6 +660,10 @@ impl Scene {
             }
         }
         self.terrain()?;
+        let (lo, hi) = (DVec2::from(self.domain.min), DVec2::from(self.domain.max));
+        for (k, layer) in self.terrain.layers.iter().enumerate() {
+            layer.check_over(&format!("terrain.layer[{k}]"), lo, hi)?;
+        }
         for (i, w) in self.water.iter().enumerate() {
             let key = format!("water[{i}]");
             let shape = Shape::from_keys(w.rect.as_ref(), w.rotated.as_ref(), w.circle.as_ref(), w.polygon.as_ref())

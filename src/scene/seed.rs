@@ -188,7 +188,7 @@ impl Scene {
                     if depth < super::bounds::MIN_DEPTH {
                         continue;
                     }
-                    if depth > super::bounds::MAX_DEPTH {
+                    if depth.is_nan() || depth > super::bounds::MAX_DEPTH {
                         let at = local + origin;
                         return Err(invalid(
                             format!("water[{k}].surface"),
@@ -310,16 +310,17 @@ pub fn object_seed(
         return Err(estimate.min(u64::MAX as f64) as u64);
     }
     let mut points = Vec::new();
-    // A site on the shape's edge belongs to it on every side: tested a hair nearer the centroid,
-    // so that rounding (`1.0 + 5 × 0.04` is above 1.2, `1.0 − 5 × 0.04` not below 0.8) cannot
-    // keep one edge's row and drop the opposite one, which would leave a symmetric shape lopsided
-    // and a still one pushed by a lake at rest.
-    let inward = 1.0 - 1e-9;
+    // A site on the shape's edge belongs to it on every side: tested a hair nearer the centroid
+    // (by more than the rounding of coordinates as large as the centroid's), so that rounding
+    // (`1.0 + 5 × 0.04` is above 1.2, `1.0 − 5 × 0.04` not below 0.8) cannot keep one edge's
+    // row and drop the opposite one, which would leave a symmetric shape lopsided and a still
+    // one pushed by a lake at rest.
+    let toward = |c: f64, d: f64| c + d - d.signum() * (1e-9 * s + 8.0 * f64::EPSILON * c.abs());
     for j in j0..=j1 {
-        let row = shape.row(c.y + j as f64 * s * inward);
+        let row = shape.row(toward(c.y, j as f64 * s));
         for i in i0..=i1 {
             let d = DVec2::new(i as f64 * s, j as f64 * s);
-            if row.contains(c.x + d.x * inward) {
+            if row.contains(toward(c.x, d.x)) {
                 if points.len() as u64 >= room {
                     return Err(room + 1);
                 }

@@ -514,7 +514,9 @@ pub trait Solver: Send {
     /// The water's force and torque on each object in the current state, in object order: the
     /// reactions `−ρ V_i a_ij` of the pair terms the object-force pass gives the water (so
     /// equal and opposite to them), the torque about each centroid. Newtons, with water of
-    /// [`objects::WATER_DENSITY`]; every object has one, kinematic or not.
+    /// [`objects::WATER_DENSITY`]; every object has one, kinematic or not. With the leapfrog
+    /// integrator and the artificial viscosity the pass reads the step's mid-point velocities
+    /// and the loads its end's, so their viscous parts differ by half a step's change.
     fn object_loads(&mut self) -> Result<Vec<objects::Load>, StepError>;
     /// The bed and its rasters, where the scene has terrain: what surface fields add to the
     /// depths and renderers draw as the ground.

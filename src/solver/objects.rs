@@ -78,6 +78,9 @@ pub struct ObjectAt {
 /// `delta` either side (one gather of five points per object).
 pub fn states_at(solver: &mut dyn super::Solver, delta: f64) -> Result<Vec<ObjectAt>, super::StepError> {
     let states = states(solver)?;
+    if states.is_empty() {
+        return Ok(Vec::new());
+    }
     let mut points = Vec::with_capacity(5 * states.len());
     for s in &states {
         let c = DVec2::from(s.position);

@@ -317,8 +317,12 @@ impl Worker {
         if let Some(e) = self.encoder.counters.take_failure() {
             return Err(e.into());
         }
-        self.publish_objects()?;
-        Ok(self.shm.publish(&mut self.world)?)
+        // Both paths publish whichever fails: an object read the device failed is no reason to
+        // skip the renderers' frame.
+        let objects = self.publish_objects();
+        let shm = self.shm.publish(&mut self.world);
+        objects?;
+        Ok(shm?)
     }
 
     /// The object streams' frames that fell due, the states read once for all of them; counted

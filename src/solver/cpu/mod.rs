@@ -552,8 +552,16 @@ impl Solver for CpuSolver {
         super::objects::motion(&self.objects, index)
     }
 
+    /// The virtual particles are laid out at the new pose at once (the next step lays them out
+    /// again from it, so the step is the same), so that the loads of the state between steps
+    /// are those at the pose the caller set, as the GPU's are.
     fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError> {
-        super::objects::set_motion(&mut self.objects, index, motion)
+        super::objects::set_motion(&mut self.objects, index, motion)?;
+        if self.effects.objects {
+            self.place_objects(0.0);
+            self.virt.sort_by_cell(&self.geo);
+        }
+        Ok(())
     }
 
     fn object_loads(&mut self) -> Result<Vec<Load>, StepError> {

@@ -971,12 +971,12 @@ impl Solver for GpuSolver {
 
     /// Evaluated on the host by the CPU twin from the read-back state (heights recomputed from
     /// the positions, as the GPU's own height pass does), so only when asked: the loads of a
-    /// kinematic object are an output, not a part of the step. The twin holds only the water
-    /// within reach of the objects: a particle within the pair cutoff of a virtual particle (at
-    /// most the largest smoothing length) and the particles its height reads (one more), so an
-    /// evaluation costs host memory and time for the water round the objects, not for the
-    /// scene. The particles kept keep their order, so the twin's sums are those of a twin of
-    /// the whole state, to the bit.
+    /// kinematic object are an output, not a part of the step. Each evaluation reads the whole
+    /// state back; the twin then holds only the water within reach of the objects (a particle
+    /// within the pair cutoff of a virtual particle, at most the largest smoothing length, and
+    /// the particles its height reads, one more), so its sort and sums cost the water round
+    /// the objects, not the scene. The particles kept keep their order, so the twin's sums are
+    /// those of a twin of the whole state, to the bit.
     fn object_loads(&mut self) -> Result<Vec<Load>, StepError> {
         if self.object_count() == 0 {
             return Ok(Vec::new());
