@@ -199,16 +199,22 @@ async fn object_states_stream_each_objects_pose_load_and_surface() {
     c.step(pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Seconds(0.4)) })
         .await
         .unwrap();
+    // Frames fell due at 0.1, 0.2, 0.3 and 0.4 s while the Step ran; a reader this slow may
+    // have missed some (the slot keeps the newest), which `sequence` and `dropped` account for.
     let mut times = Vec::new();
     let last = loop {
         let f = s.message().await.unwrap().unwrap();
-        assert_eq!(f.sequence as usize, times.len() + 1, "frames in order, none dropped while read");
-        times.push(f.time);
+        times.push((f.sequence, f.time));
         if (f.time - 0.4).abs() < 1e-6 {
             break f;
         }
     };
-    assert_eq!(times.len(), 4, "one frame per 0.1 s: {times:?}");
+    // Each goes out with the first step that reaches its grid time (the pond steps 0.01 s).
+    for &(sequence, time) in &times {
+        let due = 0.1 * sequence as f64;
+        assert!(time > due - 1e-6 && time < due + 0.01 + 1e-6, "frame {sequence} at {time} s: {times:?}");
+    }
+    assert_eq!((last.sequence, last.sequence - times.len() as u64), (4, last.dropped), "{times:?}");
     let o = &last.objects[0];
     assert_eq!(o.object_id, object_id);
     let x = o.pose.as_ref().unwrap().position.as_ref().unwrap().x;
