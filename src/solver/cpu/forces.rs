@@ -81,6 +81,11 @@ pub struct PressureParams {
 }
 
 impl PressureParams {
+    /// The constants of a solver's parameters.
+    pub fn of(prm: &crate::solver::Params) -> PressureParams {
+        PressureParams { h: prm.kernels.h, g: prm.gravity, alpha: prm.alpha }
+    }
+
     /// The weight `w` of one pair in `a_i += w · d_ij`, with `d_ij = x_i − x_j`.
     ///
     /// Pressure (eq. 20): `−g V_j F(r)/r`. With `AV`, Monaghan's artificial viscosity for the

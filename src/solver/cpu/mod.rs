@@ -220,7 +220,7 @@ impl CpuSolver {
         let started = Instant::now();
         let prm = self.params;
         let k = prm.kernels;
-        let pressure = PressureParams { h: k.h, g: prm.gravity, alpha: prm.alpha };
+        let pressure = PressureParams::of(&prm);
         let av = self.effects.artificial_viscosity;
         match pass {
             Pass::Integrate => {
@@ -395,7 +395,7 @@ impl CpuSolver {
     fn object_force(&self, acc: &mut [Vec2]) {
         let (water, virt, lengths) = self.object_sources();
         let (k, prm) = (&self.params.kernels, &self.params);
-        let pressure = PressureParams { h: k.h, g: prm.gravity, alpha: prm.alpha };
+        let pressure = PressureParams::of(prm);
         match (prm.adaptive, self.effects.artificial_viscosity) {
             (Some(_), true) => adaptive::object_force::<true>(&water, &lengths, &virt, &pressure, k.choice, acc),
             (Some(_), false) => adaptive::object_force::<false>(&water, &lengths, &virt, &pressure, k.choice, acc),
@@ -418,7 +418,7 @@ impl CpuSolver {
         }
         let (water, virt, lengths) = self.object_sources();
         let (k, prm) = (&self.params.kernels, &self.params);
-        let pressure = PressureParams { h: k.h, g: prm.gravity, alpha: prm.alpha };
+        let pressure = PressureParams::of(prm);
         let centres: Vec<DVec2> = self.objects.iter().map(|o| o.motion.position - prm.origin).collect();
         let (vol, object, at) = (&self.p.vol, &self.virt.object, &self.virt.pos);
         let mut take = |i: usize, j: usize, a: Vec2| {
