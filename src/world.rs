@@ -390,6 +390,18 @@ impl World {
         Ok(self.solver.set_object_motion(k, motion)?)
     }
 
+    /// Applies `impulse` (N·s) to dynamic object `id` at the world point `at` (default its
+    /// centroid); returns its motion after.
+    pub fn apply_impulse(&mut self, id: u64, impulse: DVec2, at: Option<DVec2>) -> Result<ObjectMotion, WorldError> {
+        let k = self.object_index(id)?;
+        let at = match at {
+            Some(at) => at,
+            None => self.solver.object_motion(k)?.position,
+        };
+        self.solver.apply_impulse(k, impulse, at)?;
+        Ok(self.solver.object_motion(k)?)
+    }
+
     fn object_index(&self, id: u64) -> Result<usize, WorldError> {
         self.objects.iter().position(|&o| o == id).ok_or(WorldError::UnknownObject(id))
     }
@@ -553,10 +565,7 @@ depth = 0.2
             rect: None,
             rotated: None,
             circle: Some(CircleKeys { center: [1.5, 0.5], radius: 0.1 }),
-            polygon: None,
-            velocity: [0.0, 0.0],
-            angular_velocity: 0.0,
-            depth: None,
+            ..Default::default()
         };
         let id = b.add_object(spec).unwrap();
         assert!(b.solver().effects().objects);
@@ -636,12 +645,7 @@ depth = 0.2
     fn water_and_objects_share_the_particle_limit() {
         let object = ObjectSpec {
             rect: Some(crate::scene::RectKeys { min: [1.2, 0.2], max: [1.4, 0.4] }),
-            rotated: None,
-            circle: None,
-            polygon: None,
-            velocity: [0.0, 0.0],
-            angular_velocity: 0.0,
-            depth: None,
+            ..Default::default()
         };
         let small = body([1.5, 0.0], [1.6, 1.0], 0.2);
         // What each seeds, unlimited.

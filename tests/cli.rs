@@ -419,6 +419,10 @@ fn bench_effects_runs_exactly_the_passes_each_effect_asks_for() {
     assert_eq!(extra("walls"), ["wall-height", "wall-pressure"]);
     assert_eq!(extra("viscosity"), ["viscosity"]);
     assert_eq!(extra("objects"), ["object-move", "object-grid", "object-force"]);
+    for bodies in ["bodies-1", "bodies-10", "bodies-100"] {
+        // Dynamic objects move, meet and take their loads within the objects' passes.
+        assert_eq!(extra(bodies), ["object-move", "object-grid", "object-force"], "{bodies}");
+    }
     assert_eq!(extra("terrain"), ["terrain"]);
     assert_eq!(extra("terrain-kernel"), ["terrain"]);
     for output in ["height-field", "shared-memory", "streaming"] {

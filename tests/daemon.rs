@@ -238,6 +238,63 @@ async fn object_states_stream_each_objects_pose_load_and_surface() {
     d.stop().await;
 }
 
+/// A dynamic object over gRPC: added with its mass, pushed by `ApplyImpulse` (J / m), moved by
+/// `MoveObject` once and then carried on by the water, reported by `GetScene`; an impulse for
+/// a kinematic object is FAILED_PRECONDITION, one that is not finite or would fling the object
+/// past the scene's speed bound INVALID_ARGUMENT, each naming what was wrong.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_dynamic_object_takes_impulses_and_moves_on_from_a_set_pose() {
+    let mut d = Daemon::cpu().await;
+    let c = &mut d.client;
+    let objects = "[[object]]\ncircle = { center = [1.5, 0.5], radius = 0.1 }\n\
+                   [[object]]\ncircle = { center = [0.5, 0.5], radius = 0.1 }\ndynamic = true\nmass = 2.0\n";
+    let id = create(c, &format!("{POND}\n{objects}"), pb::RunMode::LockStep).await;
+    let info = c.get_scene(pb::GetSceneRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+    let (kinematic, dynamic) = (info.objects[0].object_id, info.objects[1].object_id);
+    // One added over the wire is dynamic too.
+    let circle = Some(pb::Shape { kind: Some(Kind::Circle(pb::Circle { center: v(1.0, 0.5), radius: 0.1 })) });
+    let spec = pb::ObjectSpec { shape: circle, dynamic: true, mass: Some(4.0), ..Default::default() };
+    let added = c
+        .add_object(pb::AddObjectRequest { scene_id: id.clone(), spec: Some(spec) })
+        .await
+        .unwrap()
+        .into_inner()
+        .object_id;
+    let impulse = |object_id, x: f64, y: f64| pb::ApplyImpulseRequest {
+        scene_id: id.clone(),
+        object_id,
+        impulse: v(x, y),
+        point: None,
+    };
+    for (object_id, mass) in [(dynamic, 2.0), (added, 4.0)] {
+        let after = c.apply_impulse(impulse(object_id, 1.0, -0.4)).await.unwrap().into_inner();
+        let u = after.pose.unwrap().velocity.unwrap();
+        assert_eq!((u.x, u.y), (1.0 / mass, -0.4 / mass), "an impulse of (1, −0.4) N·s on {mass} kg");
+    }
+    let e = c.apply_impulse(impulse(kinematic, 1.0, 0.0)).await.unwrap_err();
+    assert_eq!(e.code(), Code::FailedPrecondition, "{e:?}");
+    assert!(e.message().contains("kinematic"), "{}", e.message());
+    for (x, what) in [(f64::NAN, "impulse"), (1e300, "1e4")] {
+        let e = c.apply_impulse(impulse(dynamic, x, 0.0)).await.unwrap_err();
+        assert_eq!(e.code(), Code::InvalidArgument, "{x}: {e:?}");
+        assert!(e.message().contains(what), "{x}: {}", e.message());
+    }
+    // A set velocity, and then the water's: the disc sets off at 0.4 m/s and the pond, which
+    // it must push aside (3 times its mass of water stands where it is), slows it at once.
+    let pose = pb::ObjectPose { position: v(0.5, 0.5), angle: 0.0, velocity: v(0.4, 0.0), angular_velocity: 0.0 };
+    c.move_object(pb::MoveObjectRequest { scene_id: id.clone(), object_id: dynamic, pose: Some(pose) }).await.unwrap();
+    c.step(pb::StepRequest { scene_id: id.clone(), amount: Some(pb::step_request::Amount::Seconds(0.05)) })
+        .await
+        .unwrap();
+    let info = c.get_scene(pb::GetSceneRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+    let o = info.objects.iter().find(|o| o.object_id == dynamic).unwrap();
+    let (p, u) = (o.pose.as_ref().unwrap().position.unwrap(), o.pose.as_ref().unwrap().velocity.unwrap());
+    println!("after 0.05 s: at {p:?}, {u:?} m/s, force {:?} N", o.force);
+    assert!(p.x > 0.5 + 0.002 && p.x < 0.5 + 0.4 * 0.05, "the disc moved on from its pose, slowed by the water: {p:?}");
+    assert!(u.x > 0.0 && u.x < 0.4, "the water slows the disc: {u:?}");
+    d.stop().await;
+}
+
 /// Frames of `s` up to the one at simulated time `end`.
 async fn newest(s: &mut tonic::Streaming<pb::HeightFrame>, end: f64) -> pb::HeightFrame {
     loop {

@@ -763,7 +763,7 @@ fn judge<T>(
 }
 
 /// Every RPC of the service, as the proto declares them.
-const RPCS: [(&str, Shape); 20] = [
+const RPCS: [(&str, Shape); 21] = [
     ("CreateScene", Shape::Unary),
     ("DeleteScene", Shape::Unary),
     ("ListScenes", Shape::Unary),
@@ -774,6 +774,7 @@ const RPCS: [(&str, Shape); 20] = [
     ("RemoveObject", Shape::Unary),
     ("MoveObject", Shape::Unary),
     ("StreamObjectPoses", Shape::ClientStream),
+    ("ApplyImpulse", Shape::Unary),
     ("Control", Shape::Unary),
     ("Step", Shape::Unary),
     ("StreamHeightField", Shape::ServerStream),
@@ -1122,8 +1123,24 @@ fn water_body() -> impl Strategy<Value = pb::WaterBody> {
 }
 
 fn object_spec() -> impl Strategy<Value = pb::ObjectSpec> {
-    (shape(), some(velocity()), float(-3.0, 3.0), prop::option::of(float(0.0, 1.0))).prop_map(
-        |(shape, velocity, angular_velocity, depth)| pb::ObjectSpec { shape, velocity, angular_velocity, depth },
+    let opt = |lo, hi| prop::option::weighted(0.3, float(lo, hi));
+    let body = (any::<bool>(), opt(0.0, 20.0), opt(0.0, 2000.0), opt(0.0, 0.5), opt(0.0, 1.0), opt(0.0, 5.0));
+    (shape(), some(velocity()), float(-3.0, 3.0), prop::option::of(float(0.0, 1.0)), body).prop_map(
+        |(shape, velocity, angular_velocity, depth, (dynamic, mass, density, draft, inertia, damping))| {
+            pb::ObjectSpec {
+                shape,
+                velocity,
+                angular_velocity,
+                depth,
+                dynamic,
+                mass,
+                density,
+                draft,
+                inertia,
+                linear_damping: damping,
+                angular_damping: damping,
+            }
+        },
     )
 }
 
@@ -1342,6 +1359,7 @@ enum Op {
     AddObject(Id, pb::ObjectSpec),
     RemoveObject(Id, u64),
     Move(Id, pb::MoveObjectRequest),
+    Impulse(Id, pb::ApplyImpulseRequest),
     Poses(Vec<(Id, pb::MoveObjectRequest)>),
     Control(Id, i32, Option<f64>),
     Step(Id, pb::StepRequest),
@@ -1374,6 +1392,11 @@ fn op() -> impl Strategy<Value = Op> {
         3 => (id(), object_spec()).prop_map(|(i, o)| Op::AddObject(i, o)),
         1 => (id(), object_id()).prop_map(|(i, o)| Op::RemoveObject(i, o)),
         2 => move_request().prop_map(|(i, m)| Op::Move(i, m)),
+        2 => (id(), object_id(), prop::option::of((float(-50.0, 50.0), float(-50.0, 50.0))), prop::option::of(vec2()))
+            .prop_map(|(i, object_id, impulse, point)| {
+                let impulse = impulse.map(|(x, y)| pb::Vec2 { x, y });
+                Op::Impulse(i, pb::ApplyImpulseRequest { scene_id: String::new(), object_id, impulse, point })
+            }),
         2 => proptest::collection::vec(move_request(), 0..6).prop_map(Op::Poses),
         2 => (id(), enum_value(4), factor).prop_map(|(i, m, f)| Op::Control(i, m, f)),
         3 => (id(), step_request()).prop_map(|(i, s)| Op::Step(i, s)),
@@ -1413,6 +1436,9 @@ impl Op {
                 c.remove_object(pb::RemoveObjectRequest { scene_id: i.of(fixture), object_id }).await.map(drop)
             }
             Op::Move(i, r) => c.move_object(pb::MoveObjectRequest { scene_id: i.of(fixture), ..r }).await.map(drop),
+            Op::Impulse(i, r) => {
+                c.apply_impulse(pb::ApplyImpulseRequest { scene_id: i.of(fixture), ..r }).await.map(drop)
+            }
             Op::Poses(moves) => {
                 let moves: Vec<_> =
                     moves.into_iter().map(|(i, r)| pb::MoveObjectRequest { scene_id: i.of(fixture), ..r }).collect();

@@ -598,3 +598,20 @@ fn an_adaptive_snapshot_resumes_bit_for_bit() {
     assert_eq!(on_cpu.particles().unwrap(), want, "and so does a CPU solver given the GPU's snapshot");
     assert_eq!((resumed.time(), on_cpu.time()), (running.time(), running.time()));
 }
+
+/// The GPU backend does not build dynamic objects: a scene with one is refused, naming the
+/// object, rather than run with the object kinematic.
+#[test]
+fn the_gpu_refuses_dynamic_objects_by_name() {
+    let Some(ctx) = gpu() else { return };
+    let scene = Scene::from_toml(
+        "[domain]\nmin = [0.0, 0.0]\nmax = [2.0, 1.0]\n[[water]]\nrect = { min = [0.0, 0.0], max = [1.0, 1.0] }\ndepth = 0.1\n\
+         [[object]]\ncircle = { center = [1.5, 0.5], radius = 0.1 }\n\
+         [[object]]\ncircle = { center = [0.5, 0.5], radius = 0.1 }\ndynamic = true\nmass = 2.0\n",
+    )
+    .unwrap();
+    match GpuSolver::new(ctx, &scene) {
+        Err(e) => assert!(e.to_string().contains("object[1].dynamic"), "{e}"),
+        Ok(_) => panic!("a dynamic object ran on the GPU as a kinematic one"),
+    }
+}

@@ -177,13 +177,16 @@ fn results_do_not_depend_on_the_thread_count() {
     );
     scene.solver.viscosity = 1e-3;
     scene.object.push(ObjectSpec {
-        rect: None,
-        rotated: None,
         circle: Some(CircleKeys { center: [3.0, 0.3], radius: 0.1 }),
-        polygon: None,
         velocity: [1.0, 0.0],
-        angular_velocity: 0.0,
-        depth: None,
+        ..Default::default()
+    });
+    // A dynamic one, whose loads are summed in parallel and move it.
+    scene.object.push(ObjectSpec {
+        circle: Some(CircleKeys { center: [5.5, 0.32], radius: 0.1 }),
+        dynamic: true,
+        mass: Some(3.0),
+        ..Default::default()
     });
     for smoothing in Smoothing::ALL {
         scene.solver.smoothing = smoothing;
@@ -192,7 +195,8 @@ fn results_do_not_depend_on_the_thread_count() {
             pool.install(|| {
                 let mut solver = CpuSolver::from_seeding(&scene, scene.seed().unwrap());
                 solver.advance_to(0.3, &mut |_| {}).unwrap();
-                (solver.particles().unwrap(), solver.time())
+                let body = solver.object_motion(1).unwrap();
+                (solver.particles().unwrap(), solver.time(), body, solver.object_loads().unwrap())
             })
         };
         let one = run(1);

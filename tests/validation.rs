@@ -9,7 +9,7 @@ use glam::DVec2;
 use swp::analytic::{relative_l1, Ritter, Seiche, Stoker};
 use swp::field::RasterSpec;
 use swp::scene::{Boundary, Integrator, RasterMode, Scene, SolverSettings};
-use swp::solver::Solver;
+use swp::solver::{CpuSolver, Solver};
 use swp::sph::{KernelChoice, LatticeKind, Smoothing};
 
 const G: f64 = 9.81;
@@ -961,5 +961,376 @@ backend_tests! {
         // (measured: −1.81 % and −0.28 %)
         assert!(errors.iter().all(|e| e.abs() < 0.03), "thrust errors {errors:?}");
         assert!(errors[1].abs() < errors[0].abs(), "the thrust error does not fall with the spacing: {errors:?}");
+    }
+}
+
+// Dynamic objects: moved by the water's force and torque, pushing back (two-way). The CPU
+// backend runs them; the GPU backend refuses them by name (tests/gpu.rs).
+
+/// A `size` basin `depth` deep moving at `u` along x, with `objects` (TOML) in it.
+fn basin_with(size: [f64; 2], boundary: &str, depth: f64, u: f64, spacing: f64, objects: &str) -> Scene {
+    Scene::from_toml(&format!(
+        r#"
+[domain]
+min = [0.0, 0.0]
+max = [{}, {}]
+boundary_x = "{boundary}"
+boundary_y = "{boundary}"
+[solver]
+spacing = {spacing}
+[[water]]
+rect = {{ min = [0.0, 0.0], max = [{}, {}] }}
+depth = {depth}
+velocity = [{u}, 0.0]
+{objects}
+"#,
+        size[0], size[1], size[0], size[1]
+    ))
+    .unwrap()
+}
+
+/// A 0.4 m square box of density 500 kg/m³ floating 0.15 m deep (12 kg) at `center`.
+fn floating_box(center: [f64; 2]) -> String {
+    format!(
+        "[[object]]\nbox = {{ center = [{}, {}], size = [0.4, 0.4] }}\ndynamic = true\ndensity = 500.0\ndraft = 0.15\n",
+        center[0], center[1]
+    )
+}
+
+/// Total momentum of water (`ρ Σ V u`) and objects (`Σ m U`), kg·m/s.
+fn total_momentum(solver: &mut dyn Solver, masses: &[f64]) -> (DVec2, DVec2) {
+    let water = DVec2::from(solver.diagnostics().unwrap().momentum) * 1000.0;
+    let bodies = (0..masses.len()).map(|i| solver.object_motion(i).unwrap().velocity * masses[i]).sum::<DVec2>();
+    (water, bodies)
+}
+
+/// A free box in a lake at rest stays where it is: the thrusts on its faces cancel as on a
+/// held box, so it neither drifts nor turns.
+#[test]
+fn a_free_body_in_a_lake_at_rest_stays_where_it_is() {
+    let scene = basin_with([4.0, 2.0], "wall", 0.3, 0.0, 0.04, &floating_box([2.0, 1.0]));
+    let mut solver = CpuSolver::new(&scene).unwrap();
+    solver.advance_to(3.0, &mut |_| {}).unwrap();
+    let m = solver.object_motion(0).unwrap();
+    let moved = m.position - DVec2::new(2.0, 1.0);
+    println!("after 3 s: moved {moved:?} m, turned {:.2e} rad, speed {:.2e} m/s", m.angle, m.velocity.length());
+    assert!(moved.length() < 2e-3, "the box drifts in a lake at rest: {m:?}");
+    // (measured: 0.8 mm and 1.7 mrad; a face's thrust out of balance by 1 % would move the
+    // 12 kg box 0.66 m in these 3 s)
+    assert!(m.angle.abs() < 5e-3, "the box turns in a lake at rest: {m:?}");
+    assert_sane(&solver, &scene, "a free box in a lake at rest");
+}
+
+/// A free box in a uniform periodic current is carried: it accelerates toward the current's
+/// speed and then moves with the water, and the momentum of water and box together is
+/// conserved, since each pair force the box puts on the water it takes back (equal and
+/// opposite) and a periodic domain has no walls. The water's mean speed falls by what the box
+/// gains; the box's speed swings about it with the waves its start sent round the domain.
+#[test]
+fn a_free_body_in_a_periodic_current_is_carried_and_momentum_is_conserved() {
+    let u = 0.5;
+    let scene = basin_with([6.0, 2.0], "periodic", 0.3, u, 0.04, &floating_box([1.0, 1.0]));
+    let mut solver = CpuSolver::new(&scene).unwrap();
+    let mass = 500.0 * 0.16 * 0.15;
+    let (water0, bodies0) = total_momentum(&mut solver, &[mass]);
+    let mut early = Vec::new();
+    for t in [0.01, 0.02, 0.05, 0.1] {
+        solver.advance_to(t, &mut |_| {}).unwrap();
+        early.push(solver.object_motion(0).unwrap().velocity.x);
+    }
+    let (mut mean, mut samples) = (0.0, 0);
+    for k in 1..=40 {
+        solver.advance_to(1.0 + 0.05 * k as f64, &mut |_| {}).unwrap();
+        mean += solver.object_motion(0).unwrap().velocity.x;
+        samples += 1;
+    }
+    mean /= samples as f64;
+    let (water, bodies) = total_momentum(&mut solver, &[mass]);
+    let drift = (water + bodies) - (water0 + bodies0);
+    let water_mass = 1000.0 * solver.diagnostics().unwrap().volume;
+    let shared = (water0.x + bodies0.x) / (water_mass + mass);
+    println!(
+        "box speed at 0.01/0.02/0.05/0.1 s: {early:?} m/s, mean over 1–3 s {mean:.4} m/s (water and box together {shared:.4}); \
+         box momentum {bodies} kg·m/s, total drift {drift} kg·m/s"
+    );
+    assert!(early.windows(2).all(|w| w[1] > w[0]), "the box does not accelerate from rest: {early:?}");
+    assert!((mean - shared).abs() < 0.05 * u, "the box does not move with the current: {mean} against {shared}");
+    assert!(drift.length() < 1e-3 * bodies.length(), "momentum of water and box is not conserved: {drift}");
+}
+
+/// A dam break in an 8 × 1 m walled channel: water `depth` deep behind x = 2 m, dry beyond, and
+/// `objects` (TOML).
+fn dam_break_with(depth: f64, spacing: f64, objects: &str) -> Scene {
+    Scene::from_toml(&format!(
+        r#"
+[domain]
+min = [0.0, 0.0]
+max = [8.0, 1.0]
+[solver]
+spacing = {spacing}
+[[water]]
+rect = {{ min = [0.0, 0.0], max = [2.0, 1.0] }}
+depth = {depth}
+{objects}
+"#
+    ))
+    .unwrap()
+}
+
+/// How deep the square `a` (half-size `half`, pose `pa`) reaches into the square `b`: the
+/// deepest of 40 points along each of `a`'s edges inside `b`, 0 where none is.
+fn square_overlap(pa: &swp::solver::ObjectMotion, pb: &swp::solver::ObjectMotion, half: f64) -> f64 {
+    let (ra, rb) = (DVec2::from_angle(pa.angle), DVec2::from_angle(-pb.angle));
+    let corners = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(x, y)| DVec2::new(x, y) * half);
+    let mut deepest = 0.0f64;
+    for k in 0..4 {
+        let (c, d) = (corners[k], corners[(k + 1) % 4]);
+        for s in 0..40 {
+            let local = c + (d - c) * (s as f64 / 40.0);
+            let q = rb.rotate(pa.position + ra.rotate(local) - pb.position);
+            deepest = deepest.max(half - q.x.abs().max(q.y.abs()));
+        }
+    }
+    deepest
+}
+
+/// Water particles inside a square of half-size `half` at `pose`, more than `skin` from its
+/// edges: water trapped in a solid.
+fn water_inside(solver: &dyn Solver, pose: &swp::solver::ObjectMotion, half: f64, skin: f64) -> usize {
+    let to_local = DVec2::from_angle(-pose.angle);
+    let inside = |p: &[f32; 5]| {
+        let q = to_local.rotate(DVec2::new(p[0] as f64, p[1] as f64) - pose.position);
+        q.x.abs().max(q.y.abs()) < half - skin
+    };
+    solver.particles().unwrap().iter().filter(|p| inside(p)).count()
+}
+
+/// A free box in the path of a dam break is carried downstream, stays upright in the channel and
+/// holds no water.
+#[test]
+fn a_dam_break_carries_a_free_box_downstream() {
+    let scene = dam_break_with(0.3, 0.04, &floating_box([3.0, 0.5]));
+    let mut solver = CpuSolver::new(&scene).unwrap();
+    let mut xs = Vec::new();
+    for t in [1.0, 2.0, 3.0] {
+        solver.advance_to(t, &mut |_| {}).unwrap();
+        xs.push(solver.object_motion(0).unwrap().position.x);
+    }
+    let m = solver.object_motion(0).unwrap();
+    println!("box x at 1/2/3 s: {xs:?} m; at 3 s {m:?}");
+    assert!(xs.windows(2).all(|w| w[1] > w[0]) && xs[2] > 4.0, "the box is not carried downstream: {xs:?}");
+    assert!((m.position.y - 0.5).abs() < 0.3, "the box left the channel's middle: {m:?}");
+    assert_eq!(water_inside(&solver, &m, 0.2, 0.04), 0, "water inside the box");
+    assert_sane(&solver, &scene, "a dam break carrying a box");
+}
+
+/// Runs `scene` (two free 0.4 m boxes) for `seconds`, checking every 0.02 s how deep one box
+/// reaches into the other and past the channel's walls; returns the final poses and the
+/// deepest of each.
+fn two_boxes_run(scene: &Scene, seconds: f64) -> ([swp::solver::ObjectMotion; 2], f64, f64) {
+    let mut solver = CpuSolver::new(scene).unwrap();
+    let (mut deepest, mut past_wall) = (0.0f64, 0.0f64);
+    let mut t = 0.0;
+    while t < seconds - 1e-9 {
+        t += 0.02;
+        solver.advance_to(t, &mut |_| {}).unwrap();
+        let (a, b) = (solver.object_motion(0).unwrap(), solver.object_motion(1).unwrap());
+        deepest = deepest.max(square_overlap(&a, &b, 0.2)).max(square_overlap(&b, &a, 0.2));
+        for m in [a, b] {
+            let reach = 0.2 * (m.angle.cos().abs() + m.angle.sin().abs());
+            past_wall = past_wall.max(reach - m.position.y).max(m.position.y + reach - 1.0);
+            past_wall = past_wall.max(m.position.x + reach - 8.0);
+            assert_eq!(water_inside(&solver, &m, 0.2, 0.04), 0, "water inside a box at {m:?}, t = {t}");
+        }
+    }
+    let poses = [solver.object_motion(0).unwrap(), solver.object_motion(1).unwrap()];
+    println!(
+        "at {seconds} s: {:?}\n{:?}\ndeepest overlap {deepest:.2e} m, past a wall {past_wall:.2e} m",
+        poses[0], poses[1]
+    );
+    assert_sane(&solver, scene, "two boxes in a dam break");
+    (poses, deepest, past_wall)
+}
+
+/// Two free boxes side by side across a dam break's path, 4 cm apart, are drawn together by
+/// the flow between them, carried down the channel touching, and pushed apart where they
+/// meet the end wall; neither ever reaches into the other or through a wall.
+#[test]
+fn two_boxes_side_by_side_touch_and_are_pushed_apart_never_through_each_other() {
+    let boxes = format!("{}{}", floating_box([3.0, 0.28]), floating_box([3.0, 0.72]));
+    let ([a, b], deepest, past_wall) = two_boxes_run(&dam_break_with(0.3, 0.04, &boxes), 3.0);
+    assert!(a.position.x > 3.5 && b.position.x > 3.5, "the boxes are not carried: {a:?} {b:?}");
+    assert!(b.position.y - a.position.y > 0.44, "the boxes are not pushed apart: {a:?} {b:?}");
+    // The contacts leave the rounding of the projections (exactly 0 in the unit test).
+    assert!(deepest < 1e-6, "one box reaches {deepest} m into the other");
+    assert!(past_wall < 1e-6, "a box reaches {past_wall} m through a wall");
+}
+
+/// A box thrown by a dam break into another ahead of it pushes it on down the channel and
+/// never passes through it: the one behind stays behind.
+#[test]
+fn a_box_thrown_into_another_pushes_it_on_and_never_passes_through() {
+    let boxes = format!("{}{}", floating_box([2.5, 0.5]), floating_box([3.2, 0.5]));
+    let ([a, b], deepest, past_wall) = two_boxes_run(&dam_break_with(0.3, 0.04, &boxes), 2.5);
+    assert!(b.position.x > 4.0, "the box ahead is not carried on: {b:?}");
+    assert!(b.position.x - a.position.x > 0.39, "the box behind passed into the one ahead: {a:?} {b:?}");
+    assert!(deepest < 1e-6, "one box reaches {deepest} m into the other");
+    assert!(past_wall < 1e-6, "a box reaches {past_wall} m through a wall");
+}
+
+/// A light body in fast flow stays stable: a 1 kg box, a tenth of what its area of water
+/// 0.1 m deep would weigh, hit by the bore of a dam break 1 m deep (the front runs at 6 m/s).
+/// The time step shrinks for its acceleration, so it neither explodes the step nor tunnels
+/// through the water or the walls.
+#[test]
+fn a_light_body_hit_by_a_one_metre_bore_stays_stable() {
+    let light = "[[object]]\nbox = { center = [3.0, 0.5], size = [0.3, 0.3] }\ndynamic = true\nmass = 1.0\n";
+    let scene = dam_break_with(1.0, 0.04, light);
+    let mut solver = CpuSolver::new(&scene).unwrap();
+    let (mut fastest, mut steps) = (0.0f64, 0u64);
+    let mut t = 0.0;
+    while t < 2.0 - 1e-9 {
+        t += 0.05;
+        solver.advance_to(t, &mut |_| steps += 1).unwrap();
+        fastest = fastest.max(solver.object_motion(0).unwrap().velocity.length());
+    }
+    let m = solver.object_motion(0).unwrap();
+    println!("after 2 s in {steps} steps: fastest {fastest:.2} m/s, {m:?}");
+    let reach = 0.15 * (m.angle.cos().abs() + m.angle.sin().abs());
+    assert!(
+        m.position.x > 4.0 && m.position.x + reach < 8.0 + 1e-3,
+        "the box is not carried within the channel: {m:?}"
+    );
+    assert!(m.position.y - reach > -1e-3 && m.position.y + reach < 1.0 + 1e-3, "the box left the channel: {m:?}");
+    assert!(fastest < 20.0, "the box was flung at {fastest} m/s by a 6 m/s front");
+    assert!(steps < 20_000, "the step collapsed: {steps} steps for 2 s");
+    assert_eq!(water_inside(&solver, &m, 0.15, 0.04), 0, "water tunnelled into the box");
+    assert_sane(&solver, &scene, "a light box hit by a 1 m bore");
+}
+
+/// The `barrels` preset: a current carries five floating barrels past a moored boat. After 6 s
+/// every barrel is downstream of the boat, the barrels never overlap one another, none holds
+/// water, and the water is sane.
+#[test]
+fn the_barrels_preset_carries_every_barrel_past_the_boat() {
+    let scene = swp::scene::preset("barrels").unwrap().scene().unwrap();
+    let mut solver = CpuSolver::new(&scene).unwrap();
+    let (radius, mut closest) = (0.12, f64::INFINITY);
+    let mut t = 0.0;
+    while t < 6.0 - 1e-9 {
+        t += 0.1;
+        solver.advance_to(t, &mut |_| {}).unwrap();
+        let barrels: Vec<DVec2> = (1..6).map(|k| solver.object_motion(k).unwrap().position).collect();
+        for (i, a) in barrels.iter().enumerate() {
+            for b in &barrels[i + 1..] {
+                closest = closest.min(a.distance(*b));
+            }
+        }
+    }
+    let boat = solver.object_motion(0).unwrap().position;
+    let xs: Vec<f64> = (1..6).map(|k| solver.object_motion(k).unwrap().position.x).collect();
+    println!("after 6 s: barrels at x = {xs:?} (the boat at {}), closest centres {closest:.4} m", boat.x);
+    assert!(xs.iter().all(|&x| x > boat.x + 0.3), "a barrel is not past the boat: {xs:?}");
+    assert!(closest > 2.0 * radius - 1e-6, "two barrels overlap: centres {closest} m apart");
+    let inside = solver
+        .particles()
+        .unwrap()
+        .iter()
+        .filter(|p| {
+            let x = DVec2::new(p[0] as f64, p[1] as f64);
+            (1..6).any(|k| x.distance(solver.object_motion(k).unwrap().position) < radius - 0.04)
+        })
+        .count();
+    assert_eq!(inside, 0, "water inside a barrel");
+    assert_sane(&solver, &scene, "the barrels preset");
+}
+
+/// A supercritical stream `depth` deep at `speed` round a periodic 3 × 1.2 m channel, past a
+/// kinematic cylinder of diameter 0.2 m held at (1, 0.6), at `spacing`.
+fn cylinder_in_stream(spacing: f64, depth: f64, speed: f64) -> Scene {
+    Scene::from_toml(&format!(
+        r#"
+[domain]
+min = [0.0, 0.0]
+max = [3.0, 1.2]
+boundary_x = "periodic"
+boundary_y = "periodic"
+[solver]
+spacing = {spacing}
+[[water]]
+rect = {{ min = [0.0, 0.0], max = [3.0, 1.2] }}
+depth = {depth}
+velocity = [{speed}, 0.0]
+[[object]]
+circle = {{ center = [1.0, 0.6], radius = 0.1 }}
+"#
+    ))
+    .unwrap()
+}
+
+/// The drag on a cylinder in a supercritical shallow stream, by the modified Newtonian model of
+/// hypersonic flow carried over to shallow water (the hydraulic analogy). A bow jump stands
+/// ahead of the cylinder; behind it the depth is `h₂ = h₀ (√(1 + 8 Fr²) − 1)/2` and the speed
+/// `u₂ = U h₀ / h₂` (mass and momentum across a normal jump), and the water comes to rest at the
+/// nose at the stagnation depth `h_s = h₂ + u₂² / 2g` (Bernoulli behind the jump). On the front
+/// half the depth-integrated pressure `½ ρ g h²` falls from the nose to the stream's at the
+/// shoulders as `½ ρ g (h₀² + (h_s² − h₀²) cos²θ)`; the rear, which the stream at twice the wave
+/// speed cannot turn into, is dry (as the runs find it). So
+/// `F = ∫ ½ ρ g (h₀² + (h_s² − h₀²) cos²θ) cos θ r dθ = ρ g D (h_s² / 3 + h₀² / 6)`.
+fn newtonian_drag(depth: f64, speed: f64, diameter: f64) -> f64 {
+    let fr2 = speed * speed / (G * depth);
+    let h2 = depth * ((1.0 + 8.0 * fr2).sqrt() - 1.0) / 2.0;
+    let u2 = speed * depth / h2;
+    let hs = h2 + u2 * u2 / (2.0 * G);
+    1000.0 * G * diameter * (hs * hs / 3.0 + depth * depth / 6.0)
+}
+
+backend_tests! {
+    /// The force on a kinematic cylinder held in a supercritical stream (Froude number 2,
+    /// 0.1 m deep) against the modified Newtonian estimate ([`newtonian_drag`]), at three
+    /// spacings: the force averaged over 0.3–0.6 s (the bow jump stands by 0.2 s), against the
+    /// estimate for the water's mean speed then (the cylinder slows the periodic stream by a
+    /// few per cent). The estimate is a model's, not an exact solution: the test asks that the
+    /// error fall with each halving of the spacing, by less each time (convergence), and be
+    /// under 30 % at the finest (docs/objects.md). Lavapipe runs the two coarser spacings
+    /// (0.01 m there costs minutes of CI): its error must fall between them and match the CPU's.
+    fn a_cylinder_in_a_supercritical_stream_feels_the_newtonian_drag(b) {
+        let (depth, froude) = (0.1, 2.0);
+        let speed = froude * (G * depth).sqrt();
+        let mut forces = Vec::new();
+        let spacings: &[f64] = if b.software { &[0.04, 0.02] } else { &[0.04, 0.02, 0.01] };
+        for &spacing in spacings {
+            let scene = cylinder_in_stream(spacing, depth, speed);
+            let mut solver = b.solver(&scene);
+            solver.advance_to(0.3, &mut |_| {}).unwrap();
+            let (mut force, mut mean_speed, mut samples) = (DVec2::ZERO, 0.0, 0);
+            for k in 1..=10 {
+                solver.advance_to(0.3 + 0.03 * k as f64, &mut |_| {}).unwrap();
+                force += solver.object_loads().unwrap()[0].force;
+                let d = solver.diagnostics().unwrap();
+                mean_speed += d.momentum[0] / d.volume;
+                samples += 1;
+            }
+            force /= samples as f64;
+            mean_speed /= samples as f64;
+            let estimate = newtonian_drag(depth, mean_speed, 0.2);
+            let behind = solver.sample(&[DVec2::new(1.13, 0.6), DVec2::new(0.88, 0.6)]).unwrap();
+            println!(
+                "{} spacing {spacing}: drag {:.2} N (sideways {:.2e}) at a mean speed of {mean_speed:.3} m/s; \
+                 Newtonian estimate {estimate:.2} N: {:+.1} %; depth 3 cm behind {:.4} m, 2 cm ahead {:.4} m",
+                b.name, force.x, force.y, 100.0 * (force.x / estimate - 1.0), behind[0].height, behind[1].height
+            );
+            forces.push(force.x / estimate - 1.0);
+        }
+        // (measured: +61 %, +34 %, +22 %; Richardson's extrapolation of the three: +11 %)
+        let steps: Vec<f64> = forces.windows(2).map(|w| w[0] - w[1]).collect();
+        println!("{}: errors {forces:?}, falling by {steps:?} with each halving of the spacing", b.name);
+        assert!(steps.iter().all(|&s| s > 0.0), "the error does not fall with the spacing: {forces:?}");
+        if let [coarse, fine] = steps[..] {
+            assert!(fine < coarse, "the drag does not converge: {forces:?}");
+            assert!(forces[2].abs() < 0.3, "at 0.01 m the drag is {:+.0} % off the estimate", 100.0 * forces[2]);
+        } else {
+            assert!(forces[1] < 0.5, "at 0.02 m the drag is {:+.0} % off the estimate", 100.0 * forces[1]);
+        }
     }
 }

@@ -1,6 +1,6 @@
 //! `swp bench effects`: what each effect a scene can ask for costs. The same pond runs bare
 //! (periodic on both axes: no walls, no viscosity, no objects, no output) and with one effect
-//! at a time, then with all of them; each variant reports its wall time per step, the passes
+//! at a time (1, 10 and 100 dynamic barrels on the CPU among them), then with all of them; each variant reports its wall time per step, the passes
 //! that ran and their time per step (from the step statistics), so the cost of an effect is
 //! the passes it adds. Outputs are taken once per step, the most a scene can ask for.
 
@@ -56,6 +56,15 @@ pub enum Variant {
     Viscosity,
     /// A boat of virtual particles.
     Objects,
+    /// One dynamic barrel (CPU only).
+    #[serde(rename = "bodies-1")]
+    Bodies1,
+    /// Ten dynamic barrels (CPU only).
+    #[serde(rename = "bodies-10")]
+    Bodies10,
+    /// A hundred dynamic barrels (CPU only).
+    #[serde(rename = "bodies-100")]
+    Bodies100,
     /// Terrain (a plane and a bump), the slope read at the point (the default).
     Terrain,
     /// The same terrain with the kernel-smoothed slope (`bed_slope = "kernel"`).
@@ -66,16 +75,20 @@ pub enum Variant {
     SharedMemory,
     /// The raster encoded as an SWPZ frame (1 mm) every step, as a stream needs.
     Streaming,
-    /// Everything above at once (each output rasters on its own, as the daemon's paths do).
+    /// Everything above at once but the barrels (each output rasters on its own, as the
+    /// daemon's paths do).
     All,
 }
 
 impl Variant {
-    const ALL: [Variant; 10] = [
+    const ALL: [Variant; 13] = [
         Variant::Bare,
         Variant::Walls,
         Variant::Viscosity,
         Variant::Objects,
+        Variant::Bodies1,
+        Variant::Bodies10,
+        Variant::Bodies100,
         Variant::Terrain,
         Variant::TerrainKernel,
         Variant::HeightField,
@@ -85,7 +98,17 @@ impl Variant {
     ];
 
     fn has(self, v: Variant) -> bool {
-        self == v || (self == Variant::All && !matches!(v, Variant::Bare | Variant::TerrainKernel))
+        self == v || (self == Variant::All && !matches!(v, Variant::Bare | Variant::TerrainKernel) && v.bodies() == 0)
+    }
+
+    /// Dynamic barrels in the pond.
+    fn bodies(self) -> usize {
+        match self {
+            Variant::Bodies1 => 1,
+            Variant::Bodies10 => 10,
+            Variant::Bodies100 => 100,
+            _ => 0,
+        }
     }
 }
 
@@ -127,7 +150,9 @@ pub fn run(args: &EffectsArgs) -> Result<EffectsReport, BenchError> {
     let &EffectsArgs { particles, steps, reps, backend } = args;
     let device = Device::choose(backend)?;
     let mut rows: Vec<EffectRow> = Vec::new();
-    for variant in Variant::ALL {
+    // The GPU backend does not build dynamic objects.
+    let variants = Variant::ALL.into_iter().filter(|v| v.bodies() == 0 || matches!(device, Device::Cpu));
+    for variant in variants {
         let scene = scene(particles, variant);
         let mut solver = device.solver(&scene, scene.seed()?, false)?;
         let spec = RasterSpec::covering(
@@ -238,11 +263,13 @@ fn scene(particles: usize, variant: Variant) -> Scene {
         );
         toml::from_str::<ObjectSpec>(&toml).expect("a valid object")
     };
+    let mut object = if variant.has(Variant::Objects) { vec![boat()] } else { vec![] };
+    object.extend(barrels(variant.bodies(), side));
     Scene {
         domain: Domain { min: [0.0, 0.0], max: [side, side], boundary_x: boundary, boundary_y: boundary },
         solver,
         water: vec![WaterBody::rect([0.0, 0.0], [side, side], 0.3)],
-        object: if variant.has(Variant::Objects) { vec![boat()] } else { vec![] },
+        object,
         output: OutputSettings::default(),
         terrain: match variant.has(Variant::Terrain) || variant == Variant::TerrainKernel {
             true => TerrainKeys {
@@ -255,4 +282,25 @@ fn scene(particles: usize, variant: Variant) -> Scene {
             false => TerrainKeys::default(),
         },
     }
+}
+
+/// `n` dynamic barrels (discs of 10 kg, at most 0.1 m in radius) on a square grid over a pond
+/// `side` wide, each set moving at 0.5 m/s in its own direction, so that they push water, turn
+/// and meet.
+fn barrels(n: usize, side: f64) -> Vec<ObjectSpec> {
+    let k = (n as f64).sqrt().ceil() as usize;
+    let pitch = side / k as f64;
+    (0..n)
+        .map(|i| {
+            let (x, y) = (((i % k) as f64 + 0.5) * pitch, ((i / k) as f64 + 0.5) * pitch);
+            let heading = std::f64::consts::TAU * i as f64 / n as f64;
+            let toml = format!(
+                "circle = {{ center = [{x}, {y}], radius = {} }}\ndynamic = true\nmass = 10.0\nvelocity = [{}, {}]\n",
+                (pitch / 4.0).min(0.1),
+                0.5 * heading.cos(),
+                0.5 * heading.sin()
+            );
+            toml::from_str::<ObjectSpec>(&toml).expect("a valid object")
+        })
+        .collect()
 }

@@ -31,6 +31,23 @@ pub const MAX_ARTIFICIAL_VISCOSITY: f64 = 1e3;
 /// thousand kilometres, a quarter of the Earth's circumference.
 pub const MAX_COORDINATE: f64 = 1e7;
 
+/// Heaviest dynamic object, kg: a million tonnes, twice the largest ship afloat.
+pub const MAX_MASS: f64 = 1e9;
+/// Lightest dynamic object, kg: a gram. The time step shrinks with the square root of an
+/// object's mass (it bounds the acceleration, see `Object::max_point_accel`), so a feather
+/// of 1e-300 kg would stall every step; a gram in a metre of water still steps in tenths of
+/// a millisecond.
+pub const MIN_MASS: f64 = 1e-3;
+/// Smallest moment of inertia of a dynamic object, kg·m²: a gram a millimetre out.
+pub const MIN_INERTIA: f64 = 1e-9;
+/// Densest dynamic object, kg/m³: four times osmium's.
+pub const MAX_BODY_DENSITY: f64 = 1e5;
+/// Largest moment of inertia of a dynamic object, kg·m²: a million tonnes a kilometre from
+/// its centroid.
+pub const MAX_INERTIA: f64 = 1e15;
+/// Strongest damping of a dynamic object's motion, 1/s: it stops within a microsecond.
+pub const MAX_DAMPING: f64 = 1e6;
+
 // Values are quoted with `{:?}`, which writes 1e308 as `1e308` where `{}` writes 309 digits.
 
 /// `v` in `(0, max]`.

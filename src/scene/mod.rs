@@ -406,11 +406,12 @@ pub struct WaterBody {
     pub velocity: [f64; 2],
 }
 
-/// One `[[object]]`: a kinematic solid made of virtual particles (sect. 4.5).
+/// One `[[object]]`: a solid made of virtual particles (sect. 4.5), kinematic (moved by its
+/// velocity, as in the paper) or dynamic (moved by the water's force on it, two-way).
 ///
 /// The four shape keys repeat [`WaterBody`]'s on purpose: serde's `flatten` would switch off
 /// `deny_unknown_fields`, and unknown keys must be errors.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObjectSpec {
     /// Axis-aligned rectangle.
@@ -435,6 +436,29 @@ pub struct ObjectSpec {
     /// object is. Default twice the deepest water body (1 m in a scene without water).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub depth: Option<f64>,
+    /// `true`: the water's force and torque move it, and it pushes back (two-way); default
+    /// `false`: kinematic, moving at its velocity whatever the water does.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub dynamic: bool,
+    /// Mass of a dynamic object, kg; or give `density` and `draft`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass: Option<f64>,
+    /// Density of a dynamic object, kg/m³, with `draft`: mass = density · area · draft.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub density: Option<f64>,
+    /// How deep a dynamic object of `density` floats, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub draft: Option<f64>,
+    /// Moment of inertia about the centroid, kg·m². Default: a uniform lamina of the mass.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inertia: Option<f64>,
+    /// Linear damping, 1/s: the velocity decays as `e^(−c t)` besides the water's force.
+    /// Default 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub linear_damping: Option<f64>,
+    /// Angular damping, 1/s, likewise. Default 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub angular_damping: Option<f64>,
 }
 
 impl WaterBody {
@@ -463,6 +487,92 @@ impl ObjectSpec {
     pub fn shape(&self) -> Result<Shape, (&'static str, shape::ShapeProblem)> {
         Shape::from_keys(self.rect.as_ref(), self.rotated.as_ref(), self.circle.as_ref(), self.polygon.as_ref())
     }
+
+    /// The rigid body of a dynamic object of `shape` (`None` for a kinematic one), its keys
+    /// checked under `key`: a kinematic object given a mass is refused rather than the mass
+    /// ignored, since whoever wrote it expected the object to move.
+    pub fn body(&self, key: &str, shape: &Shape) -> Result<Option<Body>, SceneError> {
+        let given = [
+            ("mass", self.mass),
+            ("density", self.density),
+            ("draft", self.draft),
+            ("inertia", self.inertia),
+            ("linear_damping", self.linear_damping),
+            ("angular_damping", self.angular_damping),
+        ];
+        if !self.dynamic {
+            return match given.iter().find(|(_, v)| v.is_some()) {
+                Some((name, _)) => Err(invalid(
+                    format!("{key}.{name}"),
+                    "is for dynamic objects: add `dynamic = true`, or leave it out for a kinematic one",
+                )),
+                None => Ok(None),
+            };
+        }
+        let mass = match (self.mass, self.density, self.draft) {
+            (Some(mass), None, None) => {
+                positive_within(&format!("{key}.mass"), mass, bounds::MIN_MASS, bounds::MAX_MASS, " kg")?;
+                mass
+            }
+            (None, Some(density), Some(draft)) => {
+                positive_at_most(&format!("{key}.density"), density, bounds::MAX_BODY_DENSITY, " kg/m³")?;
+                positive_within(&format!("{key}.draft"), draft, bounds::MIN_DEPTH, bounds::MAX_DEPTH, " m")?;
+                let mass = density * shape.area() * draft;
+                let (min, max) = (bounds::MIN_MASS, bounds::MAX_MASS);
+                positive_within(&format!("{key}.density"), mass, min, max, " kg of mass (density · area · draft)")?;
+                mass
+            }
+            (Some(_), _, _) => {
+                return Err(invalid(format!("{key}.mass"), "give mass, or density with draft, not both"));
+            }
+            (None, None, Some(_)) => {
+                return Err(invalid(format!("{key}.density"), "is missing: draft needs a density"))
+            }
+            (None, Some(_), None) => return Err(invalid(format!("{key}.draft"), "is missing: density needs a draft")),
+            (None, None, None) => {
+                return Err(invalid(
+                    format!("{key}.mass"),
+                    "is missing: a dynamic object needs mass (kg), or density (kg/m³) with draft (m)",
+                ))
+            }
+        };
+        let inertia = match self.inertia {
+            Some(inertia) => {
+                positive_within(
+                    &format!("{key}.inertia"),
+                    inertia,
+                    bounds::MIN_INERTIA,
+                    bounds::MAX_INERTIA,
+                    " kg·m²",
+                )?;
+                inertia
+            }
+            None => (mass * shape.gyration_squared()).max(bounds::MIN_INERTIA),
+        };
+        let damping = |name: &str, v: Option<f64>| {
+            let v = v.unwrap_or(0.0);
+            non_negative_at_most(&format!("{key}.{name}"), v, bounds::MAX_DAMPING, " 1/s").map(|_| v)
+        };
+        Ok(Some(Body {
+            mass,
+            inertia,
+            linear_damping: damping("linear_damping", self.linear_damping)?,
+            angular_damping: damping("angular_damping", self.angular_damping)?,
+        }))
+    }
+}
+
+/// The rigid body of a dynamic object: what the water's force and torque move.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Body {
+    /// kg.
+    pub mass: f64,
+    /// About the centroid, kg·m².
+    pub inertia: f64,
+    /// 1/s.
+    pub linear_damping: f64,
+    /// 1/s.
+    pub angular_damping: f64,
 }
 
 /// `[output]`: the height field `swp simulate` writes.
@@ -698,6 +808,7 @@ impl Scene {
             if let Some(depth) = o.depth {
                 positive_within(&format!("{key}.depth"), depth, bounds::MIN_DEPTH, bounds::MAX_DEPTH, " m")?;
             }
+            o.body(&key, &shape)?;
         }
         if let Some(rate) = self.output.shared_memory_rate {
             positive("output.shared_memory_rate", rate)?;
@@ -815,6 +926,44 @@ mod tests {
 
     fn err(text: &str) -> SceneError {
         Scene::from_toml(text).unwrap_err()
+    }
+
+    /// A dynamic object's mass comes from `mass` or from `density` with `draft`, its inertia
+    /// from `inertia` or a uniform lamina; every inconsistent or missing key is named.
+    #[test]
+    fn dynamic_objects_take_a_mass_or_a_density_and_draft_and_name_what_is_wrong() {
+        let object =
+            |keys: &str| format!("{MINIMAL}[[object]]\nrect = {{ min = [0.2, 0.4], max = [0.5, 0.6] }}\n{keys}");
+        let body = |keys: &str| {
+            let scene = Scene::from_toml(&object(keys)).unwrap();
+            scene.object[0].body("object[0]", &scene.object[0].shape().unwrap()).unwrap()
+        };
+        assert_eq!(body(""), None, "kinematic by default");
+        let b = body("dynamic = true\nmass = 5.0\n").unwrap();
+        assert_eq!(b.mass, 5.0);
+        assert!((b.inertia - 5.0 * (0.3f64 * 0.3 + 0.2 * 0.2) / 12.0).abs() < 1e-12, "a lamina's inertia: {b:?}");
+        let b = body("dynamic = true\ndensity = 600.0\ndraft = 0.2\ninertia = 0.05\nlinear_damping = 0.5\n").unwrap();
+        assert!((b.mass - 600.0 * 0.06 * 0.2).abs() < 1e-9 && b.inertia == 0.05, "{b:?}");
+        assert_eq!((b.linear_damping, b.angular_damping), (0.5, 0.0));
+        for (keys, key) in [
+            ("mass = 5.0\n", "object[0].mass"),
+            ("linear_damping = 1.0\n", "object[0].linear_damping"),
+            ("dynamic = true\n", "object[0].mass"),
+            ("dynamic = true\nmass = 5.0\ndensity = 600.0\ndraft = 0.2\n", "object[0].mass"),
+            ("dynamic = true\ndensity = 600.0\n", "object[0].draft"),
+            ("dynamic = true\ndraft = 0.2\n", "object[0].density"),
+            ("dynamic = true\nmass = 0.0\n", "object[0].mass"),
+            ("dynamic = true\nmass = 1e-300\n", "object[0].mass"),
+            ("dynamic = true\nmass = 1e300\n", "object[0].mass"),
+            ("dynamic = true\ndensity = 1e-9\ndraft = 0.2\n", "object[0].density"),
+            ("dynamic = true\nmass = 5.0\ninertia = -1.0\n", "object[0].inertia"),
+            ("dynamic = true\nmass = 5.0\nangular_damping = nan\n", "object[0].angular_damping"),
+        ] {
+            match Scene::from_toml(&object(keys)) {
+                Err(SceneError::Invalid { key: k, reason }) => assert_eq!(k, key, "{keys}: {reason}"),
+                other => panic!("{keys}: {other:?}"),
+            }
+        }
     }
 
     #[test]

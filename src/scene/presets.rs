@@ -56,6 +56,12 @@ pub const PRESETS: &[Preset] = &[
         toml: include_str!("presets/terrain.toml"),
     },
     Preset {
+        name: "barrels",
+        summary: "a current carries five floating barrels past a moored boat (dynamic objects: CPU backend)",
+        until: 6.0,
+        toml: include_str!("presets/barrels.toml"),
+    },
+    Preset {
         name: "circular-dam-break",
         summary: "a round column of water spreading on a dry floor",
         until: 0.3,

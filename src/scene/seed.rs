@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use glam::{DVec2, Vec2};
 
-use super::{invalid, Boundary, Scene, SceneError, Shape};
+use super::{invalid, Body, Boundary, Scene, SceneError, Shape};
 use crate::sph::{lattice_sum, Ends, KernelSet, Lattice, Particles};
 
 /// The state a solver starts from: a scene's initial particles, or a running solver's
@@ -51,6 +51,8 @@ pub struct ObjectSeed {
     pub depth: f32,
     /// The shape, in world coordinates at angle 0.
     pub shape: Shape,
+    /// Mass, inertia and damping of a dynamic object; `None`: kinematic.
+    pub body: Option<Body>,
 }
 
 impl Scene {
@@ -148,6 +150,10 @@ impl Scene {
         let mut taken: HashSet<(u64, u64), rustc_hash::FxBuildHasher> = HashSet::default();
         let bed = self.bed();
         let rest_sum = lattice.kernel_sum(&self.kernels());
+        // Dynamic objects displace their water: no site inside one is seeded, so a body at rest
+        // starts in a hole of its own shape, as a floating one sits in a lake. (The water in a
+        // kinematic object is the paper's: seeded, and pushed out by its virtual particles.)
+        let solids: Vec<Shape> = self.object.iter().filter(|o| o.dynamic).filter_map(|o| o.shape().ok()).collect();
         for (k, (body, shape)) in self.water.iter().zip(&shapes).enumerate() {
             // A body of a depth: the same volume at every site, that depth above the local bed.
             // A body filled to a surface: each site's depth is the surface over the bed there.
@@ -181,7 +187,7 @@ impl Scene {
                         (true, false) => !taken.contains(&(i, j)),
                         (false, false) => true,
                     };
-                    if !first_claim {
+                    if !first_claim || solids.iter().any(|s| s.contains(local + origin)) {
                         continue;
                     }
                     let depth = fill(local);
@@ -250,6 +256,7 @@ impl Scene {
             .enumerate()
             .map(|(i, o)| {
                 let shape = o.shape().expect("validated");
+                let body = o.body(&format!("object[{i}]"), &shape)?;
                 let depth = o.depth.unwrap_or(if deepest > 0.0 { 2.0 * deepest } else { 1.0 });
                 let room = self.solver.max_particles.saturating_sub(used);
                 let seed =
@@ -261,6 +268,7 @@ impl Scene {
                             limit: self.solver.max_particles,
                         }
                     })?;
+                let seed = ObjectSeed { body, ..seed };
                 used += seed.points.len() as u64;
                 if seed.points.is_empty() {
                     return Err(invalid(
@@ -329,7 +337,8 @@ pub fn object_seed(
         }
     }
     let volume = (depth / lattice_sum(&scene.kernels(), DVec2::splat(s), 0.0)) as f32;
-    Ok(ObjectSeed { position: c, angle: 0.0, velocity, angular_velocity, points, volume, depth: depth as f32, shape })
+    let depth = depth as f32;
+    Ok(ObjectSeed { position: c, angle: 0.0, velocity, angular_velocity, points, volume, depth, shape, body: None })
 }
 
 /// The index ranges (inclusive) of an object's lattice, spacing `s` centred on its

@@ -212,6 +212,67 @@ impl Shape {
         }
     }
 
+    /// `∫ |x − c|² dA / A` about the centroid `c`, m²: a uniform lamina of mass `m` has the
+    /// moment of inertia `m` times this.
+    pub fn gyration_squared(&self) -> f64 {
+        match self {
+            Shape::Rect { min, max } => (*max - *min).length_squared() / 12.0,
+            Shape::Circle { radius, .. } => 0.5 * radius * radius,
+            Shape::Polygon(v) => {
+                // The polar second moment about the centroid, by triangles from it.
+                let c = self.centroid();
+                let mut moment = 0.0;
+                for (p, q) in v.iter().zip(v.iter().cycle().skip(1)) {
+                    let (p, q) = (*p - c, *q - c);
+                    moment += p.perp_dot(q) * (p.length_squared() + p.dot(q) + q.length_squared());
+                }
+                moment / 12.0 / signed_area(v)
+            }
+        }
+    }
+
+    /// The shape moved by `d`.
+    pub fn translated(&self, d: DVec2) -> Shape {
+        match self {
+            Shape::Rect { min, max } => Shape::Rect { min: *min + d, max: *max + d },
+            Shape::Circle { center, radius } => Shape::Circle { center: *center + d, radius: *radius },
+            Shape::Polygon(v) => Shape::Polygon(v.iter().map(|p| *p + d).collect()),
+        }
+    }
+
+    /// How deep `p` lies inside a convex shape and the outward normal of the nearest edge
+    /// there, `(depth, normal)`; `None` outside. What rigid contact pushes a point out along.
+    pub fn penetration(&self, p: DVec2) -> Option<(f64, DVec2)> {
+        let deepest_edge = |edges: &mut dyn Iterator<Item = (DVec2, DVec2)>| {
+            // Inside a convex polygon every edge's signed distance is negative; the largest
+            // is the nearest edge.
+            let mut best = (f64::NEG_INFINITY, DVec2::ZERO);
+            for (a, b) in edges {
+                let n = (b - a).perp().normalize_or_zero() * -1.0;
+                let d = (p - a).dot(n);
+                if d >= 0.0 {
+                    return None;
+                }
+                if d > best.0 {
+                    best = (d, n);
+                }
+            }
+            Some((-best.0, best.1))
+        };
+        match self {
+            Shape::Rect { min, max } => {
+                let v = [*min, DVec2::new(max.x, min.y), *max, DVec2::new(min.x, max.y)];
+                deepest_edge(&mut v.iter().zip(v.iter().cycle().skip(1)).map(|(a, b)| (*a, *b)))
+            }
+            Shape::Circle { center, radius } => {
+                let r = p - *center;
+                let d = radius - r.length();
+                (d > 0.0).then(|| (d, r.try_normalize().unwrap_or(DVec2::X)))
+            }
+            Shape::Polygon(v) => deepest_edge(&mut v.iter().zip(v.iter().cycle().skip(1)).map(|(a, b)| (*a, *b))),
+        }
+    }
+
     /// The boundary, counter-clockwise, as at most `segments` vertices (a disc as a regular
     /// polygon of `segments`; a polygon with more vertices keeps every k-th): what a renderer
     /// draws.
@@ -293,6 +354,27 @@ impl Row<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_laminas_gyration_and_a_points_penetration_are_those_of_its_shape() {
+        let rect = Shape::Rect { min: DVec2::new(1.0, 2.0), max: DVec2::new(1.3, 2.2) };
+        let as_polygon = Shape::Polygon(rect.outline(4));
+        let box_inertia = (0.3f64 * 0.3 + 0.2 * 0.2) / 12.0;
+        assert!((rect.gyration_squared() - box_inertia).abs() < 1e-15);
+        assert!((as_polygon.gyration_squared() - box_inertia).abs() < 1e-14, "{}", as_polygon.gyration_squared());
+        let disc = Shape::Circle { center: DVec2::new(5.0, 5.0), radius: 0.4 };
+        assert!((disc.gyration_squared() - 0.08).abs() < 1e-16, "{}", disc.gyration_squared());
+        // 0.05 inside the bottom edge; outside; on the edge does not count.
+        for shape in [&rect, &as_polygon] {
+            let (depth, normal) = shape.penetration(DVec2::new(1.1, 2.05)).unwrap();
+            assert!((depth - 0.05).abs() < 1e-12 && normal.abs_diff_eq(DVec2::NEG_Y, 1e-12), "{depth} {normal}");
+            assert_eq!(shape.penetration(DVec2::new(1.1, 1.99)), None);
+            assert_eq!(shape.penetration(DVec2::new(1.0, 2.1)), None);
+        }
+        let (depth, normal) = disc.penetration(DVec2::new(5.3, 5.0)).unwrap();
+        assert!((depth - 0.1).abs() < 1e-12 && normal == DVec2::X);
+        assert_eq!(disc.translated(DVec2::new(-5.0, -5.0)).penetration(DVec2::new(0.5, 0.0)), None);
+    }
 
     #[test]
     fn rotated_box_contains_its_centre_and_not_its_unrotated_corner() {

@@ -4,9 +4,9 @@
 //!
 //! A preset's objects move in straight lines and would leave the domain within seconds, after
 //! which the water settles into stillness for as long as the daemon runs. The demo therefore
-//! steers each object round the domain's centre, through the same `MoveObject` path a game
-//! server uses (as `clients/python/game_server.py` does): a circle through where the preset
-//! placed it, at the speed the preset gave it.
+//! steers each kinematic object round the domain's centre (the water moves the dynamic ones),
+//! through the same `MoveObject` path a game server uses (as `clients/python/game_server.py`
+//! does): a circle through where the preset placed it, at the speed the preset gave it.
 
 use std::f64::consts::FRAC_PI_2;
 use std::sync::Arc;
@@ -40,10 +40,14 @@ pub async fn start(registry: &Arc<Registry>) -> Result<Option<Created>, ServiceE
     let scene = registry.get(&created.id)?;
     let info = scene.ask(Command::Info).await?;
     let (lo, hi): (DVec2, DVec2) = (info.scene.domain.min.into(), info.scene.domain.max.into());
+    // The water moves the dynamic objects; the demo steers the kinematic ones.
+    let dynamic = |k: usize| info.scene.object.get(k).is_some_and(|o| o.dynamic);
     let circles: Vec<(u64, Circle)> = info
         .objects
         .iter()
-        .filter_map(|(id, _, pose, _)| pose.map(|m| (*id, Circle::through(0.5 * (lo + hi), &m))))
+        .enumerate()
+        .filter(|&(k, _)| !dynamic(k))
+        .filter_map(|(_, (id, _, pose, _))| pose.map(|m| (*id, Circle::through(0.5 * (lo + hi), &m))))
         .collect();
     if !circles.is_empty() {
         tokio::spawn(steer(scene, circles));

@@ -100,10 +100,42 @@ pub enum SolverError {
     /// A pose or velocity that is not finite.
     #[error("object motion must be finite, got {0:?}")]
     BadMotion(ObjectMotion),
+    /// An impulse or its point that is not finite.
+    #[error("an impulse and its point must be finite, got {impulse:?} at {at:?}")]
+    BadImpulse {
+        /// N·s.
+        impulse: [f64; 2],
+        /// World point, m.
+        at: [f64; 2],
+    },
+    /// An impulse that would move an object faster than a scene may set it moving
+    /// (`scene::bounds`): the next step would diverge.
+    #[error(
+        "the impulse would move object {index} at {velocity:?} m/s and {angular_velocity} rad/s, beyond the \
+         bounds of {max_speed:e} m/s and {max_angular_speed:e} rad/s"
+    )]
+    TooFast {
+        /// The object.
+        index: usize,
+        /// The velocity it would have, m/s.
+        velocity: [f64; 2],
+        /// The angular velocity it would have, rad/s.
+        angular_velocity: f64,
+        /// The bound on a velocity component.
+        max_speed: f64,
+        /// The bound on the angular velocity.
+        max_angular_speed: f64,
+    },
+    /// An impulse for a kinematic object, which no force moves.
+    #[error("object {index} is kinematic: only dynamic objects (`dynamic = true`) take impulses")]
+    Kinematic {
+        /// The object.
+        index: usize,
+    },
 }
 
-/// Pose and velocity of a kinematic object: set by the caller between steps, advanced by the
-/// solver during them.
+/// Pose and velocity of an object: set by the caller between steps, advanced by the solver
+/// during them (a dynamic object's velocity by the water's load too).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ObjectMotion {
     /// World position of the centroid, m.
@@ -509,8 +541,12 @@ pub trait Solver: Send {
     fn object_count(&self) -> usize;
     /// Current motion of object `index`.
     fn object_motion(&self, index: usize) -> Result<ObjectMotion, SolverError>;
-    /// Moves object `index` (between steps): the caller's pose replaces the solver's.
+    /// Moves object `index` (between steps): the caller's pose and velocity replace the
+    /// solver's. A dynamic object then moves on from them under the water's load.
     fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError>;
+    /// Applies `impulse` (N·s) at the world point `at` to dynamic object `index` (between
+    /// steps); a kinematic one refuses it ([`SolverError::Kinematic`]).
+    fn apply_impulse(&mut self, index: usize, impulse: DVec2, at: DVec2) -> Result<(), SolverError>;
     /// The water's force and torque on each object in the current state, in object order: the
     /// reactions `−ρ V_i a_ij` of the pair terms the object-force pass gives the water (so
     /// equal and opposite to them), the torque about each centroid. Newtons, with water of

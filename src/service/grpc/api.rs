@@ -11,7 +11,7 @@ use glam::DVec2;
 use tokio::sync::oneshot;
 use tonic::{Request, Response, Status, Streaming};
 
-use super::convert::{self, object_spec, point, pose, run_mode, scene_spec, water_body};
+use super::convert::{self, object_spec, point, pose, pose_message, run_mode, scene_spec, water_body};
 use super::proto as pb;
 use crate::scene::Scene;
 use crate::service::budget::LimitError;
@@ -155,6 +155,18 @@ impl pb::simulation_server::Simulation for SimulationService {
         let motion = request::motion(pose(&r.pose)?)?;
         let time = scene.ask(|reply| Command::Move(r.object_id, motion, reply)).await?;
         Ok(Response::new(pb::MoveObjectResponse { time }))
+    }
+
+    async fn apply_impulse(
+        &self,
+        request: Request<pb::ApplyImpulseRequest>,
+    ) -> Result<Response<pb::ApplyImpulseResponse>, Status> {
+        let r = request.into_inner();
+        let scene = self.registry.get(&r.scene_id)?;
+        let impulse = point(r.impulse.as_ref().ok_or_else(|| ServiceError::bad("impulse", "is required"))?, "impulse")?;
+        let at = r.point.as_ref().map(|p| point(p, "point")).transpose()?;
+        let (time, motion) = scene.ask(|reply| Command::Impulse(r.object_id, impulse, at, reply)).await?;
+        Ok(Response::new(pb::ApplyImpulseResponse { time, pose: Some(pose_message(&motion)) }))
     }
 
     /// Poses are queued without waiting for the worker, so a 60 Hz loop is never held up;

@@ -121,8 +121,22 @@ fn object_table(o: &pb::ObjectSpec, field: &str) -> Result<Table, ServiceError> 
     if let Some(v) = &o.velocity {
         t.insert("velocity".into(), pair(v));
     }
-    if let Some(d) = o.depth {
-        t.insert("depth".into(), Value::Float(d));
+    if o.dynamic {
+        t.insert("dynamic".into(), Value::Boolean(true));
+    }
+    let optional = [
+        ("depth", o.depth),
+        ("mass", o.mass),
+        ("density", o.density),
+        ("draft", o.draft),
+        ("inertia", o.inertia),
+        ("linear_damping", o.linear_damping),
+        ("angular_damping", o.angular_damping),
+    ];
+    for (key, value) in optional {
+        if let Some(v) = value {
+            t.insert(key.into(), Value::Float(v));
+        }
     }
     shape_keys(&o.shape, &format!("{field}.shape"), &mut t)?;
     Ok(t)
@@ -271,6 +285,13 @@ pub fn object_message(o: &ObjectSpec) -> pb::ObjectSpec {
         velocity: vec2(o.velocity),
         angular_velocity: o.angular_velocity,
         depth: o.depth,
+        dynamic: o.dynamic,
+        mass: o.mass,
+        density: o.density,
+        draft: o.draft,
+        inertia: o.inertia,
+        linear_damping: o.linear_damping,
+        angular_damping: o.angular_damping,
     }
 }
 

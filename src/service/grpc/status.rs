@@ -72,9 +72,13 @@ fn world_code(e: &WorldError) -> Code {
     match e {
         WorldError::Scene(s) => scene_code(s),
         WorldError::OutOfIds { .. } => Code::ResourceExhausted,
-        WorldError::Solver(SolverError::BadMotion(_)) | WorldError::Solver(SolverError::Scene(_)) => {
-            Code::InvalidArgument
-        }
+        WorldError::Solver(
+            SolverError::BadMotion(_)
+            | SolverError::Scene(_)
+            | SolverError::BadImpulse { .. }
+            | SolverError::TooFast { .. },
+        ) => Code::InvalidArgument,
+        WorldError::Solver(SolverError::Kinematic { .. }) => Code::FailedPrecondition,
         WorldError::UnknownBody(_) | WorldError::UnknownObject(_) | WorldError::Solver(_) => Code::NotFound,
         WorldError::Step(s) => step_code(s),
         WorldError::Backend(_) => Code::FailedPrecondition,

@@ -42,6 +42,10 @@ impl Worker {
                 let r = self.world.move_object(id, motion).map(|()| self.world.solver().time());
                 let _ = reply.send(r.map_err(ServiceError::from));
             }
+            Command::Impulse(id, impulse, at, reply) => {
+                let r = self.world.apply_impulse(id, impulse, at).map(|m| (self.world.solver().time(), m));
+                let _ = reply.send(r.map_err(ServiceError::from));
+            }
             Command::Control(mode, factor, reply) => {
                 if let Some(f) = factor {
                     self.factor = f;

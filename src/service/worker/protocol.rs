@@ -96,6 +96,9 @@ pub enum Command {
     RemoveObject(u64, Reply<()>),
     /// Set an object's pose; replies with the time it took effect at.
     Move(u64, ObjectMotion, Reply<f64>),
+    /// Apply an impulse (N·s) to a dynamic object at a world point (default its centroid);
+    /// replies with the time it took effect at and the object's motion after it.
+    Impulse(u64, DVec2, Option<DVec2>, Reply<(f64, ObjectMotion)>),
     /// Change mode and factor.
     Control(Option<Mode>, Option<f64>, Reply<Controlled>),
     /// Advance a lock-step or paused scene (the amount was checked).

@@ -234,26 +234,6 @@ pub fn pressure<const AV: bool>(
     });
 }
 
-/// Adds the pressure (and artificial viscosity) of objects' virtual particles, which have
-/// the scene's `H₀`, as [`super::forces::object_force`] does with a fixed `H`.
-pub fn object_force<const AV: bool>(
-    water: &Sources,
-    lengths: &Lengths,
-    virt: &Sources,
-    c: &PressureParams,
-    choice: KernelChoice,
-    acc: &mut [Vec2],
-) {
-    if virt.n.pos.is_empty() {
-        return;
-    }
-    acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).leaves().for_each(|(i, ai)| {
-        let mut a = Vec2::ZERO;
-        object_pairs::<AV>(water, lengths, virt, c, choice, i, |_, t| a += t);
-        *ai += a;
-    });
-}
-
 /// [`super::forces::object_pairs`] with adaptive smoothing lengths: `f(j, a)` for each virtual
 /// particle `j` near water particle `i`, `a` the acceleration it gives `i`.
 #[inline(always)]

@@ -215,29 +215,10 @@ pub fn wall_pressure<K: PairKernel, const AV: bool>(
     });
 }
 
-/// Adds the pressure (and artificial viscosity) of objects' virtual particles on water: the
-/// same pair force as between water particles. What it gives the water, the water gives back
-/// to the objects ([`object_pairs`]).
-pub fn object_force<K: PairKernel, const AV: bool>(
-    water: &Sources,
-    virt: &Sources,
-    c: &PressureParams,
-    k: &K,
-    acc: &mut [Vec2],
-) {
-    if virt.n.pos.is_empty() {
-        return;
-    }
-    acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).leaves().for_each(|(i, ai)| {
-        let mut a = Vec2::ZERO;
-        object_pairs::<K, AV>(water, virt, c, k, i, |_, t| a += t);
-        *ai += a;
-    });
-}
-
-/// Calls `f(j, a)` for each virtual particle `j` near water particle `i`, in a fixed order,
-/// with the acceleration `a` it gives `i`: the terms [`object_force`] sums, and whose
-/// reactions `−ρ V_i a` are the water's force on the objects.
+/// The pressure (and artificial viscosity) of objects' virtual particles on water, the same
+/// pair force as between water particles: calls `f(j, a)` for each virtual particle `j` near
+/// water particle `i`, in a fixed order, with the acceleration `a` it gives `i`: the terms the
+/// object-force pass sums, and whose reactions `−ρ V_i a` are the water's force on the objects.
 #[inline(always)]
 pub fn object_pairs<K: PairKernel, const AV: bool>(
     water: &Sources,

@@ -6,6 +6,7 @@ mod forces;
 mod groups;
 mod height;
 mod integrate;
+mod loads;
 mod raster;
 mod terrain;
 
@@ -19,7 +20,8 @@ use glam::{DVec2, Vec2};
 use self::adaptive::Lengths;
 use self::forces::{PressureParams, Sources};
 use self::integrate::Signal;
-use super::objects::{Load, Object, WATER_DENSITY};
+use self::loads::{Adaptive, Fixed, Reactions};
+use super::objects::{self, contact, Load, Object};
 use super::{
     BackendInfo, DeviceError, Diagnostics, Effects, ObjectMotion, Params, ParticleRecord, Pass, Solver, SolverError,
     StepError, StepStats,
@@ -89,6 +91,8 @@ pub struct CpuSolver {
     p: Particles,
     scratch: ParticleScratch,
     objects: Vec<Object>,
+    /// Some object is dynamic: the object-force pass also sums the loads, which move it.
+    dynamic: bool,
     virt: Virtual,
     /// `√(g h)` of the water, refreshed by the pressure pass when the artificial viscosity is on.
     wave: Vec<f32>,
@@ -162,6 +166,7 @@ impl CpuSolver {
             sort: CellSort::default(),
             p: particles,
             scratch: ParticleScratch::default(),
+            dynamic: seeding.objects.iter().any(|o| o.body.is_some()),
             objects: seeding.objects.into_iter().map(Object::new).collect(),
             virt: Virtual::default(),
             wave: Vec::new(),
@@ -198,14 +203,17 @@ impl CpuSolver {
         &self.p
     }
 
-    fn object_speed(&self) -> f64 {
-        self.objects.iter().map(Object::max_point_speed).fold(0.0, f64::max)
+    /// The objects' fastest point speed and largest point acceleration (0 for kinematic ones).
+    fn object_signal(&self) -> (f32, f32) {
+        let fold = |f: fn(&Object) -> f64| self.objects.iter().map(f).fold(0.0, f64::max) as f32;
+        (fold(Object::max_point_speed), fold(Object::max_point_accel))
     }
 
     /// The step to take now, at most `max_dt` (see [`super::choose_dt`]).
     fn choose_dt(&self, max_dt: f64) -> Result<f64, StepError> {
-        let speed = self.signal.speed.max(self.object_speed() as f32);
-        super::choose_dt(&self.params, self.min_smoothing, speed, self.signal.accel, max_dt).map(f64::from).map_err(
+        let (speed, accel) = self.object_signal();
+        let (speed, accel) = (self.signal.speed.max(speed), self.signal.accel.max(accel));
+        super::choose_dt(&self.params, self.min_smoothing, speed, accel, max_dt).map(f64::from).map_err(
             |(dt, number)| StepError::Unstable {
                 time: self.time,
                 dt: dt as f64,
@@ -308,7 +316,13 @@ impl CpuSolver {
             Pass::ObjectGrid => self.virt.sort_by_cell(&self.geo),
             Pass::ObjectForce => {
                 let mut acc = std::mem::take(&mut self.p.acc);
-                self.object_force(&mut acc);
+                if self.dynamic {
+                    let mut loads = vec![Load::default(); self.objects.len()];
+                    self.object_force(&mut acc, Some(&mut loads));
+                    self.objects.iter_mut().zip(loads).for_each(|(o, load)| o.load = load);
+                } else {
+                    self.object_force(&mut acc, None);
+                }
                 self.p.acc = acc;
             }
             Pass::Terrain => {
@@ -317,7 +331,10 @@ impl CpuSolver {
                 let reach = terrain::Reach { h: k.h, smoothing: &self.p.smoothing, size: prm.size, walls };
                 terrain::bed_slope(ground, &self.p.pos, reach, prm.gravity, &mut self.p.acc);
             }
-            Pass::Kick => integrate::kick(&mut self.p.vel, &self.p.acc, (0.5 * dt) as f32),
+            Pass::Kick => {
+                integrate::kick(&mut self.p.vel, &self.p.acc, (0.5 * dt) as f32);
+                self.objects.iter_mut().for_each(|o| o.kick(0.5 * dt));
+            }
             Pass::TimeStep => {
                 self.signal = integrate::signal(&self.p.vel, &self.p.acc, &self.p.h, prm.gravity);
                 if prm.adaptive.is_some() {
@@ -352,8 +369,38 @@ impl CpuSolver {
         self.params.raster_support(&self.p.smoothing, &self.reach)
     }
 
-    /// Advances kinematic objects by `dt` and lays out their virtual particles (unsorted).
+    /// Advances the objects by `dt` (a dynamic one kicked by its load as the integrator
+    /// kicks the water), resolves the dynamic ones' contacts, moves water out of them, and
+    /// lays out their virtual particles (unsorted).
     fn place_objects(&mut self, dt: f64) {
+        let kick = if self.params.integrator == Integrator::Leapfrog { 0.5 * dt } else { dt };
+        for o in &mut self.objects {
+            o.advance(kick, dt);
+        }
+        let periodic = self.params.boundary.map(|b| b == Boundary::Periodic);
+        let size = self.params.size.as_dvec2();
+        if self.dynamic {
+            let walls = self.contact_walls();
+            contact::resolve(&mut self.objects, &walls);
+            // A dynamic object crossing a periodic seam comes back in at the other side.
+            let origin = self.params.origin;
+            for o in self.objects.iter_mut().filter(|o| o.body().is_some()) {
+                for axis in (0..2).filter(|&a| periodic[a]) {
+                    let x = &mut o.motion.position[axis];
+                    *x = origin[axis] + (*x - origin[axis]).rem_euclid(size[axis]);
+                }
+            }
+            let p = &mut self.p;
+            let water = contact::Water {
+                geo: &self.geo,
+                start: &self.sort.start,
+                pos: &mut p.pos,
+                vel: &mut p.vel,
+                vol: &p.vol,
+                origin: self.params.origin,
+            };
+            contact::push_water_out(&mut self.objects, water);
+        }
         let origin = self.params.origin;
         let v = &mut self.virt;
         v.pos.clear();
@@ -363,9 +410,15 @@ impl CpuSolver {
         v.wave.clear();
         v.object.clear();
         let g = self.params.gravity;
-        for (index, o) in self.objects.iter_mut().enumerate() {
-            o.advance(dt);
-            o.for_each_point(origin, |x, u| {
+        let size = size.as_vec2();
+        for (index, o) in self.objects.iter().enumerate() {
+            // A dynamic object's particles past a periodic seam are its part across it (a
+            // kinematic one's are dropped, as in the paper's scenes).
+            let wraps = periodic.map(|p| p && o.body().is_some());
+            o.for_each_point(origin, |mut x, u| {
+                for axis in (0..2).filter(|&a| wraps[a]) {
+                    x[axis] = x[axis].rem_euclid(size[axis]);
+                }
                 v.pos.push(x);
                 v.vel.push(u);
                 v.vol.push(o.seed.volume);
@@ -391,57 +444,81 @@ impl CpuSolver {
         (water, virt, lengths)
     }
 
-    /// Adds the objects' pressure on the water to `acc` (the object-force pass).
-    fn object_force(&self, acc: &mut [Vec2]) {
-        let (water, virt, lengths) = self.object_sources();
-        let (k, prm) = (&self.params.kernels, &self.params);
-        let pressure = PressureParams::of(prm);
-        match (prm.adaptive, self.effects.artificial_viscosity) {
-            (Some(_), true) => adaptive::object_force::<true>(&water, &lengths, &virt, &pressure, k.choice, acc),
-            (Some(_), false) => adaptive::object_force::<false>(&water, &lengths, &virt, &pressure, k.choice, acc),
-            (None, av) => crate::with_kernels!(k, kk => if av {
-                forces::object_force::<_, true>(&water, &virt, &pressure, &kk, acc)
-            } else {
-                forces::object_force::<_, false>(&water, &virt, &pressure, &kk, acc)
-            }),
-        }
-    }
-
-    /// The water's force and torque on each object in the current state: the reactions
-    /// `−ρ V_i a_ij` of the pair terms the object-force pass gave the water (equal and
-    /// opposite), the torque taken about the object's centroid at the virtual particle.
-    /// Summed in water order, then pair order, in f64: the same at any thread count.
-    fn loads(&self) -> Vec<Load> {
-        let mut loads = vec![Load::default(); self.objects.len()];
+    /// Adds the objects' pressure on the water to `acc` (the object-force pass), and where
+    /// `loads` is given writes the water's force and torque on each object into it, from the
+    /// same visit of the pairs (see [`loads`]): the reactions `−ρ V_i a_ij` of the pair terms
+    /// (equal and opposite), the torque about the object's centroid at the virtual particle,
+    /// summed in f64 in an order that no thread count changes.
+    fn object_force(&self, acc: &mut [Vec2], loads: Option<&mut [Load]>) {
         if self.virt.pos.is_empty() {
-            return loads;
+            loads.into_iter().for_each(|l| l.fill(Load::default()));
+            return;
         }
         let (water, virt, lengths) = self.object_sources();
         let (k, prm) = (&self.params.kernels, &self.params);
         let pressure = PressureParams::of(prm);
         let centres: Vec<DVec2> = self.objects.iter().map(|o| o.motion.position - prm.origin).collect();
-        let (vol, object, at) = (&self.p.vol, &self.virt.object, &self.virt.pos);
-        let mut take = |i: usize, j: usize, a: Vec2| {
-            let f = -(WATER_DENSITY * vol[i] as f64) * a.as_dvec2();
-            let o = object[j] as usize;
-            loads[o].force += f;
-            loads[o].torque += (at[j].as_dvec2() - centres[o]).perp_dot(f);
-        };
-        let n = self.p.pos.len();
+        let periods: Vec<[f64; 2]> = self
+            .objects
+            .iter()
+            .map(|o| {
+                let wraps = |axis: usize| prm.boundary[axis] == Boundary::Periodic && o.body().is_some();
+                [0, 1].map(|a| if wraps(a) { prm.size[a] as f64 } else { 0.0 })
+            })
+            .collect();
+        let reactions = loads.map(|out| Reactions {
+            vol: &self.p.vol,
+            object: &self.virt.object,
+            at: &self.virt.pos,
+            centres: &centres,
+            periods: &periods,
+            start: &self.sort.start,
+            out,
+        });
+        let (w, v, c, choice) = (&water, &virt, &pressure, k.choice);
         match (prm.adaptive, self.effects.artificial_viscosity) {
-            (Some(_), true) => (0..n).for_each(|i| {
-                adaptive::object_pairs::<true>(&water, &lengths, &virt, &pressure, k.choice, i, |j, a| take(i, j, a))
-            }),
-            (Some(_), false) => (0..n).for_each(|i| {
-                adaptive::object_pairs::<false>(&water, &lengths, &virt, &pressure, k.choice, i, |j, a| take(i, j, a))
-            }),
-            (None, av) => crate::with_kernels!(k, kk => (0..n).for_each(|i| if av {
-                forces::object_pairs::<_, true>(&water, &virt, &pressure, &kk, i, |j, a| take(i, j, a))
+            (Some(_), true) => loads::force_and_loads(
+                &Adaptive::<true> { water: w, lengths: &lengths, virt: v, pressure: c, choice },
+                acc,
+                reactions,
+            ),
+            (Some(_), false) => loads::force_and_loads(
+                &Adaptive::<false> { water: w, lengths: &lengths, virt: v, pressure: c, choice },
+                acc,
+                reactions,
+            ),
+            (None, av) => crate::with_kernels!(k, kk => if av {
+                loads::force_and_loads(&Fixed::<_, true> { water: w, virt: v, pressure: c, kernels: &kk }, acc, reactions)
             } else {
-                forces::object_pairs::<_, false>(&water, &virt, &pressure, &kk, i, |j, a| take(i, j, a))
-            })),
+                loads::force_and_loads(&Fixed::<_, false> { water: w, virt: v, pressure: c, kernels: &kk }, acc, reactions)
+            }),
         }
+    }
+
+    /// The water's force and torque on each object in the current state (see
+    /// [`object_force`](Self::object_force)).
+    fn loads(&self) -> Vec<Load> {
+        let mut loads = vec![Load::default(); self.objects.len()];
+        self.object_force(&mut vec![Vec2::ZERO; self.p.len()], Some(&mut loads));
         loads
+    }
+
+    /// Gives each object the load of the current state, for a dynamic one's next kick.
+    fn refresh_loads(&mut self) {
+        let loads = self.loads();
+        for (o, load) in self.objects.iter_mut().zip(loads) {
+            o.load = load;
+        }
+    }
+
+    /// The domain's walls as contacts see them.
+    fn contact_walls(&self) -> contact::Walls {
+        let lo = self.params.origin;
+        contact::Walls {
+            lo,
+            hi: lo + self.params.size.as_dvec2(),
+            walled: self.params.boundary.map(|b| b == Boundary::Wall),
+        }
     }
 }
 
@@ -549,19 +626,26 @@ impl Solver for CpuSolver {
     }
 
     fn object_motion(&self, index: usize) -> Result<ObjectMotion, SolverError> {
-        super::objects::motion(&self.objects, index)
+        objects::motion(&self.objects, index)
     }
 
     /// The virtual particles are laid out at the new pose at once (the next step lays them out
     /// again from it, so the step is the same), so that the loads of the state between steps
     /// are those at the pose the caller set, as the GPU's are.
     fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError> {
-        super::objects::set_motion(&mut self.objects, index, motion)?;
+        objects::set_motion(&mut self.objects, index, motion)?;
         if self.effects.objects {
             self.place_objects(0.0);
             self.virt.sort_by_cell(&self.geo);
+            if self.dynamic {
+                self.refresh_loads();
+            }
         }
         Ok(())
+    }
+
+    fn apply_impulse(&mut self, index: usize, impulse: DVec2, at: DVec2) -> Result<(), SolverError> {
+        objects::apply_impulse(&mut self.objects, index, impulse, at)
     }
 
     fn object_loads(&mut self) -> Result<Vec<Load>, StepError> {
@@ -594,11 +678,11 @@ mod tests {
             let mut s = CpuSolver::new(&scene).unwrap();
             s.run_steps(20).unwrap();
             let mut acc = vec![Vec2::ZERO; s.p.pos.len()];
-            s.object_force(&mut acc);
+            s.object_force(&mut acc, None);
             let centre = s.objects[0].motion.position - s.params.origin;
             let (mut force, mut torque, mut scale) = (DVec2::ZERO, 0.0, 0.0);
             for ((a, v), x) in acc.iter().zip(&s.p.vol).zip(&s.p.pos) {
-                let f = WATER_DENSITY * *v as f64 * a.as_dvec2();
+                let f = objects::WATER_DENSITY * *v as f64 * a.as_dvec2();
                 force -= f;
                 torque -= (x.as_dvec2() - centre).perp_dot(f);
                 scale += f.length() * (1.0 + (x.as_dvec2() - centre).length());
@@ -611,5 +695,23 @@ mod tests {
             assert!((load.force - force).length() < bound, "{smoothing:?} α {alpha}: {load:?} against {force}");
             assert!((load.torque - torque).abs() < bound, "{smoothing:?} α {alpha}: {load:?} against {torque}");
         }
+    }
+
+    /// A dynamic scene resumed from a snapshot takes the steps the original takes, to the bit:
+    /// the loads a dynamic object's next kick uses are recomputed from the same state.
+    #[test]
+    fn a_resumed_dynamic_scene_takes_the_same_steps() {
+        let scene = crate::scene::preset("barrels").unwrap().scene().unwrap();
+        let mut a = CpuSolver::new(&scene).unwrap();
+        a.run_steps(20).unwrap();
+        let mut b = CpuSolver::from_seeding(&scene, a.snapshot().unwrap());
+        a.run_steps(20).unwrap();
+        b.run_steps(20).unwrap();
+        assert_eq!(a.particles().unwrap(), b.particles().unwrap());
+        assert_eq!(a.time, b.time);
+        for k in 0..a.object_count() {
+            assert_eq!(a.object_motion(k).unwrap(), b.object_motion(k).unwrap(), "object {k}");
+        }
+        assert!(a.object_motion(1).unwrap().velocity.x > 0.05, "the current carries the barrel");
     }
 }

@@ -307,6 +307,9 @@ impl GpuSolver {
 
     /// A solver for `scene` starting from `seeding`.
     pub fn from_seeding(ctx: Arc<GpuContext>, scene: &Scene, seeding: Seeding) -> Result<GpuSolver, GpuError> {
+        if let Some(i) = seeding.objects.iter().position(|o| o.body.is_some()) {
+            return Err(GpuError::Unsupported(format!("dynamic objects (object[{i}].dynamic)")));
+        }
         let params = Params::of(scene);
         let effects = Effects::of(scene);
         let h = params.kernels.h;
@@ -748,9 +751,9 @@ impl GpuSolver {
         for &dt in &taken {
             self.time += dt;
             self.stats.record_step(dt);
-            // The host's objects take the same f64 steps as the CPU backend's.
+            // The host's (kinematic) objects take the same f64 steps as the CPU backend's.
             for o in self.objects.iter_mut().flat_map(|o| o.objects.iter_mut()) {
-                o.advance(dt);
+                o.advance(0.0, dt);
             }
         }
         if let Some(&dt) = taken.last() {
@@ -1014,5 +1017,10 @@ impl Solver for GpuSolver {
 
     fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError> {
         super::objects::set_motion(self.objects.as_mut().map_or(&mut [], |o| &mut o.objects), index, motion)
+    }
+
+    /// Refused: the GPU backend does not build dynamic objects (see [`GpuSolver::from_seeding`]).
+    fn apply_impulse(&mut self, index: usize, impulse: DVec2, at: DVec2) -> Result<(), SolverError> {
+        super::objects::apply_impulse(self.objects.as_mut().map_or(&mut [], |o| &mut o.objects), index, impulse, at)
     }
 }

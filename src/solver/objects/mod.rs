@@ -1,10 +1,13 @@
-//! Kinematic objects: the pose and velocity of a solid and where its virtual particles are.
-//! Backend-neutral: both backends place virtual particles from this.
+//! Objects: the pose and velocity of a solid, where its virtual particles are, and for a
+//! dynamic one how the water's force and torque move it. Backend-neutral: both backends
+//! place virtual particles from this.
+
+pub mod contact;
 
 use glam::{DVec2, Vec2};
 
 use super::{ObjectMotion, SolverError};
-use crate::scene::ObjectSeed;
+use crate::scene::{Body, ObjectSeed, Shape};
 
 /// Density of water, kg/m³: a particle of volume `V` has mass `ρ V`, so that forces on
 /// objects are in newtons.
@@ -104,8 +107,14 @@ pub struct Object {
     pub seed: ObjectSeed,
     /// Current pose and velocity.
     pub motion: ObjectMotion,
+    /// The water's load of the last force pass: what a dynamic object's next kick applies.
+    pub load: Load,
     /// Largest distance of a virtual particle from the centroid, m.
     radius: f64,
+    /// The shape about its centroid at angle 0: what contacts test points against.
+    local: Shape,
+    /// A bound on the shape's distance from the centroid at any angle, m.
+    extent: f64,
 }
 
 impl Object {
@@ -118,7 +127,60 @@ impl Object {
             angular_velocity: seed.angular_velocity,
         };
         let radius = seed.points.iter().map(|p| p.length() as f64).fold(0.0, f64::max);
-        Object { seed, motion, radius }
+        let local = seed.shape.translated(-seed.shape.centroid());
+        let (lo, hi) = local.bbox();
+        let extent = lo.abs().max(hi.abs()).length();
+        Object { seed, motion, load: Load::default(), radius, local, extent }
+    }
+
+    /// Mass, inertia and damping, for a dynamic object.
+    pub fn body(&self) -> Option<&Body> {
+        self.seed.body.as_ref()
+    }
+
+    /// Largest distance of a virtual particle from the centroid, m.
+    pub fn radius(&self) -> f64 {
+        self.radius
+    }
+
+    /// Changes a dynamic object's velocity by the water's load over `dt` (the integrator's
+    /// kick, as the water's velocities are kicked by their accelerations), then damps it
+    /// exactly, `e^(−c dt)`, so that no damping can reverse a velocity. A kinematic object
+    /// keeps its velocity.
+    pub fn kick(&mut self, dt: f64) {
+        if let Some(b) = self.seed.body {
+            let m = &mut self.motion;
+            m.velocity = (m.velocity + self.load.force * (dt / b.mass)) * (-b.linear_damping * dt).exp();
+            m.angular_velocity =
+                (m.angular_velocity + self.load.torque * (dt / b.inertia)) * (-b.angular_damping * dt).exp();
+        }
+    }
+
+    /// The motion after `impulse` (N·s) at the world point `at`: the velocity changed by
+    /// `J / m`, the angular velocity by `(at − c) × J / I`. `None` for a kinematic object,
+    /// which takes no impulse.
+    pub fn after_impulse(&self, impulse: DVec2, at: DVec2) -> Option<ObjectMotion> {
+        let b = self.seed.body?;
+        let mut m = self.motion;
+        m.velocity += impulse / b.mass;
+        m.angular_velocity += (at - m.position).perp_dot(impulse) / b.inertia;
+        Some(m)
+    }
+
+    /// Applies [`after_impulse`](Self::after_impulse); `false` for a kinematic object.
+    pub fn apply_impulse(&mut self, impulse: DVec2, at: DVec2) -> bool {
+        self.after_impulse(impulse, at).map(|m| self.motion = m).is_some()
+    }
+
+    /// Largest acceleration of any virtual particle under the last load, m/s²: a dynamic
+    /// object's linear and angular acceleration and the centripetal one of its spin. It bounds
+    /// the time step like the water's accelerations do, so that a light object in fast flow
+    /// moves at most a fraction of a smoothing length in a step. 0 for kinematic objects.
+    pub fn max_point_accel(&self) -> f64 {
+        self.seed.body.map_or(0.0, |b| {
+            let w = self.motion.angular_velocity;
+            self.load.force.length() / b.mass + (self.load.torque.abs() / b.inertia + w * w) * self.radius
+        })
     }
 
     /// The object as a seed at its current pose and velocity.
@@ -133,8 +195,10 @@ impl Object {
         }
     }
 
-    /// Moves the pose on by `dt` at the current velocity (kinematic: no force acts on it).
-    pub fn advance(&mut self, dt: f64) {
+    /// Kicks a dynamic object by `kick` (see [`Object::kick`]), then moves the pose on by `dt`
+    /// at the velocity: the integrator's kick and drift. A kinematic object only drifts.
+    pub fn advance(&mut self, kick: f64, dt: f64) {
+        self.kick(kick);
         self.motion.position += self.motion.velocity * dt;
         self.motion.angle += self.motion.angular_velocity * dt;
     }
@@ -162,6 +226,29 @@ impl Object {
 /// [`Solver::object_motion`](super::Solver::object_motion) with.
 pub fn motion(objects: &[Object], index: usize) -> Result<ObjectMotion, SolverError> {
     objects.get(index).map(|o| o.motion).ok_or(SolverError::UnknownObject { index, count: objects.len() })
+}
+
+/// Applies `impulse` (N·s) at the world point `at` to object `index` among `objects`: what both
+/// backends do for [`Solver::apply_impulse`](super::Solver::apply_impulse).
+pub fn apply_impulse(objects: &mut [Object], index: usize, impulse: DVec2, at: DVec2) -> Result<(), SolverError> {
+    if !impulse.is_finite() || !at.is_finite() {
+        return Err(SolverError::BadImpulse { impulse: impulse.to_array(), at: at.to_array() });
+    }
+    use crate::scene::bounds::{MAX_ANGULAR_SPEED, MAX_SPEED};
+    let count = objects.len();
+    let object = objects.get_mut(index).ok_or(SolverError::UnknownObject { index, count })?;
+    let m = object.after_impulse(impulse, at).ok_or(SolverError::Kinematic { index })?;
+    if m.velocity.abs().max_element() > MAX_SPEED || m.angular_velocity.abs() > MAX_ANGULAR_SPEED {
+        return Err(SolverError::TooFast {
+            index,
+            velocity: m.velocity.to_array(),
+            angular_velocity: m.angular_velocity,
+            max_speed: MAX_SPEED,
+            max_angular_speed: MAX_ANGULAR_SPEED,
+        });
+    }
+    object.motion = m;
+    Ok(())
 }
 
 /// Sets the motion of object `index` among `objects`, refusing a pose that is not finite:
