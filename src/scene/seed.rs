@@ -150,9 +150,10 @@ impl Scene {
         let mut taken: HashSet<(u64, u64), rustc_hash::FxBuildHasher> = HashSet::default();
         let bed = self.bed();
         let rest_sum = lattice.kernel_sum(&self.kernels());
-        // Dynamic objects displace their water: no site inside one is seeded, so a body at rest
-        // starts in a hole of its own shape, as a floating one sits in a lake. (The water in a
-        // kinematic object is the paper's: seeded, and pushed out by its virtual particles.)
+        // Dynamic objects displace their water: no site inside one (at the scene's pose) is
+        // seeded, so a body at rest starts in a hole of its own shape, as a floating one sits in
+        // a lake. (The water in a kinematic object is the paper's: seeded, and pushed out by
+        // its virtual particles.)
         let solids: Vec<Shape> = self.object.iter().filter(|o| o.dynamic).filter_map(|o| o.shape().ok()).collect();
         for (k, (body, shape)) in self.water.iter().zip(&shapes).enumerate() {
             // A body of a depth: the same volume at every site, that depth above the local bed.

@@ -248,7 +248,8 @@ impl Shape {
             // is the nearest edge.
             let mut best = (f64::NEG_INFINITY, DVec2::ZERO);
             for (a, b) in edges {
-                let n = (b - a).perp().normalize_or_zero() * -1.0;
+                // (A repeated corner makes an edge of no length, and no side.)
+                let Some(n) = (a - b).perp().try_normalize() else { continue };
                 let d = (p - a).dot(n);
                 if d >= 0.0 {
                     return None;

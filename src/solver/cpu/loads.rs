@@ -102,8 +102,9 @@ pub fn force_and_loads<P: ObjectPairs>(pairs: &P, acc: &mut [Vec2], reactions: O
         });
         return;
     };
-    // The water's slots in groups of cells, each with its part of `acc`.
-    let cells = r.start.len() - 1;
+    // The water's slots in groups of cells, each with its part of `acc`. (`start` has the live
+    // cells', the dead cell's and the end's entries; the dead are gone from `acc`.)
+    let cells = r.start.len() - 2;
     let mut groups = Vec::with_capacity(cells.div_ceil(CELLS_PER_GROUP));
     let mut rest = &mut acc[..r.start[cells] as usize];
     for c in (0..cells).step_by(CELLS_PER_GROUP) {

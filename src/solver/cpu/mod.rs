@@ -714,4 +714,43 @@ mod tests {
         }
         assert!(a.object_motion(1).unwrap().velocity.x > 0.05, "the current carries the barrel");
     }
+
+    /// The loads read only the live water: after water leaves through an open boundary (the
+    /// dead particles are gone from the state), the pass and the loads of a kinematic and a
+    /// dynamic object run, and agree with the pass's reactions.
+    #[test]
+    fn loads_after_outflow_read_only_the_live_water() {
+        let scene = crate::scene::Scene::from_toml(
+            "[domain]\nmin = [0.0, 0.0]\nmax = [2.0, 0.6]\nboundary_x = \"open\"\n[solver]\nspacing = 0.04\n\
+             [[water]]\nrect = { min = [0.0, 0.0], max = [2.0, 0.6] }\ndepth = 0.2\nvelocity = [2.0, 0.0]\n\
+             [[object]]\ncircle = { center = [1.0, 0.3], radius = 0.1 }\n\
+             [[object]]\ncircle = { center = [0.5, 0.3], radius = 0.1 }\ndynamic = true\nmass = 3.0\n",
+        )
+        .unwrap();
+        let mut s = CpuSolver::new(&scene).unwrap();
+        s.advance_to(0.3, &mut |_| {}).unwrap();
+        assert!(s.outflow > 0.0, "no water left");
+        let loads = s.object_loads().unwrap();
+        assert!(loads.iter().all(|l| l.force.is_finite() && l.torque.is_finite()), "{loads:?}");
+        assert!(loads[0].force.x > 1.0, "the stream pushes the held disc: {loads:?}");
+    }
+
+    /// An impulse that would make a motion not finite (a lever arm of 1e306 m turns a finite
+    /// impulse into an infinite torque, and `inf − inf` into NaN) is refused, the motion kept.
+    #[test]
+    fn an_impulse_that_would_make_the_motion_not_finite_is_refused() {
+        let mut s = CpuSolver::new(&crate::scene::preset("barrels").unwrap().scene().unwrap()).unwrap();
+        let before = s.object_motion(1).unwrap();
+        let far = DVec2::splat(1e306);
+        let r = s.apply_impulse(1, DVec2::splat(1e3), far);
+        assert!(matches!(r, Err(SolverError::TooFast { .. })), "{r:?}");
+        assert_eq!(s.object_motion(1).unwrap(), before);
+        assert!(matches!(s.apply_impulse(0, DVec2::X, before.position), Err(SolverError::Kinematic { index: 0 })));
+        s.apply_impulse(1, DVec2::new(4.5, 0.0), before.position).unwrap();
+        assert!(
+            (s.object_motion(1).unwrap().velocity.x - (before.velocity.x + 4.5 / s.objects[1].body().unwrap().mass))
+                .abs()
+                < 1e-12
+        );
+    }
 }

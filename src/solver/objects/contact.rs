@@ -6,8 +6,8 @@
 //! of the domain; an overlap is undone by the shortest push that separates them (a position
 //! projection shared by the two bodies in proportion to their inverse effective masses), and
 //! the approaching part of their velocities along that normal is removed by an impulse:
-//! frictionless and perfectly inelastic. A few sweeps over all contacts, in object order, let
-//! a body pushed off one contact settle against the next (Gauss–Seidel). Nothing here is
+//! frictionless and perfectly inelastic. Sweeps over all contacts, in object order, let a body
+//! pushed off one contact settle against the next (Gauss–Seidel), until one finds none. Nothing here is
 //! random or parallel, so it is the same on every run and every backend that calls it.
 //!
 //! The water sees the solids through their virtual particles, which push it away, and the
@@ -22,8 +22,9 @@ use crate::scene::Shape;
 use crate::sph::grid::REACH;
 use crate::sph::{AxisWrap, GridGeometry};
 
-/// Sweeps over all contacts per placement.
-pub const SWEEPS: usize = 8;
+/// Most sweeps over all contacts per placement; they stop at the first that finds none. A body
+/// pinned between another and a wall needs the most: 32 leave 5e-8 m of a 6 cm overlap (tested).
+pub const SWEEPS: usize = 32;
 
 /// The domain's walled sides in world coordinates.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -123,10 +124,12 @@ enum Convex {
 impl Convex {
     fn of(o: &Object) -> Convex {
         let (rot, at) = (DVec2::from_angle(o.motion.angle), o.motion.position);
-        match &o.local {
-            Shape::Circle { center, radius } => Convex::Disc(at + rot.rotate(*center), *radius),
-            shape => Convex::Polygon(shape.outline(4).iter().map(|p| at + rot.rotate(*p)).collect()),
-        }
+        let corners = match &o.local {
+            Shape::Circle { center, radius } => return Convex::Disc(at + rot.rotate(*center), *radius),
+            Shape::Polygon(v) => v.clone(),
+            rect @ Shape::Rect { .. } => rect.outline(4),
+        };
+        Convex::Polygon(corners.iter().map(|p| at + rot.rotate(*p)).collect())
     }
 
     /// The interval the shape covers along the unit `axis`.
@@ -150,13 +153,6 @@ impl Convex {
         }
     }
 
-    fn centre(&self) -> DVec2 {
-        match self {
-            Convex::Polygon(v) => v.iter().sum::<DVec2>() / v.len() as f64,
-            Convex::Disc(c, _) => *c,
-        }
-    }
-
     /// The outward normals of its edges (none for a disc).
     fn normals(&self) -> Vec<DVec2> {
         match self {
@@ -172,9 +168,12 @@ impl Convex {
 /// shortest push `(point, depth, n)` that separates them, `a` going along the unit `n` by
 /// `depth`, and the point where they touch; `None` where they do not overlap.
 fn overlap(a: &Convex, b: &Convex) -> Option<(DVec2, f64, DVec2)> {
-    let (ca, cb) = (a.centre(), b.centre());
     let mut axes: Vec<(DVec2, bool)> = b.normals().into_iter().map(|n| (n, true)).collect();
     axes.extend(a.normals().into_iter().map(|n| (n, false)));
+    if let (Convex::Disc(..), Convex::Disc(..)) = (a, b) {
+        // Two discs on one centre have no axis of their own.
+        axes.push((DVec2::X, false));
+    }
     // A disc's own axis: towards the other's nearest corner, or centre.
     for (disc, other, from_b) in [(a, b, false), (b, a, true)] {
         if let Convex::Disc(c, _) = disc {
@@ -192,13 +191,14 @@ fn overlap(a: &Convex, b: &Convex) -> Option<(DVec2, f64, DVec2)> {
     let mut best: Option<(f64, DVec2, bool)> = None;
     for (axis, from_b) in axes {
         let ((a0, a1), (b0, b1)) = (a.project(axis), b.project(axis));
-        let depth = (a1 - b0).min(b1 - a0);
+        // a pushed up the axis undoes `b1 − a0`, down it `a1 − b0`: the shorter way out.
+        let (up, down) = (b1 - a0, a1 - b0);
+        let depth = up.min(down);
         if depth <= 0.0 {
             return None;
         }
         if best.is_none_or(|(d, _, _)| depth < d) {
-            // Oriented from b towards a.
-            let n = if (ca - cb).dot(axis) < 0.0 { -axis } else { axis };
+            let n = if up <= down { axis } else { -axis };
             best = Some((depth, n, from_b));
         }
     }
@@ -218,22 +218,13 @@ fn past_wall(o: &Convex, walls: &Walls, axis: usize, upper: bool) -> Option<(DVe
     (depth > 0.0).then_some((p, depth, n))
 }
 
-/// Resolves the contacts of the dynamic objects among `objects` with the walls and with each
-/// other object, [`SWEEPS`] times. Kinematic objects are never moved.
+/// Resolves the contacts of the dynamic objects among `objects` with each other object and
+/// with the walls, in up to [`SWEEPS`] sweeps, stopping at the first that finds none. Kinematic objects are never moved. Each sweep ends with
+/// the walls, which nothing moves: what a body pinned against one leaves unresolved is an
+/// overlap with the body pressing it there, never a way through the wall.
 pub fn resolve(objects: &mut [Object], walls: &Walls) {
     for _ in 0..SWEEPS {
-        for o in objects.iter_mut().filter(|o| o.body().is_some()) {
-            for (axis, upper) in [(0, false), (0, true), (1, false), (1, true)] {
-                if !walls.walled[axis] {
-                    continue;
-                }
-                if let Some((p, depth, n)) = past_wall(&Convex::of(o), walls, axis, upper) {
-                    let mut a = Side::of(o);
-                    push(&mut a, &mut { Side::WALL }, p, n, depth);
-                    a.store(o);
-                }
-            }
-        }
+        let mut touching = false;
         for i in 0..objects.len() {
             for j in i + 1..objects.len() {
                 let (head, tail) = objects.split_at_mut(j);
@@ -243,12 +234,29 @@ pub fn resolve(objects: &mut [Object], walls: &Walls) {
                     continue;
                 }
                 if let Some((p, depth, n)) = overlap(&Convex::of(a), &Convex::of(b)) {
+                    touching = true;
                     let (mut sa, mut sb) = (Side::of(a), Side::of(b));
                     push(&mut sa, &mut sb, p, n, depth);
                     sa.store(a);
                     sb.store(b);
                 }
             }
+        }
+        for o in objects.iter_mut().filter(|o| o.body().is_some()) {
+            for (axis, upper) in [(0, false), (0, true), (1, false), (1, true)] {
+                if !walls.walled[axis] {
+                    continue;
+                }
+                if let Some((p, depth, n)) = past_wall(&Convex::of(o), walls, axis, upper) {
+                    touching = true;
+                    let mut a = Side::of(o);
+                    push(&mut a, &mut { Side::WALL }, p, n, depth);
+                    a.store(o);
+                }
+            }
+        }
+        if !touching {
+            break;
         }
     }
 }
@@ -292,11 +300,13 @@ pub fn push_water_out(objects: &mut [Object], water: Water<'_>) {
         let centre = (o.motion.position - water.origin).as_vec2();
         let [kx, ky] = geo.cells_within(o.extent as f32).map(|k| k + 1);
         let [cx, cy] = geo.coords(centre);
-        let kx = match geo.wrap[0] {
-            AxisWrap::Periodic => kx.min((geo.dims[0] - 2 * REACH - 1) / 2).max(0),
-            AxisWrap::Clamp => kx,
+        // On a periodic axis the block must not wrap onto itself.
+        let most = |k: i32, axis: usize| match geo.wrap[axis] {
+            AxisWrap::Periodic => k.min((geo.dims[axis] - 2 * REACH - 1) / 2).max(0),
+            AxisWrap::Clamp => k,
         };
-        let (cols, rows) = ([cx - kx, cx + kx], [cy - ky.min(geo.dims[1]), cy + ky.min(geo.dims[1])]);
+        let (kx, ky) = (most(kx, 0), most(ky, 1));
+        let (cols, rows) = ([cx - kx, cx + kx], [cy - ky, cy + ky]);
         let (to_body, from_body) = (DVec2::from_angle(-o.motion.angle), DVec2::from_angle(o.motion.angle));
         let mut impulses = Vec::new();
         geo.for_each_block_run(cols, rows, water.start, |first, last, shift| {
@@ -392,5 +402,49 @@ mod tests {
             assert!(before.0 > 1e-3, "the case does not overlap: {before:?}");
             assert!(after.0 < 1e-6 && after.1 < 1e-6, "still {after:?} m deep after the contacts");
         }
+    }
+
+    /// A hexagon (every corner counts) and a disc that overlap, the disc also through a wall,
+    /// are separated and pushed off it; the separating axis test then finds no overlap, and
+    /// finds the hexagon's true extent (its corner 0.3 m out, not a sub-polygon's).
+    #[test]
+    fn a_hexagon_and_a_disc_are_pushed_apart_and_off_the_wall() {
+        let hexagon: Vec<String> = (0..6)
+            .map(|k| DVec2::from_angle(k as f64 * std::f64::consts::FRAC_PI_3) * 0.3 + DVec2::new(3.0, 0.55))
+            .map(|p| format!("[{}, {}]", p.x, p.y))
+            .collect();
+        let text = format!(
+            "[domain]\nmin = [0.0, 0.0]\nmax = [8.0, 1.0]\n[solver]\nspacing = 0.04\n\
+             [[object]]\npolygon = [{}]\ndynamic = true\nmass = 10.0\n\
+             [[object]]\ncircle = {{ center = [3.1, 0.85], radius = 0.15 }}\ndynamic = true\nmass = 5.0\n",
+            hexagon.join(", ")
+        );
+        let scene = Scene::from_toml(&text).unwrap();
+        let mut objects: Vec<Object> = scene.seed().unwrap().objects.into_iter().map(Object::new).collect();
+        objects[1].motion.position.y = 0.9;
+        let walls = Walls { lo: DVec2::ZERO, hi: DVec2::new(8.0, 1.0), walled: [true, true] };
+        let (a, b) = (Convex::of(&objects[0]), Convex::of(&objects[1]));
+        assert!((a.project(DVec2::X).1 - 3.3).abs() < 1e-12, "the hexagon's corner: {:?}", a.project(DVec2::X));
+        let before = super::overlap(&a, &b).map(|(_, d, _)| d);
+        assert!(before.is_some_and(|d| d > 0.01) && past(&objects[1], &walls) > 0.04, "{before:?}");
+        resolve(&mut objects, &walls);
+        let after = super::overlap(&Convex::of(&objects[0]), &Convex::of(&objects[1])).map(|(_, d, _)| d);
+        println!("overlap {before:?} → {after:?}; past the wall {:.2e} m", past(&objects[1], &walls));
+        assert!(after.is_none_or(|d| d < 1e-6), "still overlapping by {after:?}");
+        assert!(past(&objects[1], &walls) < 1e-9 && past(&objects[0], &walls) < 1e-9);
+    }
+
+    /// Two discs on one centre, which have no axis of their own, are still pushed apart.
+    #[test]
+    fn discs_on_one_centre_are_pushed_apart() {
+        let text = "[domain]\nmin = [0.0, 0.0]\nmax = [8.0, 1.0]\n[solver]\nspacing = 0.04\n\
+                    [[object]]\ncircle = { center = [3.0, 0.5], radius = 0.1 }\ndynamic = true\nmass = 1.0\n\
+                    [[object]]\ncircle = { center = [3.0, 0.5], radius = 0.1 }\ndynamic = true\nmass = 1.0\n";
+        let scene = Scene::from_toml(text).unwrap();
+        let mut objects: Vec<Object> = scene.seed().unwrap().objects.into_iter().map(Object::new).collect();
+        let walls = Walls { lo: DVec2::ZERO, hi: DVec2::new(8.0, 1.0), walled: [true, true] };
+        resolve(&mut objects, &walls);
+        let apart = objects[0].motion.position.distance(objects[1].motion.position);
+        assert!((apart - 0.2).abs() < 1e-9, "centres {apart} m apart");
     }
 }

@@ -238,7 +238,10 @@ pub fn apply_impulse(objects: &mut [Object], index: usize, impulse: DVec2, at: D
     let count = objects.len();
     let object = objects.get_mut(index).ok_or(SolverError::UnknownObject { index, count })?;
     let m = object.after_impulse(impulse, at).ok_or(SolverError::Kinematic { index })?;
-    if m.velocity.abs().max_element() > MAX_SPEED || m.angular_velocity.abs() > MAX_ANGULAR_SPEED {
+    // Written so that a NaN (an `inf − inf` from a point 1e306 m away) is refused too.
+    let within = [m.velocity.x, m.velocity.y].iter().all(|v| v.abs() <= MAX_SPEED)
+        && m.angular_velocity.abs() <= MAX_ANGULAR_SPEED;
+    if !within {
         return Err(SolverError::TooFast {
             index,
             velocity: m.velocity.to_array(),
