@@ -138,11 +138,6 @@ impl Object {
         self.seed.body.as_ref()
     }
 
-    /// Largest distance of a virtual particle from the centroid, m.
-    pub fn radius(&self) -> f64 {
-        self.radius
-    }
-
     /// Changes a dynamic object's velocity by the water's load over `dt` (the integrator's
     /// kick, as the water's velocities are kicked by their accelerations), then damps it
     /// exactly, `e^(−c dt)`, so that no damping can reverse a velocity. A kinematic object
