@@ -370,16 +370,18 @@ impl World {
         Ok(states)
     }
 
-    /// Every object's outline at its current pose, world coordinates, with at most `segments`
-    /// vertices each: what a renderer draws over the water.
-    pub fn object_outlines(&self, segments: usize) -> Vec<(u64, Vec<DVec2>)> {
+    /// Every object's id, motion and outline at its current pose, world coordinates, with at
+    /// most `segments` vertices each: what a renderer draws over the water.
+    pub fn object_outlines(&self, segments: usize) -> Vec<(u64, ObjectMotion, Vec<DVec2>)> {
         self.objects()
             .enumerate()
             .filter_map(|(k, (id, spec))| {
                 let shape = spec.shape().ok()?;
                 let m = self.solver.object_motion(k).ok()?;
                 let (centroid, rot) = (shape.centroid(), DVec2::from_angle(m.angle));
-                Some((id, shape.outline(segments).into_iter().map(|v| m.position + rot.rotate(v - centroid)).collect()))
+                let outline =
+                    shape.outline(segments).into_iter().map(|v| m.position + rot.rotate(v - centroid)).collect();
+                Some((id, m, outline))
             })
             .collect()
     }

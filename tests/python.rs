@@ -102,12 +102,14 @@ fn the_python_shared_memory_reader_maps_the_daemons_frames() {
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let shm = ShmSettings { prefix: format!("swp-test-{}-python", std::process::id()), ..ShmSettings::default() };
     let mut d = runtime.block_on(Daemon::start(Config { shm, ..cpu_config() }));
-    let id = runtime.block_on(create(&mut d.client, DAM, pb::RunMode::LockStep));
+    let toml = format!("{DAM}\n[[object]]\ncircle = {{ center = [0.5, 0.2], radius = 0.08 }}\n");
+    let id = runtime.block_on(create(&mut d.client, &toml, pb::RunMode::LockStep));
     let on = pb::EnableSharedMemoryRequest { scene_id: id.clone(), cell: 0.05, rate: 50.0, ..Default::default() };
-    let service = runtime.block_on(d.client.enable_shared_memory(on)).unwrap().into_inner().service_name;
+    let on = runtime.block_on(d.client.enable_shared_memory(on)).unwrap().into_inner();
     let dir = tempfile::tempdir().unwrap();
     let mut reader = Command::new("python3")
-        .args(["-m", "swp_client.shm", &service, "--frames", "4", "--out"])
+        .args(["-m", "swp_client.shm", &on.service_name, "--objects", &on.objects_service_name, "--frames", "4"])
+        .arg("--out")
         .arg(dir.path())
         .stdout(Stdio::piped())
         .spawn()
@@ -127,10 +129,26 @@ fn the_python_shared_memory_reader_maps_the_daemons_frames() {
         assert_eq!((v["nx"].as_u64(), v["ny"].as_u64()), (Some(40), Some(12)));
         assert_eq!(v["scene_id"], id.as_str());
         assert_eq!(v["zero_copy"], true, "the numpy array is the shared-memory sample itself");
+        let boat = &v["objects"][0];
+        let info = runtime.block_on(d.client.get_scene(pb::GetSceneRequest { scene_id: id.clone() }));
+        let o = &info.unwrap().into_inner().objects[0];
+        assert_eq!((boat["id"].as_u64(), boat["vertices"].as_u64()), (Some(o.object_id), Some(32)), "{line}");
+        assert_eq!(boat["position"], serde_json::json!([0.5, 0.2]), "{line}");
+        // The first frame was made before the reader subscribed to the objects: no load in it.
+        if k == 0 {
+            assert!(boat["torque"].is_null() && boat["force"][0].is_null(), "{line}");
+        } else {
+            let f = o.force.unwrap();
+            // To the last bits JSON text round-trips through serde_json without float_roundtrip.
+            let same = |a: &serde_json::Value, b: f64| a.as_f64().is_some_and(|a| (a - b).abs() <= 1e-12 * b.abs());
+            let load = [(&boat["force"][0], f.x), (&boat["force"][1], f.y), (&boat["torque"], o.torque)];
+            assert!(load.iter().all(|(a, b)| same(a, *b)), "frame {k}: GetScene's load {f:?} {}: {line}", o.torque);
+            assert!(boat["surface"].as_f64().is_some_and(|s| s > 0.0), "{line}");
+        }
         frames.push(v["time"].as_f64().unwrap());
     }
     assert!(reader.wait().unwrap().success());
-    for (k, (time, want)) in stepped_fields(DAM, 0.02, 4, 0.05).into_iter().enumerate() {
+    for (k, (time, want)) in stepped_fields(&toml, 0.02, 4, 0.05).into_iter().enumerate() {
         assert_eq!(frames[k], time, "frame {k} is of the time the Step reached");
         let got: Vec<f32> = std::fs::read(dir.path().join(format!("{k}.f32")))
             .unwrap()

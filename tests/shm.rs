@@ -65,7 +65,7 @@ async fn frames_are_the_solvers_field_exactly_and_arrive_without_gaps() {
     assert!(on.service_name.ends_with(&format!("/{id}/height")), "{}", on.service_name);
     assert_eq!((on.nx, on.ny), (40, 12));
     let samples = ShmSettings::default().samples() as u64;
-    assert_eq!(on.shared_memory_bytes, samples * (40 * 12 * 4 + 96), "every sample of the segment, counted");
+    assert_eq!(on.shared_memory_bytes, 2 * samples * (40 * 12 * 4 + 96), "every sample of both segments, counted");
 
     let sub = HeightSubscriber::open(&on.service_name, Some(&on.objects_service_name)).unwrap();
     // The first frame is the field at enable time (kept as history for late subscribers), then
@@ -83,11 +83,23 @@ async fn frames_are_the_solvers_field_exactly_and_arrive_without_gaps() {
         assert_eq!((h.nx, h.ny, h.cell), (40, 12, 0.05));
         assert_eq!(h.time, time, "the frame is of the time the Step reached");
         assert!(f.heights() == want.as_slice(), "frame {k} is the solver's field bit for bit");
-        let (oh, outlines) = sub.latest_outlines().unwrap().expect("a scene with an object publishes its outline");
+        let (oh, objects) = sub.latest_objects().unwrap().expect("a scene with an object publishes it");
         assert_eq!(oh.sequence, k);
-        assert_eq!(outlines.len(), 1);
-        let c = outlines[0].points().iter().fold([0.0f32; 2], |a, p| [a[0] + p[0] / 32.0, a[1] + p[1] / 32.0]);
+        assert_eq!(objects.len(), 1);
+        let boat = &objects[0];
+        let c = boat.points().iter().fold([0.0f32; 2], |a, p| [a[0] + p[0] / 32.0, a[1] + p[1] / 32.0]);
         assert!((c[0] - 0.5).abs() < 1e-4 && (c[1] - 0.2).abs() < 1e-4, "the boat's outline is where it is: {c:?}");
+        assert_eq!((boat.position, boat.angle, boat.velocity), ([0.5, 0.2], 0.0, [0.0, 0.0]), "and its pose");
+        // The first frame went out at enable time, before this reader subscribed to the
+        // objects: it carries no load. Every later one carries the load GetScene reports.
+        assert_eq!(boat.has_load(), k > 0, "frame {k}: loads only while an objects reader is subscribed");
+        if k > 0 {
+            let info = d.client.get_scene(pb::GetSceneRequest { scene_id: id.clone() }).await.unwrap().into_inner();
+            let o = &info.objects[0];
+            let f = o.force.unwrap();
+            assert_eq!((boat.force, boat.torque), ([f.x, f.y], o.torque), "frame {k}: the load is GetScene's");
+            assert!(boat.surface > 0.0 && boat.surface_gradient.iter().all(|g| g.is_finite()), "{boat:?}");
+        }
     }
     assert!(sub.receive().unwrap().is_none(), "nothing but the frames that fell due");
     let s = stats(&mut d, &id).await;

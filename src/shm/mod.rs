@@ -2,7 +2,7 @@
 //!
 //! A scene with the path on publishes each height field on an iceoryx2 publish-subscribe
 //! service of `[f32]` (row-major, `nx · ny` cells) with a [`FrameHeader`] user header, and the
-//! outlines of its objects on a sibling service of `[ObjectOutline]` under the same header. The
+//! objects (state and outline) on a sibling service of `[ShmObject]` under the same header. The
 //! raster is written straight into the loaned sample (the CPU backend gathers into it; the GPU
 //! backend copies its mapped read-back into it): there is no other copy, and a renderer maps
 //! the sample without one.
@@ -33,6 +33,8 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSub;
 use serde::Deserialize;
 
 use crate::field::RasterSpec;
+use crate::solver::objects::ObjectAt;
+use crate::solver::ObjectMotion;
 
 /// The service type: inter-process, and safe to move between threads (a scene's publisher
 /// lives on its worker thread, created from a request).
@@ -60,7 +62,7 @@ pub struct FrameHeader {
     pub ny: u32,
     /// Wall clock when the field was ready and went out, µs since the Unix epoch (latency).
     pub published_unix_micros: u64,
-    /// Object outlines published for this frame on the sibling service (sent before the
+    /// Objects published for this frame on the sibling service (sent before the
     /// heights, so a reader holding this frame finds them there); 0: none.
     pub objects: u32,
     /// Padding, 0.
@@ -80,31 +82,76 @@ impl FrameHeader {
 /// Most vertices of one object outline (a circle is drawn as this many).
 pub const OUTLINE_VERTICES: usize = 32;
 
-/// One object's outline at the frame's time, world coordinates, counter-clockwise.
+/// One object at the frame's time: its state, as an object stream's frame gives it, and its
+/// outline, in world coordinates. Mirrored by `clients/python/swp_client/shm.py`; the type name
+/// is part of the contract.
+///
+/// The pose and velocity are the solver's own, free to read. The load and the surface under
+/// the centroid cost a pass over the water near the objects (and on the GPU a read-back), so
+/// they are computed only for a frame made while a reader is subscribed to the objects
+/// service, and are NaN in one made before (the first frame a late reader finds in the
+/// history): see [`ShmObject::has_load`].
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("SwpObjectOutline")]
+#[type_name("SwpObject")]
 #[repr(C)]
-pub struct ObjectOutline {
+pub struct ShmObject {
     /// The object's id in the scene.
     pub object_id: u64,
     /// Vertices used, at most [`OUTLINE_VERTICES`].
     pub vertices: u32,
     /// Padding, 0.
     pub reserved: u32,
-    /// Vertices `(x, y)`, m; those past `vertices` are 0.
+    /// Centroid, m.
+    pub position: [f64; 2],
+    /// Orientation, rad.
+    pub angle: f64,
+    /// Centroid velocity, m/s.
+    pub velocity: [f64; 2],
+    /// rad/s, counter-clockwise.
+    pub angular_velocity: f64,
+    /// The water's force on the object, N (NaN: not computed for this frame).
+    pub force: [f64; 2],
+    /// The water's torque about the centroid, N·m (NaN: not computed).
+    pub torque: f64,
+    /// Free-surface elevation under the centroid, m (NaN: not computed).
+    pub surface: f64,
+    /// Its gradient there (NaN: not computed).
+    pub surface_gradient: [f64; 2],
+    /// Outline vertices `(x, y)`, m, counter-clockwise; those past `vertices` are 0.
     pub xy: [[f32; 2]; OUTLINE_VERTICES],
 }
 
-impl Default for ObjectOutline {
-    fn default() -> ObjectOutline {
-        ObjectOutline { object_id: 0, vertices: 0, reserved: 0, xy: [[0.0; 2]; OUTLINE_VERTICES] }
+impl Default for ShmObject {
+    fn default() -> ShmObject {
+        ShmObject {
+            object_id: 0,
+            vertices: 0,
+            reserved: 0,
+            position: [0.0; 2],
+            angle: 0.0,
+            velocity: [0.0; 2],
+            angular_velocity: 0.0,
+            force: [f64::NAN; 2],
+            torque: f64::NAN,
+            surface: f64::NAN,
+            surface_gradient: [f64::NAN; 2],
+            xy: [[0.0; 2]; OUTLINE_VERTICES],
+        }
     }
 }
 
-impl ObjectOutline {
-    /// The outline of object `object_id` through `points` (the first [`OUTLINE_VERTICES`]).
-    pub fn new(object_id: u64, points: &[DVec2]) -> ObjectOutline {
-        let mut o = ObjectOutline { object_id, ..ObjectOutline::default() };
+impl ShmObject {
+    /// Object `object_id` in `motion` with its outline through `points` (the first
+    /// [`OUTLINE_VERTICES`]), its load and surface not computed.
+    pub fn new(object_id: u64, motion: &ObjectMotion, points: &[DVec2]) -> ShmObject {
+        let mut o = ShmObject {
+            object_id,
+            position: motion.position.to_array(),
+            angle: motion.angle,
+            velocity: motion.velocity.to_array(),
+            angular_velocity: motion.angular_velocity,
+            ..ShmObject::default()
+        };
         for (slot, p) in o.xy.iter_mut().zip(points) {
             *slot = p.as_vec2().to_array();
         }
@@ -112,7 +159,21 @@ impl ObjectOutline {
         o
     }
 
-    /// The vertices in use.
+    /// Fills in the load and the surface of `at` (the same object's state, at the same time).
+    pub fn with_load(mut self, at: &ObjectAt) -> ShmObject {
+        self.force = at.state.force;
+        self.torque = at.state.torque;
+        self.surface = at.surface;
+        self.surface_gradient = at.surface_gradient;
+        self
+    }
+
+    /// Whether this frame carries the load and the surface.
+    pub fn has_load(&self) -> bool {
+        !self.torque.is_nan()
+    }
+
+    /// The outline's vertices in use.
     pub fn points(&self) -> &[[f32; 2]] {
         &self.xy[..(self.vertices as usize).min(OUTLINE_VERTICES)]
     }
@@ -175,7 +236,7 @@ impl ShmSettings {
         format!("{}/{scene_id}/height", self.prefix)
     }
 
-    /// The object-outline service of a scene.
+    /// The objects service of a scene.
     pub fn objects_service(&self, scene_id: &str) -> String {
         format!("{}/{scene_id}/objects", self.prefix)
     }
@@ -311,13 +372,13 @@ fn publisher<P: std::fmt::Debug + ZeroCopySend + 'static>(
         .map_err(|e| open_err(format!("the publisher of {name}"))(&e))
 }
 
-/// A scene's shared-memory publisher: the height, outline and ground services.
+/// A scene's shared-memory publisher: the height, objects and ground services.
 pub struct HeightPublisher {
     node: Node<Ipc>,
     heights_service: PubSub<Ipc, [f32], FrameHeader>,
     heights: Publisher<Ipc, [f32], FrameHeader>,
-    _objects_service: PubSub<Ipc, [ObjectOutline], FrameHeader>,
-    objects: Publisher<Ipc, [ObjectOutline], FrameHeader>,
+    objects_service: PubSub<Ipc, [ShmObject], FrameHeader>,
+    objects: Publisher<Ipc, [ShmObject], FrameHeader>,
     _terrain_service: PubSub<Ipc, [f32], FrameHeader>,
     terrain: Publisher<Ipc, [f32], FrameHeader>,
     /// Grounds sent: the sequence number of the next.
@@ -365,7 +426,7 @@ impl HeightPublisher {
             (settings.height_service(scene_id), settings.objects_service(scene_id), settings.terrain_service(scene_id));
         let heights_service = pubsub::<f32>(&node, &names.0, settings)?;
         let heights = publisher(&heights_service, &names.0, spec.nx * spec.ny, AllocationStrategy::Static)?;
-        let objects_service = pubsub::<ObjectOutline>(&node, &names.1, settings)?;
+        let objects_service = pubsub::<ShmObject>(&node, &names.1, settings)?;
         let objects = publisher(&objects_service, &names.1, 4, AllocationStrategy::PowerOfTwo)?;
         let terrain_service = pubsub::<f32>(&node, &names.2, settings)?;
         let terrain = publisher(&terrain_service, &names.2, spec.nx * spec.ny, AllocationStrategy::Static)?;
@@ -378,7 +439,7 @@ impl HeightPublisher {
             node,
             heights_service,
             heights,
-            _objects_service: objects_service,
+            objects_service,
             objects,
             _terrain_service: terrain_service,
             terrain,
@@ -387,7 +448,7 @@ impl HeightPublisher {
             spec,
             rate,
             scene_id: id,
-            bytes: settings.samples() as u64 * sample_bytes,
+            bytes: 2 * settings.samples() as u64 * sample_bytes,
             cleanup_every: Duration::from_secs_f64(settings.cleanup_seconds),
             last_cleanup: Instant::now(),
             sequence: 0,
@@ -402,7 +463,7 @@ impl HeightPublisher {
         &self.names.0
     }
 
-    /// The outline service's name.
+    /// The objects service's name.
     pub fn objects_service_name(&self) -> &str {
         &self.names.1
     }
@@ -431,7 +492,9 @@ impl HeightPublisher {
         &self.spec
     }
 
-    /// Shared memory the height frames take: every sample of the data segment.
+    /// Shared memory the height and ground frames take: every sample of their two data
+    /// segments, fixed when the path opens (the objects' segment, sized by the objects, is not
+    /// counted).
     pub fn shared_memory_bytes(&self) -> u64 {
         self.bytes
     }
@@ -439,6 +502,12 @@ impl HeightPublisher {
     /// Renderers connected now.
     pub fn subscribers(&self) -> usize {
         self.heights_service.dynamic_config().number_of_subscribers()
+    }
+
+    /// Readers subscribed to the objects service now: without one, a frame's objects carry no
+    /// load and no surface (see [`ShmObject`]).
+    pub fn object_readers(&self) -> usize {
+        self.objects_service.dynamic_config().number_of_subscribers()
     }
 
     /// Housekeeping between frames, for a scene that is paused or waits for `Step`: connects
@@ -472,19 +541,19 @@ impl HeightPublisher {
     }
 
     /// Publishes the frame of simulated `time`: `raster` writes the field into the loaned
-    /// sample (a raster that fails sends nothing); `outlines` are the objects' (none: no
-    /// outline sample).
+    /// sample (a raster that fails sends nothing); `objects` are the scene's (none: no
+    /// objects sample).
     pub fn publish(
         &mut self,
         time: f64,
         raster: impl FnOnce(&RasterSpec, &mut [f32]) -> Result<(), crate::solver::DeviceError>,
-        outlines: &[ObjectOutline],
+        objects: &[ShmObject],
     ) -> Result<(), ShmError> {
-        let header = self.claim(time, outlines.len());
-        self.send(header, raster, outlines)
+        let header = self.claim(time, objects.len());
+        self.send(header, raster, objects)
     }
 
-    /// Takes the next frame, of simulated `time` with `objects` outlines, for a [`send`]
+    /// Takes the next frame, of simulated `time` with `objects` objects, for a [`send`]
     /// that may come later (a GPU read-back in flight): the sequence and the next due time
     /// advance now, whether or not the frame goes out, so a reader sees any gap.
     ///
@@ -514,15 +583,15 @@ impl HeightPublisher {
         }
     }
 
-    /// Sends a claimed frame: the outlines, then the heights `raster` writes into the loaned
+    /// Sends a claimed frame: the objects, then the heights `raster` writes into the loaned
     /// sample. Counted as sent or failed.
     pub fn send(
         &mut self,
         header: FrameHeader,
         raster: impl FnOnce(&RasterSpec, &mut [f32]) -> Result<(), crate::solver::DeviceError>,
-        outlines: &[ObjectOutline],
+        objects: &[ShmObject],
     ) -> Result<(), ShmError> {
-        let result = self.transfer(header, raster, outlines);
+        let result = self.transfer(header, raster, objects);
         match &result {
             Ok(()) => self.sent += 1,
             Err(_) => self.failed += 1,
@@ -534,12 +603,12 @@ impl HeightPublisher {
         &self,
         header: FrameHeader,
         raster: impl FnOnce(&RasterSpec, &mut [f32]) -> Result<(), crate::solver::DeviceError>,
-        outlines: &[ObjectOutline],
+        objects: &[ShmObject],
     ) -> Result<(), ShmError> {
-        // Outlines first: a reader that holds the heights of this frame finds them waiting.
-        if !outlines.is_empty() {
-            let sample = self.objects.loan_slice_uninit(outlines.len()).map_err(|e| transfer_err("loan")(&e))?;
-            let mut sample = sample.write_from_slice(outlines);
+        // Objects first: a reader that holds the heights of this frame finds them waiting.
+        if !objects.is_empty() {
+            let sample = self.objects.loan_slice_uninit(objects.len()).map_err(|e| transfer_err("loan")(&e))?;
+            let mut sample = sample.write_from_slice(objects);
             *sample.user_header_mut() = header;
             sample.send().map_err(|e| transfer_err("send")(&e))?;
         }
@@ -591,11 +660,11 @@ fn subscriber<P: std::fmt::Debug + ZeroCopySend + 'static>(
         .map_err(|e| open_err(format!("a subscriber of {name}"))(&e))
 }
 
-/// A renderer's end: subscribes to a scene's height service (and its outline service).
+/// A renderer's end: subscribes to a scene's height service (and its objects service).
 pub struct HeightSubscriber {
     _node: Node<Ipc>,
     heights: Subscriber<Ipc, [f32], FrameHeader>,
-    objects: Option<Subscriber<Ipc, [ObjectOutline], FrameHeader>>,
+    objects: Option<Subscriber<Ipc, [ShmObject], FrameHeader>>,
 }
 
 impl std::fmt::Debug for HeightSubscriber {
@@ -606,11 +675,11 @@ impl std::fmt::Debug for HeightSubscriber {
 
 impl HeightSubscriber {
     /// Subscribes to the height service `name` (it must exist: the daemon creates it) and,
-    /// if given, the outline service `objects`.
+    /// if given, the objects service `objects`.
     pub fn open(name: &str, objects: Option<&str>) -> Result<HeightSubscriber, ShmError> {
         let node = node()?;
         let heights = subscriber::<f32>(&node, name)?;
-        let objects = objects.map(|o| subscriber::<ObjectOutline>(&node, o)).transpose()?;
+        let objects = objects.map(|o| subscriber::<ShmObject>(&node, o)).transpose()?;
         Ok(HeightSubscriber { _node: node, heights, objects })
     }
 
@@ -619,8 +688,8 @@ impl HeightSubscriber {
         Ok(self.heights.receive().map_err(|e| transfer_err("receive")(&e))?.map(Frame))
     }
 
-    /// The newest outlines waiting (older ones are skipped), with their frame's header.
-    pub fn latest_outlines(&self) -> Result<Option<(FrameHeader, Vec<ObjectOutline>)>, ShmError> {
+    /// The newest objects waiting (older ones are skipped), with their frame's header.
+    pub fn latest_objects(&self) -> Result<Option<(FrameHeader, Vec<ShmObject>)>, ShmError> {
         let Some(sub) = &self.objects else { return Ok(None) };
         let mut latest = None;
         while let Some(s) = sub.receive().map_err(|e| transfer_err("receive")(&e))? {
@@ -639,7 +708,8 @@ mod tests {
         // clients/python/swp_client/shm.py mirrors this layout byte for byte.
         assert_eq!(std::mem::size_of::<FrameHeader>(), 96);
         assert_eq!(std::mem::align_of::<FrameHeader>(), 8);
-        assert_eq!(std::mem::size_of::<ObjectOutline>(), 16 + 8 * OUTLINE_VERTICES);
+        assert_eq!(std::mem::size_of::<ShmObject>(), 16 + 8 * 12 + 8 * OUTLINE_VERTICES);
+        assert_eq!(std::mem::align_of::<ShmObject>(), 8);
         let mut h = FrameHeader::default();
         h.scene_id[..7].copy_from_slice(b"scene-3");
         assert_eq!(h.scene_id(), "scene-3");
@@ -659,9 +729,26 @@ mod tests {
     #[test]
     fn outlines_keep_at_most_the_fixed_vertex_count() {
         let pts: Vec<DVec2> = (0..40).map(|i| DVec2::new(i as f64, 1.0)).collect();
-        let o = ObjectOutline::new(7, &pts);
+        let m = ObjectMotion::default();
+        let o = ShmObject::new(7, &m, &pts);
         assert_eq!(o.points().len(), OUTLINE_VERTICES);
         assert_eq!(o.points()[3], [3.0, 1.0]);
-        assert_eq!(ObjectOutline::new(1, &pts[..3]).points().len(), 3);
+        assert_eq!(ShmObject::new(1, &m, &pts[..3]).points().len(), 3);
+    }
+
+    #[test]
+    fn an_object_carries_its_load_only_once_filled_in() {
+        let m = ObjectMotion { position: DVec2::new(1.0, 2.0), angle: 0.5, ..ObjectMotion::default() };
+        let o = ShmObject::new(3, &m, &[]);
+        assert!(!o.has_load() && o.force[0].is_nan() && o.surface.is_nan());
+        assert_eq!((o.position, o.angle), ([1.0, 2.0], 0.5));
+        let state = crate::solver::objects::ObjectState::new(
+            3,
+            &m,
+            &crate::solver::objects::Load { force: DVec2::new(4.0, -1.0), torque: 0.25 },
+        );
+        let o = o.with_load(&ObjectAt { state, surface: 0.1, surface_gradient: [0.0, -0.5] });
+        assert!(o.has_load());
+        assert_eq!((o.force, o.torque, o.surface, o.surface_gradient), ([4.0, -1.0], 0.25, 0.1, [0.0, -0.5]));
     }
 }

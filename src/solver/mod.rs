@@ -136,7 +136,7 @@ pub enum SolverError {
 
 /// Pose and velocity of an object: set by the caller between steps, advanced by the solver
 /// during them (a dynamic object's velocity by the water's load too).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct ObjectMotion {
     /// World position of the centroid, m.
     pub position: DVec2,

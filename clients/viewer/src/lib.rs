@@ -8,7 +8,7 @@
 
 use std::path::Path;
 
-use swp::shm::{FrameHeader, ObjectOutline};
+use swp::shm::{FrameHeader, ShmObject};
 
 /// An RGB image, row-major from the top row, 3 bytes a pixel.
 #[derive(Debug, Clone, PartialEq)]
@@ -68,7 +68,7 @@ pub fn render(
     header: &FrameHeader,
     heights: &[f32],
     ground: Option<&[f32]>,
-    outlines: &[ObjectOutline],
+    outlines: &[ShmObject],
     style: &Style,
 ) -> Image {
     let (nx, ny, s) = (header.nx as usize, header.ny as usize, style.scale.max(1));
@@ -123,7 +123,7 @@ pub fn render(
 
 /// Fills an object's outline (even-odd scanlines at pixel centres) with a one-pixel rim where
 /// the inside meets the outside, in the frame's pixel grid.
-fn fill_outline(img: &mut Image, header: &FrameHeader, o: &ObjectOutline, scale: usize) {
+fn fill_outline(img: &mut Image, header: &FrameHeader, o: &ShmObject, scale: usize) {
     let px = (header.cell / scale as f64) as f32;
     let (ox, oy) = (header.origin_x as f32, header.origin_y as f32);
     // Vertices in pixel coordinates, y down.
@@ -284,7 +284,7 @@ mod tests {
         let heights = vec![0.2; nx * ny];
         // A square from (0.5, 0.5) to (1.5, 1.5) m in a 2 m frame: pixels 20..60 at scale 4.
         let square = [[0.5, 0.5], [1.5, 0.5], [1.5, 1.5], [0.5, 1.5]].map(|p| DVec2::new(p[0], p[1]));
-        let o = ObjectOutline::new(1, &square);
+        let o = ShmObject::new(1, &swp::solver::ObjectMotion::default(), &square);
         let img = render(&header(nx as u32, ny as u32), &heights, None, &[o], &Style::default());
         assert_eq!((img.width, img.height), (80, 80));
         assert_eq!(img.pixel(40, 40), HULL, "inside the square");

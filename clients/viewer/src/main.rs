@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use clap::Parser;
-use swp::shm::{FrameHeader, HeightSubscriber, ObjectOutline};
+use swp::shm::{FrameHeader, HeightSubscriber, ShmObject};
 use swp_viewer::{render, write_png, Style};
 
 /// Draws the water swpd publishes to shared memory.
@@ -119,19 +119,19 @@ fn main() -> anyhow::Result<()> {
 #[derive(Default)]
 struct Outlines {
     sequence: Option<u64>,
-    outlines: Vec<ObjectOutline>,
+    outlines: Vec<ShmObject>,
 }
 
 impl Outlines {
     /// The outlines to draw over frame `h`: none if it has none, else those of its frame (sent
     /// just before it; a renderer that has only just connected waits a moment for them).
-    fn of(&mut self, sub: &HeightSubscriber, h: &FrameHeader) -> anyhow::Result<&[ObjectOutline]> {
+    fn of(&mut self, sub: &HeightSubscriber, h: &FrameHeader) -> anyhow::Result<&[ShmObject]> {
         if h.objects == 0 {
             return Ok(&[]);
         }
         let deadline = Instant::now() + Duration::from_millis(200);
         loop {
-            if let Some((oh, o)) = sub.latest_outlines()? {
+            if let Some((oh, o)) = sub.latest_objects()? {
                 (self.sequence, self.outlines) = (Some(oh.sequence), o);
             }
             if self.sequence.is_some_and(|s| s >= h.sequence) || Instant::now() > deadline {

@@ -3,7 +3,7 @@
 //! read-back is in flight.
 
 use crate::field::RasterSpec;
-use crate::shm::{FrameHeader, HeightPublisher, ObjectOutline, ShmError, ShmSettings, OUTLINE_VERTICES};
+use crate::shm::{FrameHeader, HeightPublisher, ShmError, ShmObject, ShmSettings, OUTLINE_VERTICES};
 use crate::solver::{DeviceError, LaterField};
 use crate::world::World;
 
@@ -12,7 +12,7 @@ use crate::world::World;
 pub struct ShmOpened {
     /// The height service.
     pub service_name: String,
-    /// The object-outline service.
+    /// The objects service.
     pub objects_service_name: String,
     /// The ground service.
     pub terrain_service_name: String,
@@ -40,7 +40,7 @@ pub struct ShmStats {
 struct PendingFrame {
     header: FrameHeader,
     field: LaterField,
-    outlines: Vec<ObjectOutline>,
+    objects: Vec<ShmObject>,
 }
 
 /// The shared-memory path of one scene: off until [`open`](ShmPath::open)ed.
@@ -95,16 +95,15 @@ impl ShmPath {
         self.flush()?;
         let time = world.solver().time();
         let Some(p) = self.publisher.as_mut().filter(|p| p.is_due(time)) else { return Ok(()) };
-        let outlines: Vec<ObjectOutline> =
-            world.object_outlines(OUTLINE_VERTICES).iter().map(|(id, pts)| ObjectOutline::new(*id, pts)).collect();
+        let objects = shm_objects(world, p.object_readers() > 0);
         let solver = world.solver_mut();
         if solver.defers_raster() {
-            let header = p.claim(time, outlines.len());
+            let header = p.claim(time, objects.len());
             let field = solver.raster_later(p.spec());
-            self.pending = Some(PendingFrame { header, field, outlines });
+            self.pending = Some(PendingFrame { header, field, objects });
             return Ok(());
         }
-        delivered(p.publish(time, |spec, out| solver.raster_into(spec, out), &outlines))
+        delivered(p.publish(time, |spec, out| solver.raster_into(spec, out), &objects))
     }
 
     /// Publishes the world's ground at the path's cells, if the path is on: when it opens and
@@ -126,7 +125,7 @@ impl ShmPath {
     /// Sends the frame whose read-back was in flight, if there is one.
     pub fn flush(&mut self) -> Result<(), DeviceError> {
         let (Some(f), Some(p)) = (self.pending.take(), self.publisher.as_mut()) else { return Ok(()) };
-        delivered(p.send(f.header, |_, out| f.field.wait_into(out), &f.outlines))
+        delivered(p.send(f.header, |_, out| f.field.wait_into(out), &f.objects))
     }
 
     /// Connects new renderers and cleans up after dead ones.
@@ -145,6 +144,28 @@ impl ShmPath {
             subscribers: p.subscribers() as u64,
         })
     }
+}
+
+/// The world's objects for a frame: poses and outlines always, the loads and the surface
+/// under each centroid only `with_loads` (a reader is subscribed to the objects service: they
+/// cost a pass over the water near the objects, and on the GPU a read-back). Loads that could
+/// not be read leave the frame without them rather than without the frame.
+fn shm_objects(world: &mut World, with_loads: bool) -> Vec<ShmObject> {
+    let objects = world.object_outlines(OUTLINE_VERTICES);
+    let objects = objects.iter().map(|(id, m, pts)| ShmObject::new(*id, m, pts));
+    if !with_loads {
+        return objects.collect();
+    }
+    let at = world.objects_at().unwrap_or_else(|e| {
+        tracing::debug!(%e, "shared memory: object loads not read");
+        Vec::new()
+    });
+    objects
+        .map(|o| match at.iter().find(|a| a.state.id == o.object_id) {
+            Some(a) => o.with_load(a),
+            None => o,
+        })
+        .collect()
 }
 
 /// A frame the transport could not deliver is counted and logged (a renderer may have gone);
