@@ -126,9 +126,9 @@ backend_tests! {
 }
 
 backend_tests! {
-    /// A lake at rest never gains energy: 10⁵ steps on the CPU and on a hardware GPU; 10⁴ on
+    /// A lake at rest never gains energy: 10⁵ steps on the CPU and on a hardware GPU; 2,000 on
     /// a software one (lavapipe in CI), where each step costs milliseconds of dispatch
-    /// overhead. The total (kinetic + potential) is checked after every 100 steps against its
+    /// overhead and the passes are the CPU's to the bit (tests/gpu.rs). The total (kinetic + potential) is checked after every 100 steps against its
     /// start, allowing only the resolution of the float32 state it is summed from: each
     /// height carries a rounding of at most half an f32 ulp, so the sum can read up to
     /// `f32::EPSILON / 2` relative off without any energy having been gained. (Measured: the
@@ -152,7 +152,7 @@ backend_tests! {
             let e0 = energy(solver.as_ref());
             assert!((e0 / start - 1.0).abs() < 1e-6, "{what}: energy settled from {start} to {e0}");
             let mut e_max = e0;
-            let batches = if b.software { 100 } else { 1000 };
+            let batches = if b.software { 20 } else { 1000 };
             for _ in 0..batches {
                 solver.run_steps(100).unwrap();
                 e_max = e_max.max(energy(solver.as_ref()));

@@ -83,7 +83,10 @@ backend_tests! {
         let length = 2.0;
         let depth = 0.5;
         let mut results = Vec::new();
-        for kernel in KERNELS {
+        // A software adapter (lavapipe) reads the state back every step at a cost of seconds per
+        // period: it runs the default kernel only (the paper pair's passes are in the twin tests).
+        let kernels: &[KernelChoice] = if b.software { &[KernelChoice::Consistent] } else { &KERNELS };
+        for &kernel in kernels {
             let mut scene = channel(
                 settings(0.02, 2.0, kernel, Integrator::Leapfrog),
                 vec![rect([0.0, 0.0], [length, 1.0], depth)],
@@ -156,12 +159,24 @@ backend_tests! {
         let mut solver = b.solver(&scene);
         let initial = max_height_error(solver.as_ref(), depth);
         assert!(initial < 1e-3, "a still body must read its own depth to 0.1%, walls included: {initial}");
-        let max_speed = max_speed_over(solver.as_mut(), 10_000, 10);
+        let steps = long_run(&b);
+        let max_speed = max_speed_over(solver.as_mut(), steps, 10);
         let after = max_height_error(solver.as_ref(), depth);
         let c = (G * depth).sqrt();
-        println!("{}: 10^4 steps ({:.1} s): height error {initial:.2e} -> {after:.2e}, max speed {max_speed:.2e} m/s ({:.1e} c)", b.name, solver.time(), max_speed / c);
-        assert!(after < 1e-3, "height error after 10^4 steps: {after}");
+        println!("{}: {steps} steps ({:.1} s): height error {initial:.2e} -> {after:.2e}, max speed {max_speed:.2e} m/s ({:.1e} c)", b.name, solver.time(), max_speed / c);
+        assert!(after < 1e-3, "height error after {steps} steps: {after}");
         assert!(max_speed < 1e-3 * c, "velocity noise {max_speed}");
+    }
+}
+
+/// Steps of the long runs at rest: 10⁴ (the figures in docs/validation.md), 2,000 on a
+/// software adapter (lavapipe), where each step costs milliseconds of dispatch and the GPU's
+/// passes are the CPU's to the bit (tests/gpu.rs).
+fn long_run(b: &Backend) -> u64 {
+    if b.software {
+        2_000
+    } else {
+        10_000
     }
 }
 
@@ -240,7 +255,10 @@ backend_tests! {
             max_speed_over(solver.as_mut(), 1000, 100) / c
         };
         let stable = |ratios: &[f64], ratio: f64| ratios.contains(&ratio);
-        for ratio in [2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0] {
+        // A software adapter (lavapipe) runs two ratios where each lattice is stable at one and
+        // unstable at the other.
+        let ratios: &[f64] = if b.software { &[4.0, 4.5] } else { &[2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0] };
+        for &ratio in ratios {
             let (hex, square) = (noise(LatticeKind::Hex, ratio, (Periodic, Periodic)), noise(LatticeKind::Square, ratio, (Periodic, Periodic)));
             println!("{}: at rest, periodic, H/s {ratio}: max speed over 1000 steps hex {hex:.1e} c, square {square:.1e} c", b.name);
             for (lattice, speed, stable) in [("hex", hex, stable(&[2.5, 3.5, 4.5, 5.0], ratio)), ("square", square, stable(&[2.0, 4.0, 5.0], ratio))] {
@@ -264,10 +282,11 @@ backend_tests! {
         let depth = 0.4;
         let scene = basin([1.0, 1.0], depth, settings(0.025, 2.0, KernelChoice::Paper, Integrator::SymplecticEuler));
         let mut solver = b.solver(&scene);
-        let max_speed = max_speed_over(solver.as_mut(), 10_000, 10);
+        let steps = long_run(&b);
+        let max_speed = max_speed_over(solver.as_mut(), steps, 10);
         let c = (G * depth).sqrt();
         println!(
-            "{}: paper kernels, 10^4 steps: max speed {max_speed:.3} m/s = {:.3} c, height error {:.2e}",
+            "{}: paper kernels, {steps} steps: max speed {max_speed:.3} m/s = {:.3} c, height error {:.2e}",
             b.name,
             max_speed / c,
             max_height_error(solver.as_ref(), depth)
@@ -411,7 +430,10 @@ backend_tests! {
         let depth = 0.4;
         let c = (G * depth).sqrt();
         let mut results = Vec::new();
-        for (alpha, nu) in [(0.0, 0.0), (0.1, 0.0), (1.0, 0.0), (0.0, 0.02)] {
+        // A software adapter (lavapipe) runs the two the assertions compare.
+        let stabilisers: &[(f64, f64)] =
+            if b.software { &[(0.0, 0.0), (0.0, 0.02)] } else { &[(0.0, 0.0), (0.1, 0.0), (1.0, 0.0), (0.0, 0.02)] };
+        for &(alpha, nu) in stabilisers {
             let mut scene =
                 basin([1.0, 1.0], depth, settings(0.025, 2.0, KernelChoice::Paper, Integrator::SymplecticEuler));
             scene.solver.artificial_viscosity = alpha;
@@ -423,7 +445,7 @@ backend_tests! {
             results.push(max_speed);
         }
         assert!(results.iter().all(|&v| v < 0.2 * c), "{results:?}");
-        assert!(results[3] < results[0], "viscosity should damp the lattice mode: {results:?}");
+        assert!(results[results.len() - 1] < results[0], "viscosity should damp the lattice mode: {results:?}");
     }
 }
 
@@ -932,10 +954,10 @@ backend_tests! {
     /// the thrust `ρ g h² W / 2` of the depth `h` against it over the channel's width `W`. After
     /// 2 s of settling, the force averaged over the next second (sampled every 0.05 s) against
     /// the thrust of the reservoir's rastered depth (mean over 0.2 < x < 0.7 m), at two
-    /// spacings: the error and its fall with the spacing (docs/objects.md).
+    /// spacings: the error and its fall with the spacing (docs/objects.md). A software adapter
+    /// (lavapipe) runs the coarser only, and its thrust must be the CPU's.
     fn a_gate_holding_back_still_water_feels_its_hydrostatic_thrust(b) {
-        let mut errors = Vec::new();
-        for spacing in [0.04, 0.02] {
+        let thrust_error = |b: &Backend, spacing: f64| {
             let scene = gated_reservoir(spacing);
             let mut solver = b.solver(&scene);
             solver.advance_to(2.0, &mut |_| {}).unwrap();
@@ -956,8 +978,14 @@ backend_tests! {
                 b.name, force.x, force.y, 100.0 * error
             );
             assert!(force.y.abs() < 1e-3 * thrust, "a sideways load on the gate: {force}");
-            errors.push(error);
+            error
+        };
+        if b.software {
+            let (gpu, cpu) = (thrust_error(&b, 0.04), thrust_error(&Backend::cpu(), 0.04));
+            assert!((gpu - cpu).abs() < 1e-4, "at 0.04 m the GPU's thrust is {gpu:+.5} off, the CPU's {cpu:+.5}");
+            return;
         }
+        let errors = [0.04, 0.02].map(|s| thrust_error(&b, s));
         // (measured: −1.81 % and −0.28 %)
         assert!(errors.iter().all(|e| e.abs() < 0.03), "thrust errors {errors:?}");
         assert!(errors[1].abs() < errors[0].abs(), "the thrust error does not fall with the spacing: {errors:?}");
@@ -1292,14 +1320,12 @@ backend_tests! {
     /// estimate for the water's mean speed then (the cylinder slows the periodic stream by a
     /// few per cent). The estimate is a model's, not an exact solution: the test asks that the
     /// error fall with each halving of the spacing, by less each time (convergence), and be
-    /// under 30 % at the finest (docs/objects.md). Lavapipe runs the two coarser spacings
-    /// (0.01 m there costs minutes of CI): its error must fall between them and match the CPU's.
+    /// under 30 % at the finest (docs/objects.md). A software adapter (lavapipe) runs the
+    /// coarsest only (each finer one costs minutes of CI there), and its drag must be the CPU's.
     fn a_cylinder_in_a_supercritical_stream_feels_the_newtonian_drag(b) {
         let (depth, froude) = (0.1, 2.0);
         let speed = froude * (G * depth).sqrt();
-        let mut forces = Vec::new();
-        let spacings: &[f64] = if b.software { &[0.04, 0.02] } else { &[0.04, 0.02, 0.01] };
-        for &spacing in spacings {
+        let drag_error = |b: &Backend, spacing: f64| {
             let scene = cylinder_in_stream(spacing, depth, speed);
             let mut solver = b.solver(&scene);
             solver.advance_to(0.3, &mut |_| {}).unwrap();
@@ -1320,17 +1346,19 @@ backend_tests! {
                  Newtonian estimate {estimate:.2} N: {:+.1} %; depth 3 cm behind {:.4} m, 2 cm ahead {:.4} m",
                 b.name, force.x, force.y, 100.0 * (force.x / estimate - 1.0), behind[0].height, behind[1].height
             );
-            forces.push(force.x / estimate - 1.0);
+            force.x / estimate - 1.0
+        };
+        if b.software {
+            let (gpu, cpu) = (drag_error(&b, 0.04), drag_error(&Backend::cpu(), 0.04));
+            assert!((gpu - cpu).abs() < 1e-3, "at 0.04 m the GPU's drag is {gpu:+.4} off, the CPU's {cpu:+.4}");
+            return;
         }
+        let forces: Vec<f64> = [0.04, 0.02, 0.01].map(|s| drag_error(&b, s)).to_vec();
         // (measured: +61 %, +34 %, +22 %; Richardson's extrapolation of the three: +11 %)
         let steps: Vec<f64> = forces.windows(2).map(|w| w[0] - w[1]).collect();
         println!("{}: errors {forces:?}, falling by {steps:?} with each halving of the spacing", b.name);
         assert!(steps.iter().all(|&s| s > 0.0), "the error does not fall with the spacing: {forces:?}");
-        if let [coarse, fine] = steps[..] {
-            assert!(fine < coarse, "the drag does not converge: {forces:?}");
-            assert!(forces[2].abs() < 0.3, "at 0.01 m the drag is {:+.0} % off the estimate", 100.0 * forces[2]);
-        } else {
-            assert!(forces[1] < 0.5, "at 0.02 m the drag is {:+.0} % off the estimate", 100.0 * forces[1]);
-        }
+        assert!(steps[1] < steps[0], "the drag does not converge: {forces:?}");
+        assert!(forces[2].abs() < 0.3, "at 0.01 m the drag is {:+.0} % off the estimate", 100.0 * forces[2]);
     }
 }
