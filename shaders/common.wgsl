@@ -68,6 +68,8 @@ struct Pose {
     _pad1: f32,
 }
 
+// Water's density, kg/m³: a particle's mass is this times its volume (objects::WATER_DENSITY).
+const WATER_DENSITY: f32 = 1000.0;
 const WALL: u32 = 0u;
 const PERIODIC: u32 = 1u;
 const OPEN: u32 = 2u;

@@ -14,6 +14,9 @@
 @group(0) @binding(8) var<storage, read_write> vvol: array<f32>;
 @group(0) @binding(9) var<storage, read_write> vstart: array<u32>;
 @group(0) @binding(10) var<storage, read_write> control: Control;
+// Each slot's layout index: the sort carries it, so after the sort it names the particle (and
+// through the host's table its object) that a slot holds, for the loads.
+@group(0) @binding(11) var<storage, read_write> vid: array<u32>;
 
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -31,4 +34,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     vvel[k] = vec2<f32>(p.vx - p.omega * r.y, p.vy + p.omega * r.x);
     vvol[k] = props[k].x;
     vdepth[k] = props[k].y;
+    vid[k] = k;
 }

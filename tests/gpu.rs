@@ -384,6 +384,27 @@ fn a_step_of_no_time_leaves_the_adaptive_lengths_untouched() {
     assert_eq!((after.h, after.acc, after.pos), (before.h, before.acc, before.pos));
 }
 
+/// The GPU's loads pass (`shaders/object_loads*.wgsl`) against its CPU twin, the CPU's loads of
+/// the GPU's own state. They differ by the GPU's f32 sum per virtual particle (the CPU sums each
+/// pair in f64) and by its f32 placement of the virtual particles with its own cos/sin (one
+/// ulp of a coordinate, carried through the pair terms' gradient).
+fn loads_pass_agrees_with_its_twin(scene: &swp::scene::Scene, gpu: &mut dyn Solver, what: &str) {
+    let state = gpu.snapshot().unwrap();
+    let radii: Vec<f64> =
+        state.objects.iter().map(|o| o.points.iter().map(|p| p.length()).fold(0.0, f32::max) as f64).collect();
+    let twin = CpuSolver::from_seeding(scene, state).object_loads().unwrap();
+    let own = gpu.object_loads().unwrap();
+    assert_eq!(own.len(), twin.len());
+    for (k, (g, c)) in own.iter().zip(&twin).enumerate() {
+        let df = (g.force - c.force).length() / c.force.length();
+        // Relative to the torque, or where that is near zero (a boat moving straight) to the
+        // force's at the object's radius.
+        let dt = (g.torque - c.torque).abs() / c.torque.abs().max(radii[k] * c.force.length());
+        println!("{what}: object {k}'s loads pass against its twin: {df:.1e} in force, {dt:.1e} in torque");
+        assert!(df < 1e-5 && dt < 1e-5, "{what}: object {k}: {g:?} on the GPU, {c:?} from its twin");
+    }
+}
+
 #[test]
 fn objects_agree() {
     let Some(ctx) = gpu() else { return };
@@ -420,10 +441,7 @@ fn objects_agree() {
     );
     // (measured on lavapipe: 1.7e-6 and 1.8e-6)
     assert!(df < 2e-5 && dt < 2e-5, "loads {lc:?} against {lg:?}");
-    // The GPU's loads come from a CPU twin of the water near the objects only: the same bits
-    // as a twin of the whole read-back state.
-    let whole = CpuSolver::from_seeding(&scene, gpu.snapshot().unwrap()).object_loads().unwrap();
-    assert_eq!(gpu.object_loads().unwrap(), whole, "the near-object twin is the whole twin");
+    loads_pass_agrees_with_its_twin(&scene, &mut gpu, "objects");
     // Moving an object between steps reaches the GPU.
     let mut m = gpu.object_motion(0).unwrap();
     m.position.y += 0.5;
@@ -541,9 +559,8 @@ fn adaptive_objects_rasters_and_samples_agree() {
     println!("adaptive objects, 60 steps: position error {ex:.2e} m, height error {eh:.2e} m");
     // As `objects_agree`: the GPU places virtual particles in f32 with its own cos/sin.
     assert!(ex < 3e-5 && eh < 3e-5, "positions off by {ex}, heights by {eh}");
-    // The near-object twin reaches as far as the largest smoothing length needs.
-    let whole = CpuSolver::from_seeding(&scene, gpu.snapshot().unwrap()).object_loads().unwrap();
-    assert_eq!(gpu.object_loads().unwrap(), whole, "the near-object twin is the whole twin");
+    // The gather reaches every water particle whose own smoothing length reaches the object.
+    loads_pass_agrees_with_its_twin(&scene, &mut gpu, "adaptive objects");
     let (lo, hi) = (glam::DVec2::from(scene.domain.min), glam::DVec2::from(scene.domain.max));
     for mode in [swp::scene::RasterMode::Sum, swp::scene::RasterMode::Normalized] {
         let spec = swp::field::RasterSpec::covering(lo - 0.2, hi + 0.2, 0.071, mode);

@@ -87,7 +87,7 @@ pub const OUTLINE_VERTICES: usize = 32;
 /// is part of the contract.
 ///
 /// The pose and velocity are the solver's own, free to read. The load and the surface under
-/// the centroid cost a pass over the water near the objects (and on the GPU a read-back), so
+/// the centroid cost a pass over the water near the objects and a sample of the surface, so
 /// they are computed only for a frame made while a reader is subscribed to the objects
 /// service, and are NaN in one made before (the first frame a late reader finds in the
 /// history): see [`ShmObject::has_load`].

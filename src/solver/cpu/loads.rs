@@ -7,9 +7,9 @@
 //!
 //! The reactions are summed in f64 per group of [`CELLS_PER_GROUP`] grid cells, in the water's
 //! order within a group, and the groups' sums in cell order: the same at any thread count,
-//! and the same for any subset of the water that holds every particle with a pair (what the
-//! GPU's loads evaluate, see `GpuSolver::object_loads`), since the groups are cells, not
-//! particle counts.
+//! and the same for any subset of the water that holds every particle with a pair, since the
+//! groups are cells, not particle counts. (The GPU gathers the same reactions from the virtual
+//! particles' side: `shaders/object_loads.wgsl`.)
 
 use glam::{DVec2, Vec2};
 use rayon::prelude::*;

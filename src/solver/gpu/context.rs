@@ -76,6 +76,7 @@ pub struct Pipelines {
     pub raster: wgpu::ComputePipeline,
     pub object_place: wgpu::ComputePipeline,
     pub object_force: wgpu::ComputePipeline,
+    pub object_loads: wgpu::ComputePipeline,
     pub reorder_f32: wgpu::ComputePipeline,
     pub height_adaptive: wgpu::ComputePipeline,
     pub reach_own: wgpu::ComputePipeline,
@@ -84,10 +85,18 @@ pub struct Pipelines {
     pub pressure_adaptive: wgpu::ComputePipeline,
     pub viscosity_adaptive: wgpu::ComputePipeline,
     pub object_force_adaptive: wgpu::ComputePipeline,
+    pub object_loads_adaptive: wgpu::ComputePipeline,
     pub raster_adaptive: wgpu::ComputePipeline,
     pub terrain: wgpu::ComputePipeline,
     pub terrain_kernel: wgpu::ComputePipeline,
 }
+
+/// The most storage buffers one pass binds: the object-loads passes (`shaders/object_loads*.wgsl`),
+/// eleven, over WebGPU's default limit of eight. The device is asked for the adapter's own
+/// limits, which on Vulkan, Metal and DX12 hardware and on lavapipe allow more; an adapter that
+/// does not is refused by name when the context opens rather than when a scene's pass would
+/// fail to build.
+pub const MOST_STORAGE_BUFFERS: u32 = 11;
 
 /// A device with its queue and compiled pipelines.
 #[derive(Debug)]
@@ -158,6 +167,13 @@ impl GpuContext {
             GpuError::NoAdapter(format!("wanted {choice:?}; adapters: {seen}"))
         })?;
         let info = adapter.get_info();
+        let storage = adapter.limits().max_storage_buffers_per_shader_stage;
+        if storage < MOST_STORAGE_BUFFERS {
+            return Err(GpuError::Device(format!(
+                "{} allows {storage} storage buffers per shader stage; the object passes bind {MOST_STORAGE_BUFFERS}",
+                info.name
+            )));
+        }
         let timing = wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS;
         let timestamps = adapter.features().contains(timing);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
@@ -203,6 +219,7 @@ impl GpuContext {
             raster: make("raster", shader!("raster.wgsl")),
             object_place: make("object-place", shader!("object_place.wgsl")),
             object_force: make("object-force", shader!("object_force.wgsl")),
+            object_loads: make("object-loads", shader!("object_loads.wgsl")),
             reorder_f32: make("reorder-f32", shader!("reorder_f32.wgsl")),
             height_adaptive: make("height-adaptive", adaptive_shader!("height_adaptive.wgsl")),
             reach_own: make("reach-own", adaptive_shader!("reach_own.wgsl")),
@@ -211,6 +228,7 @@ impl GpuContext {
             pressure_adaptive: make("pressure-adaptive", adaptive_shader!("pressure_adaptive.wgsl")),
             viscosity_adaptive: make("viscosity-adaptive", adaptive_shader!("viscosity_adaptive.wgsl")),
             object_force_adaptive: make("object-force-adaptive", adaptive_shader!("object_force_adaptive.wgsl")),
+            object_loads_adaptive: make("object-loads-adaptive", adaptive_shader!("object_loads_adaptive.wgsl")),
             raster_adaptive: make("raster-adaptive", adaptive_shader!("raster_adaptive.wgsl")),
             terrain: make("terrain", shader!("terrain.wgsl")),
             terrain_kernel: make_entry("terrain-kernel", shader!("terrain.wgsl"), "main_kernel"),

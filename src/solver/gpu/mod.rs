@@ -25,7 +25,6 @@ use wgpu::util::DeviceExt;
 use self::params::{Control, GpuBed, GpuParams, GpuPose, FLAG_NON_FINITE, FLAG_UNSTABLE};
 use self::set::SortedSet;
 use super::objects::{Load, Object};
-use super::CpuSolver;
 use super::{
     BackendInfo, DeviceError, Diagnostics, Effects, LaterField, ObjectMotion, Params, ParticleRecord, Pass, Solver,
     SolverError, StepError, StepStats,
@@ -126,10 +125,16 @@ struct AdaptivePasses {
 struct GpuObjects {
     /// Host copy of each object (seed and motion), synchronised after every batch.
     objects: Vec<Object>,
+    /// The object of each virtual particle, by its index in the layout (the sorted set's id).
+    owner: Vec<u32>,
     poses: wgpu::Buffer,
     set: SortedSet,
     place_group: wgpu::BindGroup,
     force_group: wgpu::BindGroup,
+    /// Per sorted virtual particle, the water's force on it and its position
+    /// (`shaders/object_loads*.wgsl`).
+    loads: wgpu::Buffer,
+    loads_group: wgpu::BindGroup,
 }
 
 /// Timestamps written before and after each pass of a batch, when the device has them.
@@ -217,8 +222,6 @@ pub struct GpuSolver {
     last_dt: f64,
     /// The bed relative to the domain minimum, where the scene has terrain.
     ground: Option<Ground>,
-    /// The scene, for the CPU twin that evaluates objects' loads from the read-back state.
-    scene: Scene,
 }
 
 fn storage(device: &wgpu::Device, label: &str, bytes: &[u8]) -> wgpu::Buffer {
@@ -363,7 +366,6 @@ impl GpuSolver {
             timer: None,
             stats: StepStats::default(),
             time: seeding.time,
-            scene: scene.clone(),
         };
         if s.ctx.timestamps {
             let d = &s.ctx.device;
@@ -489,8 +491,29 @@ impl GpuSolver {
             bytemuck::cast_slice(&objects.iter().map(|o| pose_of(&o.motion, origin)).collect::<Vec<_>>()),
         );
         let local = storage(d, "virtual-local", bytemuck::cast_slice(&local));
-        let owner = storage(d, "virtual-owner", bytemuck::cast_slice(&owner));
+        let owners = storage(d, "virtual-owner", bytemuck::cast_slice(&owner));
         let props = storage(d, "virtual-props", bytemuck::cast_slice(&props));
+        let loads = zeroed(d, "virtual-loads", set.capacity as u64 * 16);
+        let loads_group = match &physics.adaptive {
+            None => bind(
+                d,
+                &pl.object_loads,
+                "object-loads",
+                &[
+                    &w.params, &w.pos, &w.vel, &w.h, &w.vol, &w.start, &set.start, &set.pos, &set.vel, &set.h,
+                    &set.vol, &loads,
+                ],
+            ),
+            Some(a) => bind(
+                d,
+                &pl.object_loads_adaptive,
+                "object-loads-adaptive",
+                &[
+                    &w.params, &w.pos, &w.vel, &w.vol, &w.start, &a.lengths, &set.start, &set.pos, &set.vel, &set.h,
+                    &set.vol, &loads,
+                ],
+            ),
+        };
         GpuObjects {
             place_group: bind(
                 d,
@@ -500,7 +523,7 @@ impl GpuSolver {
                     &set.params,
                     &poses,
                     &local,
-                    &owner,
+                    &owners,
                     &props,
                     &set.pos,
                     &set.vel,
@@ -508,6 +531,7 @@ impl GpuSolver {
                     &set.vol,
                     &set.start,
                     control,
+                    &set.id,
                 ],
             ),
             force_group: match &physics.adaptive {
@@ -531,8 +555,11 @@ impl GpuSolver {
                 ),
             },
             objects,
+            owner,
             poses,
             set,
+            loads,
+            loads_group,
         }
     }
 }
@@ -972,42 +999,43 @@ impl Solver for GpuSolver {
         super::objects::motion(self.objects.as_ref().map_or(&[], |o| &o.objects), index)
     }
 
-    /// Evaluated on the host by the CPU twin from the read-back state (heights recomputed from
-    /// the positions, as the GPU's own height pass does), so only when asked: the loads of a
-    /// kinematic object are an output, not a part of the step. Each evaluation reads the whole
-    /// state back; the twin then holds only the water within reach of the objects (a particle
-    /// within the pair cutoff of a virtual particle, at most the largest smoothing length, and
-    /// the particles its height reads, one more), so its sort and sums cost the water round
-    /// the objects, not the scene. The particles kept keep their order, so the twin's sums are
-    /// those of a twin of the whole state, to the bit.
+    /// The reactions of the object-force pass's pairs, gathered per virtual particle on the
+    /// GPU (`shaders/object_loads*.wgsl`) and summed per object on the host in f64: the force,
+    /// and the torque about the centroid. Only when asked: the loads of a kinematic object are
+    /// an output, not a part of the step. The virtual particles are first laid out at the
+    /// host's poses (one `set_object_motion` set between steps included) and sorted, as the
+    /// next step lays them out again; what comes back is a `vec4` and an id per virtual
+    /// particle, not the water.
     fn object_loads(&mut self) -> Result<Vec<Load>, StepError> {
         if self.object_count() == 0 {
             return Ok(Vec::new());
         }
-        let mut seeding = self.snapshot()?;
-        let prm = &self.params;
-        let h_max = prm.adaptive.as_ref().map_or(prm.kernels.h, |a| a.law.bounds().1);
-        let reach = |o: &crate::scene::ObjectSeed| {
-            let radius = o.points.iter().map(|p| p.length()).fold(0.0, f32::max);
-            ((o.position - prm.origin).as_vec2(), radius + 2.0 * h_max * 1.01)
-        };
-        let discs: Vec<(Vec2, f32)> = seeding.objects.iter().map(reach).collect();
-        let periodic = prm.boundary.map(|b| b == Boundary::Periodic);
-        let near = |p: Vec2| {
-            discs.iter().any(|&(c, r)| {
-                let mut d = p - c;
-                for axis in 0..2 {
-                    if periodic[axis] {
-                        d[axis] -= prm.size[axis] * (d[axis] / prm.size[axis]).round();
-                    }
-                }
-                d.length() <= r
-            })
-        };
-        let p = &seeding.particles;
-        let keep: Vec<u32> = (0..p.len()).filter(|&i| near(p.pos[i])).map(|i| i as u32).collect();
-        seeding.particles.permute(&keep, keep.len(), &mut crate::sph::ParticleScratch::default());
-        CpuSolver::from_seeding(&self.scene, seeding).object_loads()
+        self.upload_motion();
+        // No time has elapsed since the host's poses.
+        self.ctx.queue.write_buffer(&self.physics.control, 4, bytemuck::cast_slice(&[0.0f32]));
+        let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("loads") });
+        self.record(&mut enc, Pass::ObjectMove);
+        self.record(&mut enc, Pass::ObjectGrid);
+        let o = self.objects.as_ref().expect("the scene has objects");
+        let pl = &self.ctx.pipelines;
+        let pipeline = if self.physics.adaptive.is_some() { &pl.object_loads_adaptive } else { &pl.object_loads };
+        Recorder::new(&mut enc, Pass::ObjectForce).dispatch("object-loads", pipeline, &o.loads_group, o.set.groups());
+        self.ctx.queue.submit([enc.finish()]);
+        let n = o.set.capacity as usize;
+        let reactions: Vec<[f32; 4]> = self.read(&o.loads, n)?;
+        let ids: Vec<u32> = self.read(&o.set.id, n)?;
+        let centres: Vec<DVec2> = o.objects.iter().map(|obj| obj.motion.position - self.params.origin).collect();
+        let mut loads = vec![Load::default(); o.objects.len()];
+        for (r, &id) in reactions.iter().zip(&ids) {
+            let force = DVec2::new(r[0] as f64, r[1] as f64);
+            if force == DVec2::ZERO {
+                continue;
+            }
+            let k = o.owner[id as usize] as usize;
+            loads[k].force += force;
+            loads[k].torque += (DVec2::new(r[2] as f64, r[3] as f64) - centres[k]).perp_dot(force);
+        }
+        Ok(loads)
     }
 
     /// Takes effect from the next step: the pose is uploaded when the next batch starts.
