@@ -91,10 +91,12 @@ pub struct Reactions<'a> {
     pub out: &'a mut [Load],
 }
 
-/// Adds each water particle's pair terms to `acc`, and where `reactions` is given writes the
-/// objects' loads: the pass of the step and the loads of the state are this one visit.
-pub fn force_and_loads<P: ObjectPairs>(pairs: &P, acc: &mut [Vec2], reactions: Option<Reactions>) {
+/// Adds each water particle's pair terms to `acc` (where given), and where `reactions` is given
+/// writes the objects' loads: the pass of the step and the loads of the state are this one
+/// visit, and the loads alone (a kinematic scene's, asked for between steps) write no `acc`.
+pub fn force_and_loads<P: ObjectPairs>(pairs: &P, acc: Option<&mut [Vec2]>, reactions: Option<Reactions>) {
     let Some(r) = reactions else {
+        let Some(acc) = acc else { return };
         acc.par_iter_mut().enumerate().with_min_len(MIN_CHUNK).leaves().for_each(|(i, ai)| {
             let mut a = Vec2::ZERO;
             pairs.visit(i, |_, t| a += t);
@@ -106,12 +108,18 @@ pub fn force_and_loads<P: ObjectPairs>(pairs: &P, acc: &mut [Vec2], reactions: O
     // cells', the dead cell's and the end's entries; the dead are gone from `acc`.)
     let cells = r.start.len() - 2;
     let mut groups = Vec::with_capacity(cells.div_ceil(CELLS_PER_GROUP));
-    let mut rest = &mut acc[..r.start[cells] as usize];
+    let mut rest = acc.map(|a| &mut a[..r.start[cells] as usize]);
     for c in (0..cells).step_by(CELLS_PER_GROUP) {
         let (lo, hi) = (r.start[c] as usize, r.start[(c + CELLS_PER_GROUP).min(cells)] as usize);
-        let (group, tail) = std::mem::take(&mut rest).split_at_mut(hi - lo);
-        groups.push((lo, group));
-        rest = tail;
+        let group = match rest.take() {
+            Some(all) => {
+                let (group, tail) = all.split_at_mut(hi - lo);
+                rest = Some(tail);
+                Some(group)
+            }
+            None => None,
+        };
+        groups.push((lo, hi, group));
     }
     let objects = r.out.len();
     let (vol, object, at, centres, periods) = (r.vol, r.object, r.at, r.centres, r.periods);
@@ -127,10 +135,9 @@ pub fn force_and_loads<P: ObjectPairs>(pairs: &P, acc: &mut [Vec2], reactions: O
     };
     let parts: Vec<Option<Vec<Load>>> = groups
         .into_par_iter()
-        .map(|(lo, group)| {
+        .map(|(lo, hi, mut group)| {
             let mut part: Option<Vec<Load>> = None;
-            for (k, ai) in group.iter_mut().enumerate() {
-                let i = lo + k;
+            for i in lo..hi {
                 let mut a = Vec2::ZERO;
                 pairs.visit(i, |j, t| {
                     a += t;
@@ -139,7 +146,9 @@ pub fn force_and_loads<P: ObjectPairs>(pairs: &P, acc: &mut [Vec2], reactions: O
                     loads[o].force += f;
                     loads[o].torque += lever(j, o).perp_dot(f);
                 });
-                *ai += a;
+                if let Some(group) = group.as_deref_mut() {
+                    group[i - lo] += a;
+                }
             }
             part
         })

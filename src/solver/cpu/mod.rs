@@ -318,10 +318,10 @@ impl CpuSolver {
                 let mut acc = std::mem::take(&mut self.p.acc);
                 if self.dynamic {
                     let mut loads = vec![Load::default(); self.objects.len()];
-                    self.object_force(&mut acc, Some(&mut loads));
+                    self.object_force(Some(&mut acc), Some(&mut loads));
                     self.objects.iter_mut().zip(loads).for_each(|(o, load)| o.load = load);
                 } else {
-                    self.object_force(&mut acc, None);
+                    self.object_force(Some(&mut acc), None);
                 }
                 self.p.acc = acc;
             }
@@ -444,12 +444,12 @@ impl CpuSolver {
         (water, virt, lengths)
     }
 
-    /// Adds the objects' pressure on the water to `acc` (the object-force pass), and where
+    /// Adds the objects' pressure on the water to `acc` where given (the object-force pass), and where
     /// `loads` is given writes the water's force and torque on each object into it, from the
     /// same visit of the pairs (see [`loads`]): the reactions `−ρ V_i a_ij` of the pair terms
     /// (equal and opposite), the torque about the object's centroid at the virtual particle,
     /// summed in f64 in an order that no thread count changes.
-    fn object_force(&self, acc: &mut [Vec2], loads: Option<&mut [Load]>) {
+    fn object_force(&self, acc: Option<&mut [Vec2]>, loads: Option<&mut [Load]>) {
         if self.virt.pos.is_empty() {
             loads.into_iter().for_each(|l| l.fill(Load::default()));
             return;
@@ -499,7 +499,7 @@ impl CpuSolver {
     /// [`object_force`](Self::object_force)).
     fn loads(&self) -> Vec<Load> {
         let mut loads = vec![Load::default(); self.objects.len()];
-        self.object_force(&mut vec![Vec2::ZERO; self.p.len()], Some(&mut loads));
+        self.object_force(None, Some(&mut loads));
         loads
     }
 
@@ -678,7 +678,7 @@ mod tests {
             let mut s = CpuSolver::new(&scene).unwrap();
             s.run_steps(20).unwrap();
             let mut acc = vec![Vec2::ZERO; s.p.pos.len()];
-            s.object_force(&mut acc, None);
+            s.object_force(Some(&mut acc), None);
             let centre = s.objects[0].motion.position - s.params.origin;
             let (mut force, mut torque, mut scale) = (DVec2::ZERO, 0.0, 0.0);
             for ((a, v), x) in acc.iter().zip(&s.p.vol).zip(&s.p.pos) {
