@@ -44,6 +44,7 @@ pub mod bench;
 pub mod field;
 pub mod input;
 pub mod keywords;
+pub mod logs;
 pub mod output;
 pub mod par;
 pub mod scene;

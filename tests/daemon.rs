@@ -1581,6 +1581,40 @@ fn swpd_starts_prints_how_to_connect_and_stops_on_sigterm() {
     assert!(String::from_utf8_lossy(&refused.stderr).contains("token"));
 }
 
+/// Logs a fleet can ship: with stderr not a terminal, no ANSI colour codes; with
+/// `--log-format json` (the config's `log_format`), one JSON object per line.
+#[test]
+fn swpd_logs_plain_text_off_a_terminal_and_json_when_asked() {
+    use std::io::{BufRead, BufReader, Read};
+    for format in ["text", "json"] {
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_swpd"))
+            .args(["--listen", "127.0.0.1:0", "--demo", "", "--backend", "cpu", "--log-format", format])
+            .env_remove("RUST_LOG")
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+        let first = lines.next().unwrap().unwrap();
+        assert!(first.contains("serving swp.v1.Simulation"), "{first}");
+        std::thread::spawn(move || lines.for_each(drop));
+        let kill = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+        assert!(kill.success());
+        let mut err = String::new();
+        child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+        assert!(child.wait().unwrap().success());
+        assert!(!err.contains('\x1b'), "{format}: escape codes written to a pipe: {err:?}");
+        assert!(err.contains("memory budget") && err.contains("shutting down"), "{format}: {err}");
+        if format == "json" {
+            for line in err.lines().filter(|l| !l.trim().is_empty()) {
+                let v: serde_json::Value =
+                    serde_json::from_str(line).unwrap_or_else(|e| panic!("a log line that is not JSON ({e}): {line}"));
+                assert!(v["timestamp"].is_string() && v["level"].is_string() && v["message"].is_string(), "{line}");
+            }
+        }
+    }
+}
+
 /// A pond over a bump: what the terrain tests create.
 const HILL_POND: &str = r#"
 [domain]

@@ -8,6 +8,7 @@ use std::sync::Arc;
 
 use anyhow::Context;
 use clap::Parser;
+use swp::logs::LogFormat;
 use swp::service::{Config, Registry};
 use swp::solver::BackendChoice;
 
@@ -33,6 +34,9 @@ struct Args {
     /// Threads serving gRPC (0: a quarter of the cores, at least one).
     #[arg(long)]
     network_threads: Option<usize>,
+    /// Log lines on stderr: text or json (one object per line).
+    #[arg(long)]
+    log_format: Option<LogFormat>,
 }
 
 fn config(args: Args) -> anyhow::Result<Config> {
@@ -57,6 +61,9 @@ fn config(args: Args) -> anyhow::Result<Config> {
     }
     if let Some(n) = args.network_threads {
         c.network_threads = n;
+    }
+    if let Some(f) = args.log_format {
+        c.log_format = f;
     }
     c.check()?;
     Ok(c)
@@ -118,10 +125,6 @@ async fn run(config: Config) -> anyhow::Result<()> {
 
 fn main() -> ExitCode {
     swp::solver::gpu::quiet_vulkan_loader();
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
-        .with_writer(std::io::stderr)
-        .init();
     let config = match config(Args::parse()) {
         Ok(c) => c,
         Err(e) => {
@@ -129,6 +132,7 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    swp::logs::init(config.log_format, "info");
     if let Err(e) = swp::par::pool().build_global() {
         tracing::warn!(%e, "the solver's thread pool was already started");
     }

@@ -4,6 +4,7 @@ use std::net::SocketAddr;
 
 use serde::Deserialize;
 
+use crate::logs::LogFormat;
 use crate::shm::ShmSettings;
 use crate::solver::BackendChoice;
 
@@ -108,6 +109,8 @@ pub struct Config {
     /// Threads of the async runtime that serves gRPC; 0 (the default) picks
     /// [`Config::network_thread_count`]'s automatic count.
     pub network_threads: usize,
+    /// How log lines are written on stderr: `text` (the default) or `json`.
+    pub log_format: LogFormat,
 }
 
 impl Default for Config {
@@ -120,6 +123,7 @@ impl Default for Config {
             limits: Limits::default(),
             shm: ShmSettings::default(),
             network_threads: 0,
+            log_format: LogFormat::Text,
         }
     }
 }
@@ -229,6 +233,10 @@ mod tests {
             "p/scene-2/height"
         );
         assert_eq!(Config::from_toml("network_threads = 3").unwrap().network_thread_count(), 3);
+        assert_eq!(Config::from_toml("log_format = \"json\"").unwrap().log_format, crate::logs::LogFormat::Json);
+        assert_eq!(Config::default().log_format, crate::logs::LogFormat::Text);
+        let e = Config::from_toml("log_format = \"xml\"").unwrap_err().to_string();
+        assert!(e.contains("log_format") || e.contains("xml"), "{e}");
         assert!(c.network_thread_count() >= 1, "0 picks a count, never zero threads");
         match Config::from_toml("[limits]\nmax_scene = 3") {
             Err(ConfigError::Parse(m)) => assert!(m.contains("max_scene"), "{m}"),

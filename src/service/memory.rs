@@ -36,9 +36,10 @@ pub struct MemoryBudget {
     pub particles: u64,
     /// `max_stream_bytes`.
     pub streams: u64,
-    /// Shared memory (not the daemon's heap, but memory the machine needs): per scene, a
-    /// segment of `max_subscribers × (subscriber_buffer + subscriber_borrowed) + 2` frames of
-    /// at most `max_frame_cells` f32; 0 when `shm.enabled` is off.
+    /// Shared memory (not the daemon's heap, but memory the machine needs): per scene, two
+    /// segments (the heights and the ground) of `max_subscribers × (subscriber_buffer +
+    /// subscriber_borrowed) + 2` frames of at most `max_frame_cells` f32; 0 when `shm.enabled`
+    /// is off.
     pub shared_memory: u64,
     /// `max_requests` requests, each holding a decoded message and its encoded bytes.
     pub requests: u64,
@@ -61,7 +62,7 @@ impl MemoryBudget {
             terrain: l.max_scenes as u64 * l.max_terrain_cells as u64 * TERRAIN_CELL_BYTES,
             particles: l.max_particles * PARTICLE_BYTES,
             streams: l.max_stream_bytes,
-            shared_memory: if shm.enabled { l.max_scenes as u64 * samples * frame } else { 0 },
+            shared_memory: if shm.enabled { l.max_scenes as u64 * 2 * samples * frame } else { 0 },
             requests: l.max_requests as u64 * 2 * MAX_MESSAGE_BYTES as u64,
             connections: l.max_connections as u64 * CONNECTION_WINDOW as u64,
             health_watches: l.max_health_watches as u64 * WATCH_BYTES,

@@ -49,7 +49,7 @@ struct Args {
 }
 
 fn main() -> anyhow::Result<()> {
-    tracing_subscriber::fmt().with_env_filter(tracing_subscriber::EnvFilter::from_default_env()).init();
+    swp::logs::init(swp::logs::LogFormat::Text, "error");
     let args = Args::parse();
     if args.every == 0 || args.scale == 0 {
         bail!("--every and --scale must be at least 1");

@@ -48,10 +48,7 @@ impl Failure {
 
 fn main() -> ExitCode {
     swp::solver::gpu::quiet_vulkan_loader();
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
-        .with_writer(std::io::stderr)
-        .init();
+    swp::logs::init(swp::logs::LogFormat::Text, "warn");
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(f) => {
