@@ -405,6 +405,26 @@ fn loads_pass_agrees_with_its_twin(scene: &swp::scene::Scene, gpu: &mut dyn Solv
     }
 }
 
+/// Asking for the loads between steps changes nothing of the steps: the query lays the virtual
+/// particles out and sorts them as the next step does again, and leaves the step's control
+/// block to the next batch.
+#[test]
+fn loads_between_steps_leave_the_steps_unchanged() {
+    let Some(ctx) = gpu() else { return };
+    let mut scene = swp::scene::preset("pond-boat").unwrap().scene().unwrap();
+    scene.object[0].angular_velocity = 1.5;
+    let (_, mut asked) = pair(&ctx, &scene);
+    let (_, mut left) = pair(&ctx, &scene);
+    for _ in 0..3 {
+        assert!(asked.object_loads().unwrap()[0].force.length() > 0.0);
+        asked.run_steps(10).unwrap();
+        left.run_steps(10).unwrap();
+    }
+    assert_eq!(asked.time(), left.time());
+    assert_eq!(asked.object_motion(0).unwrap(), left.object_motion(0).unwrap());
+    assert!(asked.particles().unwrap() == left.particles().unwrap(), "a loads query changed the water");
+}
+
 #[test]
 fn objects_agree() {
     let Some(ctx) = gpu() else { return };

@@ -128,8 +128,9 @@ backend_tests! {
 backend_tests! {
     /// A lake at rest never gains energy: 10⁵ steps on the CPU and on a hardware GPU; 2,000 on
     /// a software one (lavapipe in CI), where each step costs milliseconds of dispatch
-    /// overhead and the passes are the CPU's to the bit (tests/gpu.rs). The total (kinetic + potential) is checked after every 100 steps against its
-    /// start, allowing only the resolution of the float32 state it is summed from: each
+    /// overhead and the passes agree with the CPU's within the twin tests' bounds
+    /// (tests/gpu.rs). The total (kinetic + potential) is checked after every 100 steps
+    /// against its start, allowing only the resolution of the float32 state it is summed from: each
     /// height carries a rounding of at most half an f32 ulp, so the sum can read up to
     /// `f32::EPSILON / 2` relative off without any energy having been gained. (Measured: the
     /// Wendland pair's maximum sits 2.5e-8 relative above the start, the paper pair's at it.)

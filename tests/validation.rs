@@ -83,8 +83,8 @@ backend_tests! {
         let length = 2.0;
         let depth = 0.5;
         let mut results = Vec::new();
-        // A software adapter (lavapipe) reads the state back every step at a cost of seconds per
-        // period: it runs the default kernel only (the paper pair's passes are in the twin tests).
+        // A software adapter (lavapipe) reads the state back every step, seconds per period: it
+        // runs the default kernel only (the paper pair's passes are in the twin tests).
         let kernels: &[KernelChoice] = if b.software { &[KernelChoice::Consistent] } else { &KERNELS };
         for &kernel in kernels {
             let mut scene = channel(
@@ -171,7 +171,7 @@ backend_tests! {
 
 /// Steps of the long runs at rest: 10⁴ (the figures in docs/validation.md), 2,000 on a
 /// software adapter (lavapipe), where each step costs milliseconds of dispatch and the GPU's
-/// passes are the CPU's to the bit (tests/gpu.rs).
+/// passes agree with the CPU's within the twin tests' bounds (tests/gpu.rs).
 fn long_run(b: &Backend) -> u64 {
     if b.software {
         2_000

@@ -87,10 +87,10 @@ pub const OUTLINE_VERTICES: usize = 32;
 /// is part of the contract.
 ///
 /// The pose and velocity are the solver's own, free to read. The load and the surface under
-/// the centroid cost a pass over the water near the objects and a sample of the surface, so
-/// they are computed only for a frame made while a reader is subscribed to the objects
-/// service, and are NaN in one made before (the first frame a late reader finds in the
-/// history): see [`ShmObject::has_load`].
+/// the centroid cost a visit of the water (on the GPU the loads pass, and a read-back of the
+/// state for the surface's sample), so they are computed only for a frame made while some
+/// reader is subscribed to the objects service, and are NaN in a frame made while none was
+/// (which a reader that connects later may find in the history): see [`ShmObject::has_load`].
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("SwpObject")]
 #[repr(C)]

@@ -152,21 +152,15 @@ class Frame:
 
 
 class Objects:
-    """One received objects sample: its header and its objects, both read in place."""
+    """One received objects sample, copied out (a few hundred bytes per object) and given back
+    at once, so holding it never counts against the subscriber's borrowed samples."""
 
     def __init__(self, sample):
-        self._sample = sample
-        self.header = sample.user_header().contents
+        header = sample.user_header().contents
         n = sample.header.number_of_elements
-        self.objects = (SwpObject * n).from_address(sample.payload_ptr)
-
-    def release(self):
-        """Gives the sample back to the publisher; `objects` must not be read after this."""
-        if self._sample is not None:
-            self.objects = None
-            self.header = None
-            self._sample.delete()
-            self._sample = None
+        self.header = FrameHeader.from_buffer_copy(header)
+        self.objects = (SwpObject * n).from_buffer_copy((SwpObject * n).from_address(sample.payload_ptr))
+        sample.delete()
 
 
 def _subscribe(service_name: str, element, timeout: float):
@@ -193,14 +187,12 @@ class ObjectsReader:
         self._node, self._service, self._subscriber = _subscribe(service_name, SwpObject, timeout)
 
     def latest(self):
-        """The newest objects sample waiting (older ones are released), or None."""
+        """The newest objects sample waiting (older ones are skipped), or None."""
         latest = None
         while True:
             sample = self._subscriber.receive()
             if sample is None:
                 return latest
-            if latest is not None:
-                latest.release()
             latest = Objects(sample)
 
 
@@ -263,8 +255,6 @@ def main(argv=None):
             while True:
                 newer = objects.latest()
                 if newer is not None:
-                    if held is not None:
-                        held.release()
                     held = newer
                 if h.objects == 0 or (held is not None and held.header.sequence >= h.sequence):
                     break

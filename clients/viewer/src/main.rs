@@ -17,7 +17,7 @@ struct Args {
     /// The height service (`EnableSharedMemory` returns it; the demo's is swp/scene-1/height).
     #[arg(long, default_value = "swp/scene-1/height")]
     service: String,
-    /// The object-outline service. Default: the height service's sibling `…/objects`.
+    /// The objects service (states and outlines). Default: the height service's sibling `…/objects`.
     #[arg(long)]
     objects: Option<String>,
     /// Directory for the PNG frames (`frame-SEQUENCE.png`); none: no files.

@@ -148,7 +148,8 @@ impl ShmPath {
 
 /// The world's objects for a frame: poses and outlines always, the loads and the surface
 /// under each centroid only `with_loads` (a reader is subscribed to the objects service: they
-/// cost a pass over the water near the objects and a sample of the surface). Loads that could
+/// cost a visit of the water, on the GPU the loads pass and a read-back of the state for the
+/// surface's sample). Loads that could
 /// not be read leave the frame without them rather than without the frame.
 fn shm_objects(world: &mut World, with_loads: bool) -> Vec<ShmObject> {
     let objects = world.object_outlines(OUTLINE_VERTICES);
