@@ -511,13 +511,14 @@ impl CpuSolver {
         }
     }
 
-    /// The domain's walls as contacts see them.
+    /// The domain's walls and seams as contacts see them.
     fn contact_walls(&self) -> contact::Walls {
         let lo = self.params.origin;
         contact::Walls {
             lo,
             hi: lo + self.params.size.as_dvec2(),
             walled: self.params.boundary.map(|b| b == Boundary::Wall),
+            periodic: self.params.boundary.map(|b| b == Boundary::Periodic),
         }
     }
 }

@@ -26,7 +26,7 @@ use crate::sph::{AxisWrap, GridGeometry};
 /// pinned between another and a wall needs the most: 32 leave 5e-8 m of a 6 cm overlap (tested).
 pub const SWEEPS: usize = 32;
 
-/// The domain's walled sides in world coordinates.
+/// The domain's walled sides and periodic seams in world coordinates.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Walls {
     /// Lower corner of the domain, m.
@@ -35,6 +35,20 @@ pub struct Walls {
     pub hi: DVec2,
     /// Whether each axis has walls at both ends.
     pub walled: [bool; 2],
+    /// Whether each axis is periodic: bodies touch across its seam.
+    pub periodic: [bool; 2],
+}
+
+impl Walls {
+    /// The shift that takes a point at `b` to its periodic image nearest `a`.
+    fn nearest_image(&self, a: DVec2, b: DVec2) -> DVec2 {
+        let size = self.hi - self.lo;
+        let mut shift = DVec2::ZERO;
+        for axis in (0..2).filter(|&k| self.periodic[k]) {
+            shift[axis] = -size[axis] * ((b[axis] - a[axis]) / size[axis]).round();
+        }
+        shift
+    }
 }
 
 /// One side of a contact: where it is, how it moves and how hard it is to move.
@@ -229,16 +243,31 @@ pub fn resolve(objects: &mut [Object], walls: &Walls) {
             for j in i + 1..objects.len() {
                 let (head, tail) = objects.split_at_mut(j);
                 let (a, b) = (&mut head[i], &mut tail[0]);
-                let apart = a.motion.position.distance(b.motion.position) > a.extent + b.extent;
-                if apart || (a.body().is_none() && b.body().is_none()) {
+                if a.body().is_none() && b.body().is_none() {
                     continue;
                 }
-                if let Some((p, depth, n)) = overlap(&Convex::of(a), &Convex::of(b)) {
-                    touching = true;
-                    let (mut sa, mut sb) = (Side::of(a), Side::of(b));
-                    push(&mut sa, &mut sb, p, n, depth);
-                    sa.store(a);
-                    sb.store(b);
+                // Two dynamic bodies meet across a periodic seam as their nearest images (a
+                // kinematic object has no part across one: its virtual particles there are
+                // dropped). `b` is tested at that image and, if pushed, moved back by the period.
+                let shift = match (a.body(), b.body()) {
+                    (Some(_), Some(_)) => walls.nearest_image(a.motion.position, b.motion.position),
+                    _ => DVec2::ZERO,
+                };
+                if (a.motion.position - b.motion.position - shift).length() > a.extent + b.extent {
+                    continue;
+                }
+                let original = b.motion.position;
+                b.motion.position += shift;
+                match overlap(&Convex::of(a), &Convex::of(b)) {
+                    Some((p, depth, n)) => {
+                        touching = true;
+                        let (mut sa, mut sb) = (Side::of(a), Side::of(b));
+                        push(&mut sa, &mut sb, p, n, depth);
+                        sa.store(a);
+                        sb.store(b);
+                        b.motion.position -= shift;
+                    }
+                    None => b.motion.position = original,
                 }
             }
         }
@@ -383,7 +412,7 @@ mod tests {
     /// misses; a corner in a face; one also through a wall) are pushed apart and off the walls.
     #[test]
     fn overlapping_boxes_are_pushed_apart_and_off_the_walls() {
-        let walls = Walls { lo: DVec2::ZERO, hi: DVec2::new(8.0, 1.0), walled: [true, true] };
+        let walls = Walls { lo: DVec2::ZERO, hi: DVec2::new(8.0, 1.0), walled: [true, true], periodic: [false, false] };
         for (poses, lower) in [
             ([(3.0, 0.299, -0.0078), (3.0, 0.701, 0.0102)], 0.0),
             ([(3.0, 0.3, 0.0), (3.1, 0.65, 0.3)], 0.0),
@@ -422,7 +451,7 @@ mod tests {
         let scene = Scene::from_toml(&text).unwrap();
         let mut objects: Vec<Object> = scene.seed().unwrap().objects.into_iter().map(Object::new).collect();
         objects[1].motion.position.y = 0.9;
-        let walls = Walls { lo: DVec2::ZERO, hi: DVec2::new(8.0, 1.0), walled: [true, true] };
+        let walls = Walls { lo: DVec2::ZERO, hi: DVec2::new(8.0, 1.0), walled: [true, true], periodic: [false, false] };
         let (a, b) = (Convex::of(&objects[0]), Convex::of(&objects[1]));
         assert!((a.project(DVec2::X).1 - 3.3).abs() < 1e-12, "the hexagon's corner: {:?}", a.project(DVec2::X));
         let before = super::overlap(&a, &b).map(|(_, d, _)| d);
@@ -434,6 +463,33 @@ mod tests {
         assert!(past(&objects[1], &walls) < 1e-9 && past(&objects[0], &walls) < 1e-9);
     }
 
+    /// Boxes overlapping across a periodic seam (one at each end of the axis) are pushed apart
+    /// across it, each moved out through its own end; the same boxes in a domain without seams
+    /// (open at both ends), far apart there, are left alone.
+    #[test]
+    fn boxes_touch_across_a_periodic_seam() {
+        let periodic =
+            Walls { lo: DVec2::ZERO, hi: DVec2::new(8.0, 1.0), walled: [false, true], periodic: [true, false] };
+        let mut objects = boxes(&[(1.0, 0.5, 0.0), (7.0, 0.5, 0.0)]);
+        (objects[0].motion.position.x, objects[1].motion.position.x) = (0.1, 7.8);
+        let mut open = objects.clone();
+        // 0.1 m into each other across x = 0 (the second's image sits at -0.2).
+        let image = |o: &[Object]| {
+            let mut b = o[1].clone();
+            b.motion.position.x -= 8.0;
+            overlap(&o[0], &b).max(overlap(&b, &o[0]))
+        };
+        let before = image(&objects);
+        resolve(&mut objects, &periodic);
+        let (a, b) = (objects[0].motion.position.x, objects[1].motion.position.x);
+        println!("across the seam: overlap {before:.2e} → {:.2e} m, at {a:.6} and {b:.6}", image(&objects));
+        assert!(before > 0.05 && image(&objects) < 1e-6, "still {} m deep across the seam", image(&objects));
+        assert!(a > 0.1 && b < 7.8, "each is pushed out through its own end: {a} {b}");
+        let before = open.iter().map(|o| o.motion).collect::<Vec<_>>();
+        resolve(&mut open, &Walls { periodic: [false, false], ..periodic });
+        assert_eq!(open.iter().map(|o| o.motion).collect::<Vec<_>>(), before, "no seam, no contact");
+    }
+
     /// Two discs on one centre, which have no axis of their own, are still pushed apart.
     #[test]
     fn discs_on_one_centre_are_pushed_apart() {
@@ -442,7 +498,7 @@ mod tests {
                     [[object]]\ncircle = { center = [3.0, 0.5], radius = 0.1 }\ndynamic = true\nmass = 1.0\n";
         let scene = Scene::from_toml(text).unwrap();
         let mut objects: Vec<Object> = scene.seed().unwrap().objects.into_iter().map(Object::new).collect();
-        let walls = Walls { lo: DVec2::ZERO, hi: DVec2::new(8.0, 1.0), walled: [true, true] };
+        let walls = Walls { lo: DVec2::ZERO, hi: DVec2::new(8.0, 1.0), walled: [true, true], periodic: [false, false] };
         resolve(&mut objects, &walls);
         let apart = objects[0].motion.position.distance(objects[1].motion.position);
         assert!((apart - 0.2).abs() < 1e-9, "centres {apart} m apart");
