@@ -36,10 +36,9 @@ pub struct MemoryBudget {
     pub particles: u64,
     /// `max_stream_bytes`.
     pub streams: u64,
-    /// Shared memory (not the daemon's heap, but memory the machine needs): per scene, two
-    /// segments (the heights and the ground) of `max_subscribers × (subscriber_buffer +
-    /// subscriber_borrowed) + 2` frames of at most `max_frame_cells` f32; 0 when `shm.enabled`
-    /// is off.
+    /// Shared memory (not the daemon's heap, but memory the machine needs): per scene, what a
+    /// publisher of frames of `max_frame_cells` holds ([`crate::shm::ShmSettings::frame_segments_bytes`]:
+    /// the heights and the ground segments); 0 when `shm.enabled` is off.
     pub shared_memory: u64,
     /// `max_requests` requests, each holding a decoded message and its encoded bytes.
     pub requests: u64,
@@ -55,14 +54,16 @@ impl MemoryBudget {
     pub fn of(config: &Config) -> MemoryBudget {
         let l = &config.limits;
         let shm = &config.shm;
-        let frame = 4 * l.max_frame_cells as u64;
-        let samples = (shm.max_subscribers * (shm.subscriber_buffer + shm.subscriber_borrowed) + 2) as u64;
         MemoryBudget {
             scenes: l.max_scenes as u64 * (SCENE_BYTES + GRID_BYTES),
             terrain: l.max_scenes as u64 * l.max_terrain_cells as u64 * TERRAIN_CELL_BYTES,
             particles: l.max_particles * PARTICLE_BYTES,
             streams: l.max_stream_bytes,
-            shared_memory: if shm.enabled { l.max_scenes as u64 * 2 * samples * frame } else { 0 },
+            shared_memory: if shm.enabled {
+                l.max_scenes as u64 * shm.frame_segments_bytes(l.max_frame_cells)
+            } else {
+                0
+            },
             requests: l.max_requests as u64 * 2 * MAX_MESSAGE_BYTES as u64,
             connections: l.max_connections as u64 * CONNECTION_WINDOW as u64,
             health_watches: l.max_health_watches as u64 * WATCH_BYTES,

@@ -251,6 +251,12 @@ impl ShmSettings {
     pub fn samples(&self) -> usize {
         self.max_subscribers * (self.subscriber_buffer + self.subscriber_borrowed) + HISTORY + LOANED
     }
+
+    /// Shared memory a publisher of frames of `cells` cells holds in its height and ground
+    /// segments, bytes: [`samples`](Self::samples) frames of `cells` f32 and a header, in each.
+    pub fn frame_segments_bytes(&self, cells: usize) -> u64 {
+        2 * self.samples() as u64 * (4 * cells as u64 + std::mem::size_of::<FrameHeader>() as u64)
+    }
 }
 
 /// What went wrong on the shared-memory path.
@@ -433,7 +439,6 @@ impl HeightPublisher {
         let mut id = [0u8; 32];
         let n = scene_id.len().min(id.len());
         id[..n].copy_from_slice(&scene_id.as_bytes()[..n]);
-        let sample_bytes = (spec.nx * spec.ny * 4 + std::mem::size_of::<FrameHeader>()) as u64;
         tracing::info!(service = %names.0, nx = spec.nx, ny = spec.ny, rate, "shared memory: publishing");
         Ok(HeightPublisher {
             node,
@@ -448,7 +453,7 @@ impl HeightPublisher {
             spec,
             rate,
             scene_id: id,
-            bytes: 2 * settings.samples() as u64 * sample_bytes,
+            bytes: settings.frame_segments_bytes(spec.nx * spec.ny),
             cleanup_every: Duration::from_secs_f64(settings.cleanup_seconds),
             last_cleanup: Instant::now(),
             sequence: 0,
