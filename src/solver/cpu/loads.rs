@@ -18,7 +18,7 @@ use super::adaptive::{self, Lengths};
 use super::forces::{self, PressureParams, Sources};
 use super::height::MIN_CHUNK;
 use crate::par::Leaves;
-use crate::solver::objects::{Load, WATER_DENSITY};
+use crate::solver::objects::{image_shift, Load, WATER_DENSITY};
 use crate::sph::{KernelChoice, PairKernel};
 
 /// Grid cells per group of the reactions' partial sums.
@@ -124,14 +124,8 @@ pub fn force_and_loads<P: ObjectPairs>(pairs: &P, acc: Option<&mut [Vec2]>, reac
     let objects = r.out.len();
     let (vol, object, at, centres, periods) = (r.vol, r.object, r.at, r.centres, r.periods);
     let lever = |j: usize, o: usize| {
-        let mut d = at[j].as_dvec2() - centres[o];
-        for axis in 0..2 {
-            let period = periods[o][axis];
-            if period > 0.0 {
-                d[axis] -= period * (d[axis] / period).round();
-            }
-        }
-        d
+        let d = at[j].as_dvec2() - centres[o];
+        d + image_shift(d, periods[o])
     };
     let parts: Vec<Option<Vec<Load>>> = groups
         .into_par_iter()

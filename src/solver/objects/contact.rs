@@ -43,11 +43,7 @@ impl Walls {
     /// The shift that takes a point at `b` to its periodic image nearest `a`.
     fn nearest_image(&self, a: DVec2, b: DVec2) -> DVec2 {
         let size = self.hi - self.lo;
-        let mut shift = DVec2::ZERO;
-        for axis in (0..2).filter(|&k| self.periodic[k]) {
-            shift[axis] = -size[axis] * ((b[axis] - a[axis]) / size[axis]).round();
-        }
-        shift
+        super::image_shift(b - a, [0, 1].map(|k| if self.periodic[k] { size[k] } else { 0.0 }))
     }
 }
 

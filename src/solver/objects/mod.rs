@@ -13,6 +13,17 @@ use crate::scene::{Body, ObjectSeed, Shape};
 /// objects are in newtons.
 pub const WATER_DENSITY: f64 = 1000.0;
 
+/// The shift that takes the displacement `d` to its shortest periodic image: per axis, minus
+/// the multiple of that axis's period (0: not periodic) nearest `d`. The loads' lever arms and
+/// the contacts across seams take their images by this one rule.
+pub fn image_shift(d: DVec2, periods: [f64; 2]) -> DVec2 {
+    let mut shift = DVec2::ZERO;
+    for axis in (0..2).filter(|&k| periods[k] > 0.0) {
+        shift[axis] = -periods[axis] * (d[axis] / periods[axis]).round();
+    }
+    shift
+}
+
 /// The water's force and torque on an object.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct Load {
