@@ -51,12 +51,13 @@ struct Params {
     wall_reach: f32,    // the largest support: how far from a wall images count
     reach_cells_x: u32, // cells the per-cell reach is dilated over (cells_within(h_cap))
     reach_cells_y: u32,
-    _pad0: u32,
+    host_dt: f32,       // > 0: the step the host chose (scenes with dynamic objects); 0: the GPU chooses
     _pad1: u32,
     _pad2: u32,
 }
 
-// Pose of a kinematic object, position relative to the domain minimum (mirrors `GpuPose`).
+// Pose of an object, position relative to the domain minimum (mirrors `GpuPose`): the pose
+// at the batch's elapsed time `since`, which the GPU moves on at the velocity.
 struct Pose {
     x: f32,
     y: f32,
@@ -64,8 +65,39 @@ struct Pose {
     vx: f32,
     vy: f32,
     omega: f32,
-    _pad0: f32,
-    _pad1: f32,
+    since: f32,
+    wraps: u32,   // 1: virtual particles past a periodic seam wrap (a dynamic object's); 0: dropped
+}
+
+// A dynamic object's hull and mass, for moving water out of it (mirrors `GpuHull`): kind 0 is
+// an object water is not moved out of (a kinematic one), 1 a convex polygon of `count` corners
+// from `first` in the corner list (counter-clockwise, about the centroid at angle 0), 2 a disc
+// of `radius` about the centroid. `extent` bounds the hull's distance from the centroid. The
+// impulses the water takes are summed in fixed point, `scale` units per N·s (`scale_torque`
+// per N·m·s about the centroid), so that the sum is the same in any order.
+struct Hull {
+    kind: u32,
+    first: u32,
+    count: u32,
+    radius: f32,
+    extent: f32,
+    inv_mass: f32,
+    inv_inertia: f32,
+    scale: f32,
+    scale_torque: f32,
+}
+
+const HULL_NONE: u32 = 0u;
+const HULL_POLYGON: u32 = 1u;
+const HULL_DISC: u32 = 2u;
+// Words of each object's impulse sum: (x, y, angular), each a 64-bit integer as (low, high).
+const IMPULSE_WORDS: u32 = 6u;
+
+// `x` brought into [0, len) on a periodic axis (a rounding onto len itself goes to 0, as the
+// integrate pass's wrap does).
+fn wrap_periodic(x: f32, len: f32) -> f32 {
+    let y = x - len * floor(x / len);
+    return select(y, 0.0, y >= len || y < 0.0);
 }
 
 // Water's density, kg/m³: a particle's mass is this times its volume (objects::WATER_DENSITY).

@@ -1,6 +1,7 @@
 // Moves kinematic objects and lays out every virtual particle (CPU twin: Object::advance and
-// Object::for_each_point). The pose is the one the host uploaded when the batch began, moved on
-// by the batch's elapsed time: position centre + R(angle) r, velocity v + omega x r. Keeping the
+// Object::for_each_point). The pose is the one the host uploaded for the batch's elapsed time
+// `since`, moved on by the time elapsed since: position centre + R(angle) r, velocity
+// v + omega x r. (A dynamic object's pose is the host's for this step, `since` its elapsed time.) Keeping the
 // pose on the host in f64 and only the batch's offset in f32 keeps the GPU's objects within
 // f32 rounding of the CPU's. Runs on the virtual set, whose capacity is the number of virtual
 // particles; all are live until the sort drops those outside the domain.
@@ -24,13 +25,19 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (k == 0u) { vstart[params.n_cells] = params.capacity; }
     if (k >= params.capacity) { return; }
     let p = poses[owner[k]];
-    let t = control.elapsed;
+    let t = control.elapsed - p.since;
     let angle = p.angle + p.omega * t;
     let c = cos(angle);
     let s = sin(angle);
     let l = local[k];
     let r = vec2<f32>(c * l.x - s * l.y, s * l.x + c * l.y);
-    vpos[k] = vec2<f32>(p.x + p.vx * t, p.y + p.vy * t) + r;
+    var x = vec2<f32>(p.x + p.vx * t, p.y + p.vy * t) + r;
+    // A dynamic object's particles past a periodic seam are its part across it.
+    if (p.wraps == 1u) {
+        if (params.boundary_x == PERIODIC) { x.x = wrap_periodic(x.x, params.size_x); }
+        if (params.boundary_y == PERIODIC) { x.y = wrap_periodic(x.y, params.size_y); }
+    }
+    vpos[k] = x;
     vvel[k] = vec2<f32>(p.vx - p.omega * r.y, p.vy + p.omega * r.x);
     vvol[k] = props[k].x;
     vdepth[k] = props[k].y;

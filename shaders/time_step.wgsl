@@ -14,7 +14,10 @@ fn main() {
     let left = max(control.remaining - control.elapsed, 0.0);
     var dt = 0.0;
     if (atomicLoad(&control.flags) == 0u) {
-        if (params.adaptive == 1u) {
+        if (params.host_dt > 0.0) {
+            // Scenes with dynamic objects: the host chose this step (it moves the objects).
+            dt = min(params.host_dt, left);
+        } else if (params.adaptive == 1u) {
             let unit = max(speed / h, sqrt(accel / h));
             dt = params.max_dt;
             if (unit > 0.0) { dt = min(params.cfl / unit, params.max_dt); }

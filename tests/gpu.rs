@@ -636,19 +636,64 @@ fn an_adaptive_snapshot_resumes_bit_for_bit() {
     assert_eq!((resumed.time(), on_cpu.time()), (running.time(), running.time()));
 }
 
-/// The GPU backend does not build dynamic objects: a scene with one is refused, naming the
-/// object, rather than run with the object kinematic.
+/// Dynamic objects on the GPU take the CPU's steps: the host moves the bodies with the CPU's
+/// code (kicks, drift, contacts, seams), the GPU moves the water out of them
+/// (`shaders/object_push.wgsl`, twin `contact::push_water_out`) and sums the impulses and loads
+/// they take. What differs is f32 rounding: the GPU's cos/sin and its fixed-point impulse sums
+/// against the CPU's f64 ones, which the bodies feed back into the water step after step.
+/// Two scenes: a dam break throwing a box into a box and a disc (contacts, water pushed out of
+/// moving bodies), and a periodic current carrying a box across the seam.
 #[test]
-fn the_gpu_refuses_dynamic_objects_by_name() {
+fn dynamic_objects_agree() {
     let Some(ctx) = gpu() else { return };
-    let scene = Scene::from_toml(
-        "[domain]\nmin = [0.0, 0.0]\nmax = [2.0, 1.0]\n[[water]]\nrect = { min = [0.0, 0.0], max = [1.0, 1.0] }\ndepth = 0.1\n\
-         [[object]]\ncircle = { center = [1.5, 0.5], radius = 0.1 }\n\
-         [[object]]\ncircle = { center = [0.5, 0.5], radius = 0.1 }\ndynamic = true\nmass = 2.0\n",
-    )
-    .unwrap();
-    match GpuSolver::new(ctx, &scene) {
-        Err(e) => assert!(e.to_string().contains("object[1].dynamic"), "{e}"),
-        Ok(_) => panic!("a dynamic object ran on the GPU as a kinematic one"),
+    let dam_break = "[domain]\nmin = [0.0, 0.0]\nmax = [3.0, 1.0]\n[solver]\nspacing = 0.04\n\
+        [[water]]\nrect = { min = [0.0, 0.0], max = [1.0, 1.0] }\ndepth = 0.3\n\
+        [[object]]\nbox = { center = [1.3, 0.5], size = [0.3, 0.3] }\ndynamic = true\ndensity = 500.0\ndraft = 0.15\n\
+        [[object]]\nbox = { center = [1.75, 0.45], size = [0.3, 0.3] }\ndynamic = true\nmass = 5.0\n\
+        [[object]]\ncircle = { center = [1.3, 0.15], radius = 0.1 }\ndynamic = true\nmass = 2.0\n\
+        [[object]]\ncircle = { center = [2.5, 0.8], radius = 0.1 }\n";
+    let current =
+        "[domain]\nmin = [0.0, 0.0]\nmax = [2.0, 1.0]\nboundary_x = \"periodic\"\nboundary_y = \"periodic\"\n\
+        [solver]\nspacing = 0.04\n\
+        [[water]]\nrect = { min = [0.0, 0.0], max = [2.0, 1.0] }\ndepth = 0.3\nvelocity = [1.0, 0.0]\n\
+        [[object]]\nbox = { center = [1.75, 0.5], size = [0.4, 0.3] }\ndynamic = true\ndensity = 500.0\ndraft = 0.15\n";
+    for (what, toml, steps) in [("dam break", dam_break, 75), ("periodic current", current, 75)] {
+        let scene = Scene::from_toml(toml).unwrap();
+        let (mut cpu, mut gpu) = pair(&ctx, &scene);
+        let starts: Vec<glam::DVec2> =
+            (0..cpu.object_count()).map(|k| cpu.object_motion(k).unwrap().position).collect();
+        // The first steps: the loads, which the GPU sums per virtual particle in f32, agree to
+        // 5e-7 of the load (`loads_pass_agrees_with_its_twin`), and so do the kicks they give.
+        cpu.run_steps(5).unwrap();
+        gpu.run_steps(5).unwrap();
+        for k in 0..cpu.object_count() {
+            let (c, g) = (cpu.object_motion(k).unwrap(), gpu.object_motion(k).unwrap());
+            let e = c.velocity.distance(g.velocity);
+            assert!(e < 1e-5 * c.velocity.length().max(1e-3), "{what}: body {k} after 5 steps: {c:?} against {g:?}");
+        }
+        cpu.run_steps(steps - 5).unwrap();
+        gpu.run_steps(steps - 5).unwrap();
+        let dt = (cpu.time() - gpu.time()).abs();
+        let (ex, eh) = position_and_height_errors(&cpu.particles().unwrap(), &gpu.particles().unwrap());
+        let (mut moved, mut worst_pose, mut worst_speed) = (0.0f64, 0.0f64, 0.0f64);
+        for (k, start) in starts.iter().enumerate() {
+            let (c, g) = (cpu.object_motion(k).unwrap(), gpu.object_motion(k).unwrap());
+            moved = moved.max(c.position.distance(*start));
+            worst_pose = worst_pose.max(c.position.distance(g.position)).max((c.angle - g.angle).abs() * 0.15);
+            worst_speed = worst_speed.max(c.velocity.distance(g.velocity));
+        }
+        println!(
+            "{what}, {steps} steps to t = {:.4} s (times differ by {dt:.2e} s): bodies moved up to {moved:.3} m; \
+             poses differ by {worst_pose:.2e} m, velocities by {worst_speed:.2e} m/s; water positions by {ex:.2e} m, \
+             heights by {eh:.2e} m",
+            cpu.time()
+        );
+        assert!(moved > 0.05, "{what}: the bodies hardly moved ({moved} m): nothing tested");
+        assert!(dt < 1e-4 * cpu.time(), "{what}: times differ by {dt} s");
+        // f32 rounding (1e-7 of a step's terms) grows about tenfold every 0.15 s in the dam
+        // break's contacts and bore (measured: 1e-11 m at 0.1 s, 1e-8 m at 0.4 s, 4e-6 m at
+        // 1 s): at 0.8 s the bodies and the water are within 1e-5 m.
+        assert!(worst_pose < 1e-4 && worst_speed < 1e-3, "{what}: bodies differ by {worst_pose} m, {worst_speed} m/s");
+        assert!(ex < 1e-3 && eh < 1e-3, "{what}: water differs by {ex} m in position, {eh} m in height");
     }
 }

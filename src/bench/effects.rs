@@ -1,6 +1,6 @@
 //! `swp bench effects`: what each effect a scene can ask for costs. The same pond runs bare
 //! (periodic on both axes: no walls, no viscosity, no objects, no output) and with one effect
-//! at a time (1, 10 and 100 dynamic barrels on the CPU among them), then with all of them; each variant reports its wall time per step, the passes
+//! at a time (1, 10 and 100 dynamic barrels among them), then with all of them; each variant reports its wall time per step, the passes
 //! that ran and their time per step (from the step statistics), so the cost of an effect is
 //! the passes it adds. Outputs are taken once per step, the most a scene can ask for.
 
@@ -56,13 +56,13 @@ pub enum Variant {
     Viscosity,
     /// A boat of virtual particles.
     Objects,
-    /// One dynamic barrel (CPU only).
+    /// One dynamic barrel.
     #[serde(rename = "bodies-1")]
     Bodies1,
-    /// Ten dynamic barrels (CPU only).
+    /// Ten dynamic barrels.
     #[serde(rename = "bodies-10")]
     Bodies10,
-    /// A hundred dynamic barrels (CPU only).
+    /// A hundred dynamic barrels.
     #[serde(rename = "bodies-100")]
     Bodies100,
     /// Terrain (a plane and a bump), the slope read at the point (the default).
@@ -150,9 +150,7 @@ pub fn run(args: &EffectsArgs) -> Result<EffectsReport, BenchError> {
     let &EffectsArgs { particles, steps, reps, backend } = args;
     let device = Device::choose(backend)?;
     let mut rows: Vec<EffectRow> = Vec::new();
-    // The GPU backend does not build dynamic objects.
-    let variants = Variant::ALL.into_iter().filter(|v| v.bodies() == 0 || matches!(device, Device::Cpu));
-    for variant in variants {
+    for variant in Variant::ALL {
         let scene = scene(particles, variant);
         let mut solver = device.solver(&scene, scene.seed()?, false)?;
         let spec = RasterSpec::covering(

@@ -374,22 +374,11 @@ impl CpuSolver {
     /// lays out their virtual particles (unsorted).
     fn place_objects(&mut self, dt: f64) {
         let kick = if self.params.integrator == Integrator::Leapfrog { 0.5 * dt } else { dt };
-        for o in &mut self.objects {
-            o.advance(kick, dt);
-        }
         let periodic = self.params.boundary.map(|b| b == Boundary::Periodic);
         let size = self.params.size.as_dvec2();
+        let walls = self.contact_walls();
+        objects::advance_all(&mut self.objects, kick, dt, self.dynamic, &walls, self.params.origin, size);
         if self.dynamic {
-            let walls = self.contact_walls();
-            contact::resolve(&mut self.objects, &walls);
-            // A dynamic object crossing a periodic seam comes back in at the other side.
-            let origin = self.params.origin;
-            for o in self.objects.iter_mut().filter(|o| o.body().is_some()) {
-                for axis in (0..2).filter(|&a| periodic[a]) {
-                    let x = &mut o.motion.position[axis];
-                    *x = origin[axis] + (*x - origin[axis]).rem_euclid(size[axis]);
-                }
-            }
             let p = &mut self.p;
             let water = contact::Water {
                 geo: &self.geo,
@@ -458,14 +447,7 @@ impl CpuSolver {
         let (k, prm) = (&self.params.kernels, &self.params);
         let pressure = PressureParams::of(prm);
         let centres: Vec<DVec2> = self.objects.iter().map(|o| o.motion.position - prm.origin).collect();
-        let periods: Vec<[f64; 2]> = self
-            .objects
-            .iter()
-            .map(|o| {
-                let wraps = |axis: usize| prm.boundary[axis] == Boundary::Periodic && o.body().is_some();
-                [0, 1].map(|a| if wraps(a) { prm.size[a] as f64 } else { 0.0 })
-            })
-            .collect();
+        let periods: Vec<[f64; 2]> = self.objects.iter().map(|o| o.periods(prm.boundary, prm.size)).collect();
         let reactions = loads.map(|out| Reactions {
             vol: &self.p.vol,
             object: &self.virt.object,

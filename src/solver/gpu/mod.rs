@@ -22,15 +22,18 @@ use bytemuck::Pod;
 use glam::{DVec2, Vec2};
 use wgpu::util::DeviceExt;
 
-use self::params::{Control, GpuBed, GpuParams, GpuPose, FLAG_NON_FINITE, FLAG_UNSTABLE};
+use self::params::{
+    Control, GpuBed, GpuHull, GpuParams, GpuPose, FLAG_NON_FINITE, FLAG_UNSTABLE, HULL_DISC, HULL_POLYGON,
+    IMPULSE_WORDS,
+};
 use self::set::SortedSet;
-use super::objects::{Load, Object};
+use super::objects::{self, contact, Load, Object, WATER_DENSITY};
 use super::{
     BackendInfo, DeviceError, Diagnostics, Effects, LaterField, ObjectMotion, Params, ParticleRecord, Pass, Solver,
     SolverError, StepError, StepStats,
 };
 use crate::field::{raster, Height, PointSample, RasterSpec};
-use crate::scene::{Boundary, Scene, Seeding};
+use crate::scene::{Boundary, Integrator, Scene, Seeding, Shape};
 use crate::sph::smoothing::STEP_GROWTH;
 use crate::sph::{Neighbourhood, Particles};
 use crate::terrain::{BedLayer, Ground, Slope};
@@ -135,6 +138,86 @@ struct GpuObjects {
     /// (`shaders/object_loads*.wgsl`).
     loads: wgpu::Buffer,
     loads_group: wgpu::BindGroup,
+    /// Moving water out of the dynamic objects, where the scene has any.
+    push: Option<Push>,
+}
+
+/// Water moved out of dynamic objects and the impulse it gives them (`shaders/object_push.wgsl`
+/// and `object_impulse.wgsl`, CPU twin: `objects::contact::push_water_out`). The host moves
+/// the bodies each step (contacts included, with the CPU's code) and uploads their poses; the
+/// GPU moves the water out of them, sums the impulses and gives them to the bodies before their
+/// virtual particles are laid out; the host reads the sums and the loads back after the step.
+#[derive(Debug)]
+struct Push {
+    /// Per object, three 64-bit fixed-point sums (x, y, angular) as pairs of words.
+    impulses: wgpu::Buffer,
+    push_group: wgpu::BindGroup,
+    impulse_group: wgpu::BindGroup,
+    /// Per object, the fixed-point units per N·s and per N·m·s (0 for kinematic objects).
+    scales: Vec<[f64; 2]>,
+}
+
+impl Push {
+    /// Relative speed of water into a body, m/s, at which the largest particle's impulse
+    /// saturates a term of the fixed-point sum (2^52 units: 2^11 such terms before the i64
+    /// sum could overflow, and a resolution far below an f32 term's rounding).
+    const MOST_SPEED: f64 = 1000.0;
+
+    fn new(ctx: &GpuContext, w: &SortedSet, poses: &wgpu::Buffer, objects: &[Object], largest_volume: f64) -> Push {
+        let d = &ctx.device;
+        let pl = &ctx.pipelines;
+        let (mut hulls, mut corners, mut scales) = (Vec::new(), Vec::new(), Vec::new());
+        // The largest impulse one particle gives, and the power of two that puts it at 2^52
+        // units (a power of two, so the scale is exact in f32 too).
+        let most = (WATER_DENSITY * largest_volume * Self::MOST_SPEED).max(1e-30);
+        let scale_for = |bound: f64| 2f64.powi((2f64.powi(52) / bound).log2().floor().clamp(-120.0, 120.0) as i32);
+        for o in objects {
+            let (shape, extent) = o.hull();
+            let Some(b) = o.body() else {
+                hulls.push(GpuHull::default());
+                scales.push([0.0; 2]);
+                continue;
+            };
+            let (kind, vertices, radius) = match shape {
+                Shape::Circle { radius, .. } => (HULL_DISC, Vec::new(), *radius),
+                Shape::Rect { min, max } => {
+                    (HULL_POLYGON, vec![*min, DVec2::new(max.x, min.y), *max, DVec2::new(min.x, max.y)], 0.0)
+                }
+                Shape::Polygon(v) => (HULL_POLYGON, v.clone(), 0.0),
+            };
+            let scale = [scale_for(most), scale_for(most * extent.max(1e-30))];
+            hulls.push(GpuHull {
+                kind,
+                first: corners.len() as u32,
+                count: vertices.len() as u32,
+                radius: radius as f32,
+                extent: extent as f32,
+                inv_mass: (1.0 / b.mass) as f32,
+                inv_inertia: (1.0 / b.inertia) as f32,
+                scale: scale[0] as f32,
+                scale_torque: scale[1] as f32,
+            });
+            corners.extend(vertices.iter().map(|v| v.as_vec2()));
+            scales.push(scale);
+        }
+        let hulls = storage(d, "hulls", bytemuck::cast_slice(&hulls));
+        let corners = match corners.is_empty() {
+            true => zeroed(d, "hull-corners", 8),
+            false => storage(d, "hull-corners", bytemuck::cast_slice(&corners)),
+        };
+        let impulses = zeroed(d, "impulses", (objects.len() * IMPULSE_WORDS * 4) as u64);
+        Push {
+            push_group: bind(
+                d,
+                &pl.object_push,
+                "object-push",
+                &[&w.params, &w.pos, &w.vel, &w.vol, &w.start, poses, &hulls, &corners, &impulses],
+            ),
+            impulse_group: bind(d, &pl.object_impulse, "object-impulse", &[&w.params, poses, &hulls, &impulses]),
+            impulses,
+            scales,
+        }
+    }
 }
 
 /// Timestamps written before and after each pass of a batch, when the device has them.
@@ -222,6 +305,12 @@ pub struct GpuSolver {
     last_dt: f64,
     /// The bed relative to the domain minimum, where the scene has terrain.
     ground: Option<Ground>,
+    /// The control block as the last step left it, holding its signal: what the host chooses a
+    /// dynamic scene's next step from (read after each of its steps; `None` until then).
+    signal: Option<Control>,
+    /// A dynamic object's pose was set between steps: its loads, which the next step's first
+    /// kick applies, are to be read again.
+    loads_stale: bool,
 }
 
 fn storage(device: &wgpu::Device, label: &str, bytes: &[u8]) -> wgpu::Buffer {
@@ -310,9 +399,6 @@ impl GpuSolver {
 
     /// A solver for `scene` starting from `seeding`.
     pub fn from_seeding(ctx: Arc<GpuContext>, scene: &Scene, seeding: Seeding) -> Result<GpuSolver, GpuError> {
-        if let Some(i) = seeding.objects.iter().position(|o| o.body.is_some()) {
-            return Err(GpuError::Unsupported(format!("dynamic objects (object[{i}].dynamic)")));
-        }
         let params = Params::of(scene);
         let effects = Effects::of(scene);
         let h = params.kernels.h;
@@ -349,6 +435,7 @@ impl GpuSolver {
                 &physics,
                 seeding.objects.into_iter().map(Object::new).collect(),
                 params.origin,
+                p.vol.iter().fold(0.0f32, |a, &v| a.max(v)) as f64,
             )
         });
         let mut s = GpuSolver {
@@ -366,6 +453,8 @@ impl GpuSolver {
             timer: None,
             stats: StepStats::default(),
             time: seeding.time,
+            signal: None,
+            loads_stale: false,
         };
         if s.ctx.timestamps {
             let d = &s.ctx.device;
@@ -384,7 +473,11 @@ impl GpuSolver {
                 period: s.ctx.queue.get_timestamp_period() as f64,
             });
         }
-        s.upload_motion();
+        // Dynamic objects are moved by the host first (contacts, at dt = 0), as the CPU's are.
+        match s.dynamic() {
+            true => s.move_objects(0.0),
+            false => s.upload_motion(0.0),
+        }
         // Heights, forces and the signal of the initial state, as the CPU backend primes.
         let mut enc = s.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("prime") });
         for pass in s.plan.clone() {
@@ -394,6 +487,10 @@ impl GpuSolver {
             }
         }
         s.ctx.queue.submit([enc.finish()]);
+        if s.dynamic() {
+            s.finish_objects(0.0)
+                .map_err(|e| GpuError::Device(format!("reading the objects' first loads back: {e}")))?;
+        }
         // The prime's solve re-read the heights at the lengths the seeding carried, so that a
         // resumed scene takes the steps the saved one would have; from now on each step's
         // solve moves them as the CPU's does.
@@ -465,6 +562,7 @@ impl GpuSolver {
         physics: &Physics,
         objects: Vec<Object>,
         origin: DVec2,
+        largest_volume: f64,
     ) -> GpuObjects {
         let d = &ctx.device;
         let pl = &ctx.pipelines;
@@ -488,8 +586,10 @@ impl GpuSolver {
         let poses = storage(
             d,
             "poses",
-            bytemuck::cast_slice(&objects.iter().map(|o| pose_of(&o.motion, origin)).collect::<Vec<_>>()),
+            bytemuck::cast_slice(&objects.iter().map(|o| pose_of(o, origin, 0.0)).collect::<Vec<_>>()),
         );
+        let push =
+            objects.iter().any(|o| o.body().is_some()).then(|| Push::new(ctx, w, &poses, &objects, largest_volume));
         let local = storage(d, "virtual-local", bytemuck::cast_slice(&local));
         let owners = storage(d, "virtual-owner", bytemuck::cast_slice(&owner));
         let props = storage(d, "virtual-props", bytemuck::cast_slice(&props));
@@ -560,13 +660,14 @@ impl GpuSolver {
             set,
             loads,
             loads_group,
+            push,
         }
     }
 }
 
-/// An object's motion as the GPU pose block.
-fn pose_of(m: &ObjectMotion, origin: DVec2) -> GpuPose {
-    let rel = m.position - origin;
+/// An object's pose block: its motion as the pose at the batch's elapsed time `since`.
+fn pose_of(o: &Object, origin: DVec2, since: f32) -> GpuPose {
+    let (m, rel) = (&o.motion, o.motion.position - origin);
     GpuPose {
         x: rel.x as f32,
         y: rel.y as f32,
@@ -574,7 +675,8 @@ fn pose_of(m: &ObjectMotion, origin: DVec2) -> GpuPose {
         vx: m.velocity.x as f32,
         vy: m.velocity.y as f32,
         omega: m.angular_velocity as f32,
-        _pad: [0.0; 2],
+        since,
+        wraps: o.body().is_some() as u32,
     }
 }
 
@@ -603,6 +705,12 @@ impl GpuSolver {
             }
             Pass::ObjectMove => {
                 let o = self.objects.as_ref().expect("the plan has objects");
+                if let Some(push) = &o.push {
+                    r.clear(&push.impulses);
+                    r.dispatch("object-push", &pl.object_push, &push.push_group, n);
+                    let objects = (o.objects.len() as u32).div_ceil(WG);
+                    r.dispatch("object-impulse", &pl.object_impulse, &push.impulse_group, objects);
+                }
                 r.dispatch("object-place", &pl.object_place, &o.place_group, o.set.groups());
             }
             Pass::GridCount => w.record_count(ctx, r),
@@ -640,6 +748,10 @@ impl GpuSolver {
                     None => r.dispatch("object-force", &pl.object_force, &o.force_group, n),
                     Some(_) => r.dispatch("object-force-adaptive", &pl.object_force_adaptive, &o.force_group, n),
                 }
+                // Dynamic objects' loads, for the kick that closes the step (read back with it).
+                if o.push.is_some() {
+                    self.record_loads(r);
+                }
             }
             Pass::Terrain => {
                 let t = b.terrain.as_ref().expect("the plan has terrain");
@@ -653,14 +765,157 @@ impl GpuSolver {
         }
     }
 
-    /// Uploads the host's object poses (the GPU moves them on by each batch's elapsed time) and
-    /// the objects' fastest point speed, which bounds dt.
-    fn upload_motion(&mut self) {
+    /// The objects' loads pass: the reactions of the object-force pass's pairs, per virtual
+    /// particle (`shaders/object_loads*.wgsl`).
+    fn record_loads(&self, r: &mut Recorder) {
+        let o = self.objects.as_ref().expect("the scene has objects");
+        let pl = &self.ctx.pipelines;
+        let pipeline = if self.physics.adaptive.is_some() { &pl.object_loads_adaptive } else { &pl.object_loads };
+        r.dispatch("object-loads", pipeline, &o.loads_group, o.set.groups());
+    }
+
+    /// Whether the scene has dynamic objects, which the host moves step by step.
+    fn dynamic(&self) -> bool {
+        self.objects.as_ref().is_some_and(|o| o.push.is_some())
+    }
+
+    /// Uploads the host's object poses as those at the batch's elapsed time `since` (the GPU
+    /// moves them on by the time elapsed after it) and the objects' fastest point speed, which
+    /// bounds dt.
+    fn upload_motion(&mut self, since: f32) {
         let Some(o) = &self.objects else { return };
-        let poses: Vec<GpuPose> = o.objects.iter().map(|obj| pose_of(&obj.motion, self.params.origin)).collect();
+        let poses: Vec<GpuPose> = o.objects.iter().map(|obj| pose_of(obj, self.params.origin, since)).collect();
         self.ctx.queue.write_buffer(&o.poses, 0, bytemuck::cast_slice(&poses));
         self.gpu_params.object_speed = o.objects.iter().map(Object::max_point_speed).fold(0.0, f64::max) as f32;
         self.ctx.queue.write_buffer(&self.water.params, 0, bytemuck::bytes_of(&self.gpu_params));
+    }
+
+    /// Sums the loads pass's reactions per object on the host in f64: the force, and the torque
+    /// about the centroid at each virtual particle.
+    fn read_loads(&self) -> Result<Vec<Load>, StepError> {
+        let o = self.objects.as_ref().expect("the scene has objects");
+        let n = o.set.capacity as usize;
+        let reactions: Vec<[f32; 4]> = self.read(&o.loads, n)?;
+        let ids: Vec<u32> = self.read(&o.set.id, n)?;
+        let centres: Vec<DVec2> = o.objects.iter().map(|obj| obj.motion.position - self.params.origin).collect();
+        // A dynamic object's particles across a periodic seam are its part there: their lever
+        // arms are taken to the nearest image, as the CPU's are.
+        let periods: Vec<[f64; 2]> =
+            o.objects.iter().map(|obj| obj.periods(self.params.boundary, self.params.size)).collect();
+        let mut loads = vec![Load::default(); o.objects.len()];
+        for (r, &id) in reactions.iter().zip(&ids) {
+            let force = DVec2::new(r[0] as f64, r[1] as f64);
+            if force == DVec2::ZERO {
+                continue;
+            }
+            let k = o.owner[id as usize] as usize;
+            let arm = DVec2::new(r[2] as f64, r[3] as f64) - centres[k];
+            loads[k].force += force;
+            loads[k].torque += (arm + objects::image_shift(arm, periods[k])).perp_dot(force);
+        }
+        Ok(loads)
+    }
+
+    /// Seconds of the load a dynamic object's first kick of a step of `dt` applies: half the
+    /// step for leapfrog, which kicks again at its end, the whole step for symplectic Euler.
+    fn first_kick(&self, dt: f64) -> f64 {
+        if self.params.integrator == Integrator::Leapfrog {
+            0.5 * dt
+        } else {
+            dt
+        }
+    }
+
+    /// Moves the objects on the host for a step of `dt`, as the CPU's do (the first kick, the
+    /// drift, contacts, seams: [`objects::advance_all`]), and uploads the poses as those at the
+    /// step's end, with the step itself for the GPU's time step to take.
+    fn move_objects(&mut self, dt: f64) {
+        let kick = self.first_kick(dt);
+        let (origin, size) = (self.params.origin, self.params.size.as_dvec2());
+        let walls = contact::Walls {
+            lo: origin,
+            hi: origin + size,
+            walled: self.params.boundary.map(|b| b == Boundary::Wall),
+            periodic: self.params.boundary.map(|b| b == Boundary::Periodic),
+        };
+        let o = self.objects.as_mut().expect("the scene has objects");
+        objects::advance_all(&mut o.objects, kick, dt, true, &walls, origin, size);
+        self.gpu_params.host_dt = dt as f32;
+        self.upload_motion(dt as f32);
+    }
+
+    /// After a dynamic scene's step of `dt` (or its prime, `dt` = 0): gives each dynamic object
+    /// the impulse the water moved out of it gave (as the GPU gave it to its virtual
+    /// particles), every object the loads of the step's force pass, and the dynamic ones the
+    /// closing half kick of leapfrog; keeps the control block for the next step's choice.
+    fn finish_objects(&mut self, dt: f64) -> Result<(), StepError> {
+        let loads = self.read_loads()?;
+        let o = self.objects.as_ref().expect("the scene has objects");
+        let push = o.push.as_ref().expect("the scene has dynamic objects");
+        let words: Vec<u32> = self.read(&push.impulses, o.objects.len() * IMPULSE_WORDS)?;
+        self.signal = Some(self.read::<Control>(&self.physics.control, 1)?[0]);
+        let leapfrog = self.params.integrator == Integrator::Leapfrog;
+        let o = self.objects.as_mut().expect("the scene has objects");
+        let push = o.push.as_ref().expect("the scene has dynamic objects");
+        for (k, obj) in o.objects.iter_mut().enumerate() {
+            obj.load = loads[k];
+            let Some(b) = obj.body().copied() else { continue };
+            let sum = |w: usize, scale: f64| {
+                let (low, high) = (words[k * IMPULSE_WORDS + w] as u64, words[k * IMPULSE_WORDS + w + 1] as u64);
+                ((high << 32) | low) as i64 as f64 / scale
+            };
+            let [scale, scale_torque] = push.scales[k];
+            let impulse = DVec2::new(sum(0, scale), sum(2, scale));
+            obj.motion.velocity += impulse / b.mass;
+            obj.motion.angular_velocity += sum(4, scale_torque) / b.inertia;
+            if leapfrog {
+                obj.kick(0.5 * dt);
+            }
+        }
+        Ok(())
+    }
+
+    /// One step of a scene with dynamic objects, at most `remaining` seconds: the host chooses
+    /// it from the last step's signal and the objects' (as the CPU's `choose_dt` does), moves
+    /// the objects, and the GPU takes the step; the impulses and loads come back after it.
+    /// `None` where the step rounds to nothing.
+    fn dynamic_step(&mut self, remaining: f64) -> Result<Option<f64>, StepError> {
+        if std::mem::take(&mut self.loads_stale) {
+            let loads = self.object_loads()?;
+            for (obj, load) in self.objects.iter_mut().flat_map(|o| o.objects.iter_mut()).zip(loads) {
+                obj.load = load;
+            }
+        }
+        let c = match self.signal {
+            Some(c) => c,
+            None => self.read::<Control>(&self.physics.control, 1)?[0],
+        };
+        let h = match self.params.adaptive {
+            Some(_) => f32::from_bits(c.smoothing_bits),
+            None => self.params.kernels.h,
+        };
+        let objects = &self.objects.as_ref().expect("the scene has objects").objects;
+        let fold = |f: fn(&Object) -> f64| objects.iter().map(f).fold(0.0, f64::max) as f32;
+        let speed = f32::from_bits(c.speed_bits).max(fold(Object::max_point_speed));
+        let accel = f32::from_bits(c.accel_bits).max(fold(Object::max_point_accel));
+        let dt = super::choose_dt(&self.params, h, speed, accel, remaining).map_err(|(dt, number)| {
+            StepError::Unstable { time: self.time, dt: dt as f64, number: number as f64, max_cfl: self.params.max_cfl }
+        })?;
+        if dt.is_nan() || dt <= 0.0 {
+            return Ok(None);
+        }
+        self.move_objects(dt as f64);
+        self.reset_control(dt);
+        let (c, taken) = self.submit_steps(1)?;
+        let dt = taken.first().copied().unwrap_or(0.0);
+        self.finish_objects(dt)?;
+        if dt > 0.0 {
+            self.time += dt;
+            self.stats.record_step(dt);
+            self.last_dt = dt;
+        }
+        self.check_flags(&c, remaining)?;
+        Ok((dt > 0.0).then_some(dt))
     }
 
     /// Copies `count` elements of `buffer` back to the host and waits for them.
@@ -717,21 +972,57 @@ impl GpuSolver {
     }
 
     /// Runs up to `steps` steps that together advance at most `remaining` seconds, in one
-    /// submission, and returns the steps taken.
+    /// submission (a scene with dynamic objects: one per step), and returns the steps taken.
     fn batch(&mut self, remaining: f64, steps: u32) -> Result<Batch, StepError> {
         let steps = steps.clamp(1, MAX_BATCH);
+        if self.dynamic() {
+            let mut batch = Batch { recorded: 0, taken: Vec::new() };
+            while batch.recorded < steps {
+                batch.recorded += 1;
+                match self.dynamic_step(remaining - batch.taken.iter().sum::<f64>())? {
+                    Some(dt) => batch.taken.push(dt),
+                    None => break,
+                }
+            }
+            return Ok(batch);
+        }
         // Rounded down so the GPU never overshoots the host's target time.
         let left = super::round_down_f32(remaining.max(0.0));
-        self.upload_motion();
-        let q = &self.ctx.queue;
-        q.write_buffer(&self.physics.control, 0, bytemuck::cast_slice(&[0.0f32, 0.0, left]));
-        q.write_buffer(&self.physics.control, 12, bytemuck::cast_slice(&[0u32]));
-        q.write_buffer(&self.physics.control, 24, bytemuck::cast_slice(&[0u32, 0]));
+        self.upload_motion(0.0);
+        self.reset_control(left);
         // With timestamps, a batch is as long as its queries allow (two per pass and step).
         let steps = match &self.timer {
             Some(_) => steps.min(MAX_QUERIES / (2 * self.plan.len() as u32)).max(1),
             None => steps,
         };
+        let (c, taken) = self.submit_steps(steps)?;
+        for &dt in &taken {
+            self.time += dt;
+            self.stats.record_step(dt);
+            // The host's (kinematic) objects take the same f64 steps as the CPU backend's.
+            for o in self.objects.iter_mut().flat_map(|o| o.objects.iter_mut()) {
+                o.advance(0.0, dt);
+            }
+        }
+        if let Some(&dt) = taken.last() {
+            self.last_dt = dt;
+        }
+        self.check_flags(&c, remaining)?;
+        Ok(Batch { recorded: steps, taken })
+    }
+
+    /// Starts a batch that may advance `left` seconds: no time elapsed, no step taken, no flag.
+    fn reset_control(&self, left: f32) {
+        let q = &self.ctx.queue;
+        q.write_buffer(&self.physics.control, 0, bytemuck::cast_slice(&[0.0f32, 0.0, left]));
+        q.write_buffer(&self.physics.control, 12, bytemuck::cast_slice(&[0u32]));
+        q.write_buffer(&self.physics.control, 24, bytemuck::cast_slice(&[0u32, 0]));
+    }
+
+    /// Records `steps` steps of the plan into one submission, runs it, and reads back the
+    /// control block and the sizes of the steps that advanced time (and each pass's GPU time,
+    /// with timestamps).
+    fn submit_steps(&mut self, steps: u32) -> Result<(Control, Vec<f64>), StepError> {
         let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
         let started = Instant::now();
         let mut query = 0;
@@ -754,7 +1045,6 @@ impl GpuSolver {
         self.ctx.queue.submit([enc.finish()]);
         let control: Vec<Control> = self.read(&self.physics.control, 1)?;
         let log: Vec<f32> = self.read(&self.physics.dt_log, steps as usize)?;
-        let c = control[0];
         // Each pass's GPU time from its two timestamps; without timestamps runs are counted
         // with zero time and only the batches' wall time is known (`StepStats::batch_seconds`).
         let ticks: Vec<u64> = match &self.timer {
@@ -774,18 +1064,12 @@ impl GpuSolver {
             }
         }
         self.stats.batch_seconds += started.elapsed().as_secs_f64();
-        let taken: Vec<f64> = log.iter().map(|&dt| dt as f64).filter(|&dt| dt > 0.0).collect();
-        for &dt in &taken {
-            self.time += dt;
-            self.stats.record_step(dt);
-            // The host's (kinematic) objects take the same f64 steps as the CPU backend's.
-            for o in self.objects.iter_mut().flat_map(|o| o.objects.iter_mut()) {
-                o.advance(0.0, dt);
-            }
-        }
-        if let Some(&dt) = taken.last() {
-            self.last_dt = dt;
-        }
+        Ok((control[0], log.iter().map(|&dt| dt as f64).filter(|&dt| dt > 0.0).collect()))
+    }
+
+    /// The error a batch's flags report, if any: a non-finite value, or a fixed step over the
+    /// stability limit (`remaining`: what the batch might still advance).
+    fn check_flags(&self, c: &Control, remaining: f64) -> Result<(), StepError> {
         if c.flags & FLAG_NON_FINITE != 0 {
             return Err(StepError::NonFinite { quantity: "velocity, acceleration or height", step: self.stats.steps });
         }
@@ -801,7 +1085,7 @@ impl GpuSolver {
                 max_cfl: self.params.max_cfl,
             });
         }
-        Ok(Batch { recorded: steps, taken })
+        Ok(())
     }
 
     /// Raw particle state in cell order, as [`super::CpuSolver::state`] gives it: what the
@@ -1010,32 +1294,23 @@ impl Solver for GpuSolver {
         if self.object_count() == 0 {
             return Ok(Vec::new());
         }
-        self.upload_motion();
+        self.upload_motion(0.0);
         // No time has elapsed since the host's poses.
         self.ctx.queue.write_buffer(&self.physics.control, 4, bytemuck::cast_slice(&[0.0f32]));
         let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("loads") });
-        self.record(&mut enc, Pass::ObjectMove);
-        self.record(&mut enc, Pass::ObjectGrid);
         let o = self.objects.as_ref().expect("the scene has objects");
+        // The layout alone: a query moves no water out of the bodies.
         let pl = &self.ctx.pipelines;
-        let pipeline = if self.physics.adaptive.is_some() { &pl.object_loads_adaptive } else { &pl.object_loads };
-        Recorder::new(&mut enc, Pass::ObjectForce).dispatch("object-loads", pipeline, &o.loads_group, o.set.groups());
+        Recorder::new(&mut enc, Pass::ObjectMove).dispatch(
+            "object-place",
+            &pl.object_place,
+            &o.place_group,
+            o.set.groups(),
+        );
+        self.record(&mut enc, Pass::ObjectGrid);
+        self.record_loads(&mut Recorder::new(&mut enc, Pass::ObjectForce));
         self.ctx.queue.submit([enc.finish()]);
-        let n = o.set.capacity as usize;
-        let reactions: Vec<[f32; 4]> = self.read(&o.loads, n)?;
-        let ids: Vec<u32> = self.read(&o.set.id, n)?;
-        let centres: Vec<DVec2> = o.objects.iter().map(|obj| obj.motion.position - self.params.origin).collect();
-        let mut loads = vec![Load::default(); o.objects.len()];
-        for (r, &id) in reactions.iter().zip(&ids) {
-            let force = DVec2::new(r[0] as f64, r[1] as f64);
-            if force == DVec2::ZERO {
-                continue;
-            }
-            let k = o.owner[id as usize] as usize;
-            loads[k].force += force;
-            loads[k].torque += (DVec2::new(r[2] as f64, r[3] as f64) - centres[k]).perp_dot(force);
-        }
-        Ok(loads)
+        self.read_loads()
     }
 
     /// Takes effect from the next step: the pose is uploaded when the next batch starts.
@@ -1043,11 +1318,14 @@ impl Solver for GpuSolver {
         self.ground.as_mut()
     }
 
+    /// A dynamic object's loads are read again before the next step, whose first kick applies
+    /// them (the CPU's are taken at once).
     fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError> {
-        super::objects::set_motion(self.objects.as_mut().map_or(&mut [], |o| &mut o.objects), index, motion)
+        super::objects::set_motion(self.objects.as_mut().map_or(&mut [], |o| &mut o.objects), index, motion)?;
+        self.loads_stale = self.dynamic();
+        Ok(())
     }
 
-    /// Refused: the GPU backend does not build dynamic objects (see [`GpuSolver::from_seeding`]).
     fn apply_impulse(&mut self, index: usize, impulse: DVec2, at: DVec2) -> Result<(), SolverError> {
         super::objects::apply_impulse(self.objects.as_mut().map_or(&mut [], |o| &mut o.objects), index, impulse, at)
     }

@@ -64,7 +64,10 @@ pub struct GpuParams {
     pub wall_reach: f32,
     pub reach_cells_x: u32,
     pub reach_cells_y: u32,
-    pub _pad: [u32; 3],
+    /// The step the host chose, in scenes with dynamic objects (it moves them before the
+    /// GPU's step); 0: the GPU chooses (`shaders/time_step.wgsl`).
+    pub host_dt: f32,
+    pub _pad: [u32; 2],
 }
 
 fn boundary_code(b: Boundary) -> u32 {
@@ -139,7 +142,8 @@ impl GpuParams {
             wall_reach: p.support(),
             reach_cells_x,
             reach_cells_y,
-            _pad: [0; 3],
+            host_dt: 0.0,
+            _pad: [0; 2],
         }
     }
 
@@ -156,8 +160,9 @@ impl GpuParams {
     }
 }
 
-/// A kinematic object's pose (`Pose` in `shaders/common.wgsl`), position relative to the
-/// domain minimum.
+/// An object's pose (`Pose` in `shaders/common.wgsl`), position relative to the domain
+/// minimum: the pose at the batch's elapsed time `since`, which the GPU moves on at the
+/// velocity.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
 pub struct GpuPose {
@@ -167,8 +172,35 @@ pub struct GpuPose {
     pub vx: f32,
     pub vy: f32,
     pub omega: f32,
-    pub _pad: [f32; 2],
+    pub since: f32,
+    /// 1: the object's virtual particles past a periodic seam are its part across it (a
+    /// dynamic object's); 0: they are dropped.
+    pub wraps: u32,
 }
+
+/// A dynamic object's hull and mass (`Hull` in `shaders/common.wgsl`), for moving water out
+/// of it: see the WGSL for the fields.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+pub struct GpuHull {
+    pub kind: u32,
+    pub first: u32,
+    pub count: u32,
+    pub radius: f32,
+    pub extent: f32,
+    pub inv_mass: f32,
+    pub inv_inertia: f32,
+    pub scale: f32,
+    pub scale_torque: f32,
+}
+
+/// `GpuHull::kind` 0 (the default) is an object water is not moved out of: a kinematic one.
+/// `GpuHull::kind`: a convex polygon.
+pub const HULL_POLYGON: u32 = 1;
+/// `GpuHull::kind`: a disc.
+pub const HULL_DISC: u32 = 2;
+/// Words of each object's impulse sum (`IMPULSE_WORDS`): three 64-bit integers.
+pub const IMPULSE_WORDS: usize = 6;
 
 /// The step control block (`shaders/control.wgsl`).
 #[repr(C)]
@@ -237,7 +269,7 @@ mod tests {
     /// The WGSL structs must have the Rust ones' fields, by name, at the same offsets, and
     /// the same size: a field renamed, moved, added or dropped on either side fails.
     #[test]
-    fn params_pose_and_control_mirror_their_wgsl_structs() {
+    fn params_pose_hull_and_control_mirror_their_wgsl_structs() {
         let common = include_str!("../../../shaders/common.wgsl");
         let control = include_str!("../../../shaders/control.wgsl");
         let params = layout!(GpuParams: capacity, n_cells, dims_x, dims_y, size_x, size_y, inv_cell_x, inv_cell_y,
@@ -245,13 +277,15 @@ mod tests {
             integrator, adaptive, cfl, fixed_dt, max_dt, max_cfl, object_speed, n_virtual, raster_nx, raster_ny,
             raster_origin_x, raster_origin_y, raster_cell, raster_mode, drop_outside, n_objects, smoothing, h0,
             h_min, h_cap, rest_sum, sum_w, sum_rk, solve_iterations, solve_growth, first_iterations, min_omega,
-            wall_reach, reach_cells_x, reach_cells_y);
-        let pose = layout!(GpuPose: x, y, angle, vx, vy, omega);
+            wall_reach, reach_cells_x, reach_cells_y, host_dt);
+        let pose = layout!(GpuPose: x, y, angle, vx, vy, omega, since, wraps);
+        let hull = layout!(GpuHull: kind, first, count, radius, extent, inv_mass, inv_inertia, scale, scale_torque);
         let ctrl = layout!(Control: dt, elapsed, remaining, steps, speed_bits, accel_bits, flags, refused_number,
             smoothing_bits);
         for (name, source, rust, size) in [
             ("Params", common, params, std::mem::size_of::<GpuParams>()),
             ("Pose", common, pose, std::mem::size_of::<GpuPose>()),
+            ("Hull", common, hull, std::mem::size_of::<GpuHull>()),
             ("Control", control, ctrl, std::mem::size_of::<Control>()),
         ] {
             let (wgsl, wgsl_size) = wgsl_layout(source, name);

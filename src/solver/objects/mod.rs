@@ -7,7 +7,7 @@ pub mod contact;
 use glam::{DVec2, Vec2};
 
 use super::{ObjectMotion, SolverError};
-use crate::scene::{Body, ObjectSeed, Shape};
+use crate::scene::{Body, Boundary, ObjectSeed, Shape};
 
 /// Density of water, kg/m³: a particle of volume `V` has mass `ρ V`, so that forces on
 /// objects are in newtons.
@@ -144,6 +144,20 @@ impl Object {
         Object { seed, motion, load: Load::default(), radius, local, extent }
     }
 
+    /// The shape about its centroid at angle 0, and a bound on its distance from the centroid
+    /// at any angle, m: what water is moved out of.
+    pub fn hull(&self) -> (&Shape, f64) {
+        (&self.local, self.extent)
+    }
+
+    /// The periods its virtual particles wrap across in a domain of `size` with `boundary`
+    /// (0: none): a dynamic object's particles past a periodic seam are its part across it (a
+    /// kinematic one's are dropped, as in the paper's scenes).
+    pub fn periods(&self, boundary: [Boundary; 2], size: Vec2) -> [f64; 2] {
+        let wraps = |axis: usize| boundary[axis] == Boundary::Periodic && self.body().is_some();
+        [0, 1].map(|a| if wraps(a) { size[a] as f64 } else { 0.0 })
+    }
+
     /// Mass, inertia and damping, for a dynamic object.
     pub fn body(&self) -> Option<&Body> {
         self.seed.body.as_ref()
@@ -225,6 +239,35 @@ impl Object {
     /// wave speed does, so a fast object cannot jump over water in one step.
     pub fn max_point_speed(&self) -> f64 {
         self.motion.velocity.length() + self.motion.angular_velocity.abs() * self.radius
+    }
+}
+
+/// Advances every object by `dt`, a dynamic one first kicked by `kick` seconds of its load
+/// (see [`Object::advance`]); where the scene has dynamic objects, then resolves their contacts
+/// with each other and the `walls`, and brings one that crossed a periodic seam in at the other
+/// side, `size` from the domain minimum `origin`. Both backends move their objects by this,
+/// before the water is moved out of the bodies.
+pub fn advance_all(
+    objects: &mut [Object],
+    kick: f64,
+    dt: f64,
+    dynamic: bool,
+    walls: &contact::Walls,
+    origin: DVec2,
+    size: DVec2,
+) {
+    for o in objects.iter_mut() {
+        o.advance(kick, dt);
+    }
+    if !dynamic {
+        return;
+    }
+    contact::resolve(objects, walls);
+    for o in objects.iter_mut().filter(|o| o.body().is_some()) {
+        for axis in (0..2).filter(|&a| walls.periodic[a]) {
+            let x = &mut o.motion.position[axis];
+            *x = origin[axis] + (*x - origin[axis]).rem_euclid(size[axis]);
+        }
     }
 }
 
