@@ -52,7 +52,7 @@ struct Params {
     reach_cells_x: u32, // cells the per-cell reach is dilated over (cells_within(h_cap))
     reach_cells_y: u32,
     host_dt: f32,       // > 0: the step the host chose (scenes with dynamic objects); 0: the GPU chooses
-    _pad1: u32,
+    push_reach: f32,    // twice the largest extent of a dynamic object (object_push.wgsl's culling)
     _pad2: u32,
 }
 

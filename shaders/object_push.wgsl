@@ -61,48 +61,98 @@ fn add_fixed(w: u32, x: f32) {
     if (high != 0u) { atomicAdd(&impulses[w + 1u], high); }
 }
 
+// Objects tested against a workgroup's bounding box at a time.
+const PUSH_CHUNK: u32 = 256u;
+var<workgroup> box_lo: array<vec2<f32>, 64>;
+var<workgroup> box_hi: array<vec2<f32>, 64>;
+var<workgroup> near: array<u32, PUSH_CHUNK>;
+
+// Each workgroup (64 particles in cell order: a compact patch) first bounds its particles and
+// marks the objects whose hull can reach the box, so a particle visits only those, in order.
+// An object is marked where its extent reaches the box grown by `push_reach` (twice the
+// largest extent): a particle moved out of one object lands within that object's extent, so
+// the objects it is moved into next, up to two more, are marked too (a longer chain needs
+// bodies overlapping each other, which the contacts keep apart).
 @compute @workgroup_size(64)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_index) t: u32) {
     let j = gid.x;
-    if (j >= start[params.n_cells]) { return; }
+    let live = j < start[params.n_cells];
     let size = vec2<f32>(params.size_x, params.size_y);
     let periodic = vec2<bool>(params.boundary_x == PERIODIC, params.boundary_y == PERIODIC);
-    var x = pos[j];
-    var u = vel[j];
-    var moved = false;
-    for (var o = 0u; o < params.n_objects; o = o + 1u) {
-        let h = hulls[o];
-        if (h.kind == HULL_NONE) { continue; }
-        let p = poses[o];
-        let centre = vec2<f32>(p.x, p.y);
-        // The particle's image nearest the centre, relative to it.
-        var r = x - centre;
-        if (periodic.x) { r.x = r.x - size.x * round(r.x / size.x); }
-        if (periodic.y) { r.y = r.y - size.y * round(r.y / size.y); }
-        if (dot(r, r) >= h.extent * h.extent) { continue; }
-        let c = cos(p.angle);
-        let s = sin(p.angle);
-        let local = vec2<f32>(c * r.x + s * r.y, -s * r.x + c * r.y);
-        let pen = penetration(h, local);
-        let depth = pen.x;
-        if (depth <= 0.0) { continue; }
-        let n = vec2<f32>(c * pen.y - s * pen.z, s * pen.y + c * pen.z);
-        let surface = r + n * depth;
-        x = x + n * depth;
-        if (periodic.x) { x.x = wrap_periodic(x.x, size.x); }
-        if (periodic.y) { x.y = wrap_periodic(x.y, size.y); }
-        moved = true;
-        let wall = vec2<f32>(p.vx - p.omega * surface.y, p.vy + p.omega * surface.x);
-        let into = dot(u - wall, n);
-        if (into < 0.0) {
-            u = u - n * into;
-            let impulse = n * (WATER_DENSITY * vol[j] * into);
-            let torque = surface.x * impulse.y - surface.y * impulse.x;
-            let w = o * IMPULSE_WORDS;
-            add_fixed(w, impulse.x * h.scale);
-            add_fixed(w + 2u, impulse.y * h.scale);
-            add_fixed(w + 4u, torque * h.scale_torque);
+    var x = vec2<f32>(0.0, 0.0);
+    var u = vec2<f32>(0.0, 0.0);
+    if (live) {
+        x = pos[j];
+        u = vel[j];
+    }
+    box_lo[t] = select(vec2<f32>(3.4e38, 3.4e38), x, live);
+    box_hi[t] = select(vec2<f32>(-3.4e38, -3.4e38), x, live);
+    workgroupBarrier();
+    for (var s = 32u; s > 0u; s = s >> 1u) {
+        if (t < s) {
+            box_lo[t] = min(box_lo[t], box_lo[t + s]);
+            box_hi[t] = max(box_hi[t], box_hi[t + s]);
         }
+        workgroupBarrier();
+    }
+    let lo = box_lo[0];
+    let hi = box_hi[0];
+    let middle = 0.5 * (lo + hi);
+    let half = 0.5 * (hi - lo);
+    var moved = false;
+    for (var first = 0u; first < params.n_objects; first = first + PUSH_CHUNK) {
+        let count = min(PUSH_CHUNK, params.n_objects - first);
+        for (var k = t; k < count; k = k + 64u) {
+            let h = hulls[first + k];
+            var mark = 0u;
+            if (h.kind != HULL_NONE && lo.x <= hi.x) {
+                let p = poses[first + k];
+                var d = vec2<f32>(p.x, p.y) - middle;
+                if (periodic.x) { d.x = d.x - size.x * round(d.x / size.x); }
+                if (periodic.y) { d.y = d.y - size.y * round(d.y / size.y); }
+                let reach = half + vec2<f32>(h.extent + params.push_reach);
+                mark = select(0u, 1u, abs(d.x) <= reach.x && abs(d.y) <= reach.y);
+            }
+            near[k] = mark;
+        }
+        workgroupBarrier();
+        for (var k = 0u; k < count; k = k + 1u) {
+            if (!live || near[k] == 0u) { continue; }
+            let o = first + k;
+            let h = hulls[o];
+            let p = poses[o];
+            let centre = vec2<f32>(p.x, p.y);
+            // The particle's image nearest the centre, relative to it.
+            var r = x - centre;
+            if (periodic.x) { r.x = r.x - size.x * round(r.x / size.x); }
+            if (periodic.y) { r.y = r.y - size.y * round(r.y / size.y); }
+            if (dot(r, r) >= h.extent * h.extent) { continue; }
+            let c = cos(p.angle);
+            let s = sin(p.angle);
+            let local = vec2<f32>(c * r.x + s * r.y, -s * r.x + c * r.y);
+            let pen = penetration(h, local);
+            let depth = pen.x;
+            if (depth <= 0.0) { continue; }
+            let n = vec2<f32>(c * pen.y - s * pen.z, s * pen.y + c * pen.z);
+            let surface = r + n * depth;
+            x = x + n * depth;
+            if (periodic.x) { x.x = wrap_periodic(x.x, size.x); }
+            if (periodic.y) { x.y = wrap_periodic(x.y, size.y); }
+            moved = true;
+            let wall = vec2<f32>(p.vx - p.omega * surface.y, p.vy + p.omega * surface.x);
+            let into = dot(u - wall, n);
+            if (into < 0.0) {
+                u = u - n * into;
+                let impulse = n * (WATER_DENSITY * vol[j] * into);
+                let torque = surface.x * impulse.y - surface.y * impulse.x;
+                let w = o * IMPULSE_WORDS;
+                add_fixed(w, impulse.x * h.scale);
+                add_fixed(w + 2u, impulse.y * h.scale);
+                add_fixed(w + 4u, torque * h.scale_torque);
+            }
+        }
+        // The next chunk's marks overwrite these.
+        workgroupBarrier();
     }
     if (moved) {
         pos[j] = x;

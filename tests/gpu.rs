@@ -690,10 +690,89 @@ fn dynamic_objects_agree() {
         );
         assert!(moved > 0.05, "{what}: the bodies hardly moved ({moved} m): nothing tested");
         assert!(dt < 1e-4 * cpu.time(), "{what}: times differ by {dt} s");
-        // f32 rounding (1e-7 of a step's terms) grows about tenfold every 0.15 s in the dam
-        // break's contacts and bore (measured: 1e-11 m at 0.1 s, 1e-8 m at 0.4 s, 4e-6 m at
-        // 1 s): at 0.8 s the bodies and the water are within 1e-5 m.
+        // f32 rounding (1e-7 of a step's terms) grows about tenfold every 0.2 s in the dam
+        // break's contacts and bore (measured, the poses: 1.6e-10 m at 0.1 s, 6.7e-8 m at
+        // 0.4 s, 3.5e-6 m at 1 s): at 0.75 s the bodies are within 1e-6 m, the water 1e-5 m.
         assert!(worst_pose < 1e-4 && worst_speed < 1e-3, "{what}: bodies differ by {worst_pose} m, {worst_speed} m/s");
         assert!(ex < 1e-3 && eh < 1e-3, "{what}: water differs by {ex} m in position, {eh} m in height");
     }
+}
+
+/// The push-out pass (`shaders/object_push.wgsl`) against its twin (`push_water_out`): dynamic
+/// bodies moved onto water, one across a periodic seam and turned, one a disc, moving through
+/// it. One step moves the water out of each; the water's positions and velocities and the
+/// bodies' motion, which took the impulses, are the CPU's to f32 rounding, and no water is left
+/// inside.
+#[test]
+fn water_inside_a_dynamic_body_is_moved_out_as_on_the_cpu() {
+    let Some(ctx) = gpu() else { return };
+    let scene = Scene::from_toml(
+        "[domain]\nmin = [0.0, 0.0]\nmax = [2.0, 1.0]\nboundary_x = \"periodic\"\n[solver]\nspacing = 0.04\n\
+         [[water]]\nrect = { min = [0.0, 0.0], max = [2.0, 1.0] }\ndepth = 0.2\n\
+         [[object]]\nbox = { center = [1.0, 0.3], size = [0.3, 0.2] }\ndynamic = true\nmass = 4.0\n\
+         [[object]]\ncircle = { center = [1.5, 0.7], radius = 0.12 }\ndynamic = true\nmass = 3.0\n",
+    )
+    .unwrap();
+    let mut seeding = scene.seed().unwrap();
+    // Onto the water: no water was seeded where they are now.
+    let a = &mut seeding.objects[0];
+    (a.position, a.angle, a.velocity) = (glam::DVec2::new(0.05, 0.4), 0.3, glam::DVec2::new(-0.5, 0.2));
+    let b = &mut seeding.objects[1];
+    (b.position, b.velocity, b.angular_velocity) = (glam::DVec2::new(0.8, 0.6), glam::DVec2::new(0.8, 0.0), 2.0);
+    let mut cpu = CpuSolver::from_seeding(&scene, seeding.clone());
+    let mut gpu = GpuSolver::from_seeding(ctx.clone(), &scene, seeding.clone()).unwrap();
+    cpu.run_steps(1).unwrap();
+    gpu.run_steps(1).unwrap();
+    let (c, g) = (cpu.particles().unwrap(), gpu.particles().unwrap());
+    let (ex, _) = position_and_height_errors(&c, &g);
+    let ev = c.iter().zip(&g).map(|(a, b)| (a[3] - b[3]).abs().max((a[4] - b[4]).abs())).fold(0.0f32, f32::max);
+    let mut kicked = 0.0f64;
+    for (k, before) in seeding.objects.iter().enumerate() {
+        let (mc, mg) = (cpu.object_motion(k).unwrap(), gpu.object_motion(k).unwrap());
+        let (dv, dw) = (mc.velocity.distance(mg.velocity), (mc.angular_velocity - mg.angular_velocity).abs());
+        kicked = kicked.max(mc.velocity.distance(before.velocity));
+        println!(
+            "body {k}: velocity {:?} (CPU) against {:?} (GPU): {dv:.2e} m/s, spin {dw:.2e} rad/s",
+            mc.velocity, mg.velocity
+        );
+        assert!(dv < 1e-5 * mc.velocity.length() && dw < 1e-4 * mc.angular_velocity.abs().max(1.0), "body {k} differs");
+    }
+    println!("after one step: water positions differ by {ex:.2e} m, velocities by {ev:.2e} m/s; the bodies' velocities changed by up to {kicked:.3} m/s");
+    assert!(kicked > 0.1, "the water moved out gave the bodies no impulse ({kicked} m/s): nothing tested");
+    assert!(ex < 1e-5 && ev < 1e-4, "water differs by {ex} m, {ev} m/s");
+    // None left inside either shape (by more than a quarter spacing), the box's images across
+    // the seam included.
+    let m = gpu.object_motion(0).unwrap();
+    let to_local = glam::DVec2::from_angle(-m.angle);
+    let inside = g.iter().filter(|p| {
+        let mut d = glam::DVec2::new(p[0] as f64, p[1] as f64) - m.position;
+        d.x -= 2.0 * (d.x / 2.0).round();
+        let q = to_local.rotate(d);
+        q.x.abs() < 0.15 - 0.01 && q.y.abs() < 0.1 - 0.01
+    });
+    assert_eq!(inside.count(), 0, "water left inside the box across the seam");
+    let disc = gpu.object_motion(1).unwrap();
+    let inside = g.iter().filter(|p| glam::DVec2::new(p[0] as f64, p[1] as f64).distance(disc.position) < 0.11).count();
+    assert_eq!(inside, 0, "water left inside the disc");
+    // A pose set between steps (`MoveObject`) moves the water out at once, on both.
+    let pose = swp::solver::ObjectMotion {
+        position: glam::DVec2::new(1.4, 0.5),
+        velocity: glam::DVec2::new(0.0, -0.6),
+        ..disc
+    };
+    cpu.set_object_motion(1, pose).unwrap();
+    gpu.set_object_motion(1, pose).unwrap();
+    let (mc, mg) = (cpu.object_motion(1).unwrap(), gpu.object_motion(1).unwrap());
+    let (ex, _) = position_and_height_errors(&cpu.particles().unwrap(), &gpu.particles().unwrap());
+    println!(
+        "set onto the water: the disc moves at {:?} (CPU) against {:?} (GPU); water positions differ by {ex:.2e} m",
+        mc.velocity, mg.velocity
+    );
+    assert!(mc.velocity.distance(pose.velocity) > 0.05, "setting the disc onto water gave it no impulse: {mc:?}");
+    assert!(mc.velocity.distance(mg.velocity) < 1e-5 * mc.velocity.length(), "the set poses differ: {mc:?} {mg:?}");
+    assert!(ex < 1e-5, "the water moved out differs by {ex} m");
+    cpu.run_steps(1).unwrap();
+    gpu.run_steps(1).unwrap();
+    let (mc, mg) = (cpu.object_motion(1).unwrap(), gpu.object_motion(1).unwrap());
+    assert!(mc.velocity.distance(mg.velocity) < 1e-5 * mc.velocity.length(), "the step after differs: {mc:?} {mg:?}");
 }

@@ -1191,7 +1191,7 @@ backend_tests! {
     /// reaches into the other or through a wall. (Where they meet the end wall, at 2.9 s, the
     /// outcome is sensitive: the CPU's pair is parted by the water the impact drives between
     /// them, the GPU's, a rounding away, stays together; neither is asserted.)
-    fn two_boxes_side_by_side_touch_and_are_pushed_apart_never_through_each_other(b) {
+    fn two_boxes_side_by_side_are_drawn_together_and_never_pass_through_each_other(b) {
         let boxes = format!("{}{}", floating_box([3.0, 0.28]), floating_box([3.0, 0.72]));
         let (history, deepest, past_wall) = two_boxes_run(&b, &dam_break_with(0.3, 0.04, &boxes), 2.8);
         let gap = |p: &[swp::solver::ObjectMotion; 2]| p[1].position.y - p[0].position.y;
@@ -1231,14 +1231,15 @@ backend_tests! {
         let light = "[[object]]\nbox = { center = [3.0, 0.5], size = [0.3, 0.3] }\ndynamic = true\nmass = 1.0\n";
         let scene = dam_break_with(1.0, 0.04, light);
         let mut solver = b.solver(&scene);
-        let (mut fastest, mut steps) = (0.0f64, 0u64);
+        let mut fastest = 0.0f64;
         let mut t = 0.0;
         while t < 2.0 - 1e-9 {
             t += 0.05;
-            solver.advance_to(t, &mut |_| steps += 1).unwrap();
+            solver.advance_to(t, &mut |_| {}).unwrap();
             fastest = fastest.max(solver.object_motion(0).unwrap().velocity.length());
         }
         let m = solver.object_motion(0).unwrap();
+        let steps = solver.stats().steps;
         println!("after 2 s in {steps} steps: fastest {fastest:.2} m/s, {m:?}");
         let reach = 0.15 * (m.angle.cos().abs() + m.angle.sin().abs());
         assert!(

@@ -57,7 +57,7 @@ pub const PRESETS: &[Preset] = &[
     },
     Preset {
         name: "barrels",
-        summary: "a current carries five floating barrels past a moored boat (dynamic objects: CPU backend)",
+        summary: "a current carries five floating barrels (dynamic objects) past a moored boat",
         until: 6.0,
         toml: include_str!("presets/barrels.toml"),
     },

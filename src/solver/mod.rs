@@ -132,6 +132,9 @@ pub enum SolverError {
         /// The object.
         index: usize,
     },
+    /// The device failed while the change was applied (a GPU read-back did not complete).
+    #[error(transparent)]
+    Device(#[from] DeviceError),
 }
 
 /// Pose and velocity of an object: set by the caller between steps, advanced by the solver

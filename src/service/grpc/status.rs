@@ -79,6 +79,7 @@ fn world_code(e: &WorldError) -> Code {
             | SolverError::TooFast { .. },
         ) => Code::InvalidArgument,
         WorldError::Solver(SolverError::Kinematic { .. }) => Code::FailedPrecondition,
+        WorldError::Solver(SolverError::Device(_)) => Code::Internal,
         WorldError::UnknownBody(_) | WorldError::UnknownObject(_) | WorldError::Solver(_) => Code::NotFound,
         WorldError::Step(s) => step_code(s),
         WorldError::Backend(_) => Code::FailedPrecondition,

@@ -11,7 +11,7 @@ use crate::service::budget::{check_terrain_cells, Held};
 use crate::service::error::{Halt, ServiceError};
 use crate::service::frames::{self, ObjectFrame, ObjectSubscription, Slot, Subscription};
 use crate::service::request::{self, Amount, MAX_STEP_STEPS};
-use crate::solver::StepError;
+use crate::solver::{SolverError, StepError};
 use crate::sph::Particles;
 use crate::world::WorldError;
 
@@ -39,8 +39,9 @@ impl Worker {
                 let _ = reply.send(r);
             }
             Command::Move(id, motion, reply) => {
-                let r = self.world.move_object(id, motion).map(|()| self.world.solver().time());
-                let _ = reply.send(r.map_err(ServiceError::from));
+                let r = self.world.move_object(id, motion);
+                let r = self.edited(r).map(|()| self.world.solver().time());
+                let _ = reply.send(r);
             }
             Command::Impulse(id, impulse, at, reply) => {
                 let r = self.world.apply_impulse(id, impulse, at).map(|m| (self.world.solver().time(), m));
@@ -210,6 +211,8 @@ impl Worker {
     fn edited<T>(&mut self, r: Result<T, WorldError>) -> Result<T, ServiceError> {
         match r {
             Err(WorldError::Step(e)) => self.stepped(Err(e)),
+            // A pose set on a GPU scene with dynamic objects reads the device back at once.
+            Err(WorldError::Solver(SolverError::Device(e))) => Err(self.device_failed(e)),
             r => r.map_err(ServiceError::from),
         }
     }

@@ -238,6 +238,17 @@ struct Batch {
     taken: Vec<f64>,
 }
 
+/// What a submitted batch read back.
+#[derive(Debug)]
+struct Submitted {
+    /// The control block as the batch left it.
+    control: Control,
+    /// The sizes of the steps that advanced time.
+    taken: Vec<f64>,
+    /// The objects' parts ([`GpuSolver::object_parts`]), where asked for.
+    objects: Vec<Vec<u32>>,
+}
+
 /// Most timestamps one batch writes (wgpu's limit on a query set).
 const MAX_QUERIES: u32 = wgpu::QUERY_SET_MAX_QUERIES;
 
@@ -308,9 +319,6 @@ pub struct GpuSolver {
     /// The control block as the last step left it, holding its signal: what the host chooses a
     /// dynamic scene's next step from (read after each of its steps; `None` until then).
     signal: Option<Control>,
-    /// A dynamic object's pose was set between steps: its loads, which the next step's first
-    /// kick applies, are to be read again.
-    loads_stale: bool,
 }
 
 fn storage(device: &wgpu::Device, label: &str, bytes: &[u8]) -> wgpu::Buffer {
@@ -454,7 +462,6 @@ impl GpuSolver {
             stats: StepStats::default(),
             time: seeding.time,
             signal: None,
-            loads_stale: false,
         };
         if s.ctx.timestamps {
             let d = &s.ctx.device;
@@ -473,23 +480,35 @@ impl GpuSolver {
                 period: s.ctx.queue.get_timestamp_period() as f64,
             });
         }
+        let dynamic = s.objects.iter().flat_map(|o| &o.objects).filter(|o| o.body().is_some());
+        s.gpu_params.push_reach = 2.0 * dynamic.map(|o| o.hull().1).fold(0.0, f64::max) as f32;
         // Dynamic objects are moved by the host first (contacts, at dt = 0), as the CPU's are.
         match s.dynamic() {
             true => s.move_objects(0.0),
             false => s.upload_motion(0.0),
         }
-        // Heights, forces and the signal of the initial state, as the CPU backend primes.
+        // Heights, forces and the signal of the initial state, as the CPU backend primes. The
+        // CPU's prime moves no water out of dynamic bodies (there is no sort yet to find it
+        // by), so neither does this one: the objects are laid out only.
         let mut enc = s.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("prime") });
         for pass in s.plan.clone() {
-            if !matches!(pass, Pass::Integrate | Pass::Kick) {
-                let (dispatches, commands) = s.record(&mut enc, pass);
-                s.stats.record_commands(pass, dispatches, commands);
+            match pass {
+                Pass::Integrate | Pass::Kick => {}
+                Pass::ObjectMove => s.record_place(&mut Recorder::new(&mut enc, pass)),
+                _ => {
+                    let (dispatches, commands) = s.record(&mut enc, pass);
+                    s.stats.record_commands(pass, dispatches, commands);
+                }
             }
         }
-        s.ctx.queue.submit([enc.finish()]);
-        if s.dynamic() {
-            s.finish_objects(0.0)
-                .map_err(|e| GpuError::Device(format!("reading the objects' first loads back: {e}")))?;
+        match s.dynamic() {
+            true => {
+                let first = s.settle_objects(enc);
+                first.map_err(|e| GpuError::Device(format!("reading the objects' first loads back: {e}")))?;
+            }
+            false => {
+                s.ctx.queue.submit([enc.finish()]);
+            }
         }
         // The prime's solve re-read the heights at the lengths the seeding carried, so that a
         // resumed scene takes the steps the saved one would have; from now on each step's
@@ -711,7 +730,7 @@ impl GpuSolver {
                     let objects = (o.objects.len() as u32).div_ceil(WG);
                     r.dispatch("object-impulse", &pl.object_impulse, &push.impulse_group, objects);
                 }
-                r.dispatch("object-place", &pl.object_place, &o.place_group, o.set.groups());
+                self.record_place(r);
             }
             Pass::GridCount => w.record_count(ctx, r),
             Pass::GridScan => w.record_scan(ctx, r),
@@ -765,6 +784,13 @@ impl GpuSolver {
         }
     }
 
+    /// The objects' layout: their virtual particles at the uploaded poses
+    /// (`shaders/object_place.wgsl`).
+    fn record_place(&self, r: &mut Recorder) {
+        let o = self.objects.as_ref().expect("the scene has objects");
+        r.dispatch("object-place", &self.ctx.pipelines.object_place, &o.place_group, o.set.groups());
+    }
+
     /// The objects' loads pass: the reactions of the object-force pass's pairs, per virtual
     /// particle (`shaders/object_loads*.wgsl`).
     fn record_loads(&self, r: &mut Recorder) {
@@ -790,20 +816,17 @@ impl GpuSolver {
         self.ctx.queue.write_buffer(&self.water.params, 0, bytemuck::bytes_of(&self.gpu_params));
     }
 
-    /// Sums the loads pass's reactions per object on the host in f64: the force, and the torque
+    /// Sums the loads pass's `reactions` (by virtual particle `ids`) per object on the host in f64: the force, and the torque
     /// about the centroid at each virtual particle.
-    fn read_loads(&self) -> Result<Vec<Load>, StepError> {
+    fn sum_loads(&self, reactions: &[[f32; 4]], ids: &[u32]) -> Vec<Load> {
         let o = self.objects.as_ref().expect("the scene has objects");
-        let n = o.set.capacity as usize;
-        let reactions: Vec<[f32; 4]> = self.read(&o.loads, n)?;
-        let ids: Vec<u32> = self.read(&o.set.id, n)?;
         let centres: Vec<DVec2> = o.objects.iter().map(|obj| obj.motion.position - self.params.origin).collect();
         // A dynamic object's particles across a periodic seam are its part there: their lever
         // arms are taken to the nearest image, as the CPU's are.
         let periods: Vec<[f64; 2]> =
             o.objects.iter().map(|obj| obj.periods(self.params.boundary, self.params.size)).collect();
         let mut loads = vec![Load::default(); o.objects.len()];
-        for (r, &id) in reactions.iter().zip(&ids) {
+        for (r, &id) in reactions.iter().zip(ids) {
             let force = DVec2::new(r[0] as f64, r[1] as f64);
             if force == DVec2::ZERO {
                 continue;
@@ -813,7 +836,7 @@ impl GpuSolver {
             loads[k].force += force;
             loads[k].torque += (arm + objects::image_shift(arm, periods[k])).perp_dot(force);
         }
-        Ok(loads)
+        loads
     }
 
     /// Seconds of the load a dynamic object's first kick of a step of `dt` applies: half the
@@ -848,12 +871,10 @@ impl GpuSolver {
     /// the impulse the water moved out of it gave (as the GPU gave it to its virtual
     /// particles), every object the loads of the step's force pass, and the dynamic ones the
     /// closing half kick of leapfrog; keeps the control block for the next step's choice.
-    fn finish_objects(&mut self, dt: f64) -> Result<(), StepError> {
-        let loads = self.read_loads()?;
-        let o = self.objects.as_ref().expect("the scene has objects");
-        let push = o.push.as_ref().expect("the scene has dynamic objects");
-        let words: Vec<u32> = self.read(&push.impulses, o.objects.len() * IMPULSE_WORDS)?;
-        self.signal = Some(self.read::<Control>(&self.physics.control, 1)?[0]);
+    fn finish_objects(&mut self, dt: f64, parts: &[Vec<u32>]) {
+        let [reactions, ids, words, control] = parts else { unreachable!("a dynamic scene's object parts") };
+        let loads = self.sum_loads(bytemuck::cast_slice(reactions), ids);
+        self.signal = Some(bytemuck::pod_read_unaligned(bytemuck::cast_slice(control)));
         let leapfrog = self.params.integrator == Integrator::Leapfrog;
         let o = self.objects.as_mut().expect("the scene has objects");
         let push = o.push.as_ref().expect("the scene has dynamic objects");
@@ -872,7 +893,17 @@ impl GpuSolver {
                 obj.kick(0.5 * dt);
             }
         }
-        Ok(())
+    }
+
+    /// Submits `enc` (which laid the objects out and ran the loads pass, and in a dynamic scene
+    /// moved water out of the bodies first), reads the results back in one read-back and, in a
+    /// dynamic scene, gives them to the bodies (a step of no time: no kick). The loads.
+    fn settle_objects(&mut self, enc: wgpu::CommandEncoder) -> Result<Vec<Load>, DeviceError> {
+        let parts = self.submit_and_read(enc, &self.object_parts())?;
+        if self.dynamic() {
+            self.finish_objects(0.0, &parts);
+        }
+        Ok(self.sum_loads(bytemuck::cast_slice(&parts[0]), &parts[1]))
     }
 
     /// One step of a scene with dynamic objects, at most `remaining` seconds: the host chooses
@@ -880,12 +911,6 @@ impl GpuSolver {
     /// the objects, and the GPU takes the step; the impulses and loads come back after it.
     /// `None` where the step rounds to nothing.
     fn dynamic_step(&mut self, remaining: f64) -> Result<Option<f64>, StepError> {
-        if std::mem::take(&mut self.loads_stale) {
-            let loads = self.object_loads()?;
-            for (obj, load) in self.objects.iter_mut().flat_map(|o| o.objects.iter_mut()).zip(loads) {
-                obj.load = load;
-            }
-        }
         let c = match self.signal {
             Some(c) => c,
             None => self.read::<Control>(&self.physics.control, 1)?[0],
@@ -906,9 +931,9 @@ impl GpuSolver {
         }
         self.move_objects(dt as f64);
         self.reset_control(dt);
-        let (c, taken) = self.submit_steps(1)?;
+        let Submitted { control: c, taken, objects: parts } = self.submit_steps_and_read(1, true)?;
         let dt = taken.first().copied().unwrap_or(0.0);
-        self.finish_objects(dt)?;
+        self.finish_objects(dt, &parts);
         if dt > 0.0 {
             self.time += dt;
             self.stats.record_step(dt);
@@ -926,10 +951,19 @@ impl GpuSolver {
     /// Submits the copy of `count` elements of `buffer` into a staging buffer and asks for it
     /// to be mapped, without waiting: steps recorded after it run while it is in flight.
     fn read_later<T: Pod>(&self, buffer: &wgpu::Buffer, count: usize) -> Readback<T> {
-        let bytes = (count * std::mem::size_of::<T>()) as u64;
+        let enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+        self.copy_out(enc, &[(buffer, (count * std::mem::size_of::<T>()) as u64)])
+    }
+
+    /// Submits `enc` with copies of `parts` (each a buffer and the bytes from its start, a
+    /// multiple of 4) one after another into one staging buffer, and asks for it to be mapped:
+    /// one read-back, one wait, for the lot.
+    fn copy_out<T: Pod>(&self, mut enc: wgpu::CommandEncoder, parts: &[(&wgpu::Buffer, u64)]) -> Readback<T> {
+        let bytes: u64 = parts.iter().map(|p| p.1).sum();
         let d = &self.ctx.device;
         let injected = self.ctx.injected_failure();
         if bytes == 0 || injected {
+            self.ctx.queue.submit([enc.finish()]);
             return Readback {
                 device: d.clone(),
                 injected,
@@ -946,8 +980,11 @@ impl GpuSolver {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
-        enc.copy_buffer_to_buffer(buffer, 0, &staging, 0, Some(bytes.next_multiple_of(4)));
+        let mut at = 0;
+        for &(buffer, part) in parts.iter().filter(|p| p.1 > 0) {
+            enc.copy_buffer_to_buffer(buffer, 0, &staging, at, Some(part));
+            at += part;
+        }
         let index = self.ctx.queue.submit([enc.finish()]);
         let (tx, rx) = std::sync::mpsc::channel();
         staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
@@ -964,6 +1001,39 @@ impl GpuSolver {
         }
     }
 
+    /// Submits `enc` and reads `parts` back in one read-back ([`copy_out`](Self::copy_out)):
+    /// the 32-bit words of each part.
+    fn submit_and_read(
+        &self,
+        enc: wgpu::CommandEncoder,
+        parts: &[(&wgpu::Buffer, u64)],
+    ) -> Result<Vec<Vec<u32>>, DeviceError> {
+        let words = self.copy_out::<u32>(enc, parts).wait()?;
+        let mut at = 0;
+        Ok(parts
+            .iter()
+            .map(|&(_, bytes)| {
+                let n = bytes as usize / 4;
+                at += n;
+                words[at - n..at].to_vec()
+            })
+            .collect())
+    }
+
+    /// What a scene's objects read back after a step (or the prime, or a pose set): the loads
+    /// pass's reactions and the ids of the virtual particles, and for a dynamic scene the
+    /// impulse sums and the control block.
+    fn object_parts(&self) -> Vec<(&wgpu::Buffer, u64)> {
+        let o = self.objects.as_ref().expect("the scene has objects");
+        let n = o.set.capacity as u64;
+        let mut parts = vec![(&o.loads, n * 16), (&o.set.id, n * 4)];
+        if let Some(push) = &o.push {
+            parts.push((&push.impulses, (o.objects.len() * IMPULSE_WORDS * 4) as u64));
+            parts.push((&self.physics.control, std::mem::size_of::<Control>() as u64));
+        }
+        parts
+    }
+
     /// Live water particles (the scan's total).
     fn live(&self) -> Result<usize, DeviceError> {
         let n_cells = self.gpu_params.n_cells as usize;
@@ -977,10 +1047,15 @@ impl GpuSolver {
         let steps = steps.clamp(1, MAX_BATCH);
         if self.dynamic() {
             let mut batch = Batch { recorded: 0, taken: Vec::new() };
-            while batch.recorded < steps {
+            // Within the slack of the target the batch is done, as the CPU's `advance_to` is.
+            let mut left = remaining;
+            while batch.recorded < steps && left > super::TIME_SLACK {
                 batch.recorded += 1;
-                match self.dynamic_step(remaining - batch.taken.iter().sum::<f64>())? {
-                    Some(dt) => batch.taken.push(dt),
+                match self.dynamic_step(left)? {
+                    Some(dt) => {
+                        batch.taken.push(dt);
+                        left -= dt;
+                    }
                     None => break,
                 }
             }
@@ -1023,6 +1098,13 @@ impl GpuSolver {
     /// control block and the sizes of the steps that advanced time (and each pass's GPU time,
     /// with timestamps).
     fn submit_steps(&mut self, steps: u32) -> Result<(Control, Vec<f64>), StepError> {
+        let s = self.submit_steps_and_read(steps, false)?;
+        Ok((s.control, s.taken))
+    }
+
+    /// [`submit_steps`](Self::submit_steps), with [`object_parts`](Self::object_parts) in the
+    /// same read-back where `objects` (a dynamic scene's step).
+    fn submit_steps_and_read(&mut self, steps: u32, objects: bool) -> Result<Submitted, DeviceError> {
         let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
         let started = Instant::now();
         let mut query = 0;
@@ -1042,13 +1124,26 @@ impl GpuSolver {
         if let Some(t) = &self.timer {
             enc.resolve_query_set(&t.queries, 0..query, &t.resolved, 0);
         }
-        self.ctx.queue.submit([enc.finish()]);
-        let control: Vec<Control> = self.read(&self.physics.control, 1)?;
-        let log: Vec<f32> = self.read(&self.physics.dt_log, steps as usize)?;
+        // One read-back: the control block, the step sizes, the timestamps, and what else asked.
+        let mut parts = vec![
+            (&self.physics.control, std::mem::size_of::<Control>() as u64),
+            (&self.physics.dt_log, steps as u64 * 4),
+        ];
+        if let Some(t) = &self.timer {
+            parts.push((&t.resolved, query as u64 * 8));
+        }
+        let timed = parts.len();
+        if objects {
+            parts.extend(self.object_parts());
+        }
+        let mut words = self.submit_and_read(enc, &parts)?;
+        let extra = words.split_off(timed);
+        let control: Control = bytemuck::pod_read_unaligned(bytemuck::cast_slice(&words[0]));
+        let log: &[f32] = bytemuck::cast_slice(&words[1]);
         // Each pass's GPU time from its two timestamps; without timestamps runs are counted
         // with zero time and only the batches' wall time is known (`StepStats::batch_seconds`).
-        let ticks: Vec<u64> = match &self.timer {
-            Some(t) => self.read(&t.resolved, query as usize)?,
+        let ticks: Vec<u64> = match words.get(2) {
+            Some(w) => bytemuck::pod_collect_to_vec(w),
             None => Vec::new(),
         };
         let period = self.timer.as_ref().map_or(0.0, |t| t.period);
@@ -1064,7 +1159,8 @@ impl GpuSolver {
             }
         }
         self.stats.batch_seconds += started.elapsed().as_secs_f64();
-        Ok((control[0], log.iter().map(|&dt| dt as f64).filter(|&dt| dt > 0.0).collect()))
+        let taken = log.iter().map(|&dt| dt as f64).filter(|&dt| dt > 0.0).collect();
+        Ok(Submitted { control, taken, objects: extra })
     }
 
     /// The error a batch's flags report, if any: a non-finite value, or a fixed step over the
@@ -1286,10 +1382,10 @@ impl Solver for GpuSolver {
     /// The reactions of the object-force pass's pairs, gathered per virtual particle on the
     /// GPU (`shaders/object_loads*.wgsl`) and summed per object on the host in f64: the force,
     /// and the torque about the centroid. Only when asked: the loads of a kinematic object are
-    /// an output, not a part of the step. The virtual particles are first laid out at the
-    /// host's poses (one `set_object_motion` set between steps included) and sorted, as the
-    /// next step lays them out again; what comes back is a `vec4` and an id per virtual
-    /// particle, not the water.
+    /// an output, not a part of the step. In a scene without dynamic objects the virtual
+    /// particles are first laid out at the host's poses (one `set_object_motion` set between
+    /// steps included) and sorted, as the next step lays them out again; what comes back is a
+    /// `vec4` and an id per virtual particle, not the water.
     fn object_loads(&mut self) -> Result<Vec<Load>, StepError> {
         if self.object_count() == 0 {
             return Ok(Vec::new());
@@ -1298,31 +1394,40 @@ impl Solver for GpuSolver {
         // No time has elapsed since the host's poses.
         self.ctx.queue.write_buffer(&self.physics.control, 4, bytemuck::cast_slice(&[0.0f32]));
         let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("loads") });
-        let o = self.objects.as_ref().expect("the scene has objects");
-        // The layout alone: a query moves no water out of the bodies.
-        let pl = &self.ctx.pipelines;
-        Recorder::new(&mut enc, Pass::ObjectMove).dispatch(
-            "object-place",
-            &pl.object_place,
-            &o.place_group,
-            o.set.groups(),
-        );
-        self.record(&mut enc, Pass::ObjectGrid);
+        // A dynamic scene's virtual particles are those the last step (or pose) laid out and
+        // sorted, before the bodies' closing kick, as the CPU's are; a kinematic scene's are
+        // laid out at the host's poses (a query moves no water out of the bodies).
+        if !self.dynamic() {
+            self.record_place(&mut Recorder::new(&mut enc, Pass::ObjectMove));
+            self.record(&mut enc, Pass::ObjectGrid);
+        }
         self.record_loads(&mut Recorder::new(&mut enc, Pass::ObjectForce));
-        self.ctx.queue.submit([enc.finish()]);
-        self.read_loads()
+        let parts = self.submit_and_read(enc, &self.object_parts()[..2])?;
+        Ok(self.sum_loads(bytemuck::cast_slice(&parts[0]), &parts[1]))
     }
 
-    /// Takes effect from the next step: the pose is uploaded when the next batch starts.
     fn ground(&mut self) -> Option<&mut Ground> {
         self.ground.as_mut()
     }
 
-    /// A dynamic object's loads are read again before the next step, whose first kick applies
-    /// them (the CPU's are taken at once).
+    /// In a scene with dynamic objects the new pose takes effect at once, as on the CPU: the
+    /// contacts are resolved, water is moved out of the bodies (with the impulses that gives)
+    /// and every load read again, for the next step's first kick. Otherwise the pose is
+    /// uploaded when the next batch starts.
     fn set_object_motion(&mut self, index: usize, motion: ObjectMotion) -> Result<(), SolverError> {
         super::objects::set_motion(self.objects.as_mut().map_or(&mut [], |o| &mut o.objects), index, motion)?;
-        self.loads_stale = self.dynamic();
+        if self.dynamic() {
+            self.move_objects(0.0);
+            // No time has elapsed since the poses.
+            self.ctx.queue.write_buffer(&self.physics.control, 4, bytemuck::cast_slice(&[0.0f32]));
+            let mut enc =
+                self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("pose") });
+            for pass in [Pass::ObjectMove, Pass::ObjectGrid] {
+                self.record(&mut enc, pass);
+            }
+            self.record_loads(&mut Recorder::new(&mut enc, Pass::ObjectForce));
+            self.settle_objects(enc)?;
+        }
         Ok(())
     }
 

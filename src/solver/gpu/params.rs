@@ -67,7 +67,10 @@ pub struct GpuParams {
     /// The step the host chose, in scenes with dynamic objects (it moves them before the
     /// GPU's step); 0: the GPU chooses (`shaders/time_step.wgsl`).
     pub host_dt: f32,
-    pub _pad: [u32; 2],
+    /// Twice the largest extent of a dynamic object: how far beyond a workgroup's particles the
+    /// push-out looks for objects (`shaders/object_push.wgsl`).
+    pub push_reach: f32,
+    pub _pad: [u32; 1],
 }
 
 fn boundary_code(b: Boundary) -> u32 {
@@ -143,7 +146,8 @@ impl GpuParams {
             reach_cells_x,
             reach_cells_y,
             host_dt: 0.0,
-            _pad: [0; 2],
+            push_reach: 0.0,
+            _pad: [0; 1],
         }
     }
 
@@ -277,7 +281,7 @@ mod tests {
             integrator, adaptive, cfl, fixed_dt, max_dt, max_cfl, object_speed, n_virtual, raster_nx, raster_ny,
             raster_origin_x, raster_origin_y, raster_cell, raster_mode, drop_outside, n_objects, smoothing, h0,
             h_min, h_cap, rest_sum, sum_w, sum_rk, solve_iterations, solve_growth, first_iterations, min_omega,
-            wall_reach, reach_cells_x, reach_cells_y, host_dt);
+            wall_reach, reach_cells_x, reach_cells_y, host_dt, push_reach);
         let pose = layout!(GpuPose: x, y, angle, vx, vy, omega, since, wraps);
         let hull = layout!(GpuHull: kind, first, count, radius, extent, inv_mass, inv_inertia, scale, scale_torque);
         let ctrl = layout!(Control: dt, elapsed, remaining, steps, speed_bits, accel_bits, flags, refused_number,
