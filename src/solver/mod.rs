@@ -344,6 +344,17 @@ pub struct AdaptiveParams {
 pub const SMOOTHING_ITERATIONS: u32 = 1;
 
 impl Params {
+    /// Seconds of the accelerations the first kick of a step of `dt` applies: half the step for
+    /// leapfrog, which kicks again at its end, the whole step for symplectic Euler. The water's
+    /// and the dynamic objects' first kicks, on both backends.
+    pub fn first_kick(&self, dt: f64) -> f64 {
+        if self.integrator == Integrator::Leapfrog {
+            0.5 * dt
+        } else {
+            dt
+        }
+    }
+
     /// Parameters of a validated scene.
     pub fn of(scene: &Scene) -> Params {
         let s = &scene.solver;

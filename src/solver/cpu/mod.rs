@@ -28,7 +28,7 @@ use super::{
 };
 use crate::field::raster::Support;
 use crate::field::{PointSample, RasterSpec};
-use crate::scene::{Boundary, Integrator, Scene, SceneError, Seeding};
+use crate::scene::{Boundary, Scene, SceneError, Seeding};
 use crate::sph::grid::permute;
 use crate::sph::smoothing::STEP_GROWTH;
 use crate::sph::{CellSort, GridGeometry, Neighbourhood, ParticleScratch, Particles, Walls};
@@ -205,8 +205,7 @@ impl CpuSolver {
 
     /// The objects' fastest point speed and largest point acceleration (0 for kinematic ones).
     fn object_signal(&self) -> (f32, f32) {
-        let fold = |f: fn(&Object) -> f64| self.objects.iter().map(f).fold(0.0, f64::max) as f32;
-        (fold(Object::max_point_speed), fold(Object::max_point_accel))
+        objects::signal(&self.objects)
     }
 
     /// The step to take now, at most `max_dt` (see [`super::choose_dt`]).
@@ -232,7 +231,7 @@ impl CpuSolver {
         let av = self.effects.artificial_viscosity;
         match pass {
             Pass::Integrate => {
-                let kick = if prm.integrator == Integrator::Leapfrog { 0.5 * dt } else { dt };
+                let kick = prm.first_kick(dt);
                 integrate::integrate(
                     &mut self.p.pos,
                     &mut self.p.vel,
@@ -373,10 +372,10 @@ impl CpuSolver {
     /// kicks the water), resolves the dynamic ones' contacts, moves water out of them, and
     /// lays out their virtual particles (unsorted).
     fn place_objects(&mut self, dt: f64) {
-        let kick = if self.params.integrator == Integrator::Leapfrog { 0.5 * dt } else { dt };
+        let kick = self.params.first_kick(dt);
         let periodic = self.params.boundary.map(|b| b == Boundary::Periodic);
         let size = self.params.size.as_dvec2();
-        let walls = self.contact_walls();
+        let walls = contact::Walls::of(&self.params);
         objects::advance_all(&mut self.objects, kick, dt, self.dynamic, &walls, self.params.origin, size);
         if self.dynamic {
             let p = &mut self.p;
@@ -490,17 +489,6 @@ impl CpuSolver {
         let loads = self.loads();
         for (o, load) in self.objects.iter_mut().zip(loads) {
             o.load = load;
-        }
-    }
-
-    /// The domain's walls and seams as contacts see them.
-    fn contact_walls(&self) -> contact::Walls {
-        let lo = self.params.origin;
-        contact::Walls {
-            lo,
-            hi: lo + self.params.size.as_dvec2(),
-            walled: self.params.boundary.map(|b| b == Boundary::Wall),
-            periodic: self.params.boundary.map(|b| b == Boundary::Periodic),
         }
     }
 }

@@ -812,7 +812,7 @@ impl GpuSolver {
         let Some(o) = &self.objects else { return };
         let poses: Vec<GpuPose> = o.objects.iter().map(|obj| pose_of(obj, self.params.origin, since)).collect();
         self.ctx.queue.write_buffer(&o.poses, 0, bytemuck::cast_slice(&poses));
-        self.gpu_params.object_speed = o.objects.iter().map(Object::max_point_speed).fold(0.0, f64::max) as f32;
+        self.gpu_params.object_speed = objects::signal(&o.objects).0;
         self.ctx.queue.write_buffer(&self.water.params, 0, bytemuck::bytes_of(&self.gpu_params));
     }
 
@@ -839,28 +839,13 @@ impl GpuSolver {
         loads
     }
 
-    /// Seconds of the load a dynamic object's first kick of a step of `dt` applies: half the
-    /// step for leapfrog, which kicks again at its end, the whole step for symplectic Euler.
-    fn first_kick(&self, dt: f64) -> f64 {
-        if self.params.integrator == Integrator::Leapfrog {
-            0.5 * dt
-        } else {
-            dt
-        }
-    }
-
     /// Moves the objects on the host for a step of `dt`, as the CPU's do (the first kick, the
     /// drift, contacts, seams: [`objects::advance_all`]), and uploads the poses as those at the
     /// step's end, with the step itself for the GPU's time step to take.
     fn move_objects(&mut self, dt: f64) {
-        let kick = self.first_kick(dt);
+        let kick = self.params.first_kick(dt);
         let (origin, size) = (self.params.origin, self.params.size.as_dvec2());
-        let walls = contact::Walls {
-            lo: origin,
-            hi: origin + size,
-            walled: self.params.boundary.map(|b| b == Boundary::Wall),
-            periodic: self.params.boundary.map(|b| b == Boundary::Periodic),
-        };
+        let walls = contact::Walls::of(&self.params);
         let o = self.objects.as_mut().expect("the scene has objects");
         objects::advance_all(&mut o.objects, kick, dt, true, &walls, origin, size);
         self.gpu_params.host_dt = dt as f32;
@@ -919,10 +904,8 @@ impl GpuSolver {
             Some(_) => f32::from_bits(c.smoothing_bits),
             None => self.params.kernels.h,
         };
-        let objects = &self.objects.as_ref().expect("the scene has objects").objects;
-        let fold = |f: fn(&Object) -> f64| objects.iter().map(f).fold(0.0, f64::max) as f32;
-        let speed = f32::from_bits(c.speed_bits).max(fold(Object::max_point_speed));
-        let accel = f32::from_bits(c.accel_bits).max(fold(Object::max_point_accel));
+        let (speed, accel) = objects::signal(&self.objects.as_ref().expect("the scene has objects").objects);
+        let (speed, accel) = (f32::from_bits(c.speed_bits).max(speed), f32::from_bits(c.accel_bits).max(accel));
         let dt = super::choose_dt(&self.params, h, speed, accel, remaining).map_err(|(dt, number)| {
             StepError::Unstable { time: self.time, dt: dt as f64, number: number as f64, max_cfl: self.params.max_cfl }
         })?;

@@ -18,7 +18,8 @@
 use glam::{DVec2, Vec2};
 
 use super::{Object, WATER_DENSITY};
-use crate::scene::Shape;
+use crate::scene::{Boundary, Shape};
+use crate::solver::Params;
 use crate::sph::grid::REACH;
 use crate::sph::{AxisWrap, GridGeometry};
 
@@ -40,6 +41,16 @@ pub struct Walls {
 }
 
 impl Walls {
+    /// The walls and seams of the domain `p` solves in.
+    pub fn of(p: &Params) -> Walls {
+        Walls {
+            lo: p.origin,
+            hi: p.origin + p.size.as_dvec2(),
+            walled: p.boundary.map(|b| b == Boundary::Wall),
+            periodic: p.boundary.map(|b| b == Boundary::Periodic),
+        }
+    }
+
     /// The shift that takes a point at `b` to its periodic image nearest `a`.
     fn nearest_image(&self, a: DVec2, b: DVec2) -> DVec2 {
         let size = self.hi - self.lo;

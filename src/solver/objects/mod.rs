@@ -242,6 +242,13 @@ impl Object {
     }
 }
 
+/// The objects' fastest point speed and largest point acceleration (0 for kinematic ones),
+/// which bound the time step beside the water's signal on both backends.
+pub fn signal(objects: &[Object]) -> (f32, f32) {
+    let fold = |f: fn(&Object) -> f64| objects.iter().map(f).fold(0.0, f64::max) as f32;
+    (fold(Object::max_point_speed), fold(Object::max_point_accel))
+}
+
 /// Advances every object by `dt`, a dynamic one first kicked by `kick` seconds of its load
 /// (see [`Object::advance`]); where the scene has dynamic objects, then resolves their contacts
 /// with each other and the `walls`, and brings one that crossed a periodic seam in at the other
