@@ -30,13 +30,15 @@
 //!   exact gradients.
 //! - [`threads`]: the name of every thread the library starts.
 //! - [`world`]: a scene edited while it runs (bodies and objects added and removed by id).
+//! - [`snapshot`]: a world's whole state as versioned bytes, restored bit for bit; atomic
+//!   snapshot files.
 //! - [`service`]: the daemon `swpd`: limits, request checks, the scene registry and workers,
 //!   frame streams, the demo scene; [`service::grpc`] is the gRPC edge, the only module that
 //!   knows `tonic::Status` and the generated wire types.
 //! - [`shm`]: shared-memory height maps for local renderers (iceoryx2): the frame header,
 //!   the publisher a scene worker owns, the subscriber renderers use.
 //!
-//! The physics core (scene, sph, solver, field, terrain, world) imports no network or IPC crate: only
+//! The physics core (scene, sph, solver, field, terrain, world, snapshot) imports no network or IPC crate: only
 //! [`service`] and [`shm`] do.
 
 pub mod analytic;
@@ -51,6 +53,7 @@ pub mod scene;
 pub mod service;
 pub mod shm;
 pub mod simulate;
+pub mod snapshot;
 pub mod solver;
 pub mod sph;
 pub mod terrain;

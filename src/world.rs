@@ -12,6 +12,7 @@ use std::sync::atomic::AtomicBool;
 use glam::DVec2;
 
 use crate::scene::{ObjectSpec, Scene, SceneError, Seeding, Shape, TerrainKeys, WaterBody};
+use crate::snapshot::{RunState, SavedBody, SavedObject, SavedSteps, Snapshot};
 use crate::solver::{BackendError, Device, ObjectMotion, Solver, SolverError, StepError, StepStats};
 use crate::sph::{CellSort, ParticleScratch, Particles};
 use crate::terrain::{Heightmap, Terrain};
@@ -31,6 +32,9 @@ pub enum WorldError {
     /// The solver refused the change.
     #[error(transparent)]
     Solver(#[from] SolverError),
+    /// A snapshot's state does not fit its scene.
+    #[error(transparent)]
+    Snapshot(#[from] crate::snapshot::SnapshotError),
     /// No water body with this id.
     #[error("no water body {0}")]
     UnknownBody(u64),
@@ -352,6 +356,100 @@ impl World {
         (keys.heightmap, keys.min, keys.max, keys.scale, keys.offset) = (None, None, None, None, None);
         self.set_terrain(keys)?;
         Ok(cells)
+    }
+
+    /// The world's whole state as a [`Snapshot`] (its run state left at the default, for the
+    /// caller to fill). A heightmap goes in as data: the file a scene named may not be there
+    /// where the snapshot is restored.
+    pub fn save(&self) -> Result<Snapshot, WorldError> {
+        let seeding = self.solver.snapshot()?;
+        let mut scene = self.scene.clone();
+        let keys = &mut scene.terrain;
+        if keys.map.is_some() {
+            (keys.heightmap, keys.min, keys.max, keys.scale, keys.offset) = (None, None, None, None, None);
+        }
+        let objects = seeding.objects.iter().zip(&self.objects);
+        let stats = self.stats();
+        Ok(Snapshot {
+            scene,
+            particles: seeding.particles,
+            objects: objects
+                .map(|(o, &id)| SavedObject {
+                    id,
+                    motion: ObjectMotion {
+                        position: o.position,
+                        angle: o.angle,
+                        velocity: o.velocity,
+                        angular_velocity: o.angular_velocity,
+                    },
+                })
+                .collect(),
+            bodies: self
+                .bodies
+                .iter()
+                .map(|b| SavedBody { id: b.id, first: b.particles.start, end: b.particles.end })
+                .collect(),
+            time: seeding.time,
+            outflow_volume: seeding.outflow_volume,
+            next_id: self.next_id,
+            next_particle: self.next_particle,
+            steps: SavedSteps { steps: stats.steps, dt_min: stats.dt_min, dt_max: stats.dt_max },
+            run: RunState::default(),
+        })
+    }
+
+    /// The world a [`Snapshot`] saved, on `device` (`fallback` as in [`World::new`]): the
+    /// objects are seeded again from their specs and set at their saved motions, so its next
+    /// step is the one the saved world would have taken. Refused (the world not built) if the
+    /// state does not fit the scene ([`Snapshot::check`]) or the particles pass the scene's
+    /// `solver.max_particles`.
+    pub fn restore(snapshot: Snapshot, device: Device, fallback: bool) -> Result<World, WorldError> {
+        snapshot.scene.validate()?;
+        snapshot.check()?;
+        let Snapshot {
+            scene,
+            particles,
+            objects: saved,
+            bodies,
+            time,
+            outflow_volume,
+            next_id,
+            next_particle,
+            steps,
+            ..
+        } = snapshot;
+        let mut objects = scene.seed_objects(particles.len())?;
+        for (seed, o) in objects.iter_mut().zip(&saved) {
+            let m = o.motion;
+            (seed.position, seed.angle, seed.velocity, seed.angular_velocity) =
+                (m.position, m.angle, m.velocity, m.angular_velocity);
+        }
+        let virtuals = objects.iter().map(|o| o.points.len()).collect();
+        let seeding = Seeding { particles, objects, time, outflow_volume };
+        let (count, limit) = (seeding.present() as u64, scene.solver.max_particles);
+        if count > limit {
+            return Err(SceneError::TooManyParticles { count, limit }.into());
+        }
+        let solver = device.solver(&scene, seeding, fallback)?;
+        let bodies = scene
+            .water
+            .iter()
+            .zip(&bodies)
+            .map(|(spec, b)| Body { id: b.id, spec: spec.clone(), particles: b.first..b.end })
+            .collect();
+        Ok(World {
+            objects: saved.iter().map(|o| o.id).collect(),
+            scene,
+            device,
+            fallback,
+            solver,
+            bodies,
+            virtuals,
+            next_id,
+            next_particle,
+            id_limit: u32::MAX,
+            earlier: StepStats::resumed(steps.steps, steps.dt_min, steps.dt_max),
+        })
     }
 
     /// Where object `id` is now.

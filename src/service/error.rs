@@ -24,6 +24,9 @@ pub enum ServiceError {
     /// A scene, body or object is not acceptable (the message names the key).
     #[error(transparent)]
     Scene(#[from] SceneError),
+    /// A `CreateScene` snapshot is refused.
+    #[error("snapshot: {0}")]
+    Snapshot(#[from] crate::snapshot::SnapshotError),
     /// A configured limit would be passed.
     #[error(transparent)]
     Limit(#[from] LimitError),

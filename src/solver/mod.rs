@@ -139,7 +139,7 @@ pub enum SolverError {
 
 /// Pose and velocity of an object: set by the caller between steps, advanced by the solver
 /// during them (a dynamic object's velocity by the water's load too).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct ObjectMotion {
     /// World position of the centroid, m.
     pub position: DVec2,

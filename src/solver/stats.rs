@@ -126,6 +126,12 @@ pub struct StepStats {
 }
 
 impl StepStats {
+    /// Counters that continue a run saved after `steps` steps of `dt_min` to `dt_max` s: what
+    /// a restored snapshot starts from (the passes' counts and times start again).
+    pub fn resumed(steps: u64, dt_min: f64, dt_max: f64) -> StepStats {
+        StepStats { steps, dt_min, dt_max, ..StepStats::default() }
+    }
+
     /// Records one run of `pass` that took `elapsed`.
     pub fn record(&mut self, pass: Pass, elapsed: Duration) {
         let i = pass.index();

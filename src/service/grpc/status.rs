@@ -1,19 +1,22 @@
 //! The one place a domain error becomes a gRPC status code.
 //!
-//! - INVALID_ARGUMENT: a field is missing or has a bad value (the message names it).
+//! - INVALID_ARGUMENT: a field is missing or has a bad value (the message names it), a
+//!   snapshot is damaged or does not fit its scene.
 //! - RESOURCE_EXHAUSTED: a configured limit would be passed (a `Step` ran past
 //!   `limits.max_step_seconds`), or a scene's queue is full.
 //! - ABORTED: a `Step` stopped because its scene was deleted or the daemon is shutting down.
 //! - CANCELLED: a `Step` stopped because its caller went away (nobody reads this one).
 //! - NOT_FOUND: no such scene, body or object.
 //! - FAILED_PRECONDITION: the request does not fit the scene's state or the daemon's config
-//!   (`Step` in real time, a refused unstable step, shared memory off, no GPU).
+//!   (`Step` in real time, a refused unstable step, shared memory off, no GPU, a snapshot of a
+//!   newer format version).
 //! - INTERNAL: the daemon or its device failed (a GPU read-back, a thread that would not start).
 
 use tonic::{Code, Status};
 
 use crate::scene::SceneError;
 use crate::service::error::{Halt, ServiceError};
+use crate::snapshot::SnapshotError;
 use crate::solver::{SolverError, StepError};
 use crate::world::WorldError;
 
@@ -47,6 +50,7 @@ fn code(e: &ServiceError) -> Code {
     match e {
         E::BadRequest { .. } => Code::InvalidArgument,
         E::Scene(s) => scene_code(s),
+        E::Snapshot(s) => snapshot_code(s),
         E::Limit(_) | E::QueueFull(_) => Code::ResourceExhausted,
         E::NoScene(_) | E::Deleted(_) => Code::NotFound,
         E::World(w) => world_code(w),
@@ -83,6 +87,18 @@ fn world_code(e: &WorldError) -> Code {
         WorldError::UnknownBody(_) | WorldError::UnknownObject(_) | WorldError::Solver(_) => Code::NotFound,
         WorldError::Step(s) => step_code(s),
         WorldError::Backend(_) => Code::FailedPrecondition,
+        WorldError::Snapshot(s) => snapshot_code(s),
+    }
+}
+
+fn snapshot_code(e: &SnapshotError) -> Code {
+    match e {
+        SnapshotError::TooLarge { .. } => Code::ResourceExhausted,
+        SnapshotError::NewerVersion { .. } => Code::FailedPrecondition,
+        SnapshotError::Scene(s) => scene_code(s),
+        SnapshotError::NotASnapshot | SnapshotError::Corrupt(_) | SnapshotError::Invalid { .. } => {
+            Code::InvalidArgument
+        }
     }
 }
 
