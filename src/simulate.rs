@@ -8,19 +8,29 @@ use std::fmt;
 use std::path::PathBuf;
 use std::time::Instant;
 
+use crate::field::next_due;
 use crate::field::RasterSpec;
 use crate::input::{ArgError, IsInput};
 use crate::output::{check_out_dir, write_outputs, Meta, OutputError, Outputs};
 use crate::scene::{preset, Scene, SceneError, PRESETS};
-use crate::solver::{make_solver, BackendChoice, BackendError, DeviceError, StepError};
+use crate::snapshot::file::{write_atomically, WriteError};
+use crate::snapshot::Snapshot;
+use crate::solver::{BackendChoice, BackendError, Device, DeviceError, StepError, TIME_SLACK};
+use crate::world::{Start, World, WorldError};
+use std::sync::atomic::AtomicBool;
 
 /// What to simulate, as the command line gives it.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct SimulateArgs {
-    /// Scene file (TOML); give this or `preset`.
+    /// Scene file (TOML); give this, `preset` or `resume`.
     pub scene: Option<PathBuf>,
     /// Built-in scene instead of a file.
     pub preset: Option<String>,
+    /// A snapshot to continue from instead of a scene (`swp simulate --resume`).
+    pub resume: Option<PathBuf>,
+    /// Write `snapshot.swpsnap` into the output folder every this many simulated seconds, and
+    /// at the end (`--save-every`).
+    pub save_every: Option<f64>,
     /// Simulated time to stop at, s (default for presets: the preset's own).
     pub until: Option<f64>,
     /// Output folder.
@@ -35,8 +45,23 @@ pub struct SimulateArgs {
 #[derive(Debug, thiserror::Error)]
 pub enum SimulateError {
     /// Neither a scene file nor a preset was given.
-    #[error("give a scene file or --preset NAME")]
+    #[error("give a scene file, --preset NAME or --resume SNAPSHOT")]
     NoScene,
+    /// The snapshot to resume from is refused.
+    #[error("{path}")]
+    Snapshot {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        #[source]
+        source: crate::snapshot::SnapshotError,
+    },
+    /// The world could not be built or saved (a snapshot whose state does not fit its scene).
+    #[error(transparent)]
+    World(#[from] WorldError),
+    /// A snapshot file could not be written.
+    #[error(transparent)]
+    SaveSnapshot(#[from] WriteError),
     /// No preset of that name.
     #[error("no preset `{name}`; presets are: {}", PRESETS.iter().map(|p| p.name).collect::<Vec<_>>().join(", "))]
     UnknownPreset {
@@ -102,28 +127,56 @@ impl IsInput for SimulateError {
             | SimulateError::Arg(_)
             | SimulateError::NotUtf8 { .. }
             | SimulateError::InFile { .. }
+            | SimulateError::Snapshot { .. }
             | SimulateError::Scene(_) => true,
+            SimulateError::World(WorldError::Backend(e)) => e.is_input(),
+            SimulateError::World(WorldError::Step(e)) => e.is_input(),
+            SimulateError::World(e) => !matches!(e, WorldError::Solver(_)),
             SimulateError::Backend(e) => e.is_input(),
             SimulateError::Step(e) => e.is_input(),
-            SimulateError::Read { .. } | SimulateError::Device(_) | SimulateError::Output(_) => false,
+            SimulateError::Read { .. }
+            | SimulateError::Device(_)
+            | SimulateError::Output(_)
+            | SimulateError::SaveSnapshot(_) => false,
         }
     }
 }
 
-/// A checked simulation: the scene read and valid, the time finite, the folder usable.
+/// A checked simulation: the scene (or snapshot) read and valid, the time finite, the folder
+/// usable.
 #[derive(Debug, Clone)]
 pub struct Simulation {
-    scene: Scene,
+    start: Start,
     until: f64,
     out: PathBuf,
     backend: BackendChoice,
+    save_every: Option<f64>,
 }
+
+/// The file `--save-every` writes in the output folder.
+pub const SNAPSHOT_FILE: &str = "snapshot.swpsnap";
 
 impl SimulateArgs {
     /// Reads the scene and checks everything that can be checked before simulating.
     pub fn load(&self) -> Result<Simulation, SimulateError> {
-        let (mut scene, default_until) = match (&self.scene, &self.preset) {
-            (Some(path), None) => {
+        if let Some(every) = self.save_every {
+            if !(every.is_finite() && every > 0.0) {
+                return Err(ArgError::new(
+                    "--save-every",
+                    format!("must be a positive number of seconds, got {every}"),
+                )
+                .into());
+            }
+        }
+        let (mut start, default_until) = match (&self.scene, &self.preset, &self.resume) {
+            (None, None, Some(path)) => {
+                let bytes = std::fs::read(path).map_err(|source| SimulateError::Read { path: path.clone(), source })?;
+                let limits = crate::snapshot::Limits::for_counts(u32::MAX as u64, crate::terrain::MAX_HEIGHTMAP_CELLS);
+                let snapshot = Snapshot::decode(&bytes, &limits)
+                    .map_err(|source| SimulateError::Snapshot { path: path.clone(), source })?;
+                (Start::Snapshot(Box::new(snapshot)), None)
+            }
+            (Some(path), None, None) => {
                 let bytes = std::fs::read(path).map_err(|source| SimulateError::Read { path: path.clone(), source })?;
                 let text = std::str::from_utf8(&bytes).map_err(|source| SimulateError::NotUtf8 {
                     path: path.clone(),
@@ -134,24 +187,32 @@ impl SimulateArgs {
                 let dir = path.parent().unwrap_or(std::path::Path::new("."));
                 let scene = Scene::from_toml_in(text, dir)
                     .map_err(|source| SimulateError::InFile { path: path.clone(), source })?;
-                (scene, None)
+                (Start::Scene(Box::new(scene)), None)
             }
-            (None, Some(name)) => {
+            (None, Some(name), None) => {
                 let p = preset(name).ok_or_else(|| SimulateError::UnknownPreset { name: name.clone() })?;
-                (p.scene()?, Some(p.until))
+                (Start::Scene(Box::new(p.scene()?)), Some(p.until))
             }
             _ => return Err(SimulateError::NoScene),
         };
-        let until =
-            self.until.or(default_until).ok_or_else(|| ArgError::new("--until", "is required for scene files"))?;
-        if !(until.is_finite() && until >= 0.0) {
-            return Err(ArgError::new("--until", format!("must be a finite time of at least 0, got {until}")).into());
+        let until = self
+            .until
+            .or(default_until)
+            .ok_or_else(|| ArgError::new("--until", "is required for scene files and snapshots"))?;
+        let from = match &start {
+            Start::Snapshot(s) => s.time,
+            Start::Scene(_) => 0.0,
+        };
+        if !(until.is_finite() && until >= from) {
+            return Err(
+                ArgError::new("--until", format!("must be a finite time of at least {from} s, got {until}")).into()
+            );
         }
         if let Some(limit) = self.max_particles {
-            scene.solver.max_particles = limit;
+            start.scene_mut().solver.max_particles = limit;
         }
         check_out_dir(&self.out)?;
-        Ok(Simulation { scene, until, out: self.out.clone(), backend: self.backend })
+        Ok(Simulation { start, until, out: self.out.clone(), backend: self.backend, save_every: self.save_every })
     }
 }
 
@@ -190,15 +251,23 @@ impl Simulation {
     /// writes the outputs.
     pub fn run(&self, progress: &mut dyn FnMut(f64)) -> Result<Simulated, SimulateError> {
         let started = Instant::now();
-        let mut solver = make_solver(self.backend, &self.scene)?;
-        tracing::info!(particles = solver.diagnostics()?.particles, until = self.until, "simulating");
-        solver.advance_to(self.until, progress)?;
-        let spec = RasterSpec::of_scene(&self.scene);
+        let device = Device::choose(self.backend)?;
+        let fallback = self.backend == BackendChoice::Auto;
+        let mut world = self.start.clone().build(device, fallback, &AtomicBool::new(false)).map_err(unwrap_world)?;
+        let scene = self.start.scene();
+        tracing::info!(particles = world.solver().diagnostics()?.particles, until = self.until, "simulating");
+        match self.save_every {
+            None => world.solver_mut().advance_to(self.until, progress)?,
+            Some(every) => self.advance_saving(&mut world, every, progress)?,
+        }
+        let stats = &world.stats();
+        let solver = world.solver_mut();
+        let spec = RasterSpec::of_scene(scene);
         let heights = solver.raster(&spec)?;
-        let terrain = self.scene.bed().map(|bed| bed.raster(&spec, self.scene.domain.min.into()));
+        let terrain = scene.bed().map(|bed| bed.raster(&spec, scene.domain.min.into()));
         let particles = solver.particles()?;
-        let objects = crate::solver::objects::states(solver.as_mut())?;
-        let (d, stats, info) = (solver.diagnostics()?, solver.stats(), solver.backend());
+        let objects = crate::solver::objects::states(solver)?;
+        let (d, info) = (solver.diagnostics()?, solver.backend());
         let meta = Meta {
             origin: heights.origin,
             cell: heights.cell,
@@ -229,6 +298,43 @@ impl Simulation {
         write_outputs(&self.out, &outputs)?;
         Ok(Simulated { meta, out: self.out.clone() })
     }
+
+    /// Steps to the end as a run without snapshots does (the same steps), writing the
+    /// snapshot at the first step (or GPU batch) past each multiple of `every` seconds and at
+    /// the end: a run that is stopped loses little more than `every` of simulated time, and
+    /// `--resume` goes on from where it got to.
+    fn advance_saving(
+        &self,
+        world: &mut World,
+        every: f64,
+        progress: &mut dyn FnMut(f64),
+    ) -> Result<(), SimulateError> {
+        std::fs::create_dir_all(&self.out).map_err(|source| OutputError::Io { path: self.out.clone(), source })?;
+        let path = self.out.join(SNAPSHOT_FILE);
+        loop {
+            let before = world.solver().time();
+            let due = next_due(before, 1.0 / every);
+            world.solver_mut().advance_while(self.until, &mut |t| {
+                progress(t);
+                t < due - TIME_SLACK
+            })?;
+            write_atomically(&path, &world.save()?.encode())?;
+            // Done, or (as `advance_to` ends) no time left that a step can take.
+            let now = world.solver().time();
+            if now >= self.until - TIME_SLACK || now <= before {
+                return Ok(());
+            }
+        }
+    }
+}
+
+/// A world's error as the simulation's own where it has one (a refused scene, no device).
+fn unwrap_world(e: WorldError) -> SimulateError {
+    match e {
+        WorldError::Scene(e) => SimulateError::Scene(e),
+        WorldError::Backend(e) => SimulateError::Backend(e),
+        e => SimulateError::World(e),
+    }
 }
 
 #[cfg(test)]
@@ -242,7 +348,7 @@ mod tests {
             until,
             out: PathBuf::from("/nonexistent/out"),
             backend: BackendChoice::Cpu,
-            max_particles: None,
+            ..SimulateArgs::default()
         }
     }
 

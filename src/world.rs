@@ -53,6 +53,42 @@ pub enum WorldError {
     },
 }
 
+/// Where a world comes from: a scene to seed, or a snapshot to restore.
+#[derive(Debug, Clone)]
+pub enum Start {
+    /// Seeded from a scene.
+    Scene(Box<Scene>),
+    /// Restored from a snapshot.
+    Snapshot(Box<Snapshot>),
+}
+
+impl Start {
+    /// The scene it starts.
+    pub fn scene(&self) -> &Scene {
+        match self {
+            Start::Scene(s) => s,
+            Start::Snapshot(s) => &s.scene,
+        }
+    }
+
+    /// The scene, to change its settings before the world is built (a limit applied).
+    pub fn scene_mut(&mut self) -> &mut Scene {
+        match self {
+            Start::Scene(s) => s,
+            Start::Snapshot(s) => &mut s.scene,
+        }
+    }
+
+    /// The world: seeded ([`World::seeded`], `cancel` as there) or restored
+    /// ([`World::restore`]).
+    pub fn build(self, device: Device, fallback: bool, cancel: &AtomicBool) -> Result<World, WorldError> {
+        match self {
+            Start::Scene(scene) => World::seeded(*scene, device, fallback, cancel),
+            Start::Snapshot(s) => World::restore(*s, device, fallback),
+        }
+    }
+}
+
 /// A water body in the world and the particles it seeded.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Body {

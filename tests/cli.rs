@@ -495,3 +495,67 @@ fn two_hundred_thousand_bodies_seed_in_linear_time() {
     let meta = std::fs::read_to_string(out.join("meta.json")).unwrap();
     assert!(meta.contains("\"particles\": 200000") || meta.contains("\"particles\":200000"), "{meta}");
 }
+
+/// `--save-every` writes a snapshot without changing the run; `--resume` goes on from it and
+/// ends where one run stopped at the snapshot's time and then continued ends, to the bit; a
+/// damaged snapshot is bad input naming the file.
+#[test]
+fn simulate_saves_snapshots_and_resumes_from_them_to_the_bit() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = |name: &str| tmp.path().join(name);
+    let run = |args: &[&str]| {
+        let o = swp(args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+    };
+    let (first, plain, resumed) = (dir("first"), dir("plain"), dir("resumed"));
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    run(&[
+        "simulate",
+        "--preset",
+        "barrels",
+        "--until",
+        "0.1",
+        "--save-every",
+        "0.03",
+        "--backend",
+        "cpu",
+        "--out",
+        &s(&first),
+    ]);
+    run(&["simulate", "--preset", "barrels", "--until", "0.1", "--backend", "cpu", "--out", &s(&plain)]);
+    for name in ["particles.npy", "heights.npy", "objects.json"] {
+        assert!(
+            std::fs::read(first.join(name)).unwrap() == std::fs::read(plain.join(name)).unwrap(),
+            "--save-every changed {name}"
+        );
+    }
+    let snapshot = first.join("snapshot.swpsnap");
+    run(&["simulate", "--resume", &s(&snapshot), "--until", "0.2", "--backend", "cpu", "--out", &s(&resumed)]);
+    // The same run in the library: to 0.1 s, then on to 0.2 s.
+    let scene = swp::scene::preset("barrels").unwrap().scene().unwrap();
+    let mut world = swp::world::World::new(scene, swp::solver::Device::Cpu, false).unwrap();
+    world.solver_mut().advance_to(0.1, &mut |_| {}).unwrap();
+    world.solver_mut().advance_to(0.2, &mut |_| {}).unwrap();
+    let expected: Vec<f32> = world.solver().particles().unwrap().into_iter().flatten().collect();
+    let got = swp::field::read_npy_f32(&std::fs::read(resumed.join("particles.npy")).unwrap()).unwrap();
+    assert!(got.data == expected, "the resumed run ends elsewhere than the run it continues");
+    let meta: serde_json::Value = serde_json::from_slice(&std::fs::read(resumed.join("meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["steps"].as_u64().unwrap(), world.stats().steps, "steps count from the scene's start");
+    assert_eq!(meta["time"].as_f64().unwrap(), world.solver().time());
+
+    let mut damaged = std::fs::read(&snapshot).unwrap();
+    damaged.truncate(damaged.len() - 10);
+    let bad = dir("bad.swpsnap");
+    std::fs::write(&bad, damaged).unwrap();
+    for (args, names) in [
+        (vec!["simulate", "--resume", &s(&bad), "--until", "0.2"], "bad.swpsnap"),
+        (vec!["simulate", "--resume", &s(&snapshot), "--until", "0.05"], "--until"),
+        (vec!["simulate", "--preset", "barrels", "--save-every", "0", "--until", "0.1"], "--save-every"),
+    ] {
+        let out = dir("never");
+        let o = swp(&[&args[..], &["--out", &s(&out)]].concat());
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(names), "{args:?} does not name {names}: {}", stderr(&o));
+        assert!(!out.exists(), "{args:?} wrote outputs");
+    }
+}

@@ -878,11 +878,13 @@ async fn swpd(toml: &str) -> (Reaped, String) {
         .spawn();
     let mut child = Reaped(spawned.unwrap());
     let mut lines = BufReader::new(child.0.stdout.take().unwrap()).lines();
-    let first = lines.next().unwrap().unwrap();
+    // The address is on the line that says it is serving (a line on restored scenes may come
+    // first).
+    let serving = lines.by_ref().map(|l| l.unwrap()).find(|l| l.contains("serving")).expect("swpd says it serves");
     // The rest of what it prints is read too: with the pipe closed, its next `println!` would
     // panic (broken pipe) and the daemon would be gone before the test talks to it.
     std::thread::spawn(move || lines.for_each(drop));
-    let addr = first.split_whitespace().find(|w| w.starts_with("127.0.0.1:")).expect(&first).to_string();
+    let addr = serving.split_whitespace().find(|w| w.starts_with("127.0.0.1:")).expect(&serving).to_string();
     (child, addr)
 }
 
@@ -1800,4 +1802,195 @@ async fn bad_terrain_requests_name_the_field_and_big_maps_are_refused_before_dec
     assert!(c.edit_terrain(edit(raise, 0.1, 0.25, circle(1.0, 0.5, 0.2))).await.is_ok(), "9 × 5 cells fit");
     // Nothing refused changed the scene: it steps on.
     step(c, &id, 3).await;
+}
+
+/// A dam break with a free box in it, and terrain raised under it by an edit: everything a
+/// snapshot holds.
+const SNAPSHOT_SCENE: &str = r#"
+[domain]
+min = [0.0, 0.0]
+max = [2.0, 0.6]
+boundary_x = "open"
+[solver]
+spacing = 0.04
+[[water]]
+rect = { min = [0.0, 0.0], max = [0.8, 0.6] }
+depth = 0.3
+[[object]]
+box = { center = [1.2, 0.3], size = [0.2, 0.2] }
+dynamic = true
+mass = 4.0
+"#;
+
+async fn save(c: &mut SimulationClient<Channel>, id: &str) -> pb::SaveSceneResponse {
+    c.save_scene(pb::SaveSceneRequest { scene_id: id.into() }).await.unwrap().into_inner()
+}
+
+async fn restore(c: &mut SimulationClient<Channel>, bytes: Vec<u8>) -> Result<String, tonic::Status> {
+    let r = pb::CreateSceneRequest {
+        source: Some(pb::create_scene_request::Source::Snapshot(bytes)),
+        ..Default::default()
+    };
+    Ok(c.create_scene(r).await?.into_inner().scene_id)
+}
+
+/// What two scenes are compared by: heights and velocities at points across the domain, the
+/// objects' poses, the time, the step count and the first frame of a height-field stream.
+async fn fingerprint(c: &mut SimulationClient<Channel>, id: &str) -> (Vec<u64>, Vec<u64>, u64, Vec<u8>) {
+    let points: Vec<[f64; 2]> = (0..40).map(|k| [0.05 * k as f64 + 0.01, 0.13 + 0.01 * (k % 30) as f64]).collect();
+    let mut bits: Vec<u64> = Vec::new();
+    for s in sample(c, id, &points).await {
+        bits.push(s.height.to_bits());
+        bits.extend(s.velocity.map(|v| [v.x.to_bits(), v.y.to_bits()]).into_iter().flatten());
+    }
+    let info = c.get_scene(pb::GetSceneRequest { scene_id: id.into() }).await.unwrap().into_inner();
+    let mut poses: Vec<u64> = vec![info.summary.unwrap().time.to_bits()];
+    for o in &info.objects {
+        let p = o.pose.unwrap();
+        poses.extend([p.position.unwrap().x, p.position.unwrap().y, p.angle, p.velocity.unwrap().x].map(f64::to_bits));
+    }
+    let stats = c.get_stats(pb::GetStatsRequest { scene_id: id.into() }).await.unwrap().into_inner();
+    let mut s = c.stream_height_field(stream_request(id, pb::Codec::RawF32, 10.0, 0.0)).await.unwrap().into_inner();
+    let frame = s.message().await.unwrap().unwrap().data.to_vec();
+    (bits, poses, stats.steps, frame)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_saved_scene_created_again_takes_the_same_steps_bit_for_bit() {
+    let mut d = Daemon::cpu().await;
+    let c = &mut d.client;
+    let r = pb::CreateSceneRequest {
+        source: Some(pb::create_scene_request::Source::Toml(SNAPSHOT_SCENE.into())),
+        start: pb::RunMode::LockStep as i32,
+        name: "harbour".into(),
+        ..Default::default()
+    };
+    let id = c.create_scene(r).await.unwrap().into_inner().scene_id;
+    let raise = pb::EditTerrainRequest {
+        scene_id: id.clone(),
+        shape: circle(1.6, 0.3, 0.2),
+        edit: pb::TerrainEdit::Raise as i32,
+        amount: 0.05,
+        cell: 0.1,
+    };
+    c.edit_terrain(raise).await.unwrap();
+    let seconds = |s: f64| pb::step_request::Amount::Seconds(s);
+    c.step(pb::StepRequest { scene_id: id.clone(), amount: Some(seconds(0.013)) }).await.unwrap();
+    let saved = save(c, &id).await;
+    assert!(
+        saved.particles > 100 && (saved.time - 0.013).abs() < 1e-6,
+        "{} particles at {}",
+        saved.particles,
+        saved.time
+    );
+    let copy = restore(c, saved.snapshot.clone()).await.unwrap();
+    assert_ne!(copy, id);
+    let list = c.list_scenes(pb::ListScenesRequest {}).await.unwrap().into_inner().scenes;
+    let summary = list.iter().find(|s| s.scene_id == copy).unwrap();
+    assert_eq!((summary.name.as_str(), summary.mode), ("harbour", pb::RunMode::LockStep as i32), "name and mode kept");
+    assert_eq!(summary.time, saved.time);
+    // Both go on to the same Step targets (the copy keeps the saved Step grid) and stay equal.
+    for k in 0..3 {
+        for scene in [&id, &copy] {
+            c.step(pb::StepRequest { scene_id: scene.clone(), amount: Some(seconds(0.02)) }).await.unwrap();
+        }
+        let (a, b) = (fingerprint(c, &id).await, fingerprint(c, &copy).await);
+        assert!(a == b, "after {} more Steps the copy differs from the saved scene", k + 1);
+    }
+    // The copy saves what the original saves.
+    assert_eq!(save(c, &id).await.snapshot, save(c, &copy).await.snapshot);
+
+    // Damaged snapshots are refused with what is wrong, and the daemon serves on.
+    let bytes = saved.snapshot;
+    let mut flipped = bytes.clone();
+    let middle = flipped.len() / 2;
+    flipped[middle] ^= 1;
+    let mut newer = bytes.clone();
+    newer[8] = 9;
+    for (bad, code, says) in [
+        (bytes[..bytes.len() - 7].to_vec(), Code::InvalidArgument, "corrupt or truncated"),
+        (flipped, Code::InvalidArgument, "corrupt or truncated"),
+        (b"not a snapshot".to_vec(), Code::InvalidArgument, "not a swp snapshot"),
+        (newer, Code::FailedPrecondition, "version 9 is newer"),
+    ] {
+        let e = restore(c, bad).await.unwrap_err();
+        assert_eq!(e.code(), code, "{}", e.message());
+        assert!(e.message().starts_with("snapshot: ") && e.message().contains(says), "{}", e.message());
+    }
+    let e = c.save_scene(pb::SaveSceneRequest { scene_id: "scene-99".into() }).await.unwrap_err();
+    assert_eq!(e.code(), Code::NotFound);
+    assert_eq!(c.list_scenes(pb::ListScenesRequest {}).await.unwrap().into_inner().scenes.len(), 2);
+    d.stop().await;
+}
+
+/// A snapshot of more particles than this daemon lets a scene hold is refused, naming the limit.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_snapshot_past_the_particle_limit_is_refused() {
+    let mut big = Daemon::cpu().await;
+    let id = create(&mut big.client, SNAPSHOT_SCENE, pb::RunMode::Paused).await;
+    let saved = save(&mut big.client, &id).await;
+    big.stop().await;
+    let limits = Limits { max_particles_per_scene: saved.particles - 1, ..Limits::default() };
+    let mut small = Daemon::start(Config { limits, ..cpu_config() }).await;
+    let e = restore(&mut small.client, saved.snapshot).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{}", e.message());
+    assert!(e.message().contains("limits.max_particles_per_scene"), "{}", e.message());
+    small.stop().await;
+}
+
+/// Sends SIGTERM to a `swpd` and waits for it to exit with success.
+async fn terminate(child: Reaped) {
+    let pid = child.0.id().to_string();
+    assert!(std::process::Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+    let mut child = child;
+    let status = tokio::task::spawn_blocking(move || child.0.wait().unwrap()).await.unwrap();
+    assert!(status.success(), "{status}");
+}
+
+/// Autosave and restore across restarts of the real daemon: each scene is written to
+/// `[snapshots] dir` every `every_seconds` and again at SIGTERM; a new daemon restores them
+/// under their own ids and run modes with the water as it was, refuses a damaged file by
+/// renaming it aside, gives new scenes ids past the restored ones, and DeleteScene removes a
+/// scene's file.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn autosaved_scenes_come_back_after_a_restart_and_a_damaged_file_is_put_aside() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = |every: f64| format!("[snapshots]\ndir = {:?}\nevery_seconds = {every}\nrestore = true\n", dir.path());
+    let file = |name: &str| dir.path().join(name);
+    // Saved while it runs, every 0.2 s.
+    let (child, addr) = swpd(&config(0.2)).await;
+    let mut c = SimulationClient::new(channel(&addr).await);
+    let id = create(&mut c, SNAPSHOT_SCENE, pb::RunMode::LockStep).await;
+    step(&mut c, &id, 20).await;
+    let path = file(&format!("{id}.swpsnap"));
+    let wait = async {
+        while !path.exists() {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    };
+    tokio::time::timeout(Duration::from_secs(20), wait).await.expect("the scene is autosaved while it runs");
+    terminate(child).await;
+    // Saved at SIGTERM: no periodic save in an hour, and the steps after the restore are there.
+    let (child, addr) = swpd(&config(3600.0)).await;
+    let mut c = SimulationClient::new(channel(&addr).await);
+    assert_eq!(total_steps(&mut c, &id).await, 20, "the restored scene has its steps");
+    step(&mut c, &id, 5).await;
+    let before = fingerprint(&mut c, &id).await;
+    terminate(child).await;
+    std::fs::write(file("scene-7.swpsnap"), b"SWPSNAP\0 cut short").unwrap();
+    let (_child, addr) = swpd(&config(3600.0)).await;
+    let mut c = SimulationClient::new(channel(&addr).await);
+    let scenes = c.list_scenes(pb::ListScenesRequest {}).await.unwrap().into_inner().scenes;
+    assert_eq!(scenes.iter().map(|s| s.scene_id.as_str()).collect::<Vec<_>>(), vec![id.as_str()], "{scenes:?}");
+    assert_eq!(scenes[0].mode, pb::RunMode::LockStep as i32);
+    let after = fingerprint(&mut c, &id).await;
+    assert!(before == after, "the restored scene is not the one that was stopped");
+    assert!(
+        file("scene-7.swpsnap.refused").exists() && !file("scene-7.swpsnap").exists(),
+        "the damaged file is put aside"
+    );
+    let fresh = create(&mut c, POND, pb::RunMode::Paused).await;
+    assert_ne!(fresh, id, "a new scene's id is past the restored ones");
+    c.delete_scene(pb::DeleteSceneRequest { scene_id: id.clone() }).await.unwrap();
+    assert!(!path.exists(), "a deleted scene's snapshot is removed");
 }

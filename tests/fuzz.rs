@@ -621,6 +621,7 @@ fn read_scene_file(bytes: &[u8], dir: &Path) -> Result<&'static str, TestCaseErr
         out: dir.join("out"),
         backend: BackendChoice::Cpu,
         max_particles: Some(MAX_PARTICLES),
+        ..SimulateArgs::default()
     };
     let loaded = args.load();
     match (std::str::from_utf8(bytes), loaded) {
@@ -651,6 +652,122 @@ fn read_scene_file(bytes: &[u8], dir: &Path) -> Result<&'static str, TestCaseErr
 const CALL: Duration = Duration::from_secs(20);
 /// How long a stream is read for a frame before it is dropped.
 const FRAME_WAIT: Duration = Duration::from_millis(100);
+
+// ---------------------------------------------------------------------------------------
+// Snapshots.
+
+/// A snapshot of the fixture after some steps and a terrain edit (a heightmap in it), with a
+/// dynamic object: its bytes, and its payload split into the JSON description and the arrays.
+struct SnapshotSeed {
+    bytes: Vec<u8>,
+    json: String,
+    arrays: Vec<u8>,
+}
+
+fn snapshot_seed() -> &'static SnapshotSeed {
+    static SEED: std::sync::OnceLock<SnapshotSeed> = std::sync::OnceLock::new();
+    SEED.get_or_init(|| {
+        let text = format!("{}dynamic = true\nmass = 2.0\n", fixture());
+        let scene = Scene::from_toml(&text).unwrap();
+        let mut w = World::new(scene, Device::Cpu, false).unwrap();
+        w.solver_mut().run_steps(5).unwrap();
+        let hill = swp::scene::Shape::Circle { center: glam::DVec2::new(1.5, 0.5), radius: 0.2 };
+        w.edit_terrain(&hill, swp::world::TerrainEdit::Raise, 0.05, 0.1, 10_000).unwrap();
+        let bytes = w.save().unwrap().encode();
+        let payload = zstd::decode_all(&bytes[24..]).unwrap();
+        let n = u32::from_le_bytes(payload[..4].try_into().unwrap()) as usize;
+        let json = String::from_utf8(payload[4..4 + n].to_vec()).unwrap();
+        SnapshotSeed { bytes, json, arrays: payload[4 + n..].to_vec() }
+    })
+}
+
+/// Bytes with a valid header and checksum around `payload`: what reaches the description's
+/// parser and the checks past zstd's checksum.
+fn framed(payload: &[u8]) -> Vec<u8> {
+    let mut c = zstd::bulk::Compressor::new(1).unwrap();
+    c.set_parameter(zstd::zstd_safe::CParameter::ChecksumFlag(true)).unwrap();
+    let mut out = swp::snapshot::MAGIC.to_vec();
+    out.extend(swp::snapshot::FORMAT_VERSION.to_le_bytes());
+    out.extend(0u32.to_le_bytes());
+    out.extend((payload.len() as u64).to_le_bytes());
+    out.extend(c.compress(payload).unwrap());
+    out
+}
+
+/// A snapshot damaged three ways: its bytes edited (cut, bytes inserted; the checksum
+/// refuses nearly all), or its description edited as text (numbers, values, lines) or its
+/// arrays' bytes changed, then framed again so the checks behind the checksum see them.
+fn mutated_snapshot() -> impl Strategy<Value = Vec<u8>> {
+    let whole = proptest::collection::vec(byte_edit(), 1..3).prop_map(|edits| {
+        let seed = snapshot_seed();
+        let mut b = seed.bytes.clone();
+        for e in &edits {
+            match e {
+                Edit::Truncate(i) => b.truncate(i.index(b.len() + 1)),
+                Edit::Insert(i, bytes) => {
+                    let at = i.index(b.len() + 1);
+                    b.splice(at..at, bytes.iter().copied());
+                }
+                _ => {
+                    let at = b.len() / 2;
+                    b[at] ^= 0x10;
+                }
+            }
+        }
+        b
+    });
+    let description = proptest::collection::vec(text_edit(), 1..4).prop_map(|edits| {
+        let seed = snapshot_seed();
+        let json = apply(&seed.json, &edits, true);
+        let mut payload = (json.len() as u32).to_le_bytes().to_vec();
+        payload.extend(json);
+        payload.extend(&seed.arrays);
+        framed(&payload)
+    });
+    let arrays = proptest::collection::vec((any::<Index>(), any::<u8>()), 1..6).prop_map(|flips| {
+        let seed = snapshot_seed();
+        let mut arrays = seed.arrays.clone();
+        for (i, byte) in flips {
+            let at = i.index(arrays.len());
+            arrays[at] = byte;
+        }
+        let mut payload = (seed.json.len() as u32).to_le_bytes().to_vec();
+        payload.extend(seed.json.as_bytes());
+        payload.extend(arrays);
+        framed(&payload)
+    });
+    prop_oneof![1 => Just(snapshot_seed().bytes.clone()), 2 => whole, 4 => description, 3 => arrays]
+}
+
+/// Damaged snapshots are refused with what is wrong, or restored to a world that steps (or
+/// refuses the step) without a panic; the undamaged one is restored.
+#[test]
+fn mutated_snapshots_are_restored_or_refused() {
+    let tally = Tally::default();
+    let limits = swp::snapshot::Limits::for_counts(MAX_PARTICLES, 1 << 20);
+    fuzz("snapshot", 2000, mutated_snapshot(), |bytes| {
+        let outcome = match swp::snapshot::Snapshot::decode(&bytes, &limits) {
+            Err(e) => {
+                prop_assert!(!e.to_string().trim().is_empty());
+                format!("decode refused: {}", e.to_string().split(':').next().unwrap_or_default())
+            }
+            Ok(s) => match World::restore(s, Device::Cpu, false) {
+                Err(e) => {
+                    prop_assert!(!e.to_string().trim().is_empty());
+                    "restore refused".to_string()
+                }
+                Ok(mut w) => match w.solver_mut().run_steps(3) {
+                    Ok(()) => "restored and stepped".to_string(),
+                    Err(_) => "restored, step refused".to_string(),
+                },
+            },
+        };
+        prop_assert!(bytes != snapshot_seed().bytes || outcome == "restored and stepped", "{outcome}");
+        tally.add(outcome);
+        Ok(())
+    });
+    tally.show("snapshot");
+}
 
 /// Small limits, so that a request at a limit is cheap to serve.
 fn fuzz_config(test: &str) -> Config {
@@ -763,9 +880,10 @@ fn judge<T>(
 }
 
 /// Every RPC of the service, as the proto declares them.
-const RPCS: [(&str, Shape); 21] = [
+const RPCS: [(&str, Shape); 22] = [
     ("CreateScene", Shape::Unary),
     ("DeleteScene", Shape::Unary),
+    ("SaveScene", Shape::Unary),
     ("ListScenes", Shape::Unary),
     ("GetScene", Shape::Unary),
     ("SpawnWaterBody", Shape::Unary),
@@ -1285,6 +1403,7 @@ fn create_request() -> impl Strategy<Value = pb::CreateSceneRequest> {
         2 => mutated(text_edit()).prop_map(|(seed, edits)| {
             Source::Toml(String::from_utf8(apply(seed, &edits, true)).expect("text edits keep UTF-8"))
         }),
+        1 => mutated_snapshot().prop_map(Source::Snapshot),
     ];
     // No "gpu": CI's lavapipe would make each such case a software-GPU scene, the GPU suites'
     // work, at a cost of seconds; "auto" takes a hardware GPU only.
@@ -1352,6 +1471,7 @@ fn move_request() -> impl Strategy<Value = (Id, pb::MoveObjectRequest)> {
 enum Op {
     Create(Box<pb::CreateSceneRequest>),
     Delete(Id),
+    Save(Id),
     List,
     Get(Id),
     Spawn(Id, pb::WaterBody),
@@ -1404,6 +1524,7 @@ fn op() -> impl Strategy<Value = Op> {
         1 => (id(), rate()).prop_map(|(i, rate)| Op::StreamObjects(i, rate)),
         2 => (id(), points).prop_map(|(i, p)| Op::Sample(i, p)),
         1 => id().prop_map(Op::Stats),
+        1 => id().prop_map(Op::Save),
         2 => (id(), shm_request()).prop_map(|(i, s)| Op::EnableShm(i, s)),
         1 => id().prop_map(Op::DisableShm),
         2 => (id(), prop::option::of(heightmap()), proptest::collection::vec(terrain_layer(), 0..3))
@@ -1420,6 +1541,7 @@ impl Op {
         match self {
             Op::Create(r) => c.create_scene(*r).await.map(drop),
             Op::Delete(i) => c.delete_scene(pb::DeleteSceneRequest { scene_id: i.of(fixture) }).await.map(drop),
+            Op::Save(i) => c.save_scene(pb::SaveSceneRequest { scene_id: i.of(fixture) }).await.map(drop),
             Op::List => c.list_scenes(pb::ListScenesRequest {}).await.map(drop),
             Op::Get(i) => c.get_scene(pb::GetSceneRequest { scene_id: i.of(fixture) }).await.map(drop),
             Op::Spawn(i, body) => c

@@ -1,5 +1,6 @@
 //! `swpd`: the water daemon game servers drive over gRPC. Thin: parse the configuration, set
-//! up logging, create the demo scene, call `swp::service::serve` until SIGINT or SIGTERM.
+//! up logging, restore the autosaved scenes, create the demo scene, call
+//! `swp::service::serve` until SIGINT or SIGTERM.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -16,7 +17,7 @@ use swp::solver::BackendChoice;
 #[derive(Debug, Parser)]
 #[command(version)]
 struct Args {
-    /// Configuration file (TOML: listen, token, backend, demo, [limits]).
+    /// Configuration file (TOML: listen, token, backend, demo, [limits], [snapshots]).
     #[arg(long)]
     config: Option<PathBuf>,
     /// Address to listen on (overrides the file); port 0 picks a free one.
@@ -98,8 +99,17 @@ async fn run(config: Config) -> anyhow::Result<()> {
         tokio::net::TcpListener::bind(config.listen).await.with_context(|| format!("binding {}", config.listen))?;
     let addr = listener.local_addr()?;
     let registry = Arc::new(Registry::new(config)?);
+    let restored = swp::service::autosave::restore_at_start(&registry).await;
+    if let (true, Some(dir)) = (restored > 0, &registry.config().snapshots.dir) {
+        println!("swpd: restored {restored} scenes from {}", dir.display());
+    }
     let service = tokio::spawn(swp::service::serve(listener, registry.clone(), shutdown_signal()?));
-    if let Some(c) = swp::service::demo::start(&registry).await.context("creating the demo scene")? {
+    // A daemon that restored its scenes has its demo among them.
+    let demo = match restored {
+        0 => swp::service::demo::start(&registry).await.context("creating the demo scene")?,
+        _ => None,
+    };
+    if let Some(c) = demo {
         println!(
             "swpd: demo scene {} ({}, {} particles, {}) running in real time",
             c.id,

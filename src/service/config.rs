@@ -4,6 +4,7 @@ use std::net::SocketAddr;
 
 use serde::Deserialize;
 
+use super::autosave::SnapshotSettings;
 use crate::logs::LogFormat;
 use crate::shm::ShmSettings;
 use crate::solver::BackendChoice;
@@ -42,6 +43,10 @@ pub struct Limits {
     /// counts until its first message; a pose stream for as long as it is open); one past it
     /// waits, unread, for a place. Each holds at most one decoded request message.
     pub max_requests: usize,
+    /// Largest request message the daemon decodes, bytes; a larger one is RESOURCE_EXHAUSTED.
+    /// A `CreateScene` snapshot is one message: a scene of `n` particles needs about
+    /// `28 n` bytes before compression (docs/snapshots.md).
+    pub max_message_bytes: usize,
     /// Health `Watch` streams open at once (health needs no token).
     pub max_health_watches: usize,
     /// Wall seconds one `Step` may run: a longer one stops between steps and is answered
@@ -66,6 +71,7 @@ impl Default for Limits {
             command_queue: 4096,
             max_connections: 256,
             max_requests: 256,
+            max_message_bytes: 4 << 20,
             max_health_watches: 64,
             max_step_seconds: 10.0,
         }
@@ -111,6 +117,8 @@ pub struct Config {
     pub network_threads: usize,
     /// How log lines are written on stderr: `text` (the default) or `json`.
     pub log_format: LogFormat,
+    /// `[snapshots]`: autosave and restore at start.
+    pub snapshots: SnapshotSettings,
 }
 
 impl Default for Config {
@@ -124,6 +132,7 @@ impl Default for Config {
             shm: ShmSettings::default(),
             network_threads: 0,
             log_format: LogFormat::Text,
+            snapshots: SnapshotSettings::default(),
         }
     }
 }
@@ -153,6 +162,9 @@ pub enum ConfigError {
     /// A `[shm]` value is out of range.
     #[error("config {0}")]
     Shm(String),
+    /// A `[snapshots]` value is out of range.
+    #[error("config `{0}`")]
+    Snapshots(String),
     /// No such preset for the demo scene.
     #[error("config `demo`: no preset named {0:?} (see `swp presets`)")]
     UnknownDemo(String),
@@ -199,6 +211,7 @@ impl Config {
         }
         self.shm.check().map_err(|e| ConfigError::Shm(e.to_string()))?;
         self.limits.check()?;
+        self.snapshots.check().map_err(ConfigError::Snapshots)?;
         if !self.demo.is_empty() && crate::scene::preset(&self.demo).is_none() {
             return Err(ConfigError::UnknownDemo(self.demo.clone()));
         }
@@ -238,6 +251,13 @@ mod tests {
         let e = Config::from_toml("log_format = \"xml\"").unwrap_err().to_string();
         assert!(e.contains("log_format") || e.contains("xml"), "{e}");
         assert!(c.network_thread_count() >= 1, "0 picks a count, never zero threads");
+        let s = Config::from_toml("[snapshots]\ndir = \"/var/lib/swpd\"\nevery_seconds = 5\nrestore = true").unwrap();
+        assert_eq!(s.snapshots.path_of("scene-3").unwrap(), std::path::Path::new("/var/lib/swpd/scene-3.swpsnap"));
+        assert!((s.snapshots.every_seconds, s.snapshots.restore) == (5.0, true));
+        let e = Config::from_toml("[snapshots]\nrestore = true").unwrap_err().to_string();
+        assert!(e.contains("snapshots.restore needs snapshots.dir"), "{e}");
+        let e = Config::from_toml("[snapshots]\ndir = \"x\"\nevery_seconds = 0").unwrap_err().to_string();
+        assert!(e.contains("snapshots.every_seconds"), "{e}");
         match Config::from_toml("[limits]\nmax_scene = 3") {
             Err(ConfigError::Parse(m)) => assert!(m.contains("max_scene"), "{m}"),
             other => panic!("{other:?}"),

@@ -7,7 +7,7 @@
 //! definitions.
 
 use super::config::Config;
-use super::grpc::{CONNECTION_WINDOW, MAX_MESSAGE_BYTES};
+use super::grpc::CONNECTION_WINDOW;
 
 /// Host bytes one particle (water or virtual) costs a scene at most: its state, the sort's
 /// scratch copy and its share of the neighbour search (76–88 B measured on the CPU backend at
@@ -42,6 +42,10 @@ pub struct MemoryBudget {
     pub shared_memory: u64,
     /// `max_requests` requests, each holding a decoded message and its encoded bytes.
     pub requests: u64,
+    /// One snapshot being encoded or decoded at a time (the registry's snapshot permit): its
+    /// payload at the largest scene, twice (the payload and the arrays or compressed copy
+    /// built from it).
+    pub snapshot: u64,
     /// `max_connections` connections, each buffering up to its HTTP/2 window of unread
     /// requests.
     pub connections: u64,
@@ -64,7 +68,9 @@ impl MemoryBudget {
             } else {
                 0
             },
-            requests: l.max_requests as u64 * 2 * MAX_MESSAGE_BYTES as u64,
+            requests: l.max_requests as u64 * 2 * l.max_message_bytes as u64,
+            snapshot: 2 * crate::snapshot::Limits::for_counts(l.max_particles_per_scene, l.max_terrain_cells as u64)
+                .max_bytes,
             connections: l.max_connections as u64 * CONNECTION_WINDOW as u64,
             health_watches: l.max_health_watches as u64 * WATCH_BYTES,
         }
@@ -77,6 +83,7 @@ impl MemoryBudget {
             + self.particles
             + self.streams
             + self.requests
+            + self.snapshot
             + self.connections
             + self.health_watches
     }
@@ -93,13 +100,14 @@ impl std::fmt::Display for MemoryBudget {
         write!(
             f,
             "{:.0} MiB: scenes {:.0}, terrain {:.0}, particles {:.0}, streams {:.0}, requests {:.0}, \
-             connections {:.0}, health watches {:.0}, and {:.0} MiB of shared memory",
+             snapshot {:.0}, connections {:.0}, health watches {:.0}, and {:.0} MiB of shared memory",
             mib(self.heap()),
             mib(self.scenes),
             mib(self.terrain),
             mib(self.particles),
             mib(self.streams),
             mib(self.requests),
+            mib(self.snapshot),
             mib(self.connections),
             mib(self.health_watches),
             mib(self.shared_memory)

@@ -5,12 +5,14 @@
 //!   limits let the daemon hold, in bytes; [`clock`]: the time real-time scenes follow.
 //! - [`request`]: every check of what a client asks for; [`error`]: what can go wrong.
 //! - [`registry`]: the scenes, their devices and threads; [`worker`]: one scene's loop;
+//!   [`autosave`]: every scene saved to `[snapshots] dir` now and then, restored at start;
 //!   [`frames`]: height-field streams and their encoder; [`demo`]: the scene swpd starts with.
 //! - [`grpc`]: the edge, and the only module that knows tonic's `Status` and the generated
 //!   wire types. [`serve`] is what the binary and the integration tests call: it serves on a
 //!   listener the caller bound (tests bind `127.0.0.1:0`) until `shutdown` resolves, then
 //!   stops every scene.
 
+pub mod autosave;
 pub mod budget;
 pub mod clock;
 pub mod config;

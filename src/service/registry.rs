@@ -19,7 +19,9 @@ use super::request;
 use super::worker::{Command, Mode, Reply, Setup, Summary, Worker};
 use crate::field::RasterSpec;
 use crate::scene::{Scene, WaterBody};
+use crate::snapshot::Snapshot;
 use crate::solver::{BackendChoice, BackendError, Device};
+use crate::world::Start;
 use crate::world::World;
 /// A live scene as handlers see it.
 #[derive(Debug)]
@@ -103,6 +105,8 @@ pub struct Registry {
     streams: Arc<StreamCount>,
     /// What open streams may hold, against `limits.max_stream_bytes`.
     stream_bytes: Arc<Budget>,
+    /// One snapshot encoded or decoded at a time: what the memory budget charges for them.
+    snapshots: tokio::sync::Semaphore,
 }
 
 impl Registry {
@@ -135,6 +139,7 @@ impl Registry {
             slots,
             streams: Arc::new(StreamCount::default()),
             stream_bytes,
+            snapshots: tokio::sync::Semaphore::new(1),
         }
     }
 
@@ -191,38 +196,95 @@ impl Registry {
     /// Seeds `scene` and starts its worker.
     pub async fn create(
         self: &Arc<Self>,
-        mut scene: Scene,
+        scene: Scene,
         name: String,
         backend: BackendChoice,
         mode: Mode,
     ) -> Result<Created, ServiceError> {
+        self.start(Start::Scene(Box::new(scene)), name, backend, Some(mode), None).await
+    }
+
+    /// Restores a snapshot as a new scene and starts its worker: under `id` where given (the
+    /// autosaved scenes restored at start keep theirs), a fresh id otherwise. An empty `name`
+    /// and no `mode` keep the snapshot's.
+    pub async fn restore(
+        self: &Arc<Self>,
+        snapshot: Snapshot,
+        name: String,
+        backend: BackendChoice,
+        mode: Option<Mode>,
+        id: Option<String>,
+    ) -> Result<Created, ServiceError> {
+        self.start(Start::Snapshot(Box::new(snapshot)), name, backend, mode, id).await
+    }
+
+    /// The daemon's one place for a snapshot being saved or restored, waited for: a snapshot
+    /// holds a copy of its scene's particles while it is encoded or decoded.
+    pub async fn snapshot_permit(&self) -> tokio::sync::SemaphorePermit<'_> {
+        self.snapshots.acquire().await.expect("the snapshot semaphore is never closed")
+    }
+
+    /// The limits a snapshot given to this daemon is decoded within.
+    pub fn snapshot_limits(&self) -> crate::snapshot::Limits {
+        let l = &self.config.limits;
+        crate::snapshot::Limits::for_counts(l.max_particles_per_scene, l.max_terrain_cells as u64)
+    }
+
+    /// Builds the world of `source` off the async threads and starts its worker.
+    async fn start(
+        self: &Arc<Self>,
+        mut source: Start,
+        name: String,
+        backend: BackendChoice,
+        mode: Option<Mode>,
+        id: Option<String>,
+    ) -> Result<Created, ServiceError> {
         let limits = &self.config.limits;
+        let run = match &source {
+            Start::Scene(_) => None,
+            Start::Snapshot(s) => Some(s.run.clone()),
+        };
+        let name = match (&run, name.is_empty()) {
+            (Some(run), true) => run.name.clone(),
+            _ => name,
+        };
+        let mode = mode.or(run.as_ref().map(|r| r.mode)).unwrap_or(Mode::Paused);
+        if let Some(id) = &id {
+            if self.scenes.lock().expect("registry lock").contains_key(id) {
+                return Err(ServiceError::Internal { what: "restoring a scene", reason: format!("{id} exists") });
+            }
+        }
         // The scene's own shared-memory frame, checked before any work.
+        let scene = source.scene();
         let shm = match scene.output.shared_memory {
             false => None,
             true => {
                 self.check_shm_enabled("output.shared_memory: ")?;
-                let spec = RasterSpec::of_scene(&scene);
+                let spec = RasterSpec::of_scene(scene);
                 request::check_frame(&spec, "output.cell", limits)?;
                 Some((spec, scene.output.shared_memory_rate()))
             }
         };
-        request::scene_shapes(&scene, limits)?;
+        request::scene_shapes(scene, limits)?;
         // Taken before seeding, which awaits: concurrent creates each hold a slot meanwhile.
         // The slot goes with the seeding to its blocking thread and comes back with the world:
         // a client that gives up mid-seeding cannot start more seedings than there are slots.
         let slot = self.slots.hold(1)?;
-        scene.solver.max_particles = scene.solver.max_particles.min(limits.max_particles_per_scene);
+        let settings = &mut source.scene_mut().solver;
+        settings.max_particles = settings.max_particles.min(limits.max_particles_per_scene);
         // The particles too are reserved before they exist, by a bound known from the shapes,
         // so concurrent creates cannot seed more than the budget between them.
-        let estimate = scene.max_particles_seeded().min(scene.solver.max_particles);
-        let mut held = self.budget.hold(estimate)?;
+        let estimate = match &source {
+            Start::Scene(scene) => scene.max_particles_seeded(),
+            Start::Snapshot(s) => s.particles.len() as u64,
+        };
+        let mut held = self.budget.hold(estimate.min(source.scene().solver.max_particles))?;
         let (device, fallback) = self.device(backend)?;
-        let base = Arc::new(scene.clone());
-        // Seeding and (on a GPU) buffer creation block: keep them off the async threads. A
-        // client that gives up stops the seeding at its next row.
-        let seeding = move |cancel: &AtomicBool| (World::seeded(scene, device, fallback, cancel), slot, held);
-        let (world, slot, held_back) = cancellable("seeding the scene", seeding).await?;
+        let base = Arc::new(source.scene().clone());
+        // Seeding, restoring and (on a GPU) buffer creation block: keep them off the async
+        // threads. A client that gives up stops the seeding at its next row.
+        let build = move |cancel: &AtomicBool| (source.build(device, fallback, cancel), slot, held);
+        let (world, slot, held_back) = cancellable("seeding the scene", build).await?;
         held = held_back;
         let world = world?;
         // Water particles are what a client is told; water and virtual ones are what is held.
@@ -230,8 +292,9 @@ impl Registry {
         let held_particles = particles + world.virtual_particles() as u64;
         held.resize(held_particles)?;
         let backend = world.solver().backend().backend.to_string();
-        let id = format!("scene-{}", self.next_id.fetch_add(1, Ordering::Relaxed));
-        let summary = Arc::new(Mutex::new(Summary { id: id.clone(), name, mode, time: 0.0, particles }));
+        let id = id.unwrap_or_else(|| format!("scene-{}", self.next_id.fetch_add(1, Ordering::Relaxed)));
+        let time = world.solver().time();
+        let summary = Arc::new(Mutex::new(Summary { id: id.clone(), name, mode, time, particles }));
         let (tx, rx) = sync_channel(limits.command_queue);
         let encoder = Encoder::new(&id)
             .map_err(|e| ServiceError::Internal { what: "starting the frame encoder", reason: e.to_string() })?;
@@ -242,6 +305,8 @@ impl Registry {
         let setup = Setup {
             rx,
             mode,
+            factor: run.as_ref().map_or(1.0, |r| r.real_time_factor),
+            requested: run.as_ref().map(|r| r.requested_time),
             summary: summary.clone(),
             budget: self.budget.clone(),
             reserved: held_particles,
@@ -267,12 +332,27 @@ impl Registry {
                 drop(slot);
             })
             .map_err(|e| ServiceError::Internal { what: "starting the scene thread", reason: e.to_string() })?;
-        self.scenes
-            .lock()
-            .expect("registry lock")
-            .insert(id.clone(), Handle { tx, scene: base, summary, stop, thread: Some(thread) });
+        let handle = Handle { tx, scene: base, summary, stop, thread: Some(thread) };
+        if let Some(taken) = self.insert(id.clone(), handle) {
+            self::stop(taken).await;
+            return Err(ServiceError::Internal { what: "restoring a scene", reason: format!("{id} exists") });
+        }
         tracing::info!(scene = %id, particles, backend, "scene created");
         Ok(Created { id, particles, backend, shm_service })
+    }
+
+    /// Adds a started scene under `id`, unless one has that id (a restore that raced a create
+    /// for it): that handle comes back. A fresh id also moves the next fresh id past it.
+    fn insert(&self, id: String, handle: Handle) -> Option<Handle> {
+        let mut scenes = self.scenes.lock().expect("registry lock");
+        if scenes.contains_key(&id) {
+            return Some(handle);
+        }
+        if let Some(n) = id.strip_prefix("scene-").and_then(|n| n.parse::<u64>().ok()) {
+            self.next_id.fetch_max(n.saturating_add(1), Ordering::Relaxed);
+        }
+        scenes.insert(id, handle);
+        None
     }
 
     /// Spawns `body` into `scene`: its particles are reserved by their bound and seeded on a
@@ -318,6 +398,7 @@ impl Registry {
     pub async fn delete(&self, id: &str) -> Result<(), ServiceError> {
         let handle = self.scenes.lock().expect("registry lock").remove(id).ok_or_else(|| ServiceError::no_scene(id))?;
         stop(handle).await;
+        super::autosave::forget(&self.config.snapshots, id);
         tracing::info!(scene = %id, "scene deleted");
         Ok(())
     }

@@ -173,6 +173,12 @@ bump = { center = [0.8, 2.4], radius = 0.4, height = 0.05 }
         for (name, mut a) in [("barrels", barrels.unwrap()), ("edited", edited_world())] {
             a.solver_mut().run_steps(15).unwrap();
             let bytes = a.save().unwrap().encode();
+            let n = a.solver().particles().unwrap().len();
+            println!(
+                "{name}: {n} particles in {} bytes ({:.1} a particle)",
+                bytes.len(),
+                bytes.len() as f64 / n as f64
+            );
             let mut b = World::restore(Snapshot::decode(&bytes, &limits()).unwrap(), Device::Cpu, false).unwrap();
             assert_eq!(b.save().unwrap().encode(), bytes, "{name}: a restored world saves the same bytes");
             a.solver_mut().run_steps(25).unwrap();

@@ -594,10 +594,23 @@ pub trait Solver: Send {
     /// Steps until simulated time reaches `until` exactly (the last step is shortened),
     /// calling `progress(time)` after each step.
     fn advance_to(&mut self, until: f64, progress: &mut dyn FnMut(f64)) -> Result<(), StepError> {
+        self.advance_while(until, &mut |t| {
+            progress(t);
+            true
+        })
+    }
+
+    /// [`advance_to`](Solver::advance_to), stopping early where `go_on(time)` returns false
+    /// (called after each step, or each batch of steps on the GPU): the steps taken are the
+    /// ones `advance_to` takes, so a caller that stops to save and then goes on changes
+    /// nothing.
+    fn advance_while(&mut self, until: f64, go_on: &mut dyn FnMut(f64) -> bool) -> Result<(), StepError> {
         // The slack keeps rounding from leaving a vanishing last step.
         while self.time() < until - TIME_SLACK {
             self.step_toward(until)?;
-            progress(self.time());
+            if !go_on(self.time()) {
+                break;
+            }
         }
         Ok(())
     }

@@ -307,7 +307,7 @@ mod tests {
             until: Some(0.01),
             out: out.clone(),
             backend: swp::solver::BackendChoice::Cpu,
-            max_particles: None,
+            ..Default::default()
         };
         let done = args.load().unwrap().run(&mut |_| {}).unwrap();
         let (h, heights, ground) = read_run(&out).unwrap();

@@ -29,11 +29,18 @@ pub struct Cli {
 pub enum Command {
     /// Run a scene until a time and write heights.npy, particles.npy and meta.json.
     Simulate {
-        /// Scene file (TOML). Give this or --preset.
+        /// Scene file (TOML). Give this, --preset or --resume.
         scene: Option<PathBuf>,
         /// Built-in scene instead of a file (see `swp presets`).
         #[arg(long, conflicts_with = "scene")]
         preset: Option<String>,
+        /// Continue from a snapshot (`--save-every`'s, or one swpd's SaveScene or autosave
+        /// wrote) instead of a scene.
+        #[arg(long, conflicts_with_all = ["scene", "preset"])]
+        resume: Option<PathBuf>,
+        /// Write OUT/snapshot.swpsnap every this many simulated seconds and at the end.
+        #[arg(long)]
+        save_every: Option<f64>,
         /// Simulated time to stop at, s (default for presets: the preset's own).
         #[arg(long)]
         until: Option<f64>,

@@ -72,8 +72,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 .collect();
             say(lines.concat())
         }
-        Command::Simulate { scene, preset, until, out, backend, max_particles } => {
-            let simulation = SimulateArgs { scene, preset, until, out, backend, max_particles }.load()?;
+        Command::Simulate { scene, preset, resume, save_every, until, out, backend, max_particles } => {
+            let args = SimulateArgs { scene, preset, resume, save_every, until, out, backend, max_particles };
+            let simulation = args.load()?;
             let until = simulation.until();
             let bar = progress_bar(until > 0.0, "{bar:40} {percent:>3}% t={msg} eta {eta}");
             bar.set_length(1000);

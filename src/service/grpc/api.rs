@@ -20,7 +20,18 @@ use crate::service::frames::{Counted, ObjectFrame, Slot, StreamPermit};
 use crate::service::registry::{Registry, SceneRef};
 use crate::service::request::{self, Amount};
 use crate::service::worker::{Command, Mode};
+use crate::snapshot::Snapshot;
 use crate::solver::BackendChoice;
+
+/// A created scene for the wire.
+fn created_message(c: crate::service::registry::Created) -> pb::CreateSceneResponse {
+    pb::CreateSceneResponse {
+        scene_id: c.id,
+        particles: c.particles,
+        backend: c.backend,
+        shared_memory_service: c.shm_service,
+    }
+}
 
 /// The gRPC service over a registry.
 #[derive(Debug, Clone)]
@@ -45,34 +56,56 @@ impl pb::simulation_server::Simulation for SimulationService {
         &self,
         request: Request<pb::CreateSceneRequest>,
     ) -> Result<Response<pb::CreateSceneResponse>, Status> {
-        let r = request.into_inner();
-        let scene = match &r.source {
-            Some(pb::create_scene_request::Source::Spec(s)) => {
-                let mut scene = scene_spec(s)?;
-                let max_cells = self.registry.config().limits.max_terrain_cells;
-                scene.terrain =
-                    convert::terrain_keys((&s.heightmap, &s.terrain), ("spec.", "terrain"), &scene, max_cells)?;
-                scene.validate().map_err(ServiceError::from)?;
-                scene
-            }
-            Some(pb::create_scene_request::Source::Toml(t)) => Scene::from_toml(t).map_err(ServiceError::from)?,
-            None => return Err(ServiceError::bad("source", "give a spec or toml").into()),
-        };
-        let mode = run_mode(r.start, "start")?.unwrap_or(Mode::Paused);
+        let mut r = request.into_inner();
         let backend = match r.backend.as_str() {
             "" => BackendChoice::Auto,
             name => name.parse().map_err(|_: crate::solver::UnknownBackend| {
                 ServiceError::bad("backend", format!("expected \"auto\", \"cpu\" or \"gpu\", got {}", quoted(name)))
             })?,
         };
-        let name = request::name(r.name)?;
-        let c = self.registry.create(scene, name, backend, mode).await?;
-        Ok(Response::new(pb::CreateSceneResponse {
-            scene_id: c.id,
-            particles: c.particles,
-            backend: c.backend,
-            shared_memory_service: c.shm_service,
-        }))
+        let mode = run_mode(r.start, "start")?;
+        let name = request::name(std::mem::take(&mut r.name))?;
+        let scene = match r.source.take() {
+            Some(pb::create_scene_request::Source::Snapshot(bytes)) => {
+                let _permit = self.registry.snapshot_permit().await;
+                let limits = self.registry.snapshot_limits();
+                let snapshot = tokio::task::spawn_blocking(move || Snapshot::decode(&bytes, &limits))
+                    .await
+                    .map_err(|e| ServiceError::Internal { what: "decoding the snapshot", reason: e.to_string() })?
+                    .map_err(ServiceError::from)?;
+                let c = self.registry.restore(snapshot, name, backend, mode, None).await?;
+                return Ok(Response::new(created_message(c)));
+            }
+            Some(pb::create_scene_request::Source::Spec(s)) => {
+                let mut scene = scene_spec(&s)?;
+                let max_cells = self.registry.config().limits.max_terrain_cells;
+                scene.terrain =
+                    convert::terrain_keys((&s.heightmap, &s.terrain), ("spec.", "terrain"), &scene, max_cells)?;
+                scene.validate().map_err(ServiceError::from)?;
+                scene
+            }
+            Some(pb::create_scene_request::Source::Toml(t)) => Scene::from_toml(&t).map_err(ServiceError::from)?,
+            None => return Err(ServiceError::bad("source", "give a spec, toml or snapshot").into()),
+        };
+        let c = self.registry.create(scene, name, backend, mode.unwrap_or(Mode::Paused)).await?;
+        Ok(Response::new(created_message(c)))
+    }
+
+    #[tracing::instrument(skip_all, fields(scene = %request.get_ref().scene_id))]
+    async fn save_scene(
+        &self,
+        request: Request<pb::SaveSceneRequest>,
+    ) -> Result<Response<pb::SaveSceneResponse>, Status> {
+        let scene = self.registry.get(&request.get_ref().scene_id)?;
+        let _permit = self.registry.snapshot_permit().await;
+        let snapshot = scene.ask(Command::Save).await?;
+        let (time, particles) = (snapshot.time, snapshot.particles.len() as u64);
+        // Compressing takes time in proportion to the scene: off the async threads, and off the
+        // scene's, which steps on meanwhile.
+        let bytes = tokio::task::spawn_blocking(move || snapshot.encode())
+            .await
+            .map_err(|e| ServiceError::Internal { what: "encoding the snapshot", reason: e.to_string() })?;
+        Ok(Response::new(pb::SaveSceneResponse { snapshot: bytes, time, particles }))
     }
 
     #[tracing::instrument(skip_all, fields(scene = %request.get_ref().scene_id))]

@@ -65,8 +65,10 @@ impl Background {
         Background::serve(Arc::new(Registry::new(config)?)).await
     }
 
-    /// Binds the registry's `listen` address and serves it until [`Background::stop`].
+    /// Binds the registry's `listen` address, restores the autosaved scenes where the config
+    /// says so, and serves until [`Background::stop`].
     pub async fn serve(registry: Arc<Registry>) -> Result<Background, ServeError> {
+        super::autosave::restore_at_start(&registry).await;
         let listen = registry.config().listen;
         let listener = TcpListener::bind(listen).await.map_err(|source| ServeError::Bind { addr: listen, source })?;
         let addr = listener.local_addr().map_err(|source| ServeError::Bind { addr: listen, source })?;
@@ -141,10 +143,6 @@ impl<S: tower::Service<R>, R, N> tower::Service<R> for Named<S, N> {
     }
 }
 
-/// Largest request message the daemon decodes, bytes (tonic's default, set explicitly since
-/// the memory budget counts it); a larger one is RESOURCE_EXHAUSTED.
-pub const MAX_MESSAGE_BYTES: usize = 4 << 20;
-
 /// HTTP/2 flow-control window of one request stream, bytes (see [`serve`]).
 pub const STREAM_WINDOW: u32 = 64 * 1024;
 /// HTTP/2 flow-control window of one connection, bytes.
@@ -175,7 +173,7 @@ pub async fn serve(
     let simulation = SimulationServer::new(SimulationService::new(registry.clone()))
         .accept_compressed(tonic::codec::CompressionEncoding::Zstd)
         .accept_compressed(tonic::codec::CompressionEncoding::Gzip)
-        .max_decoding_message_size(MAX_MESSAGE_BYTES);
+        .max_decoding_message_size(config.limits.max_message_bytes);
     let simulation = tonic::service::interceptor::InterceptedService::new(simulation, auth);
     // Every Simulation request being decoded or answered holds a place: what requests hold at
     // once is bounded by the config, not by how many a client sends. Health stays outside, so a
@@ -185,9 +183,17 @@ pub async fn serve(
     let simulation = codes::Codes(Named::<_, SimulationServer<SimulationService>>::new(limited));
     // Scenes stop first: that ends their streams, so the server's graceful shutdown (which
     // waits for open requests) does not wait for streams that would never end.
+    let autosave = tokio::spawn(super::autosave::run(registry.clone(), stopping.subscribe()));
+    // The last autosave runs after the signal and before the scenes stop, so what they
+    // simulated up to the signal is on disk.
     let stop_scenes = async {
         shutdown.await;
         let _ = stopping.send(true);
+        let _ = autosave.await;
+        if config.snapshots.dir.is_some() {
+            let saved = super::autosave::save_all(&registry).await;
+            tracing::info!(saved, "scenes saved at shutdown");
+        }
         registry.shutdown().await;
     };
     tonic::transport::Server::builder()

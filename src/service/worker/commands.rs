@@ -11,6 +11,7 @@ use crate::service::budget::{check_terrain_cells, Held};
 use crate::service::error::{Halt, ServiceError};
 use crate::service::frames::{self, ObjectFrame, ObjectSubscription, Slot, Subscription};
 use crate::service::request::{self, Amount, MAX_STEP_STEPS};
+use crate::snapshot::{RunState, Snapshot};
 use crate::solver::{SolverError, StepError};
 use crate::sph::Particles;
 use crate::world::WorldError;
@@ -117,8 +118,23 @@ impl Worker {
             Command::EditTerrain(e, reply) => {
                 let _ = reply.send(self.edit_terrain(*e));
             }
+            Command::Save(reply) => {
+                let r = self.save();
+                let _ = reply.send(r);
+            }
             Command::Shutdown => unreachable!("handled by the loop"),
         }
+    }
+
+    /// The world's snapshot with what this worker knows of its run. A real-time scene saves the
+    /// time it has reached (the wall clock's target is this daemon's, not the restorer's).
+    pub(super) fn save(&mut self) -> Result<Box<Snapshot>, ServiceError> {
+        let r = self.world.save();
+        let mut snapshot = Box::new(self.edited(r)?);
+        let name = self.summary.lock().expect("summary lock").name.clone();
+        snapshot.run =
+            RunState { name, mode: self.mode, real_time_factor: self.factor, requested_time: self.requested };
+        Ok(snapshot)
     }
 
     /// Gives `n` of the scene's particles back to the daemon's budget.

@@ -46,6 +46,10 @@ pub struct Setup {
     pub rx: Receiver<Command>,
     /// How it starts.
     pub mode: Mode,
+    /// Its real-time factor (1 for a new scene, a restored scene's own).
+    pub factor: f64,
+    /// Where `Step { seconds }` requests had taken a restored scene (its time for a new one).
+    pub requested: Option<f64>,
     /// Where it keeps what `ListScenes` shows.
     pub summary: Arc<Mutex<Summary>>,
     /// The daemon's particle budget, of which `reserved` is this scene's.
@@ -118,6 +122,8 @@ impl Worker {
         let Setup {
             rx,
             mode,
+            factor,
+            requested,
             summary,
             budget,
             reserved,
@@ -138,8 +144,8 @@ impl Worker {
             anchor: (clock.now(), time),
             clock,
             mode,
-            factor: 1.0,
-            requested: time,
+            factor,
+            requested: requested.unwrap_or(time),
             subs: Vec::new(),
             object_subs: Vec::new(),
             encoder,

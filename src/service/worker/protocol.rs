@@ -21,16 +21,8 @@ use crate::world::TerrainEdit;
 /// A reply to a handler.
 pub type Reply<T> = oneshot::Sender<Result<T, ServiceError>>;
 
-/// How a scene advances.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    /// Time stands still.
-    Paused,
-    /// Advances with the clock times the real-time factor.
-    RealTime,
-    /// Advances only on `Step`.
-    LockStep,
-}
+/// How a scene advances: the mode a snapshot saves.
+pub use crate::snapshot::RunMode as Mode;
 
 /// What `ListScenes` shows; kept current by the worker so listing needs no round trip.
 #[derive(Debug, Clone, PartialEq)]
@@ -121,6 +113,9 @@ pub enum Command {
     SetTerrain(Box<TerrainKeys>, Reply<(f64, u64)>),
     /// Edit the bed inside a shape; replies with the time and the heightmap's cells.
     EditTerrain(Box<TerrainEditing>, Reply<(f64, u64)>),
+    /// The world's whole state with the worker's run state (name, mode, factor, the Step
+    /// grid), for `SaveScene` and autosave.
+    Save(Reply<Box<crate::snapshot::Snapshot>>),
     /// Stop: streams end, the thread exits.
     Shutdown,
 }

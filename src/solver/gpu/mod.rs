@@ -1220,12 +1220,14 @@ impl Solver for GpuSolver {
     }
 
     /// Records many steps per submission and reads back only their sizes.
-    fn advance_to(&mut self, until: f64, progress: &mut dyn FnMut(f64)) -> Result<(), StepError> {
+    fn advance_while(&mut self, until: f64, go_on: &mut dyn FnMut(f64) -> bool) -> Result<(), StepError> {
         while self.time < until - super::TIME_SLACK {
             let remaining = until - self.time;
             let estimate = (remaining / self.last_dt.max(1e-9)).ceil().min(MAX_BATCH as f64) as u32;
             let taken = self.batch(remaining, estimate.max(1))?.taken;
-            progress(self.time);
+            if !go_on(self.time) {
+                break;
+            }
             if taken.is_empty() && self.time < until - super::TIME_SLACK {
                 // Nothing advanced although time is left: the remaining budget rounds to zero.
                 break;
