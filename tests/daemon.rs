@@ -1994,3 +1994,114 @@ async fn autosaved_scenes_come_back_after_a_restart_and_a_damaged_file_is_put_as
     c.delete_scene(pb::DeleteSceneRequest { scene_id: id.clone() }).await.unwrap();
     assert!(!path.exists(), "a deleted scene's snapshot is removed");
 }
+
+/// `GET path` over HTTP/1.0 to `addr`: the status code and the body.
+fn http_get(addr: std::net::SocketAddr, path: &str) -> (u16, String) {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    write!(s, "GET {path} HTTP/1.0\r\nHost: {addr}\r\n\r\n").unwrap();
+    let mut reply = String::new();
+    s.read_to_string(&mut reply).unwrap();
+    let status = reply.split_whitespace().nth(1).and_then(|c| c.parse().ok()).unwrap_or(0);
+    let body = reply.split_once("\r\n\r\n").map(|(_, b)| b.to_string()).unwrap_or_default();
+    (status, body)
+}
+
+/// The value of `series` (a line's name and labels, as the text format writes them) in
+/// metrics text.
+fn metric(text: &str, series: &str) -> Option<f64> {
+    text.lines().find_map(|l| l.strip_prefix(series)?.strip_prefix(' ')?.split_whitespace().next()?.parse().ok())
+}
+
+/// The metrics port: per-scene series for live scenes only (a deleted scene's are gone), and
+/// each RPC's calls by status code with a duration histogram; any other path is 404.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn metrics_count_each_scene_and_each_rpc_and_forget_deleted_scenes() {
+    let config = Config { metrics_listen: Some("127.0.0.1:0".parse().unwrap()), ..cpu_config() };
+    let mut d = Daemon::start(config).await;
+    let addr = d.server.metrics_addr.expect("a metrics port");
+    let c = &mut d.client;
+    let id = create(c, POND, pb::RunMode::LockStep).await;
+    step(c, &id, 7).await;
+    let _ = c.get_stats(pb::GetStatsRequest { scene_id: "scene-404".into() }).await.unwrap_err();
+    let text = tokio::task::spawn_blocking(move || http_get(addr, "/metrics")).await.unwrap();
+    assert_eq!(text.0, 200);
+    let text = text.1;
+    let scene = format!("{{scene=\"{id}\"}}");
+    assert_eq!(metric(&text, &format!("swpd_scene_steps_total{scene}")), Some(7.0), "{text}");
+    assert_eq!(metric(&text, &format!("swpd_scene_particles{scene}")), Some(1250.0), "{text}");
+    assert_eq!(metric(&text, "swpd_scenes"), Some(1.0));
+    assert!(metric(&text, &format!("swpd_scene_pass_seconds_total{{scene=\"{id}\",pass=\"height\"}}")).unwrap() > 0.0);
+    assert_eq!(metric(&text, "swpd_rpc_responses_total{method=\"Step\",code=\"Ok\"}"), Some(1.0), "{text}");
+    assert_eq!(metric(&text, "swpd_rpc_responses_total{method=\"GetStats\",code=\"NotFound\"}"), Some(1.0));
+    assert_eq!(metric(&text, "swpd_rpc_duration_seconds_count{method=\"CreateScene\"}"), Some(1.0));
+    c.delete_scene(pb::DeleteSceneRequest { scene_id: id.clone() }).await.unwrap();
+    let (after, missing) =
+        tokio::task::spawn_blocking(move || (http_get(addr, "/metrics").1, http_get(addr, "/nope"))).await.unwrap();
+    assert!(!after.contains(&id), "a deleted scene's series are gone:\n{after}");
+    assert_eq!(metric(&after, "swpd_scenes"), Some(0.0));
+    assert_eq!(missing.0, 404);
+    d.stop().await;
+}
+
+/// A real Prometheus (Debian's `prometheus`) scrapes the daemon's metrics port, and its HTTP API
+/// answers a query of one scene's step count with the daemon's. CI installs it and sets
+/// SWP_REQUIRE_PROMETHEUS=1; elsewhere the test says it skipped when there is none.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_real_prometheus_scrapes_the_metrics_port() {
+    let Ok(version) = std::process::Command::new("prometheus").arg("--version").output() else {
+        assert!(
+            !common::required("SWP_REQUIRE_PROMETHEUS"),
+            "SWP_REQUIRE_PROMETHEUS=1 but `prometheus` is not installed"
+        );
+        eprintln!("skipping the Prometheus scrape: `prometheus` not found (apt-get install prometheus)");
+        return;
+    };
+    assert!(version.status.success());
+    let config = Config { metrics_listen: Some("127.0.0.1:0".parse().unwrap()), ..cpu_config() };
+    let mut d = Daemon::start(config).await;
+    let target = d.server.metrics_addr.unwrap();
+    let id = create(&mut d.client, POND, pb::RunMode::LockStep).await;
+    step(&mut d.client, &id, 11).await;
+    let dir = tempfile::tempdir().unwrap();
+    let yml = dir.path().join("prometheus.yml");
+    std::fs::write(
+        &yml,
+        format!("global:\n  scrape_interval: 1s\nscrape_configs:\n  - job_name: swpd\n    static_configs:\n      - targets: ['{target}']\n"),
+    )
+    .unwrap();
+    let web = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap();
+    let child = std::process::Command::new("prometheus")
+        .arg(format!("--config.file={}", yml.display()))
+        .arg(format!("--storage.tsdb.path={}", dir.path().join("data").display()))
+        .arg(format!("--web.listen-address={web}"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let _prometheus = Reaped(child);
+    let query = format!("/api/v1/query?query=swpd_scene_steps_total%7Bscene%3D%22{id}%22%7D");
+    let answer = tokio::task::spawn_blocking(move || {
+        let until = std::time::Instant::now() + Duration::from_secs(60);
+        while std::time::Instant::now() < until {
+            if let Ok(s) = std::net::TcpStream::connect(web) {
+                drop(s);
+                let (status, body) = http_get(web, &query);
+                if status == 200 && body.contains("\"result\":[{") {
+                    return Some(body);
+                }
+            }
+            std::thread::sleep(Duration::from_millis(250));
+        }
+        None
+    })
+    .await
+    .unwrap()
+    .expect("Prometheus scraped the daemon within a minute");
+    let reply: serde_json::Value = serde_json::from_str(&answer).unwrap();
+    let sample = &reply["data"]["result"][0];
+    assert_eq!(sample["metric"]["job"], "swpd", "{answer}");
+    assert_eq!(sample["value"][1], "11", "the step count Prometheus stored: {answer}");
+    d.stop().await;
+}

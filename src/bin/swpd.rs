@@ -38,6 +38,9 @@ struct Args {
     /// Log lines on stderr: text or json (one object per line).
     #[arg(long)]
     log_format: Option<LogFormat>,
+    /// Serve Prometheus metrics (`GET /metrics`) on this address.
+    #[arg(long)]
+    metrics_listen: Option<SocketAddr>,
 }
 
 fn config(args: Args) -> anyhow::Result<Config> {
@@ -65,6 +68,9 @@ fn config(args: Args) -> anyhow::Result<Config> {
     }
     if let Some(f) = args.log_format {
         c.log_format = f;
+    }
+    if args.metrics_listen.is_some() {
+        c.metrics_listen = args.metrics_listen;
     }
     c.check()?;
     Ok(c)
@@ -103,7 +109,9 @@ async fn run(config: Config) -> anyhow::Result<()> {
     if let (true, Some(dir)) = (restored > 0, &registry.config().snapshots.dir) {
         println!("swpd: restored {restored} scenes from {}", dir.display());
     }
-    let service = tokio::spawn(swp::service::serve(listener, registry.clone(), shutdown_signal()?));
+    let metrics = swp::service::metrics::bind(&registry).await.context("binding metrics_listen")?;
+    let metrics_addr = metrics.as_ref().map(|l| l.local_addr()).transpose()?;
+    let service = tokio::spawn(swp::service::serve(listener, metrics, registry.clone(), shutdown_signal()?));
     // A daemon that restored its scenes has its demo among them.
     let demo = match restored {
         0 => swp::service::demo::start(&registry).await.context("creating the demo scene")?,
@@ -125,6 +133,9 @@ async fn run(config: Config) -> anyhow::Result<()> {
         }
     }
     println!("swpd: serving swp.v1.Simulation on {addr} (backend auto → {})", registry.auto_backend());
+    if let Some(m) = metrics_addr {
+        println!("  metrics:        {}", swp::service::metrics::describe(m));
+    }
     println!("  list the API:   grpcurl -plaintext {addr} list swp.v1.Simulation");
     println!("  list scenes:    grpcurl -plaintext {addr} swp.v1.Simulation/ListScenes");
     println!("  Python client:  python clients/python/game_server.py --address {addr}");

@@ -119,6 +119,8 @@ pub struct Config {
     pub log_format: LogFormat,
     /// `[snapshots]`: autosave and restore at start.
     pub snapshots: SnapshotSettings,
+    /// Where Prometheus scrapes `GET /metrics`; unset (the default): no metrics port.
+    pub metrics_listen: Option<SocketAddr>,
 }
 
 impl Default for Config {
@@ -133,6 +135,7 @@ impl Default for Config {
             network_threads: 0,
             log_format: LogFormat::Text,
             snapshots: SnapshotSettings::default(),
+            metrics_listen: None,
         }
     }
 }

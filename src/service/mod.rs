@@ -2,7 +2,8 @@
 //! `swp.v1.Simulation` gRPC API (plus `grpc.health.v1` and server reflection, v1 and v1alpha).
 //!
 //! - [`config`]: `swpd.toml`; [`budget`]: the limits every scene shares; [`memory`]: what the
-//!   limits let the daemon hold, in bytes; [`clock`]: the time real-time scenes follow.
+//!   limits let the daemon hold, in bytes; [`clock`]: the time real-time scenes follow;
+//!   [`metrics`]: the Prometheus port.
 //! - [`request`]: every check of what a client asks for; [`error`]: what can go wrong.
 //! - [`registry`]: the scenes, their devices and threads; [`worker`]: one scene's loop;
 //!   [`autosave`]: every scene saved to `[snapshots] dir` now and then, restored at start;
@@ -21,6 +22,7 @@ pub mod error;
 pub mod frames;
 pub mod grpc;
 pub mod memory;
+pub mod metrics;
 pub mod registry;
 pub mod request;
 pub mod worker;

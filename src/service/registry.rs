@@ -107,6 +107,8 @@ pub struct Registry {
     stream_bytes: Arc<Budget>,
     /// One snapshot encoded or decoded at a time: what the memory budget charges for them.
     snapshots: tokio::sync::Semaphore,
+    /// Every RPC's duration and status, for the metrics port.
+    rpc: Arc<super::metrics::RpcMetrics>,
 }
 
 impl Registry {
@@ -140,6 +142,7 @@ impl Registry {
             streams: Arc::new(StreamCount::default()),
             stream_bytes,
             snapshots: tokio::sync::Semaphore::new(1),
+            rpc: Arc::default(),
         }
     }
 
@@ -216,6 +219,11 @@ impl Registry {
         id: Option<String>,
     ) -> Result<Created, ServiceError> {
         self.start(Start::Snapshot(Box::new(snapshot)), name, backend, mode, id).await
+    }
+
+    /// The RPC metrics the gRPC edge records into.
+    pub fn rpc_metrics(&self) -> &Arc<super::metrics::RpcMetrics> {
+        &self.rpc
     }
 
     /// The daemon's one place for a snapshot being saved or restored, waited for: a snapshot

@@ -503,6 +503,7 @@ pub fn stats_message(s: SceneStats) -> pb::SceneStats {
         dt_min: s.dt_min,
         dt_max: s.dt_max,
         lag_dropped: s.lag_dropped,
+        real_time_lag: s.lag,
         error: s.error,
         mode: mode_message(s.mode) as i32,
         shared_memory_service: shm.map_or(String::new(), |p| p.service_name.clone()),

@@ -8,6 +8,7 @@ mod connections;
 mod convert;
 mod health;
 pub mod proto;
+mod recorded;
 mod status;
 
 use std::future::Future;
@@ -55,6 +56,8 @@ pub enum ServeError {
 pub struct Background {
     /// Where it listens.
     pub addr: std::net::SocketAddr,
+    /// Where it serves its metrics, when `metrics_listen` is set.
+    pub metrics_addr: Option<std::net::SocketAddr>,
     stop: tokio::sync::oneshot::Sender<()>,
     task: tokio::task::JoinHandle<Result<(), ServeError>>,
 }
@@ -72,11 +75,15 @@ impl Background {
         let listen = registry.config().listen;
         let listener = TcpListener::bind(listen).await.map_err(|source| ServeError::Bind { addr: listen, source })?;
         let addr = listener.local_addr().map_err(|source| ServeError::Bind { addr: listen, source })?;
+        let bind_metrics =
+            |source| ServeError::Bind { addr: registry.config().metrics_listen.unwrap_or(listen), source };
+        let metrics = super::metrics::bind(&registry).await.map_err(bind_metrics)?;
+        let metrics_addr = metrics.as_ref().map(|l| l.local_addr()).transpose().map_err(bind_metrics)?;
         let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-        let task = tokio::spawn(serve(listener, registry, async {
+        let task = tokio::spawn(serve(listener, metrics, registry, async {
             let _ = stopped.await;
         }));
-        Ok(Background { addr, stop, task })
+        Ok(Background { addr, metrics_addr, stop, task })
     }
 
     /// Shuts down gracefully (scenes stop, streams end) and waits for it.
@@ -148,10 +155,11 @@ pub const STREAM_WINDOW: u32 = 64 * 1024;
 /// HTTP/2 flow-control window of one connection, bytes.
 pub const CONNECTION_WINDOW: u32 = 8 * 1024 * 1024;
 
-/// Serves `registry` on `listener` until `shutdown` resolves, then stops every scene and
-/// finishes the requests in flight.
+/// Serves `registry` on `listener` (and its metrics on `metrics`, where given) until
+/// `shutdown` resolves, then stops every scene and finishes the requests in flight.
 pub async fn serve(
     listener: TcpListener,
+    metrics: Option<TcpListener>,
     registry: Arc<Registry>,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), ServeError> {
@@ -181,9 +189,14 @@ pub async fn serve(
     let limited =
         tower::Layer::layer(&tower::limit::GlobalConcurrencyLimitLayer::new(config.limits.max_requests), simulation);
     let simulation = codes::Codes(Named::<_, SimulationServer<SimulationService>>::new(limited));
+    // Recorded outside the rewrite, so the metrics count the codes clients see.
+    let simulation = recorded::Recorded::new(simulation, registry.rpc_metrics().clone());
     // Scenes stop first: that ends their streams, so the server's graceful shutdown (which
     // waits for open requests) does not wait for streams that would never end.
     let autosave = tokio::spawn(super::autosave::run(registry.clone(), stopping.subscribe()));
+    if let Some(listener) = metrics {
+        tokio::spawn(super::metrics::serve(listener, registry.clone(), stopping.subscribe()));
+    }
     // The last autosave runs after the signal and before the scenes stop, so what they
     // simulated up to the signal is on disk.
     let stop_scenes = async {

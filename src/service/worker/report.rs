@@ -61,6 +61,8 @@ pub struct SceneStats {
     pub dt_max: f64,
     /// Simulated seconds given up because stepping fell behind real time.
     pub lag_dropped: f64,
+    /// How far simulated time is behind the clock's target now, s (0 unless in real time).
+    pub lag: f64,
     /// Why the scene was paused, if it was by a failure.
     pub error: String,
     /// Run mode.
@@ -118,6 +120,10 @@ impl Worker {
             dt_min: s.dt_min,
             dt_max: s.dt_max,
             lag_dropped: self.lag_dropped,
+            lag: match self.mode {
+                Mode::RealTime => (self.target_time() - solver.time()).max(0.0),
+                Mode::Paused | Mode::LockStep => 0.0,
+            },
             error: self.error.clone(),
             mode: self.mode,
             shm: self.shm.stats(),
