@@ -318,7 +318,8 @@ impl Simulation {
                 progress(t);
                 t < due - TIME_SLACK
             })?;
-            write_atomically(&path, &world.save()?.encode())?;
+            let bytes = world.save()?.encode().map_err(WorldError::from)?;
+            write_atomically(&path, &bytes)?;
             // Done, or (as `advance_to` ends) no time left that a step can take.
             let now = world.solver().time();
             if now >= self.until - TIME_SLACK || now <= before {

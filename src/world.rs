@@ -121,6 +121,10 @@ pub struct World {
     id_limit: u32,
     /// Counters of the solvers that edits replaced.
     earlier: StepStats,
+    /// The step count when an object was last moved or pushed between steps, while no step
+    /// has followed: the solver then holds forces of the state before the change, which a
+    /// solver built from a snapshot would compute afresh (see [`World::save`]).
+    changed_at: Option<u64>,
 }
 
 impl std::fmt::Debug for World {
@@ -166,6 +170,7 @@ impl World {
             next_particle,
             id_limit: u32::MAX,
             earlier: StepStats::default(),
+            changed_at: None,
         })
     }
 
@@ -397,8 +402,22 @@ impl World {
     /// The world's whole state as a [`Snapshot`] (its run state left at the default, for the
     /// caller to fill). A heightmap goes in as data: the file a scene named may not be there
     /// where the snapshot is restored.
-    pub fn save(&self) -> Result<Snapshot, WorldError> {
-        let seeding = self.solver.snapshot()?;
+    ///
+    /// After a step, a solver built from the snapshot computes the forces, heights and the
+    /// next step's size this one holds. An object moved (or pushed) since the last step is
+    /// different: this solver still holds the forces of the state before the move, and water
+    /// a dynamic body pushed out is out of cell order. Saving then rebuilds this world's solver
+    /// from its own snapshot first, as every edit does, so that the saved world and the
+    /// restored one take the same next step.
+    pub fn save(&mut self) -> Result<Snapshot, WorldError> {
+        if self.changed_at.is_some_and(|at| at == self.stats().steps) {
+            let seeding = self.solver.snapshot()?;
+            self.replace(self.scene.clone(), seeding)?;
+        }
+        self.changed_at = None;
+        let mut seeding = self.solver.snapshot()?;
+        // Computed again by a restored solver: not kept.
+        (seeding.particles.acc, seeding.particles.h) = (Vec::new(), Vec::new());
         let mut scene = self.scene.clone();
         let keys = &mut scene.terrain;
         if keys.map.is_some() {
@@ -444,7 +463,7 @@ impl World {
         snapshot.check()?;
         let Snapshot {
             scene,
-            particles,
+            mut particles,
             objects: saved,
             bodies,
             time,
@@ -454,6 +473,10 @@ impl World {
             steps,
             ..
         } = snapshot;
+        // Heights and accelerations are not kept: the solver computes them.
+        let n = particles.len();
+        particles.acc.resize(n, glam::Vec2::ZERO);
+        particles.h.resize(n, 0.0);
         let mut objects = scene.seed_objects(particles.len())?;
         for (seed, o) in objects.iter_mut().zip(&saved) {
             let m = o.motion;
@@ -485,6 +508,7 @@ impl World {
             next_particle,
             id_limit: u32::MAX,
             earlier: StepStats::resumed(steps.steps, steps.dt_min, steps.dt_max),
+            changed_at: None,
         })
     }
 
@@ -523,6 +547,7 @@ impl World {
     /// Sets object `id`'s pose and velocity (between steps).
     pub fn move_object(&mut self, id: u64, motion: ObjectMotion) -> Result<(), WorldError> {
         let k = self.object_index(id)?;
+        self.changed_at = Some(self.stats().steps);
         Ok(self.solver.set_object_motion(k, motion)?)
     }
 
@@ -534,6 +559,7 @@ impl World {
             Some(at) => at,
             None => self.solver.object_motion(k)?.position,
         };
+        self.changed_at = Some(self.stats().steps);
         self.solver.apply_impulse(k, impulse, at)?;
         Ok(self.solver.object_motion(k)?)
     }

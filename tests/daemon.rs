@@ -1876,6 +1876,10 @@ async fn a_saved_scene_created_again_takes_the_same_steps_bit_for_bit() {
     c.edit_terrain(raise).await.unwrap();
     let seconds = |s: f64| pb::step_request::Amount::Seconds(s);
     c.step(pb::StepRequest { scene_id: id.clone(), amount: Some(seconds(0.013)) }).await.unwrap();
+    // Moved onto the water just before the save: the saved scene and its copy both go on from
+    // the state after the move.
+    let pose = pb::ObjectPose { position: v(1.15, 0.32), angle: 0.2, velocity: v(0.3, 0.0), angular_velocity: 0.5 };
+    c.move_object(pb::MoveObjectRequest { scene_id: id.clone(), object_id: 2, pose: Some(pose) }).await.unwrap();
     let saved = save(c, &id).await;
     assert!(
         saved.particles > 100 && (saved.time - 0.013).abs() < 1e-6,
@@ -2103,5 +2107,119 @@ async fn a_real_prometheus_scrapes_the_metrics_port() {
     let sample = &reply["data"]["result"][0];
     assert_eq!(sample["metric"]["job"], "swpd", "{answer}");
     assert_eq!(sample["value"][1], "11", "the step count Prometheus stored: {answer}");
+    d.stop().await;
+}
+
+/// Draining (what SIGTERM starts): new scenes are refused with UNAVAILABLE and a Step in
+/// progress stops with ABORTED at its next step, keeping what it simulated.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_draining_daemon_refuses_new_scenes_and_stops_steps() {
+    let config = Config { limits: Limits { max_step_seconds: 600.0, ..Limits::default() }, ..cpu_config() };
+    let registry = Arc::new(Registry::new(config).unwrap());
+    let mut d = Daemon::serve(registry.clone()).await;
+    let id = create(&mut d.client, LONG_DAM, pb::RunMode::LockStep).await;
+    let mut stepper = d.client.clone();
+    let request = million_steps(&id);
+    let stepping = tokio::spawn(async move { stepper.step(request).await });
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    registry.drain();
+    let e =
+        tokio::time::timeout(Duration::from_secs(20), stepping).await.expect("the Step stops").unwrap().unwrap_err();
+    assert_eq!(e.code(), Code::Aborted, "{e:?}");
+    assert!(total_steps(&mut d.client, &id).await > 0, "the Step kept what it simulated");
+    let r = pb::CreateSceneRequest {
+        source: Some(pb::create_scene_request::Source::Toml(POND.into())),
+        ..Default::default()
+    };
+    let e = d.client.create_scene(r).await.unwrap_err();
+    assert_eq!(e.code(), Code::Unavailable, "{e:?}");
+    assert!(e.message().contains("shutting down"), "{}", e.message());
+    d.stop().await;
+}
+
+/// At shutdown a watcher of the daemon's health sees NOT_SERVING (an orchestrator watching it
+/// stops routing), and a height-field stream ends with UNAVAILABLE saying why.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shutdown_turns_health_off_first_and_ends_streams_with_unavailable() {
+    use tonic_health::pb::{health_client::HealthClient, HealthCheckRequest};
+    use tonic_health::ServingStatus;
+    let mut d = Daemon::cpu().await;
+    let id = create(&mut d.client, POND, pb::RunMode::RealTime).await;
+    let mut stream =
+        d.client.stream_height_field(stream_request(&id, pb::Codec::Swpz, 10.0, 1e-3)).await.unwrap().into_inner();
+    stream.message().await.unwrap().expect("the first frame");
+    let mut health = HealthClient::new(d.channel.clone());
+    let mut watch = health.watch(HealthCheckRequest { service: String::new() }).await.unwrap().into_inner();
+    assert_eq!(watch.message().await.unwrap().unwrap().status, ServingStatus::Serving as i32);
+    let stopping = tokio::spawn(d.stop());
+    let next = tokio::time::timeout(Duration::from_secs(10), watch.message()).await.expect("a status at shutdown");
+    assert_eq!(next.unwrap().unwrap().status, ServingStatus::NotServing as i32, "health turns NOT_SERVING");
+    let ended = async {
+        loop {
+            match stream.message().await {
+                Ok(Some(_)) => continue,
+                other => return other,
+            }
+        }
+    };
+    let e = tokio::time::timeout(Duration::from_secs(20), ended).await.expect("the stream ends").unwrap_err();
+    assert_eq!(e.code(), Code::Unavailable, "{e:?}");
+    assert!(e.message().contains("shutting down"), "{}", e.message());
+    stopping.await.unwrap();
+}
+
+/// Each scene has a health service named by its id: SERVING while it runs, NOT_SERVING once it
+/// paused itself on a failure, NOT_FOUND once deleted.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn each_scene_has_its_own_health_service() {
+    use tonic_health::pb::{health_client::HealthClient, HealthCheckRequest};
+    use tonic_health::ServingStatus;
+    let mut d = Daemon::cpu().await;
+    let mut health = HealthClient::new(d.channel.clone());
+    // A fixed step far too large for 1 m of water: real time refuses it and pauses the scene.
+    let unstable = format!(
+        "{}\n",
+        POND.replace("spacing = 0.04", "spacing = 0.04\ndt = 0.5").replace("depth = 0.2", "depth = 1.0")
+    );
+    let (good, bad) = (
+        create(&mut d.client, POND, pb::RunMode::Paused).await,
+        create(&mut d.client, &unstable, pb::RunMode::RealTime).await,
+    );
+    let status_of = |id: String| {
+        let mut health = health.clone();
+        async move {
+            let until = std::time::Instant::now() + Duration::from_secs(10);
+            loop {
+                let r = health.check(HealthCheckRequest { service: id.clone() }).await;
+                let now = r.map(|r| r.into_inner().status).map_err(|e| e.code());
+                if std::time::Instant::now() > until || now != Err(Code::NotFound) {
+                    return now;
+                }
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+        }
+    };
+    assert_eq!(status_of(good.clone()).await, Ok(ServingStatus::Serving as i32));
+    let wait_failed = async {
+        loop {
+            let now = status_of(bad.clone()).await;
+            if now == Ok(ServingStatus::NotServing as i32) {
+                return;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    };
+    tokio::time::timeout(Duration::from_secs(10), wait_failed).await.expect("the failed scene is NOT_SERVING");
+    d.client.delete_scene(pb::DeleteSceneRequest { scene_id: good.clone() }).await.unwrap();
+    let gone = async {
+        loop {
+            let r = health.check(HealthCheckRequest { service: good.clone() }).await;
+            if r.as_ref().is_err_and(|e| e.code() == Code::NotFound) {
+                return;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    };
+    tokio::time::timeout(Duration::from_secs(10), gone).await.expect("a deleted scene's health is gone");
     d.stop().await;
 }

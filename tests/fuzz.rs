@@ -673,7 +673,7 @@ fn snapshot_seed() -> &'static SnapshotSeed {
         w.solver_mut().run_steps(5).unwrap();
         let hill = swp::scene::Shape::Circle { center: glam::DVec2::new(1.5, 0.5), radius: 0.2 };
         w.edit_terrain(&hill, swp::world::TerrainEdit::Raise, 0.05, 0.1, 10_000).unwrap();
-        let bytes = w.save().unwrap().encode();
+        let bytes = w.save().unwrap().encode().unwrap();
         let payload = zstd::decode_all(&bytes[24..]).unwrap();
         let n = u32::from_le_bytes(payload[..4].try_into().unwrap()) as usize;
         let json = String::from_utf8(payload[4..4 + n].to_vec()).unwrap();

@@ -2,9 +2,10 @@
 //! shutdown), each file replaced atomically, so a crash loses at most that interval; at start
 //! the daemon can restore the scenes it finds there under their own ids.
 //!
-//! A file that cannot be restored (damaged, cut short, of a newer format, over the limits) is
-//! renamed `….swpsnap.refused` with the reason logged, and the daemon starts without it: it is
-//! kept for a person to look at and not tried again.
+//! A file that is refused (damaged, cut short, of a newer format, a state that does not fit
+//! its scene) is renamed `….swpsnap.refused` with the reason logged, and the daemon starts
+//! without it: it is kept for a person to look at and not tried again. One that could not be
+//! restored here and now (over a limit of this config, no GPU) is logged and left in place.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -12,11 +13,13 @@ use std::time::Duration;
 
 use serde::Deserialize;
 
+use super::error::ServiceError;
 use super::registry::Registry;
 use super::worker::Command;
 use crate::snapshot::file::{write_atomically, EXTENSION};
-use crate::snapshot::Snapshot;
+use crate::snapshot::{Snapshot, SnapshotError};
 use crate::solver::BackendChoice;
+use crate::world::WorldError;
 
 /// `[snapshots]` in `swpd.toml`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -41,8 +44,8 @@ impl SnapshotSettings {
     /// folder.
     pub fn check(&self) -> Result<(), String> {
         let s = self.every_seconds;
-        if !(s.is_finite() && s > 0.0) {
-            return Err(format!("snapshots.every_seconds must be a positive number of seconds, got {s}"));
+        if !(s.is_finite() && s > 0.0 && s <= 1e9) {
+            return Err(format!("snapshots.every_seconds must be a positive number of seconds up to 1e9, got {s}"));
         }
         if self.restore && self.dir.is_none() {
             return Err("snapshots.restore needs snapshots.dir, the folder to restore from".into());
@@ -90,13 +93,16 @@ pub async fn save_all(registry: &Registry) -> usize {
 
 async fn save_one(registry: &Registry, id: &str, path: PathBuf) -> Result<(), String> {
     let scene = registry.get(id).map_err(|e| e.to_string())?;
-    let _permit = registry.snapshot_permit().await;
+    // Held until the file is written: a DeleteScene removes the file only after it.
+    let permit = registry.snapshot_permit().await;
     let snapshot = scene.ask(Command::Save).await.map_err(|e| e.to_string())?;
     let time = snapshot.time;
-    let written = tokio::task::spawn_blocking(move || write_atomically(&path, &snapshot.encode()))
-        .await
-        .map_err(|e| e.to_string())?;
-    written.map_err(|e| e.to_string())?;
+    let write = move || {
+        let _permit = permit;
+        let bytes = snapshot.encode().map_err(|e| e.to_string())?;
+        write_atomically(&path, &bytes).map_err(|e| e.to_string())
+    };
+    tokio::task::spawn_blocking(write).await.map_err(|e| e.to_string())??;
     tracing::debug!(scene = %id, time, "autosaved");
     Ok(())
 }
@@ -118,8 +124,8 @@ pub fn forget(settings: &SnapshotSettings, id: &str) {
 pub struct Restored {
     /// The file.
     pub path: PathBuf,
-    /// The scene's id, or why the file was refused.
-    pub outcome: Result<String, String>,
+    /// The scene's id, or why the file was not restored.
+    pub outcome: Result<String, NotRestored>,
 }
 
 /// Restores every `*.swpsnap` in `[snapshots] dir`, in name order, each under its file's stem
@@ -140,8 +146,11 @@ pub async fn restore_all(registry: &Arc<Registry>) -> Vec<Restored> {
         let outcome = restore_one(registry, &path).await;
         match &outcome {
             Ok(id) => tracing::info!(scene = %id, "restored from {}", path.display()),
-            Err(e) => {
-                tracing::error!("refused {}: {e}", path.display());
+            Err(NotRestored::Failed(e)) => {
+                tracing::error!("{} not restored, left for the next start: {e}", path.display())
+            }
+            Err(NotRestored::Refused(e)) => {
+                tracing::error!("{} refused and put aside: {e}", path.display());
                 let mut aside = path.clone().into_os_string();
                 aside.push(".refused");
                 if let Err(e) = std::fs::rename(&path, &aside) {
@@ -154,9 +163,22 @@ pub async fn restore_all(registry: &Arc<Registry>) -> Vec<Restored> {
     out
 }
 
-/// [`restore_all`] where `[snapshots] restore` is on, logged; returns the scenes restored.
-/// What a daemon runs before it serves.
+/// What a daemon runs before it serves, where autosave is on: temporary files a crash left
+/// mid-write removed, fresh ids moved past every snapshot in the folder (so a new scene never
+/// overwrites one), and with `restore = true` [`restore_all`], logged. Returns the scenes
+/// restored.
 pub async fn restore_at_start(registry: &Arc<Registry>) -> usize {
+    let Some(dir) = registry.config().snapshots.dir.clone() else { return 0 };
+    if let Ok(entries) = std::fs::read_dir(&dir) {
+        for path in entries.flatten().map(|e| e.path()) {
+            let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+            if name.starts_with('.') && name.ends_with(".tmp") && name.contains(&format!(".{EXTENSION}.")) {
+                let _ = std::fs::remove_file(&path);
+            } else if let Some(stem) = name.split_once(&format!(".{EXTENSION}")).map(|(s, _)| s) {
+                registry.reserve_id(stem);
+            }
+        }
+    }
     if !registry.config().snapshots.restore {
         return 0;
     }
@@ -177,24 +199,54 @@ fn snapshot_files(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
     Ok(out)
 }
 
-async fn restore_one(registry: &Arc<Registry>, path: &Path) -> Result<String, String> {
-    let id = path.file_stem().and_then(|s| s.to_str()).ok_or("the file's name is not UTF-8")?.to_string();
+/// Why a file was not restored.
+#[derive(Debug)]
+pub enum NotRestored {
+    /// The file itself is refused (damaged, of a newer format, a state that does not fit its
+    /// scene): it is put aside.
+    Refused(String),
+    /// The file may be good but could not be restored here and now (a limit, no GPU, the
+    /// file could not be read): it is left where it is for the next start.
+    Failed(String),
+}
+
+impl std::fmt::Display for NotRestored {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            NotRestored::Refused(why) => write!(f, "refused: {why}"),
+            NotRestored::Failed(why) => write!(f, "not restored: {why}"),
+        }
+    }
+}
+
+async fn restore_one(registry: &Arc<Registry>, path: &Path) -> Result<String, NotRestored> {
+    use NotRestored::{Failed, Refused};
+    let id = path.file_stem().and_then(|s| s.to_str()).ok_or(Refused("the file's name is not UTF-8".into()))?;
+    let id = id.to_string();
     let limits = registry.snapshot_limits();
     let permit = registry.snapshot_permit().await;
     let read = {
         let path = path.to_path_buf();
-        move || -> Result<Snapshot, String> {
-            let size = std::fs::metadata(&path).map_err(|e| e.to_string())?.len();
-            // Compressed, a snapshot is never larger than its payload plus zstd's framing.
-            if size > limits.max_bytes + (limits.max_bytes >> 7) + (1 << 16) {
-                return Err(format!("{size} bytes is more than a snapshot within this daemon's limits can be"));
-            }
-            let bytes = std::fs::read(&path).map_err(|e| e.to_string())?;
-            Snapshot::decode(&bytes, &limits).map_err(|e| e.to_string())
+        move || {
+            let read = || -> Result<Snapshot, NotRestored> {
+                let size = std::fs::metadata(&path).map_err(|e| Failed(e.to_string()))?.len();
+                // Compressed, a snapshot is never much larger than its payload.
+                if size > limits.max_bytes.saturating_add(limits.max_bytes >> 7).saturating_add(1 << 16) {
+                    return Err(Failed(format!("{size} bytes is more than a snapshot within this daemon's limits")));
+                }
+                let bytes = std::fs::read(&path).map_err(|e| Failed(e.to_string()))?;
+                Snapshot::decode(&bytes, &limits).map_err(|e| match e {
+                    SnapshotError::TooLarge { .. } => Failed(e.to_string()),
+                    e => Refused(e.to_string()),
+                })
+            };
+            (read(), permit)
         }
     };
-    let snapshot = tokio::task::spawn_blocking(read).await.map_err(|e| e.to_string())??;
-    let created = registry.restore(snapshot, String::new(), BackendChoice::Auto, None, Some(id)).await;
-    drop(permit);
-    created.map(|c| c.id).map_err(|e| e.to_string())
+    let (snapshot, permit) = tokio::task::spawn_blocking(read).await.map_err(|e| Failed(e.to_string()))?;
+    let created = registry.restore(snapshot?, String::new(), BackendChoice::Auto, None, Some(id), permit).await;
+    created.map(|c| c.id).map_err(|e| match e {
+        ServiceError::World(WorldError::Snapshot(_) | WorldError::Scene(_)) => Refused(e.to_string()),
+        e => Failed(e.to_string()),
+    })
 }

@@ -22,6 +22,16 @@ pub enum LimitError {
         /// In use when asked.
         used: u64,
     },
+    /// A `SaveScene` reply larger than a message may be.
+    #[error(
+        "the snapshot is {bytes} bytes, more than limits.max_message_bytes = {limit}; raise it to save this scene"
+    )]
+    Snapshot {
+        /// The snapshot's size.
+        bytes: u64,
+        /// `limits.max_message_bytes`.
+        limit: u64,
+    },
     /// Every stream place is taken.
     #[error("the daemon serves limits.max_streams = {limit} streams already")]
     Streams {

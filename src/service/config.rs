@@ -81,6 +81,10 @@ impl Default for Limits {
 impl Limits {
     /// Refuses a limit no request could live under.
     pub fn check(&self) -> Result<(), ConfigError> {
+        if self.max_message_bytes < 1024 {
+            let reason = format!("must be at least 1024 bytes, got {}", self.max_message_bytes);
+            return Err(ConfigError::Limit { key: "max_message_bytes", reason });
+        }
         let s = self.max_step_seconds;
         if !(s.is_finite() && s > 0.0) {
             let reason = format!("must be a positive number of seconds, got {s}");
@@ -121,6 +125,10 @@ pub struct Config {
     pub snapshots: SnapshotSettings,
     /// Where Prometheus scrapes `GET /metrics`; unset (the default): no metrics port.
     pub metrics_listen: Option<SocketAddr>,
+    /// Seconds from SIGTERM (or SIGINT) to exit at the latest: the drain (health NOT_SERVING,
+    /// the last autosave, the scenes stopped, open requests answered) gets this long. Default
+    /// 25, inside Kubernetes' default 30 s termination grace period.
+    pub shutdown_grace_seconds: f64,
 }
 
 impl Default for Config {
@@ -136,6 +144,7 @@ impl Default for Config {
             log_format: LogFormat::Text,
             snapshots: SnapshotSettings::default(),
             metrics_listen: None,
+            shutdown_grace_seconds: 25.0,
         }
     }
 }
@@ -165,6 +174,9 @@ pub enum ConfigError {
     /// A `[shm]` value is out of range.
     #[error("config {0}")]
     Shm(String),
+    /// `shutdown_grace_seconds` is out of range.
+    #[error("config `shutdown_grace_seconds` must be a positive number of seconds up to 1e6, got {0}")]
+    Grace(f64),
     /// A `[snapshots]` value is out of range.
     #[error("config `{0}`")]
     Snapshots(String),
@@ -215,6 +227,10 @@ impl Config {
         self.shm.check().map_err(|e| ConfigError::Shm(e.to_string()))?;
         self.limits.check()?;
         self.snapshots.check().map_err(ConfigError::Snapshots)?;
+        let g = self.shutdown_grace_seconds;
+        if !(g.is_finite() && g > 0.0 && g <= 1e6) {
+            return Err(ConfigError::Grace(g));
+        }
         if !self.demo.is_empty() && crate::scene::preset(&self.demo).is_none() {
             return Err(ConfigError::UnknownDemo(self.demo.clone()));
         }

@@ -85,6 +85,11 @@ pub enum ServiceError {
     /// The scene asked for the GPU backend and there is none.
     #[error("backend \"gpu\": {0}")]
     NoGpu(BackendError),
+    /// The daemon is shutting down and takes no new scenes.
+    #[error(
+        "the daemon is shutting down (draining): its scenes are saved and stopped; go on with them on another instance"
+    )]
+    Draining,
     /// A thread or task the daemon needed could not start or failed.
     #[error("{what} failed: {reason}")]
     Internal {

@@ -19,6 +19,12 @@ pub const SCENE_BYTES: u64 = 8 << 20;
 /// A scene's neighbour grid at the largest domain validation allows (2²⁴ cells, two u32 arrays
 /// and one scratch copy).
 pub const GRID_BYTES: u64 = (3 * 4) << 24;
+/// Copies of a snapshot's payload held at once while it is saved or restored: the payload,
+/// the particle arrays decoded from it (or copied out of the solver) and the compressed bytes.
+pub const SNAPSHOT_COPIES: u64 = 3;
+/// Bytes parsing a snapshot's description may take per byte of it (serde_json's and toml's
+/// values and their strings).
+pub const DESCRIPTION_PARSE: u64 = 8;
 /// A health `Watch` stream.
 pub const WATCH_BYTES: u64 = 64 << 10;
 /// Host bytes per heightmap cell a scene holds at most: the map (shared by the scene and its
@@ -43,8 +49,8 @@ pub struct MemoryBudget {
     /// `max_requests` requests, each holding a decoded message and its encoded bytes.
     pub requests: u64,
     /// One snapshot being encoded or decoded at a time (the registry's snapshot permit): its
-    /// payload at the largest scene, twice (the payload and the arrays or compressed copy
-    /// built from it).
+    /// payload at the largest scene [`SNAPSHOT_COPIES`] times, and the parse of the largest
+    /// description.
     pub snapshot: u64,
     /// `max_connections` connections, each buffering up to its HTTP/2 window of unread
     /// requests.
@@ -69,8 +75,12 @@ impl MemoryBudget {
                 0
             },
             requests: l.max_requests as u64 * 2 * l.max_message_bytes as u64,
-            snapshot: 2 * crate::snapshot::Limits::for_counts(l.max_particles_per_scene, l.max_terrain_cells as u64)
-                .max_bytes,
+            snapshot: SNAPSHOT_COPIES
+                .saturating_mul(
+                    crate::snapshot::Limits::for_counts(l.max_particles_per_scene, l.max_terrain_cells as u64)
+                        .max_bytes,
+                )
+                .saturating_add(DESCRIPTION_PARSE * crate::snapshot::MAX_DESCRIPTION_BYTES as u64),
             connections: l.max_connections as u64 * CONNECTION_WINDOW as u64,
             health_watches: l.max_health_watches as u64 * WATCH_BYTES,
         }

@@ -6,7 +6,7 @@ use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::JoinHandle;
 
-use tokio::sync::oneshot;
+use tokio::sync::{oneshot, OwnedSemaphorePermit};
 
 use super::budget::{Budget, LimitError};
 use super::clock::{Clock, SystemClock};
@@ -106,7 +106,9 @@ pub struct Registry {
     /// What open streams may hold, against `limits.max_stream_bytes`.
     stream_bytes: Arc<Budget>,
     /// One snapshot encoded or decoded at a time: what the memory budget charges for them.
-    snapshots: tokio::sync::Semaphore,
+    snapshots: Arc<tokio::sync::Semaphore>,
+    /// Set by [`Registry::drain`].
+    draining: Arc<AtomicBool>,
     /// Every RPC's duration and status, for the metrics port.
     rpc: Arc<super::metrics::RpcMetrics>,
 }
@@ -141,7 +143,8 @@ impl Registry {
             slots,
             streams: Arc::new(StreamCount::default()),
             stream_bytes,
-            snapshots: tokio::sync::Semaphore::new(1),
+            snapshots: Arc::new(tokio::sync::Semaphore::new(1)),
+            draining: Arc::default(),
             rpc: Arc::default(),
         }
     }
@@ -204,12 +207,14 @@ impl Registry {
         backend: BackendChoice,
         mode: Mode,
     ) -> Result<Created, ServiceError> {
-        self.start(Start::Scene(Box::new(scene)), name, backend, Some(mode), None).await
+        self.start(Start::Scene(Box::new(scene)), name, backend, Some(mode), None, None).await
     }
 
     /// Restores a snapshot as a new scene and starts its worker: under `id` where given (the
     /// autosaved scenes restored at start keep theirs), a fresh id otherwise. An empty `name`
-    /// and no `mode` keep the snapshot's.
+    /// and no `mode` keep the snapshot's. `permit` (the [`snapshot_permit`](Self::snapshot_permit)
+    /// the snapshot was decoded under) is held until the world is built, also when the request
+    /// that asked is gone.
     pub async fn restore(
         self: &Arc<Self>,
         snapshot: Snapshot,
@@ -217,8 +222,9 @@ impl Registry {
         backend: BackendChoice,
         mode: Option<Mode>,
         id: Option<String>,
+        permit: OwnedSemaphorePermit,
     ) -> Result<Created, ServiceError> {
-        self.start(Start::Snapshot(Box::new(snapshot)), name, backend, mode, id).await
+        self.start(Start::Snapshot(Box::new(snapshot)), name, backend, mode, id, Some(permit)).await
     }
 
     /// The RPC metrics the gRPC edge records into.
@@ -227,9 +233,31 @@ impl Registry {
     }
 
     /// The daemon's one place for a snapshot being saved or restored, waited for: a snapshot
-    /// holds a copy of its scene's particles while it is encoded or decoded.
-    pub async fn snapshot_permit(&self) -> tokio::sync::SemaphorePermit<'_> {
-        self.snapshots.acquire().await.expect("the snapshot semaphore is never closed")
+    /// holds a copy of its scene's particles while it is encoded or decoded. The work that
+    /// holds the copy holds the permit (a blocking thread runs on when its request is gone).
+    pub async fn snapshot_permit(&self) -> OwnedSemaphorePermit {
+        self.snapshots.clone().acquire_owned().await.expect("the snapshot semaphore is never closed")
+    }
+
+    /// Starts draining: new scenes are refused (UNAVAILABLE) and every `Step` in progress stops
+    /// at its next step (ABORTED), so that the last autosave and the scenes' shutdown need not
+    /// wait for them.
+    pub fn drain(&self) {
+        self.draining.store(true, Ordering::Release);
+    }
+
+    /// Whether the daemon is draining.
+    pub fn draining(&self) -> bool {
+        self.draining.load(Ordering::Acquire)
+    }
+
+    /// Moves fresh ids past `scene-N`: those of snapshots in the autosave folder, so that a
+    /// new scene never takes (and overwrites) the file of one saved before. Numbers past 2⁵³
+    /// are not ids this daemon gives and move nothing.
+    pub fn reserve_id(&self, id: &str) {
+        if let Some(n) = id.strip_prefix("scene-").and_then(|n| n.parse::<u64>().ok()).filter(|&n| n < 1 << 53) {
+            self.next_id.fetch_max(n + 1, Ordering::Relaxed);
+        }
     }
 
     /// The limits a snapshot given to this daemon is decoded within.
@@ -246,14 +274,18 @@ impl Registry {
         backend: BackendChoice,
         mode: Option<Mode>,
         id: Option<String>,
+        permit: Option<OwnedSemaphorePermit>,
     ) -> Result<Created, ServiceError> {
+        if self.draining() {
+            return Err(ServiceError::Draining);
+        }
         let limits = &self.config.limits;
         let run = match &source {
             Start::Scene(_) => None,
             Start::Snapshot(s) => Some(s.run.clone()),
         };
         let name = match (&run, name.is_empty()) {
-            (Some(run), true) => run.name.clone(),
+            (Some(run), true) => request::name(run.name.clone())?,
             _ => name,
         };
         let mode = mode.or(run.as_ref().map(|r| r.mode)).unwrap_or(Mode::Paused);
@@ -291,7 +323,11 @@ impl Registry {
         let base = Arc::new(source.scene().clone());
         // Seeding, restoring and (on a GPU) buffer creation block: keep them off the async
         // threads. A client that gives up stops the seeding at its next row.
-        let build = move |cancel: &AtomicBool| (source.build(device, fallback, cancel), slot, held);
+        let build = move |cancel: &AtomicBool| {
+            let world = source.build(device, fallback, cancel);
+            drop(permit);
+            (world, slot, held)
+        };
         let (world, slot, held_back) = cancellable("seeding the scene", build).await?;
         held = held_back;
         let world = world?;
@@ -302,7 +338,7 @@ impl Registry {
         let backend = world.solver().backend().backend.to_string();
         let id = id.unwrap_or_else(|| format!("scene-{}", self.next_id.fetch_add(1, Ordering::Relaxed)));
         let time = world.solver().time();
-        let summary = Arc::new(Mutex::new(Summary { id: id.clone(), name, mode, time, particles }));
+        let summary = Arc::new(Mutex::new(Summary { id: id.clone(), name, mode, time, particles, failed: false }));
         let (tx, rx) = sync_channel(limits.command_queue);
         let encoder = Encoder::new(&id)
             .map_err(|e| ServiceError::Internal { what: "starting the frame encoder", reason: e.to_string() })?;
@@ -323,6 +359,7 @@ impl Registry {
             clock: self.clock.clone(),
             stop: stop.clone(),
             max_step: limits.max_step(),
+            draining: self.draining.clone(),
             max_bodies: limits.max_bodies,
             max_terrain_cells: limits.max_terrain_cells,
         };
@@ -356,9 +393,7 @@ impl Registry {
         if scenes.contains_key(&id) {
             return Some(handle);
         }
-        if let Some(n) = id.strip_prefix("scene-").and_then(|n| n.parse::<u64>().ok()) {
-            self.next_id.fetch_max(n.saturating_add(1), Ordering::Relaxed);
-        }
+        self.reserve_id(&id);
         scenes.insert(id, handle);
         None
     }
@@ -403,12 +438,19 @@ impl Registry {
     /// Stops and removes a scene; its streams end. A `Step` in progress stops at its next step;
     /// the scene's slot and particles are free once its thread has wound down, which this
     /// waits for.
-    pub async fn delete(&self, id: &str) -> Result<(), ServiceError> {
+    pub async fn delete(self: &Arc<Self>, id: &str) -> Result<(), ServiceError> {
         let handle = self.scenes.lock().expect("registry lock").remove(id).ok_or_else(|| ServiceError::no_scene(id))?;
-        stop(handle).await;
-        super::autosave::forget(&self.config.snapshots, id);
-        tracing::info!(scene = %id, "scene deleted");
-        Ok(())
+        // On a task of its own, which finishes when the request is gone: the autosave file
+        // must go, and only after an autosave that took the scene's state before it stopped
+        // has written it (under the snapshot permit).
+        let (registry, id) = (self.clone(), id.to_string());
+        let done = tokio::spawn(async move {
+            stop(handle).await;
+            let _permit = registry.snapshot_permit().await;
+            super::autosave::forget(&registry.config.snapshots, &id);
+            tracing::info!(scene = %id, "scene deleted");
+        });
+        done.await.map_err(|e| ServiceError::Internal { what: "deleting the scene", reason: e.to_string() })
     }
 
     /// Summaries of every scene, by id.

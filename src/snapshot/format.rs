@@ -30,6 +30,11 @@ pub const FORMAT_VERSION: u32 = 1;
 /// Bytes before the compressed payload.
 const HEADER_BYTES: usize = 24;
 
+/// Most bytes of the JSON description (the scene as TOML, ids and motions): what parsing it
+/// may cost is bounded by this, not by the payload, which the arrays fill. A scene whose
+/// description is larger (thousands of polygons of hundreds of vertices) cannot be saved.
+pub const MAX_DESCRIPTION_BYTES: usize = 16 << 20;
+
 /// zstd level of the payload: fast (a 1M-particle snapshot compresses in well under a second),
 /// and the arrays of f32 gain little from higher levels.
 const LEVEL: i32 = 3;
@@ -47,12 +52,17 @@ pub struct Limits {
 
 impl Limits {
     /// Limits that admit any snapshot of up to `max_particles` particles and a heightmap of
-    /// `max_terrain_cells`: room for their arrays plus 64 MiB of description.
+    /// `max_terrain_cells`: room for their arrays and the largest description.
     pub fn for_counts(max_particles: u64, max_terrain_cells: u64) -> Limits {
-        let max_bytes = (64 << 20) + max_particles.saturating_mul(PARTICLE_BYTES) + max_terrain_cells.saturating_mul(4);
+        let arrays = max_particles.saturating_mul(PARTICLE_BYTES).saturating_add(max_terrain_cells.saturating_mul(4));
+        let max_bytes = arrays.saturating_add(4 + MAX_DESCRIPTION_BYTES as u64);
         Limits { max_bytes, max_particles, max_terrain_cells }
     }
 }
+
+/// Latest simulated time a snapshot may hold, s: a century, past which a step of f32 size no
+/// longer moves an f64 time.
+const MAX_TIME: f64 = 3.2e9;
 
 /// Bytes per particle in the payload: position, velocity, volume, id, smoothing length.
 const PARTICLE_BYTES: u64 = 8 + 8 + 4 + 4 + 4;
@@ -139,8 +149,9 @@ struct MapShape {
 }
 
 impl Snapshot {
-    /// The snapshot as bytes.
-    pub fn encode(&self) -> Vec<u8> {
+    /// The snapshot as bytes; refused (as a decoder would refuse it) where its description
+    /// passes [`MAX_DESCRIPTION_BYTES`].
+    pub fn encode(&self) -> Result<Vec<u8>, SnapshotError> {
         let p = &self.particles;
         let mut scene = self.scene.clone();
         let map = scene.terrain.map.take();
@@ -165,6 +176,7 @@ impl Snapshot {
             run: self.run.clone(),
         };
         let json = serde_json::to_vec(&meta).expect("a snapshot's description always serialises");
+        check_description(json.len())?;
         let cells = map.as_ref().map_or(0, |m| m.data.len());
         let mut payload = Vec::with_capacity(4 + json.len() + p.len() * PARTICLE_BYTES as usize + 4 * cells);
         payload.extend((json.len() as u32).to_le_bytes());
@@ -188,7 +200,7 @@ impl Snapshot {
         out.extend(0u32.to_le_bytes());
         out.extend((payload.len() as u64).to_le_bytes());
         out.extend(compressed);
-        out
+        Ok(out)
     }
 
     /// Reads a snapshot, refusing anything damaged, newer or over `limits`, and a scene that
@@ -225,6 +237,7 @@ impl Snapshot {
         }
         let mut r = Reader { bytes: &payload, at: 0 };
         let json_len = u32::from_le_bytes(r.take(4, "the description's length")?.try_into().expect("four bytes"));
+        check_description(json_len as usize)?;
         let meta: Meta = serde_json::from_slice(r.take(json_len as usize, "the description")?)
             .map_err(|e| corrupt(format!("the description does not parse: {e}")))?;
         let n = meta.particles;
@@ -233,7 +246,7 @@ impl Snapshot {
             return Err(SnapshotError::TooLarge { what: "particles", count: n, limit: limits.max_particles, hint });
         }
         let n = n as usize;
-        let mut particles = Particles {
+        let particles = Particles {
             pos: r.vec2s(n, "positions")?,
             vel: r.vec2s(n, "velocities")?,
             vol: r.f32s(n, "volumes")?,
@@ -241,7 +254,6 @@ impl Snapshot {
             smoothing: if meta.smoothing { r.f32s(n, "smoothing lengths")? } else { Vec::new() },
             ..Particles::default()
         };
-        (particles.acc, particles.h) = (vec![Vec2::ZERO; n], vec![0.0; n]);
         let mut scene = Scene::from_toml(&meta.scene)?;
         if let Some(shape) = &meta.heightmap {
             let cells = shape.nx.saturating_mul(shape.ny);
@@ -281,7 +293,13 @@ impl Snapshot {
             true => Ok(()),
             false => Err(invalid(what, format!("must be a finite number of at least 0, got {v}"))),
         };
+        let most = |what: &str, v: f64| match v <= MAX_TIME {
+            true => Ok(()),
+            false => Err(invalid(what, format!("must be at most {MAX_TIME:e} s, got {v}"))),
+        };
         finite_at_least_0("time", self.time)?;
+        most("time", self.time)?;
+        most("run.requested_time", self.run.requested_time)?;
         finite_at_least_0("outflow_volume", self.outflow_volume)?;
         finite_at_least_0("steps.dt_min", self.steps.dt_min)?;
         finite_at_least_0("steps.dt_max", self.steps.dt_max)?;
@@ -402,21 +420,34 @@ impl Snapshot {
     }
 }
 
+fn check_description(bytes: usize) -> Result<(), SnapshotError> {
+    match bytes <= MAX_DESCRIPTION_BYTES {
+        true => Ok(()),
+        false => Err(SnapshotError::TooLarge {
+            what: "description bytes",
+            count: bytes as u64,
+            limit: MAX_DESCRIPTION_BYTES as u64,
+            hint: "",
+        }),
+    }
+}
+
 fn compress(payload: &[u8]) -> Vec<u8> {
     let mut c = zstd::bulk::Compressor::new(LEVEL).expect("a zstd compressor at a valid level");
     c.set_parameter(zstd::zstd_safe::CParameter::ChecksumFlag(true)).expect("zstd takes its checksum flag");
     c.compress(payload).expect("compressing into a growing buffer")
 }
 
-/// The payload, at most `length` bytes of it: read as a stream, so memory grows with what
-/// the frame really holds rather than with what its header claims, and checked against the
-/// frame's content checksum at its end.
+/// The payload, at most `length` bytes of it (checked against the limits before this), read
+/// as a stream and checked against the frame's content checksum at its end.
 fn decompress(compressed: &[u8], length: u64) -> Result<Vec<u8>, SnapshotError> {
     use std::io::Read;
     let fail = |e: std::io::Error| corrupt(format!("the compressed payload does not decode ({e})"));
     let decoder = zstd::stream::read::Decoder::with_buffer(compressed).map_err(fail)?;
-    let mut payload = Vec::new();
-    decoder.take(length + 1).read_to_end(&mut payload).map_err(fail)?;
+    // The claimed length, bounded by the limits, is what the budget charges: reserved at once
+    // rather than grown by doubling past it.
+    let mut payload = Vec::with_capacity(length as usize);
+    decoder.take(length.saturating_add(1)).read_to_end(&mut payload).map_err(fail)?;
     Ok(payload)
 }
 

@@ -12,7 +12,7 @@ pub mod format;
 
 use serde::{Deserialize, Serialize};
 
-pub use format::{Limits, SnapshotError, FORMAT_VERSION, MAGIC};
+pub use format::{Limits, SnapshotError, FORMAT_VERSION, MAGIC, MAX_DESCRIPTION_BYTES};
 
 use crate::scene::Scene;
 use crate::solver::ObjectMotion;
@@ -26,8 +26,8 @@ pub struct Snapshot {
     pub scene: Scene,
     /// The water particles: positions (relative to the domain minimum), velocities, volumes,
     /// ids and, with an adaptive smoothing length, each particle's own. Heights and
-    /// accelerations are not kept: a restored solver computes them from these, as the saved
-    /// one did after its last step.
+    /// accelerations are not kept (empty): a restored solver computes them from these, as the
+    /// saved one did after its last step.
     pub particles: Particles,
     /// Each object's id and motion, in `scene.object` order.
     pub objects: Vec<SavedObject>,
@@ -172,7 +172,15 @@ bump = { center = [0.8, 2.4], radius = 0.4, height = 0.05 }
         let barrels = World::new(crate::scene::preset("barrels").unwrap().scene().unwrap(), Device::Cpu, false);
         for (name, mut a) in [("barrels", barrels.unwrap()), ("edited", edited_world())] {
             a.solver_mut().run_steps(15).unwrap();
-            let bytes = a.save().unwrap().encode();
+            // An object moved (onto water) and one pushed since the last step: the saved
+            // world must take the step the restored one takes from the state after them.
+            let ids: Vec<u64> = a.objects().map(|(id, _)| id).collect();
+            let m = a.object_motion(ids[0]).unwrap();
+            let moved = crate::solver::ObjectMotion { position: m.position + DVec2::new(0.03, 0.01), ..m };
+            a.move_object(ids[0], moved).unwrap();
+            let last = *ids.last().unwrap();
+            a.apply_impulse(last, DVec2::new(0.5, 0.2), None).unwrap();
+            let bytes = a.save().unwrap().encode().unwrap();
             let n = a.solver().particles().unwrap().len();
             println!(
                 "{name}: {n} particles in {} bytes ({:.1} a particle)",
@@ -180,7 +188,7 @@ bump = { center = [0.8, 2.4], radius = 0.4, height = 0.05 }
                 bytes.len() as f64 / n as f64
             );
             let mut b = World::restore(Snapshot::decode(&bytes, &limits()).unwrap(), Device::Cpu, false).unwrap();
-            assert_eq!(b.save().unwrap().encode(), bytes, "{name}: a restored world saves the same bytes");
+            assert_eq!(b.save().unwrap().encode().unwrap(), bytes, "{name}: a restored world saves the same bytes");
             a.solver_mut().run_steps(25).unwrap();
             b.solver_mut().run_steps(25).unwrap();
             let (pa, pb) = (a.solver().particles().unwrap(), b.solver().particles().unwrap());
@@ -207,7 +215,7 @@ bump = { center = [0.8, 2.4], radius = 0.4, height = 0.05 }
     /// Every cut and every damaged byte is refused with an error, never a panic or a scene.
     #[test]
     fn truncated_and_corrupt_snapshots_are_refused() {
-        let bytes = edited_world().save().unwrap().encode();
+        let bytes = edited_world().save().unwrap().encode().unwrap();
         for len in (0..bytes.len()).step_by(bytes.len() / 97 + 1).chain([bytes.len() - 1]) {
             let e = Snapshot::decode(&bytes[..len], &limits()).unwrap_err();
             assert!(matches!(e, SnapshotError::NotASnapshot | SnapshotError::Corrupt(_)), "cut at {len}: {e}");
@@ -233,7 +241,7 @@ bump = { center = [0.8, 2.4], radius = 0.4, height = 0.05 }
     #[test]
     fn a_snapshot_past_the_limits_is_refused() {
         let s = edited_world().save().unwrap();
-        let bytes = s.encode();
+        let bytes = s.encode().unwrap();
         let few = Limits { max_particles: 10, ..limits() };
         let e = Snapshot::decode(&bytes, &few).unwrap_err();
         assert!(matches!(e, SnapshotError::TooLarge { what: "particles", limit: 10, .. }), "{e}");
@@ -253,7 +261,7 @@ bump = { center = [0.8, 2.4], radius = 0.4, height = 0.05 }
         let refused = |edit: &dyn Fn(&mut Snapshot), names: &str| {
             let mut s = good.clone();
             edit(&mut s);
-            let s = Snapshot::decode(&s.encode(), &limits()).unwrap();
+            let s = Snapshot::decode(&s.encode().unwrap(), &limits()).unwrap();
             let e = World::restore(s, Device::Cpu, false).unwrap_err().to_string();
             assert!(e.contains(names), "{names}: {e}");
         };

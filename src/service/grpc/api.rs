@@ -67,13 +67,16 @@ impl pb::simulation_server::Simulation for SimulationService {
         let name = request::name(std::mem::take(&mut r.name))?;
         let scene = match r.source.take() {
             Some(pb::create_scene_request::Source::Snapshot(bytes)) => {
-                let _permit = self.registry.snapshot_permit().await;
+                // The permit goes with the decoding (which runs on should this request go) and
+                // then with the world's building.
+                let permit = self.registry.snapshot_permit().await;
                 let limits = self.registry.snapshot_limits();
-                let snapshot = tokio::task::spawn_blocking(move || Snapshot::decode(&bytes, &limits))
-                    .await
-                    .map_err(|e| ServiceError::Internal { what: "decoding the snapshot", reason: e.to_string() })?
-                    .map_err(ServiceError::from)?;
-                let c = self.registry.restore(snapshot, name, backend, mode, None).await?;
+                let (snapshot, permit) =
+                    tokio::task::spawn_blocking(move || (Snapshot::decode(&bytes, &limits), permit))
+                        .await
+                        .map_err(|e| ServiceError::Internal { what: "decoding the snapshot", reason: e.to_string() })?;
+                let snapshot = snapshot.map_err(ServiceError::from)?;
+                let c = self.registry.restore(snapshot, name, backend, mode, None, permit).await?;
                 return Ok(Response::new(created_message(c)));
             }
             Some(pb::create_scene_request::Source::Spec(s)) => {
@@ -97,14 +100,22 @@ impl pb::simulation_server::Simulation for SimulationService {
         request: Request<pb::SaveSceneRequest>,
     ) -> Result<Response<pb::SaveSceneResponse>, Status> {
         let scene = self.registry.get(&request.get_ref().scene_id)?;
-        let _permit = self.registry.snapshot_permit().await;
+        let permit = self.registry.snapshot_permit().await;
         let snapshot = scene.ask(Command::Save).await?;
         let (time, particles) = (snapshot.time, snapshot.particles.len() as u64);
         // Compressing takes time in proportion to the scene: off the async threads, and off the
-        // scene's, which steps on meanwhile.
-        let bytes = tokio::task::spawn_blocking(move || snapshot.encode())
+        // scene's, which steps on meanwhile; the permit goes with it.
+        let bytes = tokio::task::spawn_blocking(move || (snapshot.encode(), permit).0)
             .await
-            .map_err(|e| ServiceError::Internal { what: "encoding the snapshot", reason: e.to_string() })?;
+            .map_err(|e| ServiceError::Internal { what: "encoding the snapshot", reason: e.to_string() })?
+            .map_err(ServiceError::from)?;
+        // A reply holds what a request may: the daemon's memory budget counts it as one.
+        let limit = self.registry.config().limits.max_message_bytes;
+        if bytes.len() > limit {
+            return Err(
+                ServiceError::from(LimitError::Snapshot { bytes: bytes.len() as u64, limit: limit as u64 }).into()
+            );
+        }
         Ok(Response::new(pb::SaveSceneResponse { snapshot: bytes, time, particles }))
     }
 
@@ -298,7 +309,7 @@ impl pb::simulation_server::Simulation for SimulationService {
         let spec = request::frame_spec(&convert::stream_request(&r)?, &scene.scene, &self.registry.config().limits)?;
         let permit = self.registry.stream_permit(&spec)?;
         let slot = scene.ask(|reply| Command::Subscribe(spec, reply)).await?;
-        Ok(Response::new(Box::pin(frames(slot, permit))))
+        Ok(Response::new(Box::pin(frames(slot, permit, self.registry.clone()))))
     }
 
     type StreamObjectStatesStream = ObjectFrameStream;
@@ -313,7 +324,7 @@ impl pb::simulation_server::Simulation for SimulationService {
         let rate = request::rate(r.rate)?;
         let permit = self.registry.object_stream_permit()?;
         let slot = scene.ask(|reply| Command::SubscribeObjects(rate, reply)).await?;
-        Ok(Response::new(Box::pin(object_frames(slot, permit))))
+        Ok(Response::new(Box::pin(object_frames(slot, permit, self.registry.clone()))))
     }
 
     async fn sample_heights(
@@ -419,27 +430,44 @@ fn gone(scene_id: &str) -> ServiceError {
 /// The response stream of `StreamHeightField`: frames from `slot` until it closes. Dropping it
 /// (the client went away) drops the last reference but the worker's, which then forgets it;
 /// the permit goes back to the daemon's stream count with it.
-fn frames(slot: Arc<Slot>, permit: StreamPermit) -> impl Stream<Item = Result<pb::HeightFrame, Status>> {
-    slot_stream(slot, permit, convert::frame_message)
+fn frames(
+    slot: Arc<Slot>,
+    permit: StreamPermit,
+    registry: Arc<Registry>,
+) -> impl Stream<Item = Result<pb::HeightFrame, Status>> {
+    slot_stream(slot, permit, registry, convert::frame_message)
 }
 
 /// The response stream of `StreamObjectStates`, as [`frames`].
 fn object_frames(
     slot: Arc<Slot<ObjectFrame>>,
     permit: StreamPermit,
+    registry: Arc<Registry>,
 ) -> impl Stream<Item = Result<pb::ObjectStatesFrame, Status>> {
-    slot_stream(slot, permit, convert::object_frame_message)
+    slot_stream(slot, permit, registry, convert::object_frame_message)
 }
 
 /// Frames from `slot`, each as `message` puts it on the wire, until the slot closes; the
-/// permit is held as long as the stream.
+/// permit is held as long as the stream. A stream its scene's deletion ends ends with OK; one
+/// the daemon's shutdown ends, with UNAVAILABLE saying so (the client reconnects elsewhere).
 fn slot_stream<T: Counted + Send + 'static, M>(
     slot: Arc<Slot<T>>,
     permit: StreamPermit,
+    registry: Arc<Registry>,
     message: fn(T) -> M,
 ) -> impl Stream<Item = Result<M, Status>> {
-    futures_util::stream::unfold((slot, permit), move |(slot, permit)| async move {
-        let frame = slot.next().await?.map(message).map_err(|e| ServiceError::from(e).into());
-        Some((frame, (slot, permit)))
+    futures_util::stream::unfold(Some((slot, permit)), move |state| {
+        let registry = registry.clone();
+        async move {
+            let (slot, permit) = state?;
+            match slot.next().await {
+                Some(frame) => {
+                    let frame = frame.map(message).map_err(|e| ServiceError::from(e).into());
+                    Some((frame, Some((slot, permit))))
+                }
+                None if registry.draining() => Some((Err(ServiceError::Draining.into()), None)),
+                None => None,
+            }
+        }
     })
 }

@@ -13,8 +13,8 @@ use tonic_health::pb::{HealthCheckRequest, HealthCheckResponse};
 use tonic_health::server::{HealthReporter, HealthService};
 
 /// tonic-health's service, with at most a set number of `Watch` streams open at once; each
-/// ends when the daemon shuts down (a watch never ends by itself, and graceful shutdown waits
-/// for open streams).
+/// ends when the daemon shuts down, with NOT_SERVING (a watch never ends by itself, and
+/// graceful shutdown waits for open streams).
 pub struct Watches {
     inner: HealthService,
     open: Arc<Semaphore>,
@@ -48,11 +48,50 @@ impl Health for Watches {
         let stopped = async move {
             let _ = stopping.wait_for(|&s| s).await;
         };
-        // The permit lives as long as the stream does.
-        let stream = updates.take_until(stopped).map(move |update| {
-            let _held = &permit;
-            update
-        });
+        // The permit lives as long as the stream does. A watch the shutdown ends says
+        // NOT_SERVING last, whether or not the change reached it before the end.
+        let last = HealthCheckResponse { status: tonic_health::ServingStatus::NotServing as i32 };
+        let stream =
+            updates.take_until(stopped).chain(futures_util::stream::once(async move { Ok(last) })).map(move |update| {
+                let _held = &permit;
+                update
+            });
         Ok(Response::new(Box::pin(stream)))
+    }
+}
+
+/// How often the scenes' health is brought up to date.
+const SCENE_HEALTH_EVERY: std::time::Duration = std::time::Duration::from_millis(250);
+
+/// Keeps one health service per scene, named by its id, until `stopping` turns true: SERVING
+/// while the scene runs, NOT_SERVING once it paused itself on a failure, gone
+/// (SERVICE_UNKNOWN to a watcher, NOT_FOUND to a check) once it is deleted. A game server
+/// watches its own scene this way; the statuses follow the scenes within a quarter second.
+pub async fn scenes(
+    mut reporter: HealthReporter,
+    registry: Arc<crate::service::Registry>,
+    mut stopping: watch::Receiver<bool>,
+) {
+    use tonic_health::ServingStatus;
+    let mut known: std::collections::BTreeMap<String, ServingStatus> = Default::default();
+    loop {
+        let now: std::collections::BTreeMap<String, ServingStatus> = registry
+            .list()
+            .into_iter()
+            .map(|s| (s.id, if s.failed { ServingStatus::NotServing } else { ServingStatus::Serving }))
+            .collect();
+        for (id, status) in &now {
+            if known.get(id) != Some(status) {
+                reporter.set_service_status(id, *status).await;
+            }
+        }
+        for id in known.keys().filter(|id| !now.contains_key(*id)) {
+            reporter.clear_service_status(id).await;
+        }
+        known = now;
+        tokio::select! {
+            _ = tokio::time::sleep(SCENE_HEALTH_EVERY) => {}
+            _ = stopping.wait_for(|&s| s) => return,
+        }
     }
 }

@@ -170,7 +170,7 @@ pub async fn serve(
     let health = tonic_health::server::HealthReporter::new();
     health.set_serving::<SimulationServer<SimulationService>>().await;
     let (stopping, watching) = tokio::sync::watch::channel(false);
-    let health_service = health::Watches::server(health, config.limits.max_health_watches, watching);
+    let health_service = health::Watches::server(health.clone(), config.limits.max_health_watches, watching);
     let reflection = || {
         tonic_reflection::server::Builder::configure().register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
     };
@@ -193,23 +193,35 @@ pub async fn serve(
     let simulation = recorded::Recorded::new(simulation, registry.rpc_metrics().clone());
     // Scenes stop first: that ends their streams, so the server's graceful shutdown (which
     // waits for open requests) does not wait for streams that would never end.
-    let autosave = tokio::spawn(super::autosave::run(registry.clone(), stopping.subscribe()));
+    let (autosave_stop, autosave_stopping) = tokio::sync::watch::channel(false);
+    let autosave = tokio::spawn(super::autosave::run(registry.clone(), autosave_stopping));
     if let Some(listener) = metrics {
         tokio::spawn(super::metrics::serve(listener, registry.clone(), stopping.subscribe()));
     }
-    // The last autosave runs after the signal and before the scenes stop, so what they
-    // simulated up to the signal is on disk.
+    tokio::spawn(health::scenes(health.clone(), registry.clone(), stopping.subscribe()));
+    // Draining, in order: health turns NOT_SERVING (orchestrators stop routing here), new
+    // scenes are refused and Steps in progress stop, every scene is saved once more, then the
+    // scenes stop, which ends their streams (UNAVAILABLE, saying why), so that the server's
+    // graceful shutdown (which waits for open requests) does not wait for streams that would
+    // never end. All of it within `shutdown_grace_seconds` of the signal.
+    let (signalled, mut signal_seen) = tokio::sync::watch::channel(false);
     let stop_scenes = async {
         shutdown.await;
-        let _ = stopping.send(true);
+        let _ = signalled.send(true);
+        tracing::info!("draining");
+        health.set_service_status("", tonic_health::ServingStatus::NotServing).await;
+        health.set_not_serving::<SimulationServer<SimulationService>>().await;
+        registry.drain();
+        let _ = autosave_stop.send(true);
         let _ = autosave.await;
         if config.snapshots.dir.is_some() {
             let saved = super::autosave::save_all(&registry).await;
             tracing::info!(saved, "scenes saved at shutdown");
         }
+        let _ = stopping.send(true);
         registry.shutdown().await;
     };
-    tonic::transport::Server::builder()
+    let server = tonic::transport::Server::builder()
         // Flow-control windows sized against h2's budget for small DATA frames, which is half
         // the connection window: a client's burst of small messages (a pose stream while the
         // daemon is busy) counts against it until read, and past it h2 drops the whole
@@ -226,8 +238,16 @@ pub async fn serve(
         .add_service(v1)
         .add_service(v1alpha)
         .add_service(simulation)
-        .serve_with_incoming_shutdown(connections::incoming(listener, config.limits.max_connections), stop_scenes)
-        .await?;
+        .serve_with_incoming_shutdown(connections::incoming(listener, config.limits.max_connections), stop_scenes);
+    let grace = std::time::Duration::from_secs_f64(config.shutdown_grace_seconds);
+    let deadline = async {
+        let _ = signal_seen.wait_for(|&s| s).await;
+        tokio::time::sleep(grace).await;
+    };
+    tokio::select! {
+        served = server => served?,
+        _ = deadline => tracing::warn!(grace = config.shutdown_grace_seconds, "the shutdown grace period passed: exiting with work still open"),
+    }
     Ok(())
 }
 

@@ -10,6 +10,7 @@
 //! - FAILED_PRECONDITION: the request does not fit the scene's state or the daemon's config
 //!   (`Step` in real time, a refused unstable step, shared memory off, no GPU, a snapshot of a
 //!   newer format version).
+//! - UNAVAILABLE: a new scene while the daemon drains at shutdown (another instance can take it).
 //! - INTERNAL: the daemon or its device failed (a GPU read-back, a thread that would not start).
 
 use tonic::{Code, Status};
@@ -61,6 +62,7 @@ fn code(e: &ServiceError) -> Code {
             Halt::CallerGone => Code::Cancelled,
             Halt::TooLong(_) => Code::ResourceExhausted,
         },
+        E::Draining => Code::Unavailable,
         E::Stopped(_) | E::Device(_) | E::Shm(_) | E::Internal { .. } => Code::Internal,
     }
 }

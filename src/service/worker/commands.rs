@@ -119,8 +119,11 @@ impl Worker {
                 let _ = reply.send(self.edit_terrain(*e));
             }
             Command::Save(reply) => {
-                let r = self.save();
-                let _ = reply.send(r);
+                // Nobody waits for it (the request is gone): no copy of the particles is made.
+                if !reply.is_closed() {
+                    let r = self.save();
+                    let _ = reply.send(r);
+                }
             }
             Command::Shutdown => unreachable!("handled by the loop"),
         }
@@ -236,7 +239,7 @@ impl Worker {
     /// Why a `Step` begun at `started` for `caller` should stop before its next step, if it
     /// should: checked between steps, so a step in progress always completes.
     fn halt(&self, caller: &Reply<Stepped>, started: Instant) -> Option<Halt> {
-        if self.stopping() {
+        if self.stopping() || self.draining.load(std::sync::atomic::Ordering::Acquire) {
             Some(Halt::Stopping)
         } else if caller.is_closed() {
             Some(Halt::CallerGone)

@@ -67,6 +67,8 @@ pub struct Setup {
     pub stop: Arc<AtomicBool>,
     /// Wall time one `Step` may take (`limits.max_step_seconds`).
     pub max_step: Duration,
+    /// Set when the daemon drains: a `Step` stops at its next step.
+    pub draining: Arc<AtomicBool>,
     /// Water bodies and objects the scene may hold (`limits.max_bodies`).
     pub max_bodies: usize,
     /// Cells of the scene's heightmap (`limits.max_terrain_cells`).
@@ -105,6 +107,7 @@ pub struct Worker {
     /// A command that arrived while stepping in real time, handled next.
     pending: Option<Command>,
     stop: Arc<AtomicBool>,
+    draining: Arc<AtomicBool>,
     max_step: Duration,
     max_bodies: usize,
     max_terrain_cells: usize,
@@ -132,6 +135,7 @@ impl Worker {
             clock,
             stop,
             max_step,
+            draining,
             max_bodies,
             max_terrain_cells,
         } = setup;
@@ -159,6 +163,7 @@ impl Worker {
             reserved,
             pending: None,
             stop,
+            draining,
             max_step,
             max_bodies,
             max_terrain_cells,
@@ -364,6 +369,7 @@ impl Worker {
         s.time = self.world.solver().time();
         // Water particles, as listed: the reservation less the objects' virtual ones.
         s.particles = self.reserved.saturating_sub(self.world.virtual_particles() as u64);
+        s.failed = !self.error.is_empty();
     }
 }
 

@@ -37,6 +37,9 @@ pub struct Summary {
     pub time: f64,
     /// Water particles.
     pub particles: u64,
+    /// Whether the scene paused itself on a failure (a refused or diverged step, a device
+    /// that failed): what its health reports.
+    pub failed: bool,
 }
 
 /// What a `Step` did.
