@@ -136,6 +136,7 @@ impl pb::simulation_server::Simulation for SimulationService {
         Ok(Response::new(pb::ListScenesResponse { scenes }))
     }
 
+    #[tracing::instrument(level = "debug", skip_all, fields(scene = %request.get_ref().scene_id))]
     async fn get_scene(&self, request: Request<pb::GetSceneRequest>) -> Result<Response<pb::SceneInfo>, Status> {
         let scene = self.registry.get(&request.get_ref().scene_id)?;
         Ok(Response::new(convert::info_message(&scene.ask(Command::Info).await?)))
@@ -190,6 +191,7 @@ impl pb::simulation_server::Simulation for SimulationService {
         Ok(Response::new(pb::RemoveObjectResponse {}))
     }
 
+    #[tracing::instrument(level = "debug", skip_all, fields(scene = %request.get_ref().scene_id))]
     async fn move_object(
         &self,
         request: Request<pb::MoveObjectRequest>,
@@ -201,6 +203,7 @@ impl pb::simulation_server::Simulation for SimulationService {
         Ok(Response::new(pb::MoveObjectResponse { time }))
     }
 
+    #[tracing::instrument(level = "debug", skip_all, fields(scene = %request.get_ref().scene_id))]
     async fn apply_impulse(
         &self,
         request: Request<pb::ApplyImpulseRequest>,
@@ -284,6 +287,7 @@ impl pb::simulation_server::Simulation for SimulationService {
         Ok(Response::new(pb::ControlResponse { mode, real_time_factor: c.factor, time: c.time }))
     }
 
+    #[tracing::instrument(skip_all, fields(scene = %request.get_ref().scene_id))]
     async fn step(&self, request: Request<pb::StepRequest>) -> Result<Response<pb::StepResponse>, Status> {
         let r = request.into_inner();
         let scene = self.registry.get(&r.scene_id)?;
@@ -327,6 +331,7 @@ impl pb::simulation_server::Simulation for SimulationService {
         Ok(Response::new(Box::pin(object_frames(slot, permit, self.registry.clone()))))
     }
 
+    #[tracing::instrument(level = "debug", skip_all, fields(scene = %request.get_ref().scene_id))]
     async fn sample_heights(
         &self,
         request: Request<pb::SampleHeightsRequest>,
@@ -352,6 +357,7 @@ impl pb::simulation_server::Simulation for SimulationService {
         Ok(Response::new(pb::SampleHeightsResponse { time, samples }))
     }
 
+    #[tracing::instrument(level = "debug", skip_all, fields(scene = %request.get_ref().scene_id))]
     async fn get_stats(&self, request: Request<pb::GetStatsRequest>) -> Result<Response<pb::SceneStats>, Status> {
         let scene = self.registry.get(&request.get_ref().scene_id)?;
         Ok(Response::new(convert::stats_message(scene.ask(Command::Stats).await?)))
