@@ -27,9 +27,9 @@ RUN apt-get update \
         libvulkan1 mesa-vulkan-drivers ca-certificates \
     && rm -rf /var/lib/apt/lists/*
 # The NVIDIA container toolkit mounts the driver's libraries for the capabilities named here:
-# Vulkan needs `graphics` besides `compute`.
-ENV NVIDIA_VISIBLE_DEVICES=all \
-    NVIDIA_DRIVER_CAPABILITIES=compute,graphics,utility \
+# Vulkan needs `graphics` besides `compute`. Which GPUs a container gets is the runtime's
+# choice (`--gpus`, the Kubernetes device plugin), not the image's.
+ENV NVIDIA_DRIVER_CAPABILITIES=compute,graphics,utility \
     XDG_RUNTIME_DIR=/tmp
 RUN useradd --system --uid 10001 --home-dir /var/lib/swpd --create-home swpd \
     && mkdir -p /etc/swpd \

@@ -9,6 +9,9 @@ metadata:
     app.kubernetes.io/name: swpd
 spec:
   clusterIP: None
+  # The names resolve while a pod drains (readiness fails at SIGTERM), so game servers can
+  # still reach it to save or move their scenes.
+  publishNotReadyAddresses: true
   selector:
     app.kubernetes.io/name: swpd
   ports:

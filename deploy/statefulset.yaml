@@ -34,7 +34,8 @@ spec:
         - name: swpd
           image: swpd:latest
           imagePullPolicy: IfNotPresent
-          args: ["--config", "/etc/swpd/swpd.toml"]
+          # No `command` or `args`: the image's ENTRYPOINT runs swpd with --config
+          # /etc/swpd/swpd.toml, where the ConfigMap is mounted.
           env:
             - name: SWPD_TOKEN
               valueFrom:
@@ -70,6 +71,8 @@ spec:
               cpu: "4"
               memory: 8Gi
             limits:
+              # Above the ConfigMap's memory budget (swpd logs it at start), shared memory
+              # included: a memory-backed /dev/shm counts against this limit.
               memory: 16Gi
               nvidia.com/gpu: 1
           securityContext:

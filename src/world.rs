@@ -410,12 +410,15 @@ impl World {
     /// from its own snapshot first, as every edit does, so that the saved world and the
     /// restored one take the same next step.
     pub fn save(&mut self) -> Result<Snapshot, WorldError> {
+        let mut seeding = self.solver.snapshot()?;
         if self.changed_at.is_some_and(|at| at == self.stats().steps) {
-            let seeding = self.solver.snapshot()?;
-            self.replace(self.scene.clone(), seeding)?;
+            // On this world's device, never falling back: a GPU without room for a second
+            // solver fails the save, and the scene runs on where it ran.
+            let solver = self.device.solver(&self.scene, seeding.clone(), false)?;
+            let old = std::mem::replace(&mut self.solver, solver);
+            self.earlier.absorb(old.stats());
         }
         self.changed_at = None;
-        let mut seeding = self.solver.snapshot()?;
         // Computed again by a restored solver: not kept.
         (seeding.particles.acc, seeding.particles.h) = (Vec::new(), Vec::new());
         let mut scene = self.scene.clone();

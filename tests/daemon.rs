@@ -2041,6 +2041,10 @@ async fn metrics_count_each_scene_and_each_rpc_and_forget_deleted_scenes() {
     assert_eq!(metric(&text, "swpd_rpc_responses_total{method=\"GetStats\",code=\"NotFound\"}"), Some(1.0));
     assert_eq!(metric(&text, "swpd_rpc_duration_seconds_count{method=\"CreateScene\"}"), Some(1.0));
     c.delete_scene(pb::DeleteSceneRequest { scene_id: id.clone() }).await.unwrap();
+    // A scrape within a second of the last gets the same text: past it, the scene is gone.
+    let again = tokio::task::spawn_blocking(move || http_get(addr, "/metrics").1).await.unwrap();
+    assert!(again.contains(&id), "a scrape within a second is served the last one's text");
+    tokio::time::sleep(Duration::from_millis(1100)).await;
     let (after, missing) =
         tokio::task::spawn_blocking(move || (http_get(addr, "/metrics").1, http_get(addr, "/nope"))).await.unwrap();
     assert!(!after.contains(&id), "a deleted scene's series are gone:\n{after}");

@@ -90,4 +90,43 @@ fn the_configmap_holds_a_config_swpd_accepts() {
         "the pod is killed at {grace} s, before swpd's {} s drain",
         config.shutdown_grace_seconds
     );
+    // What the limits let swpd hold fits the pod's memory limit, a memory-backed /dev/shm
+    // (which counts against it) included, and the shared memory fits that volume.
+    let budget = swp::service::MemoryBudget::of(&config);
+    let gib = |key: &str| -> u64 {
+        let line = pod.lines().map(str::trim).find(|l| l.starts_with(key)).unwrap_or_else(|| panic!("no {key}"));
+        line[key.len()..].trim().strip_suffix("Gi").unwrap().parse::<u64>().unwrap() << 30
+    };
+    // The limit is the second `memory:` (the first is the request).
+    let limit_line = pod.lines().map(str::trim).filter(|l| l.starts_with("memory:")).nth(1).expect("a memory limit");
+    let memory = limit_line["memory:".len()..].trim().strip_suffix("Gi").unwrap().parse::<u64>().unwrap() << 30;
+    let shm = gib("sizeLimit:");
+    assert!(budget.total() <= memory, "a budget of {budget} passes the pod's memory limit of {} MiB", memory >> 20);
+    assert!(
+        budget.shared_memory <= shm,
+        "{} MiB of shared memory past /dev/shm's {} MiB",
+        budget.shared_memory >> 20,
+        shm >> 20
+    );
+    println!("budget {budget} within {} MiB", memory >> 20);
+}
+
+/// The pod runs the image's ENTRYPOINT as it is: a `command` would replace it, and `args`
+/// would repeat its `--config`, which swpd refuses (so the pod would never start).
+#[test]
+fn the_pod_runs_the_images_entrypoint_with_the_configmap() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let pod = std::fs::read_to_string(root.join("deploy/statefulset.yaml")).unwrap();
+    for key in ["command:", "args:"] {
+        assert!(!pod.lines().any(|l| l.trim_start().starts_with(key)), "the pod sets `{key}`");
+    }
+    let dockerfile = std::fs::read_to_string(root.join("Dockerfile")).unwrap();
+    let entry = dockerfile.lines().find_map(|l| l.strip_prefix("ENTRYPOINT ")).expect("an ENTRYPOINT");
+    let argv: Vec<String> = serde_json::from_str(entry).unwrap();
+    assert_eq!(argv, ["/usr/local/bin/swpd", "--config", "/etc/swpd/swpd.toml"]);
+    assert!(pod.contains("mountPath: /etc/swpd\n"), "the ConfigMap is mounted where the ENTRYPOINT reads it");
+    // swpd refuses a second --config: what `args` repeating it would do.
+    let twice =
+        Command::new(env!("CARGO_BIN_EXE_swpd")).args(["--config", "a.toml", "--config", "b.toml"]).output().unwrap();
+    assert_eq!(twice.status.code(), Some(2), "{}", String::from_utf8_lossy(&twice.stderr));
 }

@@ -1126,13 +1126,13 @@ fn square_overlap(pa: &swp::solver::ObjectMotion, pb: &swp::solver::ObjectMotion
 
 /// Water particles inside a square of half-size `half` at `pose`, more than `skin` from its
 /// edges: water trapped in a solid.
-fn water_inside(solver: &dyn Solver, pose: &swp::solver::ObjectMotion, half: f64, skin: f64) -> usize {
+fn water_inside(particles: &[[f32; 5]], pose: &swp::solver::ObjectMotion, half: f64, skin: f64) -> usize {
     let to_local = DVec2::from_angle(-pose.angle);
     let inside = |p: &[f32; 5]| {
         let q = to_local.rotate(DVec2::new(p[0] as f64, p[1] as f64) - pose.position);
         q.x.abs().max(q.y.abs()) < half - skin
     };
-    solver.particles().unwrap().iter().filter(|p| inside(p)).count()
+    particles.iter().filter(|p| inside(p)).count()
 }
 
 backend_tests! {
@@ -1150,7 +1150,7 @@ backend_tests! {
         println!("box x at 1/2/3 s: {xs:?} m; at 3 s {m:?}");
         assert!(xs.windows(2).all(|w| w[1] > w[0]) && xs[2] > 4.0, "the box is not carried downstream: {xs:?}");
         assert!((m.position.y - 0.5).abs() < 0.3, "the box left the channel's middle: {m:?}");
-        assert_eq!(water_inside(&*solver, &m, 0.2, 0.04), 0, "water inside the box");
+        assert_eq!(water_inside(&solver.particles().unwrap(), &m, 0.2, 0.04), 0, "water inside the box");
         assert_sane(&*solver, &scene, "a dam break carrying a box");
     }
 }
@@ -1167,11 +1167,13 @@ fn two_boxes_run(b: &Backend, scene: &Scene, seconds: f64) -> (Vec<[swp::solver:
         solver.advance_to(t, &mut |_| {}).unwrap();
         let (a, b) = (solver.object_motion(0).unwrap(), solver.object_motion(1).unwrap());
         deepest = deepest.max(square_overlap(&a, &b, 0.2)).max(square_overlap(&b, &a, 0.2));
+        // One read of the water for both boxes (a read-back of the whole state on the GPU).
+        let particles = solver.particles().unwrap();
         for m in [a, b] {
             let reach = 0.2 * (m.angle.cos().abs() + m.angle.sin().abs());
             past_wall = past_wall.max(reach - m.position.y).max(m.position.y + reach - 1.0);
             past_wall = past_wall.max(m.position.x + reach - 8.0);
-            assert_eq!(water_inside(&*solver, &m, 0.2, 0.04), 0, "water inside a box at {m:?}, t = {t}");
+            assert_eq!(water_inside(&particles, &m, 0.2, 0.04), 0, "water inside a box at {m:?}, t = {t}");
         }
         history.push([a, b]);
     }
@@ -1249,7 +1251,7 @@ backend_tests! {
         assert!(m.position.y - reach > -1e-3 && m.position.y + reach < 1.0 + 1e-3, "the box left the channel: {m:?}");
         assert!(fastest < 20.0, "the box was flung at {fastest} m/s by a 6 m/s front");
         assert!(steps < 20_000, "the step collapsed: {steps} steps for 2 s");
-        assert_eq!(water_inside(&*solver, &m, 0.15, 0.04), 0, "water tunnelled into the box");
+        assert_eq!(water_inside(&solver.particles().unwrap(), &m, 0.15, 0.04), 0, "water tunnelled into the box");
         assert_sane(&*solver, &scene, "a light box hit by a 1 m bore");
     }
 }

@@ -72,7 +72,12 @@ pub async fn run(registry: Arc<Registry>, mut stopping: tokio::sync::watch::Rece
             _ = tokio::time::sleep(every) => {}
             _ = stopping.wait_for(|s| *s) => return,
         }
-        save_all(&registry).await;
+        // A pass under way when the drain starts is given up (each file is whole either way):
+        // the drain's own pass saves every scene.
+        tokio::select! {
+            _ = save_all(&registry) => {}
+            _ = stopping.wait_for(|s| *s) => return,
+        }
     }
 }
 
@@ -95,7 +100,17 @@ async fn save_one(registry: &Registry, id: &str, path: PathBuf) -> Result<(), St
     let scene = registry.get(id).map_err(|e| e.to_string())?;
     // Held until the file is written: a DeleteScene removes the file only after it.
     let permit = registry.snapshot_permit().await;
-    let snapshot = scene.ask(Command::Save).await.map_err(|e| e.to_string())?;
+    // A scene whose queue is full is asked again for a while rather than left unsaved.
+    let mut tries = 0;
+    let snapshot = loop {
+        match scene.ask(Command::Save).await {
+            Err(ServiceError::QueueFull(_)) if tries < 100 => {
+                tries += 1;
+                tokio::time::sleep(Duration::from_millis(10)).await;
+            }
+            r => break r.map_err(|e| e.to_string())?,
+        }
+    };
     let time = snapshot.time;
     let write = move || {
         let _permit = permit;

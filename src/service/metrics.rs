@@ -183,6 +183,7 @@ pub async fn bind(registry: &Registry) -> std::io::Result<Option<TcpListener>> {
 /// Serves `GET /metrics` (anything else is 404) on `listener` until `stopping` turns true.
 pub async fn serve(listener: TcpListener, registry: Arc<Registry>, mut stopping: tokio::sync::watch::Receiver<bool>) {
     let places = Arc::new(tokio::sync::Semaphore::new(MAX_CONNECTIONS));
+    let cache: Arc<Cached> = Arc::default();
     if let Ok(addr) = listener.local_addr() {
         tracing::info!(%addr, "serving metrics");
     }
@@ -198,16 +199,18 @@ pub async fn serve(listener: TcpListener, registry: Arc<Registry>, mut stopping:
         let (stream, peer) = match accepted {
             Ok(a) => a,
             Err(e) => {
+                // Out of file descriptors, say: wait a moment rather than spin.
                 tracing::warn!(%e, "accepting a metrics connection");
+                tokio::time::sleep(Duration::from_millis(100)).await;
                 continue;
             }
         };
-        let registry = registry.clone();
+        let (registry, cache) = (registry.clone(), cache.clone());
         tokio::spawn(async move {
             let _permit = permit;
             let service = hyper::service::service_fn(move |request| {
-                let registry = registry.clone();
-                async move { Ok::<_, std::convert::Infallible>(respond(&registry, request).await) }
+                let (registry, cache) = (registry.clone(), cache.clone());
+                async move { Ok::<_, std::convert::Infallible>(respond(&registry, &cache, request).await) }
             });
             let connection = hyper::server::conn::http1::Builder::new()
                 .serve_connection(hyper_util::rt::TokioIo::new(stream), service);
@@ -220,12 +223,30 @@ pub async fn serve(listener: TcpListener, registry: Arc<Registry>, mut stopping:
     }
 }
 
-async fn respond<B>(registry: &Registry, request: hyper::Request<B>) -> hyper::Response<Full<Bytes>> {
+/// The last scrape's text and when it was rendered: scrapes closer together than
+/// [`FRESH_FOR`] get it again, and one renders at a time, so however often the port is asked
+/// each scene answers for it at most once per [`FRESH_FOR`].
+type Cached = tokio::sync::Mutex<Option<(std::time::Instant, Bytes)>>;
+
+/// How long a scrape's text is served again.
+const FRESH_FOR: Duration = Duration::from_secs(1);
+
+async fn scraped(registry: &Registry, cache: &Cached) -> Bytes {
+    let mut last = cache.lock().await;
+    if let Some((_, text)) = last.as_ref().filter(|(at, _)| at.elapsed() < FRESH_FOR) {
+        return text.clone();
+    }
+    let text = Bytes::from(render(registry).await);
+    *last = Some((std::time::Instant::now(), text.clone()));
+    text
+}
+
+async fn respond<B>(registry: &Registry, cache: &Cached, request: hyper::Request<B>) -> hyper::Response<Full<Bytes>> {
     let builder = hyper::Response::builder();
     let response = match (request.method(), request.uri().path()) {
-        (&hyper::Method::GET, "/metrics") => builder
-            .header(hyper::header::CONTENT_TYPE, CONTENT_TYPE)
-            .body(Full::new(Bytes::from(render(registry).await))),
+        (&hyper::Method::GET, "/metrics") => {
+            builder.header(hyper::header::CONTENT_TYPE, CONTENT_TYPE).body(Full::new(scraped(registry, cache).await))
+        }
         _ => builder
             .status(hyper::StatusCode::NOT_FOUND)
             .body(Full::new(Bytes::from_static(b"metrics are at /metrics\n"))),

@@ -109,6 +109,11 @@ pub struct Registry {
     snapshots: Arc<tokio::sync::Semaphore>,
     /// Set by [`Registry::drain`].
     draining: Arc<AtomicBool>,
+    /// The same, for tasks that wait for it.
+    drained: tokio::sync::watch::Sender<bool>,
+    /// The health service's reporter, once the daemon serves: a scene's status is set as it
+    /// is created and cleared as it is deleted.
+    health: OnceLock<tonic_health::server::HealthReporter>,
     /// Every RPC's duration and status, for the metrics port.
     rpc: Arc<super::metrics::RpcMetrics>,
 }
@@ -145,6 +150,8 @@ impl Registry {
             stream_bytes,
             snapshots: Arc::new(tokio::sync::Semaphore::new(1)),
             draining: Arc::default(),
+            drained: tokio::sync::watch::channel(false).0,
+            health: OnceLock::new(),
             rpc: Arc::default(),
         }
     }
@@ -244,6 +251,22 @@ impl Registry {
     /// wait for them.
     pub fn drain(&self) {
         self.draining.store(true, Ordering::Release);
+        self.drained.send_replace(true);
+    }
+
+    /// Turns true when the daemon starts draining.
+    pub fn drained(&self) -> tokio::sync::watch::Receiver<bool> {
+        self.drained.subscribe()
+    }
+
+    /// The health reporter scenes' statuses go to (set once, when the daemon serves).
+    pub fn report_health_to(&self, reporter: tonic_health::server::HealthReporter) {
+        let _ = self.health.set(reporter);
+    }
+
+    /// The health reporter, once the daemon serves.
+    pub fn health(&self) -> Option<&tonic_health::server::HealthReporter> {
+        self.health.get()
     }
 
     /// Whether the daemon is draining.
@@ -378,24 +401,34 @@ impl Registry {
             })
             .map_err(|e| ServiceError::Internal { what: "starting the scene thread", reason: e.to_string() })?;
         let handle = Handle { tx, scene: base, summary, stop, thread: Some(thread) };
-        if let Some(taken) = self.insert(id.clone(), handle) {
-            self::stop(taken).await;
-            return Err(ServiceError::Internal { what: "restoring a scene", reason: format!("{id} exists") });
+        if let Err(refused) = self.insert(id.clone(), handle) {
+            let (handle, why) = *refused;
+            self::stop(handle).await;
+            return Err(why);
+        }
+        if let Some(h) = self.health() {
+            h.set_service_status(&id, tonic_health::ServingStatus::Serving).await;
         }
         tracing::info!(scene = %id, particles, backend, "scene created");
         Ok(Created { id, particles, backend, shm_service })
     }
 
     /// Adds a started scene under `id`, unless one has that id (a restore that raced a create
-    /// for it): that handle comes back. A fresh id also moves the next fresh id past it.
-    fn insert(&self, id: String, handle: Handle) -> Option<Handle> {
+    /// for it) or the daemon started draining meanwhile (the drain's save and shutdown would
+    /// miss it): then the handle comes back with the error. A fresh id also moves the next
+    /// fresh id past it.
+    fn insert(&self, id: String, handle: Handle) -> Result<(), Box<(Handle, ServiceError)>> {
         let mut scenes = self.scenes.lock().expect("registry lock");
+        if self.draining() {
+            return Err(Box::new((handle, ServiceError::Draining)));
+        }
         if scenes.contains_key(&id) {
-            return Some(handle);
+            let why = ServiceError::Internal { what: "restoring a scene", reason: format!("{id} exists") };
+            return Err(Box::new((handle, why)));
         }
         self.reserve_id(&id);
         scenes.insert(id, handle);
-        None
+        Ok(())
     }
 
     /// Spawns `body` into `scene`: its particles are reserved by their bound and seeded on a
@@ -446,6 +479,9 @@ impl Registry {
         let (registry, id) = (self.clone(), id.to_string());
         let done = tokio::spawn(async move {
             stop(handle).await;
+            if let Some(h) = registry.health() {
+                h.clone().clear_service_status(&id).await;
+            }
             let _permit = registry.snapshot_permit().await;
             super::autosave::forget(&registry.config.snapshots, &id);
             tracing::info!(scene = %id, "scene deleted");

@@ -70,6 +70,9 @@ impl pb::simulation_server::Simulation for SimulationService {
                 // The permit goes with the decoding (which runs on should this request go) and
                 // then with the world's building.
                 let permit = self.registry.snapshot_permit().await;
+                if self.registry.draining() {
+                    return Err(ServiceError::Draining.into());
+                }
                 let limits = self.registry.snapshot_limits();
                 let (snapshot, permit) =
                     tokio::task::spawn_blocking(move || (Snapshot::decode(&bytes, &limits), permit))
@@ -239,7 +242,16 @@ impl pb::simulation_server::Simulation for SimulationService {
         };
         let mut scene: Option<(String, SceneRef)> = None;
         let mut k = 0u64;
-        while let Some(m) = stream.message().await? {
+        let mut drained = self.registry.drained();
+        loop {
+            // A drain ends the stream (it would hold up the daemon's graceful shutdown).
+            let m = tokio::select! {
+                m = stream.message() => match m? {
+                    Some(m) => m,
+                    None => break,
+                },
+                _ = drained.wait_for(|&d| d) => return Err(ServiceError::Draining.into()),
+            };
             // A bad pose is counted as rejected; the stream goes on.
             let queued = (|| {
                 if scene.as_ref().is_none_or(|(id, _)| *id != m.scene_id) {

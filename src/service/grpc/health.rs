@@ -63,10 +63,11 @@ impl Health for Watches {
 /// How often the scenes' health is brought up to date.
 const SCENE_HEALTH_EVERY: std::time::Duration = std::time::Duration::from_millis(250);
 
-/// Keeps one health service per scene, named by its id, until `stopping` turns true: SERVING
-/// while the scene runs, NOT_SERVING once it paused itself on a failure, gone
-/// (SERVICE_UNKNOWN to a watcher, NOT_FOUND to a check) once it is deleted. A game server
-/// watches its own scene this way; the statuses follow the scenes within a quarter second.
+/// Keeps one health service per scene, named by its id, until `stopping` turns true. The
+/// registry sets a scene SERVING as it creates it and removes it as it deletes it (a check
+/// then gives NOT_FOUND, and a watch of it ends); this turns it NOT_SERVING within a quarter
+/// second once the scene paused itself on a failure, and every scene NOT_SERVING once the
+/// daemon drains. A game server watches its own scene this way.
 pub async fn scenes(
     mut reporter: HealthReporter,
     registry: Arc<crate::service::Registry>,
@@ -78,7 +79,10 @@ pub async fn scenes(
         let now: std::collections::BTreeMap<String, ServingStatus> = registry
             .list()
             .into_iter()
-            .map(|s| (s.id, if s.failed { ServingStatus::NotServing } else { ServingStatus::Serving }))
+            .map(|s| match s.failed || registry.draining() {
+                true => (s.id, ServingStatus::NotServing),
+                false => (s.id, ServingStatus::Serving),
+            })
             .collect();
         for (id, status) in &now {
             if known.get(id) != Some(status) {

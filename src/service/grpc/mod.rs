@@ -169,6 +169,10 @@ pub async fn serve(
     tracing::info!("memory budget at the configured limits: {}", super::MemoryBudget::of(&config));
     let health = tonic_health::server::HealthReporter::new();
     health.set_serving::<SimulationServer<SimulationService>>().await;
+    registry.report_health_to(health.clone());
+    for s in registry.list() {
+        health.set_service_status(&s.id, tonic_health::ServingStatus::Serving).await;
+    }
     let (stopping, watching) = tokio::sync::watch::channel(false);
     let health_service = health::Watches::server(health.clone(), config.limits.max_health_watches, watching);
     let reflection = || {
@@ -212,6 +216,9 @@ pub async fn serve(
         health.set_service_status("", tonic_health::ServingStatus::NotServing).await;
         health.set_not_serving::<SimulationServer<SimulationService>>().await;
         registry.drain();
+        for s in registry.list() {
+            health.set_service_status(&s.id, tonic_health::ServingStatus::NotServing).await;
+        }
         let _ = autosave_stop.send(true);
         let _ = autosave.await;
         if config.snapshots.dir.is_some() {

@@ -101,8 +101,11 @@ impl Worker {
                 let _ = reply.send(Ok(self.info()));
             }
             Command::Stats(reply) => {
-                let r = self.stats().map_err(|e| self.device_failed(e));
-                let _ = reply.send(r);
+                // A scrape that gave up waiting costs the scene nothing more.
+                if !reply.is_closed() {
+                    let r = self.stats().map_err(|e| self.device_failed(e));
+                    let _ = reply.send(r);
+                }
             }
             Command::EnableShm(spec, rate, reply) => {
                 let _ = reply.send(self.enable_shm(spec, rate));
