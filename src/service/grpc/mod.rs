@@ -195,8 +195,6 @@ pub async fn serve(
     let simulation = codes::Codes(Named::<_, SimulationServer<SimulationService>>::new(limited));
     // Recorded outside the rewrite, so the metrics count the codes clients see.
     let simulation = recorded::Recorded::new(simulation, registry.rpc_metrics().clone());
-    // Scenes stop first: that ends their streams, so the server's graceful shutdown (which
-    // waits for open requests) does not wait for streams that would never end.
     let (autosave_stop, autosave_stopping) = tokio::sync::watch::channel(false);
     let autosave = tokio::spawn(super::autosave::run(registry.clone(), autosave_stopping));
     if let Some(listener) = metrics {
