@@ -53,8 +53,24 @@ struct Params {
     reach_cells_y: u32,
     host_dt: f32,       // > 0: the step the host chose (scenes with dynamic objects); 0: the GPU chooses
     push_reach: f32,    // twice the largest extent of a dynamic object (object_push.wgsl's culling)
+    sort_carry: u32,    // what the sort carries besides position, velocity, volume and id (CARRY_*)
+    effects: u32,       // the fixed-H passes' optional terms (EFFECT_*)
+    _pad0: u32,
+    _pad1: u32,
     _pad2: u32,
 }
+
+// `Params::effects`: the fused height and force dispatches add the walls' mirror images, and
+// the force dispatch the viscous term (the plan's WallHeight, WallPressure and Viscosity).
+const EFFECT_WALLS: u32 = 1u;
+const EFFECT_VISCOSITY: u32 = 2u;
+
+// `Params::sort_carry`: the set's heights move with the sort (the virtual set's depths); its
+// adaptive smoothing lengths do; the grid-count pass copies the state the integrate pass does not
+// move (volume, id, smoothing length) into the moved state first (the water).
+const CARRY_HEIGHT: u32 = 1u;
+const CARRY_SMOOTHING: u32 = 2u;
+const COPY_UNMOVED: u32 = 4u;
 
 // Pose of an object, position relative to the domain minimum (mirrors `GpuPose`): the pose
 // at the batch's elapsed time `since`, which the GPU moves on at the velocity.
@@ -67,6 +83,14 @@ struct Pose {
     omega: f32,
     since: f32,
     wraps: u32,   // 1: virtual particles past a periodic seam wrap (a dynamic object's); 0: dropped
+}
+
+// An angle brought into [-π, π]: where Vulkan bounds the error of hardware sin and cos (2⁻¹¹
+// absolute); outside it a driver may approximate them as loosely as it likes. The host uploads
+// wrapped angles (`pose_of`); a batch's rotation since can carry them past π again.
+fn wrap_angle(a: f32) -> f32 {
+    let turn = 6.2831855;
+    return a - turn * round(a / turn);
 }
 
 // A dynamic object's hull and mass, for moving water out of it (mirrors `GpuHull`): kind 0 is
@@ -109,6 +133,8 @@ const OPEN: u32 = 2u;
 // DEAD_BLOCK consecutive particle indices, then TAIL, the mark of particles dead before this
 // step, which are counted in no cell. Mirrors DEAD_BLOCK in src/solver/gpu/set.rs.
 const DEAD_BLOCK: u32 = 64u;
+// Cells per block of the prefix sum (scan_block.wgsl; SCAN_BLOCK in src/solver/gpu/set.rs).
+const SCAN_BLOCK: u32 = 2048u;
 const TAIL: u32 = 0xffffffffu;
 
 // The dead cell of particle i, which dies this step: one of ceil(capacity / DEAD_BLOCK).
@@ -171,7 +197,11 @@ fn wrap_axis(c: i32, n: i32, periodic: bool, len: f32) -> vec2<f32> {
 
 // Run k (0..9) of the 3×3 neighbour block around p: particles start[first]..start[last]
 // (cell order), and the shift that makes p + shift - x_j the minimum-image displacement.
-// The cells come row by row, left to right, the order the CPU gather sums in.
+// The cells come row by row, left to right, the order the CPU gather sums in. A row's cells
+// are consecutive in cell order, so unless the row crosses a periodic seam (where each cell
+// has its own shift) run 3r holds the whole row, its existing cells as one range of slots,
+// and runs 3r+1 and 3r+2 are empty: the same particles in the same order, so the same sums,
+// with one loop over contiguous memory where there were three.
 struct Run {
     first: u32,
     last: u32,
@@ -184,7 +214,20 @@ fn neighbour_run(c: vec2<i32>, k: i32) -> Run {
     run.last = 0u;
     run.shift = vec2<f32>(0.0, 0.0);
     let wy = wrap_axis(c.y + k / 3 - 1, i32(params.dims_y), params.boundary_y == PERIODIC, params.size_y);
-    let wx = wrap_axis(c.x + k % 3 - 1, i32(params.dims_x), params.boundary_x == PERIODIC, params.size_x);
+    let n = i32(params.dims_x);
+    let seam = params.boundary_x == PERIODIC && (c.x - 1 < 0 || c.x + 1 >= n);
+    if (!seam) {
+        if (wy.x < 0.0 || k % 3 != 0) { return run; }
+        let first = max(c.x - 1, 0);
+        let last = min(c.x + 1, n - 1);
+        if (last < first) { return run; }
+        let row = u32(wy.x) * params.dims_x;
+        run.first = row + u32(first);
+        run.last = row + u32(last) + 1u;
+        run.shift = vec2<f32>(0.0, wy.y);
+        return run;
+    }
+    let wx = wrap_axis(c.x + k % 3 - 1, n, true, params.size_x);
     if (wy.x < 0.0 || wx.x < 0.0) { return run; }
     let cell = u32(wy.x) * params.dims_x + u32(wx.x);
     run.first = cell;

@@ -10,6 +10,7 @@ struct Control {
     flags: atomic<u32>,        // 1: a fixed step was refused; 2: a non-finite value
     refused_number: f32,       // the stability number of the refused step
     smoothing_bits: atomic<u32>,   // adaptive H: the smallest H_i, as f32 bits (+inf when none)
+    stepping: u32,             // 1 from the integrate pass to the height pass of a step
 }
 
 const FLAG_UNSTABLE: u32 = 1u;

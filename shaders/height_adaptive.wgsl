@@ -62,6 +62,7 @@ fn sums(p: vec2<f32>, most: f32, hk: f32) -> vec2<f32> {
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
+    if (i == 0u) { close_step(); }
     if (i >= start[params.n_cells]) { return; }
     let p = pos[i];
     let cap = params.h_cap;

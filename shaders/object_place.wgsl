@@ -25,8 +25,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (k == 0u) { vstart[params.n_cells] = params.capacity; }
     if (k >= params.capacity) { return; }
     let p = poses[owner[k]];
-    let t = control.elapsed - p.since;
-    let angle = p.angle + p.omega * t;
+    // Within a step the integrate pass has taken dt, which the height pass after the sort
+    // adds to the elapsed time (`step_close.wgsl`); between steps no step is open.
+    let elapsed = select(control.elapsed, control.elapsed + control.dt, control.stepping == 1u);
+    let t = elapsed - p.since;
+    let angle = wrap_angle(p.angle + p.omega * t);
     let c = cos(angle);
     let s = sin(angle);
     let l = local[k];

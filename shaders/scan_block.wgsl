@@ -1,10 +1,18 @@
-// Work-efficient exclusive prefix sum (Blelloch), phase 1: each workgroup scans 512 elements of
-// `data` in place and writes its block total to `sums`. Correct for any length: elements past
-// `len` read as 0 and are not written. Longer arrays scan the block sums the same way and add
-// them back with scan_add.wgsl.
+// Exclusive prefix sum: each workgroup scans a block of 2,048 elements (256 threads, eight
+// consecutive elements each: a serial scan per thread, then a work-efficient (Blelloch) scan
+// of the 256 thread totals in shared memory) and writes the block total to `sums`. Correct for
+// any length: elements past `len` read as 0 and are not written. Integer sums, so the result is
+// exact in any order.
+//
+// The sort runs it at most twice: the first level reads the count pass's histogram (zeroing
+// it behind itself, so the next count starts from zero without a clear) and writes each
+// cell's start within its block; where there is more than one block, the second scans the
+// block totals in place into the blocks' offsets. A dispatch covers at most 65,535 · 64 sort
+// cells, under 2,048², so one block always holds every block total. The scatter and in-cell
+// order passes add a cell's block offset to its start (no pass of its own for that).
 struct ScanLen {
     len: u32,
-    _pad0: u32,
+    from_counts: u32,   // 1: read (and zero) `counts`, write `data`; 0: scan `data` in place
     _pad1: u32,
     _pad2: u32,
 }
@@ -12,18 +20,35 @@ struct ScanLen {
 @group(0) @binding(0) var<uniform> scan: ScanLen;
 @group(0) @binding(1) var<storage, read_write> data: array<u32>;
 @group(0) @binding(2) var<storage, read_write> sums: array<u32>;
+@group(0) @binding(3) var<storage, read_write> counts: array<u32>;
 
-var<workgroup> tmp: array<u32, 512>;
+const THREADS: u32 = 256u;
+const PER_THREAD: u32 = 8u;
+var<workgroup> tmp: array<u32, 256>;
 
 @compute @workgroup_size(256)
 fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     let t = lid.x;
-    let a = wid.x * 512u + 2u * t;
-    let b = a + 1u;
-    tmp[2u * t] = select(0u, data[min(a, scan.len - 1u)], a < scan.len);
-    tmp[2u * t + 1u] = select(0u, data[min(b, scan.len - 1u)], b < scan.len);
+    let base = wid.x * THREADS * PER_THREAD + t * PER_THREAD;
+    var before: array<u32, 8>;
+    var total = 0u;
+    for (var j = 0u; j < PER_THREAD; j = j + 1u) {
+        let a = base + j;
+        var x = 0u;
+        if (a < scan.len) {
+            if (scan.from_counts == 1u) {
+                x = counts[a];
+                counts[a] = 0u;
+            } else {
+                x = data[a];
+            }
+        }
+        before[j] = total;
+        total = total + x;
+    }
+    tmp[t] = total;
     var offset = 1u;
-    for (var d = 256u; d > 0u; d = d >> 1u) {
+    for (var d = THREADS / 2u; d > 0u; d = d >> 1u) {
         workgroupBarrier();
         if (t < d) {
             let ai = offset * (2u * t + 1u) - 1u;
@@ -34,10 +59,10 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
     }
     workgroupBarrier();
     if (t == 0u) {
-        sums[wid.x] = tmp[511];
-        tmp[511] = 0u;
+        sums[wid.x] = tmp[THREADS - 1u];
+        tmp[THREADS - 1u] = 0u;
     }
-    for (var d = 1u; d < 512u; d = d * 2u) {
+    for (var d = 1u; d < THREADS; d = d * 2u) {
         offset = offset >> 1u;
         workgroupBarrier();
         if (t < d) {
@@ -49,6 +74,9 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
         }
     }
     workgroupBarrier();
-    if (a < scan.len) { data[a] = tmp[2u * t]; }
-    if (b < scan.len) { data[b] = tmp[2u * t + 1u]; }
+    let first = tmp[t];
+    for (var j = 0u; j < PER_THREAD; j = j + 1u) {
+        let a = base + j;
+        if (a < scan.len) { data[a] = first + before[j]; }
+    }
 }

@@ -66,6 +66,8 @@ pub struct Meta {
     pub backend: &'static str,
     /// Device.
     pub adapter: String,
+    /// Kind of device ([`crate::solver::BackendInfo::adapter_type`]).
+    pub adapter_type: &'static str,
     /// Smallest step taken, s.
     pub dt_min: f64,
     /// Largest step taken, s.

@@ -282,6 +282,7 @@ impl Simulation {
             passes: stats.passes(),
             backend: info.backend,
             adapter: info.adapter,
+            adapter_type: info.adapter_type,
             dt_min: stats.dt_min,
             dt_max: stats.dt_max,
             particle_columns: ["x", "y", "h", "u", "v"],

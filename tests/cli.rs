@@ -54,6 +54,9 @@ fn simulate_a_preset_writes_numpy_arrays_and_meta() {
         "outflow_volume",
         "wall_seconds",
         "passes",
+        "backend",
+        "adapter",
+        "adapter_type",
     ] {
         assert!(meta.get(key).is_some(), "meta.json lacks {key}");
     }
@@ -241,12 +244,38 @@ fn a_scene_file_that_is_not_utf8_is_bad_input_naming_the_file() {
     assert!(!out.exists());
 }
 
+/// `swp adapters --json`: one object per adapter the machine has, the one `--backend gpu`
+/// takes marked; `--require-hardware` fails exactly where none of them is a hardware adapter
+/// swp can run on (a machine with lavapipe alone, as CI is).
+#[test]
+fn adapters_are_listed_and_a_missing_card_fails_the_hardware_check() {
+    let o = swp(&["adapters", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let list: Vec<serde_json::Value> = serde_json::from_slice(&o.stdout).unwrap();
+    if list.is_empty() && std::env::var("SWP_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+        panic!("SWP_REQUIRE_GPU=1 but swp adapters lists none");
+    }
+    let kinds = ["discrete-gpu", "integrated-gpu", "virtual-gpu", "software", "other"];
+    for a in &list {
+        assert!(kinds.contains(&a["adapter_type"].as_str().unwrap()), "{a}");
+        assert!(a["max_storage_buffers_per_shader_stage"].as_u64().is_some(), "{a}");
+    }
+    assert_eq!(list.iter().filter(|a| a["chosen"] == true).count(), list.len().min(1), "one adapter is chosen");
+    let hardware = list.iter().any(|a| a["adapter_type"] != "software" && a["unusable"].is_null());
+    let checked = swp(&["adapters", "--require-hardware"]);
+    assert_eq!(checked.status.success(), hardware, "{}", stderr(&checked));
+    if !hardware {
+        assert!(stderr(&checked).contains("no hardware GPU adapter"), "{}", stderr(&checked));
+    }
+}
+
 #[test]
 fn bench_step_json_has_the_contract_fields() {
     let o = swp(&["bench", "step", "--particles", "2000", "--steps", "5", "--backend", "cpu", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["backend"], "cpu");
+    assert_eq!((v["adapter_type"].as_str(), v["commands_per_step"].as_f64()), (Some("cpu"), Some(0.0)));
     assert_eq!(v["steps"], 5);
     assert!(v["particles"].as_u64().unwrap() >= 2000);
     assert!(v["seconds"].as_f64().unwrap() > 0.0);

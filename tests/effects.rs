@@ -22,21 +22,32 @@ const OPTIONAL_PASSES: [Pass; 8] = [
 ];
 
 /// How often `pass` did work: on the GPU the compute dispatches it recorded (a pass in the
-/// plan whose recording dispatched nothing counts 0, whatever the plan says), on the CPU the
-/// times it ran.
+/// plan whose recording dispatched nothing counts 0, whatever the plan says), or for a pass the
+/// GPU fuses into another (`swp::solver::gpu::FUSED`) the runs that other pass's dispatches
+/// covered; on the CPU the times it ran.
 fn work(b: &Backend, s: &StepStats, pass: Pass) -> u64 {
-    match b.name {
-        "gpu" => s.dispatches(pass),
+    let fused = swp::solver::gpu::FUSED.iter().find(|(fused, _)| *fused == pass);
+    match (b.name, fused) {
+        ("gpu", Some((_, into))) if s.dispatches(pass) == 0 => s.runs(pass).min(s.dispatches(*into)),
+        ("gpu", _) => s.dispatches(pass),
         _ => s.runs(pass),
     }
 }
 
 /// On the GPU every pass that ran recorded at least one dispatch each time, and commands
-/// only in passes that ran.
+/// only in passes that ran, but for a pass whose work another pass's dispatch does
+/// (`swp::solver::gpu::FUSED`): that one may record nothing (the time step of a leapfrog scene
+/// records its dispatch in the prime only), and the pass it is fused into did record.
 fn dispatches_match_runs(b: &Backend, s: &StepStats) {
     for pass in Pass::ALL {
         let (runs, dispatches, commands) = (s.runs(pass), s.dispatches(pass), s.commands(pass));
+        let into = swp::solver::gpu::FUSED.iter().find(|(fused, into)| *fused == pass && s.runs(*into) > 0);
         match b.name {
+            "gpu" if into.is_some() && dispatches < runs => {
+                let into = into.unwrap().1;
+                assert!(dispatches <= 1, "{}: fused, yet {dispatches} dispatches", pass.name());
+                assert!(s.dispatches(into) >= s.runs(into), "{} (fused into {})", pass.name(), into.name());
+            }
             "gpu" => {
                 assert!(dispatches >= runs, "{}: {runs} runs recorded {dispatches} dispatches", pass.name());
                 assert!(commands >= dispatches, "{}: {commands} commands, {dispatches} dispatches", pass.name());

@@ -9,6 +9,7 @@ mod common;
 
 use std::sync::Arc;
 
+use common::twin::{Fields, Twin};
 use common::*;
 use glam::DVec2;
 use swp::scene::{Boundary, Integrator, Scene};
@@ -50,9 +51,14 @@ fn sort_height_and_forces_agree_after_priming() {
         );
         scene.domain.max[0] = 9.73;
         scene.water[1].rect.as_mut().unwrap().max[0] = 9.73;
+        // Viscous, between walls: the force dispatch's three terms (pressure, the walls'
+        // images, viscosity) are summed as the CPU's three passes sum them.
+        scene.solver.viscosity = 1e-3;
         let (cpu, gpu) = pair(&ctx, &scene);
-        let (c, g) = (cpu.state(), gpu.state().unwrap());
-        assert_eq!(c.id, g.id, "{kernel:?}: the GPU sort differs from the CPU's");
+        let c = cpu.state();
+        let twin = Twin::new(&ctx);
+        twin.states(&format!("{kernel:?}, primed"), c, &gpu.state().unwrap(), 0, Fields { acc: true, ..Fields::BASIC });
+        let g = twin.align(&format!("{kernel:?}"), c, &gpu.state().unwrap());
         let eh = worst(&c.h, &g.h, 1.0);
         let acc = |p: &swp::sph::Particles| p.acc.iter().flat_map(|a| [a.x, a.y]).collect::<Vec<f32>>();
         let ea = worst(&acc(c), &acc(&g), 9.81);
@@ -74,17 +80,21 @@ fn a_thousand_dam_break_steps_agree() {
         let (mut cpu, mut gpu) = pair(&ctx, &scene);
         cpu.run_steps(1000).unwrap();
         gpu.run_steps(1000).unwrap();
-        let (c, g) = (cpu.particles().unwrap(), gpu.particles().unwrap());
-        let col = |p: &[[f32; 5]], k: usize| p.iter().map(|r| r[k]).collect::<Vec<f32>>();
-        let ex = worst(&col(&c, 0), &col(&g, 0), 1.0);
-        let eh = worst(&col(&c, 2), &col(&g, 2), 1.0);
+        let twin = Twin::new(&ctx);
+        let c = cpu.state();
+        let all = Fields { acc: true, vel: true, ..Fields::BASIC };
+        twin.states(&format!("{integrator:?}, 1,000 steps"), c, &gpu.state().unwrap(), 1000, all);
+        let g = twin.align(&format!("{integrator:?}"), c, &gpu.state().unwrap());
+        let pos = |p: &swp::sph::Particles| p.pos.iter().flat_map(|x| [x.x, x.y]).collect::<Vec<f32>>();
+        let ex = worst(&pos(c), &pos(&g), 1.0);
+        let eh = worst(&c.h, &g.h, 1.0);
         println!(
             "{integrator:?}: {} vs {} steps to t = {:.4} s; position error {ex:.2e} m, height error {eh:.2e} m",
             cpu.stats().steps,
             gpu.stats().steps,
             cpu.time()
         );
-        assert_eq!(gpu.time(), cpu.time(), "the step sizes differ");
+        twin.times(&format!("{integrator:?}"), cpu.time(), gpu.time(), 1000);
         assert!(ex < 1e-3 && eh < 1e-3, "{integrator:?}: positions off by {ex}, heights by {eh}");
     }
 }
@@ -119,18 +129,24 @@ fn the_point_bed_slope_agrees_bit_for_bit() {
         let scene = terrain_scene(smoothing, BedSlope::Point);
         let (mut cpu, mut gpu) = pair(&ctx, &scene);
         assert!(cpu.plan().contains(&Pass::Terrain), "the scene has terrain");
-        let (c, g) = (cpu.state().clone(), gpu.state().unwrap());
-        assert_eq!(c.acc, g.acc, "{smoothing:?}: accelerations after the prime");
+        let twin = Twin::new(&ctx);
+        let what = format!("{smoothing:?}");
+        let accelerations = Fields { acc: true, ..Fields::BASIC };
+        twin.states(&format!("{what}, primed"), cpu.state(), &gpu.state().unwrap(), 0, accelerations);
         cpu.run_steps(200).unwrap();
         gpu.run_steps(200).unwrap();
         let (c, g) = (cpu.state(), gpu.state().unwrap());
         println!("{smoothing:?}: {} particles, {} steps to t = {:.4} s", c.len(), cpu.stats().steps, cpu.time());
-        assert_eq!(c.id, g.id, "{smoothing:?}: sort");
-        assert_eq!(c.pos, g.pos, "{smoothing:?}: positions");
-        assert_eq!(c.h, g.h, "{smoothing:?}: heights");
-        assert_eq!(gpu.time(), cpu.time(), "{smoothing:?}: step sizes");
+        twin.states(&format!("{what}, 200 steps"), c, &g, 200, Fields::BASIC);
+        twin.times(&what, cpu.time(), gpu.time(), 200);
         let (dc, dg) = (cpu.diagnostics().unwrap(), gpu.diagnostics().unwrap());
-        assert_eq!(dc.potential_energy, dg.potential_energy, "{smoothing:?}: the bed's potential energy");
+        let energy = twin.bound(200, dc.potential_energy.abs() as f32) as f64;
+        assert!(
+            (dc.potential_energy - dg.potential_energy).abs() <= energy,
+            "{smoothing:?}: the bed's potential energy {} against {}",
+            dc.potential_energy,
+            dg.potential_energy
+        );
     }
 }
 
@@ -145,8 +161,8 @@ fn the_kernel_bed_slope_agrees_within_its_rounding() {
     for smoothing in [Smoothing::Fixed, Smoothing::Adaptive] {
         let scene = terrain_scene(smoothing, BedSlope::Kernel);
         let (mut cpu, mut gpu) = pair(&ctx, &scene);
-        let (c, g) = (cpu.state().clone(), gpu.state().unwrap());
-        assert_eq!(c.id, g.id, "{smoothing:?}: sort");
+        let c = cpu.state().clone();
+        let g = Twin::new(&ctx).align(&format!("{smoothing:?}"), &c, &gpu.state().unwrap());
         let stencil = swp::terrain::bed_stencil(scene.solver.kernel, scene.solver.smoothing_ratio);
         let weights: f32 = stencil.iter().map(|q| q[2].abs() + q[3].abs()).sum();
         let (bed, h_min) = (scene.bed().unwrap(), scene.solver.smoothing_length() as f32 / 3.0);
@@ -174,11 +190,9 @@ fn agree_after_a_step(ctx: &Arc<GpuContext>, scene: &Scene, what: &str) {
     );
     cpu.run_steps(3).unwrap();
     gpu.run_steps(3).unwrap();
-    let (c, g) = (cpu.state(), gpu.state().unwrap());
-    assert_eq!(c.id, g.id, "{what}: sort differs");
-    assert_eq!(c.pos, g.pos, "{what}: positions differ");
-    assert_eq!(c.h, g.h, "{what}: heights differ");
-    assert_eq!(gpu.time(), cpu.time(), "{what}: step sizes differ");
+    let twin = Twin::new(ctx);
+    twin.states(what, cpu.state(), &gpu.state().unwrap(), 3, Fields::BASIC);
+    twin.times(what, cpu.time(), gpu.time(), 3);
 }
 
 #[test]
@@ -199,15 +213,16 @@ fn edge_sizes_agree_zero_one_and_a_full_cell() {
 }
 
 #[test]
-fn open_periodic_and_a_three_level_scan_agree() {
+fn open_periodic_and_a_two_level_scan_agree() {
     let Some(ctx) = gpu() else { return };
-    // 160 x 160 m at H = 0.2 m: 640,000 cells and the dead ones, a prefix sum over three levels.
+    // 160 x 160 m at H = 0.2 m: 640,000 cells and the dead ones, a prefix sum over two levels
+    // (313 blocks of 2,048, whose offsets every start adds).
     let mut wide = basin([160.0, 160.0], 0.3, settings(0.1, 2.0, KernelChoice::Paper, Integrator::Leapfrog));
     wide.water = vec![rect([10.0, 10.0], [12.3, 11.1], 0.5)];
     wide.domain.boundary_x = Boundary::Open;
     wide.domain.boundary_y = Boundary::Periodic;
     wide.output.cell = Some(1.0);
-    agree_after_a_step(&ctx, &wide, "three-level scan");
+    agree_after_a_step(&ctx, &wide, "two-level scan");
     let mut open = channel(
         settings(0.05, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
         vec![rect([8.0, 0.0], [10.0, 1.0], 0.5)],
@@ -223,9 +238,10 @@ fn open_periodic_and_a_three_level_scan_agree() {
     gpu.run_steps(100).unwrap();
     let (dc, dg) = (cpu.diagnostics().unwrap(), gpu.diagnostics().unwrap());
     assert!(dc.particles < 640, "water should have left: {}", dc.particles);
-    assert_eq!(dc.particles, dg.particles);
+    let twin = Twin::new(&ctx);
+    twin.counts("open end", dc.particles, dg.particles, 0);
     assert!((dc.outflow_volume - dg.outflow_volume).abs() < 1e-9, "{} vs {}", dc.outflow_volume, dg.outflow_volume);
-    assert_eq!(cpu.particles().unwrap(), gpu.particles().unwrap());
+    twin.states("open end", cpu.state(), &gpu.state().unwrap(), 100, Fields { vel: true, ..Fields::BASIC });
 }
 
 /// Columns of 500 particles die at once (a fast sheet leaving through a long open end) and an
@@ -272,8 +288,9 @@ velocity = [20.0, 0.0]
     let (dc, dg) = (cpu.diagnostics().unwrap(), gpu.diagnostics().unwrap());
     println!("deaths: {} of {before} particles in 10 steps, up to {most} in one", before - dc.particles);
     assert!(most >= 500, "a step should lose a whole column of 500: {most}");
-    assert_eq!(dc.particles, dg.particles);
-    assert_eq!(cpu.particles().unwrap(), gpu.particles().unwrap());
+    let twin = Twin::new(&ctx);
+    twin.counts("deaths", dc.particles, dg.particles, 0);
+    twin.states("deaths", cpu.state(), &gpu.state().unwrap(), 10, Fields { vel: true, ..Fields::BASIC });
 
     // The object's virtual points are placed in f32 on the GPU (see objects_agree), so its
     // water agrees to a tolerance, not bit for bit. Its centre is off the lattice's rows: a row
@@ -437,6 +454,7 @@ fn objects_agree() {
     let (mut cpu, mut gpu) = pair(&ctx, &scene);
     cpu.run_steps(100).unwrap();
     gpu.run_steps(100).unwrap();
+    // A fixed step: the times are sums of the same f64 steps on both.
     assert_eq!(cpu.time(), gpu.time());
     let (ex, eh) = position_and_height_errors(&cpu.particles().unwrap(), &gpu.particles().unwrap());
     let (mc, mg) = (cpu.object_motion(0).unwrap(), gpu.object_motion(0).unwrap());
@@ -533,6 +551,7 @@ fn an_adaptive_smoothing_length_agrees_bit_for_bit() {
         scene.solver.smoothing = swp::sph::Smoothing::Adaptive;
         scene.solver.viscosity = viscosity;
         let exact = !(kernel == KernelChoice::Paper && viscosity > 0.0);
+        let twin = Twin::new(&ctx);
         let (mut cpu, mut gpu) = pair(&ctx, &scene);
         let what = format!("{kernel:?}, {integrator:?}, viscosity {viscosity}");
         let agree = |cpu: &CpuSolver, gpu: &GpuSolver, when: &str| {
@@ -540,12 +559,10 @@ fn an_adaptive_smoothing_length_agrees_bit_for_bit() {
             let lengths = g.smoothing.iter().fold((f32::INFINITY, 0.0f32), |(lo, hi), &h| (lo.min(h), hi.max(h)));
             println!("{what} {when}: {} particles, H in {:.4}..{:.4} m", g.id.len(), lengths.0, lengths.1);
             if exact {
-                assert_eq!(c.id, g.id, "{what} {when}: the sort differs");
-                assert_eq!(c.smoothing, g.smoothing, "{what} {when}: smoothing lengths differ");
-                assert_eq!(c.h, g.h, "{what} {when}: heights differ");
-                assert_eq!(c.acc, g.acc, "{what} {when}: accelerations differ");
-                assert_eq!(c.pos, g.pos, "{what} {when}: positions differ");
-                assert_eq!(gpu.time(), cpu.time(), "{what} {when}: step sizes differ");
+                let steps = cpu.stats().steps;
+                let fields = Fields { acc: true, smoothing: true, ..Fields::BASIC };
+                twin.states(&format!("{what} {when}"), c, &g, steps, fields);
+                twin.times(&format!("{what} {when}"), cpu.time(), gpu.time(), steps);
             } else {
                 let (ex, eh) = position_and_height_errors(&cpu.particles().unwrap(), &gpu.particles().unwrap());
                 println!("{what} {when}: position error {ex:.2e} m, height error {eh:.2e} m");
@@ -607,8 +624,7 @@ fn an_adaptive_still_lake_keeps_its_depth_on_the_gpu() {
     cpu.run_steps(20).unwrap();
     gpu.run_steps(20).unwrap();
     let (c, g) = (cpu.state(), gpu.state().unwrap());
-    assert_eq!(c.smoothing, g.smoothing, "smoothing lengths differ");
-    assert_eq!(c.h, g.h, "heights differ");
+    Twin::new(&ctx).states("still lake", c, &g, 20, Fields { smoothing: true, ..Fields::BASIC });
     let worst_h = g.h.iter().map(|h| (h / 0.4 - 1.0).abs()).fold(0.0f32, f32::max);
     println!("adaptive still lake on the GPU: heights within {worst_h:.2e} of the depth");
     assert!(worst_h < 1e-3, "a still lake should read its depth: {worst_h}");
@@ -632,8 +648,17 @@ fn an_adaptive_snapshot_resumes_bit_for_bit() {
     }
     let want = running.particles().unwrap();
     assert_eq!(resumed.particles().unwrap(), want, "the resumed GPU solver continues bit-identically");
-    assert_eq!(on_cpu.particles().unwrap(), want, "and so does a CPU solver given the GPU's snapshot");
-    assert_eq!((resumed.time(), on_cpu.time()), (running.time(), running.time()));
+    assert_eq!(resumed.time(), running.time());
+    // The CPU solver given the GPU's snapshot is the GPU's twin from there on.
+    let twin = Twin::new(&ctx);
+    twin.states(
+        "resumed on the CPU",
+        on_cpu.state(),
+        &running.state().unwrap(),
+        30,
+        Fields { vel: true, smoothing: true, ..Fields::BASIC },
+    );
+    twin.times("resumed on the CPU", on_cpu.time(), running.time(), 30);
 }
 
 /// Dynamic objects on the GPU take the CPU's steps: the host moves the bodies with the CPU's
@@ -775,4 +800,33 @@ fn water_inside_a_dynamic_body_is_moved_out_as_on_the_cpu() {
     gpu.run_steps(1).unwrap();
     let (mc, mg) = (cpu.object_motion(1).unwrap(), gpu.object_motion(1).unwrap());
     assert!(mc.velocity.distance(mg.velocity) < 1e-5 * mc.velocity.length(), "the step after differs: {mc:?} {mg:?}");
+}
+
+/// The commands a step records, counted as they are recorded (not timed): the bench's dam break
+/// (`swp bench step`: walls, a fixed `H`) at a size whose sort scans in one level and at one
+/// that needs two (the figures docs/gpu.md quotes). Each step is the choice of dt with the
+/// kick-drift, the cell count, the scan's levels, scatter, in-cell order with the positions'
+/// and velocities' gather, the gather of the rest, the height with the walls' images, the forces
+/// with them, and the signal; the walls' passes record nothing of their own (`FUSED`).
+#[test]
+fn a_step_records_its_commands_and_no_more() {
+    let Some(ctx) = gpu() else { return };
+    for (particles, levels) in [(4_096, 1), (262_144, 2)] {
+        let scene = swp::bench::dam_break_scene(particles, Default::default());
+        let mut gpu = GpuSolver::new(ctx.clone(), &scene).unwrap();
+        // Every pass's count, those of the prime (which runs no pass in the statistics' sense)
+        // included.
+        let recorded = |s: &GpuSolver| Pass::ALL.iter().map(|&p| s.stats().commands(p)).sum::<u64>();
+        let primed = recorded(&gpu);
+        let steps = 3;
+        gpu.run_steps(steps).unwrap();
+        let commands = recorded(&gpu) - primed;
+        let per_step = commands / steps;
+        println!("{particles} particles: {per_step} commands per step");
+        assert_eq!(commands % steps, 0, "every step records the same commands");
+        assert_eq!(per_step, 8 + levels, "{particles} particles: {per_step} commands a step");
+        for pass in [Pass::WallHeight, Pass::WallPressure] {
+            assert!(gpu.stats().runs(pass) > 0, "{} is in the plan", pass.name());
+        }
+    }
 }

@@ -813,11 +813,17 @@ backend_tests! {
     }
 }
 
+/// A file of the repository: under the package root cargo runs the tests from, or, for a test
+/// binary run by hand (`scripts/gpu-check.sh` on another machine), under the working folder.
+fn repo_path(relative: &str) -> std::path::PathBuf {
+    let root = std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| ".".into());
+    std::path::Path::new(&root).join(relative)
+}
+
 /// ANUGA's y-averaged depth profiles of the hump dam break (`scripts/anuga_hump.py`, its finest
 /// mesh), per output time: columns of 0.04 m along the 38 m channel.
 fn anuga_hump_profiles() -> Vec<(f64, Vec<f64>)> {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/terrain/anuga-hump.csv");
-    let text = std::fs::read_to_string(path).expect("docs/terrain/anuga-hump.csv");
+    let text = std::fs::read_to_string(repo_path("docs/terrain/anuga-hump.csv")).expect("docs/terrain/anuga-hump.csv");
     let rows: Vec<(f64, f64, f64)> = text
         .lines()
         .skip(1)
@@ -849,7 +855,8 @@ backend_tests! {
     /// margin; no volume is lost.
     fn a_dam_break_over_a_hump_follows_anuga(b) {
         use swp::terrain::BedSlope;
-        let dir = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/terrain"));
+        let dir = repo_path("docs/terrain");
+        let dir = dir.as_path();
         let text = std::fs::read_to_string(dir.join("hump.toml")).unwrap();
         let reference = anuga_hump_profiles();
         assert_eq!(reference.iter().map(|r| r.0).collect::<Vec<_>>(), [2.0, 5.0, 10.0]);

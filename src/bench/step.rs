@@ -72,6 +72,8 @@ pub struct StepBench {
     pub backend: &'static str,
     /// Device description.
     pub adapter: String,
+    /// Kind of device ([`crate::solver::BackendInfo::adapter_type`]).
+    pub adapter_type: &'static str,
     /// Water particles.
     pub particles: usize,
     /// Steps timed.
@@ -80,6 +82,9 @@ pub struct StepBench {
     pub seconds: f64,
     /// `particles · steps / seconds`.
     pub particle_steps_per_s: f64,
+    /// GPU commands (dispatches, and the clears and copies a pass may record) recorded per timed
+    /// step, counted as they are recorded; 0 on the CPU.
+    pub commands_per_step: f64,
     /// Simulated seconds covered by the timed steps.
     pub simulated_seconds: f64,
     /// `seconds / simulated_seconds`: the cost of a simulated second, which a knob that
@@ -122,10 +127,12 @@ pub fn run(args: &StepArgs) -> Result<StepBench, BenchError> {
     Ok(StepBench {
         backend: info.backend,
         adapter: info.adapter,
+        adapter_type: info.adapter_type,
         particles,
         steps: args.steps,
         seconds,
         particle_steps_per_s: particles as f64 * args.steps as f64 / seconds,
+        commands_per_step: passes.iter().map(|p| p.commands).sum::<u64>() as f64 / args.steps.max(1) as f64,
         simulated_seconds: solver.time() - sim0,
         wall_seconds_per_simulated_second: seconds / (solver.time() - sim0),
         passes,
@@ -176,10 +183,12 @@ mod tests {
         let r = StepBench {
             backend: "cpu",
             adapter: "test".into(),
+            adapter_type: "cpu",
             particles: 100,
             steps: 2,
             seconds: 0.5,
             particle_steps_per_s: 400.0,
+            commands_per_step: 0.0,
             simulated_seconds: 0.01,
             wall_seconds_per_simulated_second: 50.0,
             passes: vec![PassStat { name: "height", runs: 2, seconds: 0.002, dispatches: 0, commands: 0 }],
@@ -196,8 +205,10 @@ mod tests {
         let keys: Vec<&str> = json.as_object().unwrap().keys().map(String::as_str).collect();
         let want = [
             "adapter",
+            "adapter_type",
             "backend",
             "cfl",
+            "commands_per_step",
             "integrator",
             "kernel",
             "lattice",

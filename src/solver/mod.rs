@@ -225,6 +225,11 @@ pub struct BackendInfo {
     pub backend: &'static str,
     /// Device: the CPU's worker threads, or the GPU adapter's name.
     pub adapter: String,
+    /// What kind of device runs it: `"cpu"` for the CPU backend; for the GPU backend the
+    /// adapter's type, `"discrete-gpu"`, `"integrated-gpu"`, `"virtual-gpu"`, `"software"`
+    /// (lavapipe and other CPU adapters) or `"other"`. A run meant for a card can check it
+    /// did not land on a software adapter.
+    pub adapter_type: &'static str,
 }
 
 /// The effects a scene calls for; each turns on the passes it needs and nothing else.
@@ -453,8 +458,8 @@ impl Params {
     }
 }
 
-/// The time step both backends take, in f32 exactly as `shaders/time_step.wgsl` computes it,
-/// so the two agree to the bit on the step sizes: adaptive
+/// The time step both backends take, in f32 exactly as `choose_dt` in `shaders/integrate.wgsl`
+/// computes it, so the two agree to the bit on the step sizes: adaptive
 /// `dt = cfl · min(H / speed, √(H / accel))` capped by `max_dt`; a fixed `dt` whose stability
 /// number `max(dt·speed/H, dt·√(accel/H))` exceeds `max_cfl` is refused (`Err((dt, number))`).
 /// `speed` is `max |u| + √(g h)` (and the objects' fastest point), `accel` is `max |a|`; `left`

@@ -31,14 +31,24 @@ pub fn required(var: &str) -> bool {
 
 /// The shared GPU context, if an adapter exists. Without one the GPU is left out of the suites
 /// with a line saying so, unless SWP_REQUIRE_GPU=1 (CI), where a missing adapter fails.
+/// SWP_REQUIRE_HARDWARE_GPU=1 (`scripts/gpu-check.sh`) takes only a hardware adapter and fails
+/// where there is none, so a card whose driver is not visible cannot pass on lavapipe.
 pub fn gpu_context() -> Option<Arc<GpuContext>> {
     static CTX: OnceLock<Option<Arc<GpuContext>>> = OnceLock::new();
-    CTX.get_or_init(|| match GpuContext::new(AdapterChoice::Any) {
-        Ok(ctx) => Some(ctx),
-        Err(e) if required("SWP_REQUIRE_GPU") => panic!("SWP_REQUIRE_GPU=1 but {e}"),
-        Err(e) => {
-            eprintln!("GPU backend not tested: {e}");
-            None
+    CTX.get_or_init(|| {
+        let hardware = required("SWP_REQUIRE_HARDWARE_GPU");
+        let choice = if hardware { AdapterChoice::Hardware } else { AdapterChoice::Any };
+        match GpuContext::new(choice) {
+            Ok(ctx) => {
+                eprintln!("GPU tests on {} ({})", ctx.info.name, ctx.adapter_type());
+                Some(ctx)
+            }
+            Err(e) if hardware => panic!("SWP_REQUIRE_HARDWARE_GPU=1 but {e}"),
+            Err(e) if required("SWP_REQUIRE_GPU") => panic!("SWP_REQUIRE_GPU=1 but {e}"),
+            Err(e) => {
+                eprintln!("GPU backend not tested: {e}");
+                None
+            }
         }
     })
     .clone()
@@ -184,3 +194,4 @@ pub fn max_speed_over(solver: &mut dyn Solver, steps: u64, every: u64) -> f64 {
     max_speed
 }
 pub mod daemon;
+pub mod twin;

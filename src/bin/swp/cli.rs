@@ -57,6 +57,16 @@ pub enum Command {
     },
     /// List the built-in scenes.
     Presets,
+    /// List the GPU adapters this machine has, marking the one `--backend gpu` takes: name,
+    /// kind, driver, the limits and features swp depends on.
+    Adapters {
+        /// Print one JSON array instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Fail (exit status 1) unless a hardware adapter swp can run on is among them.
+        #[arg(long)]
+        require_hardware: bool,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]

@@ -72,6 +72,14 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 .collect();
             say(lines.concat())
         }
+        Command::Adapters { json, require_hardware } => {
+            let adapters = swp::solver::gpu::adapters();
+            print(&adapters, json)?;
+            if require_hardware && !adapters.has_hardware() {
+                return Err(Failure::other(anyhow::anyhow!("no hardware GPU adapter that swp can run on")));
+            }
+            Ok(())
+        }
         Command::Simulate { scene, preset, resume, save_every, until, out, backend, max_particles } => {
             let args = SimulateArgs { scene, preset, resume, save_every, until, out, backend, max_particles };
             let simulation = args.load()?;

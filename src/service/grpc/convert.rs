@@ -488,6 +488,7 @@ pub fn stats_message(s: SceneStats) -> pb::SceneStats {
         time: s.time,
         backend: s.backend,
         adapter: s.adapter,
+        adapter_type: s.adapter_type,
         passes: s
             .passes
             .into_iter()

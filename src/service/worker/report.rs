@@ -39,6 +39,8 @@ pub struct SceneStats {
     pub backend: String,
     /// Device description.
     pub adapter: String,
+    /// Kind of device ([`crate::solver::BackendInfo::adapter_type`]).
+    pub adapter_type: String,
     /// Each pass that ran: runs and seconds.
     pub passes: Vec<PassStat>,
     /// Wall time spent stepping, s.
@@ -108,6 +110,7 @@ impl Worker {
             time: solver.time(),
             backend: backend.backend.to_string(),
             adapter: backend.adapter,
+            adapter_type: backend.adapter_type.to_string(),
             passes: s.passes(),
             step_seconds: self.step_wall.as_secs_f64(),
             steps_per_second: rate,

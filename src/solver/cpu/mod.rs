@@ -495,7 +495,11 @@ impl CpuSolver {
 
 impl Solver for CpuSolver {
     fn backend(&self) -> BackendInfo {
-        BackendInfo { backend: "cpu", adapter: format!("{} threads", rayon::current_num_threads()) }
+        BackendInfo {
+            backend: "cpu",
+            adapter: format!("{} threads", rayon::current_num_threads()),
+            adapter_type: "cpu",
+        }
     }
 
     fn time(&self) -> f64 {

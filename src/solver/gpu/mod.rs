@@ -12,7 +12,9 @@ mod context;
 mod params;
 mod set;
 
-pub use context::{quiet_vulkan_loader, AdapterChoice, GpuContext, GpuError};
+pub use context::{
+    adapter_type, adapters, quiet_vulkan_loader, AdapterChoice, AdapterReport, Adapters, GpuContext, GpuError,
+};
 
 use std::marker::PhantomData;
 use std::sync::Arc;
@@ -40,22 +42,40 @@ use crate::terrain::{BedLayer, Ground, Slope};
 
 /// Workgroup size of the per-particle passes (`@workgroup_size(64)` in the shaders).
 const WG: u32 = 64;
-/// Most steps recorded into one submission (the length of the step-size log).
+/// `GpuParams::effects` bits (`EFFECT_*` in `shaders/common.wgsl`).
+const EFFECT_WALLS: u32 = 1;
+const EFFECT_VISCOSITY: u32 = 2;
+
+/// Passes of the plan whose work the GPU does in another pass's dispatch, and that pass: the
+/// walls' images in the height and force dispatches, viscosity with fixed `H` in the force
+/// dispatch, and with leapfrog the time step's reduction in the closing kick's dispatch. Such a
+/// pass runs (the statistics count it) but records no command of its own. Each fused dispatch
+/// adds the terms in the order the CPU's separate passes do, so the twins agree bit for bit
+/// where the adapter rounds as the CPU does.
+pub const FUSED: [(Pass, Pass); 4] = [
+    (Pass::WallHeight, Pass::Height),
+    (Pass::WallPressure, Pass::Pressure),
+    (Pass::Viscosity, Pass::Pressure),
+    (Pass::TimeStep, Pass::Kick),
+];
+
+/// Most steps in one batch, between the host's reads of the control block (the length of the
+/// step-size log).
 const MAX_BATCH: u32 = 256;
+/// Steps per submission within a batch: the GPU runs one chunk while the host records the
+/// next, so it does not wait for the whole batch to be recorded.
+const CHUNK: u32 = 8;
 
 /// Solver-wide buffers and the bind groups of the physics passes over the water set.
 #[derive(Debug)]
 struct Physics {
     control: wgpu::Buffer,
     dt_log: wgpu::Buffer,
-    time_step: wgpu::BindGroup,
     integrate: wgpu::BindGroup,
-    kick: wgpu::BindGroup,
+    /// Heights, with the walls' images where the scene has walls (`shaders/height.wgsl`).
     height: wgpu::BindGroup,
-    wall_height: wgpu::BindGroup,
-    pressure: wgpu::BindGroup,
-    wall_pressure: wgpu::BindGroup,
-    viscosity: wgpu::BindGroup,
+    /// Pressure, the walls' images and viscosity, as the scene has them (`shaders/forces.wgsl`).
+    forces: wgpu::BindGroup,
     signal: wgpu::BindGroup,
     /// The passes of an adaptive smoothing length, which replace the fixed-`H` ones.
     adaptive: Option<AdaptivePasses>,
@@ -151,7 +171,10 @@ struct GpuObjects {
 struct Push {
     /// Per object, three 64-bit fixed-point sums (x, y, angular) as pairs of words.
     impulses: wgpu::Buffer,
+    /// The push within a step, on the water the integrate pass moved (before the sort).
     push_group: wgpu::BindGroup,
+    /// The push when a pose is set between steps, on the sorted water.
+    push_sorted: wgpu::BindGroup,
     impulse_group: wgpu::BindGroup,
     /// Per object, the fixed-point units per N·s and per N·m·s (0 for kinematic objects).
     scales: Vec<[f64; 2]>,
@@ -206,13 +229,19 @@ impl Push {
             false => storage(d, "hull-corners", bytemuck::cast_slice(&corners)),
         };
         let impulses = zeroed(d, "impulses", (objects.len() * IMPULSE_WORDS * 4) as u64);
-        Push {
-            push_group: bind(
+        // Within a step the water is pushed where the integrate pass moved it; the volumes are
+        // the sorted state's, which before the sort are in the same order.
+        let push = |pos, vel, label| {
+            bind(
                 d,
                 &pl.object_push,
-                "object-push",
-                &[&w.params, &w.pos, &w.vel, &w.vol, &w.start, poses, &hulls, &corners, &impulses],
-            ),
+                label,
+                &[&w.params, pos, vel, &w.vol, &w.start, poses, &hulls, &corners, &impulses],
+            )
+        };
+        Push {
+            push_group: push(&w.moved.pos, &w.moved.vel, "object-push"),
+            push_sorted: push(&w.pos, &w.vel, "object-push-sorted"),
             impulse_group: bind(d, &pl.object_impulse, "object-impulse", &[&w.params, poses, &hulls, &impulses]),
             impulses,
             scales,
@@ -319,6 +348,20 @@ pub struct GpuSolver {
     /// The control block as the last step left it, holding its signal: what the host chooses a
     /// dynamic scene's next step from (read after each of its steps; `None` until then).
     signal: Option<Control>,
+    /// The last raster's target, parameter block and bind group, kept for the next raster of
+    /// as many cells (a stream's every frame): only its parameters are written again.
+    raster: Option<RasterTarget>,
+}
+
+/// A raster pass's buffers and bind group, reused across frames of one size. Safe while a
+/// read-back of the last frame is in flight: the queue runs that frame's copy out of `field`
+/// before the next frame's dispatch writes it.
+#[derive(Debug)]
+struct RasterTarget {
+    cells: usize,
+    field: wgpu::Buffer,
+    params: wgpu::Buffer,
+    group: wgpu::BindGroup,
 }
 
 fn storage(device: &wgpu::Device, label: &str, bytes: &[u8]) -> wgpu::Buffer {
@@ -346,7 +389,7 @@ pub(crate) struct Recorder<'a> {
     pass: Pass,
     /// Compute dispatches recorded.
     dispatches: u64,
-    /// Commands recorded: dispatches, copies and clears.
+    /// Commands recorded: dispatches and clears.
     commands: u64,
 }
 
@@ -364,12 +407,6 @@ impl<'a> Recorder<'a> {
         cp.set_bind_group(0, group, &[]);
         cp.dispatch_workgroups(x, 1, 1);
         self.dispatches += 1;
-        self.commands += 1;
-    }
-
-    /// A whole-buffer copy.
-    pub(crate) fn copy(&mut self, from: &wgpu::Buffer, to: &wgpu::Buffer) {
-        self.enc.copy_buffer_to_buffer(from, 0, to, 0, None);
         self.commands += 1;
     }
 
@@ -431,7 +468,11 @@ impl GpuSolver {
         }
         let mut gpu_params = GpuParams::new(&params, &geo, p.len() as u32);
         gpu_params.n_objects = seeding.objects.len() as u32;
-        let water = SortedSet::new(&ctx, "water", &gpu_params, p, params.adaptive.is_some());
+        gpu_params.sort_carry = set::water_carry(params.adaptive.is_some());
+        let plan = effects.plan(params.integrator);
+        gpu_params.effects = EFFECT_WALLS * plan.contains(&Pass::WallHeight) as u32
+            | EFFECT_VISCOSITY * (plan.contains(&Pass::Viscosity) && params.adaptive.is_none()) as u32;
+        let water = SortedSet::new(&ctx, "water", &gpu_params, p);
         let ground = scene.ground();
         let mut physics = Self::physics(&ctx, &gpu_params, &water);
         physics.terrain = ground.as_ref().map(|g| TerrainPass::new(&ctx, &water, g));
@@ -447,7 +488,7 @@ impl GpuSolver {
             )
         });
         let mut s = GpuSolver {
-            plan: effects.plan(params.integrator),
+            plan,
             initial_volume: p.vol.iter().map(|&v| v as f64).sum::<f64>() + seeding.outflow_volume,
             last_dt: params.max_dt,
             ground,
@@ -462,6 +503,7 @@ impl GpuSolver {
             stats: StepStats::default(),
             time: seeding.time,
             signal: None,
+            raster: None,
         };
         if s.ctx.timestamps {
             let d = &s.ctx.device;
@@ -495,6 +537,12 @@ impl GpuSolver {
             match pass {
                 Pass::Integrate | Pass::Kick => {}
                 Pass::ObjectMove => s.record_place(&mut Recorder::new(&mut enc, pass)),
+                // The signal alone: with leapfrog the steps record it with the kick.
+                Pass::TimeStep => {
+                    let mut r = Recorder::new(&mut enc, pass);
+                    r.dispatch("signal", &s.ctx.pipelines.signal, &s.physics.signal, s.water.groups());
+                    s.stats.record_commands(pass, r.dispatches, r.commands);
+                }
                 _ => {
                     let (dispatches, commands) = s.record(&mut enc, pass);
                     s.stats.record_commands(pass, dispatches, commands);
@@ -555,17 +603,15 @@ impl GpuSolver {
         let forces = |p: &wgpu::ComputePipeline, label: &str| {
             bind(d, p, label, &[&w.params, &w.pos, &w.vel, &w.h, &w.vol, &w.start, &w.acc])
         };
-        let heights =
-            |p: &wgpu::ComputePipeline, label: &str| bind(d, p, label, &[&w.params, &w.pos, &w.vol, &w.start, &w.h]);
         Physics {
-            time_step: bind(d, &pl.time_step, "time-step", &[&w.params, &control, &dt_log]),
-            integrate: bind(d, &pl.integrate, "integrate", &[&w.params, &w.pos, &w.vel, &w.acc, &w.start, &control]),
-            kick: bind(d, &pl.kick, "kick", &[&w.params, &w.vel, &w.acc, &w.start, &control]),
-            height: heights(&pl.height, "height"),
-            wall_height: heights(&pl.wall_height, "wall-height"),
-            pressure: forces(&pl.pressure, "pressure"),
-            wall_pressure: forces(&pl.wall_pressure, "wall-pressure"),
-            viscosity: forces(&pl.viscosity, "viscosity"),
+            integrate: bind(
+                d,
+                &pl.integrate,
+                "integrate",
+                &[&w.params, &w.pos, &w.vel, &w.acc, &w.start, &control, &w.moved.pos, &w.moved.vel, &dt_log],
+            ),
+            height: bind(d, &pl.height, "height", &[&w.params, &w.pos, &w.vol, &w.start, &w.h, &control]),
+            forces: forces(&pl.forces, "forces"),
             signal: bind(d, &pl.signal, "signal", &[&w.params, &w.vel, &w.acc, &w.h, &w.start, &control, smoothing]),
             control,
             dt_log,
@@ -596,11 +642,12 @@ impl GpuSolver {
         let mut vp = *water_params;
         vp.capacity = local.len() as u32;
         vp.drop_outside = 1;
+        vp.sort_carry = set::VIRTUAL_CARRY;
         let mut seed = Particles::default();
         for (k, &p) in local.iter().enumerate() {
             seed.push(p, Vec2::ZERO, props[k].x, k as u32);
         }
-        let set = SortedSet::new(ctx, "virtual", &vp, &seed, false);
+        let set = SortedSet::new(ctx, "virtual", &vp, &seed);
         let control = &physics.control;
         let poses = storage(
             d,
@@ -644,13 +691,13 @@ impl GpuSolver {
                     &local,
                     &owners,
                     &props,
-                    &set.pos,
-                    &set.vel,
-                    &set.h,
-                    &set.vol,
+                    &set.moved.pos,
+                    &set.moved.vel,
+                    &set.moved.h,
+                    &set.moved.vol,
                     &set.start,
                     control,
-                    &set.id,
+                    &set.moved.id,
                 ],
             ),
             force_group: match &physics.adaptive {
@@ -684,13 +731,21 @@ impl GpuSolver {
     }
 }
 
+/// `angle` brought into [-π, π].
+fn wrap_angle(angle: f64) -> f64 {
+    angle - std::f64::consts::TAU * (angle / std::f64::consts::TAU).round()
+}
+
 /// An object's pose block: its motion as the pose at the batch's elapsed time `since`.
 fn pose_of(o: &Object, origin: DVec2, since: f32) -> GpuPose {
     let (m, rel) = (&o.motion, o.motion.position - origin);
     GpuPose {
         x: rel.x as f32,
         y: rel.y as f32,
-        angle: m.angle as f32,
+        // Wrapped into [-π, π] (where hardware sin and cos are bounded), in f64 before the
+        // cast so a spinning object keeps its f32 angle's precision: `wrap_angle` in
+        // `shaders/common.wgsl`.
+        angle: wrap_angle(m.angle) as f32,
         vx: m.velocity.x as f32,
         vy: m.velocity.y as f32,
         omega: m.angular_velocity as f32,
@@ -716,22 +771,10 @@ impl GpuSolver {
         let w = &self.water;
         let n = w.groups();
         match r.pass {
-            Pass::Integrate => {
-                // The step size is chosen first, on the GPU, from the last step's signal (as
-                // the CPU's integrate pass chooses it): `shaders/time_step.wgsl`.
-                r.dispatch("choose-dt", &pl.time_step, &b.time_step, 1);
-                r.dispatch("kick-drift", &pl.integrate, &b.integrate, n);
-            }
-            Pass::ObjectMove => {
-                let o = self.objects.as_ref().expect("the plan has objects");
-                if let Some(push) = &o.push {
-                    r.clear(&push.impulses);
-                    r.dispatch("object-push", &pl.object_push, &push.push_group, n);
-                    let objects = (o.objects.len() as u32).div_ceil(WG);
-                    r.dispatch("object-impulse", &pl.object_impulse, &push.impulse_group, objects);
-                }
-                self.record_place(r);
-            }
+            // Every thread chooses the step from the last step's signal (as the CPU's
+            // integrate pass chooses it) and takes it: `shaders/integrate.wgsl`.
+            Pass::Integrate => r.dispatch("kick-drift", &pl.integrate, &b.integrate, n),
+            Pass::ObjectMove => self.record_object_move(r, false),
             Pass::GridCount => w.record_count(ctx, r),
             Pass::GridScan => w.record_scan(ctx, r),
             Pass::GridScatter => w.record_scatter(ctx, r),
@@ -745,14 +788,17 @@ impl GpuSolver {
                     r.dispatch("reach-dilate-y", &pl.reach_dilate_y, &a.dilate_y, cells);
                 }
             },
-            Pass::WallHeight => r.dispatch("wall-height", &pl.wall_height, &b.wall_height, n),
+            // Fused into the height dispatch (`EFFECT_WALLS`); the adaptive passes have no
+            // wall pass of their own.
+            Pass::WallHeight => {}
             Pass::Pressure => match &b.adaptive {
-                None => r.dispatch("pressure", &pl.pressure, &b.pressure, n),
+                None => r.dispatch("forces", &pl.forces, &b.forces, n),
                 Some(a) => r.dispatch("pressure-adaptive", &pl.pressure_adaptive, &a.pressure, n),
             },
-            Pass::WallPressure => r.dispatch("wall-pressure", &pl.wall_pressure, &b.wall_pressure, n),
+            // Fused into the force dispatch (`EFFECT_WALLS`, `EFFECT_VISCOSITY`).
+            Pass::WallPressure => {}
             Pass::Viscosity => match &b.adaptive {
-                None => r.dispatch("viscosity", &pl.viscosity, &b.viscosity, n),
+                None => {}
                 Some(a) => r.dispatch("viscosity-adaptive", &pl.viscosity_adaptive, &a.viscosity, n),
             },
             Pass::ObjectGrid => {
@@ -776,12 +822,30 @@ impl GpuSolver {
                 let t = b.terrain.as_ref().expect("the plan has terrain");
                 r.dispatch("terrain", &t.pipeline, &t.group, n);
             }
-            Pass::Kick => r.dispatch("kick", &pl.kick, &b.kick, n),
-            // The reduction of signal speed and acceleration the next step's dt is chosen from:
-            // `shaders/signal.wgsl`.
+            // Leapfrog's closing half kick and the reduction of signal speed and acceleration
+            // the next step's dt is chosen from, in one dispatch (`shaders/signal.wgsl`): the
+            // kick records it, and the time-step pass after it then records nothing.
+            Pass::Kick => r.dispatch("kick-signal", &pl.signal, &b.signal, n),
+            Pass::TimeStep if self.plan.contains(&Pass::Kick) => {}
             Pass::TimeStep => r.dispatch("signal", &pl.signal, &b.signal, n),
             Pass::Raster => unreachable!("the raster is not a step pass"),
         }
+    }
+
+    /// The object-move pass: water pushed out of the dynamic bodies (with the impulses that
+    /// gives) and the virtual particles laid out. Within a step the push works on the water the
+    /// integrate pass moved; `between_steps` (a pose set) on the sorted water.
+    fn record_object_move(&self, r: &mut Recorder, between_steps: bool) {
+        let o = self.objects.as_ref().expect("the plan has objects");
+        let pl = &self.ctx.pipelines;
+        if let Some(push) = &o.push {
+            r.clear(&push.impulses);
+            let group = if between_steps { &push.push_sorted } else { &push.push_group };
+            r.dispatch("object-push", &pl.object_push, group, self.water.groups());
+            let objects = (o.objects.len() as u32).div_ceil(WG);
+            r.dispatch("object-impulse", &pl.object_impulse, &push.impulse_group, objects);
+        }
+        self.record_place(r);
     }
 
     /// The objects' layout: their virtual particles at the uploaded poses
@@ -1077,9 +1141,9 @@ impl GpuSolver {
         q.write_buffer(&self.physics.control, 24, bytemuck::cast_slice(&[0u32, 0]));
     }
 
-    /// Records `steps` steps of the plan into one submission, runs it, and reads back the
-    /// control block and the sizes of the steps that advanced time (and each pass's GPU time,
-    /// with timestamps).
+    /// Records `steps` steps of the plan (submitted [`CHUNK`] steps at a time, so the GPU works
+    /// while the host records), runs them, and reads back the control block and the sizes of
+    /// the steps that advanced time (and each pass's GPU time, with timestamps) in one read-back.
     fn submit_steps(&mut self, steps: u32) -> Result<(Control, Vec<f64>), StepError> {
         let s = self.submit_steps_and_read(steps, false)?;
         Ok((s.control, s.taken))
@@ -1088,10 +1152,16 @@ impl GpuSolver {
     /// [`submit_steps`](Self::submit_steps), with [`object_parts`](Self::object_parts) in the
     /// same read-back where `objects` (a dynamic scene's step).
     fn submit_steps_and_read(&mut self, steps: u32, objects: bool) -> Result<Submitted, DeviceError> {
-        let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
+        let encoder =
+            || self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
+        let mut enc = encoder();
         let started = Instant::now();
         let mut query = 0;
-        for _ in 0..steps {
+        for step in 0..steps {
+            if step > 0 && step % CHUNK == 0 {
+                let chunk = std::mem::replace(&mut enc, encoder());
+                self.ctx.queue.submit([chunk.finish()]);
+            }
             for &pass in &self.plan {
                 if let Some(t) = &self.timer {
                     enc.write_timestamp(&t.queries, query);
@@ -1198,6 +1268,7 @@ impl Solver for GpuSolver {
         BackendInfo {
             backend: "gpu",
             adapter: format!("{} ({:?}, {:?})", self.ctx.info.name, self.ctx.info.device_type, self.ctx.info.backend),
+            adapter_type: self.ctx.adapter_type(),
         }
     }
 
@@ -1263,37 +1334,47 @@ impl Solver for GpuSolver {
         let started = Instant::now();
         let d = &self.ctx.device;
         let cells = spec.nx * spec.ny;
-        let field = zeroed(d, "height-field", cells as u64 * 4);
         let gp = self.gpu_params.with_raster(spec, self.params.origin);
-        let params = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("raster-params"),
-            contents: bytemuck::bytes_of(&gp),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
-        let w = &self.water;
         let pl = &self.ctx.pipelines;
-        let (pipeline, group) = match (&self.physics.adaptive, &w.smoothing) {
-            (Some(a), Some(c)) => (
-                &pl.raster_adaptive,
-                bind(
-                    d,
-                    &pl.raster_adaptive,
-                    "raster",
-                    &[&params, &w.pos, &w.vol, &w.start, &w.h, &c.values, &a.reach, &field],
-                ),
-            ),
-            _ => (&pl.raster, bind(d, &pl.raster, "raster", &[&params, &w.pos, &w.vol, &w.start, &w.h, &field])),
+        let adaptive = match (&self.physics.adaptive, &self.water.smoothing) {
+            (Some(a), Some(c)) => Some((a, c)),
+            _ => None,
         };
+        let pipeline = if adaptive.is_some() { &pl.raster_adaptive } else { &pl.raster };
+        match &self.raster {
+            Some(t) if t.cells == cells => self.ctx.queue.write_buffer(&t.params, 0, bytemuck::bytes_of(&gp)),
+            _ => {
+                let field = zeroed(d, "height-field", cells as u64 * 4);
+                let params = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("raster-params"),
+                    contents: bytemuck::bytes_of(&gp),
+                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                });
+                let w = &self.water;
+                let group = match adaptive {
+                    Some((a, c)) => bind(
+                        d,
+                        pipeline,
+                        "raster",
+                        &[&params, &w.pos, &w.vol, &w.start, &w.h, &c.values, &a.reach, &field],
+                    ),
+                    None => bind(d, pipeline, "raster", &[&params, &w.pos, &w.vol, &w.start, &w.h, &field]),
+                };
+                self.raster = Some(RasterTarget { cells, field, params, group });
+            }
+        }
+        let target = self.raster.as_ref().expect("made above");
+        let (field, group) = (&target.field, &target.group);
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("raster") });
         {
             let mut cp =
                 enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("raster"), timestamp_writes: None });
             cp.set_pipeline(pipeline);
-            cp.set_bind_group(0, &group, &[]);
+            cp.set_bind_group(0, group, &[]);
             cp.dispatch_workgroups((spec.nx as u32).div_ceil(8), (spec.ny as u32).div_ceil(8), 1);
         }
         self.ctx.queue.submit([enc.finish()]);
-        let pending = self.read_later::<f32>(&field, cells);
+        let pending = self.read_later::<f32>(field, cells);
         // The pass's time here is its recording and submission; the GPU runs it meanwhile.
         self.stats.record(Pass::Raster, started.elapsed());
         // The dispatch, and the copy into the read-back buffer `read_later` records.
@@ -1407,9 +1488,8 @@ impl Solver for GpuSolver {
             self.ctx.queue.write_buffer(&self.physics.control, 4, bytemuck::cast_slice(&[0.0f32]));
             let mut enc =
                 self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("pose") });
-            for pass in [Pass::ObjectMove, Pass::ObjectGrid] {
-                self.record(&mut enc, pass);
-            }
+            self.record_object_move(&mut Recorder::new(&mut enc, Pass::ObjectMove), true);
+            self.record(&mut enc, Pass::ObjectGrid);
             self.record_loads(&mut Recorder::new(&mut enc, Pass::ObjectForce));
             self.settle_objects(enc)?;
         }
@@ -1418,5 +1498,24 @@ impl Solver for GpuSolver {
 
     fn apply_impulse(&mut self, index: usize, impulse: DVec2, at: DVec2) -> Result<(), SolverError> {
         super::objects::apply_impulse(self.objects.as_mut().map_or(&mut [], |o| &mut o.objects), index, impulse, at)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::wrap_angle;
+    use std::f64::consts::PI;
+
+    /// Object angles reach the GPU within [-π, π] and at f32's precision there: a spinning
+    /// object's raw angle (1000.3 rad) cast to f32 would be up to 3e-5 rad off.
+    #[test]
+    fn object_angles_are_wrapped_before_the_cast() {
+        for angle in [1000.3, -1000.3, 3.2, -3.2, 0.5, PI, -PI, 0.0] {
+            let w = wrap_angle(angle);
+            assert!((-PI..=PI).contains(&w), "{angle} wrapped to {w}");
+            assert!((w.sin() - angle.sin()).abs() < 1e-12 && (w.cos() - angle.cos()).abs() < 1e-12, "{angle}: {w}");
+            let sent = w as f32 as f64;
+            assert!((sent.sin() - angle.sin()).abs() < 2e-7, "{angle}: the f32 angle {sent} is off");
+        }
     }
 }

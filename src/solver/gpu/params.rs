@@ -65,12 +65,19 @@ pub struct GpuParams {
     pub reach_cells_x: u32,
     pub reach_cells_y: u32,
     /// The step the host chose, in scenes with dynamic objects (it moves them before the
-    /// GPU's step); 0: the GPU chooses (`shaders/time_step.wgsl`).
+    /// GPU's step); 0: the GPU chooses (`choose_dt` in `shaders/integrate.wgsl`).
     pub host_dt: f32,
     /// Twice the largest extent of a dynamic object: how far beyond a workgroup's particles the
     /// push-out looks for objects (`shaders/object_push.wgsl`).
     pub push_reach: f32,
-    pub _pad: [u32; 1],
+    /// What the sort carries beyond position, velocity, volume and id, and whether the count
+    /// pass copies what the integrate pass does not move: `CARRY_*` and `COPY_UNMOVED` in
+    /// `shaders/common.wgsl` ([`super::set::SortedSet`] sets it per set).
+    pub sort_carry: u32,
+    /// The optional terms the fused height and force dispatches add: `EFFECT_*` in
+    /// `shaders/common.wgsl` (the plan's fixed-`H` wall passes and viscosity).
+    pub effects: u32,
+    pub _pad: [u32; 3],
 }
 
 fn boundary_code(b: Boundary) -> u32 {
@@ -147,7 +154,9 @@ impl GpuParams {
             reach_cells_y,
             host_dt: 0.0,
             push_reach: 0.0,
-            _pad: [0; 1],
+            sort_carry: 0,
+            effects: 0,
+            _pad: [0; 3],
         }
     }
 
@@ -220,6 +229,8 @@ pub struct Control {
     pub refused_number: f32,
     /// The smallest `H_i` of the last signal pass, as f32 bits (adaptive smoothing length).
     pub smoothing_bits: u32,
+    /// 1 from a step's integrate pass to its height pass (`shaders/step_close.wgsl`).
+    pub stepping: u32,
 }
 
 impl Control {
@@ -281,11 +292,12 @@ mod tests {
             integrator, adaptive, cfl, fixed_dt, max_dt, max_cfl, object_speed, n_virtual, raster_nx, raster_ny,
             raster_origin_x, raster_origin_y, raster_cell, raster_mode, drop_outside, n_objects, smoothing, h0,
             h_min, h_cap, rest_sum, sum_w, sum_rk, solve_iterations, solve_growth, first_iterations, min_omega,
-            wall_reach, reach_cells_x, reach_cells_y, host_dt, push_reach);
+            wall_reach, reach_cells_x, reach_cells_y, host_dt, push_reach, sort_carry,
+            effects);
         let pose = layout!(GpuPose: x, y, angle, vx, vy, omega, since, wraps);
         let hull = layout!(GpuHull: kind, first, count, radius, extent, inv_mass, inv_inertia, scale, scale_torque);
         let ctrl = layout!(Control: dt, elapsed, remaining, steps, speed_bits, accel_bits, flags, refused_number,
-            smoothing_bits);
+            smoothing_bits, stepping);
         for (name, source, rust, size) in [
             ("Params", common, params, std::mem::size_of::<GpuParams>()),
             ("Pose", common, pose, std::mem::size_of::<GpuPose>()),

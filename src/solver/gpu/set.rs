@@ -9,8 +9,9 @@ use super::params::GpuParams;
 use super::{bind, storage, zeroed, Recorder, WG};
 use crate::sph::Particles;
 
-/// Elements per workgroup of the prefix sum (`scan_block.wgsl`).
-const SCAN_BLOCK: u32 = 512;
+/// Elements per workgroup of the prefix sum (`scan_block.wgsl`): 2,048, so that every sort
+/// cell count a dispatch can cover (65,535 · 64) scans in two levels.
+const SCAN_BLOCK: u32 = 2048;
 
 /// Consecutive particle indices that share one dead cell (`DEAD_BLOCK` in `common.wgsl`). A
 /// step's deaths are split over `ceil(capacity / DEAD_BLOCK)` dead cells in index order, so no
@@ -25,12 +26,41 @@ pub fn sort_cells(n_cells: u32, capacity: u32) -> u32 {
     n_cells + capacity.div_ceil(DEAD_BLOCK)
 }
 
-/// One level of the multi-level prefix sum.
+/// `GpuParams::sort_carry` bits (`CARRY_*`, `COPY_UNMOVED` in `common.wgsl`).
+const CARRY_HEIGHT: u32 = 1;
+const CARRY_SMOOTHING: u32 = 2;
+const COPY_UNMOVED: u32 = 4;
+
+/// The water's `sort_carry`: the integrate pass moves position and velocity, so the count
+/// pass copies volume, id (and an adaptive smoothing length, which the sort carries) into the
+/// moved state; heights are recomputed after the sort, not carried.
+pub fn water_carry(adaptive: bool) -> u32 {
+    COPY_UNMOVED | if adaptive { CARRY_SMOOTHING } else { 0 }
+}
+
+/// The virtual set's `sort_carry`: the object-place pass writes its whole state, depths
+/// (its heights) included, and the sort carries all of it.
+pub const VIRTUAL_CARRY: u32 = CARRY_HEIGHT;
+
+/// One level of the prefix sum: its length and its bind group.
 #[derive(Debug)]
 struct ScanLevel {
     len: u32,
     block: wgpu::BindGroup,
-    add: wgpu::BindGroup,
+}
+
+/// A set's state before the sort, in the last sort's order: what the integrate pass (the
+/// water) or the object-place pass (the virtual set) writes and the sort gathers into cell
+/// order. Two state buffers with fixed roles (moved, sorted), and no scratch to copy back:
+/// every pass keeps one bind group, and a step moves each carried byte once.
+#[derive(Debug)]
+pub struct Moved {
+    pub pos: wgpu::Buffer,
+    pub vel: wgpu::Buffer,
+    /// The virtual set's depths (4 bytes, unused, for the water).
+    pub h: wgpu::Buffer,
+    pub vol: wgpu::Buffer,
+    pub id: wgpu::Buffer,
 }
 
 /// State arrays (structure of arrays, cell order) and the counting sort's buffers.
@@ -41,33 +71,33 @@ pub struct SortedSet {
     pub capacity: u32,
     /// Live and dead cells (`sort_cells`).
     sort_cells: u32,
+    /// The sorted state: what every pass after the sort reads and writes.
     pub pos: wgpu::Buffer,
     pub vel: wgpu::Buffer,
     pub acc: wgpu::Buffer,
     pub h: wgpu::Buffer,
     pub vol: wgpu::Buffer,
     pub id: wgpu::Buffer,
-    scratch: [wgpu::Buffer; 6],
-    counts: wgpu::Buffer,
-    /// Cell starts; `start[n_cells]` is the live count.
+    /// The state before the sort.
+    pub moved: Moved,
+    /// Cell starts; `start[n_cells]` is the live count. (The counts and scatter cursors live in
+    /// the bind groups that use them: the passes zero them behind themselves, so the host never
+    /// touches them.)
     pub start: wgpu::Buffer,
-    cursor: wgpu::Buffer,
     scan: Vec<ScanLevel>,
     grid_count: wgpu::BindGroup,
     grid_scatter: wgpu::BindGroup,
     cell_order: wgpu::BindGroup,
-    reorder_vec2: wgpu::BindGroup,
     reorder_scalar: wgpu::BindGroup,
     /// Each particle's smoothing length, where it is adaptive: state that the sort carries.
     pub smoothing: Option<Carried>,
 }
 
-/// One more f32 per particle that the sort reorders with the state, and its scratch.
+/// One more f32 per particle that the sort carries with the state: sorted and moved.
 #[derive(Debug)]
 pub struct Carried {
     pub values: wgpu::Buffer,
-    scratch: wgpu::Buffer,
-    reorder: wgpu::BindGroup,
+    moved: wgpu::Buffer,
 }
 
 /// Pads an array so no binding is empty (wgpu refuses zero-sized bindings).
@@ -80,9 +110,12 @@ fn at_least_one<T: bytemuck::Pod + Default>(v: &[T]) -> Vec<T> {
 }
 
 impl SortedSet {
-    /// A set holding `p` (all live), under the parameter block `gp`; with `smoothing`, it
-    /// carries `p.smoothing` too (0, unknown, where that is shorter than the set).
-    pub fn new(ctx: &GpuContext, label: &str, gp: &GpuParams, p: &Particles, smoothing: bool) -> SortedSet {
+    /// A set holding `p` (all live), under the parameter block `gp`, carrying through the
+    /// sort what `gp.sort_carry` says; an adaptive smoothing length (`CARRY_SMOOTHING`) starts
+    /// at `p.smoothing` (0, unknown, where that is shorter than the set). Both the sorted and
+    /// the moved state start as `p`: the first sort (the prime's) reads the moved one, and the
+    /// count pass's copy reads the sorted one.
+    pub fn new(ctx: &GpuContext, label: &str, gp: &GpuParams, p: &Particles) -> SortedSet {
         let d = &ctx.device;
         let pl = &ctx.pipelines;
         let n_cells = gp.n_cells;
@@ -97,67 +130,96 @@ impl SortedSet {
             contents: bytemuck::bytes_of(gp),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
-        let pos = storage(d, &name("pos"), bytemuck::cast_slice(&at_least_one(&p.pos)));
-        let vel = storage(d, &name("vel"), bytemuck::cast_slice(&at_least_one(&p.vel)));
+        let both = |what: &str, bytes: &[u8]| (storage(d, &name(what), bytes), storage(d, &name(what), bytes));
+        let (pos, moved_pos) = both("pos", bytemuck::cast_slice(&at_least_one(&p.pos)));
+        let (vel, moved_vel) = both("vel", bytemuck::cast_slice(&at_least_one(&p.vel)));
+        let (vol, moved_vol) = both("vol", bytemuck::cast_slice(&at_least_one(&p.vol)));
+        let (id, moved_id) = both("id", bytemuck::cast_slice(&at_least_one(&p.id)));
         let acc = storage(d, &name("acc"), bytemuck::cast_slice(&at_least_one(&p.acc)));
         let h = storage(d, &name("h"), bytemuck::cast_slice(&at_least_one(&p.h)));
-        let vol = storage(d, &name("vol"), bytemuck::cast_slice(&at_least_one(&p.vol)));
-        let id = storage(d, &name("id"), bytemuck::cast_slice(&at_least_one(&p.id)));
-        let scratch = [8, 8, 8, 4, 4, 4].map(|bytes| zeroed(d, &name("scratch"), cap * bytes));
+        let moved_h = match gp.sort_carry & CARRY_HEIGHT {
+            0 => zeroed(d, &name("moved-h-unused"), 4),
+            _ => storage(d, &name("moved-h"), bytemuck::cast_slice(&at_least_one(&p.h))),
+        };
+        let moved = Moved { pos: moved_pos, vel: moved_vel, h: moved_h, vol: moved_vol, id: moved_id };
         let cell = zeroed(d, &name("cell"), cap * 4);
         let counts = zeroed(d, &name("counts"), (sort_cells as u64 + 1) * 4);
         let start = storage(d, &name("start"), bytemuck::cast_slice(&start));
         let cursor = zeroed(d, &name("cursor"), sort_cells as u64 * 4);
         let perm = zeroed(d, &name("perm"), cap * 4);
-        // Multi-level scan: level 0 scans `start` in place, level k+1 scans level k's block sums.
-        let mut scan = Vec::new();
-        let mut data = start.clone();
-        let mut len = sort_cells + 1;
-        loop {
-            let blocks = len.div_ceil(SCAN_BLOCK);
-            let sums = zeroed(d, &name("scan-sums"), blocks as u64 * 4);
+        // The scan: level 0 scans the counts into each cell's start within its block of 2,048
+        // (`partial`, zeroing the counts); where there are more blocks, level 1 scans their
+        // totals in place into the blocks' offsets. One block needs no offsets: they stay 0.
+        let len = sort_cells + 1;
+        let blocks = len.div_ceil(SCAN_BLOCK);
+        assert!(blocks <= SCAN_BLOCK, "{sort_cells} sort cells need a third scan level");
+        let partial = zeroed(d, &name("scan-partial"), len as u64 * 4);
+        let totals = zeroed(d, &name("scan-totals"), blocks as u64 * 4);
+        let level = |len: u32, data: &wgpu::Buffer, sums: &wgpu::Buffer, counts: &wgpu::Buffer, first: bool| {
             let len_buf = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some(&name("scan-len")),
-                contents: bytemuck::cast_slice(&[len, 0, 0, 0]),
+                contents: bytemuck::cast_slice(&[len, first as u32, 0, 0]),
                 usage: wgpu::BufferUsages::UNIFORM,
             });
-            scan.push(ScanLevel {
-                len,
-                block: bind(d, &pl.scan_block, &name("scan-block"), &[&len_buf, &data, &sums]),
-                add: bind(d, &pl.scan_add, &name("scan-add"), &[&len_buf, &data, &sums]),
-            });
-            if blocks == 1 {
-                break;
+            ScanLevel { len, block: bind(d, &pl.scan_block, &name("scan-block"), &[&len_buf, data, sums, counts]) }
+        };
+        let mut scan = vec![level(len, &partial, &totals, &counts, true)];
+        let offsets = match blocks {
+            1 => zeroed(d, &name("scan-offsets"), 4),
+            _ => {
+                let (total, no_counts) = (zeroed(d, &name("scan-total"), 4), zeroed(d, &name("scan-no-counts"), 4));
+                scan.push(level(blocks, &totals, &total, &no_counts, false));
+                totals
             }
-            data = sums;
-            len = blocks;
-        }
-        let [ps, vs, as_, hs, ms, is] = &scratch;
-        let smoothing = smoothing.then(|| {
+        };
+        let smoothing = (gp.sort_carry & CARRY_SMOOTHING != 0).then(|| {
             let mut lengths = p.smoothing.clone();
             lengths.resize(p.len(), 0.0);
-            let values = storage(d, &name("smoothing"), bytemuck::cast_slice(&at_least_one(&lengths)));
-            let scratch = zeroed(d, &name("smoothing-scratch"), cap * 4);
-            let reorder = bind(d, &pl.reorder_f32, &name("reorder-smoothing"), &[&params, &perm, &values, &scratch]);
-            Carried { values, scratch, reorder }
+            let (values, moved) = both("smoothing", bytemuck::cast_slice(&at_least_one(&lengths)));
+            Carried { values, moved }
         });
+        // Sets without smoothing lengths bind these in their place (read and written ones
+        // apart: one buffer may not be both in a dispatch).
+        let (unused_in, unused_out) = (zeroed(d, &name("unused"), 4), zeroed(d, &name("unused"), 4));
+        let (lengths, moved_lengths) = smoothing.as_ref().map_or((&unused_in, &unused_out), |c| (&c.values, &c.moved));
         SortedSet {
-            smoothing,
-            grid_count: bind(d, &pl.grid_count, &name("grid-count"), &[&params, &pos, &start, &cell, &counts]),
-            grid_scatter: bind(d, &pl.grid_scatter, &name("grid-scatter"), &[&params, &cell, &start, &cursor, &perm]),
-            cell_order: bind(d, &pl.cell_order, &name("cell-order"), &[&params, &start, &perm]),
-            reorder_vec2: bind(
+            grid_count: bind(
                 d,
-                &pl.reorder_vec2,
-                &name("reorder-vec2"),
-                &[&params, &perm, &pos, &vel, &acc, ps, vs, as_],
+                &pl.grid_count,
+                &name("grid-count"),
+                &[
+                    &params,
+                    &moved.pos,
+                    &start,
+                    &cell,
+                    &counts,
+                    &vol,
+                    &id,
+                    lengths,
+                    &moved.vol,
+                    &moved.id,
+                    moved_lengths,
+                ],
+            ),
+            grid_scatter: bind(
+                d,
+                &pl.grid_scatter,
+                &name("grid-scatter"),
+                &[&params, &cell, &partial, &offsets, &cursor, &perm],
+            ),
+            cell_order: bind(
+                d,
+                &pl.cell_order,
+                &name("cell-order"),
+                &[&params, &partial, &offsets, &start, &perm, &cursor, &moved.pos, &moved.vel, &pos, &vel],
             ),
             reorder_scalar: bind(
                 d,
                 &pl.reorder_scalar,
                 &name("reorder-scalar"),
-                &[&params, &perm, &h, &vol, &id, hs, ms, is],
+                &[&params, &perm, &start, &moved.h, &moved.vol, &moved.id, moved_lengths, &h, &vol, &id, lengths],
             ),
+            smoothing,
             params,
             capacity: p.len() as u32,
             sort_cells,
@@ -167,10 +229,8 @@ impl SortedSet {
             h,
             vol,
             id,
-            scratch,
-            counts,
+            moved,
             start,
-            cursor,
             scan,
         }
     }
@@ -180,39 +240,27 @@ impl SortedSet {
         self.capacity.max(1).div_ceil(WG)
     }
 
-    /// Phase 1: the cell of every particle and a histogram by atomics.
+    /// Phase 1: the cell of every particle and a histogram by atomics (into counts the last
+    /// scan left zero).
     pub fn record_count(&self, ctx: &GpuContext, r: &mut Recorder) {
-        r.clear(&self.counts);
         r.dispatch("grid-count", &ctx.pipelines.grid_count, &self.grid_count, self.groups());
     }
 
-    /// Phase 2: exclusive prefix sum of the counts into `start`.
+    /// Phase 2: exclusive prefix sum of the counts, per block and (where there are several)
+    /// of the blocks' totals: one or two dispatches.
     pub fn record_scan(&self, ctx: &GpuContext, r: &mut Recorder) {
-        let pl = &ctx.pipelines;
-        r.copy(&self.counts, &self.start);
         for level in &self.scan {
-            r.dispatch("scan-block", &pl.scan_block, &level.block, level.len.div_ceil(SCAN_BLOCK));
-        }
-        for level in self.scan.iter().rev().skip(1) {
-            r.dispatch("scan-add", &pl.scan_add, &level.add, level.len.div_ceil(256));
+            r.dispatch("scan-block", &ctx.pipelines.scan_block, &level.block, level.len.div_ceil(SCAN_BLOCK));
         }
     }
 
-    /// Phase 3: stable scatter into cell order, and every state array gathered through it.
+    /// Phase 3: stable scatter into cell order, each cell's start and order (with position and
+    /// velocity gathered through it), and the rest of the carried state gathered from the moved
+    /// state into the sorted one.
     pub fn record_scatter(&self, ctx: &GpuContext, r: &mut Recorder) {
         let pl = &ctx.pipelines;
-        r.clear(&self.cursor);
         r.dispatch("grid-scatter", &pl.grid_scatter, &self.grid_scatter, self.groups());
         r.dispatch("cell-order", &pl.cell_order, &self.cell_order, self.sort_cells.div_ceil(WG));
-        r.dispatch("reorder-vec2", &pl.reorder_vec2, &self.reorder_vec2, self.groups());
         r.dispatch("reorder-scalar", &pl.reorder_scalar, &self.reorder_scalar, self.groups());
-        let targets = [&self.pos, &self.vel, &self.acc, &self.h, &self.vol, &self.id];
-        for (from, to) in self.scratch.iter().zip(targets) {
-            r.copy(from, to);
-        }
-        if let Some(c) = &self.smoothing {
-            r.dispatch("reorder-smoothing", &pl.reorder_f32, &c.reorder, self.groups());
-            r.copy(&c.scratch, &c.values);
-        }
     }
 }
