@@ -470,8 +470,9 @@ impl GpuSolver {
         gpu_params.n_objects = seeding.objects.len() as u32;
         gpu_params.sort_carry = set::water_carry(params.adaptive.is_some());
         let plan = effects.plan(params.integrator);
-        gpu_params.effects = EFFECT_WALLS * plan.contains(&Pass::WallHeight) as u32
-            | EFFECT_VISCOSITY * (plan.contains(&Pass::Viscosity) && params.adaptive.is_none()) as u32;
+        let walls = if plan.contains(&Pass::WallHeight) { EFFECT_WALLS } else { 0 };
+        let viscous = plan.contains(&Pass::Viscosity) && params.adaptive.is_none();
+        gpu_params.effects = walls | if viscous { EFFECT_VISCOSITY } else { 0 };
         let water = SortedSet::new(&ctx, "water", &gpu_params, p);
         let ground = scene.ground();
         let mut physics = Self::physics(&ctx, &gpu_params, &water);
