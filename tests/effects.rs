@@ -23,8 +23,9 @@ const OPTIONAL_PASSES: [Pass; 8] = [
 
 /// How often `pass` did work: on the GPU the compute dispatches it recorded (a pass in the
 /// plan whose recording dispatched nothing counts 0, whatever the plan says), or for a pass the
-/// GPU fuses into another (`swp::solver::gpu::FUSED`) the runs that other pass's dispatches
-/// covered; on the CPU the times it ran.
+/// GPU fuses into another (`swp::solver::gpu::FUSED`) and that dispatched nothing of its own
+/// the runs that other pass's dispatches covered (a leapfrog time step, which dispatches once in
+/// the prime, counts that one); on the CPU the times it ran.
 fn work(b: &Backend, s: &StepStats, pass: Pass) -> u64 {
     let fused = swp::solver::gpu::FUSED.iter().find(|(fused, _)| *fused == pass);
     match (b.name, fused) {
