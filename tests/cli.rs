@@ -438,6 +438,8 @@ fn bench_effects_runs_exactly_the_passes_each_effect_asks_for() {
     let passes = |variant: &str| -> Vec<String> {
         let row = rows.as_array().unwrap().iter().find(|r| r["variant"] == variant).expect(variant);
         assert!(row["ms_per_step"].as_f64().unwrap() > 0.0);
+        assert_eq!((row["backend"].as_str(), row["adapter_type"].as_str()), (Some("cpu"), Some("cpu")), "{row}");
+        assert!(row["adapter"].is_string(), "{row}");
         row["passes"].as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap().to_string()).collect()
     };
     let core = ["integrate", "grid-count", "grid-scan", "grid-scatter", "height", "pressure", "time-step"];

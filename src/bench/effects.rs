@@ -126,6 +126,12 @@ pub struct PassTime {
 pub struct EffectRow {
     /// Which effect.
     pub variant: Variant,
+    /// `"cpu"` or `"gpu"`: the backend the variant ran on.
+    pub backend: &'static str,
+    /// Device description ([`crate::solver::BackendInfo::adapter`]).
+    pub adapter: String,
+    /// Kind of device ([`crate::solver::BackendInfo::adapter_type`]).
+    pub adapter_type: &'static str,
     /// Water particles.
     pub particles: usize,
     /// Median wall time per step, step and outputs, ms.
@@ -207,8 +213,12 @@ pub fn run(args: &EffectsArgs) -> Result<EffectsReport, BenchError> {
             .collect();
         let ms = median(per_step);
         let bare = rows.first().map_or(ms, |r| r.ms_per_step);
+        let info = solver.backend();
         rows.push(EffectRow {
             variant,
+            backend: info.backend,
+            adapter: info.adapter,
+            adapter_type: info.adapter_type,
             particles: solver.particles()?.len(),
             ms_per_step: ms,
             relative: ms / bare,
