@@ -21,6 +21,27 @@ fn viscosity_weight(r2: f32) -> f32 {
     return max(-params.c_g * (params.support - r) * (3.0 * r - params.support) / r, 0.0);
 }
 
+// `start_sum` + the pressure sum of eq. (20) at `point` (the particle, or a wall's image of it),
+// each source's displacement and velocity flipped on the mirrored axes (`flip` (1, 1), which
+// changes no bit, for the particle itself), added term by term.
+fn pressure_sum(point: vec2<f32>, flip: vec2<f32>, u: vec2<f32>, hi: f32, start_sum: vec2<f32>) -> vec2<f32> {
+    let c = cell_coords(point);
+    var a = start_sum;
+    for (var k = 0; k < 9; k = k + 1) {
+        let run = neighbour_run(c, k);
+        let q = point + run.shift;
+        for (var j = start[run.first]; j < start[run.last]; j = j + 1u) {
+            let dm = q - pos[j];
+            let r2 = dot(dm, dm);
+            if (r2 < params.support2) {
+                let d = dm * flip;
+                a = a + d * pair_weight(d, r2, vol[j], u - vel[j] * flip, hi, h[j]);
+            }
+        }
+    }
+    return a;
+}
+
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
@@ -28,19 +49,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let p = pos[i];
     let u = vel[i];
     let hi = h[i];
-    let c = cell_coords(p);
-    var a = vec2<f32>(0.0, 0.0);
-    for (var k = 0; k < 9; k = k + 1) {
-        let run = neighbour_run(c, k);
-        let q = p + run.shift;
-        for (var j = start[run.first]; j < start[run.last]; j = j + 1u) {
-            let d = q - pos[j];
-            let r2 = dot(d, d);
-            if (r2 < params.support2) {
-                a = a + d * pair_weight(d, r2, vol[j], u - vel[j], hi, h[j]);
-            }
-        }
-    }
+    var a = pressure_sum(p, vec2<f32>(1.0, 1.0), u, hi, vec2<f32>(0.0, 0.0));
     if ((params.effects & EFFECT_WALLS) != 0u) {
         var w = vec2<f32>(0.0, 0.0);
         var any = false;
@@ -48,23 +57,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             let img = wall_image(p, m);
             if (img.flip.x == 0.0) { continue; }
             any = true;
-            let ci = cell_coords(img.point);
-            for (var k = 0; k < 9; k = k + 1) {
-                let run = neighbour_run(ci, k);
-                let q = img.point + run.shift;
-                for (var j = start[run.first]; j < start[run.last]; j = j + 1u) {
-                    let dm = q - pos[j];
-                    let r2 = dot(dm, dm);
-                    if (r2 < params.support2) {
-                        let d = dm * img.flip;
-                        w = w + d * pair_weight(d, r2, vol[j], u - vel[j] * img.flip, hi, h[j]);
-                    }
-                }
-            }
+            w = pressure_sum(img.point, img.flip, u, hi, w);
         }
         if (any) { a = a + w; }
     }
     if ((params.effects & EFFECT_VISCOSITY) != 0u) {
+        let c = cell_coords(p);
         var v = vec2<f32>(0.0, 0.0);
         for (var k = 0; k < 9; k = k + 1) {
             let run = neighbour_run(c, k);

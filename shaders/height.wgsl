@@ -9,10 +9,11 @@
 @group(0) @binding(4) var<storage, read_write> h: array<f32>;
 @group(0) @binding(5) var<storage, read_write> control: Control;
 
-// sum_j V_j W over the 3x3 cells around `point`.
-fn gather_height(point: vec2<f32>) -> f32 {
+// `start_sum` + sum_j V_j W over the 3x3 cells around `point`, added term by term (so the walls'
+// images, gathered one after another into one sum, add as the CPU's wall pass adds them).
+fn gather_height(point: vec2<f32>, start_sum: f32) -> f32 {
     let c = cell_coords(point);
-    var sum = 0.0;
+    var sum = start_sum;
     for (var k = 0; k < 9; k = k + 1) {
         let run = neighbour_run(c, k);
         let q = point + run.shift;
@@ -30,7 +31,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (i == 0u) { close_step(); }
     if (i >= start[params.n_cells]) { return; }
     let p = pos[i];
-    var hi = gather_height(p);
+    var hi = gather_height(p, 0.0);
     if ((params.effects & EFFECT_WALLS) != 0u) {
         var sum = 0.0;
         var any = false;
@@ -38,15 +39,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             let img = wall_image(p, m);
             if (img.flip.x == 0.0) { continue; }
             any = true;
-            let c = cell_coords(img.point);
-            for (var k = 0; k < 9; k = k + 1) {
-                let run = neighbour_run(c, k);
-                let q = img.point + run.shift;
-                for (var j = start[run.first]; j < start[run.last]; j = j + 1u) {
-                    let d = q - pos[j];
-                    sum = sum + vol[j] * kernel_w(dot(d, d));
-                }
-            }
+            sum = gather_height(img.point, sum);
         }
         if (any) { hi = hi + sum; }
     }
