@@ -40,8 +40,6 @@ pub struct Fields {
 impl Fields {
     /// Positions and heights only.
     pub const BASIC: Fields = Fields { acc: false, vel: false, smoothing: false };
-    /// Everything a state holds.
-    pub const ALL: Fields = Fields { acc: true, vel: true, smoothing: true };
 }
 
 /// The GPU backend under test and how closely it must follow the CPU's.
