@@ -261,6 +261,11 @@ pub struct Measurement {
     pub case: Case,
     /// `"cpu"` or `"gpu"`.
     pub backend: &'static str,
+    /// The device ([`crate::solver::BackendInfo::adapter`]).
+    pub adapter: String,
+    /// Its kind ([`crate::solver::BackendInfo::adapter_type`]): a software GPU's times are
+    /// not a card's.
+    pub adapter_type: &'static str,
     /// The knobs.
     #[serde(flatten)]
     pub knobs: Knobs,
@@ -390,9 +395,12 @@ pub fn measure(case: Case, knobs: Knobs, device: &Device) -> Result<Measurement,
     }
     let wall_seconds = started.elapsed().as_secs_f64();
     let steps = solver.stats().steps;
+    let info = solver.backend();
     let mut m = Measurement {
         case,
-        backend: solver.backend().backend,
+        backend: info.backend,
+        adapter: info.adapter,
+        adapter_type: info.adapter_type,
         knobs,
         particles,
         steps,

@@ -28,6 +28,7 @@ fn columns(m: &Measurement, on_front: bool) -> Vec<(&'static str, String)> {
     vec![
         ("case", m.case.name().into()),
         ("backend", m.backend.into()),
+        ("adapter_type", m.adapter_type.into()),
         ("spacing", k.spacing.to_string()),
         ("smoothing_ratio", k.smoothing_ratio.to_string()),
         ("kernel", k.kernel.name().into()),
@@ -95,7 +96,13 @@ fn pct(v: Option<f64>) -> String {
 
 /// `summary.md`: a table per case, cheapest first, Pareto runs (`front`) in bold.
 pub fn markdown(rows: &[Measurement], front: &[usize], command: &str) -> String {
-    let mut s = format!("# swp bench accuracy\n\n`{command}`\n\nBold: the Pareto front of its case (no run is both cheaper and more accurate).\n");
+    let mut s = format!("# swp bench accuracy\n\n`{command}`\n\n");
+    let mut devices: Vec<String> =
+        rows.iter().map(|m| format!("{} on {} ({})", m.backend, m.adapter, m.adapter_type)).collect();
+    devices.sort();
+    devices.dedup();
+    let _ = writeln!(s, "Run on {}.\n", devices.join("; "));
+    s.push_str("Bold: the Pareto front of its case (no run is both cheaper and more accurate).\n");
     for case in Case::ALL {
         let mut idx: Vec<usize> = (0..rows.len()).filter(|&i| rows[i].case == case).collect();
         if idx.is_empty() {
