@@ -5,12 +5,12 @@
 //   displacement are the source's flipped on each mirrored axis (CPU twin: wall_pressure);
 //   where it is viscous, eq. (24) in the Galilean-invariant form with the pair's mean height,
 //   a_i += nu * sum_j V_j (u_j - u_i) 2/(h_i + h_j) L(r_ij) (CPU twin: forces::viscosity).
+// A pair reads the neighbour's position first, and only within the support its (u_j, V_j, h_j),
+// packed by the height dispatch into one vec4.
 @group(0) @binding(1) var<storage, read> pos: array<vec2<f32>>;
-@group(0) @binding(2) var<storage, read> vel: array<vec2<f32>>;
-@group(0) @binding(3) var<storage, read> h: array<f32>;
-@group(0) @binding(4) var<storage, read> vol: array<f32>;
-@group(0) @binding(5) var<storage, read> start: array<u32>;
-@group(0) @binding(6) var<storage, read_write> acc: array<vec2<f32>>;
+@group(0) @binding(2) var<storage, read> pair_state: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> start: array<u32>;
+@group(0) @binding(4) var<storage, read_write> acc: array<vec2<f32>>;
 
 // L(r): the spiky Laplacian clamped at 0 (paper) or Brookshaw's -2 F(r)/r (consistent).
 fn viscosity_weight(r2: f32) -> f32 {
@@ -35,7 +35,8 @@ fn pressure_sum(point: vec2<f32>, flip: vec2<f32>, u: vec2<f32>, hi: f32, start_
             let r2 = dot(dm, dm);
             if (r2 < params.support2) {
                 let d = dm * flip;
-                a = a + d * pair_weight(d, r2, vol[j], u - vel[j] * flip, hi, h[j]);
+                let s = pair_state[j];
+                a = a + d * pair_weight(d, r2, s.z, u - s.xy * flip, hi, s.w);
             }
         }
     }
@@ -47,8 +48,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
     if (i >= start[params.n_cells]) { return; }
     let p = pos[i];
-    let u = vel[i];
-    let hi = h[i];
+    let own = pair_state[i];
+    let u = own.xy;
+    let hi = own.w;
     var a = pressure_sum(p, vec2<f32>(1.0, 1.0), u, hi, vec2<f32>(0.0, 0.0));
     if ((params.effects & EFFECT_WALLS) != 0u) {
         var w = vec2<f32>(0.0, 0.0);
@@ -71,7 +73,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                 let d = q - pos[j];
                 let r2 = dot(d, d);
                 if (r2 < params.support2) {
-                    v = v + (vel[j] - u) * (2.0 * vol[j] / (hi + h[j]) * viscosity_weight(r2));
+                    let s = pair_state[j];
+                    v = v + (s.xy - u) * (2.0 * s.z / (hi + s.w) * viscosity_weight(r2));
                 }
             }
         }

@@ -2,12 +2,16 @@
 // the order the CPU sums (CPU twin: cpu/height.rs); where the scene has walls, then the share
 // of their mirror images, gathered around the mirror image of the receiving particle (CPU twin:
 // wall_height). One dispatch for the Height and WallHeight passes: the same sums, added in the
-// same order, as the CPU's two passes.
+// same order, as the CPU's two passes. It also packs what the force dispatch reads of a
+// neighbour, (u_j, V_j, h_j), into one vec4 per particle: one load per pair where there were
+// three, from three buffers.
 @group(0) @binding(1) var<storage, read> pos: array<vec2<f32>>;
 @group(0) @binding(2) var<storage, read> vol: array<f32>;
 @group(0) @binding(3) var<storage, read> start: array<u32>;
 @group(0) @binding(4) var<storage, read_write> h: array<f32>;
 @group(0) @binding(5) var<storage, read_write> control: Control;
+@group(0) @binding(6) var<storage, read> vel: array<vec2<f32>>;
+@group(0) @binding(7) var<storage, read_write> pair_state: array<vec4<f32>>;
 
 // `start_sum` + sum_j V_j W over the 3x3 cells around `point`, added term by term (so the walls'
 // images, gathered one after another into one sum, add as the CPU's wall pass adds them).
@@ -44,4 +48,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         if (any) { hi = hi + sum; }
     }
     h[i] = hi;
+    pair_state[i] = vec4<f32>(vel[i], vol[i], hi);
 }

@@ -62,6 +62,9 @@ pub struct Meta {
     pub wall_seconds: f64,
     /// Per-pass run counts and times.
     pub passes: Vec<PassStat>,
+    /// Whether the passes' times are measured: always on the CPU; on the GPU with
+    /// `--pass-times` where the adapter has timestamps (otherwise their seconds are 0).
+    pub pass_times: bool,
     /// `"cpu"` or `"gpu"`.
     pub backend: &'static str,
     /// Device.

@@ -39,6 +39,8 @@ pub struct SimulateArgs {
     pub backend: BackendChoice,
     /// Override of `solver.max_particles`.
     pub max_particles: Option<u64>,
+    /// Time every pass on the GPU too (`--pass-times`): timestamps between the passes.
+    pub pass_times: bool,
 }
 
 /// Why a simulation did not run or its outputs were not written.
@@ -151,6 +153,7 @@ pub struct Simulation {
     out: PathBuf,
     backend: BackendChoice,
     save_every: Option<f64>,
+    pass_times: bool,
 }
 
 /// The file `--save-every` writes in the output folder.
@@ -212,7 +215,14 @@ impl SimulateArgs {
             start.scene_mut().solver.max_particles = limit;
         }
         check_out_dir(&self.out)?;
-        Ok(Simulation { start, until, out: self.out.clone(), backend: self.backend, save_every: self.save_every })
+        Ok(Simulation {
+            start,
+            until,
+            out: self.out.clone(),
+            backend: self.backend,
+            save_every: self.save_every,
+            pass_times: self.pass_times,
+        })
     }
 }
 
@@ -254,6 +264,7 @@ impl Simulation {
         let device = Device::choose(self.backend)?;
         let fallback = self.backend == BackendChoice::Auto;
         let mut world = self.start.clone().build(device, fallback, &AtomicBool::new(false)).map_err(unwrap_world)?;
+        world.time_passes(self.pass_times);
         let scene = self.start.scene();
         tracing::info!(particles = world.solver().diagnostics()?.particles, until = self.until, "simulating");
         match self.save_every {
@@ -280,6 +291,7 @@ impl Simulation {
             outflow_volume: d.outflow_volume,
             wall_seconds: started.elapsed().as_secs_f64(),
             passes: stats.passes(),
+            pass_times: solver.times_passes(),
             backend: info.backend,
             adapter: info.adapter,
             adapter_type: info.adapter_type,

@@ -125,6 +125,9 @@ pub struct World {
     /// has followed: the solver then holds forces of the state before the change, which a
     /// solver built from a snapshot would compute afresh (see [`World::save`]).
     changed_at: Option<u64>,
+    /// Whether per-pass times are asked for ([`Solver::time_passes`]): kept for the solvers
+    /// that edits build.
+    pass_times: bool,
 }
 
 impl std::fmt::Debug for World {
@@ -171,6 +174,7 @@ impl World {
             id_limit: u32::MAX,
             earlier: StepStats::default(),
             changed_at: None,
+            pass_times: false,
         })
     }
 
@@ -414,7 +418,8 @@ impl World {
         if self.changed_at.is_some_and(|at| at == self.stats().steps) {
             // On this world's device, never falling back: a GPU without room for a second
             // solver fails the save, and the scene runs on where it ran.
-            let solver = self.device.solver(&self.scene, seeding.clone(), false)?;
+            let mut solver = self.device.solver(&self.scene, seeding.clone(), false)?;
+            solver.time_passes(self.pass_times);
             let old = std::mem::replace(&mut self.solver, solver);
             self.earlier.absorb(old.stats());
         }
@@ -512,6 +517,7 @@ impl World {
             id_limit: u32::MAX,
             earlier: StepStats::resumed(steps.steps, steps.dt_min, steps.dt_max),
             changed_at: None,
+            pass_times: false,
         })
     }
 
@@ -567,6 +573,13 @@ impl World {
         Ok(self.solver.object_motion(k)?)
     }
 
+    /// Asks the solver, and every solver an edit builds, for per-pass times (`on`) or stops
+    /// asking ([`Solver::time_passes`]).
+    pub fn time_passes(&mut self, on: bool) {
+        self.pass_times = on;
+        self.solver.time_passes(on);
+    }
+
     fn object_index(&self, id: u64) -> Result<usize, WorldError> {
         self.objects.iter().position(|&o| o == id).ok_or(WorldError::UnknownObject(id))
     }
@@ -578,7 +591,8 @@ impl World {
 
     /// Builds the solver for `scene` from `seeding`, then (only on success) swaps it in.
     fn replace(&mut self, scene: Scene, seeding: Seeding) -> Result<(), WorldError> {
-        let solver = self.device.solver(&scene, seeding, self.fallback)?;
+        let mut solver = self.device.solver(&scene, seeding, self.fallback)?;
+        solver.time_passes(self.pass_times);
         let old = std::mem::replace(&mut self.solver, solver);
         self.earlier.absorb(old.stats());
         self.scene = scene;

@@ -276,12 +276,47 @@ fn bench_step_json_has_the_contract_fields() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["backend"], "cpu");
     assert_eq!((v["adapter_type"].as_str(), v["commands_per_step"].as_f64()), (Some("cpu"), Some(0.0)));
+    assert_eq!((v["compute_passes_per_step"].as_f64(), v["pass_times"].as_bool()), (Some(0.0), Some(true)));
+    assert!(
+        v["passes"].as_array().unwrap().iter().all(|p| p["seconds"].as_f64().unwrap() > 0.0),
+        "the CPU times its passes"
+    );
     assert_eq!(v["steps"], 5);
     assert!(v["particles"].as_u64().unwrap() >= 2000);
     assert!(v["seconds"].as_f64().unwrap() > 0.0);
     let rate = v["particle_steps_per_s"].as_f64().unwrap();
     let expect = v["particles"].as_f64().unwrap() * 5.0 / v["seconds"].as_f64().unwrap();
     assert!((rate - expect).abs() < 1e-6 * expect);
+}
+
+/// On the GPU a step is one compute pass and its passes are not timed, unless `--pass-times`
+/// asks: then timestamps split it into a compute pass per pass that dispatches, and the passes
+/// have times. Where the adapter has no timestamps `pass_times` says they are not measured.
+#[test]
+fn bench_step_times_gpu_passes_only_when_asked() {
+    let run = |extra: &[&str]| {
+        let args = ["bench", "step", "--particles", "2000", "--steps", "5", "--backend", "gpu", "--json"];
+        let o = swp(&[&args[..], extra].concat());
+        o.status.success().then(|| serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()).ok_or(o)
+    };
+    let plain = match run(&[]) {
+        Ok(v) => v,
+        Err(o) if !common::required("SWP_REQUIRE_GPU") => return println!("no GPU: {}", stderr(&o)),
+        Err(o) => panic!("{}", stderr(&o)),
+    };
+    let seconds = |v: &serde_json::Value| {
+        v["passes"].as_array().unwrap().iter().map(|p| p["seconds"].as_f64().unwrap()).sum::<f64>()
+    };
+    assert_eq!((plain["compute_passes_per_step"].as_f64(), plain["pass_times"].as_bool()), (Some(1.0), Some(false)));
+    assert_eq!(seconds(&plain), 0.0, "untimed passes have no times: {plain}");
+    let timed = run(&["--pass-times"]).unwrap_or_else(|o| panic!("{}", stderr(&o)));
+    assert_eq!(timed["commands_per_step"], plain["commands_per_step"], "timing records no command more");
+    if timed["pass_times"].as_bool() == Some(true) {
+        let dispatching =
+            timed["passes"].as_array().unwrap().iter().filter(|p| p["dispatches"].as_u64() > Some(0)).count();
+        assert_eq!(timed["compute_passes_per_step"].as_f64(), Some(dispatching as f64), "{timed}");
+        assert!(seconds(&timed) > 0.0, "{timed}");
+    }
 }
 
 #[test]
@@ -387,12 +422,17 @@ fn bench_accuracy_smoke_writes_its_files_and_error_falls_with_spacing() {
         "bed_slope",
         "speed_rms",
         "pareto",
+        "backend",
+        "adapter_type",
     ] {
         assert!(header.contains(&key), "runs.csv has a {key} column: {header:?}");
     }
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
     let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(String::from).collect()).collect();
     assert_eq!(rows.len(), 12, "six cases at two spacings");
+    assert!(rows.iter().all(|r| r[col("backend")] == "cpu" && r[col("adapter_type")] == "cpu"), "the CPU ran it");
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(summary.contains("Run on cpu on "), "summary.md names the device: {summary}");
     let value = |case: &str, spacing: &str, name: &str| -> f64 {
         let r = rows.iter().find(|r| r[col("case")] == case && r[col("spacing")] == spacing).unwrap();
         r[col(name)].parse().unwrap_or_else(|_| panic!("{case} {spacing}: {name} = {:?}", r[col(name)]))

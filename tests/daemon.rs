@@ -1530,12 +1530,20 @@ async fn a_failed_gpu_read_back_is_an_error_and_pauses_the_scene() {
     d.stop().await;
 }
 
+/// A GPU scene serves what a CPU scene does; its passes have times only with the config's
+/// `pass_times` (timestamps between them), and an edit's new solver keeps the setting.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_gpu_scene_serves_the_same_api() {
     if common::gpu_context().is_none() {
         return;
     }
-    let mut d = Daemon::cpu().await;
+    for pass_times in [false, true] {
+        gpu_scene_serves_the_same_api(pass_times).await;
+    }
+}
+
+async fn gpu_scene_serves_the_same_api(pass_times: bool) {
+    let mut d = Daemon::start(Config { pass_times, ..cpu_config() }).await;
     let c = &mut d.client;
     let r = pb::CreateSceneRequest {
         source: Some(pb::create_scene_request::Source::Toml(DAM.into())),
@@ -1554,10 +1562,28 @@ async fn a_gpu_scene_serves_the_same_api() {
     let cpu = local_field(DAM, f.time, 0.05);
     let worst = decode(&f).iter().zip(&cpu).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     assert!(worst < 1e-3, "GPU frame within 1 mm of the CPU's field, worst {worst}");
+    let height = |s: &pb::SceneStats| s.passes.iter().find(|p| p.name == "height").cloned().expect("height ran");
+    let before = c.get_stats(pb::GetStatsRequest { scene_id: id.clone() }).await.unwrap().into_inner();
     let body = pb::WaterBody { shape: rect_shape([1.5, 0.0], [2.0, 0.4]), depth: 0.2, velocity: None, surface: None };
     c.spawn_water_body(pb::SpawnWaterBodyRequest { scene_id: id.clone(), body: Some(body) }).await.unwrap();
+    step(c, &id, 2).await;
     let stats = c.get_stats(pb::GetStatsRequest { scene_id: id }).await.unwrap().into_inner();
     assert_eq!(stats.backend, "gpu", "an edit keeps the scene on its device");
+    let (first, then) = (height(&before), height(&stats));
+    assert!(then.runs > first.runs, "{first:?} then {then:?}");
+    match (pass_times, common::gpu_context().is_some_and(|ctx| ctx.timestamps)) {
+        // The raster's time is the host's recording and submission of it, always measured.
+        (false, _) => assert!(
+            stats.passes.iter().all(|p| p.seconds == 0.0 || p.name == "raster"),
+            "untimed GPU passes have no times: {:?}",
+            stats.passes
+        ),
+        (true, true) => assert!(
+            first.seconds > 0.0 && then.seconds > first.seconds,
+            "timed, and the edit's solver too: {first:?} then {then:?}"
+        ),
+        (true, false) => println!("the adapter has no timestamps: pass times not checked"),
+    }
     d.stop().await;
 }
 

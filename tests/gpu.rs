@@ -349,6 +349,36 @@ fn a_raster_read_back_in_flight_does_not_hold_up_the_steps() {
     assert_ne!(g, now, "and they moved the water");
 }
 
+/// A stream's frames and the batches between them read back through a few staging buffers
+/// kept by the solver, not a fresh one each: after the first frames no buffer is made, and a
+/// frame read through a reused buffer is that moment's field, not an earlier frame's.
+#[test]
+fn frames_and_batches_reuse_their_staging_buffers() {
+    let Some(ctx) = gpu() else { return };
+    let scene = channel(
+        settings(0.05, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
+        vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)],
+    );
+    let mut gpu = GpuSolver::new(ctx, &scene).unwrap();
+    let spec = swp::field::RasterSpec::of_scene(&scene);
+    // Batches of different lengths, as a daemon's are.
+    let mut frame = |steps: u64| {
+        gpu.run_steps(steps).unwrap();
+        let (later, now) = (gpu.raster_later(&spec), gpu.raster(&spec).unwrap());
+        assert_eq!(later.wait().unwrap(), now, "two read-backs of one moment agree");
+        (now, gpu.staging_buffers_made())
+    };
+    let (mut last, warm) = frame(3);
+    for k in 0..20 {
+        let (field, made) = frame(1 + k % 5);
+        assert_ne!(field, last, "frame {k} is a new moment's field");
+        assert_eq!(made, warm, "frame {k} made a staging buffer");
+        last = field;
+    }
+    println!("{warm} staging buffers for 21 frames and 21 batches");
+    assert!(warm <= 3, "{warm} staging buffers made");
+}
+
 #[test]
 fn a_refused_fixed_step_leaves_the_gpu_state_untouched() {
     let Some(ctx) = gpu() else { return };
@@ -807,7 +837,8 @@ fn water_inside_a_dynamic_body_is_moved_out_as_on_the_cpu() {
 /// that needs two (the figures docs/gpu.md quotes). Each step is the choice of dt with the
 /// kick-drift, the cell count, the scan's levels, scatter, in-cell order with the positions'
 /// and velocities' gather, the gather of the rest, the height with the walls' images, the forces
-/// with them, and the signal; the walls' passes record nothing of their own (`FUSED`).
+/// with them, and the signal; the walls' passes record nothing of their own (`FUSED`). All of
+/// it is one compute pass unless per-pass times are asked for.
 #[test]
 fn a_step_records_its_commands_and_no_more() {
     let Some(ctx) = gpu() else { return };
@@ -828,5 +859,23 @@ fn a_step_records_its_commands_and_no_more() {
         for pass in [Pass::WallHeight, Pass::WallPressure] {
             assert!(gpu.stats().runs(pass) > 0, "{} is in the plan", pass.name());
         }
+        assert_eq!(gpu.stats().compute_passes, steps, "untimed, a step is one compute pass");
+        // Timed, the timestamps between the passes split it: one compute pass per pass that
+        // dispatches, and not a command more.
+        gpu.time_passes(true);
+        if !gpu.times_passes() {
+            println!("the adapter has no timestamps: the timed step is not checked");
+            continue;
+        }
+        let dispatched = |s: &GpuSolver| Pass::ALL.map(|p| s.stats().dispatches(p));
+        let (before, passes_before, recorded_before) = (dispatched(&gpu), gpu.stats().compute_passes, recorded(&gpu));
+        gpu.run_steps(steps).unwrap();
+        let dispatching = dispatched(&gpu).iter().zip(before).filter(|(after, before)| **after > *before).count();
+        let split = (gpu.stats().compute_passes - passes_before) / steps;
+        println!("{particles} particles, timed: {split} compute passes per step");
+        assert_eq!(split, dispatching as u64, "timed, one compute pass per dispatching pass");
+        assert_eq!((recorded(&gpu) - recorded_before) / steps, per_step, "timestamps add no command");
+        gpu.time_passes(false);
+        assert!(!gpu.times_passes());
     }
 }

@@ -159,6 +159,8 @@ pub fn run(args: &EffectsArgs) -> Result<EffectsReport, BenchError> {
     for variant in Variant::ALL {
         let scene = scene(particles, variant);
         let mut solver = device.solver(&scene, scene.seed()?, false)?;
+        // What each effect's passes cost is this bench's question: the GPU times them too.
+        solver.time_passes(true);
         let spec = RasterSpec::covering(
             scene.domain.min.into(),
             scene.domain.max.into(),

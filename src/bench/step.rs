@@ -43,6 +43,8 @@ pub struct StepArgs {
     pub smoothing: Option<Smoothing>,
     /// The adaptive smoothing length's cap on `H / H₀`.
     pub max_smoothing_growth: Option<f64>,
+    /// Time every pass on the GPU too ([`crate::solver::Solver::time_passes`]).
+    pub pass_times: bool,
 }
 
 impl StepArgs {
@@ -85,6 +87,12 @@ pub struct StepBench {
     /// GPU commands (dispatches, and the clears and copies a pass may record) recorded per timed
     /// step, counted as they are recorded; 0 on the CPU.
     pub commands_per_step: f64,
+    /// GPU compute passes recorded per timed step: 1, or one per pass with `pass_times`; 0 on
+    /// the CPU.
+    pub compute_passes_per_step: f64,
+    /// Whether the passes' `seconds` are measured (always on the CPU; on the GPU with
+    /// `--pass-times` where the adapter has timestamps, otherwise 0).
+    pub pass_times: bool,
     /// Simulated seconds covered by the timed steps.
     pub simulated_seconds: f64,
     /// `seconds / simulated_seconds`: the cost of a simulated second, which a knob that
@@ -116,12 +124,14 @@ pub fn run(args: &StepArgs) -> Result<StepBench, BenchError> {
     let settings = args.settings();
     let scene = dam_break_scene(args.particles, settings.clone());
     let mut solver = make_solver(args.backend, &scene)?;
+    solver.time_passes(args.pass_times);
     solver.run_steps(WARMUP)?;
-    let before = solver.stats().passes();
+    let before = (solver.stats().passes(), solver.stats().compute_passes);
     let (t0, sim0) = (Instant::now(), solver.time());
     solver.run_steps(args.steps)?;
     let seconds = t0.elapsed().as_secs_f64();
-    let passes = passes_since(&before, solver.stats().passes());
+    let passes = passes_since(&before.0, solver.stats().passes());
+    let compute_passes = solver.stats().compute_passes - before.1;
     let info = solver.backend();
     let particles = solver.diagnostics()?.particles;
     Ok(StepBench {
@@ -133,6 +143,8 @@ pub fn run(args: &StepArgs) -> Result<StepBench, BenchError> {
         seconds,
         particle_steps_per_s: particles as f64 * args.steps as f64 / seconds,
         commands_per_step: passes.iter().map(|p| p.commands).sum::<u64>() as f64 / args.steps.max(1) as f64,
+        compute_passes_per_step: compute_passes as f64 / args.steps.max(1) as f64,
+        pass_times: solver.times_passes(),
         simulated_seconds: solver.time() - sim0,
         wall_seconds_per_simulated_second: seconds / (solver.time() - sim0),
         passes,
@@ -167,6 +179,9 @@ impl fmt::Display for StepBench {
             self.particle_steps_per_s / 1e6,
             self.wall_seconds_per_simulated_second
         )?;
+        if !self.pass_times {
+            return writeln!(f, "  passes not timed (--pass-times times them on the GPU)");
+        }
         for p in &self.passes {
             writeln!(f, "  {:<14} {:>9.3} ms/step", p.name, 1e3 * p.seconds / p.runs as f64)?;
         }
@@ -189,6 +204,8 @@ mod tests {
             seconds: 0.5,
             particle_steps_per_s: 400.0,
             commands_per_step: 0.0,
+            compute_passes_per_step: 0.0,
+            pass_times: true,
             simulated_seconds: 0.01,
             wall_seconds_per_simulated_second: 50.0,
             passes: vec![PassStat { name: "height", runs: 2, seconds: 0.002, dispatches: 0, commands: 0 }],
@@ -209,12 +226,14 @@ mod tests {
             "backend",
             "cfl",
             "commands_per_step",
+            "compute_passes_per_step",
             "integrator",
             "kernel",
             "lattice",
             "max_smoothing_growth",
             "particle_steps_per_s",
             "particles",
+            "pass_times",
             "passes",
             "quality",
             "seconds",
@@ -253,6 +272,7 @@ mod tests {
             lattice: None,
             smoothing: None,
             max_smoothing_growth: None,
+            pass_times: false,
         };
         let paper = args(Some(Quality::Paper), None, None).settings();
         assert_eq!((paper.smoothing_ratio, paper.kernel, paper.cfl), (2.0, KernelChoice::Paper, Some(0.25)));

@@ -129,6 +129,11 @@ pub struct Config {
     /// the last autosave, the scenes stopped, open requests answered) gets this long. Default
     /// 25, inside Kubernetes' default 30 s termination grace period.
     pub shutdown_grace_seconds: f64,
+    /// Per-pass GPU times in `GetStats` and `swpd_scene_pass_seconds_total`: timestamps
+    /// written between the passes of every step of a GPU scene, which split the step's one
+    /// compute pass. Default off (a GPU scene's passes then count runs with no time; a CPU
+    /// scene's are always timed).
+    pub pass_times: bool,
 }
 
 impl Default for Config {
@@ -145,6 +150,7 @@ impl Default for Config {
             snapshots: SnapshotSettings::default(),
             metrics_listen: None,
             shutdown_grace_seconds: 25.0,
+            pass_times: false,
         }
     }
 }

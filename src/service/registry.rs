@@ -385,6 +385,7 @@ impl Registry {
             draining: self.draining.clone(),
             max_bodies: limits.max_bodies,
             max_terrain_cells: limits.max_terrain_cells,
+            pass_times: self.config.pass_times,
         };
         let mut worker = Worker::new(world, setup);
         let shm_service = match shm {

@@ -552,6 +552,19 @@ pub trait Solver: Send {
     fn snapshot(&self) -> Result<Seeding, StepError>;
     /// Conservation totals.
     fn diagnostics(&self) -> Result<Diagnostics, DeviceError>;
+    /// Asks for per-pass times (`on`) or stops asking. The CPU backend times every pass
+    /// anyway (a clock read each); the GPU backend writes timestamps between its passes only
+    /// while asked, since they cost the step its single compute pass, and only where the
+    /// adapter has them.
+    fn time_passes(&mut self, on: bool) {
+        let _ = on;
+    }
+    /// Whether the passes' times in [`stats`](Solver::stats) are measured: always on the CPU;
+    /// on the GPU while asked for and where the adapter has timestamps (otherwise the passes
+    /// count runs with no time).
+    fn times_passes(&self) -> bool {
+        true
+    }
     /// Pass and step counters.
     fn stats(&self) -> &StepStats;
     /// The effects the step is assembled from.

@@ -120,6 +120,9 @@ pub struct StepStats {
     pub dt_min: f64,
     /// Largest step taken, seconds.
     pub dt_max: f64,
+    /// GPU backend: compute passes the steps recorded (one a step, unless timestamps between
+    /// passes split it; 0 on the CPU).
+    pub compute_passes: u64,
     /// GPU backend: wall time of the submitted step batches, seconds (per-pass times come from
     /// GPU timestamps where the adapter has them). 0 on the CPU.
     pub batch_seconds: f64,
@@ -177,6 +180,7 @@ impl StepStats {
             self.dt_max = self.dt_max.max(other.dt_max);
         }
         self.steps += other.steps;
+        self.compute_passes += other.compute_passes;
         self.batch_seconds += other.batch_seconds;
     }
 

@@ -54,6 +54,10 @@ pub enum Command {
         /// Override `solver.max_particles`.
         #[arg(long)]
         max_particles: Option<u64>,
+        /// Time every pass on the GPU backend too (timestamps between the passes, which split
+        /// the step's one compute pass); the CPU backend always times them.
+        #[arg(long)]
+        pass_times: bool,
     },
     /// List the built-in scenes.
     Presets,
@@ -115,6 +119,11 @@ pub enum BenchCommand {
         /// The adaptive smoothing length's cap on H / H₀ (default: the scene default).
         #[arg(long)]
         max_smoothing_growth: Option<f64>,
+        /// Time every pass on the GPU backend too (timestamps between the passes, which split
+        /// the step's one compute pass and cost time of their own); the CPU backend always
+        /// times them.
+        #[arg(long)]
+        pass_times: bool,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,

@@ -80,8 +80,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
             }
             Ok(())
         }
-        Command::Simulate { scene, preset, resume, save_every, until, out, backend, max_particles } => {
-            let args = SimulateArgs { scene, preset, resume, save_every, until, out, backend, max_particles };
+        Command::Simulate { scene, preset, resume, save_every, until, out, backend, max_particles, pass_times } => {
+            let args =
+                SimulateArgs { scene, preset, resume, save_every, until, out, backend, max_particles, pass_times };
             let simulation = args.load()?;
             let until = simulation.until();
             let bar = progress_bar(until > 0.0, "{bar:40} {percent:>3}% t={msg} eta {eta}");
@@ -112,6 +113,7 @@ fn bench(what: BenchCommand) -> Result<(), Failure> {
             lattice,
             smoothing,
             max_smoothing_growth,
+            pass_times,
             json,
         } => {
             let args = StepArgs {
@@ -127,6 +129,7 @@ fn bench(what: BenchCommand) -> Result<(), Failure> {
                 lattice,
                 smoothing,
                 max_smoothing_growth,
+                pass_times,
             };
             print(&step::run(&args)?, json)
         }

@@ -73,6 +73,8 @@ pub struct Setup {
     pub max_bodies: usize,
     /// Cells of the scene's heightmap (`limits.max_terrain_cells`).
     pub max_terrain_cells: usize,
+    /// Whether the passes are timed (the config's `pass_times`).
+    pub pass_times: bool,
 }
 
 /// One scene's thread.
@@ -121,7 +123,7 @@ impl std::fmt::Debug for Worker {
 
 impl Worker {
     /// A worker for `world`.
-    pub fn new(world: World, setup: Setup) -> Worker {
+    pub fn new(mut world: World, setup: Setup) -> Worker {
         let Setup {
             rx,
             mode,
@@ -138,7 +140,9 @@ impl Worker {
             draining,
             max_bodies,
             max_terrain_cells,
+            pass_times,
         } = setup;
+        world.time_passes(pass_times);
         let id = summary.lock().expect("summary lock").id.clone();
         let time = world.solver().time();
         Worker {

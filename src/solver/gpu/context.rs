@@ -1,7 +1,6 @@
 //! The device and the compute pipelines, created once per process and shared by every scene
 //! (per-scene buffers live in [`super::GpuSolver`]).
 
-use std::borrow::Cow;
 use std::sync::Arc;
 
 /// Why no GPU solver could be made.
@@ -310,10 +309,7 @@ impl GpuContext {
         }))
         .map_err(|e| GpuError::Device(e.to_string()))?;
         let make_entry = |label: &str, source: &'static str, entry: &str| {
-            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(label),
-                source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(source)),
-            });
+            let module = super::trusted::module(&device, label, source);
             device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(label),
                 layout: None,

@@ -11,6 +11,7 @@
 mod context;
 mod params;
 mod set;
+mod trusted;
 
 pub use context::{
     adapter_type, adapters, quiet_vulkan_loader, AdapterChoice, AdapterReport, Adapters, GpuContext, GpuError,
@@ -290,6 +291,8 @@ pub struct Readback<T> {
     /// [`GpuContext::fail_readbacks`].
     injected: bool,
     staging: Option<wgpu::Buffer>,
+    /// Where the staging buffer goes once read, for the next read-back of its size.
+    pool: Option<StagingPool>,
     bytes: u64,
     index: Option<wgpu::SubmissionIndex>,
     mapped: Option<std::sync::mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>>,
@@ -323,7 +326,64 @@ impl<T: Pod> Readback<T> {
             out.copy_from_slice(bytemuck::cast_slice::<u8, T>(&view[..self.bytes as usize]));
         }
         staging.unmap();
+        if let Some(pool) = self.pool {
+            pool.give(staging);
+        }
         Ok(())
+    }
+}
+
+/// Staging buffers that read-backs which repeat (a batch's control block and step sizes, a
+/// stream's frames) have finished with, kept for the next read-back of the same size instead
+/// of mapping a fresh buffer each time. At most [`SPARE_STAGING`] are kept, the oldest dropped
+/// first, so what a solver holds beyond its read-backs in flight is a few of their sizes.
+#[derive(Debug, Clone, Default)]
+struct StagingPool(Arc<Staging>);
+
+#[derive(Debug, Default)]
+struct Staging {
+    spare: std::sync::Mutex<Vec<wgpu::Buffer>>,
+    /// Buffers this pool has made.
+    made: std::sync::atomic::AtomicU64,
+}
+
+/// Most spare staging buffers a solver keeps.
+const SPARE_STAGING: usize = 4;
+
+/// A staging buffer of `size` bytes for a read-back.
+fn staging_buffer(device: &wgpu::Device, size: u64) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("readback"),
+        size,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    })
+}
+
+impl StagingPool {
+    fn spare(&self) -> std::sync::MutexGuard<'_, Vec<wgpu::Buffer>> {
+        self.0.spare.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// A spare buffer of `size` bytes, or a new one.
+    fn take(&self, device: &wgpu::Device, size: u64) -> wgpu::Buffer {
+        let mut spare = self.spare();
+        match spare.iter().position(|b| b.size() == size) {
+            Some(i) => spare.remove(i),
+            None => {
+                self.0.made.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                staging_buffer(device, size)
+            }
+        }
+    }
+
+    /// Keeps `buffer` (unmapped) for a later read-back.
+    fn give(&self, buffer: wgpu::Buffer) {
+        let mut spare = self.spare();
+        if spare.len() == SPARE_STAGING {
+            spare.remove(0);
+        }
+        spare.push(buffer);
     }
 }
 
@@ -351,6 +411,8 @@ pub struct GpuSolver {
     /// The last raster's target, parameter block and bind group, kept for the next raster of
     /// as many cells (a stream's every frame): only its parameters are written again.
     raster: Option<RasterTarget>,
+    /// Staging buffers of the read-backs that repeat.
+    staging: StagingPool,
 }
 
 /// A raster pass's buffers and bind group, reused across frames of one size. Safe while a
@@ -381,28 +443,50 @@ fn zeroed(device: &wgpu::Device, label: &str, size: u64) -> wgpu::Buffer {
     })
 }
 
-/// Records one step pass's GPU commands, labelling each compute pass `{pass}/{shader}` and
-/// counting what it records: the statistics then say which shaders a pass ran and how many
-/// commands a step takes, not what the plan meant to run.
+/// Records GPU commands for the passes of a step, counting what each pass records: the
+/// statistics then say which shaders a pass ran and how many commands a step takes, not what
+/// the plan meant to run.
+///
+/// Dispatches go into one open compute pass, shared by every pass of the step: wgpu inserts the
+/// barriers its dispatches need between them (each dispatch is a usage scope of its own), so
+/// the step is one compute pass where the encoder allows. A command that cannot be recorded
+/// inside a compute pass (a clear, a timestamp between passes) closes it, and the next
+/// dispatch opens another.
 pub(crate) struct Recorder<'a> {
     enc: &'a mut wgpu::CommandEncoder,
+    /// The compute pass dispatches are recorded into, until a command outside it closes it.
+    open: Option<wgpu::ComputePass<'static>>,
+    /// The pass of the step being recorded.
     pass: Pass,
-    /// Compute dispatches recorded.
+    /// Compute dispatches recorded for `pass`.
     dispatches: u64,
-    /// Commands recorded: dispatches and clears.
+    /// Commands recorded for `pass`: dispatches and clears.
     commands: u64,
+    /// Compute passes begun.
+    compute_passes: u64,
 }
 
 impl<'a> Recorder<'a> {
     fn new(enc: &'a mut wgpu::CommandEncoder, pass: Pass) -> Recorder<'a> {
-        Recorder { enc, pass, dispatches: 0, commands: 0 }
+        Recorder { enc, open: None, pass, dispatches: 0, commands: 0, compute_passes: 0 }
     }
 
-    /// A compute pass of `x` workgroups of `shader`'s pipeline over `group`.
+    /// Starts recording `pass`; returns the dispatches and commands the last pass recorded.
+    fn begin(&mut self, pass: Pass) -> (u64, u64) {
+        self.pass = pass;
+        (std::mem::take(&mut self.dispatches), std::mem::take(&mut self.commands))
+    }
+
+    /// A dispatch of `x` workgroups of `shader`'s pipeline over `group`, marked
+    /// `{pass}/{shader}` for GPU debuggers.
     pub(crate) fn dispatch(&mut self, shader: &str, pipeline: &wgpu::ComputePipeline, group: &wgpu::BindGroup, x: u32) {
-        let label = format!("{}/{shader}", self.pass.name());
-        let mut cp =
-            self.enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(&label), timestamp_writes: None });
+        let cp = self.open.get_or_insert_with(|| {
+            self.compute_passes += 1;
+            self.enc
+                .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("step"), timestamp_writes: None })
+                .forget_lifetime()
+        });
+        cp.insert_debug_marker(&format!("{}/{shader}", self.pass.name()));
         cp.set_pipeline(pipeline);
         cp.set_bind_group(0, group, &[]);
         cp.dispatch_workgroups(x, 1, 1);
@@ -410,9 +494,15 @@ impl<'a> Recorder<'a> {
         self.commands += 1;
     }
 
+    /// Ends the open compute pass, if any: what must come before a command outside one.
+    fn close(&mut self) -> &mut wgpu::CommandEncoder {
+        self.open = None;
+        self.enc
+    }
+
     /// Zeroes a buffer.
     pub(crate) fn clear(&mut self, buffer: &wgpu::Buffer) {
-        self.enc.clear_buffer(buffer, 0, None);
+        self.close().clear_buffer(buffer, 0, None);
         self.commands += 1;
     }
 }
@@ -433,6 +523,26 @@ fn bind(
         layout: &pipeline.get_bind_group_layout(0),
         entries: &entries,
     })
+}
+
+impl Timer {
+    fn new(ctx: &GpuContext) -> Timer {
+        let d = &ctx.device;
+        Timer {
+            queries: d.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("pass-times"),
+                ty: wgpu::QueryType::Timestamp,
+                count: MAX_QUERIES,
+            }),
+            resolved: d.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("pass-times"),
+                size: MAX_QUERIES as u64 * 8,
+                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            }),
+            period: ctx.queue.get_timestamp_period() as f64,
+        }
+    }
 }
 
 impl GpuSolver {
@@ -505,24 +615,8 @@ impl GpuSolver {
             time: seeding.time,
             signal: None,
             raster: None,
+            staging: StagingPool::default(),
         };
-        if s.ctx.timestamps {
-            let d = &s.ctx.device;
-            s.timer = Some(Timer {
-                queries: d.create_query_set(&wgpu::QuerySetDescriptor {
-                    label: Some("pass-times"),
-                    ty: wgpu::QueryType::Timestamp,
-                    count: MAX_QUERIES,
-                }),
-                resolved: d.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("pass-times"),
-                    size: MAX_QUERIES as u64 * 8,
-                    usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
-                    mapped_at_creation: false,
-                }),
-                period: s.ctx.queue.get_timestamp_period() as f64,
-            });
-        }
         let dynamic = s.objects.iter().flat_map(|o| &o.objects).filter(|o| o.body().is_some());
         s.gpu_params.push_reach = 2.0 * dynamic.map(|o| o.hull().1).fold(0.0, f64::max) as f32;
         // Dynamic objects are moved by the host first (contacts, at dt = 0), as the CPU's are.
@@ -534,22 +628,22 @@ impl GpuSolver {
         // CPU's prime moves no water out of dynamic bodies (there is no sort yet to find it
         // by), so neither does this one: the objects are laid out only.
         let mut enc = s.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("prime") });
+        let mut r = Recorder::new(&mut enc, Pass::Integrate);
         for pass in s.plan.clone() {
             match pass {
                 Pass::Integrate | Pass::Kick => {}
-                Pass::ObjectMove => s.record_place(&mut Recorder::new(&mut enc, pass)),
+                Pass::ObjectMove => s.record_place(&mut r),
                 // The signal alone: with leapfrog the steps record it with the kick.
                 Pass::TimeStep => {
-                    let mut r = Recorder::new(&mut enc, pass);
+                    r.begin(pass);
                     r.dispatch("signal", &s.ctx.pipelines.signal, &s.physics.signal, s.water.groups());
-                    s.stats.record_commands(pass, r.dispatches, r.commands);
-                }
-                _ => {
-                    let (dispatches, commands) = s.record(&mut enc, pass);
+                    let (dispatches, commands) = r.begin(pass);
                     s.stats.record_commands(pass, dispatches, commands);
                 }
+                _ => s.record_pass(&mut r, pass),
             }
         }
+        drop(r);
         match s.dynamic() {
             true => {
                 let first = s.settle_objects(enc);
@@ -601,8 +695,10 @@ impl GpuSolver {
             }
         });
         let dt_log = zeroed(d, "dt-log", MAX_BATCH as u64 * 4);
+        // (u, V, h) per particle, packed by the height dispatch for the force dispatch's pairs.
+        let pair_state = zeroed(d, "pair-state", w.capacity.max(1) as u64 * 16);
         let forces = |p: &wgpu::ComputePipeline, label: &str| {
-            bind(d, p, label, &[&w.params, &w.pos, &w.vel, &w.h, &w.vol, &w.start, &w.acc])
+            bind(d, p, label, &[&w.params, &w.pos, &pair_state, &w.start, &w.acc])
         };
         Physics {
             integrate: bind(
@@ -611,7 +707,12 @@ impl GpuSolver {
                 "integrate",
                 &[&w.params, &w.pos, &w.vel, &w.acc, &w.start, &control, &w.moved.pos, &w.moved.vel, &dt_log],
             ),
-            height: bind(d, &pl.height, "height", &[&w.params, &w.pos, &w.vol, &w.start, &w.h, &control]),
+            height: bind(
+                d,
+                &pl.height,
+                "height",
+                &[&w.params, &w.pos, &w.vol, &w.start, &w.h, &control, &w.vel, &pair_state],
+            ),
             forces: forces(&pl.forces, "forces"),
             signal: bind(d, &pl.signal, "signal", &[&w.params, &w.vel, &w.acc, &w.h, &w.start, &control, smoothing]),
             control,
@@ -756,13 +857,17 @@ fn pose_of(o: &Object, origin: DVec2, since: f32) -> GpuPose {
 }
 
 impl GpuSolver {
-    /// Records one pass of the plan (and its part of the step) into `enc`.
-    /// Records `pass` into `enc`; returns the dispatches and commands it recorded, for the
-    /// statistics.
-    fn record(&self, enc: &mut wgpu::CommandEncoder, pass: Pass) -> (u64, u64) {
-        let mut r = Recorder::new(enc, pass);
-        self.record_into(&mut r);
-        (r.dispatches, r.commands)
+    /// Records `pass` into `enc` on its own, outside a step (a query, a pose set).
+    fn record(&self, enc: &mut wgpu::CommandEncoder, pass: Pass) {
+        self.record_into(&mut Recorder::new(enc, pass));
+    }
+
+    /// Records `pass` of a step into `r`, and what it recorded into the statistics.
+    fn record_pass(&mut self, r: &mut Recorder, pass: Pass) {
+        r.begin(pass);
+        self.record_into(r);
+        let (dispatches, commands) = r.begin(pass);
+        self.stats.record_commands(pass, dispatches, commands);
     }
 
     fn record_into(&self, r: &mut Recorder) {
@@ -993,20 +1098,27 @@ impl GpuSolver {
 
     /// Copies `count` elements of `buffer` back to the host and waits for them.
     fn read<T: Pod>(&self, buffer: &wgpu::Buffer, count: usize) -> Result<Vec<T>, DeviceError> {
-        self.read_later(buffer, count).wait()
+        self.read_later(buffer, count, false).wait()
     }
 
     /// Submits the copy of `count` elements of `buffer` into a staging buffer and asks for it
-    /// to be mapped, without waiting: steps recorded after it run while it is in flight.
-    fn read_later<T: Pod>(&self, buffer: &wgpu::Buffer, count: usize) -> Readback<T> {
+    /// to be mapped, without waiting: steps recorded after it run while it is in flight. With
+    /// `reuse` (a read-back that repeats) the staging buffer comes from and goes back to the
+    /// solver's [`StagingPool`].
+    fn read_later<T: Pod>(&self, buffer: &wgpu::Buffer, count: usize, reuse: bool) -> Readback<T> {
         let enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
-        self.copy_out(enc, &[(buffer, (count * std::mem::size_of::<T>()) as u64)])
+        self.copy_out(enc, &[(buffer, (count * std::mem::size_of::<T>()) as u64)], reuse)
     }
 
     /// Submits `enc` with copies of `parts` (each a buffer and the bytes from its start, a
     /// multiple of 4) one after another into one staging buffer, and asks for it to be mapped:
-    /// one read-back, one wait, for the lot.
-    fn copy_out<T: Pod>(&self, mut enc: wgpu::CommandEncoder, parts: &[(&wgpu::Buffer, u64)]) -> Readback<T> {
+    /// one read-back, one wait, for the lot. `reuse`: as in [`read_later`](Self::read_later).
+    fn copy_out<T: Pod>(
+        &self,
+        mut enc: wgpu::CommandEncoder,
+        parts: &[(&wgpu::Buffer, u64)],
+        reuse: bool,
+    ) -> Readback<T> {
         let bytes: u64 = parts.iter().map(|p| p.1).sum();
         let d = &self.ctx.device;
         let injected = self.ctx.injected_failure();
@@ -1016,18 +1128,19 @@ impl GpuSolver {
                 device: d.clone(),
                 injected,
                 staging: None,
+                pool: None,
                 bytes,
                 index: None,
                 mapped: None,
                 _of: PhantomData,
             };
         }
-        let staging = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: bytes.next_multiple_of(4),
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let pool = reuse.then(|| self.staging.clone());
+        let size = bytes.next_multiple_of(4);
+        let staging = match &pool {
+            Some(p) => p.take(d, size),
+            None => staging_buffer(d, size),
+        };
         let mut at = 0;
         for &(buffer, part) in parts.iter().filter(|p| p.1 > 0) {
             enc.copy_buffer_to_buffer(buffer, 0, &staging, at, Some(part));
@@ -1042,6 +1155,7 @@ impl GpuSolver {
             device: d.clone(),
             injected: false,
             staging: Some(staging),
+            pool,
             bytes,
             index: Some(index),
             mapped: Some(rx),
@@ -1056,7 +1170,7 @@ impl GpuSolver {
         enc: wgpu::CommandEncoder,
         parts: &[(&wgpu::Buffer, u64)],
     ) -> Result<Vec<Vec<u32>>, DeviceError> {
-        let words = self.copy_out::<u32>(enc, parts).wait()?;
+        let words = self.copy_out::<u32>(enc, parts, true).wait()?;
         let mut at = 0;
         Ok(parts
             .iter()
@@ -1153,8 +1267,8 @@ impl GpuSolver {
     /// [`submit_steps`](Self::submit_steps), with [`object_parts`](Self::object_parts) in the
     /// same read-back where `objects` (a dynamic scene's step).
     fn submit_steps_and_read(&mut self, steps: u32, objects: bool) -> Result<Submitted, DeviceError> {
-        let encoder =
-            || self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
+        let ctx = self.ctx.clone();
+        let encoder = || ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("steps") });
         let mut enc = encoder();
         let started = Instant::now();
         let mut query = 0;
@@ -1163,17 +1277,20 @@ impl GpuSolver {
                 let chunk = std::mem::replace(&mut enc, encoder());
                 self.ctx.queue.submit([chunk.finish()]);
             }
-            for &pass in &self.plan {
+            // One compute pass for the step, unless timestamps between its passes split it.
+            let mut r = Recorder::new(&mut enc, Pass::Integrate);
+            for k in 0..self.plan.len() {
+                let pass = self.plan[k];
                 if let Some(t) = &self.timer {
-                    enc.write_timestamp(&t.queries, query);
+                    r.close().write_timestamp(&t.queries, query);
                 }
-                let (dispatches, commands) = self.record(&mut enc, pass);
-                self.stats.record_commands(pass, dispatches, commands);
+                self.record_pass(&mut r, pass);
                 if let Some(t) = &self.timer {
-                    enc.write_timestamp(&t.queries, query + 1);
+                    r.close().write_timestamp(&t.queries, query + 1);
                     query += 2;
                 }
             }
+            self.stats.compute_passes += r.compute_passes;
         }
         if let Some(t) = &self.timer {
             enc.resolve_query_set(&t.queries, 0..query, &t.resolved, 0);
@@ -1181,7 +1298,9 @@ impl GpuSolver {
         // One read-back: the control block, the step sizes, the timestamps, and what else asked.
         let mut parts = vec![
             (&self.physics.control, std::mem::size_of::<Control>() as u64),
-            (&self.physics.dt_log, steps as u64 * 4),
+            // The whole log, whatever the batch's length, so that every batch's read-back is
+            // one size and reuses one staging buffer; only this batch's steps are read.
+            (&self.physics.dt_log, MAX_BATCH as u64 * 4),
         ];
         if let Some(t) = &self.timer {
             parts.push((&t.resolved, query as u64 * 8));
@@ -1193,7 +1312,7 @@ impl GpuSolver {
         let mut words = self.submit_and_read(enc, &parts)?;
         let extra = words.split_off(timed);
         let control: Control = bytemuck::pod_read_unaligned(bytemuck::cast_slice(&words[0]));
-        let log: &[f32] = bytemuck::cast_slice(&words[1]);
+        let log: &[f32] = &bytemuck::cast_slice(&words[1])[..steps as usize];
         // Each pass's GPU time from its two timestamps; without timestamps runs are counted
         // with zero time and only the batches' wall time is known (`StepStats::batch_seconds`).
         let ticks: Vec<u64> = match words.get(2) {
@@ -1256,6 +1375,12 @@ impl GpuSolver {
                 _ => Vec::new(),
             },
         })
+    }
+
+    /// Staging buffers made for the read-backs that repeat (batches' control blocks, rasters)
+    /// since the solver was made: a few, however many batches and frames were read.
+    pub fn staging_buffers_made(&self) -> u64 {
+        self.staging.0.made.load(std::sync::atomic::Ordering::Relaxed)
     }
 
     /// The whole particle state, read back from the GPU.
@@ -1375,7 +1500,7 @@ impl Solver for GpuSolver {
             cp.dispatch_workgroups((spec.nx as u32).div_ceil(8), (spec.ny as u32).div_ceil(8), 1);
         }
         self.ctx.queue.submit([enc.finish()]);
-        let pending = self.read_later::<f32>(field, cells);
+        let pending = self.read_later::<f32>(field, cells, true);
         // The pass's time here is its recording and submission; the GPU runs it meanwhile.
         self.stats.record(Pass::Raster, started.elapsed());
         // The dispatch, and the copy into the read-back buffer `read_later` records.
@@ -1428,6 +1553,21 @@ impl Solver for GpuSolver {
         let live: f64 = vol.iter().map(|&v| v as f64).sum();
         let d = Diagnostics::of(&vel, &h, &vol, self.params.gravity, self.initial_volume - live);
         Ok(d.with_bed(self.ground.as_ref().map(|g| &g.bed), &pos, &vol, self.params.gravity))
+    }
+
+    /// Timestamps before and after every pass where the adapter has them; they split the
+    /// step's one compute pass into one per pass and make a batch at most
+    /// 4096 / (2 × passes) steps long, so they are written only while asked for.
+    fn time_passes(&mut self, on: bool) {
+        self.timer = match (on && self.ctx.timestamps, self.timer.take()) {
+            (false, _) => None,
+            (true, Some(t)) => Some(t),
+            (true, None) => Some(Timer::new(&self.ctx)),
+        };
+    }
+
+    fn times_passes(&self) -> bool {
+        self.timer.is_some()
     }
 
     fn stats(&self) -> &StepStats {
