@@ -3,8 +3,8 @@
 // of their mirror images, gathered around the mirror image of the receiving particle (CPU twin:
 // wall_height). One dispatch for the Height and WallHeight passes: the same sums, added in the
 // same order, as the CPU's two passes. It also packs what the force dispatch reads of a
-// neighbour, (u_j, V_j, h_j), into one vec4 per particle: one load per pair where there were
-// three, from three buffers.
+// neighbour, (u_j, V_j, h_j), into one vec4 per particle, which that dispatch loads once per
+// pair within the support.
 @group(0) @binding(1) var<storage, read> pos: array<vec2<f32>>;
 @group(0) @binding(2) var<storage, read> vol: array<f32>;
 @group(0) @binding(3) var<storage, read> start: array<u32>;

@@ -57,9 +57,11 @@ fn simulate_a_preset_writes_numpy_arrays_and_meta() {
         "backend",
         "adapter",
         "adapter_type",
+        "pass_times",
     ] {
         assert!(meta.get(key).is_some(), "meta.json lacks {key}");
     }
+    assert_eq!(meta["pass_times"], true, "the CPU times its passes");
     assert!((meta["time"].as_f64().unwrap() - 0.1).abs() < 1e-9);
     assert_eq!(meta["nx"], 500);
     assert_eq!(meta["ny"], 16);

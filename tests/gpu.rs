@@ -728,6 +728,8 @@ fn dynamic_objects_agree() {
         }
         cpu.run_steps(steps - 5).unwrap();
         gpu.run_steps(steps - 5).unwrap();
+        // The bodies' impulses are zeroed before each step's first dispatch: one compute pass.
+        assert_eq!(gpu.stats().compute_passes, steps, "{what}: a dynamic step is one compute pass");
         let dt = (cpu.time() - gpu.time()).abs();
         let (ex, eh) = position_and_height_errors(&cpu.particles().unwrap(), &gpu.particles().unwrap());
         let (mut moved, mut worst_pose, mut worst_speed) = (0.0f64, 0.0f64, 0.0f64);

@@ -120,8 +120,8 @@ pub struct StepStats {
     pub dt_min: f64,
     /// Largest step taken, seconds.
     pub dt_max: f64,
-    /// GPU backend: compute passes the steps recorded (one a step, unless timestamps between
-    /// passes split it; 0 on the CPU).
+    /// GPU backend: compute passes the steps recorded (one a step, unless timestamps split it
+    /// into one per pass that dispatches; 0 on the CPU).
     pub compute_passes: u64,
     /// GPU backend: wall time of the submitted step batches, seconds (per-pass times come from
     /// GPU timestamps where the adapter has them). 0 on the CPU.

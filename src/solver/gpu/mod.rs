@@ -6,7 +6,7 @@
 //! re-sorted every step by a counting sort whose scatter is made stable by sorting each cell's
 //! slots, so the permutation equals the CPU's exactly. The time step is chosen on the GPU from
 //! a max-reduction of the signal speed; the host records many steps into one command encoder
-//! and reads back only the step sizes (a few bytes) after each batch.
+//! and reads back only the control block and the step log (about 1 KiB) after each batch.
 
 mod context;
 mod params;
@@ -335,8 +335,9 @@ impl<T: Pod> Readback<T> {
 
 /// Staging buffers that read-backs which repeat (a batch's control block and step sizes, a
 /// stream's frames) have finished with, kept for the next read-back of the same size instead
-/// of mapping a fresh buffer each time. At most [`SPARE_STAGING`] are kept, the oldest dropped
-/// first, so what a solver holds beyond its read-backs in flight is a few of their sizes.
+/// of mapping a fresh buffer each time. At most [`SPARE_STAGING`] are kept, and at most
+/// [`SPARE_STAGING_BYTES`] in all, the oldest dropped first: what a solver holds beyond its
+/// read-backs in flight is bounded, and a frame larger than the cap maps a fresh buffer.
 #[derive(Debug, Clone, Default)]
 struct StagingPool(Arc<Staging>);
 
@@ -349,6 +350,8 @@ struct Staging {
 
 /// Most spare staging buffers a solver keeps.
 const SPARE_STAGING: usize = 4;
+/// Most bytes of spare staging buffers a solver keeps: four frames of 1024 × 1024 cells.
+const SPARE_STAGING_BYTES: u64 = 16 << 20;
 
 /// A staging buffer of `size` bytes for a read-back.
 fn staging_buffer(device: &wgpu::Device, size: u64) -> wgpu::Buffer {
@@ -377,10 +380,15 @@ impl StagingPool {
         }
     }
 
-    /// Keeps `buffer` (unmapped) for a later read-back.
+    /// Keeps `buffer` (unmapped) for a later read-back, within the pool's caps.
     fn give(&self, buffer: wgpu::Buffer) {
+        if buffer.size() > SPARE_STAGING_BYTES {
+            return;
+        }
         let mut spare = self.spare();
-        if spare.len() == SPARE_STAGING {
+        while spare.len() == SPARE_STAGING
+            || spare.iter().map(wgpu::Buffer::size).sum::<u64>() + buffer.size() > SPARE_STAGING_BYTES
+        {
             spare.remove(0);
         }
         spare.push(buffer);
@@ -477,8 +485,8 @@ impl<'a> Recorder<'a> {
         (std::mem::take(&mut self.dispatches), std::mem::take(&mut self.commands))
     }
 
-    /// A dispatch of `x` workgroups of `shader`'s pipeline over `group`, marked
-    /// `{pass}/{shader}` for GPU debuggers.
+    /// A dispatch of `x` workgroups of `shader`'s pipeline over `group`, marked with the
+    /// shader's name for GPU debuggers.
     pub(crate) fn dispatch(&mut self, shader: &str, pipeline: &wgpu::ComputePipeline, group: &wgpu::BindGroup, x: u32) {
         let cp = self.open.get_or_insert_with(|| {
             self.compute_passes += 1;
@@ -486,7 +494,7 @@ impl<'a> Recorder<'a> {
                 .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("step"), timestamp_writes: None })
                 .forget_lifetime()
         });
-        cp.insert_debug_marker(&format!("{}/{shader}", self.pass.name()));
+        cp.insert_debug_marker(shader);
         cp.set_pipeline(pipeline);
         cp.set_bind_group(0, group, &[]);
         cp.dispatch_workgroups(x, 1, 1);
@@ -632,14 +640,11 @@ impl GpuSolver {
         for pass in s.plan.clone() {
             match pass {
                 Pass::Integrate | Pass::Kick => {}
-                Pass::ObjectMove => s.record_place(&mut r),
+                Pass::ObjectMove => s.record_with(&mut r, pass, |s, r| s.record_place(r)),
                 // The signal alone: with leapfrog the steps record it with the kick.
-                Pass::TimeStep => {
-                    r.begin(pass);
-                    r.dispatch("signal", &s.ctx.pipelines.signal, &s.physics.signal, s.water.groups());
-                    let (dispatches, commands) = r.begin(pass);
-                    s.stats.record_commands(pass, dispatches, commands);
-                }
+                Pass::TimeStep => s.record_with(&mut r, pass, |s, r| {
+                    r.dispatch("signal", &s.ctx.pipelines.signal, &s.physics.signal, s.water.groups())
+                }),
                 _ => s.record_pass(&mut r, pass),
             }
         }
@@ -695,8 +700,10 @@ impl GpuSolver {
             }
         });
         let dt_log = zeroed(d, "dt-log", MAX_BATCH as u64 * 4);
-        // (u, V, h) per particle, packed by the height dispatch for the force dispatch's pairs.
-        let pair_state = zeroed(d, "pair-state", w.capacity.max(1) as u64 * 16);
+        // (u, V, h) per particle, packed by the height dispatch for the force dispatch's pairs;
+        // the adaptive passes, which pack their own, leave it unused (one element bound).
+        let packed = if w.smoothing.is_none() { w.capacity.max(1) } else { 1 };
+        let pair_state = zeroed(d, "pair-state", packed as u64 * 16);
         let forces = |p: &wgpu::ComputePipeline, label: &str| {
             bind(d, p, label, &[&w.params, &w.pos, &pair_state, &w.start, &w.acc])
         };
@@ -857,15 +864,15 @@ fn pose_of(o: &Object, origin: DVec2, since: f32) -> GpuPose {
 }
 
 impl GpuSolver {
-    /// Records `pass` into `enc` on its own, outside a step (a query, a pose set).
-    fn record(&self, enc: &mut wgpu::CommandEncoder, pass: Pass) {
-        self.record_into(&mut Recorder::new(enc, pass));
-    }
-
     /// Records `pass` of a step into `r`, and what it recorded into the statistics.
     fn record_pass(&mut self, r: &mut Recorder, pass: Pass) {
+        self.record_with(r, pass, |s, r| s.record_into(r));
+    }
+
+    /// Records `pass` into `r` by `record`, and what it recorded into the statistics.
+    fn record_with(&mut self, r: &mut Recorder, pass: Pass, record: impl FnOnce(&Self, &mut Recorder)) {
         r.begin(pass);
-        self.record_into(r);
+        record(self, r);
         let (dispatches, commands) = r.begin(pass);
         self.stats.record_commands(pass, dispatches, commands);
     }
@@ -940,18 +947,34 @@ impl GpuSolver {
 
     /// The object-move pass: water pushed out of the dynamic bodies (with the impulses that
     /// gives) and the virtual particles laid out. Within a step the push works on the water the
-    /// integrate pass moved; `between_steps` (a pose set) on the sorted water.
+    /// integrate pass moved, and the impulses were zeroed before the step's first dispatch
+    /// ([`clear_impulses`](Self::clear_impulses)); `between_steps` (a pose set) it works on the
+    /// sorted water and zeroes them itself.
     fn record_object_move(&self, r: &mut Recorder, between_steps: bool) {
         let o = self.objects.as_ref().expect("the plan has objects");
         let pl = &self.ctx.pipelines;
         if let Some(push) = &o.push {
-            r.clear(&push.impulses);
+            if between_steps {
+                r.clear(&push.impulses);
+            }
             let group = if between_steps { &push.push_sorted } else { &push.push_group };
             r.dispatch("object-push", &pl.object_push, group, self.water.groups());
             let objects = (o.objects.len() as u32).div_ceil(WG);
             r.dispatch("object-impulse", &pl.object_impulse, &push.impulse_group, objects);
         }
         self.record_place(r);
+    }
+
+    /// Zeroes the dynamic bodies' impulses for a step's push, before the step's first dispatch:
+    /// a clear cannot be recorded inside a compute pass, and there it splits none (the
+    /// integrate dispatch before the push does not touch them). Nothing without dynamic bodies.
+    fn clear_impulses(&mut self, r: &mut Recorder) {
+        if self.dynamic() {
+            self.record_with(r, Pass::ObjectMove, |s, r| {
+                let push = s.objects.as_ref().and_then(|o| o.push.as_ref()).expect("dynamic");
+                r.clear(&push.impulses);
+            });
+        }
     }
 
     /// The objects' layout: their virtual particles at the uploaded poses
@@ -1279,6 +1302,7 @@ impl GpuSolver {
             }
             // One compute pass for the step, unless timestamps between its passes split it.
             let mut r = Recorder::new(&mut enc, Pass::Integrate);
+            self.clear_impulses(&mut r);
             for k in 0..self.plan.len() {
                 let pass = self.plan[k];
                 if let Some(t) = &self.timer {
@@ -1302,8 +1326,9 @@ impl GpuSolver {
             // one size and reuses one staging buffer; only this batch's steps are read.
             (&self.physics.dt_log, MAX_BATCH as u64 * 4),
         ];
+        // All the queries, whatever the batch's length: one size, one staging buffer.
         if let Some(t) = &self.timer {
-            parts.push((&t.resolved, query as u64 * 8));
+            parts.push((&t.resolved, MAX_QUERIES as u64 * 8));
         }
         let timed = parts.len();
         if objects {
@@ -1556,7 +1581,7 @@ impl Solver for GpuSolver {
     }
 
     /// Timestamps before and after every pass where the adapter has them; they split the
-    /// step's one compute pass into one per pass and make a batch at most
+    /// step's one compute pass into one per pass that dispatches and make a batch at most
     /// 4096 / (2 × passes) steps long, so they are written only while asked for.
     fn time_passes(&mut self, on: bool) {
         self.timer = match (on && self.ctx.timestamps, self.timer.take()) {
@@ -1604,11 +1629,15 @@ impl Solver for GpuSolver {
         // A dynamic scene's virtual particles are those the last step (or pose) laid out and
         // sorted, before the bodies' closing kick, as the CPU's are; a kinematic scene's are
         // laid out at the host's poses (a query moves no water out of the bodies).
+        let mut r = Recorder::new(&mut enc, Pass::ObjectMove);
         if !self.dynamic() {
-            self.record_place(&mut Recorder::new(&mut enc, Pass::ObjectMove));
-            self.record(&mut enc, Pass::ObjectGrid);
+            self.record_place(&mut r);
+            r.begin(Pass::ObjectGrid);
+            self.record_into(&mut r);
         }
-        self.record_loads(&mut Recorder::new(&mut enc, Pass::ObjectForce));
+        r.begin(Pass::ObjectForce);
+        self.record_loads(&mut r);
+        drop(r);
         let parts = self.submit_and_read(enc, &self.object_parts()[..2])?;
         Ok(self.sum_loads(bytemuck::cast_slice(&parts[0]), &parts[1]))
     }
@@ -1629,9 +1658,13 @@ impl Solver for GpuSolver {
             self.ctx.queue.write_buffer(&self.physics.control, 4, bytemuck::cast_slice(&[0.0f32]));
             let mut enc =
                 self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("pose") });
-            self.record_object_move(&mut Recorder::new(&mut enc, Pass::ObjectMove), true);
-            self.record(&mut enc, Pass::ObjectGrid);
-            self.record_loads(&mut Recorder::new(&mut enc, Pass::ObjectForce));
+            let mut r = Recorder::new(&mut enc, Pass::ObjectMove);
+            self.record_object_move(&mut r, true);
+            r.begin(Pass::ObjectGrid);
+            self.record_into(&mut r);
+            r.begin(Pass::ObjectForce);
+            self.record_loads(&mut r);
+            drop(r);
             self.settle_objects(enc)?;
         }
         Ok(())

@@ -17,8 +17,10 @@
 //!   no counter wraps before it reaches its bound; a bound read from a buffer (a cell's range
 //!   in `start`) is not written by the pass that loops over it.
 //!
-//! The test below holds every shader in `shaders/` to those forms, so a loop that does not
-//! have one fails the build's tests before it can reach a driver. Bounds checks stay on: the
+//! The test below holds every shader in `shaders/` to those forms, and counts each shader's
+//! loops in naga's IR (compiled with the files it is compiled with) against the loops it
+//! checked, so a loop that has no such form, or is written so the check does not see it, fails
+//! the tests before it can reach a driver. Bounds checks stay on: the
 //! indices come from data (the sort's ranges, object ids), and an index out of range must read
 //! zero, not another buffer.
 
@@ -42,174 +44,273 @@ pub(super) fn module(device: &wgpu::Device, label: &str, source: &'static str) -
 mod tests {
     use std::path::Path;
 
+    /// The files other shaders are compiled with (`shader!`, `adaptive_shader!` and the height
+    /// passes' `step_close.wgsl` in `context.rs`).
+    const PRELUDE: [&str; 3] = ["common.wgsl", "control.wgsl", "pair.wgsl"];
+
     /// `text` without its `//` comments.
     fn code(text: &str) -> String {
         text.lines().map(|l| l.split("//").next().unwrap_or("")).collect::<Vec<_>>().join("\n")
     }
 
-    /// The text from the `{` at or after `from` to its matching `}`.
-    fn body(src: &str, from: usize) -> &str {
-        let open = from + src[from..].find('{').expect("a loop has a body");
-        let mut depth = 0;
-        for (i, c) in src[open..].char_indices() {
-            match c {
-                '{' => depth += 1,
-                '}' => {
-                    depth -= 1;
-                    if depth == 0 {
-                        return &src[open..open + i + 1];
-                    }
-                }
-                _ => {}
-            }
-        }
-        panic!("unbalanced braces after byte {from}")
+    fn word_char(c: char) -> bool {
+        c.is_alphanumeric() || c == '_'
     }
 
-    /// The `)` that closes the `(` at `open` (a loop's header may hold calls).
-    fn closing(src: &str, open: usize) -> usize {
-        let mut depth = 0;
-        for (i, c) in src[open..].char_indices() {
-            match c {
-                '(' => depth += 1,
-                ')' => {
-                    depth -= 1;
-                    if depth == 0 {
-                        return open + i;
-                    }
-                }
-                _ => {}
-            }
-        }
-        panic!("unbalanced parentheses after byte {open}")
+    /// Byte offsets where the word `w` stands on its own.
+    fn words<'a>(src: &'a str, w: &'a str) -> impl Iterator<Item = usize> + 'a {
+        src.match_indices(w)
+            .map(|(i, _)| i)
+            .filter(move |&i| !src[..i].ends_with(word_char) && !src[i + w.len()..].starts_with(word_char))
     }
 
-    /// Whether `body` assigns `var` anywhere (`var = …`, `var += …`, …), other than `allowed`.
-    fn assigns(body: &str, var: &str, allowed: Option<&str>) -> bool {
-        let body = match allowed {
-            Some(a) => body.replacen(a, "", 1),
-            None => body.to_string(),
-        };
-        let bytes = body.as_bytes();
-        body.match_indices(var).any(|(i, _)| {
-            let before = i.checked_sub(1).map(|k| bytes[k] as char);
-            let word_start = !before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == '.');
+    /// The text from the `open` bracket at or after `from` to its match, brackets included.
+    fn bracketed(src: &str, from: usize, open: char, close: char) -> &str {
+        let at = from + src[from..].find(open).expect("an opening bracket");
+        let mut depth = 0;
+        for (i, c) in src[at..].char_indices() {
+            depth += (c == open) as i32 - (c == close) as i32;
+            if depth == 0 {
+                return &src[at..at + i + 1];
+            }
+        }
+        panic!("unbalanced {open}{close} after byte {from}")
+    }
+
+    /// Whether `body` assigns `var` anywhere (`var = …`, `var += …`, `var++`, `&var`).
+    fn assigns(body: &str, var: &str) -> bool {
+        words(body, var).any(|i| {
+            let before = body[..i].trim_end();
+            if before.ends_with('.') {
+                return false; // a field of that name
+            }
             let rest = body[i + var.len()..].trim_start();
-            let word_end = !body[i + var.len()..].starts_with(|c: char| c.is_alphanumeric() || c == '_');
             let assignment = (rest.starts_with('=') && !rest.starts_with("=="))
-                || ["+=", "-=", "*=", "/=", ">>=", "<<=", "++", "--"].iter().any(|op| rest.starts_with(op));
-            word_start && word_end && assignment
+                || ["+=", "-=", "*=", "/=", "%=", ">>=", "<<=", "|=", "&=", "^=", "++", "--"]
+                    .iter()
+                    .any(|op| rest.starts_with(op));
+            assignment || (before.ends_with('&') && !before.ends_with("&&"))
         })
     }
 
-    /// The value of `name` where it is a `const` of `src`, or a literal.
+    /// Whether `name` is a positive literal or a positive `const` of `src`.
     fn positive(src: &str, name: &str) -> bool {
-        let literal = name.trim_end_matches(['u', 'i']);
-        if let Ok(v) = literal.parse::<i64>() {
+        let value = |v: &str| v.trim().trim_end_matches(';').trim_end_matches(['u', 'i']).parse::<i64>().ok();
+        if let Some(v) = value(name) {
             return v > 0;
         }
         src.lines().filter_map(|l| l.trim().strip_prefix("const ")).any(|l| {
             let (lhs, rhs) = l.split_once('=').unwrap_or(("", ""));
-            lhs.split(':').next().unwrap_or("").trim() == name
-                && rhs.trim().trim_end_matches(';').trim_end_matches(['u', 'i']).parse::<i64>().is_ok_and(|v| v > 0)
+            lhs.split(':').next().unwrap_or("").trim() == name && value(rhs).is_some_and(|v| v > 0)
         })
+    }
+
+    /// `cond` as `(var, comparison, bound)` when it is exactly one comparison of `var`.
+    fn comparison<'a>(cond: &'a str, var: &str) -> Option<(&'a str, &'a str)> {
+        let rest = cond.trim().strip_prefix(var)?.trim_start();
+        let op = ["<=", ">=", "<", ">"].into_iter().find(|op| rest.starts_with(op) && !rest.starts_with("<<"))?;
+        let bound = rest[op.len()..].trim();
+        (!bound.contains("||") && !bound.contains("&&") && !bound.is_empty() && !rest.starts_with(">>"))
+            .then_some((op, bound))
     }
 
     /// Why the `for` header `h` (between its parentheses) may not end, if it may not.
     fn for_fault(src: &str, h: &str) -> Option<String> {
         let parts: Vec<&str> = h.split(';').map(str::trim).collect();
         let [init, cond, update] = parts[..] else { return Some("not three clauses".into()) };
-        let var = init.strip_prefix("var ")?.split('=').next()?.trim();
-        let start = init.split_once('=').map(|(_, v)| v.trim()).unwrap_or("");
-        let cmp = cond.strip_prefix(var).map(str::trim_start).unwrap_or("");
+        let Some((var, start)) = init.strip_prefix("var ").and_then(|i| i.split_once('=')) else {
+            return Some(format!("`{init}` declares no counter"));
+        };
+        let (var, start) = (var.split(':').next().unwrap_or("").trim(), start.trim());
+        let Some((cmp, _)) = comparison(cond, var) else {
+            return Some(format!("`{cond}` is not one comparison of `{var}`"));
+        };
         let step = update.strip_prefix(var).map(str::trim_start).and_then(|u| u.strip_prefix('='));
         let Some(step) = step.and_then(|s| s.trim().strip_prefix(var)).map(str::trim) else {
             return Some(format!("`{update}` does not move `{var}` from itself"));
         };
-        let (op, by) = step.split_at(step.find(|c: char| c.is_alphanumeric() || c == '_').unwrap_or(0));
+        let (op, by) = step.split_at(step.find(word_char).unwrap_or(0));
         let (op, by) = (op.trim(), by.trim());
-        let upward = cmp.starts_with('<') && !cmp.starts_with("<<");
-        let downward = cmp.starts_with('>') && !cmp.starts_with(">>");
+        let upward = cmp == "<" || cmp == "<=";
         let ends = match op {
             "+" => upward && positive(src, by),
             "*" => {
                 upward && positive(src, start) && by.trim_end_matches(['u', 'i']).parse::<i64>().is_ok_and(|v| v >= 2)
             }
-            ">>" | "-" => downward && positive(src, by),
+            ">>" | "-" => cmp == ">" && positive(src, by),
             _ => false,
         };
         (!ends).then(|| format!("`{cond}` with `{update}` need not end"))
     }
 
-    /// Every loop of every shader has one of the forms the module's documentation says end,
-    /// so turning off naga's loop counter is safe. Fails on a `loop`, on a `while` of another
-    /// form, on a `for` whose counter moves away from its bound or by a step that may be 0, and
-    /// on a body that assigns its counter.
-    #[test]
-    fn every_loop_ends() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
-        let mut loops = 0;
+    /// Why the `while` at `at` may not end, if it may not: it must be `while (j > bound)` or
+    /// `while (j > bound && …)` whose body ends in `j = j - 1u;`, assigns `j` nowhere else and
+    /// has no `continue`.
+    fn while_fault(src: &str, at: usize) -> Option<String> {
+        if !src[at + "while".len()..].trim_start().starts_with('(') {
+            return Some("a `while` whose condition is not in parentheses".into());
+        }
+        let cond = bracketed(src, at, '(', ')');
+        let cond = cond[1..cond.len() - 1].trim();
+        let var = cond.split(|c: char| !word_char(c)).next().unwrap_or("");
+        let first = cond.split("&&").next().unwrap_or("");
+        let body = bracketed(src, at + src[at..].find(')').unwrap_or(0), '{', '}');
+        let inner = body[1..body.len() - 1].trim();
+        let decrement = format!("{var} = {var} - 1u;");
+        let form = matches!(comparison(first, var), Some((">", _))) && !cond.contains("||");
+        let last = inner.strip_suffix(&decrement);
+        match last {
+            Some(rest) if form && !assigns(rest, var) && words(inner, "continue").next().is_none() => None,
+            _ => Some(format!("`while ({cond})` is not a countdown ending in `{decrement}`")),
+        }
+    }
+
+    /// Faults and the number of loops of one file's code.
+    fn check(name: &str, src: &str) -> (Vec<String>, usize) {
         let mut faults = Vec::new();
-        let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
-        files.sort();
-        for path in files.iter().filter(|p| p.extension().is_some_and(|e| e == "wgsl")) {
-            let name = path.file_name().unwrap().to_string_lossy().to_string();
-            let src = code(&std::fs::read_to_string(path).unwrap());
-            for (at, _) in src.match_indices("loop") {
-                let word =
-                    |k: Option<usize>| k.and_then(|k| src[k..].chars().next()).is_some_and(char::is_alphanumeric);
-                if !word(at.checked_sub(1)) && !word(Some(at + 4)) {
-                    faults.push(format!("{name}: a `loop` statement"));
-                }
+        let mut loops = 0;
+        for _ in words(src, "loop") {
+            loops += 1;
+            faults.push(format!("{name}: a `loop` statement"));
+        }
+        for at in words(src, "for") {
+            loops += 1;
+            if !src[at + "for".len()..].trim_start().starts_with('(') {
+                faults.push(format!("{name}: a `for` without a header"));
+                continue;
             }
-            for (at, _) in src.match_indices("for (") {
-                loops += 1;
-                let (open, close) = (at + 4, closing(&src, at + 4));
-                let header = &src[open + 1..close];
-                if let Some(f) = for_fault(&src, header) {
-                    faults.push(format!("{name}: for ({header}): {f}"));
-                    continue;
-                }
-                let var = header.trim_start_matches("var ").split('=').next().unwrap().trim();
-                if assigns(body(&src, close), var, None) {
-                    faults.push(format!("{name}: for ({header}): the body assigns `{var}`"));
-                }
-            }
-            for (at, _) in src.match_indices("while (") {
-                loops += 1;
-                let cond = &src[at + 7..];
-                let var = cond.split_whitespace().next().unwrap_or("");
-                let decrement = format!("{var} = {var} - 1u;");
-                let b = body(&src, at);
-                let form = cond.trim_start_matches(var).trim_start().starts_with("> ") && b.contains(&decrement);
-                if !form || assigns(b, var, Some(&decrement)) {
-                    faults.push(format!("{name}: a `while` that is not `while ({var} > … && …)` with `{decrement}`"));
+            let header = bracketed(src, at, '(', ')');
+            let header = &header[1..header.len() - 1];
+            match for_fault(src, header) {
+                Some(f) => faults.push(format!("{name}: for ({header}): {f}")),
+                None => {
+                    let var = header.trim_start_matches("var ").split(['=', ':']).next().unwrap().trim();
+                    let after = at + src[at..].find(header).unwrap() + header.len();
+                    if assigns(bracketed(src, after, '{', '}'), var) {
+                        faults.push(format!("{name}: for ({header}): the body assigns `{var}`"));
+                    }
                 }
             }
         }
-        assert!(loops > 40, "only {loops} loops found in {}", dir.display());
+        for at in words(src, "while") {
+            loops += 1;
+            if let Some(f) = while_fault(src, at) {
+                faults.push(format!("{name}: {f}"));
+            }
+        }
+        (faults, loops)
+    }
+
+    /// Loops in a naga module's functions and entry points, nested ones included.
+    fn ir_loops(module: &naga::Module) -> usize {
+        fn count(block: &naga::Block) -> usize {
+            block
+                .iter()
+                .map(|s| match s {
+                    naga::Statement::Loop { body, continuing, .. } => 1 + count(body) + count(continuing),
+                    naga::Statement::Block(b) => count(b),
+                    naga::Statement::If { accept, reject, .. } => count(accept) + count(reject),
+                    naga::Statement::Switch { cases, .. } => cases.iter().map(|c| count(&c.body)).sum(),
+                    _ => 0,
+                })
+                .sum()
+        }
+        module.functions.iter().map(|(_, f)| count(&f.body)).sum::<usize>()
+            + module.entry_points.iter().map(|e| count(&e.function.body)).sum::<usize>()
+    }
+
+    /// Every loop of every shader has one of the forms the module's documentation says end,
+    /// so turning off naga's loop counter is safe; and the loops the text check saw are every
+    /// loop naga compiles (its IR counted for each shader with the files it is compiled with),
+    /// so none is written in a form the check does not look for.
+    #[test]
+    fn every_loop_ends() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+        let read = |name: &str| code(&std::fs::read_to_string(dir.join(name)).unwrap());
+        let mut files: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".wgsl"))
+            .collect();
+        files.sort();
+        let mut faults = Vec::new();
+        let mut total = 0;
+        let counted: std::collections::HashMap<&str, usize> = files
+            .iter()
+            .map(|name| {
+                let (f, n) = check(name, &read(name));
+                faults.extend(f);
+                total += n;
+                (name.as_str(), n)
+            })
+            .collect();
+        let preludes: [&[&str]; 3] = [&[], &PRELUDE, &[&PRELUDE[..], &["adaptive.wgsl"]].concat()];
+        for name in
+            files.iter().filter(|n| !PRELUDE.contains(&n.as_str()) && *n != "adaptive.wgsl" && *n != "step_close.wgsl")
+        {
+            let compiled = preludes.iter().flat_map(|p| [(*p, false), (*p, true)]).find_map(|(prelude, close)| {
+                let mut parts: Vec<&str> = prelude.to_vec();
+                parts.push(name);
+                if close {
+                    parts.push("step_close.wgsl");
+                }
+                let src: String = parts.iter().map(|p| read(p) + "\n").collect();
+                naga::front::wgsl::parse_str(&src).ok().map(|m| (ir_loops(&m), parts))
+            });
+            let Some((ir, parts)) = compiled else {
+                faults.push(format!("{name}: naga parses it with none of the preludes"));
+                continue;
+            };
+            let text: usize = parts.iter().map(|p| counted[p]).sum();
+            if ir != text {
+                faults.push(format!("{name}: naga compiles {ir} loops, the check saw {text} in {parts:?}"));
+            }
+        }
+        assert!(total > 40, "only {total} loops found in {}", dir.display());
         assert!(faults.is_empty(), "loops that need naga's loop bounding:\n{}", faults.join("\n"));
     }
 
-    /// The check catches what it is for: loops that need not end.
+    /// The check catches what it is for: loops that need not end, in every form.
     #[test]
     fn the_loop_check_refuses_loops_that_need_not_end() {
-        let src = "const STEP: u32 = 0u;\nconst FOUR: u32 = 4u;";
+        let consts = "const STEP: u32 = 0u;\nconst FOUR: u32 = 4u;\n";
         for (header, ends) in [
             ("var k = 0u; k < n; k = k + 1u", true),
+            ("var k = 0u; k <= 3u; k = k + 1u", true),
             ("var k = 0u; k < n; k = k + FOUR", true),
             ("var k = 0u; k < n; k = k + STEP", false),
             ("var k = 0u; k < n; k = k - 1u", false),
             ("var d = 1u; d < n; d = d * 2u", true),
             ("var d = 0u; d < n; d = d * 2u", false),
             ("var s = 32u; s > 0u; s = s >> 1u", true),
+            ("var s = 32u; s >= 0u; s = s >> 1u", false),
+            ("var s = 8u; s >= 0u; s = s - 1u", false),
             ("var s = 32u; s < n; s = s >> 1u", false),
             ("var k = 0u; k < n; k = j + 1u", false),
+            ("var k = 0u; k < n || go; k = k + 1u", false),
+            ("k = 0u; k < n; k = k + 1u", false),
+            (";;", false),
         ] {
-            assert_eq!(for_fault(src, header).is_none(), ends, "{header}");
+            assert_eq!(for_fault(consts, header).is_none(), ends, "{header}");
         }
-        assert!(assigns("{ k = k + 2u; }", "k", None));
-        assert!(assigns("{ k += 1u; }", "k", None));
-        assert!(!assigns("{ let x = k + 1u; kk = 3u; a.k = 1u; if (k == 2u) {} }", "k", None));
+        let faults = |body: &str| check("probe", &format!("{consts}fn f() {{\n{body}\n}}")).0;
+        assert!(faults("for (var k = 0u; k < 4u; k = k + 1u) { x = k; }").is_empty());
+        for body in [
+            "loop { break; }",
+            "for (var k = 0u; k < 4u; k = k + 1u) { k = 0u; }",
+            "for (var k = 0u; k < 4u; k = k + 1u) { let p = &k; }",
+            "for(var k = 0u; k < 4u; k = k - 1u) { }",
+            "while (j < 9u) { j = j + 1u; }",
+            "while j > 0u { j = j + 1u; }",
+            "while (j > 0u) { if (a) { j = j - 1u; } x = 1u; }",
+            "while (j > 0u) { continue; j = j - 1u; }",
+            "while (j > 0u || a) { j = j - 1u; }",
+        ] {
+            assert!(!faults(body).is_empty(), "accepted: {body}");
+        }
+        assert!(faults("while (j > first && perm[j - 1u] > v) { perm[j] = perm[j - 1u]; j = j - 1u; }").is_empty());
+        assert!(faults("let loop_count = 3u; let before = 1u;").is_empty(), "words, not parts of words");
+        assert!(assigns("{ k += 1u; }", "k") && assigns("{ let p = &k; }", "k"));
+        assert!(!assigns("{ let x = k + 1u; kk = 3u; a.k = 1u; if (k == 2u && b) {} }", "k"));
     }
 }
