@@ -12,15 +12,16 @@
 # `run` does, in this order (it stops early only at step 1, and exits 1 if a suite failed):
 #   1. the adapter report (adapters.json); stops unless a hardware adapter swp can use is there;
 #   2. `swp bench step --backend gpu --json` at 1,048,576 particles twice (the first warms the
-#      driver's shader cache), then at 16,384, 65,536, 262,144 and 4,000,000 (bench.jsonl, one
-#      object per line; a size the GPU refuses is logged in bench.log and the rest go on);
+#      driver's shader cache), then at 16,384, 65,536, 262,144 and 4,000,000, and once more at
+#      1,048,576 with --pass-times for each pass's GPU time (bench.jsonl, one object per line; a
+#      size the GPU refuses is logged in bench.log and the rest go on);
 #   3. the GPU twin suite (tests/gpu.rs), then the validation and stability suites' GPU tests
 #      (`NAME::gpu`), all with SWP_REQUIRE_HARDWARE_GPU=1, so a card whose driver is not
 #      visible fails rather than passing on a software adapter (twin.log, validation.log,
 #      stability.log).
 # summary.txt says what passed, with each step's wall time. Seven files in all. Each step has a
 # time limit (10 s for nvidia-smi, 30 and 15 s for the adapter reports, 18 s per benchmark size,
-# 80, 130 and 70 s for the suites): 443 s in all, so the whole check ends within eight minutes.
+# 80, 130 and 70 s for the suites): 461 s in all, so the whole check ends within eight minutes.
 #
 # Where the machine has no Vulkan loader, set SWP_GPU_LOADERS to a folder of .deb packages
 # (libvulkan1 and what it needs) and they are unpacked first; NVIDIA's ICD is looked for where
@@ -102,11 +103,21 @@ run() {
   timeout 15 "$dir/swp" adapters | tee -a "$summary" || true
 
   : > "$out/bench.jsonl"
-  local bench='"$0" bench step --backend gpu --particles "$1" --steps "$2" --json >> "$3" 2>> "$4"'
-  for size in 1048576:200 1048576:200 16384:2000 65536:1000 262144:500 4000000:50; do
-    timed "bench step ${size%%:*} particles" 18 \
-      sh -c "$bench" "$dir/swp" "${size%%:*}" "${size##*:}" "$out/bench.jsonl" "$out/bench.log" || true
-  done
+  # $5: extra flags, split by the shell on purpose (empty: none).
+  local bench='"$0" bench step --backend gpu --particles "$1" --steps "$2" --json $5 >> "$3" 2>> "$4"'
+  local n steps flags
+  while read -r n steps flags; do
+    timed "bench step $n particles${flags:+ $flags}" 18 \
+      sh -c "$bench" "$dir/swp" "$n" "$steps" "$out/bench.jsonl" "$out/bench.log" "$flags" || true
+  done <<'SIZES'
+1048576 200
+1048576 200
+16384 2000
+65536 1000
+262144 500
+4000000 50
+1048576 200 --pass-times
+SIZES
 
   local failed=0
   # Each suite's time limit keeps the whole check under eight minutes.

@@ -328,6 +328,9 @@ fn bench_load_json_has_the_contract_fields_and_the_cpu_split() {
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let contract = [
+        "backend",
+        "adapter",
+        "adapter_type",
         "particles",
         "seconds",
         "rounds",

@@ -79,6 +79,12 @@ impl LoadArgs {
 /// What `swp bench load --json` prints.
 #[derive(Debug, Clone, Serialize)]
 pub struct LoadReport {
+    /// The scene's backend (`cpu` or `gpu`: the daemon's default, `auto`).
+    pub backend: String,
+    /// Its device.
+    pub adapter: String,
+    /// The device's kind ([`crate::solver::BackendInfo::adapter_type`]).
+    pub adapter_type: String,
     /// Water particles of the scene (the `pond-boat` preset).
     pub particles: u64,
     /// Seconds per phase.
@@ -328,7 +334,8 @@ async fn measure(load: LoadArgs, base: Config) -> Result<LoadReport, BenchError>
         alone.push(quiet);
         under.push(busy);
     }
-    let dropped = pond.stats().await?.frames_dropped;
+    let last = pond.stats().await?;
+    let dropped = last.frames_dropped;
     drop(generator_rt);
     let particles = pond.particles;
     pond.stop().await?;
@@ -338,6 +345,9 @@ async fn measure(load: LoadArgs, base: Config) -> Result<LoadReport, BenchError>
     let cpu = |phases: &[Phase]| phases.iter().map(|p| p.cpu).collect::<Option<Vec<_>>>().map(|s| Split::mean(&s));
     let moves_per_s = moves as f64 / wall;
     Ok(LoadReport {
+        backend: last.backend,
+        adapter: last.adapter,
+        adapter_type: last.adapter_type,
         particles,
         seconds: load.seconds,
         rounds: alone.len(),
