@@ -108,7 +108,7 @@ run() {
   local n steps flags
   while read -r n steps flags; do
     timed "bench step $n particles${flags:+ $flags}" 18 \
-      sh -c "$bench" "$dir/swp" "$n" "$steps" "$out/bench.jsonl" "$out/bench.log" "$flags" || true
+      sh -c "$bench" "$dir/swp" "$n" "$steps" "$out/bench.jsonl" "$out/bench.log" "$flags" < /dev/null || true
   done <<'SIZES'
 1048576 200
 1048576 200

@@ -7,7 +7,7 @@
 fn dilate(c: u32, k: i32, len: i32, periodic: bool, stride: i32) {
     let at = (i32(c) / stride) % len;
     var most = 0.0;
-    for (var d = -k; d <= k; d = d + 1) {
+    for (var d = -k; d < k + 1; d = d + 1) {
         var q = at + d;
         if (periodic) { q = ((q % len) + len) % len; }
         if (q >= 0 && q < len) { most = max(most, from_cells[i32(c) + (q - at) * stride]); }

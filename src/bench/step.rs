@@ -88,8 +88,7 @@ pub struct StepBench {
     /// step, counted as they are recorded; 0 on the CPU.
     pub commands_per_step: f64,
     /// GPU compute passes recorded per timed step: 1, or one per pass that dispatches with
-    /// `pass_times`; 0 on
-    /// the CPU.
+    /// `pass_times`; 0 on the CPU.
     pub compute_passes_per_step: f64,
     /// Whether the passes' `seconds` are measured (always on the CPU; on the GPU with
     /// `--pass-times` where the adapter has timestamps, otherwise 0).

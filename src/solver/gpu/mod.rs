@@ -6,7 +6,8 @@
 //! re-sorted every step by a counting sort whose scatter is made stable by sorting each cell's
 //! slots, so the permutation equals the CPU's exactly. The time step is chosen on the GPU from
 //! a max-reduction of the signal speed; the host records many steps into one command encoder
-//! and reads back only the control block and the step log (about 1 KiB) after each batch.
+//! and reads back only the control block and the step log (about 1 KiB; 33 KiB with pass times)
+//! after each batch.
 
 mod context;
 mod params;
@@ -350,8 +351,12 @@ struct Staging {
 
 /// Most spare staging buffers a solver keeps.
 const SPARE_STAGING: usize = 4;
-/// Most bytes of spare staging buffers a solver keeps: four frames of 1024 × 1024 cells.
+/// Most bytes of spare staging buffers a solver keeps: four frames of 1024 × 1024 cells. Spares
+/// of at most [`SMALL_STAGING`] bytes (a batch's control block and step log) do not count, so a
+/// large frame does not push them out.
 const SPARE_STAGING_BYTES: u64 = 16 << 20;
+/// A staging buffer the byte cap leaves out.
+const SMALL_STAGING: u64 = 64 << 10;
 
 /// A staging buffer of `size` bytes for a read-back.
 fn staging_buffer(device: &wgpu::Device, size: u64) -> wgpu::Buffer {
@@ -385,11 +390,14 @@ impl StagingPool {
         if buffer.size() > SPARE_STAGING_BYTES {
             return;
         }
+        let counted = |b: &wgpu::Buffer| if b.size() > SMALL_STAGING { b.size() } else { 0 };
         let mut spare = self.spare();
         while spare.len() == SPARE_STAGING
-            || spare.iter().map(wgpu::Buffer::size).sum::<u64>() + buffer.size() > SPARE_STAGING_BYTES
+            || spare.iter().map(counted).sum::<u64>() + counted(&buffer) > SPARE_STAGING_BYTES
         {
-            spare.remove(0);
+            // The oldest of the buffers that count, or the oldest of all.
+            let oldest = spare.iter().position(|b| counted(b) > 0).filter(|_| counted(&buffer) > 0);
+            spare.remove(oldest.unwrap_or(0));
         }
         spare.push(buffer);
     }

@@ -7,20 +7,24 @@
 //! that counter tens of times per particle and pass; swp's loops end by construction, so it
 //! turns the counter off:
 //!
-//! - every loop is a `for` whose counter starts at a value, is compared with a bound, and moves
-//!   toward it by a positive step each iteration (`k = k + 1u`, `d = d * 2u` from a positive
-//!   start, `s = s >> 1u` down to `s > 0u`), and the body never assigns the counter;
+//! - every loop is a `for` whose integer counter starts at a value, is compared with a bound
+//!   (`<=` only with a constant one), and moves toward it by a positive step each iteration
+//!   (`k = k + 1u`, `d = d * 2u` from a positive start, `s = s >> 1u` down to a literal
+//!   `s > 0u`), and the body never assigns the counter;
 //! - the one `while` (the insertion sort of a cell's slots, `cell_order.wgsl`) is
-//!   `while (j > first && …)` with `j = j - 1u` in its body: `j` falls by one each time and
+//!   `while (j > first && …)` whose body ends in `j = j - 1u`: `j` falls by one each time and
 //!   stops at `first`;
+//! - no body assigns a name its bound reads, and no bound reads a buffer the shader writes (a
+//!   cell's range in `start` is read-only where it is looped over);
 //! - the bounds are counts of particles, cells, layers, images or objects, far below 2³¹, so
-//!   no counter wraps before it reaches its bound; a bound read from a buffer (a cell's range
-//!   in `start`) is not written by the pass that loops over it.
+//!   no counter wraps before it reaches its bound. This one is not checked: it is what the
+//!   limits on a scene's particles and grid (`solver.max_particles`, the grid's 2²⁴ cells)
+//!   give.
 //!
-//! The test below holds every shader in `shaders/` to those forms, and counts each shader's
-//! loops in naga's IR (compiled with the files it is compiled with) against the loops it
-//! checked, so a loop that has no such form, or is written so the check does not see it, fails
-//! the tests before it can reach a driver. Bounds checks stay on: the
+//! The test below holds every shader in `shaders/` to the checked forms, and counts each
+//! shader's loops in naga's IR (compiled with the files it is compiled with) against the loops
+//! it checked, so a loop that has no such form, or is written so the check does not see it,
+//! fails the tests before it can reach a driver. Bounds checks stay on: the
 //! indices come from data (the sort's ranges, object ids), and an index out of range must read
 //! zero, not another buffer.
 
@@ -84,7 +88,8 @@ mod tests {
             if before.ends_with('.') {
                 return false; // a field of that name
             }
-            let rest = body[i + var.len()..].trim_start();
+            // `(k) = …` and `(k)++` assign `k` too.
+            let rest = body[i + var.len()..].trim_start().trim_start_matches([')', ' ']);
             let assignment = (rest.starts_with('=') && !rest.starts_with("=="))
                 || ["+=", "-=", "*=", "/=", "%=", ">>=", "<<=", "|=", "&=", "^=", "++", "--"]
                     .iter()
@@ -93,25 +98,62 @@ mod tests {
         })
     }
 
-    /// Whether `name` is a positive literal or a positive `const` of `src`.
-    fn positive(src: &str, name: &str) -> bool {
-        let value = |v: &str| v.trim().trim_end_matches(';').trim_end_matches(['u', 'i']).parse::<i64>().ok();
-        if let Some(v) = value(name) {
-            return v > 0;
-        }
-        src.lines().filter_map(|l| l.trim().strip_prefix("const ")).any(|l| {
-            let (lhs, rhs) = l.split_once('=').unwrap_or(("", ""));
-            lhs.split(':').next().unwrap_or("").trim() == name && value(rhs).is_some_and(|v| v > 0)
-        })
+    /// The value of an integer literal (`8u`, `-1`, `4i`).
+    fn integer(v: &str) -> Option<i64> {
+        v.trim().trim_end_matches(';').trim_end_matches(['u', 'i']).parse::<i64>().ok()
     }
 
-    /// `cond` as `(var, comparison, bound)` when it is exactly one comparison of `var`.
+    /// Whether `name` is a positive integer literal, or a positive module-scope `const` of
+    /// `src` that nothing declares again (a local `let` or `var` of the name would shadow it).
+    fn positive(src: &str, name: &str) -> bool {
+        if let Some(v) = integer(name) {
+            return v > 0;
+        }
+        let declared = |kind: &str| {
+            src.lines().any(|l| l.trim().strip_prefix(kind).is_some_and(|r| r.trim_start().starts_with(name)))
+        };
+        let module_const = src.lines().filter_map(|l| l.strip_prefix("const ")).any(|l| {
+            let (lhs, rhs) = l.split_once('=').unwrap_or(("", ""));
+            lhs.split(':').next().unwrap_or("").trim() == name && integer(rhs).is_some_and(|v| v > 0)
+        });
+        module_const && !declared("let ") && !declared("var ")
+    }
+
+    /// Why the loop whose bound is `bound` and body `body` may see its bound move, if it may:
+    /// the body assigns a name the bound reads, or the bound reads a buffer the shader writes
+    /// (`decls`: the code the shader is compiled with).
+    fn bound_fault(decls: &str, bound: &str, body: &str) -> Option<String> {
+        let names: Vec<&str> = bound
+            .split(|c: char| !word_char(c))
+            .filter(|w| w.starts_with(|c: char| c.is_alphabetic() || c == '_'))
+            .collect();
+        if let Some(n) = names.iter().find(|n| assigns(body, n)) {
+            return Some(format!("the body assigns `{n}`, which the bound `{bound}` reads"));
+        }
+        let written = |n: &&str| {
+            decls.lines().any(|l| {
+                l.contains("var<storage, read_write>")
+                    && l.split('>').nth(1).and_then(|r| r.split(':').next()).is_some_and(|v| v.trim() == *n)
+            })
+        };
+        names.iter().find(|n| written(n)).map(|n| format!("the bound `{bound}` reads `{n}`, which the shader writes"))
+    }
+
+    /// `cond` as `(comparison, bound)` when it is exactly one comparison of `var`.
     fn comparison<'a>(cond: &'a str, var: &str) -> Option<(&'a str, &'a str)> {
         let rest = cond.trim().strip_prefix(var)?.trim_start();
         let op = ["<=", ">=", "<", ">"].into_iter().find(|op| rest.starts_with(op) && !rest.starts_with("<<"))?;
         let bound = rest[op.len()..].trim();
         (!bound.contains("||") && !bound.contains("&&") && !bound.is_empty() && !rest.starts_with(">>"))
             .then_some((op, bound))
+    }
+
+    /// Whether `v` holds a floating-point literal (`1.0`, `2e3`, `1f`).
+    fn float(v: &str) -> bool {
+        v.split(|c: char| !(c.is_alphanumeric() || c == '.')).any(|t| {
+            t.starts_with(|c: char| c.is_ascii_digit())
+                && (t.contains('.') || t.contains('e') || t.ends_with(['f', 'h']))
+        })
     }
 
     /// Why the `for` header `h` (between its parentheses) may not end, if it may not.
@@ -122,9 +164,16 @@ mod tests {
             return Some(format!("`{init}` declares no counter"));
         };
         let (var, start) = (var.split(':').next().unwrap_or("").trim(), start.trim());
-        let Some((cmp, _)) = comparison(cond, var) else {
+        let Some((cmp, bound)) = comparison(cond, var) else {
             return Some(format!("`{cond}` is not one comparison of `{var}`"));
         };
+        if float(start) || float(update) {
+            return Some(format!("`{var}` is not an integer counter"));
+        }
+        // `k <= n` never fails where `n` is the type's largest value: only a known bound.
+        if cmp == "<=" && !positive(src, bound) {
+            return Some(format!("`{cond}` compares with `<=` against a bound that is not a positive constant"));
+        }
         let step = update.strip_prefix(var).map(str::trim_start).and_then(|u| u.strip_prefix('='));
         let Some(step) = step.and_then(|s| s.trim().strip_prefix(var)).map(str::trim) else {
             return Some(format!("`{update}` does not move `{var}` from itself"));
@@ -137,7 +186,9 @@ mod tests {
             "*" => {
                 upward && positive(src, start) && by.trim_end_matches(['u', 'i']).parse::<i64>().is_ok_and(|v| v >= 2)
             }
-            ">>" | "-" => cmp == ">" && positive(src, by),
+            // `s >> 1` stops at 0 and no lower: only toward a non-negative literal.
+            ">>" => cmp == ">" && positive(src, by) && integer(bound).is_some_and(|b| b >= 0),
+            "-" => cmp == ">" && positive(src, by),
             _ => false,
         };
         (!ends).then(|| format!("`{cond}` with `{update}` need not end"))
@@ -165,8 +216,9 @@ mod tests {
         }
     }
 
-    /// Faults and the number of loops of one file's code.
-    fn check(name: &str, src: &str) -> (Vec<String>, usize) {
+    /// Faults and the number of loops of one file's code (`decls`: the code it is compiled
+    /// with, itself included, for the buffers it writes).
+    fn check(name: &str, src: &str, decls: &str) -> (Vec<String>, usize) {
         let mut faults = Vec::new();
         let mut loops = 0;
         for _ in words(src, "loop") {
@@ -186,16 +238,30 @@ mod tests {
                 None => {
                     let var = header.trim_start_matches("var ").split(['=', ':']).next().unwrap().trim();
                     let after = at + src[at..].find(header).unwrap() + header.len();
-                    if assigns(bracketed(src, after, '{', '}'), var) {
+                    let body = bracketed(src, after, '{', '}');
+                    let bound = header.split(';').nth(1).and_then(|c| comparison(c, var)).map_or("", |c| c.1);
+                    if assigns(body, var) {
                         faults.push(format!("{name}: for ({header}): the body assigns `{var}`"));
+                    } else if let Some(f) = bound_fault(decls, bound, body) {
+                        faults.push(format!("{name}: for ({header}): {f}"));
                     }
                 }
             }
         }
         for at in words(src, "while") {
             loops += 1;
-            if let Some(f) = while_fault(src, at) {
-                faults.push(format!("{name}: {f}"));
+            match while_fault(src, at) {
+                Some(f) => faults.push(format!("{name}: {f}")),
+                None => {
+                    let cond = bracketed(src, at, '(', ')');
+                    let first = cond[1..cond.len() - 1].split("&&").next().unwrap_or("");
+                    let var = first.split(|c: char| !word_char(c)).next().unwrap_or("");
+                    let bound = comparison(first, var).map_or("", |c| c.1);
+                    let body = bracketed(src, at + src[at..].find(')').unwrap_or(0), '{', '}');
+                    if let Some(f) = bound_fault(decls, bound, body) {
+                        faults.push(format!("{name}: while ({first} …): {f}"));
+                    }
+                }
             }
         }
         (faults, loops)
@@ -238,7 +304,8 @@ mod tests {
         let counted: std::collections::HashMap<&str, usize> = files
             .iter()
             .map(|name| {
-                let (f, n) = check(name, &read(name));
+                let decls = PRELUDE.iter().map(|p| read(p)).collect::<String>() + &read(name);
+                let (f, n) = check(name, &read(name), &decls);
                 faults.extend(f);
                 total += n;
                 (name.as_str(), n)
@@ -286,6 +353,11 @@ mod tests {
             ("var s = 32u; s >= 0u; s = s >> 1u", false),
             ("var s = 8u; s >= 0u; s = s - 1u", false),
             ("var s = 32u; s < n; s = s >> 1u", false),
+            ("var m = 1u; m <= 3u; m = m + 1u", true),
+            ("var m = 1u; m <= FOUR; m = m + 1u", true),
+            ("var m = 1u; m <= n; m = m + 1u", false),
+            ("var k = 0; k < 4; k = k + 1", true),
+            ("var x = 0.0; x < 4.0; x = x + 1.0", false),
             ("var k = 0u; k < n; k = j + 1u", false),
             ("var k = 0u; k < n || go; k = k + 1u", false),
             ("k = 0u; k < n; k = k + 1u", false),
@@ -293,8 +365,15 @@ mod tests {
         ] {
             assert_eq!(for_fault(consts, header).is_none(), ends, "{header}");
         }
-        let faults = |body: &str| check("probe", &format!("{consts}fn f() {{\n{body}\n}}")).0;
+        let faults = |body: &str| {
+            let buffers = "@group(0) @binding(1) var<storage, read_write> out: array<u32>;\n\
+                           @group(0) @binding(2) var<storage, read> st: array<u32>;\n";
+            let src = format!("{consts}{buffers}fn f() {{\n{body}\n}}");
+            check("probe", &src, &src).0
+        };
         assert!(faults("for (var k = 0u; k < 4u; k = k + 1u) { x = k; }").is_empty());
+        assert!(faults("for (var j = st[0]; j < st[1]; j = j + 1u) { out[j] = j; }").is_empty(), "a read-only bound");
+        assert!(!faults("let FOUR = 0u; for (var k = 0u; k < 9u; k = k + FOUR) { }").is_empty(), "a shadowed step");
         for body in [
             "loop { break; }",
             "for (var k = 0u; k < 4u; k = k + 1u) { k = 0u; }",
@@ -305,6 +384,13 @@ mod tests {
             "while (j > 0u) { if (a) { j = j - 1u; } x = 1u; }",
             "while (j > 0u) { continue; j = j - 1u; }",
             "while (j > 0u || a) { j = j - 1u; }",
+            "for (var k = 0u; k < n; k = k + 1u) { n = k + 2u; }",
+            "for (var k = 0u; k < out[0]; k = k + 1u) { out[0] = k + 2u; }",
+            "for (var k = 0u; k < 4u; k = k + 1u) { (k) = 0u; }",
+            "for (var k = 0u; k <= n; k = k + 1u) { }",
+            "for (var x = 0.0; x < 1e9; x = x + 1.0) { }",
+            "for (var s = 8; s > -1; s = s >> 1) { }",
+            "while (j > first) { first = first - 1u; j = j - 1u; }",
         ] {
             assert!(!faults(body).is_empty(), "accepted: {body}");
         }
