@@ -14,8 +14,8 @@
 //! - the one `while` (the insertion sort of a cell's slots, `cell_order.wgsl`) is
 //!   `while (j > first && …)` whose body ends in `j = j - 1u`: `j` falls by one each time and
 //!   stops at `first`;
-//! - no body assigns a name its bound reads, and no bound reads a buffer the shader writes (a
-//!   cell's range in `start` is read-only where it is looped over);
+//! - no body assigns a name its bound reads, and no bound reads a buffer the shader writes or
+//!   workgroup memory (a cell's range in `start` is read-only where it is looped over);
 //! - the bounds are counts of particles, cells, layers, images or objects, far below 2³¹, so
 //!   no counter wraps before it reaches its bound. This one is not checked: it is what the
 //!   limits on a scene's particles and grid (`solver.max_particles`, the grid's 2²⁴ cells)
@@ -120,8 +120,9 @@ mod tests {
     }
 
     /// Why the loop whose bound is `bound` and body `body` may see its bound move, if it may:
-    /// the body assigns a name the bound reads, or the bound reads a buffer the shader writes
-    /// (`decls`: the code the shader is compiled with).
+    /// the body assigns a name the bound reads, or the bound reads a buffer the shader writes or
+    /// workgroup memory, which other invocations write (`decls`: the code the shader is compiled
+    /// with).
     fn bound_fault(decls: &str, bound: &str, body: &str) -> Option<String> {
         let names: Vec<&str> = bound
             .split(|c: char| !word_char(c))
@@ -132,7 +133,7 @@ mod tests {
         }
         let written = |n: &&str| {
             decls.lines().any(|l| {
-                l.contains("var<storage, read_write>")
+                (l.contains("var<storage, read_write>") || l.contains("var<workgroup>"))
                     && l.split('>').nth(1).and_then(|r| r.split(':').next()).is_some_and(|v| v.trim() == *n)
             })
         };
@@ -367,7 +368,8 @@ mod tests {
         }
         let faults = |body: &str| {
             let buffers = "@group(0) @binding(1) var<storage, read_write> out: array<u32>;\n\
-                           @group(0) @binding(2) var<storage, read> st: array<u32>;\n";
+                           @group(0) @binding(2) var<storage, read> st: array<u32>;\n\
+                           var<workgroup> shared_count: u32;\n";
             let src = format!("{consts}{buffers}fn f() {{\n{body}\n}}");
             check("probe", &src, &src).0
         };
@@ -391,6 +393,7 @@ mod tests {
             "for (var x = 0.0; x < 1e9; x = x + 1.0) { }",
             "for (var s = 8; s > -1; s = s >> 1) { }",
             "while (j > first) { first = first - 1u; j = j - 1u; }",
+            "for (var k = 0u; k < shared_count; k = k + 1u) { }",
         ] {
             assert!(!faults(body).is_empty(), "accepted: {body}");
         }
