@@ -306,13 +306,18 @@ velocity = [20.0, 0.0]
     assert!(ex < 1e-4 && eh < 5e-4, "positions off by {ex}, heights by {eh}");
 }
 
+/// A 5 m column 1 m deep at one end of the channel, released: the scene the raster tests read.
+fn column_in_channel() -> Scene {
+    channel(
+        settings(0.05, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
+        vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)],
+    )
+}
+
 #[test]
 fn rasters_agree_in_both_modes() {
     let Some(ctx) = gpu() else { return };
-    let scene = channel(
-        settings(0.05, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
-        vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)],
-    );
+    let scene = column_in_channel();
     let (mut cpu, mut gpu) = pair(&ctx, &scene);
     cpu.run_steps(50).unwrap();
     gpu.run_steps(50).unwrap();
@@ -329,10 +334,7 @@ fn rasters_agree_in_both_modes() {
 #[test]
 fn a_raster_read_back_in_flight_does_not_hold_up_the_steps() {
     let Some(ctx) = gpu() else { return };
-    let scene = channel(
-        settings(0.05, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
-        vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)],
-    );
+    let scene = column_in_channel();
     let (mut cpu, mut gpu) = pair(&ctx, &scene);
     cpu.run_steps(30).unwrap();
     gpu.run_steps(30).unwrap();
@@ -355,10 +357,7 @@ fn a_raster_read_back_in_flight_does_not_hold_up_the_steps() {
 #[test]
 fn frames_and_batches_reuse_their_staging_buffers() {
     let Some(ctx) = gpu() else { return };
-    let scene = channel(
-        settings(0.05, 2.0, KernelChoice::Consistent, Integrator::SymplecticEuler),
-        vec![rect([0.0, 0.0], [5.0, 1.0], 1.0)],
-    );
+    let scene = column_in_channel();
     let mut gpu = GpuSolver::new(ctx, &scene).unwrap();
     let spec = swp::field::RasterSpec::of_scene(&scene);
     // Batches of different lengths, as a daemon's are.
